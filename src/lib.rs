@@ -1,0 +1,9 @@
+//! ffsweep: batch simulation of a free-floating space manipulator capturing a free-floating
+//! target, to map how controller and mission parameters drive joint loads and the disturbance
+//! of the satellite base. See README.md and the specification the physics follows.
+
+pub mod control;
+pub mod dynamics;
+pub mod error;
+pub mod model;
+pub mod sim;

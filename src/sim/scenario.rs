@@ -1,0 +1,665 @@
+//! One scenario: everything that defines a run, as written in a TOML file. Every field has the
+//! default of SPEC.md, so an empty file is the paper's case; unknown keys are errors. Angles are
+//! in degrees here (the engine converts), everything else SI.
+
+use crate::error::{line_column, locate_key, InputError, InputErrors};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// The joint controller of an instance.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Deserialize, Serialize, PartialOrd, Ord)]
+#[serde(rename_all = "snake_case")]
+pub enum ControllerKind {
+    /// 6-DoF model-based Cartesian impedance through the GJM (the paper's eq. 40), slider locked.
+    ModelBased,
+    /// Single-axis impedance on the slider, GJM Cartesian velocity control of the arm (eqs. 41, 43).
+    Prismatic,
+    /// Zero joint torques and zero slider force: free drift.
+    Passive,
+}
+
+impl ControllerKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            ControllerKind::ModelBased => "model_based",
+            ControllerKind::Prismatic => "prismatic",
+            ControllerKind::Passive => "passive",
+        }
+    }
+
+    pub fn all() -> [ControllerKind; 3] {
+        [
+            ControllerKind::ModelBased,
+            ControllerKind::Prismatic,
+            ControllerKind::Passive,
+        ]
+    }
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Scenario {
+    pub run: RunSection,
+    pub robot: RobotSection,
+    pub target: TargetSection,
+    pub approach: ApproachSection,
+    pub contact: ContactSection,
+    pub slider: SliderSection,
+    pub model_based: ModelBasedSection,
+    pub tracking: TrackingSection,
+    pub control: ControlSection,
+    pub integrator: IntegratorSection,
+    pub limits: LimitsSection,
+}
+
+impl Default for Scenario {
+    fn default() -> Self {
+        Scenario {
+            run: RunSection::default(),
+            robot: RobotSection::default(),
+            target: TargetSection::default(),
+            approach: ApproachSection::default(),
+            contact: ContactSection::default(),
+            slider: SliderSection::default(),
+            model_based: ModelBasedSection::default(),
+            tracking: TrackingSection::default(),
+            control: ControlSection::default(),
+            integrator: IntegratorSection::default(),
+            limits: LimitsSection::default(),
+        }
+    }
+}
+
+/// What `ffsweep run` does with the scenario.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct RunSection {
+    /// A name for the outputs (default: the file's stem).
+    pub name: Option<String>,
+    /// Controllers to run, each on the identical scenario.
+    pub controllers: Vec<ControllerKind>,
+    /// Trace output rate [Hz].
+    pub trace_rate: f64,
+}
+
+impl Default for RunSection {
+    fn default() -> Self {
+        RunSection {
+            name: None,
+            controllers: vec![ControllerKind::ModelBased, ControllerKind::Prismatic],
+            trace_rate: 100.0,
+        }
+    }
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct RobotSection {
+    /// URDF of the arm, relative to the scenario file.
+    pub urdf: PathBuf,
+    /// Initial revolute joint angles [deg].
+    pub joint_angles_deg: Vec<f64>,
+    /// Initial revolute joint rates [deg/s] (empty: at rest).
+    pub joint_rates_deg_s: Vec<f64>,
+    /// Initial base CoM velocity in I [m/s].
+    pub base_velocity: [f64; 3],
+    /// Initial base angular rate in I [deg/s].
+    pub base_angular_rate_deg_s: [f64; 3],
+    /// Replace the base twist by the one that makes the robot's total momentum zero.
+    pub zero_momentum: bool,
+}
+
+impl Default for RobotSection {
+    fn default() -> Self {
+        RobotSection {
+            urdf: PathBuf::from("paper_arm.urdf"),
+            joint_angles_deg: vec![10.0, -57.0, -7.0, -72.0, 7.0, 65.0, 0.0],
+            joint_rates_deg_s: Vec::new(),
+            base_velocity: [0.0; 3],
+            base_angular_rate_deg_s: [0.0; 3],
+            zero_momentum: false,
+        }
+    }
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct TargetSection {
+    /// Without a target the run is a free-space tracking or drift run.
+    pub enabled: bool,
+    /// [kg]
+    pub mass: f64,
+    /// [m]
+    pub radius: f64,
+    /// Initial velocity in I [m/s].
+    pub velocity: [f64; 3],
+    /// Initial angular velocity in I [deg/s] (tumble).
+    pub angular_velocity_deg_s: [f64; 3],
+    /// Offset of the target centre from the approach line along x_A and y_A [m].
+    pub lateral_offset: [f64; 2],
+}
+
+impl Default for TargetSection {
+    fn default() -> Self {
+        TargetSection {
+            enabled: true,
+            mass: 1000.0,
+            radius: 0.5,
+            velocity: [0.0; 3],
+            angular_velocity_deg_s: [0.0; 3],
+            lateral_offset: [0.0; 2],
+        }
+    }
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct ApproachSection {
+    /// Initial gap between the EE sphere and the target [m].
+    pub gap: f64,
+    /// How far the virtual trajectory goes into the target envelope [m].
+    pub overshoot: f64,
+    /// Mean approach speed v_a [m/s]; the approach lasts (gap + overshoot) / speed.
+    pub speed: f64,
+    /// Time after the approach ends [s].
+    pub hold_time: f64,
+}
+
+impl Default for ApproachSection {
+    fn default() -> Self {
+        ApproachSection {
+            gap: 0.005,
+            overshoot: 0.002,
+            speed: 0.007 / 15.0,
+            hold_time: 5.0,
+        }
+    }
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct ContactSection {
+    /// Hunt-Crossley stiffness k [N/m^1.5].
+    pub stiffness: f64,
+    /// Hunt-Crossley damping alpha [s/m].
+    pub damping: f64,
+    /// Coulomb friction coefficient (0: frictionless).
+    pub friction: f64,
+    /// Regularisation speed of the friction law [m/s].
+    pub friction_velocity: f64,
+}
+
+impl Default for ContactSection {
+    fn default() -> Self {
+        ContactSection {
+            stiffness: 1e6,
+            damping: 0.3,
+            friction: 0.0,
+            friction_velocity: 1e-4,
+        }
+    }
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct SliderSection {
+    /// Impedance stiffness E [N/m].
+    pub stiffness: f64,
+    /// Impedance damping D [N s/m].
+    pub damping: f64,
+    /// Impedance (virtual) mass Md [kg]. Without a force sensor this is the slider's moving mass
+    /// (the EE body's mass is set to it); absent: the URDF's mass.
+    pub mass: Option<f64>,
+    /// Realise Md with an axial force sensor instead of changing the moving mass.
+    pub force_sensor: bool,
+    /// End-stop spring beyond the stroke limits [N/m].
+    pub end_stop_stiffness: f64,
+    /// End-stop damper beyond the stroke limits [N s/m].
+    pub end_stop_damping: f64,
+}
+
+impl Default for SliderSection {
+    fn default() -> Self {
+        SliderSection {
+            stiffness: 40.0,
+            damping: 500.0,
+            mass: None,
+            force_sensor: false,
+            end_stop_stiffness: 1e5,
+            end_stop_damping: 100.0,
+        }
+    }
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct ModelBasedSection {
+    /// Desired inertia Md, diagonal in the dominant-direction frame A (3 linear [kg], 3 angular [kg m^2]).
+    pub mass: [f64; 6],
+    /// Desired damping D in A (linear [N s/m], angular [N m s/rad]).
+    pub damping: [f64; 6],
+    /// Desired stiffness E in A (linear [N/m], angular [N m/rad]).
+    pub stiffness: [f64; 6],
+    /// Scale factors on Md, D and E (sweep axes).
+    pub mass_scale: f64,
+    pub damping_scale: f64,
+    pub stiffness_scale: f64,
+    /// Self-motion damping K_n [N m s/rad].
+    pub nullspace_damping: f64,
+}
+
+impl Default for ModelBasedSection {
+    fn default() -> Self {
+        ModelBasedSection {
+            mass: [19.25, 19.25, 19.25, 10.0, 10.0, 10.0],
+            damping: [500.0; 6],
+            stiffness: [5000.0, 5000.0, 1000.0, 5000.0, 5000.0, 1000.0],
+            mass_scale: 1.0,
+            damping_scale: 1.0,
+            stiffness_scale: 1.0,
+            nullspace_damping: 1.0,
+        }
+    }
+}
+
+/// The GJM Cartesian velocity loop of controller "prismatic".
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrackingSection {
+    /// G_thetad [N m s/rad].
+    pub joint_gain: f64,
+    /// G_ee [1/s].
+    pub pose_gain: f64,
+    /// Add J_W+ xd0 to the commanded joint rates.
+    pub velocity_feedforward: bool,
+}
+
+impl Default for TrackingSection {
+    fn default() -> Self {
+        TrackingSection {
+            joint_gain: 150.0,
+            pose_gain: 100.0,
+            velocity_feedforward: false,
+        }
+    }
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControlSection {
+    /// Damping of the pseudo-inverse lambda_dls.
+    pub dls_damping: f64,
+    /// Zero-order-hold control period [s]; absent: every step.
+    pub period: Option<f64>,
+}
+
+impl Default for ControlSection {
+    fn default() -> Self {
+        ControlSection {
+            dls_damping: 1e-3,
+            period: None,
+        }
+    }
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct IntegratorSection {
+    /// Time step [s].
+    pub dt: f64,
+}
+
+impl Default for IntegratorSection {
+    fn default() -> Self {
+        IntegratorSection { dt: 1e-4 }
+    }
+}
+
+/// Bounds past which an instance is stopped as diverged or singular.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct LimitsSection {
+    /// Largest joint rate [rad/s] (revolute) before the run counts as diverged.
+    pub max_joint_rate: f64,
+    /// Largest condition number of the 6 x n GJM before the run counts as singular.
+    pub max_condition_number: f64,
+}
+
+impl Default for LimitsSection {
+    fn default() -> Self {
+        LimitsSection {
+            max_joint_rate: 10.0,
+            max_condition_number: 1000.0,
+        }
+    }
+}
+
+impl Scenario {
+    /// Approach duration T = (gap + overshoot) / speed [s].
+    pub fn approach_duration(&self) -> f64 {
+        (self.approach.gap + self.approach.overshoot) / self.approach.speed
+    }
+
+    /// Run duration T + t_hold [s].
+    pub fn duration(&self) -> f64 {
+        self.approach_duration() + self.approach.hold_time
+    }
+
+    /// Number of integration steps.
+    pub fn steps(&self) -> u64 {
+        (self.duration() / self.integrator.dt).round() as u64
+    }
+
+    /// Parse a scenario from TOML text; `file` names it in errors.
+    pub fn from_toml(text: &str, file: &str) -> Result<Scenario, InputErrors> {
+        let scenario: Scenario = toml::from_str(text).map_err(|e| toml_error(&e, text, file))?;
+        let errors = scenario.validate(text, file);
+        if errors.is_empty() {
+            Ok(scenario)
+        } else {
+            Err(InputErrors(errors))
+        }
+    }
+
+    /// Load a scenario file; the URDF path is made relative to the file's folder.
+    pub fn load(path: &Path) -> Result<Scenario, InputErrors> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| {
+            InputErrors(vec![InputError {
+                file: file.clone(),
+                line: None,
+                column: None,
+                key: None,
+                message: format!("cannot read the scenario file: {e}"),
+            }])
+        })?;
+        let mut scenario = Scenario::from_toml(&text, &file)?;
+        scenario.resolve_paths(path.parent().unwrap_or(Path::new(".")));
+        Ok(scenario)
+    }
+
+    /// Make the URDF path relative to `dir`, the scenario file's folder.
+    pub fn resolve_paths(&mut self, dir: &Path) {
+        if self.robot.urdf.is_relative() {
+            self.robot.urdf = dir.join(&self.robot.urdf);
+        }
+    }
+
+    /// Every unphysical value, each with its key and, where the text holds it, its line.
+    pub fn validate(&self, text: &str, file: &str) -> Vec<InputError> {
+        let mut errors = Vec::new();
+        let mut check = |ok: bool, key: &str, message: String| {
+            if !ok {
+                let (line, column) = locate_key(text, key).unzip();
+                errors.push(InputError {
+                    file: file.to_string(),
+                    line,
+                    column,
+                    key: Some(key.to_string()),
+                    message,
+                });
+            }
+        };
+        let positive = |x: f64| x.is_finite() && x > 0.0;
+        let non_negative = |x: f64| x.is_finite() && x >= 0.0;
+        let s = self;
+        check(
+            positive(s.run.trace_rate),
+            "run.trace_rate",
+            format!("expected a positive rate in Hz, got {}", s.run.trace_rate),
+        );
+        check(
+            !s.run.controllers.is_empty(),
+            "run.controllers",
+            "expected at least one controller".into(),
+        );
+        check(
+            s.robot.joint_angles_deg.iter().all(|x| x.is_finite()),
+            "robot.joint_angles_deg",
+            "expected finite angles in degrees".into(),
+        );
+        check(
+            s.robot.joint_rates_deg_s.is_empty()
+                || s.robot.joint_rates_deg_s.len() == s.robot.joint_angles_deg.len(),
+            "robot.joint_rates_deg_s",
+            format!(
+                "expected one rate per joint angle ({}), got {}",
+                s.robot.joint_angles_deg.len(),
+                s.robot.joint_rates_deg_s.len()
+            ),
+        );
+        check(
+            positive(s.target.mass),
+            "target.mass",
+            format!("expected a positive mass in kg, got {}", s.target.mass),
+        );
+        check(
+            positive(s.target.radius),
+            "target.radius",
+            format!("expected a positive radius in m, got {}", s.target.radius),
+        );
+        check(
+            non_negative(s.approach.gap),
+            "approach.gap",
+            format!("expected a gap >= 0 m, got {}", s.approach.gap),
+        );
+        check(
+            s.approach.overshoot.is_finite(),
+            "approach.overshoot",
+            "expected a finite overshoot in m".into(),
+        );
+        check(
+            s.approach.gap + s.approach.overshoot > 0.0,
+            "approach.overshoot",
+            "expected gap + overshoot > 0: the virtual trajectory must move".into(),
+        );
+        check(
+            positive(s.approach.speed),
+            "approach.speed",
+            format!("expected a positive speed in m/s, got {}", s.approach.speed),
+        );
+        check(
+            non_negative(s.approach.hold_time),
+            "approach.hold_time",
+            format!("expected a hold time >= 0 s, got {}", s.approach.hold_time),
+        );
+        check(
+            positive(s.contact.stiffness),
+            "contact.stiffness",
+            format!("expected a positive stiffness, got {}", s.contact.stiffness),
+        );
+        check(
+            non_negative(s.contact.damping),
+            "contact.damping",
+            format!("expected damping >= 0, got {}", s.contact.damping),
+        );
+        check(
+            non_negative(s.contact.friction),
+            "contact.friction",
+            format!(
+                "expected a friction coefficient >= 0, got {}",
+                s.contact.friction
+            ),
+        );
+        check(
+            positive(s.contact.friction_velocity),
+            "contact.friction_velocity",
+            "expected a positive speed in m/s".into(),
+        );
+        check(
+            non_negative(s.slider.stiffness),
+            "slider.stiffness",
+            format!("expected E >= 0, got {}", s.slider.stiffness),
+        );
+        check(
+            non_negative(s.slider.damping),
+            "slider.damping",
+            format!("expected D >= 0, got {}", s.slider.damping),
+        );
+        if let Some(m) = s.slider.mass {
+            check(
+                positive(m),
+                "slider.mass",
+                format!("expected a positive mass in kg, got {m}"),
+            );
+        }
+        check(
+            non_negative(s.slider.end_stop_stiffness),
+            "slider.end_stop_stiffness",
+            "expected a stiffness >= 0".into(),
+        );
+        check(
+            non_negative(s.slider.end_stop_damping),
+            "slider.end_stop_damping",
+            "expected a damping >= 0".into(),
+        );
+        let mb = &s.model_based;
+        check(
+            mb.mass.iter().all(|&x| positive(x)),
+            "model_based.mass",
+            "expected six positive entries".into(),
+        );
+        check(
+            mb.damping.iter().all(|&x| non_negative(x)),
+            "model_based.damping",
+            "expected six entries >= 0".into(),
+        );
+        check(
+            mb.stiffness.iter().all(|&x| non_negative(x)),
+            "model_based.stiffness",
+            "expected six entries >= 0".into(),
+        );
+        check(
+            positive(mb.mass_scale),
+            "model_based.mass_scale",
+            "expected a positive factor".into(),
+        );
+        check(
+            non_negative(mb.damping_scale),
+            "model_based.damping_scale",
+            "expected a factor >= 0".into(),
+        );
+        check(
+            non_negative(mb.stiffness_scale),
+            "model_based.stiffness_scale",
+            "expected a factor >= 0".into(),
+        );
+        check(
+            non_negative(mb.nullspace_damping),
+            "model_based.nullspace_damping",
+            "expected K_n >= 0".into(),
+        );
+        check(
+            non_negative(s.tracking.joint_gain),
+            "tracking.joint_gain",
+            "expected a gain >= 0".into(),
+        );
+        check(
+            non_negative(s.tracking.pose_gain),
+            "tracking.pose_gain",
+            "expected a gain >= 0".into(),
+        );
+        check(
+            positive(s.control.dls_damping),
+            "control.dls_damping",
+            "expected a positive damping".into(),
+        );
+        check(
+            positive(s.integrator.dt),
+            "integrator.dt",
+            format!(
+                "expected a positive time step in s, got {}",
+                s.integrator.dt
+            ),
+        );
+        if let Some(p) = s.control.period {
+            check(
+                positive(p) && p + 1e-12 >= s.integrator.dt,
+                "control.period",
+                format!("expected a period >= integrator.dt, got {p}"),
+            );
+        }
+        check(
+            positive(s.limits.max_joint_rate),
+            "limits.max_joint_rate",
+            "expected a positive rate in rad/s".into(),
+        );
+        check(
+            s.limits.max_condition_number > 1.0,
+            "limits.max_condition_number",
+            "expected a bound > 1".into(),
+        );
+        errors
+    }
+}
+
+/// A TOML syntax or type error as an [`InputErrors`] with line, column and the key.
+pub fn toml_error(e: &toml::de::Error, text: &str, file: &str) -> InputErrors {
+    let (line, column) = e.span().map(|s| line_column(text, s.start)).unzip();
+    let key = e.span().and_then(|s| key_at(text, s.start));
+    InputErrors(vec![InputError {
+        file: file.to_string(),
+        line,
+        column,
+        key,
+        message: e.message().trim().to_string(),
+    }])
+}
+
+/// The dotted key written on the line that holds byte `offset` (table header prefix included).
+fn key_at(text: &str, offset: usize) -> Option<String> {
+    let (line, _) = line_column(text, offset);
+    let mut table = String::new();
+    for (i, raw) in text.lines().enumerate() {
+        let l = raw.trim();
+        if l.starts_with('[') && !l.starts_with("[[") {
+            table = l.trim_matches(|c| c == '[' || c == ']').trim().to_string();
+            if i + 1 == line {
+                return Some(table);
+            }
+        } else if i + 1 == line {
+            let k = l
+                .split_once('=')
+                .map(|(k, _)| k.trim().trim_matches('"').to_string())?;
+            return Some(if table.is_empty() {
+                k
+            } else {
+                format!("{table}.{k}")
+            });
+        }
+    }
+    None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn empty_file_is_the_spec_default() {
+        let s = Scenario::from_toml("", "x.toml").unwrap();
+        assert_eq!(s, Scenario::default());
+        assert!((s.approach_duration() - 15.0).abs() < 1e-12);
+        assert_eq!(s.steps(), 200_000);
+    }
+
+    #[test]
+    fn unknown_key_names_file_line_and_key() {
+        let text = "[target]\nmass = 10.0\nmas = 3\n";
+        let e = Scenario::from_toml(text, "x.toml").unwrap_err();
+        let e = &e.0[0];
+        assert_eq!(e.file, "x.toml");
+        assert_eq!(e.line, Some(3));
+        assert_eq!(e.key.as_deref(), Some("target.mas"));
+    }
+
+    #[test]
+    fn all_unphysical_values_are_reported_together() {
+        let text = "[target]\nmass = -1.0\nradius = 0.0\n[integrator]\ndt = 0.0\n";
+        let e = Scenario::from_toml(text, "x.toml").unwrap_err();
+        let keys: Vec<_> = e.0.iter().map(|e| e.key.clone().unwrap()).collect();
+        assert_eq!(keys, ["target.mass", "target.radius", "integrator.dt"]);
+        assert_eq!(e.0[0].line, Some(2));
+        assert_eq!(e.0[2].line, Some(5));
+    }
+}
