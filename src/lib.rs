@@ -2,8 +2,10 @@
 //! target, to map how controller and mission parameters drive joint loads and the disturbance
 //! of the satellite base. See README.md and the specification the physics follows.
 
+pub mod cli;
 pub mod control;
 pub mod dynamics;
 pub mod error;
 pub mod model;
+pub mod output;
 pub mod sim;

@@ -1,1 +1,55 @@
-fn main() {}
+//! The ffsweep command line: `run` (one scenario, every controller it lists), `bench`.
+
+use clap::{Parser, Subcommand};
+use ffsweep::error::Error;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(
+    name = "ffsweep",
+    version,
+    about = "Batch simulation of a free-floating space manipulator capturing a free-floating target"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run one scenario under each of its controllers; write summary, traces, runs table and plots.
+    Run {
+        /// Scenario file (TOML), e.g. sweeps/paper.toml.
+        scenario: PathBuf,
+        /// Output folder (default: results/NAME, NAME from the file).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Measure the cost of one simulation step of a scenario, per controller, on one thread.
+    Bench {
+        /// Scenario file (default: the embedded paper case).
+        scenario: Option<PathBuf>,
+        /// Steps to time per controller.
+        #[arg(long, default_value_t = 50_000)]
+        steps: u64,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Run { scenario, out } => ffsweep::cli::run(&scenario, out.as_deref()),
+        Command::Bench { scenario, steps } => ffsweep::cli::bench(scenario.as_deref(), steps),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{e}");
+            ExitCode::from(e.exit_code() as u8)
+        }
+    }
+}
+
+#[allow(dead_code)]
+fn _assert_error_is_used(_: Error) {}

@@ -14,7 +14,7 @@ use crate::dynamics::jacobian::{
 use crate::dynamics::{Data, RobotState};
 use crate::model::{RobotModel, MAX_DOF, MAX_JOINTS, MAX_REVOLUTE};
 use crate::sim::scenario::{ControllerKind, Scenario};
-use nalgebra::{Matrix3, Rotation3, Vector3, Vector6};
+use nalgebra::{Matrix3, Vector3, Vector6};
 pub use trajectory::Trajectory;
 
 /// Joint commands for one control period.
@@ -83,6 +83,29 @@ impl ArmJacobians {
     }
 }
 
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Rotation3, Unit};
+
+    #[test]
+    fn rotation_log_inverts_the_exponential_and_survives_the_identity() {
+        let axis = Unit::new_normalize(Vector3::new(0.2, -0.5, 0.8));
+        for &angle in &[1e-9, 1e-4, 0.3, 2.5] {
+            let r = Rotation3::from_axis_angle(&axis, angle).into_inner();
+            let w = rotation_log(&r);
+            assert!(
+                (w - axis.into_inner() * angle).norm() < 1e-12 * angle.max(1e-3),
+                "{angle}"
+            );
+        }
+        // A product that should be the identity but carries rounding: no NaN.
+        let r = Rotation3::from_axis_angle(&axis, 0.7).into_inner();
+        let w = rotation_log(&(r * r.transpose()));
+        assert!(w.iter().all(|x| x.is_finite()) && w.norm() < 1e-15);
+    }
+}
+
 impl Default for ArmJacobians {
     fn default() -> Self {
         Self::new()
@@ -148,8 +171,25 @@ pub fn pose_error(
     r: &Matrix3<f64>,
 ) -> Vector6<f64> {
     let dp = x0 - x;
-    let rot = Rotation3::from_matrix_unchecked(r0 * r.transpose()).scaled_axis();
+    let rot = rotation_log(&(r0 * r.transpose()));
     Vector6::new(dp.x, dp.y, dp.z, rot.x, rot.y, rot.z)
+}
+
+/// The rotation vector of rotation matrix `r` (log map), robust near the identity where
+/// acos((tr R - 1) / 2) loses its argument to rounding.
+pub fn rotation_log(r: &Matrix3<f64>) -> Vector3<f64> {
+    let axial = Vector3::new(
+        r[(2, 1)] - r[(1, 2)],
+        r[(0, 2)] - r[(2, 0)],
+        r[(1, 0)] - r[(0, 1)],
+    ) * 0.5;
+    let sin = axial.norm();
+    let cos = 0.5 * (r.trace() - 1.0);
+    if sin < 1e-12 {
+        return axial;
+    }
+    let angle = sin.atan2(cos);
+    axial * (angle / sin)
 }
 
 /// Everything a controller reads in one control update.

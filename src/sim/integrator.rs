@@ -104,15 +104,20 @@ impl Simulation {
         let contact = self.contact();
         let mut tau = [0.0; MAX_DOF];
         let ee = kinematics::ee_point(model, &self.data);
-        let force_on_ee = -contact.force_on_target;
+        let contact_on_ee = -contact.force_on_target;
         if contact.active {
             rnea::add_wrench(
                 &self.data,
                 ee_body,
-                &Force::at_point(&force_on_ee, &contact.point),
+                &Force::at_point(&contact_on_ee, &contact.point),
                 &mut tau,
             );
         }
+        let probe = self.external_ee_force;
+        if probe != Vector3::zeros() {
+            rnea::add_wrench(&self.data, ee_body, &Force::at_point(&probe, &ee), &mut tau);
+        }
+        let force_on_ee = contact_on_ee + probe;
 
         // Slider end stops, beyond the stroke limits only.
         let locked = self.controller.slider_locked();
@@ -145,7 +150,7 @@ impl Simulation {
             self.jacobians.compute(model, &self.data, &point);
         }
         if control_due {
-            let moment = (contact.point - ee).cross(&force_on_ee);
+            let moment = (contact.point - ee).cross(&contact_on_ee);
             let sensors = Sensors {
                 time: t,
                 ee_wrench: Vector6::new(

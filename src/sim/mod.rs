@@ -84,6 +84,10 @@ pub struct Simulation {
     pub(crate) last_condition_check: Option<u64>,
     pub metrics: MetricsAccumulator,
     pub(crate) stopped: bool,
+    /// A probe force [N] in I applied at the EE point besides the contact (zero unless set):
+    /// for tests and disturbance studies of the controllers. The EE's ideal force sensor reads
+    /// it. It is external, so it breaks momentum conservation by design.
+    pub external_ee_force: Vector3<f64>,
 }
 
 impl Simulation {
@@ -208,6 +212,7 @@ impl Simulation {
             last_condition_check: None,
             metrics: MetricsAccumulator::new(0.0),
             stopped: false,
+            external_ee_force: Vector3::zeros(),
             model,
         })
     }

@@ -1,0 +1,196 @@
+//! Markdown summaries. For `ffsweep run`: a table shaped like the paper's Table 2 (peak torque
+//! per joint for each controller and the percentage comparison), one like its Table 3 (final
+//! base velocity and angular rate), and the contact figures.
+
+use crate::sim::metrics::RunMetrics;
+use crate::sim::scenario::{ControllerKind, Scenario};
+use std::fmt::Write;
+
+/// One controller's run for the summary.
+pub struct RunResult<'a> {
+    pub controller: ControllerKind,
+    pub metrics: &'a RunMetrics,
+    /// Wall-clock time of the run [s].
+    pub seconds: f64,
+}
+
+fn percent_change(base: f64, other: f64) -> String {
+    if base.abs() < 1e-300 {
+        "n/a".into()
+    } else {
+        format!("{:+.0} %", (other - base) / base * 100.0)
+    }
+}
+
+/// The summary of `ffsweep run` for scenario `name` read from `file`.
+pub fn run_summary(
+    name: &str,
+    file: &str,
+    scenario: &Scenario,
+    runs: &[RunResult],
+    n_revolute: usize,
+) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "# ffsweep run: {name}\n");
+    let _ = writeln!(
+        s,
+        "Scenario `{file}`: approach of {:.1} mm (gap {:.1} mm + overshoot {:.1} mm) in {:.2} s at a mean {:.4} mm/s, \
+         then {:.1} s of hold ({:.1} s in all); target {} kg, radius {} m; dt = {:e} s ({} steps).\n",
+        (scenario.approach.gap + scenario.approach.overshoot) * 1e3,
+        scenario.approach.gap * 1e3,
+        scenario.approach.overshoot * 1e3,
+        scenario.approach_duration(),
+        scenario.approach.speed * 1e3,
+        scenario.approach.hold_time,
+        scenario.duration(),
+        scenario.target.mass,
+        scenario.target.radius,
+        scenario.integrator.dt,
+        scenario.steps(),
+    );
+    let names: Vec<&str> = runs.iter().map(|r| r.controller.name()).collect();
+    let compare = runs.len() == 2;
+
+    // Table 2.
+    let _ = writeln!(s, "## Peak joint torques\n");
+    let _ = write!(s, "| Joint |");
+    for n in &names {
+        let _ = write!(s, " {n} [N m] |");
+    }
+    if compare {
+        let _ = write!(s, " {} vs {} |", names[1], names[0]);
+    }
+    let _ = writeln!(s);
+    let _ = writeln!(
+        s,
+        "|---|{}",
+        "---:|".repeat(names.len() + usize::from(compare))
+    );
+    let mut changes = Vec::new();
+    for j in 0..n_revolute {
+        let _ = write!(s, "| {} |", j + 1);
+        for r in runs {
+            let _ = write!(s, " {:.4e} |", r.metrics.peak_joint_torque[j]);
+        }
+        if compare {
+            let (a, b) = (
+                runs[0].metrics.peak_joint_torque[j],
+                runs[1].metrics.peak_joint_torque[j],
+            );
+            if a.abs() > 0.0 {
+                changes.push((b - a) / a);
+            }
+            let _ = write!(s, " {} |", percent_change(a, b));
+        }
+        let _ = writeln!(s);
+    }
+    if compare && !changes.is_empty() {
+        let mean = changes.iter().sum::<f64>() / changes.len() as f64;
+        let _ = writeln!(
+            s,
+            "| Average |{} {:+.0} % |",
+            " |".repeat(names.len()),
+            mean * 100.0
+        );
+    }
+    let _ = writeln!(
+        s,
+        "\nPeaks of |tau| as the integrator applied it over each step (implicit damping at the end-of-step velocity).\n"
+    );
+
+    // Table 3.
+    let _ = writeln!(
+        s,
+        "## Base velocity and angular rate at the end of the run (in I)\n"
+    );
+    let _ = write!(s, "| Component |");
+    for n in &names {
+        let _ = write!(s, " {n} |");
+    }
+    let _ = writeln!(s);
+    let _ = writeln!(s, "|---|{}", "---:|".repeat(names.len()));
+    for (k, axis) in ["x", "y", "z"].iter().enumerate() {
+        let _ = write!(s, "| v_{axis} [m/s] |");
+        for r in runs {
+            let _ = write!(s, " {:.3e} |", r.metrics.final_base_velocity[k]);
+        }
+        let _ = writeln!(s);
+    }
+    for (k, axis) in ["x", "y", "z"].iter().enumerate() {
+        let _ = write!(s, "| omega_{axis} [deg/s] |");
+        for r in runs {
+            let _ = write!(s, " {:.3e} |", r.metrics.final_base_rate[k]);
+        }
+        let _ = writeln!(s);
+    }
+
+    // Contact and the rest.
+    let _ = writeln!(s, "\n## Contact, slider and diagnostics\n");
+    let _ = write!(s, "| Quantity |");
+    for n in &names {
+        let _ = write!(s, " {n} |");
+    }
+    let _ = writeln!(s);
+    let _ = writeln!(s, "|---|{}", "---:|".repeat(names.len()));
+    type Row = (&'static str, fn(&RunMetrics) -> String);
+    let rows: [Row; 13] = [
+        ("status", |m| m.status.name().to_string()),
+        ("peak contact force [N]", |m| {
+            format!("{:.4}", m.peak_contact_force)
+        }),
+        ("contact time [s]", |m| format!("{:.3}", m.contact_time)),
+        ("contact episodes", |m| m.contact_episodes.to_string()),
+        ("first contact [s]", |m| {
+            format!("{:.3}", m.first_contact_time)
+        }),
+        ("max penetration [mm]", |m| {
+            format!("{:.4}", m.max_penetration * 1e3)
+        }),
+        ("in contact at the end", |m| m.in_contact_at_end.to_string()),
+        ("peak slider force [N]", |m| {
+            format!("{:.4}", m.peak_slider_force)
+        }),
+        ("slider stroke used [mm]", |m| {
+            format!("{:.3} .. {:.3}", m.slider_min * 1e3, m.slider_max * 1e3)
+        }),
+        ("peak base rate [deg/s]", |m| {
+            format!("{:.3e}", m.peak_base_rate)
+        }),
+        ("target final speed [m/s]", |m| {
+            format!(
+                "{:.3e}",
+                m.final_target_velocity
+                    .iter()
+                    .map(|x| x * x)
+                    .sum::<f64>()
+                    .sqrt()
+            )
+        }),
+        ("momentum drift (lin / ang)", |m| {
+            format!(
+                "{:.1e} / {:.1e}",
+                m.linear_momentum_drift, m.angular_momentum_drift
+            )
+        }),
+        ("max GJM condition number", |m| {
+            format!("{:.1}", m.max_condition_number)
+        }),
+    ];
+    for (label, f) in rows {
+        let _ = write!(s, "| {label} |");
+        for r in runs {
+            let _ = write!(s, " {} |", f(r.metrics));
+        }
+        let _ = writeln!(s);
+    }
+    let _ = write!(s, "| step cost [us/step, this machine] |");
+    for r in runs {
+        let _ = write!(
+            s,
+            " {:.2} |",
+            r.seconds / r.metrics.steps.max(1) as f64 * 1e6
+        );
+    }
+    let _ = writeln!(s);
+    s
+}
