@@ -17,6 +17,27 @@ pub struct Loaded {
     pub file: String,
 }
 
+/// The paper case and robot, compiled in so that `ffsweep run` works from any folder.
+pub const EMBEDDED_SCENARIO: &str = include_str!("../sweeps/paper.toml");
+pub const EMBEDDED_URDF: &str = include_str!("../sweeps/paper_arm.urdf");
+
+/// Load a scenario file and its URDF (None: the embedded paper case), with every problem as an
+/// input error.
+pub fn load_or_embedded(path: Option<&Path>) -> Result<Loaded, Error> {
+    let Some(path) = path else {
+        let file = "<embedded sweeps/paper.toml>";
+        let scenario = Scenario::from_toml(EMBEDDED_SCENARIO, file)?;
+        let model = urdf::parse(EMBEDDED_URDF, "<embedded sweeps/paper_arm.urdf>")
+            .map_err(|e| Error::Runtime(e.to_string()))?;
+        return Ok(Loaded {
+            scenario,
+            model: Arc::new(model),
+            file: file.into(),
+        });
+    };
+    load(path)
+}
+
 /// Load a scenario file and its URDF, with every problem as an input error.
 pub fn load(path: &Path) -> Result<Loaded, Error> {
     let scenario = Scenario::load(path)?;
@@ -47,11 +68,11 @@ pub fn instance(
 }
 
 /// `ffsweep run`: every controller of the scenario, traces and metrics.
-pub fn run(path: &Path, out: Option<&Path>) -> Result<(), Error> {
-    let loaded = load(path)?;
+pub fn run(path: Option<&Path>, out: Option<&Path>) -> Result<(), Error> {
+    let loaded = load_or_embedded(path)?;
     let scenario = &loaded.scenario;
     let name = scenario.run.name.clone().unwrap_or_else(|| {
-        path.file_stem()
+        path.and_then(Path::file_stem)
             .map_or("run".into(), |s| s.to_string_lossy().into_owned())
     });
     let out: PathBuf = out.map_or_else(|| PathBuf::from("results").join(&name), Path::to_path_buf);
@@ -73,29 +94,68 @@ pub fn run(path: &Path, out: Option<&Path>) -> Result<(), Error> {
         let start = Instant::now();
         let metrics = sim.run(Some(&mut trace));
         let seconds = start.elapsed().as_secs_f64();
+        results.push((kind, metrics, trace, seconds));
+    }
+    write_run_outputs(&out, &name, &loaded, &results)?;
+    Ok(())
+}
+
+/// summary.md (also printed), traces.parquet, runs.parquet and the PNGs of `ffsweep run`.
+fn write_run_outputs(
+    out: &Path,
+    name: &str,
+    loaded: &Loaded,
+    results: &[(ControllerKind, RunMetrics, Trace, f64)],
+) -> Result<(), Error> {
+    use crate::output::{parquet, plots, summary};
+    use crate::sim::metrics::{CellValue, Column};
+    let n_revolute = loaded.model.n_revolute;
+    let runs: Vec<summary::RunResult> = results
+        .iter()
+        .map(|(kind, metrics, _, _)| summary::RunResult {
+            controller: *kind,
+            metrics,
+        })
+        .collect();
+    let text = summary::run_summary(name, &loaded.file, &loaded.scenario, &runs, n_revolute);
+    print!("{text}");
+    for (kind, metrics, _, seconds) in results {
         eprintln!(
-            "{}: {} steps in {:.2} s ({:.2} us/step), status {}",
+            "{}: {} steps in {:.2} s wall time ({:.2} us/step with traces)",
             kind.name(),
             metrics.steps,
             seconds,
-            seconds / metrics.steps.max(1) as f64 * 1e6,
-            metrics.status.name()
+            seconds / metrics.steps.max(1) as f64 * 1e6
         );
-        results.push((kind, metrics, trace, seconds));
     }
-    for (kind, m, _, _) in &results {
-        println!("== {}", kind.name());
-        for c in m.columns(loaded.model.n_revolute) {
-            println!("{:32} {:?}", c.name, c.value);
-        }
-    }
+    let runtime = |e: crate::output::OutputError| Error::Runtime(e.to_string());
+    std::fs::write(out.join("summary.md"), &text)
+        .map_err(|e| Error::Runtime(format!("{}: {e}", out.join("summary.md").display())))?;
+    let traces: Vec<(&str, &Trace)> = results.iter().map(|(k, _, t, _)| (k.name(), t)).collect();
+    parquet::write_traces(&out.join("traces.parquet"), &traces).map_err(runtime)?;
+    let rows: Vec<Vec<Column>> = results
+        .iter()
+        .map(|(kind, metrics, _, _)| {
+            let mut row = vec![Column {
+                name: "controller".into(),
+                unit: "",
+                value: CellValue::Text(kind.name().into()),
+            }];
+            row.extend(metrics.columns(n_revolute));
+            row
+        })
+        .collect();
+    parquet::write_runs(&out.join("runs.parquet"), &rows).map_err(runtime)?;
+    plots::joint_torques(&out.join("joint_torques.png"), &traces).map_err(runtime)?;
+    plots::contact_force(&out.join("contact_force.png"), &traces).map_err(runtime)?;
+    plots::base_rates(&out.join("base_rates.png"), &traces).map_err(runtime)?;
+    eprintln!("wrote {}", out.display());
     Ok(())
 }
 
 /// `ffsweep bench`: microseconds per step, one thread, per controller.
 pub fn bench(path: Option<&Path>, steps: u64) -> Result<(), Error> {
-    let default = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/sweeps/paper.toml"));
-    let loaded = load(path.unwrap_or(&default))?;
+    let loaded = load_or_embedded(path)?;
     for kind in ControllerKind::all() {
         let mut sim = instance(&loaded, &loaded.scenario, kind)?;
         sim.total_steps = u64::MAX;

@@ -2,6 +2,10 @@
 //! target, to map how controller and mission parameters drive joint loads and the disturbance
 //! of the satellite base. See README.md and the specification the physics follows.
 
+// The numeric kernels index fixed-size arrays by explicit loop counters on purpose: they are
+// written to be mirrored line for line by the WGSL kernels, which have no iterators.
+#![allow(clippy::needless_range_loop)]
+
 pub mod cli;
 pub mod control;
 pub mod dynamics;

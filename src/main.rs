@@ -1,7 +1,6 @@
 //! The ffsweep command line: `run` (one scenario, every controller it lists), `bench`.
 
 use clap::{Parser, Subcommand};
-use ffsweep::error::Error;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -20,8 +19,8 @@ struct Cli {
 enum Command {
     /// Run one scenario under each of its controllers; write summary, traces, runs table and plots.
     Run {
-        /// Scenario file (TOML), e.g. sweeps/paper.toml.
-        scenario: PathBuf,
+        /// Scenario file (TOML), e.g. sweeps/paper.toml (default: the embedded paper case).
+        scenario: Option<PathBuf>,
         /// Output folder (default: results/NAME, NAME from the file).
         #[arg(long)]
         out: Option<PathBuf>,
@@ -39,7 +38,7 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Run { scenario, out } => ffsweep::cli::run(&scenario, out.as_deref()),
+        Command::Run { scenario, out } => ffsweep::cli::run(scenario.as_deref(), out.as_deref()),
         Command::Bench { scenario, steps } => ffsweep::cli::bench(scenario.as_deref(), steps),
     };
     match result {
@@ -50,6 +49,3 @@ fn main() -> ExitCode {
         }
     }
 }
-
-#[allow(dead_code)]
-fn _assert_error_is_used(_: Error) {}

@@ -83,29 +83,6 @@ impl ArmJacobians {
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use nalgebra::{Rotation3, Unit};
-
-    #[test]
-    fn rotation_log_inverts_the_exponential_and_survives_the_identity() {
-        let axis = Unit::new_normalize(Vector3::new(0.2, -0.5, 0.8));
-        for &angle in &[1e-9, 1e-4, 0.3, 2.5] {
-            let r = Rotation3::from_axis_angle(&axis, angle).into_inner();
-            let w = rotation_log(&r);
-            assert!(
-                (w - axis.into_inner() * angle).norm() < 1e-12 * angle.max(1e-3),
-                "{angle}"
-            );
-        }
-        // A product that should be the identity but carries rounding: no NaN.
-        let r = Rotation3::from_axis_angle(&axis, 0.7).into_inner();
-        let w = rotation_log(&(r * r.transpose()));
-        assert!(w.iter().all(|x| x.is_finite()) && w.norm() < 1e-15);
-    }
-}
-
 impl Default for ArmJacobians {
     fn default() -> Self {
         Self::new()
@@ -204,7 +181,7 @@ pub struct ControlInput<'a> {
 
 /// A controller with its own state (held Jacobians, gains rotated into I).
 pub enum Controller {
-    ModelBased(model_based::ModelBased),
+    ModelBased(Box<model_based::ModelBased>),
     Prismatic(prismatic::Prismatic),
     Passive,
 }
@@ -218,9 +195,9 @@ impl Controller {
     ) -> Self {
         let period = scenario.control.period.unwrap_or(scenario.integrator.dt);
         match kind {
-            ControllerKind::ModelBased => {
-                Controller::ModelBased(model_based::ModelBased::new(scenario, trajectory, period))
-            }
+            ControllerKind::ModelBased => Controller::ModelBased(Box::new(
+                model_based::ModelBased::new(scenario, trajectory, period),
+            )),
             ControllerKind::Prismatic => {
                 Controller::Prismatic(prismatic::Prismatic::new(scenario, model))
             }
@@ -265,5 +242,28 @@ impl Controller {
             Controller::Prismatic(c) => c.command(input, trajectory),
             Controller::Passive => passive::command(),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Rotation3, Unit};
+
+    #[test]
+    fn rotation_log_inverts_the_exponential_and_survives_the_identity() {
+        let axis = Unit::new_normalize(Vector3::new(0.2, -0.5, 0.8));
+        for &angle in &[1e-9, 1e-4, 0.3, 2.5] {
+            let r = Rotation3::from_axis_angle(&axis, angle).into_inner();
+            let w = rotation_log(&r);
+            assert!(
+                (w - axis.into_inner() * angle).norm() < 1e-12 * angle.max(1e-3),
+                "{angle}"
+            );
+        }
+        // A product that should be the identity but carries rounding: no NaN.
+        let r = Rotation3::from_axis_angle(&axis, 0.7).into_inner();
+        let w = rotation_log(&(r * r.transpose()));
+        assert!(w.iter().all(|x| x.is_finite()) && w.norm() < 1e-15);
     }
 }

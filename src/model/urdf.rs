@@ -26,6 +26,9 @@ pub fn load(path: &Path) -> Result<RobotModel, UrdfError> {
     parse(&text, &path.display().to_string())
 }
 
+/// A link as read: name, mass properties, its collision sphere (centre, radius), line.
+type ParsedLink = (String, Body, Option<(Vector3<f64>, f64)>, u32);
+
 struct RawJoint {
     name: String,
     kind: JointKind,
@@ -54,7 +57,7 @@ pub fn parse(text: &str, file: &str) -> Result<RobotModel, UrdfError> {
     }
     let name = robot.attribute("name").unwrap_or("robot").to_string();
 
-    let mut links: Vec<(String, Body, Option<(Vector3<f64>, f64)>, u32)> = Vec::new();
+    let mut links: Vec<ParsedLink> = Vec::new();
     let mut joints: Vec<RawJoint> = Vec::new();
     for node in robot.children().filter(|n| n.is_element()) {
         match node.tag_name().name() {

@@ -6,3 +6,4 @@ pub mod parquet;
 pub mod plots;
 
 pub use self::parquet::OutputError;
+pub mod summary;

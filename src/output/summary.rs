@@ -10,8 +10,6 @@ use std::fmt::Write;
 pub struct RunResult<'a> {
     pub controller: ControllerKind,
     pub metrics: &'a RunMetrics,
-    /// Wall-clock time of the run [s].
-    pub seconds: f64,
 }
 
 fn percent_change(base: f64, other: f64) -> String {
@@ -66,7 +64,15 @@ pub fn run_summary(
         "|---|{}",
         "---:|".repeat(names.len() + usize::from(compare))
     );
+    // The average runs over the joints that carry load: a joint whose peak is below 1 % of the
+    // largest one (e.g. a roll joint about the approach axis) would dominate a mean of ratios
+    // with a ratio of noise.
+    let largest = runs
+        .iter()
+        .map(|r| r.metrics.max_joint_torque())
+        .fold(0.0, f64::max);
     let mut changes = Vec::new();
+    let mut excluded = Vec::new();
     for j in 0..n_revolute {
         let _ = write!(s, "| {} |", j + 1);
         for r in runs {
@@ -77,8 +83,10 @@ pub fn run_summary(
                 runs[0].metrics.peak_joint_torque[j],
                 runs[1].metrics.peak_joint_torque[j],
             );
-            if a.abs() > 0.0 {
+            if a.min(b) >= 0.01 * largest {
                 changes.push((b - a) / a);
+            } else {
+                excluded.push((j + 1).to_string());
             }
             let _ = write!(s, " {} |", percent_change(a, b));
         }
@@ -86,9 +94,17 @@ pub fn run_summary(
     }
     if compare && !changes.is_empty() {
         let mean = changes.iter().sum::<f64>() / changes.len() as f64;
+        let label = if excluded.is_empty() {
+            "Average".to_string()
+        } else {
+            format!(
+                "Average (without joints {}: below 1 % of the largest peak)",
+                excluded.join(", ")
+            )
+        };
         let _ = writeln!(
             s,
-            "| Average |{} {:+.0} % |",
+            "| {label} |{} {:+.0} % |",
             " |".repeat(names.len()),
             mean * 100.0
         );
@@ -183,14 +199,5 @@ pub fn run_summary(
         }
         let _ = writeln!(s);
     }
-    let _ = write!(s, "| step cost [us/step, this machine] |");
-    for r in runs {
-        let _ = write!(
-            s,
-            " {:.2} |",
-            r.seconds / r.metrics.steps.max(1) as f64 * 1e6
-        );
-    }
-    let _ = writeln!(s);
     s
 }

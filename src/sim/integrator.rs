@@ -141,7 +141,7 @@ impl Simulation {
         let condition_due = self
             .last_condition_check
             .is_none_or(|last| self.step_index >= last + self.condition_every);
-        let control_due = self.step_index % self.control_every == 0;
+        let control_due = self.step_index.is_multiple_of(self.control_every);
         let passive = matches!(self.controller, crate::control::Controller::Passive);
         if (control_due && !passive) || condition_due {
             let point = self

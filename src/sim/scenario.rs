@@ -36,7 +36,7 @@ impl ControllerKind {
     }
 }
 
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Default, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct Scenario {
     pub run: RunSection,
@@ -50,24 +50,6 @@ pub struct Scenario {
     pub control: ControlSection,
     pub integrator: IntegratorSection,
     pub limits: LimitsSection,
-}
-
-impl Default for Scenario {
-    fn default() -> Self {
-        Scenario {
-            run: RunSection::default(),
-            robot: RobotSection::default(),
-            target: TargetSection::default(),
-            approach: ApproachSection::default(),
-            contact: ContactSection::default(),
-            slider: SliderSection::default(),
-            model_based: ModelBasedSection::default(),
-            tracking: TrackingSection::default(),
-            control: ControlSection::default(),
-            integrator: IntegratorSection::default(),
-            limits: LimitsSection::default(),
-        }
-    }
 }
 
 /// What `ffsweep run` does with the scenario.

@@ -69,7 +69,7 @@ impl Trace {
     }
 
     pub fn record(&mut self, sim: &Simulation, record: &StepRecord) {
-        if sim.step_index % self.every == 0 || sim.finished() {
+        if sim.step_index.is_multiple_of(self.every) || sim.finished() {
             self.rows.push(row(sim, record));
         }
     }
