@@ -13,3 +13,5 @@ pub mod error;
 pub mod model;
 pub mod output;
 pub mod sim;
+pub mod backend;
+pub mod sweep;

@@ -16,17 +16,17 @@ use nalgebra::{Matrix3, Matrix6, Vector6};
 
 pub struct ModelBased {
     /// Md^-1 in I.
-    inverse_mass: Matrix6<f64>,
+    pub inverse_mass: Matrix6<f64>,
     /// D in I.
-    damping: Matrix6<f64>,
+    pub damping: Matrix6<f64>,
     /// E in I.
-    stiffness: Matrix6<f64>,
-    nullspace_damping: f64,
-    dls_damping: f64,
+    pub stiffness: Matrix6<f64>,
+    pub nullspace_damping: f64,
+    pub dls_damping: f64,
     /// Control period [s], for the backward difference of J_D.
-    period: f64,
+    pub period: f64,
     /// J_D at the previous control update.
-    previous_gjm: Option<ArmMatrix>,
+    pub previous_gjm: Option<ArmMatrix>,
 }
 
 /// R6 diag(d) R6^T with R6 = blockdiag(R, R): a diagonal in frame A rotated into I.

@@ -11,14 +11,14 @@ use crate::sim::scenario::Scenario;
 use nalgebra::Vector6;
 
 pub struct Prismatic {
-    joint_gain: f64,
-    pose_gain: f64,
-    velocity_feedforward: bool,
-    dls_damping: f64,
-    stiffness: f64,
-    damping: f64,
+    pub joint_gain: f64,
+    pub pose_gain: f64,
+    pub velocity_feedforward: bool,
+    pub dls_damping: f64,
+    pub stiffness: f64,
+    pub damping: f64,
     /// m_s / Md where an axial force sensor realises Md != m_s, else None.
-    sensor_ratio: Option<f64>,
+    pub sensor_ratio: Option<f64>,
 }
 
 impl Prismatic {

@@ -17,21 +17,27 @@ pub enum Status {
     Diverged,
     /// Stopped: the GJM's condition number passed its bound.
     Singular,
+    /// Not run: the instance's parameters do not make a valid scenario (see `failure`).
+    Invalid,
 }
 
 impl Status {
+    /// Every status, in table order.
+    pub const ALL: [Status; 5] = [Status::Ok, Status::StrokeLimit, Status::Diverged, Status::Singular, Status::Invalid];
+
     pub fn name(self) -> &'static str {
         match self {
             Status::Ok => "ok",
             Status::StrokeLimit => "stroke_limit",
             Status::Diverged => "diverged",
             Status::Singular => "singular",
+            Status::Invalid => "invalid",
         }
     }
 
     /// Whether the run stopped early.
     pub fn is_failure(self) -> bool {
-        matches!(self, Status::Diverged | Status::Singular)
+        matches!(self, Status::Diverged | Status::Singular | Status::Invalid)
     }
 }
 

@@ -1,0 +1,55 @@
+//! The CPU backend: rayon over the f64 reference simulator, one instance per task. Every
+//! instance is computed alone from its own parameters, so results are bit-identical for any
+//! thread count or chunking.
+
+use super::Backend;
+use crate::model::RobotModel;
+use crate::sim::metrics::{MetricsAccumulator, RunMetrics, Status};
+use crate::sim::Simulation;
+use crate::sweep::instance::Instance;
+use rayon::prelude::*;
+use std::sync::Arc;
+
+pub struct CpuBackend {
+    pool: rayon::ThreadPool,
+}
+
+impl CpuBackend {
+    /// A backend on `threads` worker threads (0: one per core).
+    pub fn new(threads: usize) -> Self {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("a rayon thread pool");
+        CpuBackend { pool }
+    }
+
+    pub fn threads(&self) -> usize {
+        self.pool.current_num_threads()
+    }
+}
+
+/// Run one instance on the calling thread. An instance whose parameters make no valid
+/// scenario gets status `invalid` with the reason, so the sweep goes on.
+pub fn run_one(model: &Arc<RobotModel>, instance: &Instance) -> RunMetrics {
+    match Simulation::new(model, &instance.scenario, instance.controller) {
+        Ok(mut sim) => sim.run(None),
+        Err(e) => {
+            let mut m = MetricsAccumulator::new(0.0).metrics;
+            m.status = Status::Invalid;
+            m.failure = format!("{}: {}", e.key, e.message);
+            m
+        }
+    }
+}
+
+impl Backend for CpuBackend {
+    fn name(&self) -> String {
+        format!("cpu ({} threads)", self.threads())
+    }
+
+    fn run(&self, model: &Arc<RobotModel>, instances: &[Instance]) -> Vec<RunMetrics> {
+        self.pool
+            .install(|| instances.par_iter().map(|i| run_one(model, i)).collect())
+    }
+}

@@ -1,0 +1,5 @@
+//! Sweeps: a base scenario plus axes over parameters named by dotted paths, sampled on a grid,
+//! at random, by Latin hypercube or Sobol, with Monte Carlo dispersions on top; run in chunks
+//! on a backend and streamed to disk.
+
+pub mod instance;
