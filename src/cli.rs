@@ -171,3 +171,158 @@ pub fn bench(path: Option<&Path>, steps: u64) -> Result<(), Error> {
     }
     Ok(())
 }
+
+/// The metric column names a heatmap may name, for the model of `scenario`.
+pub fn metric_names(scenario: &Scenario) -> Result<Vec<String>, InputErrors> {
+    let model = urdf::load(&scenario.robot.urdf).map_err(|e| {
+        InputErrors(vec![InputError {
+            file: e.file.clone(),
+            line: e.line.map(|l| l as usize),
+            column: None,
+            key: Some("robot.urdf".into()),
+            message: e.message.clone(),
+        }])
+    })?;
+    let blank = crate::backend::cpu::invalid(String::new());
+    Ok(blank
+        .columns(model.n_revolute)
+        .into_iter()
+        .filter(|c| !matches!(c.value, crate::sim::metrics::CellValue::Text(_)))
+        .map(|c| c.name)
+        .collect())
+}
+
+/// Options of `ffsweep sweep`.
+#[derive(Clone, Debug, Default)]
+pub struct SweepArgs {
+    pub config: PathBuf,
+    pub out: Option<PathBuf>,
+    pub threads: usize,
+    pub limit: Option<u64>,
+    pub restart: bool,
+    pub trace: Vec<u64>,
+    pub backend: String,
+    pub adapter: Option<String>,
+}
+
+/// `ffsweep sweep`: run (or resume) a sweep and write its tables, heatmaps and summary.
+pub fn sweep(args: &SweepArgs) -> Result<(), Error> {
+    use crate::sweep::{config::SweepConfig, design::Design, merge, runner};
+    let config = SweepConfig::load(&args.config, &metric_names)?;
+    let urdf_path = config.base.robot.urdf.clone();
+    let urdf_text = std::fs::read_to_string(&urdf_path).map_err(|e| {
+        Error::input(
+            urdf_path.display().to_string(),
+            Some("robot.urdf"),
+            format!("cannot read the robot model: {e}"),
+        )
+    })?;
+    let model = Arc::new(
+        urdf::parse(&urdf_text, &urdf_path.display().to_string()).map_err(|e| {
+            Error::Input(InputErrors(vec![InputError {
+                file: e.file.clone(),
+                line: e.line.map(|l| l as usize),
+                column: None,
+                key: None,
+                message: e.message.clone(),
+            }]))
+        })?,
+    );
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("results").join(&config.name));
+    let manifest = runner::manifest_for(&config, &urdf_text, args.limit);
+    runner::prepare_folder(&out, &manifest, args.restart)?;
+    let write = |name: &str, text: &str| {
+        std::fs::write(out.join(name), text)
+            .map_err(|e| Error::Runtime(format!("{}: {e}", out.join(name).display())))
+    };
+    write("config.toml", &config.text)?;
+    if !config.base_text.is_empty() {
+        write("base_scenario.toml", &config.base_text)?;
+    }
+    let backend = make_backend(&args.backend, args.threads, args.adapter.as_deref())?;
+    eprintln!(
+        "sweep {}: {} instances in {} chunks on {}",
+        config.name,
+        manifest.instances,
+        manifest.chunks,
+        backend.name()
+    );
+    let chunks: Vec<u64> = (0..manifest.chunks).collect();
+    let stats = runner::run_chunks(
+        &config,
+        &model,
+        backend.as_ref(),
+        &out,
+        &manifest,
+        &chunks,
+        true,
+    )?;
+    let units = crate::output::parquet::read_units(&runner::chunk_path(&out, 0))
+        .map_err(|e| Error::Runtime(e.to_string()))?;
+    let text = merge::merge(
+        &config,
+        &manifest,
+        &out,
+        model.n_revolute,
+        &units,
+        Some(&stats),
+    )?;
+    print!("{text}");
+    if !args.trace.is_empty() {
+        let design = Design::new(&config);
+        let mut traces = Vec::new();
+        for &id in &args.trace {
+            if id >= manifest.instances {
+                return Err(Error::input(
+                    "--trace",
+                    None,
+                    format!(
+                        "instance {id} does not exist: the sweep has {}",
+                        manifest.instances
+                    ),
+                ));
+            }
+            let instance = design.instance(id);
+            let mut sim = Simulation::new(&model, &instance.scenario, instance.controller)
+                .map_err(|e| Error::Runtime(format!("instance {id}: {}: {}", e.key, e.message)))?;
+            let mut trace = Trace::new(
+                instance.scenario.run.trace_rate,
+                instance.scenario.integrator.dt,
+                model.n_revolute,
+            );
+            sim.run(Some(&mut trace));
+            traces.push((
+                format!("instance {id} ({})", instance.controller.name()),
+                trace,
+            ));
+        }
+        let refs: Vec<(&str, &Trace)> = traces.iter().map(|(l, t)| (l.as_str(), t)).collect();
+        crate::output::parquet::write_traces(&out.join("traces.parquet"), &refs)
+            .map_err(|e| Error::Runtime(e.to_string()))?;
+    }
+    eprintln!("wrote {}", out.display());
+    Ok(())
+}
+
+/// The backend named on the command line.
+pub fn make_backend(
+    name: &str,
+    threads: usize,
+    _adapter: Option<&str>,
+) -> Result<Box<dyn crate::backend::Backend>, Error> {
+    match name {
+        "cpu" | "" => Ok(Box::new(crate::backend::cpu::CpuBackend::new(threads))),
+        "auto" => {
+            eprintln!("notice: no GPU backend in this build; running on the CPU");
+            Ok(Box::new(crate::backend::cpu::CpuBackend::new(threads)))
+        }
+        other => Err(Error::input(
+            "--backend",
+            None,
+            format!("unknown backend `{other}`; expected cpu, gpu or auto"),
+        )),
+    }
+}

@@ -6,6 +6,7 @@
 // written to be mirrored line for line by the WGSL kernels, which have no iterators.
 #![allow(clippy::needless_range_loop)]
 
+pub mod backend;
 pub mod cli;
 pub mod control;
 pub mod dynamics;
@@ -13,5 +14,4 @@ pub mod error;
 pub mod model;
 pub mod output;
 pub mod sim;
-pub mod backend;
 pub mod sweep;

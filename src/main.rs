@@ -25,6 +25,32 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Run (or resume) a sweep: every instance on all cores, streamed to disk in chunks.
+    Sweep {
+        /// Sweep config (TOML), e.g. sweeps/impedance_map.toml.
+        config: PathBuf,
+        /// Backend: cpu, gpu or auto (auto prefers a real GPU, else the CPU).
+        #[arg(long, default_value = "cpu")]
+        backend: String,
+        /// GPU adapter whose name contains this text.
+        #[arg(long)]
+        adapter: Option<String>,
+        /// Worker threads of the CPU backend (0: one per core).
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
+        /// Output folder (default: results/NAME).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Run only the first N instances.
+        #[arg(long)]
+        limit: Option<u64>,
+        /// Delete earlier results in the output folder and start over.
+        #[arg(long)]
+        restart: bool,
+        /// Also write traces of these instance ids (comma-separated) to traces.parquet.
+        #[arg(long, value_delimiter = ',')]
+        trace: Vec<u64>,
+    },
     /// Measure the cost of one simulation step of a scenario, per controller, on one thread.
     Bench {
         /// Scenario file (default: the embedded paper case).
@@ -39,6 +65,25 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Run { scenario, out } => ffsweep::cli::run(scenario.as_deref(), out.as_deref()),
+        Command::Sweep {
+            config,
+            backend,
+            adapter,
+            threads,
+            out,
+            limit,
+            restart,
+            trace,
+        } => ffsweep::cli::sweep(&ffsweep::cli::SweepArgs {
+            config,
+            out,
+            threads,
+            limit,
+            restart,
+            trace,
+            backend,
+            adapter,
+        }),
         Command::Bench { scenario, steps } => ffsweep::cli::bench(scenario.as_deref(), steps),
     };
     match result {

@@ -32,15 +32,21 @@ impl CpuBackend {
 /// Run one instance on the calling thread. An instance whose parameters make no valid
 /// scenario gets status `invalid` with the reason, so the sweep goes on.
 pub fn run_one(model: &Arc<RobotModel>, instance: &Instance) -> RunMetrics {
+    if let Some(reason) = instance.invalid_reason() {
+        return invalid(reason);
+    }
     match Simulation::new(model, &instance.scenario, instance.controller) {
         Ok(mut sim) => sim.run(None),
-        Err(e) => {
-            let mut m = MetricsAccumulator::new(0.0).metrics;
-            m.status = Status::Invalid;
-            m.failure = format!("{}: {}", e.key, e.message);
-            m
-        }
+        Err(e) => invalid(format!("{}: {}", e.key, e.message)),
     }
+}
+
+/// The row of an instance that cannot run.
+pub fn invalid(reason: String) -> RunMetrics {
+    let mut m = MetricsAccumulator::new(0.0).metrics;
+    m.status = Status::Invalid;
+    m.failure = reason;
+    m
 }
 
 impl Backend for CpuBackend {

@@ -304,6 +304,62 @@ pub fn read_units(path: &Path) -> Result<BTreeMap<String, String>, OutputError> 
     Ok(units)
 }
 
+/// Concatenate tables with the same schema into one file at `path` (written to a temporary
+/// name, then renamed), one input in memory at a time; `each` sees every input table in order.
+/// The units metadata of the first input is kept.
+pub fn concat_tables(
+    path: &Path,
+    inputs: &[PathBuf],
+    mut each: impl FnMut(&DataFrame) -> Result<(), OutputError>,
+) -> Result<(), OutputError> {
+    let tmp = temp_path(path);
+    let result = (|| {
+        let units = match inputs.first() {
+            Some(first) => read_units(first)?,
+            None => BTreeMap::new(),
+        };
+        let file = File::create(&tmp).map_err(|e| OutputError::io(&tmp, e))?;
+        let mut out = BufWriter::new(file);
+        let metadata = KeyValueMetadata::from_static(
+            units
+                .iter()
+                .map(|(name, unit)| (format!("{UNIT_KEY_PREFIX}{name}"), unit.clone()))
+                .collect(),
+        );
+        let mut writer = None;
+        for input in inputs {
+            let df = read_table(input)?;
+            if writer.is_none() {
+                writer = Some(
+                    ParquetWriter::new(&mut out)
+                        .with_compression(ParquetCompression::Zstd(None))
+                        .with_key_value_metadata(Some(metadata.clone()))
+                        .batched(df.schema())
+                        .map_err(|e| OutputError::polars(path, e))?,
+                );
+            }
+            writer
+                .as_mut()
+                .expect("writer made above")
+                .write_batch(&df)
+                .map_err(|e| OutputError::polars(input, e))?;
+            each(&df)?;
+        }
+        if let Some(w) = writer {
+            w.finish().map_err(|e| OutputError::polars(path, e))?;
+        }
+        out.flush().map_err(|e| OutputError::io(&tmp, e))?;
+        out.get_ref()
+            .sync_all()
+            .map_err(|e| OutputError::io(&tmp, e))?;
+        std::fs::rename(&tmp, path).map_err(|e| OutputError::io(path, e))
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
+}
+
 /// Columns under construction, with their units.
 #[derive(Default)]
 struct Table {

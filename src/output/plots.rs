@@ -46,7 +46,7 @@ pub fn base_rates(path: &Path, traces: &[(&str, &Trace)]) -> Result<(), OutputEr
 }
 
 /// Register the embedded DejaVu Sans as plotters' `"sans-serif"` family, once per process.
-fn register_font() -> Result<(), String> {
+pub(crate) fn register_font() -> Result<(), String> {
     static REGISTERED: OnceLock<Result<(), String>> = OnceLock::new();
     REGISTERED
         .get_or_init(|| {

@@ -23,7 +23,13 @@ pub enum Status {
 
 impl Status {
     /// Every status, in table order.
-    pub const ALL: [Status; 5] = [Status::Ok, Status::StrokeLimit, Status::Diverged, Status::Singular, Status::Invalid];
+    pub const ALL: [Status; 5] = [
+        Status::Ok,
+        Status::StrokeLimit,
+        Status::Diverged,
+        Status::Singular,
+        Status::Invalid,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {

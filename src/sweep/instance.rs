@@ -9,9 +9,40 @@ pub struct Instance {
     pub id: u64,
     /// Seed of this instance's dispersion draws.
     pub seed: u64,
+    /// Design point (index into the sampling design).
+    pub sample: u64,
+    /// Monte Carlo replicate of the design point.
+    pub replicate: u64,
     pub controller: ControllerKind,
     /// The scenario with every axis value and dispersion applied.
     pub scenario: Scenario,
     /// (column name, value) of every swept or dispersed parameter, in config order.
     pub parameters: Vec<(String, f64)>,
+}
+
+impl Instance {
+    /// A single instance of `scenario` under `controller` (no sweep): id 0, seed 0.
+    pub fn single(scenario: Scenario, controller: ControllerKind) -> Self {
+        Instance {
+            id: 0,
+            seed: 0,
+            sample: 0,
+            replicate: 0,
+            controller,
+            scenario,
+            parameters: Vec::new(),
+        }
+    }
+
+    /// Why this instance cannot run (its parameters make an invalid scenario), if so.
+    pub fn invalid_reason(&self) -> Option<String> {
+        let errors = self.scenario.validate("", "");
+        (!errors.is_empty()).then(|| {
+            errors
+                .iter()
+                .map(|e| format!("{}: {}", e.key.as_deref().unwrap_or("?"), e.message))
+                .collect::<Vec<_>>()
+                .join("; ")
+        })
+    }
 }

@@ -2,4 +2,11 @@
 //! at random, by Latin hypercube or Sobol, with Monte Carlo dispersions on top; run in chunks
 //! on a backend and streamed to disk.
 
+pub mod config;
+pub mod design;
 pub mod instance;
+pub mod merge;
+pub mod params;
+pub mod rng;
+pub mod runner;
+pub mod sobol;

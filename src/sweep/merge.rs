@@ -1,0 +1,692 @@
+//! The merge: from the chunk files alone, write `runs.parquet` (one input chunk in memory at a
+//! time), the heatmaps and `summary.md`. Aggregates are streaming: counts, sums and maxima are
+//! exact; p95 and medians are exact up to a reservoir of samples per cell (512) or per
+//! controller (4096) and estimated from a uniform reservoir beyond.
+
+use super::config::{Aggregate, HeatmapConfig, Sampling, Spacing, SweepConfig};
+use super::params;
+use super::rng::Rng;
+use super::runner::{chunk_path, Manifest, RunStats};
+use crate::error::Error;
+use crate::output::heatmap::{self, HeatmapPanel, HeatmapSpec};
+use crate::output::parquet;
+use crate::sim::metrics::Status;
+use crate::sim::scenario::ControllerKind;
+use polars::prelude::DataFrame;
+use std::collections::BTreeMap;
+use std::fmt::Write;
+use std::path::{Path, PathBuf};
+
+/// A uniform sample of a stream of values, of at most `cap` values.
+#[derive(Clone, Debug)]
+pub struct Reservoir {
+    cap: usize,
+    seen: u64,
+    values: Vec<f64>,
+    rng: Rng,
+}
+
+impl Reservoir {
+    pub fn new(cap: usize) -> Self {
+        Reservoir {
+            cap,
+            seen: 0,
+            values: Vec::new(),
+            rng: Rng::new(0x5EED),
+        }
+    }
+
+    pub fn push(&mut self, x: f64) {
+        self.seen += 1;
+        if self.values.len() < self.cap {
+            self.values.push(x);
+        } else {
+            let j = self.rng.below(self.seen) as usize;
+            if j < self.cap {
+                self.values[j] = x;
+            }
+        }
+    }
+
+    /// The q-quantile (0..1) of the sample, linear interpolation; NaN when empty.
+    pub fn quantile(&self, q: f64) -> f64 {
+        if self.values.is_empty() {
+            return f64::NAN;
+        }
+        let mut v = self.values.clone();
+        v.sort_by(f64::total_cmp);
+        let pos = q * (v.len() - 1) as f64;
+        let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
+        v[lo] + (v[hi] - v[lo]) * (pos - lo as f64)
+    }
+
+    pub fn is_exact(&self) -> bool {
+        self.seen as usize <= self.cap
+    }
+}
+
+/// Statistics of one heatmap cell.
+#[derive(Clone, Debug)]
+struct Cell {
+    count: u64,
+    sum: f64,
+    max: f64,
+    sample: Reservoir,
+}
+
+impl Cell {
+    fn new() -> Self {
+        Cell {
+            count: 0,
+            sum: 0.0,
+            max: f64::NEG_INFINITY,
+            sample: Reservoir::new(512),
+        }
+    }
+
+    fn push(&mut self, x: f64) {
+        self.count += 1;
+        self.sum += x;
+        self.max = self.max.max(x);
+        self.sample.push(x);
+    }
+
+    fn value(&self, aggregate: Aggregate) -> Option<f64> {
+        (self.count > 0).then(|| match aggregate {
+            Aggregate::Mean => self.sum / self.count as f64,
+            Aggregate::Max => self.max,
+            Aggregate::P95 => self.sample.quantile(0.95),
+        })
+    }
+}
+
+/// The main metrics of the top-line table: column name (or the derived
+/// `largest_peak_joint_torque_Nm`) and label.
+const MAIN_METRICS: [(&str, &str); 4] = [
+    (
+        "largest_peak_joint_torque_Nm",
+        "largest peak joint torque [N m]",
+    ),
+    ("peak_contact_force_N", "peak contact force [N]"),
+    ("contact_time_s", "contact time [s]"),
+    ("peak_base_rate_degps", "peak base angular rate [deg/s]"),
+];
+
+#[derive(Clone, Debug)]
+struct Extreme {
+    value: f64,
+    id: i64,
+    controller: String,
+    parameters: String,
+}
+
+fn float_column(df: &DataFrame, name: &str) -> Result<Vec<f64>, Error> {
+    let c = df
+        .column(name)
+        .map_err(|e| Error::Runtime(format!("column {name}: {e}")))?;
+    let c = c
+        .cast(&polars::prelude::DataType::Float64)
+        .map_err(|e| Error::Runtime(format!("column {name}: {e}")))?;
+    let ca = c.f64().map_err(|e| Error::Runtime(e.to_string()))?;
+    Ok((0..ca.len())
+        .map(|i| ca.get(i).unwrap_or(f64::NAN))
+        .collect())
+}
+
+fn text_column(df: &DataFrame, name: &str) -> Result<Vec<String>, Error> {
+    let c = df
+        .column(name)
+        .map_err(|e| Error::Runtime(format!("column {name}: {e}")))?;
+    let ca = c.str().map_err(|e| Error::Runtime(e.to_string()))?;
+    Ok((0..ca.len())
+        .map(|i| ca.get(i).unwrap_or("").to_string())
+        .collect())
+}
+
+/// Everything the first pass gathers.
+struct Overview {
+    rows: u64,
+    steps: u64,
+    status: BTreeMap<(String, String), u64>,
+    bad: Vec<String>,
+    best: BTreeMap<&'static str, Extreme>,
+    worst: BTreeMap<&'static str, Extreme>,
+    medians: BTreeMap<(String, &'static str), Reservoir>,
+    ranges: BTreeMap<String, (f64, f64)>,
+}
+
+fn good(status: &str) -> bool {
+    status == Status::Ok.name() || status == Status::StrokeLimit.name()
+}
+
+fn observe(
+    o: &mut Overview,
+    df: &DataFrame,
+    parameter_columns: &[String],
+    n_revolute: usize,
+) -> Result<(), Error> {
+    let ids = float_column(df, "instance_id")?;
+    let controllers = text_column(df, "controller")?;
+    let status = text_column(df, "status")?;
+    let failure = text_column(df, "failure")?;
+    let steps = float_column(df, "steps")?;
+    let params: Vec<Vec<f64>> = parameter_columns
+        .iter()
+        .map(|p| float_column(df, p))
+        .collect::<Result<_, _>>()?;
+    let mut largest = vec![0.0f64; df.height()];
+    for j in 0..n_revolute {
+        for (l, v) in largest
+            .iter_mut()
+            .zip(float_column(df, &format!("peak_torque_joint{}_Nm", j + 1))?)
+        {
+            *l = l.max(v);
+        }
+    }
+    let mut metric_values: Vec<(&'static str, Vec<f64>)> = Vec::new();
+    for (name, _) in MAIN_METRICS {
+        let v = if name == "largest_peak_joint_torque_Nm" {
+            largest.clone()
+        } else {
+            float_column(df, name)?
+        };
+        metric_values.push((name, v));
+    }
+    for (name, values) in parameter_columns.iter().zip(&params) {
+        let r = o
+            .ranges
+            .entry(name.clone())
+            .or_insert((f64::INFINITY, f64::NEG_INFINITY));
+        for &v in values.iter().filter(|v| v.is_finite()) {
+            r.0 = r.0.min(v);
+            r.1 = r.1.max(v);
+        }
+    }
+    for i in 0..df.height() {
+        o.rows += 1;
+        o.steps += steps[i] as u64;
+        *o.status
+            .entry((controllers[i].clone(), status[i].clone()))
+            .or_insert(0) += 1;
+        let describe = || {
+            parameter_columns
+                .iter()
+                .zip(&params)
+                .map(|(n, v)| format!("{n} = {:.4e}", v[i]))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        if !good(&status[i]) {
+            if o.bad.len() < 10 {
+                o.bad.push(format!(
+                    "| {} | {} | {} | {} | {} |",
+                    ids[i] as i64,
+                    controllers[i],
+                    status[i],
+                    failure[i].replace('|', "/"),
+                    describe()
+                ));
+            }
+            continue;
+        }
+        for (name, values) in &metric_values {
+            let v = values[i];
+            if !v.is_finite() {
+                continue;
+            }
+            let e = || Extreme {
+                value: v,
+                id: ids[i] as i64,
+                controller: controllers[i].clone(),
+                parameters: describe(),
+            };
+            if o.best.get(name).is_none_or(|b| v < b.value) {
+                o.best.insert(name, e());
+            }
+            if o.worst.get(name).is_none_or(|w| v > w.value) {
+                o.worst.insert(name, e());
+            }
+            o.medians
+                .entry((controllers[i].clone(), name))
+                .or_insert_with(|| Reservoir::new(4096))
+                .push(v);
+        }
+    }
+    Ok(())
+}
+
+/// Cell edges and log flag of a heatmap axis, and how a value maps to a cell.
+struct Binning {
+    edges: Vec<f64>,
+    log: bool,
+    /// Grid values (cells are the grid points) or None (equal bins between the edges).
+    grid: Option<Vec<f64>>,
+}
+
+impl Binning {
+    fn cells(&self) -> usize {
+        self.edges.len() - 1
+    }
+
+    fn index(&self, v: f64) -> Option<usize> {
+        if !v.is_finite() {
+            return None;
+        }
+        if let Some(g) = &self.grid {
+            return g
+                .iter()
+                .position(|&x| (x - v).abs() <= 1e-9 * x.abs().max(1e-300));
+        }
+        let (lo, hi) = (self.edges[0], *self.edges.last().unwrap());
+        let (t, a, b) = if self.log {
+            (v.ln(), lo.ln(), hi.ln())
+        } else {
+            (v, lo, hi)
+        };
+        if t < a || t > b {
+            return None;
+        }
+        Some(
+            (((t - a) / (b - a)) * self.cells() as f64)
+                .floor()
+                .min(self.cells() as f64 - 1.0) as usize,
+        )
+    }
+}
+
+fn binning(config: &SweepConfig, parameter: &str, bins: usize, observed: (f64, f64)) -> Binning {
+    let axis = config.file.axes.iter().find(|a| a.parameter == parameter);
+    let log = axis.is_some_and(|a| a.spacing == Spacing::Log);
+    if let (Some(a), Sampling::Grid) = (axis, config.file.sweep.sampling) {
+        let mut values = a.grid_values();
+        values.sort_by(f64::total_cmp);
+        values.dedup();
+        let edges = if log {
+            heatmap::log_edges(&values)
+        } else {
+            heatmap::linear_edges(&values)
+        };
+        return Binning {
+            edges,
+            log,
+            grid: Some(values),
+        };
+    }
+    let (mut lo, mut hi) = axis.map_or(observed, |a| a.range());
+    if !(lo < hi) {
+        let pad = if lo == 0.0 { 0.5 } else { lo.abs() * 0.5 };
+        lo -= pad;
+        hi += pad;
+    }
+    let log = log && lo > 0.0;
+    let edges = (0..=bins)
+        .map(|i| {
+            let u = i as f64 / bins as f64;
+            if log {
+                (lo.ln() + u * (hi.ln() - lo.ln())).exp()
+            } else {
+                lo + u * (hi - lo)
+            }
+        })
+        .collect();
+    Binning {
+        edges,
+        log,
+        grid: None,
+    }
+}
+
+fn label(parameter: &str) -> String {
+    match params::find(parameter) {
+        Some(p) if !p.unit.is_empty() => format!("{parameter} [{}]", p.unit),
+        _ => parameter.to_string(),
+    }
+}
+
+/// The file name of heatmap `h`.
+pub fn heatmap_file(h: &HeatmapConfig) -> String {
+    format!(
+        "{}__{}_vs_{}__{}.png",
+        h.metric,
+        h.y,
+        h.x,
+        h.aggregate.name()
+    )
+    .replace(['/', ' '], "_")
+}
+
+/// Write runs.parquet, the heatmaps and summary.md of a finished sweep from its chunk files.
+pub fn merge(
+    config: &SweepConfig,
+    manifest: &Manifest,
+    out: &Path,
+    n_revolute: usize,
+    units: &BTreeMap<String, String>,
+    stats: Option<&RunStats>,
+) -> Result<String, Error> {
+    let chunks: Vec<PathBuf> = (0..manifest.chunks).map(|k| chunk_path(out, k)).collect();
+    let missing: Vec<String> = chunks
+        .iter()
+        .filter(|p| !p.exists())
+        .map(|p| p.display().to_string())
+        .collect();
+    if !missing.is_empty() {
+        return Err(Error::Runtime(format!(
+            "{} of {} chunks are missing (first: {}); run the sweep again to finish them",
+            missing.len(),
+            chunks.len(),
+            missing[0]
+        )));
+    }
+    let parameter_columns: Vec<String> = super::design::Design::new(config)
+        .columns()
+        .iter()
+        .map(|p| p.path.to_string())
+        .collect();
+    let mut overview = Overview {
+        rows: 0,
+        steps: 0,
+        status: BTreeMap::new(),
+        bad: Vec::new(),
+        best: BTreeMap::new(),
+        worst: BTreeMap::new(),
+        medians: BTreeMap::new(),
+        ranges: BTreeMap::new(),
+    };
+    let runtime = |e: crate::output::OutputError| Error::Runtime(e.to_string());
+    let mut first_error = None;
+    parquet::concat_tables(&out.join("runs.parquet"), &chunks, |df| {
+        if first_error.is_none() {
+            if let Err(e) = observe(&mut overview, df, &parameter_columns, n_revolute) {
+                first_error = Some(e);
+            }
+        }
+        Ok(())
+    })
+    .map_err(runtime)?;
+    if let Some(e) = first_error {
+        return Err(e);
+    }
+
+    // Heatmaps: a second pass over the chunks.
+    let controllers: Vec<ControllerKind> = config.controllers.clone();
+    let mut maps = Vec::new();
+    for h in &config.file.heatmaps {
+        let bins = h.bins.unwrap_or(16);
+        let bx = binning(
+            config,
+            &h.x,
+            bins,
+            overview.ranges.get(&h.x).copied().unwrap_or((0.0, 1.0)),
+        );
+        let by = binning(
+            config,
+            &h.y,
+            bins,
+            overview.ranges.get(&h.y).copied().unwrap_or((0.0, 1.0)),
+        );
+        let cells = vec![vec![vec![Cell::new(); bx.cells()]; by.cells()]; controllers.len()];
+        maps.push((h, bx, by, cells));
+    }
+    if !maps.is_empty() {
+        for chunk in &chunks {
+            let df = parquet::read_table(chunk).map_err(runtime)?;
+            let controller = text_column(&df, "controller")?;
+            let status = text_column(&df, "status")?;
+            for (h, bx, by, cells) in &mut maps {
+                let xs = float_column(&df, &h.x)?;
+                let ys = float_column(&df, &h.y)?;
+                let ms = float_column(&df, &h.metric)?;
+                for i in 0..df.height() {
+                    if !good(&status[i]) || !ms[i].is_finite() {
+                        continue;
+                    }
+                    let Some(c) = controllers.iter().position(|k| k.name() == controller[i]) else {
+                        continue;
+                    };
+                    if let (Some(ix), Some(iy)) = (bx.index(xs[i]), by.index(ys[i])) {
+                        cells[c][iy][ix].push(ms[i]);
+                    }
+                }
+            }
+        }
+    }
+    let heatmap_dir = out.join("heatmaps");
+    if !maps.is_empty() {
+        std::fs::create_dir_all(&heatmap_dir)
+            .map_err(|e| Error::Runtime(format!("{}: {e}", heatmap_dir.display())))?;
+    }
+    let mut heatmap_lines = Vec::new();
+    for (h, bx, by, cells) in &maps {
+        let per_cell: u64 = cells
+            .iter()
+            .flatten()
+            .flatten()
+            .map(|c| c.count)
+            .max()
+            .unwrap_or(0);
+        let binned = bx.grid.is_none() || by.grid.is_none();
+        let mut title = format!("{} of {} per cell", h.aggregate.name(), h.metric);
+        if binned {
+            let _ = write!(
+                title,
+                ", binned onto a {} x {} grid",
+                bx.cells(),
+                by.cells()
+            );
+        }
+        if per_cell > 1 {
+            let _ = write!(title, " (up to {per_cell} instances per cell)");
+        }
+        let unit = units.get(&h.metric).cloned().unwrap_or_default();
+        let spec = HeatmapSpec {
+            title,
+            x_label: label(&h.x),
+            y_label: label(&h.y),
+            x_edges: bx.edges.clone(),
+            y_edges: by.edges.clone(),
+            x_log: bx.log,
+            y_log: by.log,
+            colorbar_label: if unit.is_empty() {
+                h.metric.clone()
+            } else {
+                format!("{} [{unit}]", h.metric)
+            },
+            panels: controllers
+                .iter()
+                .zip(cells)
+                .map(|(k, grid)| HeatmapPanel {
+                    title: k.name().to_string(),
+                    values: grid
+                        .iter()
+                        .map(|row| row.iter().map(|c| c.value(h.aggregate)).collect())
+                        .collect(),
+                })
+                .collect(),
+        };
+        let file = heatmap_file(h);
+        heatmap::heatmap(&heatmap_dir.join(&file), &spec).map_err(runtime)?;
+        heatmap_lines.push(format!("- `heatmaps/{file}`: {}", spec.title));
+    }
+
+    let text = summary(config, manifest, &overview, stats, &heatmap_lines);
+    std::fs::write(out.join("summary.md"), &text)
+        .map_err(|e| Error::Runtime(format!("{}: {e}", out.join("summary.md").display())))?;
+    Ok(text)
+}
+
+fn summary(
+    config: &SweepConfig,
+    manifest: &Manifest,
+    o: &Overview,
+    stats: Option<&RunStats>,
+    heatmaps: &[String],
+) -> String {
+    let f = &config.file;
+    let mut s = String::new();
+    let _ = writeln!(s, "# ffsweep sweep: {}\n", config.name);
+    let _ = writeln!(
+        s,
+        "Config `{}` (as it ran: `config.toml` beside this file).\n",
+        config.path.display()
+    );
+    let _ = writeln!(
+        s,
+        "- sampling: {:?}, {} design points x {} replicates x {} controllers ({}) = {} instances{}",
+        f.sweep.sampling,
+        config.points(),
+        f.sweep.replicates,
+        config.controllers.len(),
+        config
+            .controllers
+            .iter()
+            .map(|c| c.name())
+            .collect::<Vec<_>>()
+            .join(", "),
+        config.instances(),
+        if manifest.instances < config.instances() {
+            format!(" (limited to the first {})", manifest.instances)
+        } else {
+            String::new()
+        }
+    );
+    for a in &f.axes {
+        let (lo, hi) = a.range();
+        let _ = writeln!(
+            s,
+            "- axis `{}`: {:?} from {lo:e} to {hi:e}{}",
+            a.parameter,
+            a.spacing,
+            if f.sweep.sampling == Sampling::Grid {
+                format!(", {} values", a.grid_values().len())
+            } else {
+                String::new()
+            }
+        );
+    }
+    for d in &f.dispersions {
+        let _ = writeln!(
+            s,
+            "- dispersion `{}`: {:?}{}",
+            d.parameter,
+            d.distribution,
+            if d.relative { " (relative)" } else { "" }
+        );
+    }
+    let _ = writeln!(
+        s,
+        "- seed {}, {} chunks of up to {} instances\n",
+        f.sweep.seed, manifest.chunks, manifest.chunk_size
+    );
+    if let Some(st) = stats {
+        let _ = writeln!(
+            s,
+            "This invocation ran {} chunks ({} instances, {} steps) in {:.1} s on {}: {:.3e} instance-steps/s, {:.1} instances/s{}.\n",
+            st.chunks_run,
+            st.instances_run,
+            st.steps_run,
+            st.seconds,
+            st.backend,
+            st.steps_run as f64 / st.seconds.max(1e-9),
+            st.instances_run as f64 / st.seconds.max(1e-9),
+            if st.chunks_skipped > 0 { format!("; {} chunks were already done and were kept", st.chunks_skipped) } else { String::new() }
+        );
+    }
+    let _ = writeln!(s, "## Instances by status\n");
+    let statuses: Vec<&str> = Status::ALL.iter().map(|s| s.name()).collect();
+    let _ = writeln!(s, "| controller | {} | total |", statuses.join(" | "));
+    let _ = writeln!(s, "|---|{}---:|", "---:|".repeat(statuses.len()));
+    for c in &config.controllers {
+        let counts: Vec<u64> = statuses
+            .iter()
+            .map(|st| {
+                o.status
+                    .get(&(c.name().to_string(), st.to_string()))
+                    .copied()
+                    .unwrap_or(0)
+            })
+            .collect();
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} |",
+            c.name(),
+            counts
+                .iter()
+                .map(|x| x.to_string())
+                .collect::<Vec<_>>()
+                .join(" | "),
+            counts.iter().sum::<u64>()
+        );
+    }
+    let _ = writeln!(
+        s,
+        "\n{} rows, {} integration steps in all.\n",
+        o.rows, o.steps
+    );
+    if !o.bad.is_empty() {
+        let _ = writeln!(s, "First instances that did not finish normally:\n");
+        let _ = writeln!(
+            s,
+            "| id | controller | status | why | parameters |\n|---:|---|---|---|---|"
+        );
+        for b in &o.bad {
+            let _ = writeln!(s, "{b}");
+        }
+        let _ = writeln!(s);
+    }
+    let _ = writeln!(
+        s,
+        "## Best and worst instances (status ok or stroke_limit)\n"
+    );
+    let _ = writeln!(s, "| metric | lowest | id (controller) | highest | id (controller) | parameters of the highest |\n|---|---:|---|---:|---|---|");
+    for (name, label) in MAIN_METRICS {
+        if let (Some(b), Some(w)) = (o.best.get(name), o.worst.get(name)) {
+            let _ = writeln!(
+                s,
+                "| {label} | {:.4e} | {} ({}) | {:.4e} | {} ({}) | {} |",
+                b.value, b.id, b.controller, w.value, w.id, w.controller, w.parameters
+            );
+        }
+    }
+    let _ = writeln!(s, "\n## Medians by controller\n");
+    let _ = writeln!(
+        s,
+        "| metric | {} |",
+        config
+            .controllers
+            .iter()
+            .map(|c| c.name())
+            .collect::<Vec<_>>()
+            .join(" | ")
+    );
+    let _ = writeln!(s, "|---|{}", "---:|".repeat(config.controllers.len()));
+    let mut estimated = false;
+    for (name, label) in MAIN_METRICS {
+        let cells: Vec<String> = config
+            .controllers
+            .iter()
+            .map(|c| match o.medians.get(&(c.name().to_string(), name)) {
+                Some(r) => {
+                    estimated |= !r.is_exact();
+                    format!("{:.4e}", r.quantile(0.5))
+                }
+                None => "n/a".into(),
+            })
+            .collect();
+        let _ = writeln!(s, "| {label} | {} |", cells.join(" | "));
+    }
+    if estimated {
+        let _ = writeln!(s, "\n(Medians over more than 4096 instances are estimated from a uniform sample of 4096.)");
+    }
+    if !heatmaps.is_empty() {
+        let _ = writeln!(s, "\n## Heatmaps\n");
+        for h in heatmaps {
+            let _ = writeln!(s, "{h}");
+        }
+        let _ = writeln!(
+            s,
+            "\nCells aggregate the instances with status ok or stroke_limit; grey cells have none."
+        );
+    }
+    s
+}
