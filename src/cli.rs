@@ -153,9 +153,13 @@ fn write_run_outputs(
     Ok(())
 }
 
-/// `ffsweep bench`: microseconds per step, one thread, per controller.
-pub fn bench(path: Option<&Path>, steps: u64) -> Result<(), Error> {
+/// `ffsweep bench`: microseconds per step on one thread per controller, then instance-steps
+/// per second of the CPU backend on 1 thread and on all threads, over the same instances.
+pub fn bench(path: Option<&Path>, steps: u64, instances: usize) -> Result<(), Error> {
+    use crate::backend::{cpu::CpuBackend, Backend};
+    use crate::sweep::instance::Instance;
     let loaded = load_or_embedded(path)?;
+    println!("one step of `{}`, one thread:", loaded.file);
     for kind in ControllerKind::all() {
         let mut sim = instance(&loaded, &loaded.scenario, kind)?;
         sim.total_steps = u64::MAX;
@@ -167,7 +171,51 @@ pub fn bench(path: Option<&Path>, steps: u64) -> Result<(), Error> {
             sim.step();
         }
         let us = start.elapsed().as_secs_f64() / steps as f64 * 1e6;
-        println!("{:12} {:8.3} us/step", kind.name(), us);
+        println!("  {:12} {:8.3} us/step", kind.name(), us);
+    }
+    // Batch throughput: `instances` copies of the case, shortened to 2 s of simulated time
+    // (the approach starts 0.5 mm from the target), alternating the two controllers.
+    let mut short = loaded.scenario.clone();
+    short.approach.gap = 0.0005;
+    short.approach.speed = 2e-3;
+    short.approach.hold_time = 2.0 - short.approach_duration();
+    let batch: Vec<Instance> = (0..instances)
+        .map(|i| {
+            let kind = if i % 2 == 0 {
+                ControllerKind::Prismatic
+            } else {
+                ControllerKind::ModelBased
+            };
+            let mut inst = Instance::single(short.clone(), kind);
+            inst.id = i as u64;
+            inst
+        })
+        .collect();
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let mut one_thread = 0.0;
+    println!(
+        "CPU backend, {instances} instances of {} steps (both controllers):",
+        short.steps()
+    );
+    for threads in [1, cores] {
+        let backend = CpuBackend::new(threads);
+        let start = Instant::now();
+        let results = backend.run(&loaded.model, &batch);
+        let seconds = start.elapsed().as_secs_f64();
+        let total: u64 = results.iter().map(|m| m.steps).sum();
+        let rate = total as f64 / seconds;
+        if threads == 1 {
+            one_thread = rate;
+        }
+        println!(
+            "  {:10} {:.3e} instance-steps/s ({:.2} x one thread)",
+            format!("{threads} thread{}", if threads == 1 { "" } else { "s" }),
+            rate,
+            rate / one_thread
+        );
+        if threads == cores && cores == 1 {
+            break;
+        }
     }
     Ok(())
 }

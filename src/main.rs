@@ -58,6 +58,9 @@ enum Command {
         /// Steps to time per controller.
         #[arg(long, default_value_t = 50_000)]
         steps: u64,
+        /// Instances of the batch throughput measurement.
+        #[arg(long, default_value_t = 32)]
+        instances: usize,
     },
 }
 
@@ -84,7 +87,11 @@ fn main() -> ExitCode {
             backend,
             adapter,
         }),
-        Command::Bench { scenario, steps } => ffsweep::cli::bench(scenario.as_deref(), steps),
+        Command::Bench {
+            scenario,
+            steps,
+            instances,
+        } => ffsweep::cli::bench(scenario.as_deref(), steps, instances),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -6,6 +6,9 @@ use crate::error::{line_column, locate_key, InputError, InputErrors};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
+/// Largest number of integration steps of one run.
+pub const MAX_STEPS: u64 = 10_000_000_000;
+
 /// The joint controller of an instance.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Deserialize, Serialize, PartialOrd, Ord)]
 #[serde(rename_all = "snake_case")]

@@ -44,6 +44,14 @@ use crate::sim::scenario::{toml_error, ControllerKind, Scenario};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
+/// Largest number of design points of random, LHS and Sobol sampling, and of replicates (the
+/// Latin hypercube keeps one permutation of the points per axis).
+pub const MAX_SAMPLES: u64 = 100_000_000;
+/// Largest number of values of one grid axis.
+pub const MAX_AXIS_VALUES: u64 = 10_000_000;
+/// Largest number of instances of one sweep.
+pub const MAX_INSTANCES: u64 = 1_000_000_000_000;
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Sampling {
@@ -397,6 +405,22 @@ impl SweepConfig {
                 "expected a chunk size of at least 1".into(),
             ));
         }
+        if let Some(n) = s.samples {
+            if n > MAX_SAMPLES {
+                errors.push(err_at(
+                    line("sweep.samples"),
+                    "sweep.samples",
+                    format!("expected at most {MAX_SAMPLES} samples"),
+                ));
+            }
+        }
+        if s.replicates > MAX_SAMPLES {
+            errors.push(err_at(
+                line("sweep.replicates"),
+                "sweep.replicates",
+                format!("expected at most {MAX_SAMPLES} replicates"),
+            ));
+        }
         match s.sampling {
             Sampling::Grid => {
                 if s.samples.is_some() {
@@ -500,6 +524,13 @@ impl SweepConfig {
                             &key("min"),
                             "expected `values`, or `min` and `max`".into(),
                         )),
+                    }
+                    if a.count.is_some_and(|c| c > MAX_AXIS_VALUES) {
+                        errors.push(err_at(
+                            at("count"),
+                            &key("count"),
+                            format!("expected at most {MAX_AXIS_VALUES} values on one axis"),
+                        ));
                     }
                     if s.sampling == Sampling::Grid && a.count.unwrap_or(0) == 0 {
                         errors.push(err_at(
@@ -611,6 +642,31 @@ impl SweepConfig {
                     at("bins"),
                     &key("bins"),
                     "expected at least 1 bin".into(),
+                ));
+            }
+        }
+        if errors.is_empty() {
+            let points: f64 = if s.sampling == Sampling::Grid {
+                file.axes
+                    .iter()
+                    .map(|a| {
+                        a.values
+                            .as_ref()
+                            .map_or(a.count.unwrap_or(1), |v| v.len() as u64)
+                            as f64
+                    })
+                    .product()
+            } else {
+                s.samples.unwrap_or(0) as f64
+            };
+            let total = points * s.replicates as f64 * controllers.len() as f64;
+            if total > MAX_INSTANCES as f64 {
+                errors.push(err_at(
+                    line("sweep.sampling"),
+                    "sweep",
+                    format!(
+                        "the sweep has {total:.3e} instances; expected at most {MAX_INSTANCES:.0e}"
+                    ),
                 ));
             }
         }
