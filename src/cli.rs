@@ -251,12 +251,20 @@ pub struct SweepArgs {
     pub trace: Vec<u64>,
     pub backend: String,
     pub adapter: Option<String>,
+    /// Run only shard K of N (1-based), as "K/N".
+    pub shard: Option<String>,
 }
 
-/// `ffsweep sweep`: run (or resume) a sweep and write its tables, heatmaps and summary.
-pub fn sweep(args: &SweepArgs) -> Result<(), Error> {
-    use crate::sweep::{config::SweepConfig, design::Design, merge, runner};
-    let config = SweepConfig::load(&args.config, &metric_names)?;
+/// A loaded sweep: config, model, the URDF text (hashed into the manifest).
+pub struct LoadedSweep {
+    pub config: crate::sweep::config::SweepConfig,
+    pub model: Arc<RobotModel>,
+    pub urdf_text: String,
+}
+
+/// Load and validate a sweep config and its robot model.
+pub fn load_sweep(path: &Path) -> Result<LoadedSweep, Error> {
+    let config = crate::sweep::config::SweepConfig::load(path, &metric_names)?;
     let urdf_path = config.base.robot.urdf.clone();
     let urdf_text = std::fs::read_to_string(&urdf_path).map_err(|e| {
         Error::input(
@@ -265,40 +273,98 @@ pub fn sweep(args: &SweepArgs) -> Result<(), Error> {
             format!("cannot read the robot model: {e}"),
         )
     })?;
-    let model = Arc::new(
-        urdf::parse(&urdf_text, &urdf_path.display().to_string()).map_err(|e| {
-            Error::Input(InputErrors(vec![InputError {
-                file: e.file.clone(),
-                line: e.line.map(|l| l as usize),
-                column: None,
-                key: None,
-                message: e.message.clone(),
-            }]))
-        })?,
-    );
+    let model = urdf::parse(&urdf_text, &urdf_path.display().to_string()).map_err(|e| {
+        Error::Input(InputErrors(vec![InputError {
+            file: e.file.clone(),
+            line: e.line.map(|l| l as usize),
+            column: None,
+            key: None,
+            message: e.message.clone(),
+        }]))
+    })?;
+    Ok(LoadedSweep {
+        config,
+        model: Arc::new(model),
+        urdf_text,
+    })
+}
+
+/// `ffsweep sweep`: run (or resume) a sweep, or one shard of it, and (for a whole sweep) write
+/// its tables, heatmaps and summary.
+pub fn sweep(args: &SweepArgs) -> Result<(), Error> {
+    use crate::sweep::{design::Design, merge, runner};
+    let shard = match &args.shard {
+        Some(text) => {
+            Some(runner::parse_shard(text).map_err(|e| Error::input("--shard", None, e))?)
+        }
+        None => None,
+    };
+    if shard.is_some() && args.restart {
+        return Err(Error::input("--restart", None, "a shard cannot restart the shared results folder: remove it, or restart without --shard"));
+    }
+    let LoadedSweep {
+        config,
+        model,
+        urdf_text,
+    } = load_sweep(&args.config)?;
     let out = args
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("results").join(&config.name));
     let manifest = runner::manifest_for(&config, &urdf_text, args.limit);
     runner::prepare_folder(&out, &manifest, args.restart)?;
-    let write = |name: &str, text: &str| {
-        std::fs::write(out.join(name), text)
-            .map_err(|e| Error::Runtime(format!("{}: {e}", out.join(name).display())))
+    let write = |path: PathBuf, text: &str| {
+        runner::write_atomically(&path, text)
+            .map_err(|e| Error::Runtime(format!("{}: {e}", path.display())))
     };
-    write("config.toml", &config.text)?;
+    write(out.join("config.toml"), &config.text)?;
     if !config.base_text.is_empty() {
-        write("base_scenario.toml", &config.base_text)?;
+        write(out.join("base_scenario.toml"), &config.base_text)?;
     }
+    let origin = runner::Origin {
+        config: std::fs::canonicalize(&args.config).unwrap_or_else(|_| args.config.clone()),
+        limit: args.limit,
+    };
+    write(
+        out.join("origin.toml"),
+        &toml::to_string(&origin).map_err(|e| Error::Runtime(e.to_string()))?,
+    )?;
     let backend = make_backend(&args.backend, args.threads, args.adapter.as_deref())?;
+    let (chunks, label) = match shard {
+        Some((k, n)) => (
+            runner::shard_chunks(&manifest, k, n),
+            format!(" (shard {k}/{n})"),
+        ),
+        None => ((0..manifest.chunks).collect(), String::new()),
+    };
     eprintln!(
-        "sweep {}: {} instances in {} chunks on {}",
+        "sweep {}{label}: {} of {} chunks ({} instances in all) on {}",
         config.name,
-        manifest.instances,
+        chunks.len(),
         manifest.chunks,
+        manifest.instances,
         backend.name()
     );
-    let chunks: Vec<u64> = (0..manifest.chunks).collect();
+    let mut record = shard.map(|(k, n)| runner::ShardRecord {
+        shard: k,
+        shards: n,
+        state: "running".into(),
+        host: runner::hostname(),
+        backend: backend.name(),
+        chunks: chunks.len() as u64,
+        chunks_run: 0,
+        instances_run: 0,
+        steps_run: 0,
+        seconds: 0.0,
+    });
+    if let (Some(r), Some((k, n))) = (&record, shard) {
+        std::fs::create_dir_all(runner::shard_dir(&out))
+            .map_err(|e| Error::Runtime(e.to_string()))?;
+        write(
+            runner::shard_path(&out, k, n),
+            &toml::to_string(r).map_err(|e| Error::Runtime(e.to_string()))?,
+        )?;
+    }
     let stats = runner::run_chunks(
         &config,
         &model,
@@ -308,6 +374,25 @@ pub fn sweep(args: &SweepArgs) -> Result<(), Error> {
         &chunks,
         true,
     )?;
+    if let (Some(r), Some((k, n))) = (&mut record, shard) {
+        r.state = "done".into();
+        r.chunks_run = stats.chunks_run;
+        r.instances_run = stats.instances_run;
+        r.steps_run = stats.steps_run;
+        r.seconds = stats.seconds;
+        write(
+            runner::shard_path(&out, k, n),
+            &toml::to_string(r).map_err(|e| Error::Runtime(e.to_string()))?,
+        )?;
+        eprintln!(
+            "shard {k}/{n} done: {} chunks run, {} kept, {:.1} s; `ffsweep merge {}` once every shard is done",
+            stats.chunks_run,
+            stats.chunks_skipped,
+            stats.seconds,
+            out.display()
+        );
+        return Ok(());
+    }
     let units = crate::output::parquet::read_units(&runner::chunk_path(&out, 0))
         .map_err(|e| Error::Runtime(e.to_string()))?;
     let text = merge::merge(
@@ -352,6 +437,294 @@ pub fn sweep(args: &SweepArgs) -> Result<(), Error> {
             .map_err(|e| Error::Runtime(e.to_string()))?;
     }
     eprintln!("wrote {}", out.display());
+    Ok(())
+}
+
+/// The sweep behind a results folder, checked against its manifest.
+fn reopen(
+    out: &Path,
+) -> Result<
+    (
+        LoadedSweep,
+        crate::sweep::runner::Manifest,
+        crate::sweep::runner::Origin,
+    ),
+    Error,
+> {
+    use crate::sweep::runner;
+    let read = |name: &str| {
+        std::fs::read_to_string(out.join(name)).map_err(|e| {
+            Error::input(
+                out.join(name).display().to_string(),
+                None,
+                format!("not an ffsweep results folder: {e}"),
+            )
+        })
+    };
+    let manifest: runner::Manifest = toml::from_str(&read("manifest.toml")?).map_err(|e| {
+        Error::input(
+            out.join("manifest.toml").display().to_string(),
+            None,
+            e.message().to_string(),
+        )
+    })?;
+    let origin: runner::Origin = toml::from_str(&read("origin.toml")?).map_err(|e| {
+        Error::input(
+            out.join("origin.toml").display().to_string(),
+            None,
+            e.message().to_string(),
+        )
+    })?;
+    let loaded = load_sweep(&origin.config)?;
+    let now = runner::manifest_for(&loaded.config, &loaded.urdf_text, origin.limit);
+    if now != manifest {
+        return Err(Error::input(
+            origin.config.display().to_string(),
+            None,
+            format!("the config (or its base scenario or URDF) changed since {} was made; refusing to merge", out.display()),
+        ));
+    }
+    Ok((loaded, manifest, origin))
+}
+
+/// `ffsweep merge DIR`: check that every chunk is there, then write runs.parquet, the heatmaps
+/// and summary.md exactly as a single-machine run does.
+pub fn merge_folder(out: &Path) -> Result<(), Error> {
+    use crate::sweep::{merge, runner};
+    let (loaded, manifest, _) = reopen(out)?;
+    let mut stats: Option<runner::RunStats> = None;
+    if let Ok(entries) = std::fs::read_dir(runner::shard_dir(out)) {
+        for entry in entries.flatten() {
+            let Ok(text) = std::fs::read_to_string(entry.path()) else {
+                continue;
+            };
+            let Ok(r) = toml::from_str::<runner::ShardRecord>(&text) else {
+                continue;
+            };
+            let s = stats.get_or_insert_with(runner::RunStats::default);
+            s.chunks_run += r.chunks_run;
+            s.instances_run += r.instances_run;
+            s.steps_run += r.steps_run;
+            s.seconds = s.seconds.max(r.seconds);
+            if !s.backend.contains(&r.backend) {
+                s.backend = if s.backend.is_empty() {
+                    r.backend.clone()
+                } else {
+                    format!("{}, {}", s.backend, r.backend)
+                };
+            }
+        }
+    }
+    if let Some(s) = &mut stats {
+        s.backend = format!(
+            "{} shards ({})",
+            std::fs::read_dir(runner::shard_dir(out)).map_or(0, |d| d.count()),
+            s.backend
+        );
+    }
+    let units = crate::output::parquet::read_units(&runner::chunk_path(out, 0))
+        .map_err(|e| Error::Runtime(e.to_string()))?;
+    let text = merge::merge(
+        &loaded.config,
+        &manifest,
+        out,
+        loaded.model.n_revolute,
+        &units,
+        stats.as_ref(),
+    )?;
+    print!("{text}");
+    eprintln!("wrote {}", out.display());
+    Ok(())
+}
+
+/// `ffsweep status DIR`: which shards and chunks are done, missing or failed.
+pub fn status(out: &Path) -> Result<bool, Error> {
+    use crate::sweep::runner;
+    let (loaded, manifest, _) = reopen(out)?;
+    let done: Vec<bool> = (0..manifest.chunks)
+        .map(|k| runner::chunk_path(out, k).exists())
+        .collect();
+    let n_done = done.iter().filter(|&&d| d).count();
+    println!(
+        "{}: sweep `{}`, {} instances in {} chunks",
+        out.display(),
+        loaded.config.name,
+        manifest.instances,
+        manifest.chunks
+    );
+    println!("chunks: {n_done} done, {} missing", done.len() - n_done);
+    let mut records: Vec<runner::ShardRecord> = std::fs::read_dir(runner::shard_dir(out))
+        .map(|d| {
+            d.flatten()
+                .filter_map(|e| toml::from_str(&std::fs::read_to_string(e.path()).ok()?).ok())
+                .collect()
+        })
+        .unwrap_or_default();
+    records.sort_by_key(|r| (r.shards, r.shard));
+    for r in &records {
+        let chunks = runner::shard_chunks(&manifest, r.shard, r.shards);
+        let missing: Vec<u64> = chunks
+            .iter()
+            .copied()
+            .filter(|&k| !done[k as usize])
+            .collect();
+        let state = match (r.state.as_str(), missing.is_empty()) {
+            ("done", true) => "done".to_string(),
+            ("done", false) => format!("failed: {} of its chunks are missing", missing.len()),
+            (_, true) => "done (record not closed)".to_string(),
+            (_, false) => format!(
+                "running or stopped: {} of {} chunks missing",
+                missing.len(),
+                chunks.len()
+            ),
+        };
+        println!(
+            "shard {}/{} on {} ({}): {state}",
+            r.shard, r.shards, r.host, r.backend
+        );
+    }
+    let missing: Vec<String> = done
+        .iter()
+        .enumerate()
+        .filter(|(_, d)| !**d)
+        .map(|(k, _)| k.to_string())
+        .take(20)
+        .collect();
+    if !missing.is_empty() {
+        println!(
+            "missing chunks: {}{}",
+            missing.join(", "),
+            if done.len() - n_done > 20 {
+                ", ..."
+            } else {
+                ""
+            }
+        );
+    }
+    let merged = out.join("runs.parquet").exists();
+    println!(
+        "merged: {}",
+        if merged { "yes (runs.parquet)" } else { "no" }
+    );
+    Ok(n_done == done.len())
+}
+
+/// Options of `ffsweep slurm`.
+#[derive(Clone, Debug, Default)]
+pub struct SlurmArgs {
+    pub config: PathBuf,
+    pub shards: u64,
+    pub out: Option<PathBuf>,
+    pub partition: Option<String>,
+    pub gpus_per_task: Option<u32>,
+    pub cpus_per_task: Option<u32>,
+    pub time: Option<String>,
+    pub backend: String,
+    pub submit: bool,
+}
+
+/// `ffsweep slurm`: write (and with `--submit`, submit) a job array of one shard per task and
+/// a merge job that depends on it.
+pub fn slurm(args: &SlurmArgs) -> Result<(), Error> {
+    if args.shards == 0 {
+        return Err(Error::input("--shards", None, "expected at least 1 shard"));
+    }
+    let loaded = load_sweep(&args.config)?;
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("results").join(&loaded.config.name));
+    std::fs::create_dir_all(out.join("slurm")).map_err(|e| {
+        Error::input(
+            out.display().to_string(),
+            None,
+            format!("cannot write the results folder: {e}"),
+        )
+    })?;
+    let abs = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
+    let (config, out_abs) = (abs(&args.config), abs(&out));
+    let exe = std::env::current_exe().map_err(|e| Error::Runtime(e.to_string()))?;
+    let quote = |p: &Path| format!("'{}'", p.display().to_string().replace('\'', "'\\''"));
+    let mut options = String::new();
+    if let Some(p) = &args.partition {
+        options.push_str(&format!("#SBATCH --partition={p}\n"));
+    }
+    if let Some(t) = &args.time {
+        options.push_str(&format!("#SBATCH --time={t}\n"));
+    }
+    let mut shard_options = options.clone();
+    if let Some(g) = args.gpus_per_task {
+        shard_options.push_str(&format!("#SBATCH --gpus-per-task={g}\n"));
+    }
+    if let Some(c) = args.cpus_per_task {
+        shard_options.push_str(&format!("#SBATCH --cpus-per-task={c}\n"));
+    }
+    let name = &loaded.config.name;
+    let n = args.shards;
+    let shards_script = format!(
+        "#!/bin/bash\n\
+         # One shard of sweep `{name}` per array task; written by `ffsweep slurm`.\n\
+         #SBATCH --job-name=ffsweep-{name}\n\
+         #SBATCH --array=1-{n}\n\
+         #SBATCH --output={out}/slurm/shard-%a.log\n\
+         {shard_options}\
+         set -euo pipefail\n\
+         # A rerun of a task resumes its shard: finished chunks are kept.\n\
+         exec {exe} sweep {config} --shard \"${{SLURM_ARRAY_TASK_ID}}/{n}\" --out {out_q} --backend {backend}${{SLURM_CPUS_PER_TASK:+ --threads $SLURM_CPUS_PER_TASK}}\n",
+        out = out_abs.display(),
+        out_q = quote(&out_abs),
+        exe = quote(&exe),
+        config = quote(&config),
+        backend = if args.backend.is_empty() { "cpu" } else { &args.backend },
+    );
+    let merge_script = format!(
+        "#!/bin/bash\n\
+         # Merge of sweep `{name}` once every shard is done; written by `ffsweep slurm`.\n\
+         #SBATCH --job-name=ffsweep-{name}-merge\n\
+         #SBATCH --output={out}/slurm/merge.log\n\
+         {options}\
+         set -euo pipefail\n\
+         exec {exe} merge {out_q}\n",
+        out = out_abs.display(),
+        exe = quote(&exe),
+        out_q = quote(&out_abs),
+    );
+    let shards_path = out.join("slurm").join("shards.sbatch");
+    let merge_path = out.join("slurm").join("merge.sbatch");
+    for (p, t) in [(&shards_path, &shards_script), (&merge_path, &merge_script)] {
+        std::fs::write(p, t).map_err(|e| Error::Runtime(format!("{}: {e}", p.display())))?;
+    }
+    println!(
+        "wrote {} and {}",
+        shards_path.display(),
+        merge_path.display()
+    );
+    if args.submit {
+        let sbatch = |extra: &[String], script: &Path| -> Result<String, Error> {
+            let output = std::process::Command::new("sbatch")
+                .arg("--parsable")
+                .args(extra)
+                .arg(script)
+                .output()
+                .map_err(|e| Error::Runtime(format!("cannot run sbatch: {e}")))?;
+            if !output.status.success() {
+                return Err(Error::Runtime(format!(
+                    "sbatch {} failed: {}",
+                    script.display(),
+                    String::from_utf8_lossy(&output.stderr).trim()
+                )));
+            }
+            Ok(String::from_utf8_lossy(&output.stdout)
+                .trim()
+                .split(';')
+                .next()
+                .unwrap_or("")
+                .to_string())
+        };
+        let array = sbatch(&[], &shards_path)?;
+        let merge = sbatch(&[format!("--dependency=afterok:{array}")], &merge_path)?;
+        println!("submitted job array {array} ({n} shards) and merge job {merge} (after the array succeeds)");
+    }
     Ok(())
 }
 

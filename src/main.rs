@@ -50,6 +50,48 @@ enum Command {
         /// Also write traces of these instance ids (comma-separated) to traces.parquet.
         #[arg(long, value_delimiter = ',')]
         trace: Vec<u64>,
+        /// Run only shard K of N (e.g. 2/8) into the shared results folder; merge with `ffsweep merge`.
+        #[arg(long)]
+        shard: Option<String>,
+    },
+    /// Merge the chunk files of a (sharded) sweep: runs.parquet, heatmaps, summary.md.
+    Merge {
+        /// The results folder, e.g. results/impedance_map.
+        dir: PathBuf,
+    },
+    /// Show which shards and chunks of a sweep are done, missing or failed (exit 1 if incomplete).
+    Status {
+        /// The results folder.
+        dir: PathBuf,
+    },
+    /// Write (and with --submit, submit) a Slurm job array of shards plus a dependent merge job.
+    Slurm {
+        /// Sweep config (TOML).
+        config: PathBuf,
+        /// Number of shards (array tasks).
+        #[arg(long)]
+        shards: u64,
+        /// Output folder, shared by all nodes (default: results/NAME).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Slurm partition.
+        #[arg(long)]
+        partition: Option<String>,
+        /// GPUs per array task.
+        #[arg(long)]
+        gpus_per_task: Option<u32>,
+        /// CPUs per array task (also the shard's thread count).
+        #[arg(long)]
+        cpus_per_task: Option<u32>,
+        /// Time limit per task (Slurm syntax, e.g. 02:00:00).
+        #[arg(long)]
+        time: Option<String>,
+        /// Backend of the shards: cpu, gpu or auto.
+        #[arg(long, default_value = "cpu")]
+        backend: String,
+        /// Submit with sbatch.
+        #[arg(long)]
+        submit: bool,
     },
     /// Measure the cost of one simulation step of a scenario, per controller, on one thread.
     Bench {
@@ -77,6 +119,7 @@ fn main() -> ExitCode {
             limit,
             restart,
             trace,
+            shard,
         } => ffsweep::cli::sweep(&ffsweep::cli::SweepArgs {
             config,
             out,
@@ -86,6 +129,34 @@ fn main() -> ExitCode {
             trace,
             backend,
             adapter,
+            shard,
+        }),
+        Command::Merge { dir } => ffsweep::cli::merge_folder(&dir),
+        Command::Status { dir } => match ffsweep::cli::status(&dir) {
+            Ok(true) => Ok(()),
+            Ok(false) => return ExitCode::from(1),
+            Err(e) => Err(e),
+        },
+        Command::Slurm {
+            config,
+            shards,
+            out,
+            partition,
+            gpus_per_task,
+            cpus_per_task,
+            time,
+            backend,
+            submit,
+        } => ffsweep::cli::slurm(&ffsweep::cli::SlurmArgs {
+            config,
+            shards,
+            out,
+            partition,
+            gpus_per_task,
+            cpus_per_task,
+            time,
+            backend,
+            submit,
         }),
         Command::Bench {
             scenario,

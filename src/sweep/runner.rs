@@ -197,10 +197,84 @@ pub fn prepare_folder(out: &Path, manifest: &Manifest, restart: bool) -> Result<
         std::fs::create_dir_all(chunk_dir(out)).map_err(cannot)?;
     }
     let text = toml::to_string(manifest).map_err(runtime)?;
-    let tmp = out.join("manifest.toml.tmp");
-    std::fs::write(&tmp, text).map_err(cannot)?;
-    std::fs::rename(&tmp, &path).map_err(cannot)?;
-    Ok(())
+    write_atomically(&path, &text).map_err(cannot)
+}
+
+/// Write `text` to `path` through a temporary name unique to this process, then rename: shards
+/// on several machines may write the same file at once.
+pub fn write_atomically(path: &Path, text: &str) -> std::io::Result<()> {
+    let tmp = path.with_extension(format!("tmp.{}.{}", std::process::id(), hostname()));
+    std::fs::write(&tmp, text)?;
+    std::fs::rename(&tmp, path)
+}
+
+/// This machine's name (for shard records and unique temporary names).
+pub fn hostname() -> String {
+    std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .map(|s| s.trim().to_string())
+        .unwrap_or_else(|_| "host".into())
+}
+
+/// Where the sweep came from, so that `ffsweep merge` and `ffsweep status` find the config.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Origin {
+    /// Absolute path of the sweep config.
+    pub config: PathBuf,
+    pub limit: Option<u64>,
+}
+
+/// One shard's record: what it ran, where, how long.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ShardRecord {
+    pub shard: u64,
+    pub shards: u64,
+    /// "running" while it runs, "done" when all its chunks are written.
+    pub state: String,
+    pub host: String,
+    pub backend: String,
+    pub chunks: u64,
+    pub chunks_run: u64,
+    pub instances_run: u64,
+    pub steps_run: u64,
+    pub seconds: f64,
+}
+
+/// The folder of shard records.
+pub fn shard_dir(out: &Path) -> PathBuf {
+    out.join("shards")
+}
+
+pub fn shard_path(out: &Path, shard: u64, shards: u64) -> PathBuf {
+    shard_dir(out).join(format!("shard-{shard:04}-of-{shards:04}.toml"))
+}
+
+/// The chunks of shard `shard` (1-based) of `shards`: every shards-th chunk, so that shards
+/// are disjoint, cover every chunk, and each gets a similar mix of the design.
+pub fn shard_chunks(manifest: &Manifest, shard: u64, shards: u64) -> Vec<u64> {
+    (0..manifest.chunks)
+        .filter(|k| k % shards == shard - 1)
+        .collect()
+}
+
+/// Parse `K/N` (1 <= K <= N).
+pub fn parse_shard(text: &str) -> Result<(u64, u64), String> {
+    let (k, n) = text
+        .split_once('/')
+        .ok_or_else(|| format!("expected K/N, got `{text}`"))?;
+    let k: u64 = k
+        .trim()
+        .parse()
+        .map_err(|_| format!("expected a shard number K in K/N, got `{k}`"))?;
+    let n: u64 = n
+        .trim()
+        .parse()
+        .map_err(|_| format!("expected a shard count N in K/N, got `{n}`"))?;
+    if n == 0 || k == 0 || k > n {
+        return Err(format!("expected 1 <= K <= N in K/N, got {k}/{n}"));
+    }
+    Ok((k, n))
 }
 
 /// Run every chunk of `chunks` that has no file yet.
