@@ -8,7 +8,7 @@ pub mod scenario;
 pub mod trace;
 
 use crate::control::{ArmJacobians, Command, Controller, Trajectory};
-use crate::dynamics::{crba::crba, jacobian, kinematics, Data, RobotState};
+use crate::dynamics::{crba::crba, kinematics, Data, RobotState};
 use crate::model::RobotModel;
 use contact::ContactLaw;
 use metrics::{MetricsAccumulator, RunMetrics};
@@ -143,7 +143,6 @@ impl Simulation {
             crate::dynamics::linalg::cholesky_solve(&mbb, 6, &mut rhs);
             state.velocity[..6].copy_from_slice(&rhs);
         }
-        let _ = jacobian::point_jacobian;
 
         let ee = kinematics::ee_point(&model, &data);
         let approach = data.joint_axis[model.slider()];

@@ -39,7 +39,7 @@
 
 use super::params;
 use super::sobol;
-use crate::error::{line_column, locate_key, InputError, InputErrors};
+use crate::error::{locate_key, InputError, InputErrors};
 use crate::sim::scenario::{toml_error, ControllerKind, Scenario};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -353,7 +353,7 @@ impl SweepConfig {
         for mut e in base.validate("", &file_name) {
             let key = e.key.clone().unwrap_or_default();
             let in_overrides = locate_key(text, &format!("scenario.{key}"));
-            match in_overrides.filter(|_| text.contains(&format!("[scenario"))) {
+            match in_overrides.filter(|_| text.contains("[scenario")) {
                 Some((line, column)) => {
                     e.line = Some(line);
                     e.column = Some(column);
@@ -585,7 +585,7 @@ impl SweepConfig {
                 },
             }
             if let Some([lo, hi]) = d.bounds {
-                if !(lo < hi) {
+                if lo >= hi || lo.is_nan() || hi.is_nan() {
                     errors.push(err_at(
                         at("bounds"),
                         &key("bounds"),
@@ -677,7 +677,6 @@ impl SweepConfig {
             path.file_stem()
                 .map_or("sweep".into(), |x| x.to_string_lossy().into_owned())
         });
-        let _ = line_column;
         Ok(SweepConfig {
             name,
             base,

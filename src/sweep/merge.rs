@@ -313,7 +313,11 @@ fn binning(config: &SweepConfig, parameter: &str, bins: usize, observed: (f64, f
         };
     }
     let (mut lo, mut hi) = axis.map_or(observed, |a| a.range());
-    if !(lo < hi) {
+    if !lo.is_finite() || !hi.is_finite() {
+        // No finite value was seen (every instance invalid, say): an arbitrary unit range.
+        (lo, hi) = (0.0, 1.0);
+    }
+    if lo >= hi {
         let pad = if lo == 0.0 { 0.5 } else { lo.abs() * 0.5 };
         lo -= pad;
         hi += pad;
