@@ -52,10 +52,13 @@ macro_rules! joint_angle {
                     .copied()
                     .unwrap_or(f64::NAN)
             },
+            // Past the end of the list the list grows (with zeros): a model with fewer joints
+            // then refuses the instance as invalid, naming robot.joint_angles_deg.
             set: |s, v| {
-                if let Some(a) = s.robot.joint_angles_deg.get_mut($i) {
-                    *a = v
+                if s.robot.joint_angles_deg.len() <= $i {
+                    s.robot.joint_angles_deg.resize($i + 1, 0.0);
                 }
+                s.robot.joint_angles_deg[$i] = v;
             },
         }
     };
