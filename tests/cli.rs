@@ -99,6 +99,44 @@ fn bad_scenario_is_refused_with_file_line_key_and_exit_code_2() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("missing.urdf"));
 
+    // A malformed URDF: the message names the URDF and its line.
+    let bad_urdf = dir.join("bad.urdf");
+    std::fs::write(
+        &bad_urdf,
+        "<robot name=\"r\">\n  <link name=\"a\">\n</robot>\n",
+    )
+    .unwrap();
+    std::fs::write(
+        &file,
+        format!("[robot]\nurdf = {:?}\n", bad_urdf.display().to_string()),
+    )
+    .unwrap();
+    let out = ffsweep()
+        .args(["run", file.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains(&format!("{}:3", bad_urdf.display())) && stderr.contains("malformed XML"),
+        "{stderr}"
+    );
+    // An inertia that breaks the triangle inequality.
+    let text = std::fs::read_to_string(root().join("sweeps/paper_arm.urdf"))
+        .unwrap()
+        .replacen("izz=\"7.4\"", "izz=\"70.4\"", 1);
+    std::fs::write(&bad_urdf, text).unwrap();
+    let out = ffsweep()
+        .args(["run", file.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("triangle inequality") && stderr.contains("bad.urdf:"),
+        "{stderr}"
+    );
+
     let urdf = root().join("sweeps/paper_arm.urdf");
     std::fs::write(
         &file,
