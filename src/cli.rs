@@ -155,7 +155,12 @@ fn write_run_outputs(
 
 /// `ffsweep bench`: microseconds per step on one thread per controller, then instance-steps
 /// per second of the CPU backend on 1 thread and on all threads, over the same instances.
-pub fn bench(path: Option<&Path>, steps: u64, instances: usize) -> Result<(), Error> {
+pub fn bench(
+    path: Option<&Path>,
+    steps: u64,
+    instances: usize,
+    adapter: Option<&str>,
+) -> Result<(), Error> {
     use crate::backend::{cpu::CpuBackend, Backend};
     use crate::sweep::instance::Instance;
     let loaded = load_or_embedded(path)?;
@@ -216,6 +221,24 @@ pub fn bench(path: Option<&Path>, steps: u64, instances: usize) -> Result<(), Er
         if threads == cores && cores == 1 {
             break;
         }
+    }
+    // The GPU backend against the CPU backend on all threads, on the same instances.
+    match crate::backend::gpu::GpuBackend::new(adapter) {
+        Ok(gpu) => {
+            let same = crate::backend::gpu::bench::paper_instances(
+                &loaded.scenario,
+                instances.max(64),
+                2.0,
+            );
+            println!("GPU backend against the CPU backend, {} instances of the paper case shortened to 2 s:", same.len());
+            let cpu = CpuBackend::new(0);
+            for line in
+                crate::backend::gpu::bench::bench(&loaded.model, &same, Some(&gpu), Some(&cpu))
+            {
+                println!("  {line}");
+            }
+        }
+        Err(e) => println!("GPU backend not measured: {e}"),
     }
     Ok(())
 }
@@ -343,14 +366,14 @@ pub fn sweep(args: &SweepArgs) -> Result<(), Error> {
         chunks.len(),
         manifest.chunks,
         manifest.instances,
-        backend.name()
+        backend.backend().name()
     );
     let mut record = shard.map(|(k, n)| runner::ShardRecord {
         shard: k,
         shards: n,
         state: "running".into(),
         host: runner::hostname(),
-        backend: backend.name(),
+        backend: backend.backend().name(),
         chunks: chunks.len() as u64,
         chunks_run: 0,
         instances_run: 0,
@@ -365,15 +388,23 @@ pub fn sweep(args: &SweepArgs) -> Result<(), Error> {
             &toml::to_string(r).map_err(|e| Error::Runtime(e.to_string()))?,
         )?;
     }
-    let stats = runner::run_chunks(
+    let mut stats = runner::run_chunks(
         &config,
         &model,
-        backend.as_ref(),
+        backend.backend(),
         &out,
         &manifest,
         &chunks,
         true,
     )?;
+    if backend.fallback_chunks() > 0 {
+        let note = format!(
+            " [{} GPU chunks failed and reran on the CPU backend]",
+            backend.fallback_chunks()
+        );
+        eprintln!("warning:{note}");
+        stats.backend.push_str(&note);
+    }
     if let (Some(r), Some((k, n))) = (&mut record, shard) {
         r.state = "done".into();
         r.chunks_run = stats.chunks_run;
@@ -728,22 +759,68 @@ pub fn slurm(args: &SlurmArgs) -> Result<(), Error> {
     Ok(())
 }
 
-/// The backend named on the command line.
+/// The backend named on the command line (`cpu`, `gpu`, `auto`), with its notice printed.
 pub fn make_backend(
     name: &str,
     threads: usize,
-    _adapter: Option<&str>,
-) -> Result<Box<dyn crate::backend::Backend>, Error> {
-    match name {
-        "cpu" | "" => Ok(Box::new(crate::backend::cpu::CpuBackend::new(threads))),
-        "auto" => {
-            eprintln!("notice: no GPU backend in this build; running on the CPU");
-            Ok(Box::new(crate::backend::cpu::CpuBackend::new(threads)))
-        }
-        other => Err(Error::input(
+    adapter: Option<&str>,
+) -> Result<crate::backend::gpu::SelectedBackend, Error> {
+    use crate::backend::gpu::{select_backend, BackendChoice};
+    let choice: BackendChoice = name.parse().map_err(|_| {
+        Error::input(
             "--backend",
             None,
-            format!("unknown backend `{other}`; expected cpu, gpu or auto"),
-        )),
+            format!("unknown backend `{name}`; expected cpu, gpu or auto"),
+        )
+    })?;
+    let (backend, notice) = select_backend(choice, adapter, threads)
+        .map_err(|e| Error::Runtime(format!("the GPU backend is not available: {e}")))?;
+    if let Some(n) = notice {
+        eprintln!("{n}");
     }
+    Ok(backend)
+}
+
+/// `ffsweep devices`: the adapters this machine offers, with the limits that matter.
+pub fn devices() -> Result<(), Error> {
+    let adapters = crate::backend::gpu::list_adapters();
+    if adapters.is_empty() {
+        println!("no GPU adapter found (the CPU backend is always available)");
+    }
+    for a in adapters {
+        println!("{a}");
+    }
+    Ok(())
+}
+
+/// `ffsweep check`: the same instances on both backends, the largest relative difference per
+/// metric against the SPEC section 9 budget; Ok(false) where it is exceeded.
+pub fn check(
+    path: &Path,
+    instances: u64,
+    adapter: Option<&str>,
+    threads: usize,
+) -> Result<bool, Error> {
+    use crate::backend::{cpu::CpuBackend, gpu};
+    use crate::sweep::design::Design;
+    let loaded = load_sweep(path)?;
+    let design = Design::new(&loaded.config);
+    let total = design.len();
+    let n = instances.min(total).max(1);
+    // Spread the checked instances over the whole sweep.
+    let chosen: Vec<_> = (0..n).map(|i| design.instance(i * total / n)).collect();
+    let gpu = gpu::GpuBackend::new(adapter)
+        .map_err(|e| Error::Runtime(format!("the GPU backend is not available: {e}")))?;
+    let cpu = CpuBackend::new(threads);
+    eprintln!(
+        "checking {} of {} instances of `{}`: {} against {}",
+        chosen.len(),
+        total,
+        loaded.config.name,
+        crate::backend::Backend::name(&gpu),
+        crate::backend::Backend::name(&cpu)
+    );
+    let report = gpu::check(&loaded.model, &chosen, &gpu, &cpu);
+    println!("{report}");
+    Ok(report.passed())
 }

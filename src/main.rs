@@ -93,7 +93,7 @@ enum Command {
         #[arg(long)]
         submit: bool,
     },
-    /// Measure the cost of one simulation step of a scenario, per controller, on one thread.
+    /// Measure the step cost per controller (one thread) and the backends' instance-steps/s.
     Bench {
         /// Scenario file (default: the embedded paper case).
         scenario: Option<PathBuf>,
@@ -103,7 +103,27 @@ enum Command {
         /// Instances of the batch throughput measurement.
         #[arg(long, default_value_t = 32)]
         instances: usize,
+        /// GPU adapter whose name contains this text.
+        #[arg(long)]
+        adapter: Option<String>,
     },
+    /// Run the same instances on the GPU and CPU backends and compare every metric with the
+    /// precision budget (exit 1 where it is exceeded).
+    Check {
+        /// Sweep config (TOML).
+        config: PathBuf,
+        /// Instances to compare, spread over the sweep.
+        #[arg(long, default_value_t = 101)]
+        instances: u64,
+        /// GPU adapter whose name contains this text.
+        #[arg(long)]
+        adapter: Option<String>,
+        /// Worker threads of the CPU backend (0: one per core).
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
+    },
+    /// List the GPU adapters with their limits.
+    Devices,
 }
 
 fn main() -> ExitCode {
@@ -162,7 +182,19 @@ fn main() -> ExitCode {
             scenario,
             steps,
             instances,
-        } => ffsweep::cli::bench(scenario.as_deref(), steps, instances),
+            adapter,
+        } => ffsweep::cli::bench(scenario.as_deref(), steps, instances, adapter.as_deref()),
+        Command::Check {
+            config,
+            instances,
+            adapter,
+            threads,
+        } => match ffsweep::cli::check(&config, instances, adapter.as_deref(), threads) {
+            Ok(true) => Ok(()),
+            Ok(false) => return ExitCode::from(1),
+            Err(e) => Err(e),
+        },
+        Command::Devices => ffsweep::cli::devices(),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -59,8 +59,15 @@ fn cells(df: &DataFrame) -> Vec<Vec<String>> {
 }
 
 fn ffsweep(args: &[&str]) -> std::process::Output {
-    let out = Command::new(env!("CARGO_BIN_EXE_ffsweep")).args(args).output().unwrap();
-    assert!(out.status.success() || args[0] == "status", "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
+    let out = Command::new(env!("CARGO_BIN_EXE_ffsweep"))
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success() || args[0] == "status",
+        "{args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     out
 }
 
@@ -81,9 +88,16 @@ fn shards_partition_the_instances() {
                 chunks: instances.div_ceil(chunk_size),
             };
             for n in [1u64, 3, 7] {
-                let mut ids: Vec<u64> = (1..=n).flat_map(|k| shard_chunks(&m, k, n)).flat_map(|c| chunk_range(&m, c)).collect();
+                let mut ids: Vec<u64> = (1..=n)
+                    .flat_map(|k| shard_chunks(&m, k, n))
+                    .flat_map(|c| chunk_range(&m, c))
+                    .collect();
                 ids.sort();
-                assert_eq!(ids, (0..instances).collect::<Vec<_>>(), "{instances} instances, chunks of {chunk_size}, {n} shards");
+                assert_eq!(
+                    ids,
+                    (0..instances).collect::<Vec<_>>(),
+                    "{instances} instances, chunks of {chunk_size}, {n} shards"
+                );
             }
         }
     }
@@ -92,7 +106,9 @@ fn shards_partition_the_instances() {
 #[test]
 fn merged_shards_equal_a_single_machine_run() {
     let dir = temp_dir("merge");
-    let config = root().join("sweeps").join(format!("shards-{}.test.toml", std::process::id()));
+    let config = root()
+        .join("sweeps")
+        .join(format!("shards-{}.test.toml", std::process::id()));
     std::fs::write(&config, CONFIG).unwrap();
     let c = config.to_str().unwrap();
     let single = dir.join("single");
@@ -101,23 +117,46 @@ fn merged_shards_equal_a_single_machine_run() {
         let out = dir.join(format!("n{n}"));
         let o = out.to_str().unwrap();
         for k in 1..=n {
-            ffsweep(&["sweep", c, "--out", o, "--shard", &format!("{k}/{n}"), "--threads", "1"]);
+            ffsweep(&[
+                "sweep",
+                c,
+                "--out",
+                o,
+                "--shard",
+                &format!("{k}/{n}"),
+                "--threads",
+                "1",
+            ]);
             if k == 1 && n > 1 {
                 // Part-way: status says what is missing, merge refuses.
                 let status = ffsweep(&["status", o]);
                 assert_eq!(status.status.code(), Some(1));
                 let text = String::from_utf8_lossy(&status.stdout);
-                assert!(text.contains(&format!("shard 1/{n}")) && text.contains("missing"), "{text}");
-                let merge = Command::new(env!("CARGO_BIN_EXE_ffsweep")).args(["merge", o]).output().unwrap();
+                assert!(
+                    text.contains(&format!("shard 1/{n}")) && text.contains("missing"),
+                    "{text}"
+                );
+                let merge = Command::new(env!("CARGO_BIN_EXE_ffsweep"))
+                    .args(["merge", o])
+                    .output()
+                    .unwrap();
                 assert!(!merge.status.success());
                 assert!(String::from_utf8_lossy(&merge.stderr).contains("missing"));
             }
         }
         let status = ffsweep(&["status", o]);
-        assert_eq!(status.status.code(), Some(0), "{}", String::from_utf8_lossy(&status.stdout));
+        assert_eq!(
+            status.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&status.stdout)
+        );
         ffsweep(&["merge", o]);
         assert_eq!(table(&out), table(&single), "{n} shards");
-        assert!(out.join("summary.md").exists() && out.join("heatmaps").exists() == single.join("heatmaps").exists());
+        assert!(
+            out.join("summary.md").exists()
+                && out.join("heatmaps").exists() == single.join("heatmaps").exists()
+        );
     }
     let _ = std::fs::remove_file(&config);
     let _ = std::fs::remove_dir_all(&dir);

@@ -56,7 +56,10 @@ fn table(dir: &Path) -> Vec<Vec<String>> {
 }
 
 fn slurm_is_up() -> bool {
-    Command::new("sinfo").arg("-h").output().is_ok_and(|o| o.status.success() && !o.stdout.is_empty())
+    Command::new("sinfo")
+        .arg("-h")
+        .output()
+        .is_ok_and(|o| o.status.success() && !o.stdout.is_empty())
 }
 
 fn logs(out: &Path) -> String {
@@ -64,17 +67,30 @@ fn logs(out: &Path) -> String {
     if let Ok(entries) = std::fs::read_dir(out.join("slurm")) {
         for e in entries.flatten() {
             if e.path().extension().is_some_and(|x| x == "log") {
-                text += &format!("--- {}\n{}\n", e.path().display(), std::fs::read_to_string(e.path()).unwrap_or_default());
+                text += &format!(
+                    "--- {}\n{}\n",
+                    e.path().display(),
+                    std::fs::read_to_string(e.path()).unwrap_or_default()
+                );
             }
         }
     }
     if let Ok(dir) = std::env::var("FFSWEEP_SLURM_DIR") {
         for f in ["slurmctld.log", "slurmd.log"] {
-            let tail: String = std::fs::read_to_string(Path::new(&dir).join(f)).unwrap_or_default().lines().rev().take(30).collect::<Vec<_>>().join("\n");
+            let tail: String = std::fs::read_to_string(Path::new(&dir).join(f))
+                .unwrap_or_default()
+                .lines()
+                .rev()
+                .take(30)
+                .collect::<Vec<_>>()
+                .join("\n");
             text += &format!("--- {f} (last lines, newest first)\n{tail}\n");
         }
     }
-    let q = Command::new("squeue").output().map(|o| String::from_utf8_lossy(&o.stdout).into_owned()).unwrap_or_default();
+    let q = Command::new("squeue")
+        .output()
+        .map(|o| String::from_utf8_lossy(&o.stdout).into_owned())
+        .unwrap_or_default();
     text + "--- squeue\n" + &q
 }
 
@@ -90,35 +106,72 @@ fn a_sharded_sweep_runs_as_a_slurm_job_array_and_merges_to_the_direct_table() {
     let dir = std::env::temp_dir().join(format!("ffsweep-slurm-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
-    let config = root().join("sweeps").join(format!("slurm-{}.test.toml", std::process::id()));
+    let config = root()
+        .join("sweeps")
+        .join(format!("slurm-{}.test.toml", std::process::id()));
     std::fs::write(&config, CONFIG).unwrap();
     let direct = dir.join("direct");
     let run = Command::new(env!("CARGO_BIN_EXE_ffsweep"))
-        .args(["sweep", config.to_str().unwrap(), "--out", direct.to_str().unwrap()])
+        .args([
+            "sweep",
+            config.to_str().unwrap(),
+            "--out",
+            direct.to_str().unwrap(),
+        ])
         .output()
         .unwrap();
-    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
 
     let out = dir.join("cluster");
     let submit = Command::new(env!("CARGO_BIN_EXE_ffsweep"))
-        .args(["slurm", config.to_str().unwrap(), "--shards", "3", "--out", out.to_str().unwrap(), "--cpus-per-task", "1", "--submit"])
+        .args([
+            "slurm",
+            config.to_str().unwrap(),
+            "--shards",
+            "3",
+            "--out",
+            out.to_str().unwrap(),
+            "--cpus-per-task",
+            "1",
+            "--submit",
+        ])
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&submit.stdout).into_owned();
-    assert!(submit.status.success(), "{stdout}{}", String::from_utf8_lossy(&submit.stderr));
+    assert!(
+        submit.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&submit.stderr)
+    );
     assert!(stdout.contains("submitted job array"), "{stdout}");
     let script = std::fs::read_to_string(out.join("slurm/shards.sbatch")).unwrap();
-    assert!(script.starts_with("#!/bin/bash") && script.contains("#SBATCH --array=1-3"), "{script}");
+    assert!(
+        script.starts_with("#!/bin/bash") && script.contains("#SBATCH --array=1-3"),
+        "{script}"
+    );
 
     let start = Instant::now();
     let merged = out.join("summary.md");
     while !merged.exists() {
-        assert!(start.elapsed() < Duration::from_secs(300), "the Slurm jobs did not finish in 300 s:\n{}", logs(&out));
+        assert!(
+            start.elapsed() < Duration::from_secs(300),
+            "the Slurm jobs did not finish in 300 s:\n{}",
+            logs(&out)
+        );
         std::thread::sleep(Duration::from_millis(250));
     }
     // The merge writes summary.md last; give the job a moment to exit.
     std::thread::sleep(Duration::from_millis(500));
-    assert_eq!(table(&out), table(&direct), "the merged table equals the direct run:\n{}", logs(&out));
+    assert_eq!(
+        table(&out),
+        table(&direct),
+        "the merged table equals the direct run:\n{}",
+        logs(&out)
+    );
     let records = std::fs::read_dir(out.join("shards")).unwrap().count();
     assert_eq!(records, 3, "one record per array task");
     let _ = std::fs::remove_file(&config);

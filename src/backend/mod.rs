@@ -3,6 +3,7 @@
 //! reference path) and the GPU backend take the same instances and return the same rows.
 
 pub mod cpu;
+pub mod gpu;
 
 use crate::model::RobotModel;
 use crate::sim::metrics::RunMetrics;

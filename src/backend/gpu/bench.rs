@@ -1,0 +1,126 @@
+//! Throughput benchmark: instance-steps per second of the GPU and the CPU backend on the same
+//! instances (copies of the paper case, shortened), for `ffsweep bench`.
+
+use super::GpuBackend;
+use crate::backend::cpu::CpuBackend;
+use crate::backend::Backend;
+use crate::model::RobotModel;
+use crate::sim::scenario::{ControllerKind, Scenario};
+use crate::sweep::instance::Instance;
+use std::fmt;
+use std::sync::Arc;
+use std::time::Instant;
+
+/// One timed run.
+#[derive(Clone, Debug)]
+pub struct BenchLine {
+    pub backend: String,
+    pub instances: usize,
+    /// Steps completed over all instances.
+    pub instance_steps: u64,
+    pub seconds: f64,
+    /// GPU chunks rerun on the CPU during the run (their time is included).
+    pub fallback_chunks: usize,
+    /// Time before the run that is not in `seconds`: the GPU kernel's compile for the model
+    /// (about 15 s on lavapipe, once per process); 0 for the CPU.
+    pub setup_seconds: f64,
+}
+
+impl BenchLine {
+    pub fn instance_steps_per_second(&self) -> f64 {
+        self.instance_steps as f64 / self.seconds
+    }
+}
+
+impl fmt::Display for BenchLine {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "{:40} {:6} instances {:>10} instance-steps in {:7.2} s: {:>10.0} instance-steps/s",
+            self.backend,
+            self.instances,
+            self.instance_steps,
+            self.seconds,
+            self.instance_steps_per_second()
+        )?;
+        if self.setup_seconds > 0.0 {
+            write!(f, " (kernel compile before: {:.1} s)", self.setup_seconds)?;
+        }
+        if self.fallback_chunks > 0 {
+            write!(
+                f,
+                " ({} chunk(s) fell back to the CPU)",
+                self.fallback_chunks
+            )?;
+        }
+        Ok(())
+    }
+}
+
+/// `n` copies of `scenario` shortened to `duration` seconds (the approach in three quarters of
+/// it, so that contact happens, then the hold), alternating the controllers model_based and
+/// prismatic.
+pub fn paper_instances(scenario: &Scenario, n: usize, duration: f64) -> Vec<Instance> {
+    let mut s = scenario.clone();
+    let travel = s.approach.gap + s.approach.overshoot;
+    s.approach.speed = travel / (0.75 * duration);
+    s.approach.hold_time = 0.25 * duration;
+    (0..n)
+        .map(|i| {
+            let kind = if i % 2 == 0 {
+                ControllerKind::ModelBased
+            } else {
+                ControllerKind::Prismatic
+            };
+            let mut inst = Instance::single(s.clone(), kind);
+            inst.id = i as u64;
+            inst
+        })
+        .collect()
+}
+
+fn time(backend: &dyn Backend, model: &Arc<RobotModel>, instances: &[Instance]) -> (u64, f64) {
+    let start = Instant::now();
+    let rows = backend.run(model, instances);
+    let seconds = start.elapsed().as_secs_f64();
+    (rows.iter().map(|r| r.steps).sum(), seconds)
+}
+
+/// Time the given backends on the same instances (GPU first; its kernel is compiled before the
+/// timed run and that time reported apart).
+pub fn bench(
+    model: &Arc<RobotModel>,
+    instances: &[Instance],
+    gpu: Option<&GpuBackend>,
+    cpu: Option<&CpuBackend>,
+) -> Vec<BenchLine> {
+    let mut lines = Vec::new();
+    if let Some(g) = gpu {
+        let start = Instant::now();
+        // A compile failure shows as a fallback to the CPU in the run below.
+        let _ = g.pipeline(model);
+        let setup_seconds = start.elapsed().as_secs_f64();
+        let before = g.fallback_chunks();
+        let (steps, seconds) = time(g, model, instances);
+        lines.push(BenchLine {
+            backend: g.name(),
+            instances: instances.len(),
+            instance_steps: steps,
+            seconds,
+            fallback_chunks: g.fallback_chunks() - before,
+            setup_seconds,
+        });
+    }
+    if let Some(c) = cpu {
+        let (steps, seconds) = time(c, model, instances);
+        lines.push(BenchLine {
+            backend: c.name(),
+            instances: instances.len(),
+            instance_steps: steps,
+            seconds,
+            fallback_chunks: 0,
+            setup_seconds: 0.0,
+        });
+    }
+    lines
+}

@@ -1,0 +1,325 @@
+//! `ffsweep check`: the same instances on the GPU and the CPU backend, compared metric by metric
+//! against the precision budget of SPEC section 9.
+//!
+//! Budget: peak joint torques, peak slider force, peak contact force and contact time within 1 %;
+//! final base rates and velocities within 2 %. Each comparison is |gpu - cpu| / max(|cpu|, floor)
+//! with the floor 1e-4 of the largest |cpu| value of that family over the compared instances
+//! (all joints' peak torques together, all base-rate components together, all base-velocity
+//! components together). Statuses must agree; metrics are compared on the instances that ran to
+//! their end (ok or stroke_limit) on both.
+
+use super::{GpuBackend, DEVIATIONS};
+use crate::backend::cpu::CpuBackend;
+use crate::backend::Backend;
+use crate::model::RobotModel;
+use crate::sim::metrics::{RunMetrics, Status};
+use crate::sweep::instance::Instance;
+use std::fmt;
+use std::sync::Arc;
+use std::time::Instant;
+
+/// The floor of each family, relative to the family's largest value.
+pub const FLOOR: f64 = 1e-4;
+
+/// One metric (family) of the comparison.
+#[derive(Clone, Debug)]
+pub struct MetricCheck {
+    pub name: String,
+    /// Largest allowed relative difference (None: reported, not judged).
+    pub budget: Option<f64>,
+    /// The absolute floor of the denominator.
+    pub floor: f64,
+    /// Largest relative difference over the compared instances.
+    pub worst: f64,
+    /// Where it occurred: instance id, component, GPU and CPU values.
+    pub worst_at: Option<(u64, String, f64, f64)>,
+}
+
+impl MetricCheck {
+    pub fn passed(&self) -> bool {
+        self.budget.is_none_or(|b| self.worst <= b)
+    }
+}
+
+/// The result of a check.
+#[derive(Clone, Debug)]
+pub struct CheckReport {
+    pub gpu: String,
+    pub cpu: String,
+    pub instances: usize,
+    /// Instances whose metrics were compared (ran to the end on both).
+    pub compared: usize,
+    /// (instance id, GPU status, CPU status) where they differ.
+    pub status_mismatches: Vec<(u64, Status, Status)>,
+    /// Instances per status (CPU).
+    pub statuses: Vec<(Status, usize)>,
+    pub metrics: Vec<MetricCheck>,
+    pub fallback_chunks: usize,
+    pub gpu_seconds: f64,
+    pub cpu_seconds: f64,
+}
+
+impl CheckReport {
+    /// Statuses agree and every budgeted metric is within its budget.
+    pub fn passed(&self) -> bool {
+        self.status_mismatches.is_empty() && self.metrics.iter().all(MetricCheck::passed)
+    }
+
+    pub fn metric(&self, name: &str) -> Option<&MetricCheck> {
+        self.metrics.iter().find(|m| m.name == name)
+    }
+}
+
+/// Relative difference with a floor; NaN on both sides is no difference.
+pub fn relative_difference(gpu: f64, cpu: f64, floor: f64) -> f64 {
+    if gpu.is_nan() && cpu.is_nan() {
+        return 0.0;
+    }
+    if gpu == cpu {
+        return 0.0;
+    }
+    let d = (gpu - cpu).abs() / cpu.abs().max(floor);
+    if d.is_nan() {
+        f64::INFINITY
+    } else {
+        d
+    }
+}
+
+type Extract = fn(&RunMetrics, usize) -> Vec<(String, f64)>;
+
+fn joints(m: &RunMetrics, nr: usize) -> Vec<(String, f64)> {
+    (0..nr)
+        .map(|j| (format!("joint {}", j + 1), m.peak_joint_torque[j]))
+        .collect()
+}
+
+fn xyz(v: &[f64; 3]) -> Vec<(String, f64)> {
+    ["x", "y", "z"]
+        .iter()
+        .zip(v)
+        .map(|(a, x)| (a.to_string(), *x))
+        .collect()
+}
+
+fn one(x: f64) -> Vec<(String, f64)> {
+    vec![(String::new(), x)]
+}
+
+/// The families: name, budget, values.
+fn families() -> Vec<(&'static str, Option<f64>, Extract)> {
+    vec![
+        ("peak joint torque", Some(0.01), joints as Extract),
+        ("peak slider force", Some(0.01), |m, _| {
+            one(m.peak_slider_force)
+        }),
+        ("peak contact force", Some(0.01), |m, _| {
+            one(m.peak_contact_force)
+        }),
+        ("contact time", Some(0.01), |m, _| one(m.contact_time)),
+        (
+            "final base rate",
+            Some(0.02),
+            |m, _| xyz(&m.final_base_rate),
+        ),
+        ("final base velocity", Some(0.02), |m, _| {
+            xyz(&m.final_base_velocity)
+        }),
+        ("peak base rate", None, |m, _| one(m.peak_base_rate)),
+        ("final target velocity", None, |m, _| {
+            xyz(&m.final_target_velocity)
+        }),
+        ("first contact time", None, |m, _| one(m.first_contact_time)),
+        ("contact episodes", None, |m, _| {
+            one(m.contact_episodes as f64)
+        }),
+        ("max penetration", None, |m, _| one(m.max_penetration)),
+        ("slider stroke", None, |m, _| {
+            vec![("min".into(), m.slider_min), ("max".into(), m.slider_max)]
+        }),
+        ("max condition number", None, |m, _| {
+            one(m.max_condition_number)
+        }),
+        ("in contact at end", None, |m, _| {
+            one(m.in_contact_at_end as u8 as f64)
+        }),
+    ]
+}
+
+/// Compare rows of the same instances from the two backends.
+pub fn compare(
+    instances: &[Instance],
+    gpu_rows: &[RunMetrics],
+    cpu_rows: &[RunMetrics],
+    n_revolute: usize,
+) -> CheckReport {
+    let mut status_mismatches = Vec::new();
+    let mut compared = Vec::new();
+    let mut statuses: Vec<(Status, usize)> = Vec::new();
+    for ((inst, g), c) in instances.iter().zip(gpu_rows).zip(cpu_rows) {
+        match statuses.iter_mut().find(|(s, _)| *s == c.status) {
+            Some((_, n)) => *n += 1,
+            None => statuses.push((c.status, 1)),
+        }
+        if g.status != c.status {
+            status_mismatches.push((inst.id, g.status, c.status));
+        } else if matches!(c.status, Status::Ok | Status::StrokeLimit) {
+            compared.push((inst.id, g, c));
+        }
+    }
+    statuses.sort();
+    let mut metrics = Vec::new();
+    for (name, budget, extract) in families() {
+        let largest = compared
+            .iter()
+            .flat_map(|(_, _, c)| extract(c, n_revolute))
+            .map(|(_, v)| v.abs())
+            .filter(|v| v.is_finite())
+            .fold(0.0, f64::max);
+        let floor = FLOOR * largest;
+        let mut worst = 0.0;
+        let mut worst_at = None;
+        for (id, g, c) in &compared {
+            for ((label, gv), (_, cv)) in extract(g, n_revolute)
+                .into_iter()
+                .zip(extract(c, n_revolute))
+            {
+                let d = relative_difference(gv, cv, floor);
+                if d > worst || worst_at.is_none() {
+                    worst = d.max(worst);
+                    worst_at = Some((*id, label, gv, cv));
+                }
+            }
+        }
+        metrics.push(MetricCheck {
+            name: name.to_string(),
+            budget,
+            floor,
+            worst,
+            worst_at,
+        });
+    }
+    CheckReport {
+        gpu: String::new(),
+        cpu: String::new(),
+        instances: instances.len(),
+        compared: compared.len(),
+        status_mismatches,
+        statuses,
+        metrics,
+        fallback_chunks: 0,
+        gpu_seconds: 0.0,
+        cpu_seconds: 0.0,
+    }
+}
+
+/// Run `instances` on both backends and compare them.
+pub fn check(
+    model: &Arc<RobotModel>,
+    instances: &[Instance],
+    gpu: &GpuBackend,
+    cpu: &CpuBackend,
+) -> CheckReport {
+    // The kernel's compile for this model is not part of the timing (a failure shows below as a
+    // fallback).
+    let _ = gpu.pipeline(model);
+    let before = gpu.fallback_chunks();
+    let start = Instant::now();
+    let gpu_rows = gpu.run(model, instances);
+    let gpu_seconds = start.elapsed().as_secs_f64();
+    let start = Instant::now();
+    let cpu_rows = cpu.run(model, instances);
+    let cpu_seconds = start.elapsed().as_secs_f64();
+    let mut report = compare(instances, &gpu_rows, &cpu_rows, model.n_revolute);
+    report.gpu = gpu.name();
+    report.cpu = cpu.name();
+    report.fallback_chunks = gpu.fallback_chunks() - before;
+    report.gpu_seconds = gpu_seconds;
+    report.cpu_seconds = cpu_seconds;
+    report
+}
+
+fn sci(x: f64) -> String {
+    if x == 0.0 {
+        "0".into()
+    } else {
+        format!("{x:.3e}")
+    }
+}
+
+impl fmt::Display for CheckReport {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(
+            f,
+            "GPU check: {} instances on {} ({:.2} s) against {} ({:.2} s)",
+            self.instances, self.gpu, self.gpu_seconds, self.cpu, self.cpu_seconds
+        )?;
+        let statuses: Vec<String> = self
+            .statuses
+            .iter()
+            .map(|(s, n)| format!("{} {}", n, s.name()))
+            .collect();
+        writeln!(f, "CPU statuses: {}", statuses.join(", "))?;
+        if self.status_mismatches.is_empty() {
+            writeln!(f, "statuses: all {} agree", self.instances)?;
+        } else {
+            writeln!(f, "statuses: {} differ:", self.status_mismatches.len())?;
+            for (id, g, c) in &self.status_mismatches {
+                writeln!(f, "  instance {id}: gpu {}, cpu {}", g.name(), c.name())?;
+            }
+        }
+        if self.fallback_chunks > 0 {
+            writeln!(
+                f,
+                "note: {} chunk(s) failed on the GPU and were rerun on the CPU: those rows are CPU rows",
+                self.fallback_chunks
+            )?;
+        }
+        writeln!(
+            f,
+            "metrics on the {} instances that ran to their end on both (relative difference |gpu - cpu| / max(|cpu|, floor)):",
+            self.compared
+        )?;
+        writeln!(
+            f,
+            "| metric | budget | floor | worst | at instance | gpu | cpu | |"
+        )?;
+        writeln!(f, "|---|---:|---:|---:|---|---:|---:|---|")?;
+        for m in &self.metrics {
+            let (at, g, c) = match &m.worst_at {
+                Some((id, label, g, c)) => (
+                    if label.is_empty() {
+                        format!("{id}")
+                    } else {
+                        format!("{id} ({label})")
+                    },
+                    sci(*g),
+                    sci(*c),
+                ),
+                None => ("-".into(), "-".into(), "-".into()),
+            };
+            writeln!(
+                f,
+                "| {} | {} | {} | {} | {} | {} | {} | {} |",
+                m.name,
+                m.budget
+                    .map_or("-".into(), |b| format!("{:.0} %", b * 100.0)),
+                sci(m.floor),
+                sci(m.worst),
+                at,
+                g,
+                c,
+                match m.budget {
+                    None => "info",
+                    Some(_) if m.passed() => "ok",
+                    Some(_) => "EXCEEDED",
+                }
+            )?;
+        }
+        writeln!(f, "{}", if self.passed() { "PASSED" } else { "FAILED" })?;
+        writeln!(
+            f,
+            "GPU deviations from the CPU path by design:\n{DEVIATIONS}"
+        )
+    }
+}
