@@ -4,20 +4,12 @@
 //! the right status while their neighbours finish; mutated configs never panic.
 
 mod common;
-use common::root;
+use common::{root, table, temp_dir};
 use ffsweep::cli::{metric_names, sweep, SweepArgs};
 use ffsweep::sweep::config::SweepConfig;
-use polars::prelude::{DataFrame, DataType};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
-
-fn temp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("ffsweep-reliability-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
 
 /// Write a config beside the shipped ones (so `base = "paper.toml"` resolves).
 fn write_config(name: &str, text: &str) -> PathBuf {
@@ -57,27 +49,6 @@ min = 1.0e-3
 max = 3.0e-3
 "#
     )
-}
-
-/// Every cell of a table as text (floats as bits), row by row.
-fn cells(df: &DataFrame) -> Vec<Vec<String>> {
-    let mut rows = vec![Vec::new(); df.height()];
-    for c in df.columns() {
-        let s = c.as_materialized_series();
-        for (i, row) in rows.iter_mut().enumerate() {
-            let v = s.get(i).unwrap();
-            let text = match s.dtype() {
-                DataType::Float64 => format!("{:016x}", v.extract::<f64>().unwrap().to_bits()),
-                _ => format!("{v}"),
-            };
-            row.push(format!("{}={text}", c.name()));
-        }
-    }
-    rows
-}
-
-fn table(out: &Path) -> Vec<Vec<String>> {
-    cells(&ffsweep::output::parquet::read_table(&out.join("runs.parquet")).unwrap())
 }
 
 fn run_sweep(config: &Path, out: &Path, threads: usize) {

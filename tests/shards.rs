@@ -3,18 +3,10 @@
 //! single-machine run row for row.
 
 mod common;
-use common::root;
+use common::{root, table, temp_dir};
 use ffsweep::sweep::runner::{chunk_range, shard_chunks, Manifest};
-use polars::prelude::{DataFrame, DataType};
-use std::path::{Path, PathBuf};
-use std::process::Command;
 
-fn temp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("ffsweep-shards-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+use std::process::Command;
 
 /// 14 short instances, one per chunk, both controllers.
 pub const CONFIG: &str = r#"
@@ -43,21 +35,6 @@ min = 100.0
 max = 1000.0
 "#;
 
-fn cells(df: &DataFrame) -> Vec<Vec<String>> {
-    let mut rows = vec![Vec::new(); df.height()];
-    for c in df.columns() {
-        let s = c.as_materialized_series();
-        for (i, row) in rows.iter_mut().enumerate() {
-            let v = s.get(i).unwrap();
-            row.push(match s.dtype() {
-                DataType::Float64 => format!("{:016x}", v.extract::<f64>().unwrap().to_bits()),
-                _ => format!("{v}"),
-            });
-        }
-    }
-    rows
-}
-
 fn ffsweep(args: &[&str]) -> std::process::Output {
     let out = Command::new(env!("CARGO_BIN_EXE_ffsweep"))
         .args(args)
@@ -69,10 +46,6 @@ fn ffsweep(args: &[&str]) -> std::process::Output {
         String::from_utf8_lossy(&out.stderr)
     );
     out
-}
-
-fn table(dir: &Path) -> Vec<Vec<String>> {
-    cells(&ffsweep::output::parquet::read_table(&dir.join("runs.parquet")).unwrap())
 }
 
 #[test]

@@ -4,8 +4,7 @@
 //! it was skipped.
 
 mod common;
-use common::root;
-use polars::prelude::{DataFrame, DataType};
+use common::{root, table};
 use std::path::Path;
 use std::process::Command;
 use std::time::{Duration, Instant};
@@ -35,25 +34,6 @@ y = "approach.speed"
 metric = "peak_contact_force_N"
 bins = 3
 "#;
-
-fn cells(df: &DataFrame) -> Vec<Vec<String>> {
-    let mut rows = vec![Vec::new(); df.height()];
-    for c in df.columns() {
-        let s = c.as_materialized_series();
-        for (i, row) in rows.iter_mut().enumerate() {
-            let v = s.get(i).unwrap();
-            row.push(match s.dtype() {
-                DataType::Float64 => format!("{:016x}", v.extract::<f64>().unwrap().to_bits()),
-                _ => format!("{v}"),
-            });
-        }
-    }
-    rows
-}
-
-fn table(dir: &Path) -> Vec<Vec<String>> {
-    cells(&ffsweep::output::parquet::read_table(&dir.join("runs.parquet")).unwrap())
-}
 
 fn slurm_is_up() -> bool {
     Command::new("sinfo")

@@ -9,14 +9,14 @@
 //! cell edges [`HeatmapSpec`] wants.
 
 use super::parquet::OutputError;
-use super::plots::register_font;
+use super::plots::write_png;
 use plotters::coord::ranged1d::{DefaultFormatting, KeyPointHint};
 use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::full_palette::{GREY_300, GREY_700};
 use plotters::style::text_anchor::{HPos, Pos, VPos};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// Width of one panel [px].
 pub const PANEL_WIDTH: u32 = 700;
@@ -521,37 +521,6 @@ fn trim_mantissa(text: &str) -> String {
     }
 }
 
-/// The temporary name a figure is drawn under before the rename (the bitmap backend picks the
-/// image format from the extension, so it must stay `.png`).
-fn temp_path(path: &Path) -> PathBuf {
-    path.with_extension("tmp.png")
-}
-
-/// Draw a figure with `draw` onto a `size` bitmap saved at the temporary name, then rename it
-/// to `path`. The temporary file is removed when any step fails.
-fn write_png<F>(path: &Path, size: (u32, u32), draw: F) -> Result<(), OutputError>
-where
-    F: for<'b> FnOnce(&DrawingArea<BitMapBackend<'b>, Shift>) -> DrawResult<BitMapBackend<'b>>,
-{
-    let plot_error = |message: String| OutputError::Plot {
-        path: path.to_path_buf(),
-        message,
-    };
-    register_font().map_err(plot_error)?;
-    let tmp = temp_path(path);
-    let result = (|| {
-        let root = BitMapBackend::new(&tmp, size).into_drawing_area();
-        draw(&root).map_err(|e| plot_error(e.to_string()))?;
-        root.present().map_err(|e| plot_error(e.to_string()))?;
-        drop(root);
-        std::fs::rename(&tmp, path).map_err(|e| OutputError::io(path, e))
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
-}
-
 /// Text style of `size` px, anchored at its centre.
 fn centered(size: u32, color: &RGBColor) -> TextStyle<'static> {
     (FONT, size)
@@ -754,6 +723,8 @@ fn draw_colorbar<DB: DrawingBackend>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::output::plots::{register_font, temp_path};
+    use std::path::PathBuf;
 
     const PNG_SIGNATURE: [u8; 8] = [0x89, b'P', b'N', b'G', b'\r', b'\n', 0x1a, b'\n'];
 

@@ -58,13 +58,13 @@ pub(crate) fn register_font() -> Result<(), String> {
 
 /// The temporary name a figure is drawn under before the rename (the bitmap backend picks the
 /// image format from the extension, so it must stay `.png`).
-fn temp_path(path: &Path) -> PathBuf {
+pub(crate) fn temp_path(path: &Path) -> PathBuf {
     path.with_extension("tmp.png")
 }
 
 /// Draw a figure with `draw` onto a `size` bitmap saved at the temporary name, then rename it
 /// to `path`. The temporary file is removed when any step fails.
-fn write_png<F>(path: &Path, size: (u32, u32), draw: F) -> Result<(), OutputError>
+pub(crate) fn write_png<F>(path: &Path, size: (u32, u32), draw: F) -> Result<(), OutputError>
 where
     F: for<'b> FnOnce(&DrawingArea<BitMapBackend<'b>, Shift>) -> DrawResult<BitMapBackend<'b>>,
 {

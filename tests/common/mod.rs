@@ -44,3 +44,35 @@ pub fn relative_difference(a: f64, b: f64, floor: f64) -> f64 {
 pub fn exists(p: &Path) -> bool {
     p.exists()
 }
+
+/// A fresh, empty folder under the system temp dir, unique to this test process.
+pub fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("ffsweep-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Every cell of a table as text, floats as their bits (NaN equals NaN, -0 differs from +0),
+/// row by row: for row-for-row equality of two tables.
+pub fn cells(df: &polars::prelude::DataFrame) -> Vec<Vec<String>> {
+    use polars::prelude::DataType;
+    let mut rows = vec![Vec::new(); df.height()];
+    for c in df.columns() {
+        let s = c.as_materialized_series();
+        for (i, row) in rows.iter_mut().enumerate() {
+            let v = s.get(i).unwrap();
+            let text = match s.dtype() {
+                DataType::Float64 => format!("{:016x}", v.extract::<f64>().unwrap().to_bits()),
+                _ => format!("{v}"),
+            };
+            row.push(format!("{}={text}", c.name()));
+        }
+    }
+    rows
+}
+
+/// The cells of `dir/runs.parquet`.
+pub fn table(dir: &Path) -> Vec<Vec<String>> {
+    cells(&ffsweep::output::parquet::read_table(&dir.join("runs.parquet")).unwrap())
+}
