@@ -284,3 +284,19 @@ std = 0.01
         da.instance(0).parameters
     );
 }
+
+#[test]
+fn a_plain_scenario_file_sweeps_its_controllers_once_each() {
+    let c = SweepConfig::load(&root().join("sweeps/paper.toml"), &no_metrics).unwrap();
+    assert_eq!(
+        c.name, "paper_sweep",
+        "apart from the outputs of `ffsweep run`"
+    );
+    let d = Design::new(&c);
+    let instances = all(&d);
+    assert_eq!(instances.len(), 2);
+    assert_eq!(instances[0].controller, ControllerKind::ModelBased);
+    assert_eq!(instances[1].controller, ControllerKind::Prismatic);
+    let (_, paper) = common::paper();
+    assert_eq!(instances[0].scenario, paper);
+}

@@ -302,7 +302,30 @@ impl SweepConfig {
     ) -> Result<SweepConfig, InputErrors> {
         let file_name = path.display().to_string();
         let dir = path.parent().unwrap_or(Path::new("."));
-        let file: SweepFile = toml::from_str(text).map_err(|e| toml_error(&e, text, &file_name))?;
+        let table: toml::Table =
+            toml::from_str(text).map_err(|e| toml_error(&e, text, &file_name))?;
+        let plain_scenario = !table.contains_key("sweep");
+        let file: SweepFile = if !plain_scenario {
+            toml::from_str(text).map_err(|e| toml_error(&e, text, &file_name))?
+        } else {
+            // A plain scenario file: the sweep of its controllers, one instance each.
+            SweepFile {
+                sweep: SweepSection {
+                    name: None,
+                    base: path.file_name().map(PathBuf::from),
+                    controllers: None,
+                    sampling: Sampling::Grid,
+                    samples: None,
+                    replicates: 1,
+                    seed: 0,
+                    chunk_size: default_chunk(),
+                },
+                scenario: None,
+                axes: Vec::new(),
+                dispersions: Vec::new(),
+                heatmaps: Vec::new(),
+            }
+        };
         let mut errors = Vec::new();
         let err_at = |line: Option<usize>, key: &str, message: String| InputError {
             file: file_name.clone(),
@@ -673,9 +696,16 @@ impl SweepConfig {
         if !errors.is_empty() {
             return Err(InputErrors(errors));
         }
+        let stem = path
+            .file_stem()
+            .map_or("sweep".into(), |x| x.to_string_lossy().into_owned());
+        // A plain scenario swept gets its own folder name, apart from `ffsweep run`'s outputs.
         let name = s.name.clone().unwrap_or_else(|| {
-            path.file_stem()
-                .map_or("sweep".into(), |x| x.to_string_lossy().into_owned())
+            if plain_scenario {
+                format!("{stem}_sweep")
+            } else {
+                stem
+            }
         });
         Ok(SweepConfig {
             name,
