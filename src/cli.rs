@@ -161,8 +161,7 @@ pub fn bench(
     instances: usize,
     adapter: Option<&str>,
 ) -> Result<(), Error> {
-    use crate::backend::{cpu::CpuBackend, Backend};
-    use crate::sweep::instance::Instance;
+    use crate::backend::cpu::CpuBackend;
     let loaded = load_or_embedded(path)?;
     println!("one step of `{}`, one thread:", loaded.file);
     for kind in ControllerKind::all() {
@@ -178,67 +177,38 @@ pub fn bench(
         let us = start.elapsed().as_secs_f64() / steps as f64 * 1e6;
         println!("  {:12} {:8.3} us/step", kind.name(), us);
     }
-    // Batch throughput: `instances` copies of the case, shortened to 2 s of simulated time
-    // (the approach starts 0.5 mm from the target), alternating the two controllers.
-    let mut short = loaded.scenario.clone();
-    short.approach.gap = 0.0005;
-    short.approach.speed = 2e-3;
-    short.approach.hold_time = 2.0 - short.approach_duration();
-    let batch: Vec<Instance> = (0..instances)
-        .map(|i| {
-            let kind = if i % 2 == 0 {
-                ControllerKind::Prismatic
-            } else {
-                ControllerKind::ModelBased
-            };
-            let mut inst = Instance::single(short.clone(), kind);
-            inst.id = i as u64;
-            inst
-        })
-        .collect();
+    // Batch throughput on one set of instances: `instances` copies of the case shortened to 2 s
+    // of simulated time (approach in 1.5 s, then 0.5 s of hold), alternating the controllers;
+    // the CPU backend on 1 thread and on all threads, then the GPU backend where there is one.
+    let batch = crate::backend::gpu::bench::paper_instances(&loaded.scenario, instances, 2.0);
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let mut one_thread = 0.0;
     println!(
-        "CPU backend, {instances} instances of {} steps (both controllers):",
-        short.steps()
+        "backends, {} instances of {} steps (the paper case shortened to 2 s, both controllers):",
+        batch.len(),
+        batch[0].scenario.steps()
     );
-    for threads in [1, cores] {
-        let backend = CpuBackend::new(threads);
-        let start = Instant::now();
-        let results = backend.run(&loaded.model, &batch);
-        let seconds = start.elapsed().as_secs_f64();
-        let total: u64 = results.iter().map(|m| m.steps).sum();
-        let rate = total as f64 / seconds;
-        if threads == 1 {
-            one_thread = rate;
-        }
+    let one = CpuBackend::new(1);
+    let all = CpuBackend::new(cores);
+    let gpu = crate::backend::gpu::GpuBackend::new(adapter);
+    let lines = crate::backend::gpu::bench::bench(&loaded.model, &batch, None, Some(&one));
+    let one_rate = lines[0].instance_steps_per_second();
+    println!("  {}", lines[0]);
+    if cores > 1 {
+        let line = &crate::backend::gpu::bench::bench(&loaded.model, &batch, None, Some(&all))[0];
         println!(
-            "  {:10} {:.3e} instance-steps/s ({:.2} x one thread)",
-            format!("{threads} thread{}", if threads == 1 { "" } else { "s" }),
-            rate,
-            rate / one_thread
+            "  {line} ({:.2} x one thread)",
+            line.instance_steps_per_second() / one_rate
         );
-        if threads == cores && cores == 1 {
-            break;
-        }
     }
-    // The GPU backend against the CPU backend on all threads, on the same instances.
-    match crate::backend::gpu::GpuBackend::new(adapter) {
-        Ok(gpu) => {
-            let same = crate::backend::gpu::bench::paper_instances(
-                &loaded.scenario,
-                instances.max(64),
-                2.0,
+    match &gpu {
+        Ok(g) => {
+            let line = &crate::backend::gpu::bench::bench(&loaded.model, &batch, Some(g), None)[0];
+            println!(
+                "  {line} ({:.2} x one CPU thread)",
+                line.instance_steps_per_second() / one_rate
             );
-            println!("GPU backend against the CPU backend, {} instances of the paper case shortened to 2 s:", same.len());
-            let cpu = CpuBackend::new(0);
-            for line in
-                crate::backend::gpu::bench::bench(&loaded.model, &same, Some(&gpu), Some(&cpu))
-            {
-                println!("  {line}");
-            }
         }
-        Err(e) => println!("GPU backend not measured: {e}"),
+        Err(e) => println!("  GPU backend not measured: {e}"),
     }
     Ok(())
 }

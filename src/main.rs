@@ -101,7 +101,7 @@ enum Command {
         #[arg(long, default_value_t = 50_000)]
         steps: u64,
         /// Instances of the batch throughput measurement.
-        #[arg(long, default_value_t = 32)]
+        #[arg(long, default_value_t = 64)]
         instances: usize,
         /// GPU adapter whose name contains this text.
         #[arg(long)]

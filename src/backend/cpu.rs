@@ -51,7 +51,8 @@ pub fn invalid(reason: String) -> RunMetrics {
 
 impl Backend for CpuBackend {
     fn name(&self) -> String {
-        format!("cpu ({} threads)", self.threads())
+        let n = self.threads();
+        format!("cpu ({n} thread{})", if n == 1 { "" } else { "s" })
     }
 
     fn run(&self, model: &Arc<RobotModel>, instances: &[Instance]) -> Vec<RunMetrics> {
