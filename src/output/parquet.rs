@@ -442,16 +442,7 @@ mod tests {
 
     /// A fresh, empty folder under the system temp dir for one test.
     fn test_dir(name: &str) -> PathBuf {
-        let dir = std::env::temp_dir().join(format!(
-            "ffsweep-output-{name}-{}-{:?}",
-            std::process::id(),
-            std::time::SystemTime::now()
-                .duration_since(std::time::UNIX_EPOCH)
-                .unwrap()
-                .as_nanos()
-        ));
-        std::fs::create_dir_all(&dir).unwrap();
-        dir
+        crate::output::test_dir(&format!("output-{name}"))
     }
 
     fn col(name: &str, unit: &'static str, value: CellValue) -> Column {

@@ -357,16 +357,7 @@ mod tests {
     use crate::sim::trace::TraceRow;
 
     fn test_dir(name: &str) -> PathBuf {
-        let dir = std::env::temp_dir().join(format!(
-            "ffsweep-plots-{name}-{}-{}",
-            std::process::id(),
-            std::time::SystemTime::now()
-                .duration_since(std::time::UNIX_EPOCH)
-                .unwrap()
-                .as_nanos()
-        ));
-        std::fs::create_dir_all(&dir).unwrap();
-        dir
+        crate::output::test_dir(&format!("plots-{name}"))
     }
 
     /// A synthetic trace: sinusoidal torques and rates, a contact pulse.
