@@ -166,7 +166,7 @@ pub fn bench(
     println!("one step of `{}`, one thread:", loaded.file);
     for kind in ControllerKind::all() {
         let mut sim = instance(&loaded, &loaded.scenario, kind)?;
-        sim.total_steps = u64::MAX;
+        sim.clock.total_steps = u64::MAX;
         for _ in 0..1000 {
             sim.step();
         }

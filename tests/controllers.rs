@@ -61,21 +61,21 @@ fn samples(
     times: &[f64],
     use_w: bool,
 ) -> Vec<(f64, Vector3<f64>, Vector3<f64>, f64)> {
-    let model = sim.model.clone();
-    let mut data = Data::new(&model);
+    let mech = sim.model.mech.clone();
+    let mut data = Data::new();
     let mut out = Vec::new();
     let mut next = 0;
     while !sim.finished() && next < times.len() {
         sim.step();
         let t = sim.time();
-        if t + 0.5 * sim.dt >= times[next] {
-            kinematics::forward_kinematics(&model, &mut data, &sim.state);
-            let lambda = sim.state.joint_positions[model.slider()];
-            let mut p = kinematics::ee_point(&model, &data);
+        if t + 0.5 * sim.dt() >= times[next] {
+            kinematics::forward_kinematics(&mech, &mut data, &sim.state.robot);
+            let lambda = sim.state.robot.joint_positions[mech.slider()];
+            let mut p = kinematics::ee_point(&mech, &data);
             if use_w {
-                p -= data.joint_axis[model.slider()] * lambda;
+                p -= data.joint_axis[mech.slider()] * lambda;
             }
-            out.push((t, p, sim.trajectory.at(t).position, lambda));
+            out.push((t, p, sim.model.trajectory.at(t).position, lambda));
             next += 1;
         }
     }
@@ -83,7 +83,7 @@ fn samples(
         out.len(),
         times.len(),
         "the run stopped early: {:?}",
-        sim.metrics.metrics.failure
+        sim.clock.failure
     );
     out
 }
@@ -97,7 +97,7 @@ fn prismatic_tracking_lags_by_speed_over_pose_gain() {
     let peak_lag = 1.875 * (s.approach.gap + s.approach.overshoot) / s.approach_duration() / gain;
     let times = [1.0, 3.0, 5.0, 7.5, 10.0, 12.0, 14.0];
     for (t, w, x0, _) in samples(&mut sim, &times, true) {
-        let expected = sim.trajectory.at(t).velocity / gain;
+        let expected = sim.model.trajectory.at(t).velocity / gain;
         let error = x0 - w;
         let miss = (error - expected).norm();
         println!(
@@ -169,7 +169,7 @@ fn slider_step(
     let (e, d) = (s.slider.stiffness, s.slider.damping);
     let mut sim = Simulation::new(&model, &s, ControllerKind::Prismatic).unwrap();
     let force = -0.4; // N along k_a: pushes the EE back, as the contact does
-    sim.external_ee_force = sim.trajectory.direction * force;
+    sim.model.probe_force = sim.model.trajectory.direction * force;
     let mut out = Vec::new();
     for (t, _, _, lambda) in samples(&mut sim, times, true) {
         let expected = force / e * step_response(m, d, e, t);
@@ -215,9 +215,9 @@ fn model_based_impedance_returns_from_an_initial_error_as_md_d_e_imply() {
     let model = model();
     let s = stationary(3.0);
     let mut sim = Simulation::new(&model, &s, ControllerKind::ModelBased).unwrap();
-    let frame = sim.trajectory.frame;
+    let frame = sim.model.trajectory.frame;
     let offset_a = Vector3::new(1e-3, 0.0, -1e-3);
-    sim.trajectory.start += frame * offset_a;
+    sim.model.trajectory.start += frame * offset_a;
     let mb = &s.model_based;
     for (t, x, x0, _) in samples(&mut sim, &[0.05, 0.1, 0.2, 0.5, 1.0, 2.0], false) {
         let e_a = frame.transpose() * (x0 - x);

@@ -2,8 +2,9 @@
 //! EE force) at 60 random floating-base states of the repository's URDF. The reference data is
 //! written by `tests/pinocchio_reference.py` and committed; this test needs no Python.
 
+use ffsweep::dynamics::spatial::Quat;
 use ffsweep::dynamics::{crba::crba, forward, kinematics, rnea, Data, RobotState};
-use ffsweep::model::{urdf, MAX_DOF};
+use ffsweep::model::{urdf, Mechanism, MAX_DOF};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use serde_json::Value;
 use std::path::Path;
@@ -37,23 +38,29 @@ fn mass_matrix_bias_and_forward_dynamics_match_pinocchio() {
     assert_eq!(reference["nv"].as_u64().unwrap() as usize, nv);
     let states = reference["states"].as_array().unwrap();
     assert!(states.len() >= 50);
-    let mut data = Data::new(&model);
+    let mech = Mechanism::from_model(&model);
+    let mut data = Data::new();
     let (mut worst_m, mut worst_b, mut worst_a) = (0.0f64, 0.0f64, 0.0f64);
     for (k, s) in states.iter().enumerate() {
         let p = floats(&s["base_position"]);
         let qw = floats(&s["base_quaternion_wxyz"]);
         let mut state = RobotState::at_rest(&floats(&s["joint_positions"]));
         state.base_position = Vector3::new(p[0], p[1], p[2]);
-        state.base_orientation =
-            UnitQuaternion::from_quaternion(Quaternion::new(qw[0], qw[1], qw[2], qw[3]));
+        let q = UnitQuaternion::from_quaternion(Quaternion::new(qw[0], qw[1], qw[2], qw[3]));
+        state.base_orientation = Quat {
+            w: q.w,
+            x: q.i,
+            y: q.j,
+            z: q.k,
+        };
         state.velocity[..nv].copy_from_slice(&floats(&s["velocity"]));
 
-        kinematics::forward_kinematics(&model, &mut data, &state);
-        kinematics::velocities(&model, &mut data, &state);
-        crba(&model, &mut data);
-        rnea::bias_forces(&model, &mut data, &state.velocity);
+        kinematics::forward_kinematics(&mech, &mut data, &state);
+        kinematics::velocities(&mech, &mut data, &state);
+        crba(&mech, &mut data);
+        rnea::bias_forces(&mech, &mut data, &state.velocity);
 
-        let ee = kinematics::ee_point(&model, &data);
+        let ee = kinematics::ee_point(&mech, &data);
         let ee_ref = floats(&s["ee_point_world"]);
         assert!(
             (ee - Vector3::new(ee_ref[0], ee_ref[1], ee_ref[2])).norm() < 1e-12,
@@ -79,7 +86,7 @@ fn mass_matrix_bias_and_forward_dynamics_match_pinocchio() {
         tau[..nv].copy_from_slice(&floats(&s["tau"]));
         let f = floats(&s["ee_force_world"]);
         let ddq = forward::forward_dynamics(
-            &model,
+            &mech,
             &mut data,
             &state,
             &tau,

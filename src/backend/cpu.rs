@@ -4,7 +4,7 @@
 
 use super::Backend;
 use crate::model::RobotModel;
-use crate::sim::metrics::{MetricsAccumulator, RunMetrics, Status};
+use crate::sim::metrics::RunMetrics;
 use crate::sim::Simulation;
 use crate::sweep::instance::Instance;
 use rayon::prelude::*;
@@ -43,10 +43,7 @@ pub fn run_one(model: &Arc<RobotModel>, instance: &Instance) -> RunMetrics {
 
 /// The row of an instance that cannot run.
 pub fn invalid(reason: String) -> RunMetrics {
-    let mut m = MetricsAccumulator::new(0.0).metrics;
-    m.status = Status::Invalid;
-    m.failure = reason;
-    m
+    RunMetrics::invalid(reason)
 }
 
 impl Backend for CpuBackend {

@@ -1,7 +1,10 @@
 //! Controllers: each maps (model, state, sensors, t) to joint commands. A [`Command`] has an
 //! explicit part, applied as is over the step, and a diagonal of velocity gains C that the
-//! integrator applies implicitly (SPEC section 7): the joint force over the step is
-//! `explicit - C v+`.
+//! integrator applies implicitly: the joint force over the step is `explicit - C v+`.
+//!
+//! Everything here is generic over the scalar ([`Real`]). A lane group of the batch backend
+//! may mix controllers: each controller present in the group is computed for the whole group
+//! and its command kept in its own lanes ([`ControlParams::select_command`]).
 
 pub mod model_based;
 pub mod passive;
@@ -11,79 +14,281 @@ pub mod trajectory;
 use crate::dynamics::jacobian::{
     base_coupling, generalized_jacobian, point_jacobian, ArmMatrix, PointJacobian,
 };
-use crate::dynamics::{Data, RobotState};
-use crate::model::{RobotModel, MAX_DOF, MAX_JOINTS, MAX_REVOLUTE};
+use crate::dynamics::{linalg, Data, RobotState};
+use crate::model::{Mechanism, MAX_DOF, MAX_JOINTS, MAX_REVOLUTE};
+use crate::real::{Mask, Real};
 use crate::sim::scenario::{ControllerKind, Scenario};
-use nalgebra::{Matrix3, Vector3, Vector6};
+use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
 pub use trajectory::Trajectory;
 
 /// Joint commands for one control period.
-#[derive(Clone, Copy, Debug, Default)]
-pub struct Command {
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Command<S: Real = f64> {
     /// Explicit joint forces [N m or N], one per joint (slider last).
-    pub explicit: [f64; MAX_JOINTS],
+    pub explicit: [S; MAX_JOINTS],
     /// Implicit velocity gains C [N m s/rad or N s/m], one per joint.
-    pub damping: [f64; MAX_JOINTS],
+    pub damping: [S; MAX_JOINTS],
+}
+
+crate::impl_lanewise!(Command {
+    lanes: [explicit, damping]
+});
+
+impl<S: Real> Default for Command<S> {
+    fn default() -> Self {
+        Command {
+            explicit: [S::zero(); MAX_JOINTS],
+            damping: [S::zero(); MAX_JOINTS],
+        }
+    }
+}
+
+impl<S: Real> Command<S> {
+    /// Per lane: `a` where `m` is set, else `b`.
+    #[inline(always)]
+    pub fn select(m: S::Mask, a: &Command<S>, b: &Command<S>) -> Command<S> {
+        let mut out = *b;
+        for j in 0..MAX_JOINTS {
+            out.explicit[j] = S::select(m, a.explicit[j], b.explicit[j]);
+            out.damping[j] = S::select(m, a.damping[j], b.damping[j]);
+        }
+        out
+    }
 }
 
 /// What the controller measures besides the robot state.
 #[derive(Clone, Copy, Debug)]
-pub struct Sensors {
+pub struct Sensors<S: Real = f64> {
     /// Time [s].
-    pub time: f64,
+    pub time: S,
     /// Contact wrench on the EE referred to the EE point, in I: force [N], moment [N m].
-    pub ee_wrench: Vector6<f64>,
+    pub ee_wrench: Vector6<S>,
     /// Contact force on the EE along the slider axis [N] (positive: extends the slider).
-    pub slider_axial_force: f64,
+    pub slider_axial_force: S,
+}
+
+/// Every controller's parameters of one instance (those of the other controllers unused), with
+/// the controller kind as 0/1 flags so that they can differ per lane.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ControlParams<S: Real = f64> {
+    /// 1 for controller `model_based`, else 0.
+    pub is_model_based: S,
+    /// 1 for controller `prismatic`, else 0 (neither: `passive`).
+    pub is_prismatic: S,
+    /// lambda_dls of the damped pseudo-inverse.
+    pub dls_damping: S,
+    // Controller "prismatic".
+    /// G_thetad [N m s/rad].
+    pub joint_gain: S,
+    /// G_ee [1/s].
+    pub pose_gain: S,
+    /// 1 to add J_W+ xd0 to the commanded joint rates.
+    pub velocity_feedforward: S,
+    /// Slider E [N/m].
+    pub slider_stiffness: S,
+    /// Slider D [N s/m].
+    pub slider_damping: S,
+    /// 1 where an axial force sensor realises Md != m_s.
+    pub has_force_sensor: S,
+    /// m_s / Md where it does.
+    pub sensor_ratio: S,
+    // Controller "model_based".
+    /// Md^-1 in I.
+    pub inverse_mass: Matrix6<S>,
+    /// D in I.
+    pub damping: Matrix6<S>,
+    /// E in I.
+    pub stiffness: Matrix6<S>,
+    /// K_n [N m s/rad].
+    pub nullspace_damping: S,
+    /// Control period [s], for the backward difference of J_D.
+    pub period: S,
+}
+
+crate::impl_lanewise!(ControlParams {
+    lanes: [
+        is_model_based,
+        is_prismatic,
+        dls_damping,
+        joint_gain,
+        pose_gain,
+        velocity_feedforward,
+        slider_stiffness,
+        slider_damping,
+        has_force_sensor,
+        sensor_ratio,
+        inverse_mass,
+        damping,
+        stiffness,
+        nullspace_damping,
+        period,
+    ],
+});
+
+/// R6 diag(d) R6^T with R6 = blockdiag(R, R): a diagonal in frame A rotated into I.
+fn rotate_diagonal(frame: &Matrix3<f64>, d: &[f64; 6]) -> Matrix6<f64> {
+    let mut r6 = Matrix6::zeros();
+    r6.fixed_view_mut::<3, 3>(0, 0).copy_from(frame);
+    r6.fixed_view_mut::<3, 3>(3, 3).copy_from(frame);
+    r6 * Matrix6::from_diagonal(&Vector6::from_column_slice(d)) * r6.transpose()
+}
+
+impl ControlParams<f64> {
+    /// The parameters of `kind` for `scenario` on `model` (the instance's own model), with the
+    /// approach frame A of `trajectory`.
+    pub fn new(
+        kind: ControllerKind,
+        scenario: &Scenario,
+        end_effector_mass: f64,
+        trajectory: &Trajectory,
+    ) -> Self {
+        let mb = &scenario.model_based;
+        let s = &scenario.slider;
+        let inv_mass = mb.mass.map(|m| 1.0 / (m * mb.mass_scale));
+        let sensor_ratio = match (s.force_sensor, s.mass) {
+            (true, Some(md)) => Some(end_effector_mass / md),
+            _ => None,
+        };
+        let flag = |b: bool| if b { 1.0 } else { 0.0 };
+        ControlParams {
+            is_model_based: flag(kind == ControllerKind::ModelBased),
+            is_prismatic: flag(kind == ControllerKind::Prismatic),
+            dls_damping: scenario.control.dls_damping,
+            joint_gain: scenario.tracking.joint_gain,
+            pose_gain: scenario.tracking.pose_gain,
+            velocity_feedforward: flag(scenario.tracking.velocity_feedforward),
+            slider_stiffness: s.stiffness,
+            slider_damping: s.damping,
+            has_force_sensor: flag(sensor_ratio.is_some()),
+            sensor_ratio: sensor_ratio.unwrap_or(1.0),
+            inverse_mass: rotate_diagonal(&trajectory.frame, &inv_mass),
+            damping: rotate_diagonal(&trajectory.frame, &mb.damping.map(|d| d * mb.damping_scale)),
+            stiffness: rotate_diagonal(
+                &trajectory.frame,
+                &mb.stiffness.map(|e| e * mb.stiffness_scale),
+            ),
+            nullspace_damping: mb.nullspace_damping,
+            period: scenario.control.period.unwrap_or(scenario.integrator.dt),
+        }
+    }
+
+    /// The controller kind these parameters are for.
+    pub fn kind(&self) -> ControllerKind {
+        if self.is_model_based > 0.5 {
+            ControllerKind::ModelBased
+        } else if self.is_prismatic > 0.5 {
+            ControllerKind::Prismatic
+        } else {
+            ControllerKind::Passive
+        }
+    }
+}
+
+impl<S: Real> ControlParams<S> {
+    /// Lanes of controller `model_based` (its slider is locked at lambda = 0: a rigid EE of the
+    /// same mass).
+    #[inline(always)]
+    pub fn model_based_mask(&self) -> S::Mask {
+        self.is_model_based.gt(S::splat(0.5))
+    }
+
+    /// Lanes of controller `prismatic`.
+    #[inline(always)]
+    pub fn prismatic_mask(&self) -> S::Mask {
+        self.is_prismatic.gt(S::splat(0.5))
+    }
+
+    /// Lanes of controller `passive`.
+    #[inline(always)]
+    pub fn passive_mask(&self) -> S::Mask {
+        self.model_based_mask().or(self.prismatic_mask()).not()
+    }
+}
+
+/// What a controller remembers between control updates.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ControllerMemory<S: Real = f64> {
+    /// The command held between control updates (zero-order hold).
+    pub command: Command<S>,
+    /// J_D at the previous control update (controller `model_based`).
+    pub previous_gjm: ArmMatrix<S>,
+    /// 1 once `previous_gjm` holds a J_D (its G is zero at the first update).
+    pub has_previous_gjm: S,
+}
+
+crate::impl_lanewise!(ControllerMemory {
+    lanes: [command, previous_gjm, has_previous_gjm],
+});
+
+impl<S: Real> Default for ControllerMemory<S> {
+    fn default() -> Self {
+        ControllerMemory {
+            command: Command::default(),
+            previous_gjm: [[S::zero(); MAX_REVOLUTE]; 6],
+            has_previous_gjm: S::zero(),
+        }
+    }
 }
 
 /// The 6 x n_revolute generalized Jacobian of one point of the EE body and what it is built from.
 #[derive(Clone, Debug)]
-pub struct ArmJacobians {
+pub struct ArmJacobians<S: Real = f64> {
     /// Full point Jacobian (6 x nv).
-    pub jacobian: PointJacobian,
+    pub jacobian: PointJacobian<S>,
     /// Mbb^-1 Mb_theta.
-    pub coupling: ArmMatrix,
+    pub coupling: ArmMatrix<S>,
     /// J_D over the revolute joints.
-    pub gjm: ArmMatrix,
+    pub gjm: ArmMatrix<S>,
 }
 
-impl ArmJacobians {
+impl<S: Real> ArmJacobians<S> {
     pub fn new() -> Self {
         ArmJacobians {
-            jacobian: [[0.0; MAX_DOF]; 6],
-            coupling: [[0.0; MAX_REVOLUTE]; 6],
-            gjm: [[0.0; MAX_REVOLUTE]; 6],
+            jacobian: [[S::zero(); MAX_DOF]; 6],
+            coupling: [[S::zero(); MAX_REVOLUTE]; 6],
+            gjm: [[S::zero(); MAX_REVOLUTE]; 6],
         }
     }
 
     /// Jacobians of world point `point` moving with the EE body (needs the mass matrix).
-    pub fn compute(&mut self, model: &RobotModel, data: &Data, point: &Vector3<f64>) {
-        let mut mbb = [[0.0; 6]; 6];
-        point_jacobian(data, model.joints.len(), point, &mut self.jacobian);
+    #[inline(always)]
+    pub fn compute(&mut self, model: &Mechanism<S>, data: &Data<S>, point: &Vector3<S>) {
+        let mut mbb = [[S::zero(); 6]; 6];
+        point_jacobian(data, model.n_joints, point, &mut self.jacobian);
         base_coupling(model, data, &mut mbb, &mut self.coupling);
         generalized_jacobian(model, &self.jacobian, &self.coupling, &mut self.gjm);
     }
 
-    /// Condition number of the GJM (ratio of its largest to smallest singular value).
-    pub fn condition_number(&self, n: usize) -> f64 {
-        let mut jjt = nalgebra::Matrix6::<f64>::zeros();
+    /// Condition number of the GJM (ratio of its largest to smallest singular value), from the
+    /// eigenvalues of J J^T; infinite where J J^T is singular.
+    #[inline(always)]
+    pub fn condition_number(&self, n: usize) -> S {
+        let mut jjt = [[S::zero(); 6]; 6];
         for r in 0..6 {
             for c in 0..6 {
-                jjt[(r, c)] = (0..n).map(|k| self.gjm[r][k] * self.gjm[c][k]).sum();
+                let mut s = S::zero();
+                for k in 0..n {
+                    s += self.gjm[r][k] * self.gjm[c][k];
+                }
+                jjt[r][c] = s;
             }
         }
-        let eig = jjt.symmetric_eigenvalues();
-        let (lo, hi) = (eig.min(), eig.max());
-        if lo <= 0.0 {
-            f64::INFINITY
-        } else {
-            (hi / lo).sqrt()
+        linalg::symmetric_eigenvalues(&mut jjt, 6);
+        let mut lo = jjt[0][0];
+        let mut hi = jjt[0][0];
+        for k in 1..6 {
+            lo = lo.min(jjt[k][k]);
+            hi = hi.max(jjt[k][k]);
         }
+        S::select(
+            lo.le(S::zero()),
+            S::splat(f64::INFINITY),
+            (hi / S::select(lo.le(S::zero()), S::one(), lo)).sqrt(),
+        )
     }
 }
 
-impl Default for ArmJacobians {
+impl<S: Real> Default for ArmJacobians<S> {
     fn default() -> Self {
         Self::new()
     }
@@ -91,16 +296,20 @@ impl Default for ArmJacobians {
 
 /// Damped least-squares pseudo-inverse J+ = J^T (J J^T + lambda^2 I)^-1 of a 6 x n matrix,
 /// kept as the Cholesky factor of (J J^T + lambda^2 I).
-pub struct DampedPseudoInverse {
-    factor: [[f64; 6]; 6],
+pub struct DampedPseudoInverse<S: Real = f64> {
+    factor: [[S; 6]; 6],
 }
 
-impl DampedPseudoInverse {
-    pub fn new(j: &ArmMatrix, n: usize, lambda: f64) -> Self {
-        let mut factor = [[0.0; 6]; 6];
+impl<S: Real> DampedPseudoInverse<S> {
+    #[inline(always)]
+    pub fn new(j: &ArmMatrix<S>, n: usize, lambda: S) -> Self {
+        let mut factor = [[S::zero(); 6]; 6];
         for r in 0..6 {
             for c in 0..=r {
-                let mut s: f64 = (0..n).map(|k| j[r][k] * j[c][k]).sum();
+                let mut s = S::zero();
+                for k in 0..n {
+                    s += j[r][k] * j[c][k];
+                }
                 if r == c {
                     s += lambda * lambda;
                 }
@@ -108,45 +317,62 @@ impl DampedPseudoInverse {
                 factor[c][r] = s;
             }
         }
-        let ok = crate::dynamics::linalg::cholesky(&mut factor, 6);
-        debug_assert!(ok, "J J^T + lambda^2 I is positive definite");
+        let ok = linalg::cholesky(&mut factor, 6);
+        debug_assert!(ok.all(), "J J^T + lambda^2 I is positive definite");
         DampedPseudoInverse { factor }
     }
 
     /// (J J^T + lambda^2 I)^-1 y.
-    pub fn solve(&self, y: &Vector6<f64>) -> Vector6<f64> {
+    #[inline(always)]
+    pub fn solve(&self, y: &Vector6<S>) -> Vector6<S> {
         let mut b = [y[0], y[1], y[2], y[3], y[4], y[5]];
-        crate::dynamics::linalg::cholesky_solve(&self.factor, 6, &mut b);
+        linalg::cholesky_solve(&self.factor, 6, &mut b);
         Vector6::from_column_slice(&b)
     }
 
     /// J+ y (n entries).
-    pub fn apply(&self, j: &ArmMatrix, n: usize, y: &Vector6<f64>) -> [f64; MAX_REVOLUTE] {
+    #[inline(always)]
+    pub fn apply(&self, j: &ArmMatrix<S>, n: usize, y: &Vector6<S>) -> [S; MAX_REVOLUTE] {
         transpose_times(j, n, &self.solve(y))
     }
 }
 
 /// J^T y for a 6 x n matrix.
-pub fn transpose_times(j: &ArmMatrix, n: usize, y: &Vector6<f64>) -> [f64; MAX_REVOLUTE] {
-    let mut out = [0.0; MAX_REVOLUTE];
-    for (k, o) in out.iter_mut().enumerate().take(n) {
-        *o = (0..6).map(|r| j[r][k] * y[r]).sum();
+#[inline(always)]
+pub fn transpose_times<S: Real>(j: &ArmMatrix<S>, n: usize, y: &Vector6<S>) -> [S; MAX_REVOLUTE] {
+    let mut out = [S::zero(); MAX_REVOLUTE];
+    for k in 0..n {
+        let mut s = S::zero();
+        for r in 0..6 {
+            s += j[r][k] * y[r];
+        }
+        out[k] = s;
     }
     out
 }
 
 /// J x for a 6 x n matrix.
-pub fn times(j: &ArmMatrix, n: usize, x: &[f64]) -> Vector6<f64> {
-    Vector6::from_fn(|r, _| (0..n).map(|k| j[r][k] * x[k]).sum())
+#[inline(always)]
+pub fn times<S: Real>(j: &ArmMatrix<S>, n: usize, x: &[S]) -> Vector6<S> {
+    let mut out = Vector6::from_element(S::zero());
+    for r in 0..6 {
+        let mut s = S::zero();
+        for k in 0..n {
+            s += j[r][k] * x[k];
+        }
+        out[r] = s;
+    }
+    out
 }
 
-/// Pose error e = [x0 - x ; log(R0 R^T)] (SPEC section 4).
-pub fn pose_error(
-    x0: &Vector3<f64>,
-    r0: &Matrix3<f64>,
-    x: &Vector3<f64>,
-    r: &Matrix3<f64>,
-) -> Vector6<f64> {
+/// Pose error e = [x0 - x ; log(R0 R^T)] (the rotation vector, in I).
+#[inline(always)]
+pub fn pose_error<S: Real>(
+    x0: &Vector3<S>,
+    r0: &Matrix3<S>,
+    x: &Vector3<S>,
+    r: &Matrix3<S>,
+) -> Vector6<S> {
     let dp = x0 - x;
     let rot = rotation_log(&(r0 * r.transpose()));
     Vector6::new(dp.x, dp.y, dp.z, rot.x, rot.y, rot.z)
@@ -154,95 +380,70 @@ pub fn pose_error(
 
 /// The rotation vector of rotation matrix `r` (log map), robust near the identity where
 /// acos((tr R - 1) / 2) loses its argument to rounding.
-pub fn rotation_log(r: &Matrix3<f64>) -> Vector3<f64> {
+#[inline(always)]
+pub fn rotation_log<S: Real>(r: &Matrix3<S>) -> Vector3<S> {
+    let half = S::splat(0.5);
     let axial = Vector3::new(
         r[(2, 1)] - r[(1, 2)],
         r[(0, 2)] - r[(2, 0)],
         r[(1, 0)] - r[(0, 1)],
-    ) * 0.5;
-    let sin = axial.norm();
-    let cos = 0.5 * (r.trace() - 1.0);
-    if sin < 1e-12 {
-        return axial;
-    }
+    ) * half;
+    let sin = crate::dynamics::spatial::norm3(&axial);
+    let cos = half * (r[(0, 0)] + r[(1, 1)] + r[(2, 2)] - S::one());
+    let small = sin.lt(S::splat(1e-12));
     let angle = sin.atan2(cos);
-    axial * (angle / sin)
+    // angle / sin is NaN where sin = 0: the axial vector itself is selected there.
+    let k = S::select(small, S::one(), angle / sin);
+    axial * k
 }
 
 /// Everything a controller reads in one control update.
-pub struct ControlInput<'a> {
-    pub model: &'a RobotModel,
-    pub data: &'a Data,
-    pub state: &'a RobotState,
-    pub sensors: Sensors,
-    /// Jacobians of the controller's control point ([`Controller::control_point`]).
-    pub jacobians: &'a ArmJacobians,
+pub struct ControlInput<'a, S: Real = f64> {
+    pub model: &'a Mechanism<S>,
+    pub data: &'a Data<S>,
+    pub state: &'a RobotState<S>,
+    pub sensors: Sensors<S>,
+    /// Jacobians of the control point ([`control_point`]).
+    pub jacobians: &'a ArmJacobians<S>,
+    /// The damped pseudo-inverse of `jacobians.gjm`.
+    pub pinv: &'a DampedPseudoInverse<S>,
 }
 
-/// A controller with its own state (held Jacobians, gains rotated into I).
-pub enum Controller {
-    ModelBased(Box<model_based::ModelBased>),
-    Prismatic(prismatic::Prismatic),
-    Passive,
+/// The point whose GJM the controllers use: W, the EE point with the slider at its rest
+/// position (for controller `model_based`, whose slider stays at lambda = 0, W is the EE point).
+#[inline(always)]
+pub fn control_point<S: Real>(
+    model: &Mechanism<S>,
+    data: &Data<S>,
+    state: &RobotState<S>,
+) -> Vector3<S> {
+    let ee = crate::dynamics::kinematics::ee_point(model, data);
+    let s = model.slider();
+    ee - data.joint_axis[s] * state.joint_positions[s]
 }
 
-impl Controller {
-    pub fn new(
-        kind: ControllerKind,
-        scenario: &Scenario,
-        model: &RobotModel,
-        trajectory: &Trajectory,
-    ) -> Self {
-        let period = scenario.control.period.unwrap_or(scenario.integrator.dt);
-        match kind {
-            ControllerKind::ModelBased => Controller::ModelBased(Box::new(
-                model_based::ModelBased::new(scenario, trajectory, period),
-            )),
-            ControllerKind::Prismatic => {
-                Controller::Prismatic(prismatic::Prismatic::new(scenario, model))
-            }
-            ControllerKind::Passive => Controller::Passive,
-        }
+/// The command of every lane: each controller present in the group computed, and kept in its
+/// own lanes (`passive` lanes get zero). `update` marks the lanes that take this update.
+#[inline(always)]
+pub fn command<S: Real>(
+    params: &ControlParams<S>,
+    trajectory: &Trajectory<S>,
+    input: &ControlInput<S>,
+    memory: &mut ControllerMemory<S>,
+    update: S::Mask,
+) -> Command<S> {
+    let mut out = passive::command();
+    let mb = params.model_based_mask().and(update);
+    if mb.any() {
+        let c = model_based::command(params, trajectory, input, memory, mb);
+        out = Command::select(mb, &c, &out);
     }
-
-    pub fn kind(&self) -> ControllerKind {
-        match self {
-            Controller::ModelBased(_) => ControllerKind::ModelBased,
-            Controller::Prismatic(_) => ControllerKind::Prismatic,
-            Controller::Passive => ControllerKind::Passive,
-        }
+    let pr = params.prismatic_mask().and(update);
+    if pr.any() {
+        let c = prismatic::command(params, trajectory, input);
+        out = Command::select(pr, &c, &out);
     }
-
-    /// The model-based controller locks the slider at lambda = 0 (a rigid EE of the same mass).
-    pub fn slider_locked(&self) -> bool {
-        matches!(self, Controller::ModelBased(_))
-    }
-
-    /// The point whose GJM the controller uses: the EE point, or W (the EE point with the
-    /// slider at its rest position) for controller "prismatic".
-    pub fn control_point(
-        &self,
-        model: &RobotModel,
-        data: &Data,
-        state: &RobotState,
-    ) -> Vector3<f64> {
-        let ee = crate::dynamics::kinematics::ee_point(model, data);
-        match self {
-            Controller::Prismatic(_) => {
-                let s = model.slider();
-                ee - data.joint_axis[s] * state.joint_positions[s]
-            }
-            _ => ee,
-        }
-    }
-
-    pub fn command(&mut self, input: &ControlInput, trajectory: &Trajectory) -> Command {
-        match self {
-            Controller::ModelBased(c) => c.command(input, trajectory),
-            Controller::Prismatic(c) => c.command(input, trajectory),
-            Controller::Passive => passive::command(),
-        }
-    }
+    out
 }
 
 #[cfg(test)]

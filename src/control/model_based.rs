@@ -1,146 +1,123 @@
-//! Controller "model_based" (the paper's eq. 40, SPEC section 5): a 6-DoF Cartesian impedance
-//! at the EE point realised by the revolute joints through the GJM and the reduced mass matrix,
-//! the slider locked at lambda = 0.
+//! Controller "model_based" (the paper's eq. 40): a 6-DoF Cartesian impedance at the EE point
+//! realised by the revolute joints through the GJM and the reduced mass matrix, the slider
+//! locked at lambda = 0.
 //!
 //!   a_d = xdd0 + Md^-1 [E e + D (xd0 - xd) + F_int]
 //!   tau = Mm J+ (a_d - G) + c_m - J_D^T F_int - (I - J+ J_D) K_n thetad
+//!
+//! with Mm = M_tt - M_tb Mbb^-1 M_bt, c_m = b_t - M_tb Mbb^-1 b_b and G = Jdot_D thetad by a
+//! backward difference of J_D over one control period (zero at the first update).
 
 use super::{
-    pose_error, times, transpose_times, ArmMatrix, Command, ControlInput, DampedPseudoInverse,
+    pose_error, times, transpose_times, Command, ControlInput, ControlParams, ControllerMemory,
     Trajectory,
 };
 use crate::dynamics::kinematics::ee_point;
 use crate::model::MAX_REVOLUTE;
-use crate::sim::scenario::Scenario;
-use nalgebra::{Matrix3, Matrix6, Vector6};
+use crate::real::Real;
+use nalgebra::Vector6;
 
-pub struct ModelBased {
-    /// Md^-1 in I.
-    pub inverse_mass: Matrix6<f64>,
-    /// D in I.
-    pub damping: Matrix6<f64>,
-    /// E in I.
-    pub stiffness: Matrix6<f64>,
-    pub nullspace_damping: f64,
-    pub dls_damping: f64,
-    /// Control period [s], for the backward difference of J_D.
-    pub period: f64,
-    /// J_D at the previous control update.
-    pub previous_gjm: Option<ArmMatrix>,
-}
+/// The command, and (in the lanes of `update`) J_D remembered for the next update's G.
+#[inline(always)]
+pub fn command<S: Real>(
+    params: &ControlParams<S>,
+    trajectory: &Trajectory<S>,
+    input: &ControlInput<S>,
+    memory: &mut ControllerMemory<S>,
+    update: S::Mask,
+) -> Command<S> {
+    let model = input.model;
+    let data = input.data;
+    let nr = model.n_revolute;
+    let v = &input.state.velocity;
+    let thetad = &v[6..6 + nr];
+    let jd = &input.jacobians.gjm;
+    let coupling = &input.jacobians.coupling;
+    let jac = &input.jacobians.jacobian;
+    let z = S::zero();
 
-/// R6 diag(d) R6^T with R6 = blockdiag(R, R): a diagonal in frame A rotated into I.
-fn rotate_diagonal(frame: &Matrix3<f64>, d: &[f64; 6]) -> Matrix6<f64> {
-    let mut r6 = Matrix6::zeros();
-    r6.fixed_view_mut::<3, 3>(0, 0).copy_from(frame);
-    r6.fixed_view_mut::<3, 3>(3, 3).copy_from(frame);
-    r6 * Matrix6::from_diagonal(&Vector6::from_column_slice(d)) * r6.transpose()
-}
+    // Measured EE twist (with the base's motion; the slider is locked).
+    let mut xd = Vector6::from_element(z);
+    for r in 0..6 {
+        let mut s = z;
+        for c in 0..6 + nr {
+            s += jac[r][c] * v[c];
+        }
+        xd[r] = s;
+    }
+    let target = trajectory.at(input.sensors.time);
+    let x = ee_point(model, data);
+    let e = pose_error(
+        &target.position,
+        &trajectory.orientation,
+        &x,
+        &data.rotation[model.n_joints],
+    );
+    let xd0 = Vector6::new(
+        target.velocity.x,
+        target.velocity.y,
+        target.velocity.z,
+        z,
+        z,
+        z,
+    );
+    let xdd0 = Vector6::new(
+        target.acceleration.x,
+        target.acceleration.y,
+        target.acceleration.z,
+        z,
+        z,
+        z,
+    );
+    let f_int = input.sensors.ee_wrench;
+    let a_d =
+        xdd0 + params.inverse_mass * (params.stiffness * e + params.damping * (xd0 - xd) + f_int);
 
-impl ModelBased {
-    pub fn new(scenario: &Scenario, trajectory: &Trajectory, period: f64) -> Self {
-        let mb = &scenario.model_based;
-        let inv_mass = mb.mass.map(|m| 1.0 / (m * mb.mass_scale));
-        ModelBased {
-            inverse_mass: rotate_diagonal(&trajectory.frame, &inv_mass),
-            damping: rotate_diagonal(&trajectory.frame, &mb.damping.map(|d| d * mb.damping_scale)),
-            stiffness: rotate_diagonal(
-                &trajectory.frame,
-                &mb.stiffness.map(|e| e * mb.stiffness_scale),
-            ),
-            nullspace_damping: mb.nullspace_damping,
-            dls_damping: scenario.control.dls_damping,
-            period,
-            previous_gjm: None,
+    // G = Jdot_D thetad by a backward difference over one control period.
+    let prev = memory.previous_gjm;
+    let mut djd = [[z; MAX_REVOLUTE]; 6];
+    for r in 0..6 {
+        for k in 0..nr {
+            djd[r][k] = (jd[r][k] - prev[r][k]) / params.period;
         }
     }
+    let g_diff = times(&djd, nr, thetad);
+    let has_previous = memory.has_previous_gjm.gt(S::splat(0.5));
+    let g = Vector6::from_fn(|r, _| S::select(has_previous, g_diff[r], z));
+    for r in 0..6 {
+        for k in 0..nr {
+            memory.previous_gjm[r][k] = S::select(update, jd[r][k], prev[r][k]);
+        }
+    }
+    memory.has_previous_gjm = S::select(update, S::one(), memory.has_previous_gjm);
 
-    pub fn command(&mut self, input: &ControlInput, trajectory: &Trajectory) -> Command {
-        let model = input.model;
-        let data = input.data;
-        let nr = model.n_revolute;
-        let v = &input.state.velocity;
-        let thetad = &v[6..6 + nr];
-        let jd = &input.jacobians.gjm;
-        let coupling = &input.jacobians.coupling;
-        let jac = &input.jacobians.jacobian;
+    let pinv = input.pinv;
+    let thetadd_d = pinv.apply(jd, nr, &(a_d - g));
 
-        // Measured EE twist (with the base's motion; the slider is locked).
-        let xd = Vector6::from_fn(|r, _| (0..6 + nr).map(|c| jac[r][c] * v[c]).sum());
-        let target = trajectory.at(input.sensors.time);
-        let x = ee_point(model, data);
-        let e = pose_error(
-            &target.position,
-            &trajectory.orientation,
-            &x,
-            &data.rotation[model.joints.len()],
-        );
-        let xd0 = Vector6::new(
-            target.velocity.x,
-            target.velocity.y,
-            target.velocity.z,
-            0.0,
-            0.0,
-            0.0,
-        );
-        let xdd0 = Vector6::new(
-            target.acceleration.x,
-            target.acceleration.y,
-            target.acceleration.z,
-            0.0,
-            0.0,
-            0.0,
-        );
-        let f_int = input.sensors.ee_wrench;
-        let a_d =
-            xdd0 + self.inverse_mass * (self.stiffness * e + self.damping * (xd0 - xd) + f_int);
-
-        // G = Jdot_D thetad by a backward difference over one control period.
-        let g = match &self.previous_gjm {
-            Some(prev) => {
-                let mut djd = [[0.0; MAX_REVOLUTE]; 6];
-                for r in 0..6 {
-                    for k in 0..nr {
-                        djd[r][k] = (jd[r][k] - prev[r][k]) / self.period;
-                    }
-                }
-                times(&djd, nr, thetad)
-            }
-            None => Vector6::zeros(),
-        };
-        self.previous_gjm = Some(*jd);
-
-        let pinv = DampedPseudoInverse::new(jd, nr, self.dls_damping);
-        let thetadd_d = pinv.apply(jd, nr, &(a_d - g));
-
-        // Reduced mass matrix Mm = M_tt - M_tb Mbb^-1 M_bt and c_m = b_t - M_tb Mbb^-1 b_b.
-        let m = &data.mass_matrix;
-        let b = &data.bias;
-        let jt_f = transpose_times(jd, nr, &f_int);
-        let w: [f64; MAX_REVOLUTE] = std::array::from_fn(|k| {
-            if k < nr {
-                self.nullspace_damping * thetad[k]
-            } else {
-                0.0
-            }
-        });
-        let null_proj = pinv.apply(jd, nr, &times(jd, nr, &w));
-        let mut command = Command::default();
-        for i in 0..nr {
-            let mut tau = 0.0;
-            for j in 0..nr {
-                let mut mm = m[6 + i][6 + j];
-                for k in 0..6 {
-                    mm -= m[6 + i][k] * coupling[k][j];
-                }
-                tau += mm * thetadd_d[j];
-            }
-            let mut c_m = b[6 + i];
+    // Reduced mass matrix Mm = M_tt - M_tb Mbb^-1 M_bt and c_m = b_t - M_tb Mbb^-1 b_b.
+    let m = &data.mass_matrix;
+    let b = &data.bias;
+    let jt_f = transpose_times(jd, nr, &f_int);
+    let mut w = [z; MAX_REVOLUTE];
+    for k in 0..nr {
+        w[k] = params.nullspace_damping * thetad[k];
+    }
+    let null_proj = pinv.apply(jd, nr, &times(jd, nr, &w));
+    let mut command = Command::default();
+    for i in 0..nr {
+        let mut tau = z;
+        for j in 0..nr {
+            let mut mm = m[6 + i][6 + j];
             for k in 0..6 {
-                c_m -= coupling[k][i] * b[k];
+                mm -= m[6 + i][k] * coupling[k][j];
             }
-            command.explicit[i] = tau + c_m - jt_f[i] - (w[i] - null_proj[i]);
+            tau += mm * thetadd_d[j];
         }
-        command
+        let mut c_m = b[6 + i];
+        for k in 0..6 {
+            c_m -= coupling[k][i] * b[k];
+        }
+        command.explicit[i] = tau + c_m - jt_f[i] - (w[i] - null_proj[i]);
     }
+    command
 }

@@ -2,7 +2,9 @@
 //! conservation checks (the slider's end stops still act).
 
 use super::Command;
+use crate::real::Real;
 
-pub fn command() -> Command {
+#[inline(always)]
+pub fn command<S: Real>() -> Command<S> {
     Command::default()
 }

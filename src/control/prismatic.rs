@@ -1,93 +1,67 @@
-//! Controller "prismatic" (the paper's eqs. 41 and 43, SPEC section 6): the revolute joints
-//! track the virtual trajectory with the GJM Cartesian velocity controller at W (the EE point
-//! with the slider at rest), and the slider alone provides the impedance along the approach.
+//! Controller "prismatic" (the paper's eqs. 41 and 43): the revolute joints track the virtual
+//! trajectory with the GJM Cartesian velocity controller at W (the EE point with the slider at
+//! rest), and the slider alone provides the impedance along the approach.
 //!
 //!   tau_r = G_thetad (J_W+ G_ee e_W - thetad)       (the -G_thetad thetad part implicit)
 //!   u     = -E (lambda - lambda0) - D (lambdad - lambdad0)   (the -D lambdad part implicit)
+//!
+//! With the axial-force-sensor option, a virtual mass Md != m_s:
+//!   u = (m_s / Md) (-E lambda - D lambdad + F_ax) - F_ax.
 
-use super::{pose_error, Command, ControlInput, DampedPseudoInverse, Trajectory};
-use crate::model::RobotModel;
-use crate::sim::scenario::Scenario;
+use super::{control_point, pose_error, Command, ControlInput, ControlParams, Trajectory};
+use crate::real::Real;
 use nalgebra::Vector6;
 
-pub struct Prismatic {
-    pub joint_gain: f64,
-    pub pose_gain: f64,
-    pub velocity_feedforward: bool,
-    pub dls_damping: f64,
-    pub stiffness: f64,
-    pub damping: f64,
-    /// m_s / Md where an axial force sensor realises Md != m_s, else None.
-    pub sensor_ratio: Option<f64>,
-}
+#[inline(always)]
+pub fn command<S: Real>(
+    params: &ControlParams<S>,
+    trajectory: &Trajectory<S>,
+    input: &ControlInput<S>,
+) -> Command<S> {
+    let model = input.model;
+    let data = input.data;
+    let state = input.state;
+    let nr = model.n_revolute;
+    let slider = model.slider();
+    let jw = &input.jacobians.gjm;
 
-impl Prismatic {
-    pub fn new(scenario: &Scenario, model: &RobotModel) -> Self {
-        let s = &scenario.slider;
-        let sensor_ratio = match (s.force_sensor, s.mass) {
-            (true, Some(md)) => Some(model.end_effector_mass() / md),
-            _ => None,
-        };
-        Prismatic {
-            joint_gain: scenario.tracking.joint_gain,
-            pose_gain: scenario.tracking.pose_gain,
-            velocity_feedforward: scenario.tracking.velocity_feedforward,
-            dls_damping: scenario.control.dls_damping,
-            stiffness: s.stiffness,
-            damping: s.damping,
-            sensor_ratio,
-        }
-    }
-
-    pub fn command(&mut self, input: &ControlInput, trajectory: &Trajectory) -> Command {
-        let model = input.model;
-        let data = input.data;
-        let state = input.state;
-        let nr = model.n_revolute;
-        let slider = model.slider();
-        let jw = &input.jacobians.gjm;
-
-        let target = trajectory.at(input.sensors.time);
-        let lambda = state.joint_positions[slider];
-        let w =
-            crate::dynamics::kinematics::ee_point(model, data) - data.joint_axis[slider] * lambda;
-        let e_w = pose_error(
-            &target.position,
-            &trajectory.orientation,
-            &w,
-            &data.rotation[model.joints.len()],
+    let target = trajectory.at(input.sensors.time);
+    let lambda = state.joint_positions[slider];
+    let w = control_point(model, data, state);
+    let e_w = pose_error(
+        &target.position,
+        &trajectory.orientation,
+        &w,
+        &data.rotation[model.n_joints],
+    );
+    let tracking = e_w * params.pose_gain;
+    let z = S::zero();
+    let feedforward = tracking
+        + Vector6::new(
+            target.velocity.x,
+            target.velocity.y,
+            target.velocity.z,
+            z,
+            z,
+            z,
         );
-        let mut desired_twist = e_w * self.pose_gain;
-        if self.velocity_feedforward {
-            desired_twist += Vector6::new(
-                target.velocity.x,
-                target.velocity.y,
-                target.velocity.z,
-                0.0,
-                0.0,
-                0.0,
-            );
-        }
-        let pinv = DampedPseudoInverse::new(jw, nr, self.dls_damping);
-        let thetad_cmd = pinv.apply(jw, nr, &desired_twist);
+    let ff = params.velocity_feedforward.gt(S::splat(0.5));
+    let desired_twist = Vector6::from_fn(|r, _| S::select(ff, feedforward[r], tracking[r]));
+    let thetad_cmd = input.pinv.apply(jw, nr, &desired_twist);
 
-        let mut command = Command::default();
-        for k in 0..nr {
-            command.explicit[k] = self.joint_gain * thetad_cmd[k];
-            command.damping[k] = self.joint_gain;
-        }
-        // Slider impedance about lambda0 = 0, lambdad0 = 0.
-        match self.sensor_ratio {
-            None => {
-                command.explicit[slider] = -self.stiffness * lambda;
-                command.damping[slider] = self.damping;
-            }
-            Some(ratio) => {
-                let f_ax = input.sensors.slider_axial_force;
-                command.explicit[slider] = ratio * (-self.stiffness * lambda + f_ax) - f_ax;
-                command.damping[slider] = ratio * self.damping;
-            }
-        }
-        command
+    let mut command = Command::default();
+    for k in 0..nr {
+        command.explicit[k] = params.joint_gain * thetad_cmd[k];
+        command.damping[k] = params.joint_gain;
     }
+    // Slider impedance about lambda0 = 0, lambdad0 = 0.
+    let position_only = -params.slider_stiffness * lambda;
+    let ratio = params.sensor_ratio;
+    let f_ax = input.sensors.slider_axial_force;
+    let with_sensor = ratio * (-params.slider_stiffness * lambda + f_ax) - f_ax;
+    let sensor = params.has_force_sensor.gt(S::splat(0.5));
+    command.explicit[slider] = S::select(sensor, with_sensor, position_only);
+    command.damping[slider] =
+        S::select(sensor, ratio * params.slider_damping, params.slider_damping);
+    command
 }

@@ -1,33 +1,38 @@
-//! The virtual trajectory of the EE (SPEC section 4): a rest-to-rest quintic along the approach
-//! line, constant orientation, and the dominant-direction frame A.
+//! The virtual trajectory of the EE: a rest-to-rest quintic along the approach line, constant
+//! orientation, and the dominant-direction frame A.
 
+use crate::real::Real;
 use nalgebra::{Matrix3, Vector3};
 
-#[derive(Clone, Debug)]
-pub struct Trajectory {
+#[derive(Clone, Debug, PartialEq)]
+pub struct Trajectory<S: Real = f64> {
     /// EE point at t = 0 [m].
-    pub start: Vector3<f64>,
+    pub start: Vector3<S>,
     /// Approach direction k_a (unit).
-    pub direction: Vector3<f64>,
+    pub direction: Vector3<S>,
     /// Travel g + p [m].
-    pub distance: f64,
+    pub distance: S,
     /// Approach duration T [s].
-    pub duration: f64,
+    pub duration: S,
     /// Desired EE orientation R0 (the initial one).
-    pub orientation: Matrix3<f64>,
+    pub orientation: Matrix3<S>,
     /// Dominant-direction frame A: columns x_A, y_A, z_A = k_a, in I.
-    pub frame: Matrix3<f64>,
+    pub frame: Matrix3<S>,
 }
+
+crate::impl_lanewise!(Trajectory {
+    lanes: [start, direction, distance, duration, orientation, frame],
+});
 
 /// Position, velocity and acceleration of the virtual EE point.
 #[derive(Clone, Copy, Debug)]
-pub struct TrajectoryPoint {
-    pub position: Vector3<f64>,
-    pub velocity: Vector3<f64>,
-    pub acceleration: Vector3<f64>,
+pub struct TrajectoryPoint<S: Real = f64> {
+    pub position: Vector3<S>,
+    pub velocity: Vector3<S>,
+    pub acceleration: Vector3<S>,
 }
 
-impl Trajectory {
+impl Trajectory<f64> {
     pub fn new(
         start: Vector3<f64>,
         orientation: Matrix3<f64>,
@@ -44,20 +49,31 @@ impl Trajectory {
             frame: dominant_frame(&direction),
         }
     }
+}
 
-    /// s(u) = 10u^3 - 15u^4 + 6u^5 and its derivatives in t.
-    pub fn at(&self, t: f64) -> TrajectoryPoint {
-        let u = (t / self.duration).clamp(0.0, 1.0);
-        let (s, ds, dds) = if t >= self.duration {
-            (1.0, 0.0, 0.0)
-        } else {
-            let u2 = u * u;
-            (
-                u2 * u * (10.0 - 15.0 * u + 6.0 * u2),
-                30.0 * u2 * (1.0 - 2.0 * u + u2) / self.duration,
-                60.0 * u * (1.0 - 3.0 * u + 2.0 * u2) / (self.duration * self.duration),
-            )
-        };
+impl<S: Real> Trajectory<S> {
+    /// s(u) = 10u^3 - 15u^4 + 6u^5 and its derivatives in t (at rest at s = 1 from t = T on).
+    #[inline(always)]
+    pub fn at(&self, t: S) -> TrajectoryPoint<S> {
+        let c = S::splat;
+        let u = (t / self.duration).clamp_to(c(0.0), c(1.0));
+        let after = t.ge(self.duration);
+        let u2 = u * u;
+        let s = S::select(
+            after,
+            c(1.0),
+            u2 * u * (c(10.0) - c(15.0) * u + c(6.0) * u2),
+        );
+        let ds = S::select(
+            after,
+            c(0.0),
+            c(30.0) * u2 * (c(1.0) - c(2.0) * u + u2) / self.duration,
+        );
+        let dds = S::select(
+            after,
+            c(0.0),
+            c(60.0) * u * (c(1.0) - c(3.0) * u + c(2.0) * u2) / (self.duration * self.duration),
+        );
         TrajectoryPoint {
             position: self.start + self.direction * (s * self.distance),
             velocity: self.direction * (ds * self.distance),

@@ -2,39 +2,55 @@
 
 use super::spatial::{Force, Inertia};
 use super::Data;
-use crate::model::RobotModel;
+use crate::model::Mechanism;
+use crate::real::Real;
 
 /// Fill `data.mass_matrix` (leading nv x nv block, both triangles) after
 /// [`forward_kinematics`](super::kinematics::forward_kinematics).
-pub fn crba(model: &RobotModel, data: &mut Data) {
-    let nj = model.joints.len();
+#[inline(always)]
+pub fn crba<S: Real>(model: &Mechanism<S>, data: &mut Data<S>) {
+    let nj = model.n_joints;
     // Composite inertias, tip to base (in I about the origin they simply add up).
-    let mut composite = Inertia::ZERO;
+    let mut composite = Inertia::zero();
     for b in (0..=nj).rev() {
         composite = composite.add(&data.inertia[b]);
         data.composite[b] = composite;
     }
-    let mut m = data.mass_matrix;
+    let base_subspace: [_; 6] = std::array::from_fn(|c| data.base_subspace(c));
+    let m = &mut data.mass_matrix;
     for j in 0..nj {
         // Joint j moves body j+1 and everything beyond it.
-        let f: Force = data.composite[j + 1].mul_motion(&data.motion_subspace[j]);
+        let f: Force<S> = data.composite[j + 1].mul_motion(&data.motion_subspace[j]);
         for k in 0..=j {
             let value = data.motion_subspace[k].dot(&f);
             m[6 + k][6 + j] = value;
             m[6 + j][6 + k] = value;
         }
-        let base = data.base_force(&f);
+        let base = base_force(&data.rotation[0], &data.position[0], &f);
         for (r, value) in base.iter().enumerate() {
             m[r][6 + j] = *value;
             m[6 + j][r] = *value;
         }
     }
     for c in 0..6 {
-        let f = data.composite[0].mul_motion(&data.base_subspace(c));
-        let base = data.base_force(&f);
+        let f = data.composite[0].mul_motion(&base_subspace[c]);
+        let base = base_force(&data.rotation[0], &data.position[0], &f);
         for r in 0..6 {
             m[r][c] = base[r];
         }
     }
-    data.mass_matrix = m;
+}
+
+/// [`Data::base_force`] on the base pose alone (so that the mass matrix can be borrowed
+/// mutably beside it).
+#[inline(always)]
+fn base_force<S: Real>(
+    rotation: &nalgebra::Matrix3<S>,
+    position: &nalgebra::Vector3<S>,
+    f: &Force<S>,
+) -> [S; 6] {
+    let rt = rotation.transpose();
+    let lin = rt * f.lin;
+    let ang = rt * (f.ang - position.cross(&f.lin));
+    [lin.x, lin.y, lin.z, ang.x, ang.y, ang.z]
 }

@@ -4,13 +4,14 @@
 use super::jacobian::{point_jacobian, PointJacobian};
 use super::spatial::Force;
 use super::{crba::crba, kinematics, linalg, rnea, Data, RobotState};
-use crate::model::{RobotModel, MAX_DOF};
+use crate::model::{Mechanism, MAX_DOF};
+use crate::real::Real;
 use nalgebra::Vector3;
 
 /// Generalized accelerations under generalized forces `tau` plus a world force `ee_force` at
 /// the EE point. Returns None where the mass matrix is not positive definite.
 pub fn forward_dynamics(
-    model: &RobotModel,
+    model: &Mechanism,
     data: &mut Data,
     state: &RobotState,
     tau: &[f64; MAX_DOF],
@@ -23,7 +24,7 @@ pub fn forward_dynamics(
     rnea::bias_forces(model, data, &state.velocity);
     let p = kinematics::ee_point(model, data);
     let mut jac: PointJacobian = [[0.0; MAX_DOF]; 6];
-    point_jacobian(data, model.joints.len(), &p, &mut jac);
+    point_jacobian(data, model.n_joints, &p, &mut jac);
     let mut rhs = [0.0; MAX_DOF];
     for i in 0..nv {
         rhs[i] = tau[i] - data.bias[i] + (0..3).map(|r| jac[r][i] * ee_force[r]).sum::<f64>();
@@ -38,9 +39,10 @@ pub fn forward_dynamics(
 
 /// Total momentum of the robot in I about the origin (linear, angular), after
 /// [`kinematics::forward_kinematics`] and [`kinematics::velocities`].
-pub fn robot_momentum(model: &RobotModel, data: &Data) -> Force {
-    let mut h = Force::ZERO;
-    for b in 0..=model.joints.len() {
+#[inline(always)]
+pub fn robot_momentum<S: Real>(model: &Mechanism<S>, data: &Data<S>) -> Force<S> {
+    let mut h = Force::zero();
+    for b in 0..=model.n_joints {
         h = h.add(&data.inertia[b].mul_motion(&data.twist[b]));
     }
     h

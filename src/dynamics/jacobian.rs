@@ -1,18 +1,25 @@
 //! Point Jacobians and the Generalized Jacobian Matrix (GJM) of a free-floating arm.
 
 use super::Data;
-use crate::model::{RobotModel, MAX_DOF, MAX_REVOLUTE};
+use crate::model::{Mechanism, MAX_DOF, MAX_REVOLUTE};
+use crate::real::{Mask, Real};
 use nalgebra::Vector3;
 
 /// A 6 x nv Jacobian of a point: rows 0..3 the point's linear velocity in I, rows 3..6 the
 /// body's angular velocity in I.
-pub type PointJacobian = [[f64; MAX_DOF]; 6];
+pub type PointJacobian<S = f64> = [[S; MAX_DOF]; 6];
 
 /// A 6 x n_revolute matrix (GJM and friends).
-pub type ArmMatrix = [[f64; MAX_REVOLUTE]; 6];
+pub type ArmMatrix<S = f64> = [[S; MAX_REVOLUTE]; 6];
 
 /// Jacobian of world point `point`, rigidly attached to body `body` (0 = base).
-pub fn point_jacobian(data: &Data, body: usize, point: &Vector3<f64>, jac: &mut PointJacobian) {
+#[inline(always)]
+pub fn point_jacobian<S: Real>(
+    data: &Data<S>,
+    body: usize,
+    point: &Vector3<S>,
+    jac: &mut PointJacobian<S>,
+) {
     for c in 0..6 {
         let s = data.base_subspace(c);
         put_column(jac, c, &s.point_velocity(point), &s.ang);
@@ -23,13 +30,13 @@ pub fn point_jacobian(data: &Data, body: usize, point: &Vector3<f64>, jac: &mut 
     }
     for c in 6 + body..MAX_DOF {
         for row in jac.iter_mut() {
-            row[c] = 0.0;
+            row[c] = S::zero();
         }
     }
 }
 
-#[inline]
-fn put_column(jac: &mut PointJacobian, c: usize, lin: &Vector3<f64>, ang: &Vector3<f64>) {
+#[inline(always)]
+fn put_column<S: Real>(jac: &mut PointJacobian<S>, c: usize, lin: &Vector3<S>, ang: &Vector3<S>) {
     for r in 0..3 {
         jac[r][c] = lin[r];
         jac[3 + r][c] = ang[r];
@@ -39,19 +46,23 @@ fn put_column(jac: &mut PointJacobian, c: usize, lin: &Vector3<f64>, ang: &Vecto
 /// Mbb^-1 Mb_theta (6 x n_revolute): the base motion that momentum conservation couples to a
 /// unit rate of each revolute joint (with a minus sign). `mbb_factor` receives the Cholesky
 /// factor of the base block Mbb, reused by callers. Needs `data.mass_matrix`.
-pub fn base_coupling(
-    model: &RobotModel,
-    data: &Data,
-    mbb_factor: &mut [[f64; 6]; 6],
-    coupling: &mut ArmMatrix,
+#[inline(always)]
+pub fn base_coupling<S: Real>(
+    model: &Mechanism<S>,
+    data: &Data<S>,
+    mbb_factor: &mut [[S; 6]; 6],
+    coupling: &mut ArmMatrix<S>,
 ) {
     for r in 0..6 {
         mbb_factor[r].copy_from_slice(&data.mass_matrix[r][..6]);
     }
     let ok = super::linalg::cholesky(mbb_factor, 6);
-    debug_assert!(ok, "the base block of the mass matrix is positive definite");
+    debug_assert!(
+        ok.all(),
+        "the base block of the mass matrix is positive definite"
+    );
     for j in 0..model.n_revolute {
-        let mut col = [0.0; 6];
+        let mut col = [S::zero(); 6];
         for r in 0..6 {
             col[r] = data.mass_matrix[r][6 + j];
         }
@@ -62,12 +73,13 @@ pub fn base_coupling(
     }
 }
 
-/// The GJM over the revolute joints: J_D = J_theta - J_b Mbb^-1 Mb_theta (SPEC section 5).
-pub fn generalized_jacobian(
-    model: &RobotModel,
-    jac: &PointJacobian,
-    coupling: &ArmMatrix,
-    gjm: &mut ArmMatrix,
+/// The GJM over the revolute joints: J_D = J_theta - J_b Mbb^-1 Mb_theta.
+#[inline(always)]
+pub fn generalized_jacobian<S: Real>(
+    model: &Mechanism<S>,
+    jac: &PointJacobian<S>,
+    coupling: &ArmMatrix<S>,
+    gjm: &mut ArmMatrix<S>,
 ) {
     let nr = model.n_revolute;
     for r in 0..6 {

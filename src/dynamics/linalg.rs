@@ -2,20 +2,24 @@
 //! step's matrices have a size fixed by the model, so nothing is allocated. Written as plain
 //! loops so that the WGSL kernels can mirror them line for line.
 
+use crate::real::{Mask, Real};
+
 /// In-place Cholesky factorisation A = L L^T of the leading `n x n` block (lower triangle holds
-/// L on return). Returns false where A is not positive definite.
-pub fn cholesky<const N: usize>(a: &mut [[f64; N]; N], n: usize) -> bool {
+/// L on return). The mask is clear in the lanes where A is not positive definite; there the
+/// factor is garbage (a unit pivot replaces the bad one so that the other lanes go on).
+#[inline(always)]
+pub fn cholesky<S: Real, const N: usize>(a: &mut [[S; N]; N], n: usize) -> S::Mask {
+    let mut ok = S::Mask::splat(true);
     for j in 0..n {
         let mut d = a[j][j];
         for k in 0..j {
             d -= a[j][k] * a[j][k];
         }
-        if d <= 0.0 || !d.is_finite() {
-            return false;
-        }
-        let d = d.sqrt();
+        let bad = d.le(S::zero()).or(d.is_finite().not());
+        ok = ok.and(bad.not());
+        let d = S::select(bad, S::one(), d).sqrt();
         a[j][j] = d;
-        let inv = 1.0 / d;
+        let inv = S::one() / d;
         for i in j + 1..n {
             let mut s = a[i][j];
             for k in 0..j {
@@ -24,11 +28,12 @@ pub fn cholesky<const N: usize>(a: &mut [[f64; N]; N], n: usize) -> bool {
             a[i][j] = s * inv;
         }
     }
-    true
+    ok
 }
 
 /// Solve L L^T x = b in place, L from [`cholesky`].
-pub fn cholesky_solve<const N: usize>(l: &[[f64; N]; N], n: usize, b: &mut [f64; N]) {
+#[inline(always)]
+pub fn cholesky_solve<S: Real, const N: usize>(l: &[[S; N]; N], n: usize, b: &mut [S; N]) {
     for i in 0..n {
         let mut s = b[i];
         for k in 0..i {
@@ -42,6 +47,44 @@ pub fn cholesky_solve<const N: usize>(l: &[[f64; N]; N], n: usize, b: &mut [f64;
             s -= l[k][i] * b[k];
         }
         b[i] = s / l[i][i];
+    }
+}
+
+/// Eigenvalues of the leading `n x n` block of the symmetric `a` by cyclic Jacobi rotations
+/// (a fixed number of sweeps, so that every lane does the same work; the off-diagonal part
+/// shrinks quadratically, and 10 sweeps reach rounding level for the 6 x 6 matrices here).
+/// `a` is overwritten; the eigenvalues are its diagonal on return.
+#[inline(always)]
+pub fn symmetric_eigenvalues<S: Real, const N: usize>(a: &mut [[S; N]; N], n: usize) {
+    const SWEEPS: usize = 10;
+    let zero = S::zero();
+    let one = S::one();
+    for _ in 0..SWEEPS {
+        for p in 0..n {
+            for q in p + 1..n {
+                let apq = a[p][q];
+                let skip = apq.eq_mask(zero);
+                // The rotation that zeroes a[p][q] (Golub and Van Loan, algorithm 8.4.1).
+                let theta = (a[q][q] - a[p][p]) / (S::splat(2.0) * S::select(skip, one, apq));
+                let t = S::select(theta.lt(zero), -one, one)
+                    / (theta.abs() + (theta * theta + one).sqrt());
+                let t = S::select(skip.or(theta.is_finite().not()), zero, t);
+                let c = one / (t * t + one).sqrt();
+                let s = t * c;
+                for k in 0..n {
+                    let akp = a[k][p];
+                    let akq = a[k][q];
+                    a[k][p] = c * akp - s * akq;
+                    a[k][q] = s * akp + c * akq;
+                }
+                for k in 0..n {
+                    let apk = a[p][k];
+                    let aqk = a[q][k];
+                    a[p][k] = c * apk - s * aqk;
+                    a[q][k] = s * apk + c * aqk;
+                }
+            }
+        }
     }
 }
 
@@ -72,5 +115,44 @@ mod tests {
     fn cholesky_refuses_an_indefinite_matrix() {
         let mut a = [[1.0, 2.0], [2.0, 1.0]];
         assert!(!cholesky(&mut a, 2));
+    }
+
+    #[test]
+    fn jacobi_eigenvalues_match_nalgebra() {
+        let mut s = 12345u64;
+        let mut next = || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for _ in 0..50 {
+            // J J^T of a random 6 x 7 matrix with a spread of scales, as the GJM gives.
+            let j = nalgebra::SMatrix::<f64, 6, 7>::from_fn(|r, _| {
+                next() * 10f64.powf(r as f64 * 0.4 - 1.0)
+            });
+            let m = j * j.transpose();
+            let mut a = [[0.0; 6]; 6];
+            for r in 0..6 {
+                for c in 0..6 {
+                    a[r][c] = m[(r, c)];
+                }
+            }
+            symmetric_eigenvalues(&mut a, 6);
+            let mut ours: Vec<f64> = (0..6).map(|k| a[k][k]).collect();
+            ours.sort_by(f64::total_cmp);
+            let mut theirs: Vec<f64> = m.symmetric_eigenvalues().iter().copied().collect();
+            theirs.sort_by(f64::total_cmp);
+            let scale = theirs[5];
+            for k in 0..6 {
+                assert!(
+                    (ours[k] - theirs[k]).abs() < 1e-13 * scale,
+                    "{ours:?} {theirs:?}"
+                );
+            }
+            // The condition number, the quantity the simulator uses, to 1e-9 relative.
+            let cond = |e: &[f64]| (e[5] / e[0]).sqrt();
+            assert!((cond(&ours) / cond(&theirs) - 1.0).abs() < 1e-9);
+        }
     }
 }

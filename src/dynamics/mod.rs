@@ -1,6 +1,7 @@
-//! Floating-base rigid-body dynamics on the f64 reference path. One algorithm per file, each a
-//! function of the immutable [`RobotModel`](crate::model::RobotModel) and a per-instance
-//! [`Data`] scratch; nothing here allocates.
+//! Floating-base rigid-body dynamics. One algorithm per file, each a function of the immutable
+//! [`Mechanism`](crate::model::Mechanism) and a per-instance [`Data`] scratch, generic over the
+//! scalar ([`Real`](crate::real::Real): `f64` for the reference, lanes for the batch backend);
+//! nothing here allocates.
 //!
 //! Generalized velocity layout (Pinocchio's free-flyer convention): `v[0..3]` base linear velocity
 //! of the base frame origin (the base CoM) in the base frame, `v[3..6]` base angular velocity in

@@ -3,15 +3,17 @@
 
 use super::spatial::{Force, Motion};
 use super::Data;
-use crate::model::{RobotModel, MAX_DOF};
+use crate::model::{Mechanism, MAX_DOF};
+use crate::real::Real;
 
 /// Fill `data.bias` with b(q, v) (zero acceleration, no gravity) after
 /// [`forward_kinematics`](super::kinematics::forward_kinematics) and
 /// [`velocities`](super::kinematics::velocities).
-pub fn bias_forces(model: &RobotModel, data: &mut Data, velocity: &[f64; MAX_DOF]) {
-    let nj = model.joints.len();
+#[inline(always)]
+pub fn bias_forces<S: Real>(model: &Mechanism<S>, data: &mut Data<S>, velocity: &[S; MAX_DOF]) {
+    let nj = model.n_joints;
     // The base's spatial acceleration is S_base * vdot_base (dS_base/dt * v_base vanishes in I).
-    let mut accel = Motion::ZERO;
+    let mut accel = Motion::zero();
     let v0 = data.twist[0];
     data.force[0] = v0.cross_force(&data.inertia[0].mul_motion(&v0));
     for i in 0..nj {
@@ -22,7 +24,7 @@ pub fn bias_forces(model: &RobotModel, data: &mut Data, velocity: &[f64; MAX_DOF
             .mul_motion(&accel)
             .add(&vi.cross_force(&inertia.mul_motion(&vi)));
     }
-    let mut subtree = Force::ZERO;
+    let mut subtree = Force::zero();
     for i in (0..nj).rev() {
         subtree = subtree.add(&data.force[i + 1]);
         data.bias[6 + i] = data.motion_subspace[i].dot(&subtree);
@@ -34,7 +36,8 @@ pub fn bias_forces(model: &RobotModel, data: &mut Data, velocity: &[f64; MAX_DOF
 
 /// Add to `tau` the generalized force of wrench `f` (in I about the origin) acting on body
 /// `body` (0 = base, i+1 = the body of joint i).
-pub fn add_wrench(data: &Data, body: usize, f: &Force, tau: &mut [f64; MAX_DOF]) {
+#[inline(always)]
+pub fn add_wrench<S: Real>(data: &Data<S>, body: usize, f: &Force<S>, tau: &mut [S; MAX_DOF]) {
     let base = data.base_force(f);
     for r in 0..6 {
         tau[r] += base[r];

@@ -1,50 +1,79 @@
 //! Spatial (6D) algebra in Featherstone's names, all vectors expressed in the inertial frame I
-//! and taken about I's origin.
+//! and taken about I's origin, generic over the scalar ([`Real`]).
 //!
 //! Ordering follows Pinocchio: a motion vector is (linear, angular) = (v_O, omega), where v_O is
 //! the velocity of the body point that currently sits at I's origin; a force vector is
 //! (force, moment about the origin) = (f, n_O). With everything in one frame about one point,
 //! composite inertias are plain sums and no spatial transforms are needed along a serial chain.
 
+use crate::real::Real;
 use nalgebra::{Matrix3, Vector3};
 
 /// A spatial motion vector (twist or spatial acceleration) in I about I's origin.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct Motion {
+pub struct Motion<S: Real = f64> {
     /// Linear part [m/s]: velocity of the body point at I's origin.
-    pub lin: Vector3<f64>,
+    pub lin: Vector3<S>,
     /// Angular part [rad/s].
-    pub ang: Vector3<f64>,
+    pub ang: Vector3<S>,
 }
 
 /// A spatial force vector (wrench) in I about I's origin.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct Force {
+pub struct Force<S: Real = f64> {
     /// Force [N].
-    pub lin: Vector3<f64>,
+    pub lin: Vector3<S>,
     /// Moment about I's origin [N m].
-    pub ang: Vector3<f64>,
+    pub ang: Vector3<S>,
 }
 
-impl Motion {
-    pub const ZERO: Motion = Motion {
-        lin: Vector3::new(0.0, 0.0, 0.0),
-        ang: Vector3::new(0.0, 0.0, 0.0),
-    };
+/// The zero vector.
+#[inline(always)]
+pub fn zero3<S: Real>() -> Vector3<S> {
+    Vector3::new(S::zero(), S::zero(), S::zero())
+}
 
-    pub fn new(lin: Vector3<f64>, ang: Vector3<f64>) -> Self {
+/// Euclidean norm of a 3-vector.
+#[inline(always)]
+pub fn norm3<S: Real>(v: &Vector3<S>) -> S {
+    v.dot(v).sqrt()
+}
+
+/// A vector of `f64` constants in every lane.
+#[inline(always)]
+pub fn splat3<S: Real>(v: &Vector3<f64>) -> Vector3<S> {
+    v.map(S::splat)
+}
+
+/// A matrix of `f64` constants in every lane.
+#[inline(always)]
+pub fn splat33<S: Real>(m: &Matrix3<f64>) -> Matrix3<S> {
+    m.map(S::splat)
+}
+
+impl<S: Real> Motion<S> {
+    #[inline(always)]
+    pub fn zero() -> Self {
+        Motion {
+            lin: zero3(),
+            ang: zero3(),
+        }
+    }
+
+    #[inline(always)]
+    pub fn new(lin: Vector3<S>, ang: Vector3<S>) -> Self {
         Self { lin, ang }
     }
 
     /// Velocity of the world point `p` moving with this twist.
-    #[inline]
-    pub fn point_velocity(&self, p: &Vector3<f64>) -> Vector3<f64> {
+    #[inline(always)]
+    pub fn point_velocity(&self, p: &Vector3<S>) -> Vector3<S> {
         self.lin + self.ang.cross(p)
     }
 
     /// Featherstone's motion cross product `self x m` (crm).
-    #[inline]
-    pub fn cross_motion(&self, m: &Motion) -> Motion {
+    #[inline(always)]
+    pub fn cross_motion(&self, m: &Motion<S>) -> Motion<S> {
         Motion {
             lin: self.ang.cross(&m.lin) + self.lin.cross(&m.ang),
             ang: self.ang.cross(&m.ang),
@@ -52,8 +81,8 @@ impl Motion {
     }
 
     /// Featherstone's force cross product `self x* f` (crf).
-    #[inline]
-    pub fn cross_force(&self, f: &Force) -> Force {
+    #[inline(always)]
+    pub fn cross_force(&self, f: &Force<S>) -> Force<S> {
         Force {
             lin: self.ang.cross(&f.lin),
             ang: self.ang.cross(&f.ang) + self.lin.cross(&f.lin),
@@ -61,21 +90,21 @@ impl Motion {
     }
 
     /// The power pairing `m . f`.
-    #[inline]
-    pub fn dot(&self, f: &Force) -> f64 {
+    #[inline(always)]
+    pub fn dot(&self, f: &Force<S>) -> S {
         self.lin.dot(&f.lin) + self.ang.dot(&f.ang)
     }
 
-    #[inline]
-    pub fn scale(&self, s: f64) -> Motion {
+    #[inline(always)]
+    pub fn scale(&self, s: S) -> Motion<S> {
         Motion {
             lin: self.lin * s,
             ang: self.ang * s,
         }
     }
 
-    #[inline]
-    pub fn add(&self, m: &Motion) -> Motion {
+    #[inline(always)]
+    pub fn add(&self, m: &Motion<S>) -> Motion<S> {
         Motion {
             lin: self.lin + m.lin,
             ang: self.ang + m.ang,
@@ -83,23 +112,33 @@ impl Motion {
     }
 }
 
-impl Force {
-    pub const ZERO: Force = Force {
+impl Motion<f64> {
+    pub const ZERO: Motion<f64> = Motion {
         lin: Vector3::new(0.0, 0.0, 0.0),
         ang: Vector3::new(0.0, 0.0, 0.0),
     };
+}
+
+impl<S: Real> Force<S> {
+    #[inline(always)]
+    pub fn zero() -> Self {
+        Force {
+            lin: zero3(),
+            ang: zero3(),
+        }
+    }
 
     /// The wrench of a pure force `f` acting at world point `p`.
-    #[inline]
-    pub fn at_point(f: &Vector3<f64>, p: &Vector3<f64>) -> Force {
+    #[inline(always)]
+    pub fn at_point(f: &Vector3<S>, p: &Vector3<S>) -> Force<S> {
         Force {
             lin: *f,
             ang: p.cross(f),
         }
     }
 
-    #[inline]
-    pub fn add(&self, f: &Force) -> Force {
+    #[inline(always)]
+    pub fn add(&self, f: &Force<S>) -> Force<S> {
         Force {
             lin: self.lin + f.lin,
             ang: self.ang + f.ang,
@@ -107,28 +146,39 @@ impl Force {
     }
 }
 
+impl Force<f64> {
+    pub const ZERO: Force<f64> = Force {
+        lin: Vector3::new(0.0, 0.0, 0.0),
+        ang: Vector3::new(0.0, 0.0, 0.0),
+    };
+}
+
 /// A rigid-body spatial inertia in I about I's origin, stored as mass, first moment of mass
 /// `h = m c` and rotational inertia about the origin. Sums of these are composite inertias.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct Inertia {
+pub struct Inertia<S: Real = f64> {
     /// Mass [kg].
-    pub mass: f64,
+    pub mass: S,
     /// First moment of mass m c [kg m], c the centre of mass in I.
-    pub first_moment: Vector3<f64>,
+    pub first_moment: Vector3<S>,
     /// Rotational inertia about I's origin [kg m^2].
-    pub rotational: Matrix3<f64>,
+    pub rotational: Matrix3<S>,
 }
 
-impl Inertia {
-    pub const ZERO: Inertia = Inertia {
-        mass: 0.0,
-        first_moment: Vector3::new(0.0, 0.0, 0.0),
-        rotational: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
-    };
+impl<S: Real> Inertia<S> {
+    #[inline(always)]
+    pub fn zero() -> Self {
+        Inertia {
+            mass: S::zero(),
+            first_moment: zero3(),
+            rotational: Matrix3::from_element(S::zero()),
+        }
+    }
 
     /// A body of mass `mass` with centre of mass `com` (in I) and inertia `inertia_com` about its
     /// centre of mass (in I's axes).
-    pub fn from_body(mass: f64, com: &Vector3<f64>, inertia_com: &Matrix3<f64>) -> Self {
+    #[inline(always)]
+    pub fn from_body(mass: S, com: &Vector3<S>, inertia_com: &Matrix3<S>) -> Self {
         let c2 = com.dot(com);
         let parallel_axis = Matrix3::from_diagonal_element(c2) - com * com.transpose();
         Inertia {
@@ -139,16 +189,16 @@ impl Inertia {
     }
 
     /// `I m`: the momentum of a body moving with twist `m`.
-    #[inline]
-    pub fn mul_motion(&self, m: &Motion) -> Force {
+    #[inline(always)]
+    pub fn mul_motion(&self, m: &Motion<S>) -> Force<S> {
         Force {
             lin: m.lin * self.mass + m.ang.cross(&self.first_moment),
             ang: self.first_moment.cross(&m.lin) + self.rotational * m.ang,
         }
     }
 
-    #[inline]
-    pub fn add(&self, o: &Inertia) -> Inertia {
+    #[inline(always)]
+    pub fn add(&self, o: &Inertia<S>) -> Inertia<S> {
         Inertia {
             mass: self.mass + o.mass,
             first_moment: self.first_moment + o.first_moment,
@@ -157,19 +207,148 @@ impl Inertia {
     }
 
     /// Centre of mass [m] in I.
-    pub fn com(&self) -> Vector3<f64> {
+    #[inline(always)]
+    pub fn com(&self) -> Vector3<S> {
         self.first_moment / self.mass
     }
 }
 
+impl Inertia<f64> {
+    pub const ZERO: Inertia<f64> = Inertia {
+        mass: 0.0,
+        first_moment: Vector3::new(0.0, 0.0, 0.0),
+        rotational: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+    };
+}
+
 /// The skew-symmetric matrix of `v`, so that `skew(v) * w == v x w`.
-pub fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
-    Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
+pub fn skew<S: Real>(v: &Vector3<S>) -> Matrix3<S> {
+    let z = S::zero();
+    Matrix3::new(z, -v.z, v.y, v.z, z, -v.x, -v.y, v.x, z)
+}
+
+/// The rotation by `angle` about the unit `axis` (Rodrigues' formula, written as nalgebra's
+/// `Rotation3::from_axis_angle` writes it).
+#[inline(always)]
+pub fn axis_angle_rotation<S: Real>(axis: &Vector3<S>, angle: S) -> Matrix3<S> {
+    let (sin, cos) = angle.sin_cos();
+    let (ux, uy, uz) = (axis.x, axis.y, axis.z);
+    let (sqx, sqy, sqz) = (ux * ux, uy * uy, uz * uz);
+    let one = S::one();
+    let one_m_cos = one - cos;
+    Matrix3::new(
+        sqx + (one - sqx) * cos,
+        ux * uy * one_m_cos - uz * sin,
+        ux * uz * one_m_cos + uy * sin,
+        ux * uy * one_m_cos + uz * sin,
+        sqy + (one - sqy) * cos,
+        uy * uz * one_m_cos - ux * sin,
+        ux * uz * one_m_cos - uy * sin,
+        uy * uz * one_m_cos + ux * sin,
+        sqz + (one - sqz) * cos,
+    )
+}
+
+/// A unit quaternion (w, x, y, z) over [`Real`]: the attitudes of base and target.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Quat<S: Real = f64> {
+    pub w: S,
+    pub x: S,
+    pub y: S,
+    pub z: S,
+}
+
+impl<S: Real> Quat<S> {
+    #[inline(always)]
+    pub fn identity() -> Self {
+        Quat {
+            w: S::one(),
+            x: S::zero(),
+            y: S::zero(),
+            z: S::zero(),
+        }
+    }
+
+    /// The Hamilton product `self * o`.
+    #[inline(always)]
+    pub fn mul(&self, o: &Quat<S>) -> Quat<S> {
+        Quat {
+            w: self.w * o.w - self.x * o.x - self.y * o.y - self.z * o.z,
+            x: self.w * o.x + self.x * o.w + self.y * o.z - self.z * o.y,
+            y: self.w * o.y - self.x * o.z + self.y * o.w + self.z * o.x,
+            z: self.w * o.z + self.x * o.y - self.y * o.x + self.z * o.w,
+        }
+    }
+
+    /// The rotation by the rotation vector `v` (angle |v| about v / |v|; identity for v = 0).
+    #[inline(always)]
+    pub fn from_scaled_axis(v: &Vector3<S>) -> Quat<S> {
+        let angle = norm3(v);
+        let (s, c) = (angle * S::splat(0.5)).sin_cos();
+        let zero = angle.eq_mask(S::zero());
+        // s / angle is NaN at angle 0: the identity is selected there.
+        let k = s / angle;
+        Quat {
+            w: S::select(zero, S::one(), c),
+            x: S::select(zero, S::zero(), v.x * k),
+            y: S::select(zero, S::zero(), v.y * k),
+            z: S::select(zero, S::zero(), v.z * k),
+        }
+    }
+
+    /// This quaternion divided by its norm.
+    #[inline(always)]
+    pub fn normalized(&self) -> Quat<S> {
+        let n = (self.w * self.w + self.x * self.x + self.y * self.y + self.z * self.z).sqrt();
+        Quat {
+            w: self.w / n,
+            x: self.x / n,
+            y: self.y / n,
+            z: self.z / n,
+        }
+    }
+
+    /// The rotation matrix (body axes into I).
+    #[inline(always)]
+    pub fn to_rotation_matrix(&self) -> Matrix3<S> {
+        let (w, x, y, z) = (self.w, self.x, self.y, self.z);
+        let two = S::splat(2.0);
+        let one = S::one();
+        let (xx, yy, zz) = (x * x, y * y, z * z);
+        let (xy, xz, yz) = (x * y, x * z, y * z);
+        let (wx, wy, wz) = (w * x, w * y, w * z);
+        Matrix3::new(
+            one - two * (yy + zz),
+            two * (xy - wz),
+            two * (xz + wy),
+            two * (xy + wz),
+            one - two * (xx + zz),
+            two * (yz - wx),
+            two * (xz - wy),
+            two * (yz + wx),
+            one - two * (xx + yy),
+        )
+    }
+}
+
+crate::impl_lanewise!(Quat {
+    lanes: [w, x, y, z]
+});
+crate::impl_lanewise!(Motion { lanes: [lin, ang] });
+
+impl Quat<f64> {
+    /// As a nalgebra unit quaternion.
+    pub fn to_unit_quaternion(&self) -> nalgebra::UnitQuaternion<f64> {
+        nalgebra::UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(
+            self.w, self.x, self.y, self.z,
+        ))
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nalgebra::{Rotation3, Unit, UnitQuaternion};
 
     #[test]
     fn inertia_momentum_matches_point_mass_sum() {
@@ -195,5 +374,24 @@ mod tests {
         let lhs = v.cross_motion(&m).dot(&f);
         let rhs = -m.dot(&v.cross_force(&f));
         assert!((lhs - rhs).abs() < 1e-14);
+    }
+
+    #[test]
+    fn rotations_agree_with_nalgebra() {
+        let axis = Vector3::new(0.2, -0.5, 0.8).normalize();
+        for &angle in &[0.0, 1e-7, 0.4, -2.9, 7.0] {
+            let ours = axis_angle_rotation(&axis, angle);
+            let theirs = Rotation3::from_axis_angle(&Unit::new_unchecked(axis), angle);
+            assert!((ours - theirs.matrix()).norm() < 1e-15, "{angle}");
+            let v = axis * angle;
+            let q = Quat::from_scaled_axis(&v);
+            let nq = UnitQuaternion::from_scaled_axis(v);
+            assert!((q.to_rotation_matrix() - nq.to_rotation_matrix().matrix()).norm() < 1e-14);
+            let p = Quat::from_scaled_axis(&Vector3::new(0.3, 0.1, -0.2));
+            let np = UnitQuaternion::from_scaled_axis(Vector3::new(0.3, 0.1, -0.2));
+            let pq = p.mul(&q).to_rotation_matrix();
+            let miss = (pq - (np * nq).to_rotation_matrix().matrix()).norm();
+            assert!(miss < 1e-14, "{angle}: {miss:e}");
+        }
     }
 }

@@ -2,7 +2,10 @@
 //! joints followed by one prismatic compliant stage (the "slider") whose body is the end-effector
 //! sphere. Loaded once from a URDF (see [`urdf`]) and shared read-only by every instance.
 
+pub mod mechanism;
 pub mod urdf;
+
+pub use mechanism::Mechanism;
 
 use nalgebra::{Matrix3, Vector3};
 

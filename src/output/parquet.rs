@@ -542,10 +542,9 @@ mod tests {
 
     #[test]
     fn runs_from_metrics_columns() {
-        use crate::sim::metrics::MetricsAccumulator;
         let dir = test_dir("runs-metrics");
         let path = dir.join("runs.parquet");
-        let m = MetricsAccumulator::new(0.1).metrics;
+        let m = crate::sim::metrics::RunMetrics::empty(0.1);
         let rows = vec![m.columns(7), m.columns(7)];
         write_runs(&path, &rows).unwrap();
         let df = read_table(&path).unwrap();

@@ -1,80 +1,111 @@
-//! Sphere-sphere contact between the EE sphere and the target (SPEC section 3): Hunt-Crossley
-//! normal force, never pulling, and an optional regularised Coulomb friction.
+//! Sphere-sphere contact between the EE sphere and the target: Hunt-Crossley normal force,
+//! never pulling, and an optional regularised Coulomb friction.
 
+use crate::dynamics::spatial::{norm3, zero3};
+use crate::real::{Mask, Real};
 use nalgebra::Vector3;
 
 /// Contact law parameters.
-#[derive(Clone, Copy, Debug)]
-pub struct ContactLaw {
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ContactLaw<S: Real = f64> {
     /// k [N/m^1.5].
-    pub stiffness: f64,
+    pub stiffness: S,
     /// alpha [s/m].
-    pub damping: f64,
+    pub damping: S,
     /// mu.
-    pub friction: f64,
+    pub friction: S,
     /// v_eps [m/s].
-    pub friction_velocity: f64,
+    pub friction_velocity: S,
 }
+
+crate::impl_lanewise!(ContactLaw {
+    lanes: [stiffness, damping, friction, friction_velocity],
+});
 
 /// Kinematic state of one sphere.
 #[derive(Clone, Copy, Debug)]
-pub struct Sphere {
+pub struct Sphere<S: Real = f64> {
     /// Centre [m].
-    pub centre: Vector3<f64>,
+    pub centre: Vector3<S>,
     /// Centre velocity [m/s].
-    pub velocity: Vector3<f64>,
+    pub velocity: Vector3<S>,
     /// Angular velocity [rad/s].
-    pub angular_velocity: Vector3<f64>,
+    pub angular_velocity: Vector3<S>,
     /// Radius [m].
-    pub radius: f64,
+    pub radius: S,
 }
 
 /// The contact at one instant.
-#[derive(Clone, Copy, Debug, Default)]
-pub struct Contact {
+#[derive(Clone, Copy, Debug)]
+pub struct Contact<S: Real = f64> {
     /// The spheres overlap (penetration > 0).
-    pub active: bool,
+    pub active: S::Mask,
     /// Penetration delta [m] (negative: the gap).
-    pub penetration: f64,
+    pub penetration: S,
     /// Unit normal from the EE toward the target.
-    pub normal: Vector3<f64>,
+    pub normal: Vector3<S>,
     /// Contact point [m] (middle of the overlap on the line of centres).
-    pub point: Vector3<f64>,
+    pub point: Vector3<S>,
     /// Force on the target [N]; the EE gets its opposite at the same point.
-    pub force_on_target: Vector3<f64>,
+    pub force_on_target: Vector3<S>,
     /// Normal force magnitude F_n [N].
-    pub normal_force: f64,
+    pub normal_force: S,
 }
 
-/// Evaluate the contact between the EE sphere `ee` and the target sphere `target`.
-pub fn sphere_sphere(law: &ContactLaw, ee: &Sphere, target: &Sphere) -> Contact {
+impl<S: Real> Contact<S> {
+    /// No contact: `penetration` is minus infinity, no force.
+    pub fn none() -> Self {
+        Contact {
+            active: S::Mask::splat(false),
+            penetration: S::splat(f64::NEG_INFINITY),
+            normal: zero3(),
+            point: zero3(),
+            force_on_target: zero3(),
+            normal_force: S::zero(),
+        }
+    }
+}
+
+/// Evaluate the contact between the EE sphere `ee` and the target sphere `target`, in the lanes
+/// of `enabled` (elsewhere: no contact).
+#[inline(always)]
+pub fn sphere_sphere<S: Real>(
+    law: &ContactLaw<S>,
+    ee: &Sphere<S>,
+    target: &Sphere<S>,
+    enabled: S::Mask,
+) -> Contact<S> {
+    let zero = S::zero();
     let d = target.centre - ee.centre;
-    let distance = d.norm();
+    let distance = norm3(&d);
     let normal = d / distance;
     let penetration = ee.radius + target.radius - distance;
-    if penetration <= 0.0 {
-        return Contact {
-            penetration,
-            normal,
-            ..Contact::default()
-        };
-    }
+    let active = penetration.gt(zero).and(enabled);
     let approach_rate = -(target.velocity - ee.velocity).dot(&normal);
-    let normal_force =
-        (law.stiffness * penetration.powf(1.5) * (1.0 + law.damping * approach_rate)).max(0.0);
-    let point = ee.centre + normal * (ee.radius - 0.5 * penetration);
-    let mut force_on_target = normal * normal_force;
-    if law.friction > 0.0 && normal_force > 0.0 {
-        let v_target = target.velocity + target.angular_velocity.cross(&(point - target.centre));
-        let v_ee = ee.velocity + ee.angular_velocity.cross(&(point - ee.centre));
-        let slip = v_target - v_ee;
-        let tangential = slip - normal * slip.dot(&normal);
-        force_on_target -= tangential
-            * (law.friction * normal_force / tangential.norm().max(law.friction_velocity));
-    }
+    // delta^1.5 as delta sqrt(delta); the max also clears the lanes out of contact, where
+    // sqrt of a negative delta is NaN.
+    let depth = S::select(active, penetration, zero);
+    let normal_force = S::select(
+        active,
+        (law.stiffness * (depth * depth.sqrt()) * (S::one() + law.damping * approach_rate))
+            .max(zero),
+        zero,
+    );
+    let point = ee.centre + normal * (ee.radius - S::splat(0.5) * penetration);
+    let normal_part = normal * normal_force;
+    // Friction where mu > 0 and the normal force is positive.
+    let v_target = target.velocity + target.angular_velocity.cross(&(point - target.centre));
+    let v_ee = ee.velocity + ee.angular_velocity.cross(&(point - ee.centre));
+    let slip = v_target - v_ee;
+    let tangential = slip - normal * slip.dot(&normal);
+    let gain = law.friction * normal_force / norm3(&tangential).max(law.friction_velocity);
+    let rubbing = law.friction.gt(zero).and(normal_force.gt(zero));
+    let with_friction = normal_part - tangential * gain;
+    let force_on_target =
+        Vector3::from_fn(|r, _| S::select(rubbing, with_friction[r], normal_part[r]));
     Contact {
-        active: true,
-        penetration,
+        active,
+        penetration: S::select(enabled, penetration, S::splat(f64::NEG_INFINITY)),
         normal,
         point,
         force_on_target,
@@ -105,18 +136,39 @@ mod tests {
     #[test]
     fn hunt_crossley_force_pushes_the_target_away() {
         // 1 mm overlap, EE approaching at 0.1 m/s: F = k d^1.5 (1 + alpha 0.1).
-        let c = sphere_sphere(&LAW, &sphere(0.0, 0.1, 0.05), &sphere(0.549, 0.0, 0.5));
+        let c = sphere_sphere(
+            &LAW,
+            &sphere(0.0, 0.1, 0.05),
+            &sphere(0.549, 0.0, 0.5),
+            true,
+        );
         let expected = 1e6 * 0.001f64.powf(1.5) * (1.0 + 0.3 * 0.1);
         assert!(c.active);
+        assert!(
+            !sphere_sphere(
+                &LAW,
+                &sphere(0.0, 0.1, 0.05),
+                &sphere(0.549, 0.0, 0.5),
+                false
+            )
+            .active
+        );
         assert!((c.normal_force - expected).abs() < 1e-9 * expected);
         assert!((c.force_on_target.x - expected).abs() < 1e-9 * expected);
     }
 
     #[test]
     fn no_force_when_apart_and_never_pulling() {
-        assert!(!sphere_sphere(&LAW, &sphere(0.0, 0.0, 0.05), &sphere(0.56, 0.0, 0.5)).active);
+        assert!(
+            !sphere_sphere(&LAW, &sphere(0.0, 0.0, 0.05), &sphere(0.56, 0.0, 0.5), true).active
+        );
         // Separating at 10 m/s: 1 + alpha * (-10) < 0, the force clamps to zero.
-        let c = sphere_sphere(&LAW, &sphere(0.0, -10.0, 0.05), &sphere(0.549, 0.0, 0.5));
+        let c = sphere_sphere(
+            &LAW,
+            &sphere(0.0, -10.0, 0.05),
+            &sphere(0.549, 0.0, 0.5),
+            true,
+        );
         assert_eq!(c.normal_force, 0.0);
     }
 
@@ -128,7 +180,7 @@ mod tests {
         };
         let mut target = sphere(0.549, 0.0, 0.5);
         target.velocity.y = 0.01;
-        let c = sphere_sphere(&law, &sphere(0.0, 0.0, 0.05), &target);
+        let c = sphere_sphere(&law, &sphere(0.0, 0.0, 0.05), &target, true);
         assert!(c.force_on_target.y < 0.0);
         assert!((c.force_on_target.y.abs() - 0.5 * c.normal_force).abs() < 1e-9 * c.normal_force);
     }

@@ -1,313 +1,511 @@
-//! The step (SPEC section 7): semi-implicit (symplectic) Euler on the floating-base robot and
-//! the target, with the controllers' large velocity gains integrated implicitly:
-//! (M + dt C) a = f - C v, v+ = v + dt a, q+ = q (+) dt v+. Contact, end stops and every other
-//! force are explicit, evaluated at the start of the step.
+//! The step: semi-implicit (symplectic) Euler on the floating-base robot and the target, with
+//! the controllers' large velocity gains integrated implicitly: (M + dt C) a = f - C v,
+//! v+ = v + dt a, q+ = q (+) dt v+. Contact, end stops and every other force are explicit,
+//! evaluated at the start of the step.
+//!
+//! Generic over the scalar: on lane vectors every branch of the reference is a mask, and a lane
+//! that does not take the step (idle, or stopped by this step's checks) keeps its state. The
+//! per-lane bookkeeping (clocks, statuses and their messages) is [`advance_clocks`].
 
 use super::contact::{sphere_sphere, Contact, Sphere};
-use super::metrics::Status;
-use super::Simulation;
-use crate::control::{ControlInput, Sensors};
-use crate::dynamics::spatial::Force;
-use crate::dynamics::{crba::crba, forward::robot_momentum, kinematics, linalg, rnea};
+use super::metrics::{Accumulator, Status, StepValues};
+use super::{Clock, Scratch, SimModel, SimState};
+use crate::control::{self, control_point, Command, ControlInput, DampedPseudoInverse, Sensors};
+use crate::dynamics::spatial::{norm3, Force, Quat};
+use crate::dynamics::{crba::crba, forward::robot_momentum, kinematics, linalg, rnea, Data};
 use crate::model::{MAX_DOF, MAX_JOINTS};
-use nalgebra::{UnitQuaternion, Vector3, Vector6};
+use crate::real::{to_degrees, Mask, Real};
+use nalgebra::{Vector3, Vector6};
 
 /// What one step applied.
 #[derive(Clone, Copy, Debug)]
-pub struct StepRecord {
+pub struct StepRecord<S: Real = f64> {
     /// Joint forces applied over the step (implicit terms at the end-of-step velocity) [N m, N].
-    pub applied: [f64; MAX_JOINTS],
+    pub applied: [S; MAX_JOINTS],
     /// Contact force magnitude [N].
-    pub contact_force: f64,
+    pub contact_force: S,
     /// Penetration at the start of the step [m].
-    pub penetration: f64,
+    pub penetration: S,
 }
 
-impl Simulation {
-    /// The contact at the current kinematics (after forward kinematics and velocities).
-    pub fn contact(&self) -> Contact {
-        let Some((body, target)) = &self.target else {
-            return Contact {
-                penetration: f64::NEG_INFINITY,
-                ..Contact::default()
-            };
+/// The lanes' clocks as the step reads them.
+#[derive(Clone, Copy, Debug)]
+pub struct StepLanes<S: Real> {
+    /// Lanes that run this step (not finished, not idle).
+    pub active: S::Mask,
+    /// Start time of the step [s].
+    pub time: S,
+    /// Lanes whose control update is due.
+    pub control_due: S::Mask,
+    /// Lanes whose GJM condition check is due.
+    pub condition_due: S::Mask,
+}
+
+impl<S: Real> StepLanes<S> {
+    /// From one clock per lane (time = step index x dt, as `f64` computes it).
+    #[inline(always)]
+    pub fn from_clocks(clocks: &[Clock], dt: S) -> Self {
+        StepLanes {
+            active: S::Mask::from_fn(|i| !clocks[i].finished()),
+            time: S::from_fn(|i| clocks[i].step_index as f64 * dt.lane(i)),
+            control_due: S::Mask::from_fn(|i| clocks[i].control_due()),
+            condition_due: S::Mask::from_fn(|i| clocks[i].condition_due()),
+        }
+    }
+}
+
+/// What the step found, per lane.
+#[derive(Clone, Copy, Debug)]
+pub struct StepOutcome<S: Real> {
+    pub record: StepRecord<S>,
+    /// Lanes that completed the step.
+    pub advanced: S::Mask,
+    /// Lanes whose condition number was checked, the value, and those past the bound (these
+    /// did not take the step).
+    pub checked: S::Mask,
+    pub condition_number: S,
+    pub singular: S::Mask,
+    /// Lanes whose system matrix was not positive definite (they did not take the step).
+    pub not_positive_definite: S::Mask,
+    /// Lanes that took the step and then failed a check: state not finite, penetration past the
+    /// EE radius, a revolute joint rate past its bound, the slider past a stroke limit.
+    pub not_finite: S::Mask,
+    pub penetrated: S::Mask,
+    pub joint_rate_exceeded: S::Mask,
+    pub beyond_stroke: S::Mask,
+}
+
+/// The contact at the current kinematics (after forward kinematics and velocities).
+#[inline(always)]
+pub fn contact<S: Real>(model: &SimModel<S>, state: &SimState<S>, data: &Data<S>) -> Contact<S> {
+    let mech = &model.mech;
+    let ee = kinematics::ee_point(mech, data);
+    let twist = data.twist[mech.n_joints];
+    let target = &state.target;
+    sphere_sphere(
+        &model.contact,
+        &Sphere {
+            centre: ee,
+            velocity: twist.point_velocity(&ee),
+            angular_velocity: twist.ang,
+            radius: mech.ee_radius,
+        },
+        &Sphere {
+            centre: target.position,
+            velocity: target.velocity,
+            angular_velocity: target.angular_velocity,
+            radius: model.target.radius,
+        },
+        model.target.enabled.gt(S::splat(0.5)),
+    )
+}
+
+/// Record the momentum of robot + target at the current kinematics, in the lanes of `lanes`.
+#[inline(always)]
+pub fn observe_momentum<S: Real>(
+    model: &SimModel<S>,
+    state: &SimState<S>,
+    data: &Data<S>,
+    metrics: &mut Accumulator<S>,
+    lanes: S::Mask,
+) {
+    let mech = &model.mech;
+    let mut total = robot_momentum(mech, data);
+    let mut largest_linear = S::zero();
+    let mut largest_angular = S::zero();
+    for b in 0..=mech.n_joints {
+        let h = data.inertia[b].mul_motion(&data.twist[b]);
+        largest_linear = norm3(&h.lin).max(largest_linear);
+        largest_angular = norm3(&h.ang).max(largest_angular);
+    }
+    let t = &state.target;
+    let body = &model.target;
+    let p = t.velocity * body.mass;
+    let l = t.position.cross(&p) + t.angular_velocity * body.inertia;
+    total = total.add(&Force { lin: p, ang: l });
+    largest_linear = norm3(&p).max(largest_linear);
+    largest_angular = norm3(&l).max(largest_angular);
+    metrics.observe_momentum(
+        (&total.lin, &total.ang),
+        largest_linear,
+        largest_angular,
+        lanes,
+    );
+}
+
+#[inline(always)]
+fn pick3<S: Real>(m: S::Mask, a: &Vector3<S>, b: &Vector3<S>) -> Vector3<S> {
+    Vector3::new(
+        S::select(m, a.x, b.x),
+        S::select(m, a.y, b.y),
+        S::select(m, a.z, b.z),
+    )
+}
+
+#[inline(always)]
+fn pick_quat<S: Real>(m: S::Mask, a: &Quat<S>, b: &Quat<S>) -> Quat<S> {
+    Quat {
+        w: S::select(m, a.w, b.w),
+        x: S::select(m, a.x, b.x),
+        y: S::select(m, a.y, b.y),
+        z: S::select(m, a.z, b.z),
+    }
+}
+
+/// Advance every lane of `lanes` by one step of its `dt`.
+#[inline(always)]
+pub fn step<S: Real>(
+    model: &SimModel<S>,
+    state: &mut SimState<S>,
+    scratch: &mut Scratch<S>,
+    metrics: &mut Accumulator<S>,
+    lanes: &StepLanes<S>,
+) -> StepOutcome<S> {
+    let mech = &model.mech;
+    let dt = model.dt;
+    let t = lanes.time;
+    let active = lanes.active;
+    let nj = mech.n_joints;
+    let nr = mech.n_revolute;
+    let slider = mech.slider();
+    let ee_body = nj;
+    let zero = S::zero();
+    let no = S::Mask::splat(false);
+
+    let data = &mut scratch.data;
+    kinematics::forward_kinematics(mech, data, &state.robot);
+    kinematics::velocities(mech, data, &state.robot);
+    crba(mech, data);
+    rnea::bias_forces(mech, data, &state.robot.velocity);
+    observe_momentum(model, state, data, metrics, active);
+
+    // Contact: equal and opposite forces at one point.
+    let contact = contact(model, state, data);
+    let mut tau = [zero; MAX_DOF];
+    let ee = kinematics::ee_point(mech, data);
+    let contact_on_ee = pick3(
+        contact.active,
+        &-contact.force_on_target,
+        &Vector3::from_element(zero),
+    );
+    if contact.active.any() {
+        rnea::add_wrench(
+            data,
+            ee_body,
+            &Force::at_point(&contact_on_ee, &contact.point),
+            &mut tau,
+        );
+    }
+    let probe = model.probe_force;
+    if !(probe.x.is_zero() && probe.y.is_zero() && probe.z.is_zero()) {
+        rnea::add_wrench(data, ee_body, &Force::at_point(&probe, &ee), &mut tau);
+    }
+    let force_on_ee = contact_on_ee + probe;
+
+    // Slider end stops, beyond the stroke limits only (the locked slider has none).
+    let locked = model.control.model_based_mask();
+    let robot = &state.robot;
+    let lambda = robot.joint_positions[slider];
+    let lambda_rate = robot.velocity[6 + slider];
+    let stops = &model.stops;
+    let above = lambda.gt(stops.upper);
+    let below = lambda.lt(stops.lower);
+    let beyond = S::select(
+        above,
+        lambda - stops.upper,
+        S::select(below, lambda - stops.lower, zero),
+    );
+    let stop_force = -stops.stiffness * beyond - stops.damping * lambda_rate;
+    let stopping = above.or(below).and(locked.not());
+    tau[6 + slider] = S::select(stopping, tau[6 + slider] + stop_force, tau[6 + slider]);
+
+    // Control (zero-order hold over each lane's control period).
+    let passive = model.control.passive_mask();
+    let control_update = lanes.control_due.and(active);
+    let check = lanes.condition_due.and(active);
+    let controlled = control_update.and(passive.not());
+    let jacobians = &mut scratch.jacobians;
+    if controlled.or(check).any() {
+        let point = control_point(mech, data, robot);
+        jacobians.compute(mech, data, &point);
+    }
+    if controlled.any() {
+        let moment = (contact.point - ee).cross(&contact_on_ee);
+        let sensors = Sensors {
+            time: t,
+            ee_wrench: Vector6::new(
+                force_on_ee.x,
+                force_on_ee.y,
+                force_on_ee.z,
+                moment.x,
+                moment.y,
+                moment.z,
+            ),
+            slider_axial_force: force_on_ee.dot(&data.joint_axis[slider]),
         };
-        let model = &self.model;
-        let ee = kinematics::ee_point(model, &self.data);
-        let twist = self.data.twist[model.n_joints()];
-        sphere_sphere(
-            &self.contact_law,
-            &Sphere {
-                centre: ee,
-                velocity: twist.point_velocity(&ee),
-                angular_velocity: twist.ang,
-                radius: model.ee_radius,
-            },
-            &Sphere {
-                centre: target.position,
-                velocity: target.velocity,
-                angular_velocity: target.angular_velocity,
-                radius: body.radius,
-            },
-        )
+        let pinv = DampedPseudoInverse::new(&jacobians.gjm, nr, model.control.dls_damping);
+        let input = ControlInput {
+            model: mech,
+            data,
+            state: robot,
+            sensors,
+            jacobians,
+            pinv: &pinv,
+        };
+        let memory = &mut state.controller;
+        let fresh = control::command(
+            &model.control,
+            &model.trajectory,
+            &input,
+            memory,
+            controlled,
+        );
+        memory.command = Command::select(controlled, &fresh, &memory.command);
     }
+    let mut condition_number = zero;
+    let mut singular = no;
+    if check.any() {
+        condition_number = jacobians.condition_number(nr);
+        metrics.observe_condition(condition_number, check);
+        let bad = condition_number
+            .gt(model.limits.max_condition_number)
+            .or(condition_number.eq_mask(condition_number).not());
+        singular = check.and(bad);
+    }
+    let proceed = active.and(singular.not());
 
-    /// Record the momentum of robot + target at the current kinematics.
-    pub(crate) fn observe_momentum(&mut self) {
-        let model = &self.model;
-        let mut total = robot_momentum(model, &self.data);
-        let mut largest_linear = 0.0f64;
-        let mut largest_angular = 0.0f64;
-        for b in 0..=model.n_joints() {
-            let h = self.data.inertia[b].mul_motion(&self.data.twist[b]);
-            largest_linear = largest_linear.max(h.lin.norm());
-            largest_angular = largest_angular.max(h.ang.norm());
+    // Implicit solve: (M + dt C) a = tau_ext + u_explicit - b - C v, on the whole system; a
+    // locked slider's row and column are those of the identity with a zero right-hand side,
+    // which gives exactly the solution of the system without it.
+    let n = 6 + nj;
+    let v = robot.velocity;
+    let mut system = data.mass_matrix;
+    let mut accel = [zero; MAX_DOF];
+    for i in 0..n {
+        accel[i] = tau[i] - data.bias[i];
+    }
+    let command = &state.controller.command;
+    for j in 0..nj {
+        let c = command.damping[j];
+        system[6 + j][6 + j] += dt * c;
+        accel[6 + j] += command.explicit[j] - c * v[6 + j];
+    }
+    if locked.any() {
+        let s = 6 + slider;
+        for k in 0..n {
+            let unit = if k == s { S::one() } else { zero };
+            system[s][k] = S::select(locked, unit, system[s][k]);
+            system[k][s] = S::select(locked, unit, system[k][s]);
         }
-        if let Some((body, t)) = &self.target {
-            let p = t.velocity * body.mass;
-            let l = t.position.cross(&p) + t.angular_velocity * body.inertia;
-            total = total.add(&Force { lin: p, ang: l });
-            largest_linear = largest_linear.max(p.norm());
-            largest_angular = largest_angular.max(l.norm());
-        }
-        self.metrics.observe_momentum(
-            (total.lin.into(), total.ang.into()),
-            largest_linear,
-            largest_angular,
+        accel[s] = S::select(locked, zero, accel[s]);
+    }
+    let positive_definite = linalg::cholesky(&mut system, n);
+    let not_positive_definite = proceed.and(positive_definite.not());
+    let proceed = proceed.and(positive_definite);
+    linalg::cholesky_solve(&system, n, &mut accel);
+    let mut v_new = v;
+    for i in 0..n {
+        v_new[i] = S::select(proceed, v[i] + dt * accel[i], v[i]);
+    }
+    v_new[6 + slider] = S::select(locked, zero, v_new[6 + slider]);
+    let mut applied = [zero; MAX_JOINTS];
+    for j in 0..nj {
+        applied[j] = command.explicit[j] - command.damping[j] * v_new[6 + j];
+    }
+    applied[slider] = S::select(locked, zero, applied[slider]);
+
+    // Target: a free rigid sphere (isotropic inertia: no gyroscopic term).
+    let target = &mut state.target;
+    let body = &model.target;
+    let pushed = contact.active.and(proceed);
+    let moment = (contact.point - target.position).cross(&contact.force_on_target);
+    let tv = pick3(
+        pushed,
+        &(target.velocity + contact.force_on_target * (dt / body.mass)),
+        &target.velocity,
+    );
+    let tw = pick3(
+        pushed,
+        &(target.angular_velocity + moment * (dt / body.inertia)),
+        &target.angular_velocity,
+    );
+    target.velocity = tv;
+    target.angular_velocity = tw;
+    target.position = pick3(proceed, &(target.position + tv * dt), &target.position);
+    let turned = Quat::from_scaled_axis(&(tw * dt))
+        .mul(&target.orientation)
+        .normalized();
+    target.orientation = pick_quat(proceed, &turned, &target.orientation);
+
+    // Positions from the end-of-step velocity.
+    let robot = &mut state.robot;
+    let r = data.rotation[0];
+    let base_lin = Vector3::new(v_new[0], v_new[1], v_new[2]);
+    let base_ang = Vector3::new(v_new[3], v_new[4], v_new[5]);
+    robot.base_position = pick3(
+        proceed,
+        &(robot.base_position + r * base_lin * dt),
+        &robot.base_position,
+    );
+    let turned = robot
+        .base_orientation
+        .mul(&Quat::from_scaled_axis(&(base_ang * dt)))
+        .normalized();
+    robot.base_orientation = pick_quat(proceed, &turned, &robot.base_orientation);
+    for j in 0..nj {
+        robot.joint_positions[j] = S::select(
+            proceed,
+            robot.joint_positions[j] + dt * v_new[6 + j],
+            robot.joint_positions[j],
         );
     }
+    robot.velocity = v_new;
 
-    fn stop(&mut self, status: Status, why: String) {
-        self.stopped = true;
-        self.metrics.metrics.status = status;
-        self.metrics.metrics.failure = why;
-    }
-
-    /// Advance one step of `dt`.
-    pub fn step(&mut self) -> StepRecord {
-        let model = self.model.clone();
-        let model = &*model;
-        let dt = self.dt;
-        let t = self.time();
-        let nj = model.n_joints();
-        let nr = model.n_revolute;
-        let slider = model.slider();
-        let ee_body = nj;
-
-        kinematics::forward_kinematics(model, &mut self.data, &self.state);
-        kinematics::velocities(model, &mut self.data, &self.state);
-        crba(model, &mut self.data);
-        rnea::bias_forces(model, &mut self.data, &self.state.velocity);
-        self.observe_momentum();
-
-        // Contact: equal and opposite forces at one point.
-        let contact = self.contact();
-        let mut tau = [0.0; MAX_DOF];
-        let ee = kinematics::ee_point(model, &self.data);
-        let contact_on_ee = -contact.force_on_target;
-        if contact.active {
-            rnea::add_wrench(
-                &self.data,
-                ee_body,
-                &Force::at_point(&contact_on_ee, &contact.point),
-                &mut tau,
-            );
-        }
-        let probe = self.external_ee_force;
-        if probe != Vector3::zeros() {
-            rnea::add_wrench(&self.data, ee_body, &Force::at_point(&probe, &ee), &mut tau);
-        }
-        let force_on_ee = contact_on_ee + probe;
-
-        // Slider end stops, beyond the stroke limits only.
-        let locked = self.controller.slider_locked();
-        let lambda = self.state.joint_positions[slider];
-        let lambda_rate = self.state.velocity[6 + slider];
-        if !locked {
-            let stops = &self.end_stops;
-            let beyond = if lambda > stops.upper {
-                lambda - stops.upper
-            } else if lambda < stops.lower {
-                lambda - stops.lower
-            } else {
-                0.0
-            };
-            if beyond != 0.0 {
-                tau[6 + slider] += -stops.stiffness * beyond - stops.damping * lambda_rate;
-            }
-        }
-
-        // Control (zero-order hold over `control_every` steps).
-        let condition_due = self
-            .last_condition_check
-            .is_none_or(|last| self.step_index >= last + self.condition_every);
-        let control_due = self.step_index.is_multiple_of(self.control_every);
-        let passive = matches!(self.controller, crate::control::Controller::Passive);
-        if (control_due && !passive) || condition_due {
-            let point = self
-                .controller
-                .control_point(model, &self.data, &self.state);
-            self.jacobians.compute(model, &self.data, &point);
-        }
-        if control_due {
-            let moment = (contact.point - ee).cross(&contact_on_ee);
-            let sensors = Sensors {
-                time: t,
-                ee_wrench: Vector6::new(
-                    force_on_ee.x,
-                    force_on_ee.y,
-                    force_on_ee.z,
-                    moment.x,
-                    moment.y,
-                    moment.z,
-                ),
-                slider_axial_force: force_on_ee.dot(&self.data.joint_axis[slider]),
-            };
-            let input = ControlInput {
-                model,
-                data: &self.data,
-                state: &self.state,
-                sensors,
-                jacobians: &self.jacobians,
-            };
-            self.command = self.controller.command(&input, &self.trajectory);
-        }
-        if condition_due {
-            self.last_condition_check = Some(self.step_index);
-            let cond = self.jacobians.condition_number(nr);
-            let m = &mut self.metrics.metrics;
-            m.max_condition_number = m.max_condition_number.max(cond);
-            if cond > self.max_condition_number || cond.is_nan() {
-                self.stop(
-                    Status::Singular,
-                    format!(
-                        "GJM condition number {cond:.3e} passed {:.3e} at t = {t:.4} s",
-                        self.max_condition_number
-                    ),
-                );
-                return StepRecord {
-                    applied: [0.0; MAX_JOINTS],
-                    contact_force: 0.0,
-                    penetration: contact.penetration,
-                };
-            }
-        }
-
-        // Implicit solve: (M + dt C) a = tau_ext + u_explicit - b - C v.
-        let n = if locked { 6 + nr } else { 6 + nj };
-        let v = &mut self.state.velocity;
-        let mut system = self.data.mass_matrix;
-        let mut accel = [0.0; MAX_DOF];
-        for i in 0..n {
-            accel[i] = tau[i] - self.data.bias[i];
-        }
-        let command = &self.command;
-        for j in 0..n - 6 {
-            let c = command.damping[j];
-            system[6 + j][6 + j] += dt * c;
-            accel[6 + j] += command.explicit[j] - c * v[6 + j];
-        }
-        if !linalg::cholesky(&mut system, n) {
-            self.stop(
-                Status::Diverged,
-                format!("mass matrix not positive definite at t = {t:.4} s"),
-            );
-            return StepRecord {
-                applied: [0.0; MAX_JOINTS],
-                contact_force: 0.0,
-                penetration: contact.penetration,
-            };
-        }
-        linalg::cholesky_solve(&system, n, &mut accel);
-        for i in 0..n {
-            v[i] += dt * accel[i];
-        }
-        if locked {
-            v[6 + slider] = 0.0;
-        }
-        let mut applied = [0.0; MAX_JOINTS];
-        for j in 0..n - 6 {
-            applied[j] = command.explicit[j] - command.damping[j] * v[6 + j];
-        }
-
-        // Target: a free rigid sphere (isotropic inertia: no gyroscopic term).
-        if let Some((body, target)) = &mut self.target {
-            if contact.active {
-                let moment = (contact.point - target.position).cross(&contact.force_on_target);
-                target.velocity += contact.force_on_target * (dt / body.mass);
-                target.angular_velocity += moment * (dt / body.inertia);
-            }
-            target.position += target.velocity * dt;
-            target.orientation =
-                UnitQuaternion::from_scaled_axis(target.angular_velocity * dt) * target.orientation;
-            target.orientation.renormalize();
-        }
-
-        // Positions from the end-of-step velocity.
-        let r = self.data.rotation[0];
-        self.state.base_position += r * Vector3::new(v[0], v[1], v[2]) * dt;
-        self.state.base_orientation *=
-            UnitQuaternion::from_scaled_axis(Vector3::new(v[3], v[4], v[5]) * dt);
-        self.state.base_orientation.renormalize();
-        for j in 0..nj {
-            self.state.joint_positions[j] += dt * v[6 + j];
-        }
-        self.step_index += 1;
-
-        let base_rate = Vector3::new(v[3], v[4], v[5]).norm().to_degrees();
-        let contact_force = contact.force_on_target.norm();
-        let lambda_new = self.state.joint_positions[slider];
-        self.metrics.observe_step(
-            t,
+    let base_rate = to_degrees(norm3(&base_ang));
+    let contact_force = norm3(&contact.force_on_target);
+    let lambda_new = robot.joint_positions[slider];
+    metrics.observe_step(
+        &StepValues {
+            time: t,
             dt,
-            &applied[..nr],
-            applied[slider],
+            applied_torque: &applied[..nr],
+            slider_force: applied[slider],
             contact_force,
-            contact.active,
-            contact.penetration,
-            lambda_new,
-            base_rate,
-        );
+            in_contact: contact.active,
+            penetration: contact.penetration,
+            slider_position: lambda_new,
+            base_rate_deg: base_rate,
+        },
+        proceed,
+    );
 
-        // Divergence and stroke checks.
-        let v = &self.state.velocity;
-        if !v[..6 + nj].iter().all(|x| x.is_finite())
-            || !self.state.joint_positions[..nj]
-                .iter()
-                .all(|x| x.is_finite())
-        {
-            self.stop(
-                Status::Diverged,
-                format!("state not finite at t = {t:.4} s"),
-            );
-        } else if contact.penetration > model.ee_radius {
-            self.stop(
-                Status::Diverged,
-                format!(
-                    "penetration {:.4} m passed the EE radius at t = {t:.4} s",
-                    contact.penetration
-                ),
-            );
-        } else if let Some(k) = (0..nr).find(|&k| v[6 + k].abs() > self.max_joint_rate) {
-            self.stop(
-                Status::Diverged,
-                format!(
-                    "joint {} rate {:.3} rad/s passed {} rad/s at t = {t:.4} s",
-                    k + 1,
-                    v[6 + k],
-                    self.max_joint_rate
-                ),
-            );
-        } else if (lambda_new > self.end_stops.upper || lambda_new < self.end_stops.lower)
-            && self.metrics.metrics.status == Status::Ok
-        {
-            self.metrics.metrics.status = Status::StrokeLimit;
-        }
+    // Divergence and stroke checks.
+    let mut finite = S::Mask::splat(true);
+    for i in 0..6 + nj {
+        finite = finite.and(robot.velocity[i].is_finite());
+    }
+    for j in 0..nj {
+        finite = finite.and(robot.joint_positions[j].is_finite());
+    }
+    let not_finite = proceed.and(finite.not());
+    let penetrated = proceed
+        .and(finite)
+        .and(contact.penetration.gt(mech.ee_radius));
+    let mut fast = no;
+    for k in 0..nr {
+        fast = fast.or(robot.velocity[6 + k].abs().gt(model.limits.max_joint_rate));
+    }
+    let joint_rate_exceeded = proceed.and(finite).and(penetrated.not()).and(fast);
+    let beyond_stroke = proceed.and(lambda_new.gt(stops.upper).or(lambda_new.lt(stops.lower)));
 
-        StepRecord {
+    StepOutcome {
+        record: StepRecord {
             applied,
             contact_force,
             penetration: contact.penetration,
+        },
+        advanced: proceed,
+        checked: check,
+        condition_number,
+        singular,
+        not_positive_definite,
+        not_finite,
+        penetrated,
+        joint_rate_exceeded,
+        beyond_stroke,
+    }
+}
+
+/// Apply a step's outcome to each lane's clock: count the step, note a condition check, and
+/// stop the lanes that failed a check with the reason (from the lane's values).
+pub fn advance_clocks<S: Real>(
+    clocks: &mut [Clock],
+    outcome: &StepOutcome<S>,
+    model: &SimModel<S>,
+    state: &SimState<S>,
+    lanes: &StepLanes<S>,
+) {
+    for (i, clock) in clocks.iter_mut().enumerate() {
+        if clock.finished() {
+            continue;
         }
+        let t = lanes.time.lane(i);
+        if outcome.checked.lane(i) {
+            clock.last_condition_check = Some(clock.step_index);
+        }
+        if outcome.singular.lane(i) {
+            let bound = model.limits.max_condition_number.lane(i);
+            let cond = outcome.condition_number.lane(i);
+            clock.stop(
+                Status::Singular,
+                format!("GJM condition number {cond:.3e} passed {bound:.3e} at t = {t:.4} s"),
+            );
+            continue;
+        }
+        if outcome.not_positive_definite.lane(i) {
+            clock.stop(
+                Status::Diverged,
+                format!("mass matrix not positive definite at t = {t:.4} s"),
+            );
+            continue;
+        }
+        if !outcome.advanced.lane(i) {
+            continue;
+        }
+        clock.step_index += 1;
+        if outcome.not_finite.lane(i) {
+            clock.stop(
+                Status::Diverged,
+                format!("state not finite at t = {t:.4} s"),
+            );
+        } else if outcome.penetrated.lane(i) {
+            let p = outcome.record.penetration.lane(i);
+            clock.stop(
+                Status::Diverged,
+                format!("penetration {p:.4} m passed the EE radius at t = {t:.4} s"),
+            );
+        } else if outcome.joint_rate_exceeded.lane(i) {
+            let bound = model.limits.max_joint_rate.lane(i);
+            let nr = model.mech.n_revolute;
+            let v = &state.robot.velocity;
+            if let Some(k) = (0..nr).find(|&k| v[6 + k].lane(i).abs() > bound) {
+                clock.stop(
+                    Status::Diverged,
+                    format!(
+                        "joint {} rate {:.3} rad/s passed {} rad/s at t = {t:.4} s",
+                        k + 1,
+                        v[6 + k].lane(i),
+                        bound
+                    ),
+                );
+            }
+        } else if outcome.beyond_stroke.lane(i) && clock.status == Status::Ok {
+            clock.status = Status::StrokeLimit;
+        }
+    }
+}
+
+impl super::Simulation {
+    /// Advance one step of `dt`.
+    pub fn step(&mut self) -> StepRecord {
+        let clocks = std::slice::from_mut(&mut self.clock);
+        let lanes = StepLanes::from_clocks(clocks, self.model.dt);
+        let outcome = step(
+            &self.model,
+            &mut self.state,
+            &mut self.scratch,
+            &mut self.metrics,
+            &lanes,
+        );
+        advance_clocks(clocks, &outcome, &self.model, &self.state, &lanes);
+        if !outcome.advanced {
+            // A run stopped before integrating reports no applied force for that step.
+            return StepRecord {
+                applied: [0.0; MAX_JOINTS],
+                contact_force: 0.0,
+                penetration: outcome.record.penetration,
+            };
+        }
+        outcome.record
     }
 }

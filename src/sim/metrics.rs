@@ -1,8 +1,11 @@
-//! What each run reports (SPEC section 8), accumulated step by step, and the one place that
-//! defines the table schema: [`RunMetrics::columns`] gives every column's name, unit and value,
+//! What each run reports, accumulated step by step (generic over the scalar, so that a lane
+//! group accumulates each lane's metrics in its lane), and the one place that defines the table
+//! schema: [`RunMetrics::columns`] gives every column's name, unit and value,
 //! and the Parquet writer, the summaries and the heatmaps all read it.
 
 use crate::model::MAX_REVOLUTE;
+use crate::real::{Mask, Real};
+use nalgebra::Vector3;
 use serde::Serialize;
 
 /// How an instance ended.
@@ -216,106 +219,275 @@ impl RunMetrics {
     }
 }
 
-/// The running accumulators of one instance.
-#[derive(Clone, Debug)]
-pub struct MetricsAccumulator {
-    pub metrics: RunMetrics,
-    was_in_contact: bool,
-    initial_momentum: Option<([f64; 3], [f64; 3])>,
-    largest_linear: f64,
-    largest_angular: f64,
+impl RunMetrics {
+    /// The row of a run that has not started: every peak zero, no contact, the slider at
+    /// `initial_slider`.
+    pub fn empty(initial_slider: f64) -> RunMetrics {
+        RunMetrics {
+            status: Status::Ok,
+            failure: String::new(),
+            steps: 0,
+            simulated_time: 0.0,
+            peak_joint_torque: [0.0; MAX_REVOLUTE],
+            peak_slider_force: 0.0,
+            peak_contact_force: 0.0,
+            contact_time: 0.0,
+            contact_episodes: 0,
+            first_contact_time: f64::NAN,
+            max_penetration: 0.0,
+            slider_min: initial_slider,
+            slider_max: initial_slider,
+            final_base_velocity: [0.0; 3],
+            final_base_rate: [0.0; 3],
+            peak_base_rate: 0.0,
+            final_target_velocity: [0.0; 3],
+            in_contact_at_end: false,
+            linear_momentum_drift: 0.0,
+            angular_momentum_drift: 0.0,
+            max_condition_number: 0.0,
+        }
+    }
+
+    /// The row of an instance that cannot run, with the reason.
+    pub fn invalid(reason: String) -> RunMetrics {
+        let mut m = RunMetrics::empty(0.0);
+        m.status = Status::Invalid;
+        m.failure = reason;
+        m
+    }
 }
 
-impl MetricsAccumulator {
+/// The running accumulators of one instance (or of one per lane). A new value comes first in
+/// each `max`/`min`, so that a NaN of a diverging step leaves the peak of the steps before.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Accumulator<S: Real = f64> {
+    /// Peak |tau_i| of each revolute joint [N m].
+    pub peak_joint_torque: [S; MAX_REVOLUTE],
+    /// Peak |u| of the slider [N].
+    pub peak_slider_force: S,
+    /// Peak contact force [N].
+    pub peak_contact_force: S,
+    /// Time in contact [s].
+    pub contact_time: S,
+    /// Contact episodes (a count).
+    pub contact_episodes: S,
+    /// Time of the first contact [s] (NaN: none yet).
+    pub first_contact_time: S,
+    /// Largest penetration [m].
+    pub max_penetration: S,
+    /// Smallest and largest slider coordinate [m].
+    pub slider_min: S,
+    pub slider_max: S,
+    /// Peak base angular rate norm [deg/s].
+    pub peak_base_rate: S,
+    /// 1 while the last step was in contact.
+    pub was_in_contact: S,
+    /// Total momentum (linear, angular about I's origin) at the first observation.
+    pub initial_momentum: [S; 6],
+    /// 1 once `initial_momentum` is set.
+    pub has_initial_momentum: S,
+    /// Largest linear and angular momentum of any body seen.
+    pub largest_linear: S,
+    pub largest_angular: S,
+    /// Relative momentum drifts so far.
+    pub linear_momentum_drift: S,
+    pub angular_momentum_drift: S,
+    /// Largest GJM condition number seen.
+    pub max_condition_number: S,
+}
+
+crate::impl_lanewise!(Accumulator {
+    lanes: [
+        peak_joint_torque,
+        peak_slider_force,
+        peak_contact_force,
+        contact_time,
+        contact_episodes,
+        first_contact_time,
+        max_penetration,
+        slider_min,
+        slider_max,
+        peak_base_rate,
+        was_in_contact,
+        initial_momentum,
+        has_initial_momentum,
+        largest_linear,
+        largest_angular,
+        linear_momentum_drift,
+        angular_momentum_drift,
+        max_condition_number,
+    ],
+});
+
+impl Accumulator<f64> {
     pub fn new(initial_slider: f64) -> Self {
-        MetricsAccumulator {
-            metrics: RunMetrics {
-                status: Status::Ok,
-                failure: String::new(),
-                steps: 0,
-                simulated_time: 0.0,
-                peak_joint_torque: [0.0; MAX_REVOLUTE],
-                peak_slider_force: 0.0,
-                peak_contact_force: 0.0,
-                contact_time: 0.0,
-                contact_episodes: 0,
-                first_contact_time: f64::NAN,
-                max_penetration: 0.0,
-                slider_min: initial_slider,
-                slider_max: initial_slider,
-                final_base_velocity: [0.0; 3],
-                final_base_rate: [0.0; 3],
-                peak_base_rate: 0.0,
-                final_target_velocity: [0.0; 3],
-                in_contact_at_end: false,
-                linear_momentum_drift: 0.0,
-                angular_momentum_drift: 0.0,
-                max_condition_number: 0.0,
-            },
-            was_in_contact: false,
-            initial_momentum: None,
+        Accumulator {
+            peak_joint_torque: [0.0; MAX_REVOLUTE],
+            peak_slider_force: 0.0,
+            peak_contact_force: 0.0,
+            contact_time: 0.0,
+            contact_episodes: 0.0,
+            first_contact_time: f64::NAN,
+            max_penetration: 0.0,
+            slider_min: initial_slider,
+            slider_max: initial_slider,
+            peak_base_rate: 0.0,
+            was_in_contact: 0.0,
+            initial_momentum: [0.0; 6],
+            has_initial_momentum: 0.0,
             largest_linear: 0.0,
             largest_angular: 0.0,
+            linear_momentum_drift: 0.0,
+            angular_momentum_drift: 0.0,
+            max_condition_number: 0.0,
         }
     }
 
+    /// The accumulated metrics of a run (status, failure and step count from its clock).
+    pub fn to_metrics(&self, status: Status, failure: &str, steps: u64, dt: f64) -> RunMetrics {
+        let mut m = RunMetrics::empty(self.slider_min);
+        m.status = status;
+        m.failure = failure.to_string();
+        m.steps = steps;
+        m.simulated_time = steps as f64 * dt;
+        m.peak_joint_torque = self.peak_joint_torque;
+        m.peak_slider_force = self.peak_slider_force;
+        m.peak_contact_force = self.peak_contact_force;
+        m.contact_time = self.contact_time;
+        m.contact_episodes = self.contact_episodes as u32;
+        m.first_contact_time = self.first_contact_time;
+        m.max_penetration = self.max_penetration;
+        m.slider_min = self.slider_min;
+        m.slider_max = self.slider_max;
+        m.peak_base_rate = self.peak_base_rate;
+        m.linear_momentum_drift = self.linear_momentum_drift;
+        m.angular_momentum_drift = self.angular_momentum_drift;
+        m.max_condition_number = self.max_condition_number;
+        m
+    }
+}
+
+/// One step's values for the accumulators.
+pub struct StepValues<'a, S: Real> {
+    /// Start time of the step [s].
+    pub time: S,
+    /// Its length [s].
+    pub dt: S,
+    /// Revolute joint torques applied [N m].
+    pub applied_torque: &'a [S],
+    /// Slider force applied [N].
+    pub slider_force: S,
+    /// Contact force magnitude [N].
+    pub contact_force: S,
+    pub in_contact: S::Mask,
+    /// Penetration at the start of the step [m].
+    pub penetration: S,
+    /// Slider coordinate at the end of the step [m].
+    pub slider_position: S,
+    /// Base angular rate norm at the end of the step [deg/s].
+    pub base_rate_deg: S,
+}
+
+impl<S: Real> Accumulator<S> {
     /// Record the total momentum (linear, angular about the origin) and the largest body
-    /// momenta at one instant.
+    /// momenta at one instant, in the lanes of `lanes`.
+    #[inline(always)]
     pub fn observe_momentum(
         &mut self,
-        total: ([f64; 3], [f64; 3]),
-        largest_linear: f64,
-        largest_angular: f64,
+        total: (&Vector3<S>, &Vector3<S>),
+        largest_linear: S,
+        largest_angular: S,
+        lanes: S::Mask,
     ) {
-        self.largest_linear = self.largest_linear.max(largest_linear);
-        self.largest_angular = self.largest_angular.max(largest_angular);
-        let (p0, l0) = *self.initial_momentum.get_or_insert(total);
-        let dp = ((0..3).map(|k| (total.0[k] - p0[k]).powi(2)).sum::<f64>()).sqrt();
-        let dl = ((0..3).map(|k| (total.1[k] - l0[k]).powi(2)).sum::<f64>()).sqrt();
-        let m = &mut self.metrics;
-        if self.largest_linear > 0.0 {
-            m.linear_momentum_drift = m.linear_momentum_drift.max(dp / self.largest_linear);
+        let pick = |a: S, b: S| S::select(lanes, a, b);
+        self.largest_linear = pick(largest_linear.max(self.largest_linear), self.largest_linear);
+        self.largest_angular = pick(
+            largest_angular.max(self.largest_angular),
+            self.largest_angular,
+        );
+        let first = self.has_initial_momentum.lt(S::splat(0.5)).and(lanes);
+        for k in 0..3 {
+            self.initial_momentum[k] = S::select(first, total.0[k], self.initial_momentum[k]);
+            self.initial_momentum[3 + k] =
+                S::select(first, total.1[k], self.initial_momentum[3 + k]);
         }
-        if self.largest_angular > 0.0 {
-            m.angular_momentum_drift = m.angular_momentum_drift.max(dl / self.largest_angular);
+        self.has_initial_momentum = S::select(first, S::one(), self.has_initial_momentum);
+        let p0 = &self.initial_momentum;
+        let mut dp = S::zero();
+        let mut dl = S::zero();
+        for k in 0..3 {
+            dp += (total.0[k] - p0[k]).square();
+            dl += (total.1[k] - p0[3 + k]).square();
         }
+        let (dp, dl) = (dp.sqrt(), dl.sqrt());
+        let zero = S::zero();
+        let linear = lanes.and(self.largest_linear.gt(zero));
+        self.linear_momentum_drift = S::select(
+            linear,
+            (dp / self.largest_linear).max(self.linear_momentum_drift),
+            self.linear_momentum_drift,
+        );
+        let angular = lanes.and(self.largest_angular.gt(zero));
+        self.angular_momentum_drift = S::select(
+            angular,
+            (dl / self.largest_angular).max(self.angular_momentum_drift),
+            self.angular_momentum_drift,
+        );
     }
 
-    /// Record one step that started at time `t` and lasted `dt`.
-    #[allow(clippy::too_many_arguments)]
-    pub fn observe_step(
-        &mut self,
-        t: f64,
-        dt: f64,
-        applied_torque: &[f64],
-        slider_force: f64,
-        contact_force: f64,
-        in_contact: bool,
-        penetration: f64,
-        slider_position: f64,
-        base_rate_norm_deg: f64,
-    ) {
-        let m = &mut self.metrics;
-        for (peak, tau) in m.peak_joint_torque.iter_mut().zip(applied_torque) {
-            *peak = peak.max(tau.abs());
+    /// Record one step in the lanes of `lanes`.
+    #[inline(always)]
+    pub fn observe_step(&mut self, v: &StepValues<S>, lanes: S::Mask) {
+        let pick = |new: S, old: S| S::select(lanes, new, old);
+        for (peak, tau) in self.peak_joint_torque.iter_mut().zip(v.applied_torque) {
+            *peak = pick(tau.abs().max(*peak), *peak);
         }
-        m.peak_slider_force = m.peak_slider_force.max(slider_force.abs());
-        m.peak_contact_force = m.peak_contact_force.max(contact_force);
-        if in_contact {
-            m.contact_time += dt;
-            if !self.was_in_contact {
-                m.contact_episodes += 1;
-                if m.first_contact_time.is_nan() {
-                    m.first_contact_time = t;
-                }
-            }
-        }
-        self.was_in_contact = in_contact;
-        m.max_penetration = m.max_penetration.max(penetration);
-        m.slider_min = m.slider_min.min(slider_position);
-        m.slider_max = m.slider_max.max(slider_position);
-        m.peak_base_rate = m.peak_base_rate.max(base_rate_norm_deg);
-        m.steps += 1;
-        m.simulated_time = m.steps as f64 * dt;
+        self.peak_slider_force = pick(
+            v.slider_force.abs().max(self.peak_slider_force),
+            self.peak_slider_force,
+        );
+        self.peak_contact_force = pick(
+            v.contact_force.max(self.peak_contact_force),
+            self.peak_contact_force,
+        );
+        let touching = v.in_contact.and(lanes);
+        self.contact_time = S::select(touching, self.contact_time + v.dt, self.contact_time);
+        let was = self.was_in_contact.gt(S::splat(0.5));
+        let new_episode = touching.and(was.not());
+        self.contact_episodes = S::select(
+            new_episode,
+            self.contact_episodes + S::one(),
+            self.contact_episodes,
+        );
+        let first = new_episode.and(
+            self.first_contact_time
+                .eq_mask(self.first_contact_time)
+                .not(),
+        );
+        self.first_contact_time = S::select(first, v.time, self.first_contact_time);
+        self.was_in_contact = pick(
+            S::select(v.in_contact, S::one(), S::zero()),
+            self.was_in_contact,
+        );
+        self.max_penetration = pick(
+            v.penetration.max(self.max_penetration),
+            self.max_penetration,
+        );
+        self.slider_min = pick(v.slider_position.min(self.slider_min), self.slider_min);
+        self.slider_max = pick(v.slider_position.max(self.slider_max), self.slider_max);
+        self.peak_base_rate = pick(
+            v.base_rate_deg.max(self.peak_base_rate),
+            self.peak_base_rate,
+        );
+    }
+
+    /// Record a GJM condition number in the lanes of `lanes`.
+    #[inline(always)]
+    pub fn observe_condition(&mut self, cond: S, lanes: S::Mask) {
+        self.max_condition_number = S::select(
+            lanes,
+            cond.max(self.max_condition_number),
+            self.max_condition_number,
+        );
     }
 }

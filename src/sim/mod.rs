@@ -1,5 +1,10 @@
-//! One instance: scenario parameters resolved against the robot model, the state of robot and
-//! target, the controller, the step (in [`integrator`]) and the metrics.
+//! One instance: scenario parameters resolved against the robot model ([`SimModel`]), the
+//! evolving state of robot, target and controller ([`SimState`]), the step (in
+//! [`integrator`]), the metrics, and the clock that says which step an instance is at.
+//!
+//! The model, state, scratch and accumulators are generic over the scalar
+//! ([`Real`](crate::real::Real)): [`Simulation`] is one instance in `f64` (the reference path,
+//! traces), and the batch backend runs the same step on lane vectors, one instance per lane.
 
 pub mod contact;
 pub mod integrator;
@@ -7,47 +12,187 @@ pub mod metrics;
 pub mod scenario;
 pub mod trace;
 
-use crate::control::{ArmJacobians, Command, Controller, Trajectory};
+use crate::control::{ArmJacobians, ControlParams, ControllerMemory, Trajectory};
+use crate::dynamics::spatial::{zero3, Quat};
 use crate::dynamics::{crba::crba, kinematics, Data, RobotState};
-use crate::model::RobotModel;
+use crate::model::{Mechanism, RobotModel};
+use crate::real::Real;
 use contact::ContactLaw;
-use metrics::{MetricsAccumulator, RunMetrics};
-use nalgebra::{UnitQuaternion, Vector3};
+use metrics::{Accumulator, RunMetrics, Status};
+use nalgebra::Vector3;
 use scenario::{ControllerKind, Scenario};
 use std::sync::Arc;
 
 /// The free-floating target sphere's properties.
-#[derive(Clone, Copy, Debug)]
-pub struct TargetBody {
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TargetBody<S: Real = f64> {
+    /// 1 where the instance has a target, else 0 (no contact; mass and inertia zero).
+    pub enabled: S,
     /// [kg]
-    pub mass: f64,
+    pub mass: S,
     /// [m]
-    pub radius: f64,
+    pub radius: S,
     /// Isotropic inertia 0.4 m R^2 [kg m^2].
-    pub inertia: f64,
+    pub inertia: S,
 }
+
+crate::impl_lanewise!(TargetBody {
+    lanes: [enabled, mass, radius, inertia],
+});
 
 /// The target's state.
-#[derive(Clone, Copy, Debug)]
-pub struct TargetState {
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TargetState<S: Real = f64> {
     /// Centre in I [m].
-    pub position: Vector3<f64>,
-    pub orientation: UnitQuaternion<f64>,
+    pub position: Vector3<S>,
+    pub orientation: Quat<S>,
     /// [m/s] in I.
-    pub velocity: Vector3<f64>,
+    pub velocity: Vector3<S>,
     /// [rad/s] in I.
-    pub angular_velocity: Vector3<f64>,
+    pub angular_velocity: Vector3<S>,
 }
 
+crate::impl_lanewise!(TargetState {
+    lanes: [position, orientation, velocity, angular_velocity],
+});
+
 /// Slider end stops and stroke.
-#[derive(Clone, Copy, Debug)]
-pub struct EndStops {
-    pub lower: f64,
-    pub upper: f64,
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EndStops<S: Real = f64> {
+    pub lower: S,
+    pub upper: S,
     /// [N/m]
-    pub stiffness: f64,
+    pub stiffness: S,
     /// [N s/m]
-    pub damping: f64,
+    pub damping: S,
+}
+
+crate::impl_lanewise!(EndStops {
+    lanes: [lower, upper, stiffness, damping],
+});
+
+/// Bounds past which an instance stops.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Limits<S: Real = f64> {
+    /// Largest revolute joint rate [rad/s] before the run counts as diverged.
+    pub max_joint_rate: S,
+    /// Largest GJM condition number before the run counts as singular.
+    pub max_condition_number: S,
+}
+
+crate::impl_lanewise!(Limits {
+    lanes: [max_joint_rate, max_condition_number],
+});
+
+/// Everything constant of one instance: its robot's numbers, the scenario's parameters, the
+/// controller's gains and the virtual trajectory.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SimModel<S: Real = f64> {
+    pub mech: Mechanism<S>,
+    /// Time step [s].
+    pub dt: S,
+    pub contact: ContactLaw<S>,
+    pub stops: EndStops<S>,
+    pub trajectory: Trajectory<S>,
+    pub target: TargetBody<S>,
+    pub control: ControlParams<S>,
+    pub limits: Limits<S>,
+    /// A probe force [N] in I applied at the EE point besides the contact (zero unless set):
+    /// for tests and disturbance studies of the controllers. The EE's ideal force sensor reads
+    /// it. It is external, so it breaks momentum conservation by design.
+    pub probe_force: Vector3<S>,
+}
+
+crate::impl_lanewise!(SimModel {
+    lanes: [
+        mech,
+        dt,
+        contact,
+        stops,
+        trajectory,
+        target,
+        control,
+        limits,
+        probe_force
+    ],
+});
+
+/// The evolving state of one instance.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SimState<S: Real = f64> {
+    pub robot: RobotState<S>,
+    pub target: TargetState<S>,
+    pub controller: ControllerMemory<S>,
+}
+
+crate::impl_lanewise!(SimState {
+    lanes: [robot, target, controller],
+});
+
+/// Scratch of one step (recomputed every step from the state).
+#[derive(Clone, Debug, Default)]
+pub struct Scratch<S: Real = f64> {
+    pub data: Data<S>,
+    pub jacobians: ArmJacobians<S>,
+}
+
+/// Which step an instance is at, how it ended, and its step counts: plain integers and text,
+/// one per instance (per lane in a lane group).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Clock {
+    /// Steps completed.
+    pub step_index: u64,
+    /// Steps of the whole run.
+    pub total_steps: u64,
+    /// Steps per control update (zero-order hold).
+    pub control_every: u64,
+    /// Steps between checks of the GJM's condition number.
+    pub condition_every: u64,
+    /// Step of the last condition check.
+    pub last_condition_check: Option<u64>,
+    /// The run stopped early.
+    pub stopped: bool,
+    pub status: Status,
+    /// Why it stopped (empty when it did not).
+    pub failure: String,
+}
+
+impl Clock {
+    /// Whether the run is over (all steps done, or stopped early).
+    pub fn finished(&self) -> bool {
+        self.stopped || self.step_index >= self.total_steps
+    }
+
+    /// A clock that never runs (an empty lane).
+    pub fn idle() -> Clock {
+        Clock {
+            step_index: 0,
+            total_steps: 0,
+            control_every: 1,
+            condition_every: 1,
+            last_condition_check: None,
+            stopped: true,
+            status: Status::Ok,
+            failure: String::new(),
+        }
+    }
+
+    /// Whether a control update is due at this step.
+    pub fn control_due(&self) -> bool {
+        self.step_index.is_multiple_of(self.control_every)
+    }
+
+    /// Whether a condition check is due at this step.
+    pub fn condition_due(&self) -> bool {
+        self.last_condition_check
+            .is_none_or(|last| self.step_index >= last + self.condition_every)
+    }
+
+    pub(crate) fn stop(&mut self, status: Status, why: String) {
+        self.stopped = true;
+        self.status = status;
+        self.failure = why;
+    }
 }
 
 /// A problem with a scenario that shows only against the robot model.
@@ -57,53 +202,30 @@ pub struct SetupError {
     pub message: String,
 }
 
-/// One running instance.
-pub struct Simulation {
-    pub model: Arc<RobotModel>,
-    pub data: Data,
-    pub state: RobotState,
-    pub target: Option<(TargetBody, TargetState)>,
-    pub controller: Controller,
-    pub trajectory: Trajectory,
-    pub contact_law: ContactLaw,
-    pub end_stops: EndStops,
-    /// Time step [s].
-    pub dt: f64,
-    /// Steps of the whole run.
-    pub total_steps: u64,
-    /// Steps completed.
-    pub step_index: u64,
-    /// Steps per control update (zero-order hold).
-    pub control_every: u64,
-    /// Steps between checks of the GJM's condition number.
-    pub condition_every: u64,
-    pub max_joint_rate: f64,
-    pub max_condition_number: f64,
-    pub(crate) jacobians: ArmJacobians,
-    pub(crate) command: Command,
-    pub(crate) last_condition_check: Option<u64>,
-    pub metrics: MetricsAccumulator,
-    pub(crate) stopped: bool,
-    /// A probe force [N] in I applied at the EE point besides the contact (zero unless set):
-    /// for tests and disturbance studies of the controllers. The EE's ideal force sensor reads
-    /// it. It is external, so it breaks momentum conservation by design.
-    pub external_ee_force: Vector3<f64>,
+/// One instance resolved on the `f64` path: its model, initial state, clock and accumulators.
+pub struct Setup {
+    /// The instance's own robot model (the shared one, or a copy with its slider mass).
+    pub robot: Arc<RobotModel>,
+    pub model: SimModel,
+    pub state: SimState,
+    pub clock: Clock,
+    pub metrics: Accumulator,
 }
 
-impl Simulation {
-    /// Build the instance of `scenario` under controller `kind`.
+impl Setup {
+    /// Resolve `scenario` under controller `kind` on `base_model`.
     pub fn new(
         base_model: &Arc<RobotModel>,
         scenario: &Scenario,
         kind: ControllerKind,
-    ) -> Result<Self, SetupError> {
-        let model = match (scenario.slider.mass, scenario.slider.force_sensor) {
+    ) -> Result<Setup, SetupError> {
+        let robot = match (scenario.slider.mass, scenario.slider.force_sensor) {
             (Some(md), false) if md != base_model.end_effector_mass() => {
                 Arc::new(base_model.with_end_effector_mass(md))
             }
             _ => base_model.clone(),
         };
-        let nr = model.n_revolute;
+        let nr = robot.n_revolute;
         let angles = &scenario.robot.joint_angles_deg;
         if angles.len() != nr {
             return Err(SetupError {
@@ -114,6 +236,7 @@ impl Simulation {
                 ),
             });
         }
+        let mech = Mechanism::from_model(&robot);
         let q: Vec<f64> = angles.iter().map(|a| a.to_radians()).chain([0.0]).collect();
         let mut state = RobotState::at_rest(&q);
         for (k, rate) in scenario.robot.joint_rates_deg_s.iter().enumerate() {
@@ -124,19 +247,26 @@ impl Simulation {
             state.velocity[k] = scenario.robot.base_velocity[k];
             state.velocity[3 + k] = scenario.robot.base_angular_rate_deg_s[k].to_radians();
         }
-        let mut data = Data::new(&model);
-        kinematics::forward_kinematics(&model, &mut data, &state);
+        let mut data = Data::new();
+        kinematics::forward_kinematics(&mech, &mut data, &state);
         if scenario.robot.zero_momentum {
             // Base twist = -Mbb^-1 Mb_q qdot: the robot's total momentum is zero.
-            crba(&model, &mut data);
+            crba(&mech, &mut data);
             let mut mbb = [[0.0; 6]; 6];
             for r in 0..6 {
                 mbb[r].copy_from_slice(&data.mass_matrix[r][..6]);
             }
-            crate::dynamics::linalg::cholesky(&mut mbb, 6);
+            if !crate::dynamics::linalg::cholesky(&mut mbb, 6) {
+                return Err(SetupError {
+                    key: "robot.zero_momentum".into(),
+                    message: "the base block of the mass matrix is not positive definite, so \
+                              no base twist cancels the arm's momentum"
+                        .into(),
+                });
+            }
             let mut rhs = [0.0; 6];
             for (r, value) in rhs.iter_mut().enumerate() {
-                *value = -(0..model.n_joints())
+                *value = -(0..robot.n_joints())
                     .map(|j| data.mass_matrix[r][6 + j] * state.velocity[6 + j])
                     .sum::<f64>();
             }
@@ -144,86 +274,157 @@ impl Simulation {
             state.velocity[..6].copy_from_slice(&rhs);
         }
 
-        let ee = kinematics::ee_point(&model, &data);
-        let approach = data.joint_axis[model.slider()];
+        let ee = kinematics::ee_point(&mech, &data);
+        let approach = data.joint_axis[robot.slider()];
         let trajectory = Trajectory::new(
             ee,
-            data.rotation[model.n_joints()],
+            data.rotation[robot.n_joints()],
             approach,
             scenario.approach.gap + scenario.approach.overshoot,
             scenario.approach_duration(),
         );
-        let target = scenario.target.enabled.then(|| {
-            let t = &scenario.target;
-            let frame = &trajectory.frame;
-            let centre = ee
-                + approach * (model.ee_radius + scenario.approach.gap + t.radius)
-                + frame.column(0) * t.lateral_offset[0]
-                + frame.column(1) * t.lateral_offset[1];
+        let t = &scenario.target;
+        let frame = &trajectory.frame;
+        let centre = ee
+            + approach * (robot.ee_radius + scenario.approach.gap + t.radius)
+            + frame.column(0) * t.lateral_offset[0]
+            + frame.column(1) * t.lateral_offset[1];
+        let (target, target_state) = if t.enabled {
             (
                 TargetBody {
+                    enabled: 1.0,
                     mass: t.mass,
                     radius: t.radius,
                     inertia: 0.4 * t.mass * t.radius * t.radius,
                 },
                 TargetState {
                     position: centre,
-                    orientation: UnitQuaternion::identity(),
+                    orientation: Quat::identity(),
                     velocity: Vector3::from(t.velocity),
                     angular_velocity: Vector3::from(t.angular_velocity_deg_s).map(f64::to_radians),
                 },
             )
-        });
-        let controller = Controller::new(kind, scenario, &model, &trajectory);
+        } else {
+            (
+                TargetBody {
+                    enabled: 0.0,
+                    mass: 0.0,
+                    radius: t.radius,
+                    inertia: 0.0,
+                },
+                TargetState {
+                    position: centre,
+                    orientation: Quat::identity(),
+                    velocity: zero3(),
+                    angular_velocity: zero3(),
+                },
+            )
+        };
+        let control = ControlParams::new(kind, scenario, robot.end_effector_mass(), &trajectory);
         let dt = scenario.integrator.dt;
         let control_every = scenario
             .control
             .period
             .map_or(1, |p| ((p / dt).round() as u64).max(1));
-        let (lower, upper) = model.slider_limits;
-        Ok(Simulation {
-            data,
-            state,
-            target,
-            controller,
-            trajectory,
-            contact_law: ContactLaw {
+        let (lower, upper) = robot.slider_limits;
+        let model = SimModel {
+            mech,
+            dt,
+            contact: ContactLaw {
                 stiffness: scenario.contact.stiffness,
                 damping: scenario.contact.damping,
                 friction: scenario.contact.friction,
                 friction_velocity: scenario.contact.friction_velocity,
             },
-            end_stops: EndStops {
+            stops: EndStops {
                 lower,
                 upper,
                 stiffness: scenario.slider.end_stop_stiffness,
                 damping: scenario.slider.end_stop_damping,
             },
-            dt,
-            total_steps: scenario.steps(),
+            trajectory,
+            target,
+            control,
+            limits: Limits {
+                max_joint_rate: scenario.limits.max_joint_rate,
+                max_condition_number: scenario.limits.max_condition_number,
+            },
+            probe_force: zero3(),
+        };
+        let clock = Clock {
             step_index: 0,
+            total_steps: scenario.steps(),
             control_every,
             condition_every: ((0.01 / dt).round() as u64).max(1),
-            max_joint_rate: scenario.limits.max_joint_rate,
-            max_condition_number: scenario.limits.max_condition_number,
-            jacobians: ArmJacobians::new(),
-            command: Command::default(),
             last_condition_check: None,
-            metrics: MetricsAccumulator::new(0.0),
             stopped: false,
-            external_ee_force: Vector3::zeros(),
+            status: Status::Ok,
+            failure: String::new(),
+        };
+        Ok(Setup {
+            robot,
             model,
+            state: SimState {
+                robot: state,
+                target: target_state,
+                controller: ControllerMemory::default(),
+            },
+            clock,
+            metrics: Accumulator::new(0.0),
         })
+    }
+}
+
+/// One running instance on the `f64` reference path.
+pub struct Simulation {
+    /// The instance's own robot model.
+    pub robot: Arc<RobotModel>,
+    /// The controller it runs.
+    pub kind: ControllerKind,
+    pub model: SimModel,
+    pub state: SimState,
+    pub scratch: Scratch,
+    pub clock: Clock,
+    pub metrics: Accumulator,
+}
+
+impl Simulation {
+    /// Build the instance of `scenario` under controller `kind`.
+    pub fn new(
+        base_model: &Arc<RobotModel>,
+        scenario: &Scenario,
+        kind: ControllerKind,
+    ) -> Result<Self, SetupError> {
+        let setup = Setup::new(base_model, scenario, kind)?;
+        Ok(Simulation::from_setup(setup, kind))
+    }
+
+    /// The simulation of a resolved instance.
+    pub fn from_setup(setup: Setup, kind: ControllerKind) -> Self {
+        Simulation {
+            robot: setup.robot,
+            kind,
+            model: setup.model,
+            state: setup.state,
+            scratch: Scratch::default(),
+            clock: setup.clock,
+            metrics: setup.metrics,
+        }
+    }
+
+    /// Time step [s].
+    pub fn dt(&self) -> f64 {
+        self.model.dt
     }
 
     /// Simulated time [s].
     pub fn time(&self) -> f64 {
-        self.step_index as f64 * self.dt
+        self.clock.step_index as f64 * self.model.dt
     }
 
     /// Whether the run is over (all steps done, or stopped early).
     pub fn finished(&self) -> bool {
-        self.stopped || self.step_index >= self.total_steps
+        self.clock.finished()
     }
 
     /// Run to the end, recording a trace where asked, and return the metrics.
@@ -242,22 +443,41 @@ impl Simulation {
 
     /// Final metrics at the current state (after the last step, or where the run stopped).
     pub fn finish(&mut self) -> RunMetrics {
-        let model = self.model.clone();
-        kinematics::forward_kinematics(&model, &mut self.data, &self.state);
-        kinematics::velocities(&model, &mut self.data, &self.state);
-        if !self.stopped {
-            self.observe_momentum();
-        }
-        let r = self.data.rotation[0];
-        let v = &self.state.velocity;
-        let lin = r * Vector3::new(v[0], v[1], v[2]);
-        let ang = r * Vector3::new(v[3], v[4], v[5]);
-        let contact = self.contact();
-        let m = &mut self.metrics.metrics;
-        m.final_base_velocity = lin.into();
-        m.final_base_rate = ang.map(f64::to_degrees).into();
-        m.final_target_velocity = self.target.map_or([0.0; 3], |(_, t)| t.velocity.into());
-        m.in_contact_at_end = contact.active;
-        m.clone()
+        finish(&self.model, &self.state, &mut self.metrics, &self.clock)
     }
+
+    /// The contact at the current state.
+    pub fn contact(&self) -> contact::Contact {
+        let mut data = Data::new();
+        kinematics::forward_kinematics(&self.model.mech, &mut data, &self.state.robot);
+        kinematics::velocities(&self.model.mech, &mut data, &self.state.robot);
+        integrator::contact(&self.model, &self.state, &data)
+    }
+}
+
+/// The final row of one instance at its current state (after its last step, or where it
+/// stopped): the accumulated metrics, and the base and target motion at the end.
+pub fn finish(
+    model: &SimModel,
+    state: &SimState,
+    metrics: &mut Accumulator,
+    clock: &Clock,
+) -> RunMetrics {
+    let mut data = Data::new();
+    kinematics::forward_kinematics(&model.mech, &mut data, &state.robot);
+    kinematics::velocities(&model.mech, &mut data, &state.robot);
+    if !clock.stopped {
+        integrator::observe_momentum(model, state, &data, metrics, true);
+    }
+    let r = data.rotation[0];
+    let v = &state.robot.velocity;
+    let lin = r * Vector3::new(v[0], v[1], v[2]);
+    let ang = r * Vector3::new(v[3], v[4], v[5]);
+    let contact = integrator::contact(model, state, &data);
+    let mut m = metrics.to_metrics(clock.status, &clock.failure, clock.step_index, model.dt);
+    m.final_base_velocity = lin.into();
+    m.final_base_rate = ang.map(crate::real::to_degrees).into();
+    m.final_target_velocity = state.target.velocity.into();
+    m.in_contact_at_end = contact.active;
+    m
 }

@@ -60,7 +60,7 @@ impl Trace {
     }
 
     pub fn record_initial(&mut self, sim: &Simulation) {
-        let zero = StepRecord {
+        let zero: StepRecord = StepRecord {
             applied: [0.0; MAX_JOINTS],
             contact_force: 0.0,
             penetration: sim.contact().penetration,
@@ -69,19 +69,20 @@ impl Trace {
     }
 
     pub fn record(&mut self, sim: &Simulation, record: &StepRecord) {
-        if sim.step_index.is_multiple_of(self.every) || sim.finished() {
+        if sim.clock.step_index.is_multiple_of(self.every) || sim.finished() {
             self.rows.push(row(sim, record));
         }
     }
 }
 
 fn row(sim: &Simulation, record: &StepRecord) -> TraceRow {
-    let model = &sim.model;
-    let s = &sim.state;
-    let nr = model.n_revolute;
-    let slider = model.slider();
+    let mech = &sim.model.mech;
+    let s = &sim.state.robot;
+    let nr = mech.n_revolute;
+    let slider = mech.slider();
     let r = s.base_orientation.to_rotation_matrix();
     let v = &s.velocity;
+    let q = &s.base_orientation;
     let mut out = TraceRow {
         time: sim.time(),
         slider_position: s.joint_positions[slider],
@@ -90,12 +91,7 @@ fn row(sim: &Simulation, record: &StepRecord) -> TraceRow {
         contact_force: record.contact_force,
         penetration: record.penetration,
         base_position: s.base_position.into(),
-        base_attitude: [
-            s.base_orientation.w,
-            s.base_orientation.i,
-            s.base_orientation.j,
-            s.base_orientation.k,
-        ],
+        base_attitude: [q.w, q.x, q.y, q.z],
         base_velocity: (r * Vector3::new(v[0], v[1], v[2])).into(),
         base_rate_deg_s: (r * Vector3::new(v[3], v[4], v[5]))
             .map(f64::to_degrees)
@@ -107,9 +103,9 @@ fn row(sim: &Simulation, record: &StepRecord) -> TraceRow {
         out.joint_rate_deg_s[k] = v[6 + k].to_degrees();
         out.joint_torque[k] = record.applied[k];
     }
-    if let Some((_, t)) = &sim.target {
-        out.target_position = t.position.into();
-        out.target_velocity = t.velocity.into();
+    if sim.model.target.enabled > 0.5 {
+        out.target_position = sim.state.target.position.into();
+        out.target_velocity = sim.state.target.velocity.into();
     }
     out
 }

@@ -4,10 +4,10 @@
 //! 4-byte fields, with 16-byte groups (`[f32; 4]`, [`GpuMat3`]) placed at multiples of 16 and
 //! explicit padding, so that the C layout is the WGSL storage layout.
 
-use crate::control::Controller;
 use crate::dynamics::{kinematics, Data};
 use crate::model::{JointKind, RobotModel, MAX_DOF, MAX_JOINTS, MAX_REVOLUTE};
-use crate::sim::metrics::{MetricsAccumulator, RunMetrics, Status};
+use crate::sim::metrics::{RunMetrics, Status};
+use crate::sim::scenario::ControllerKind;
 use crate::sim::Simulation;
 use bytemuck::{Pod, Zeroable};
 use nalgebra::{Matrix3, Matrix6, Rotation3, Unit, Vector3};
@@ -289,7 +289,7 @@ fn diagonal_blocks(m: &Matrix6<f64>, name: &str) -> Result<[GpuMat3; 2], PackErr
 /// Pack one resolved instance. `base` is the model the backend was given (its buffer); the
 /// instance's own model may differ only in the slider body's mass properties.
 pub fn pack(base: &RobotModel, sim: &Simulation) -> Result<Packed, PackError> {
-    let model = &*sim.model;
+    let model = &*sim.robot;
     if model.n_joints() != base.n_joints() || model.n_revolute != base.n_revolute {
         return Err(PackError(
             "the instance's robot model differs from the backend's".into(),
@@ -309,30 +309,29 @@ pub fn pack(base: &RobotModel, sim: &Simulation) -> Result<Packed, PackError> {
             "the GPU kernel expects revolute joints then one prismatic stage".into(),
         ));
     }
-    let state = &sim.state;
+    let state = &sim.state.robot;
     let nj = model.n_joints();
     let slider = model.slider();
     if state.joint_positions[slider] != 0.0 {
         return Err(PackError("the slider must start at lambda = 0".into()));
     }
-    if (state.base_orientation.into_inner() - nalgebra::Quaternion::identity()).norm() > 0.0
-        || state.base_position != Vector3::zeros()
-    {
+    let q = &state.base_orientation;
+    if (q.w, q.x, q.y, q.z) != (1.0, 0.0, 0.0, 0.0) || state.base_position != Vector3::zeros() {
         return Err(PackError(
             "the base must start at the origin, aligned with I".into(),
         ));
     }
-    if sim.external_ee_force != Vector3::zeros() {
+    if sim.model.probe_force != Vector3::zeros() {
         return Err(PackError(
             "a probe force is not supported on the GPU".into(),
         ));
     }
     // Step indices go through f32 exactly up to 2^24 (the trajectory time).
-    if sim.total_steps >= 1 << 24 {
+    if sim.clock.total_steps >= 1 << 24 {
         return Err(PackError("too many steps for the GPU kernel".into()));
     }
-    let mut data = Data::new(model);
-    kinematics::forward_kinematics(model, &mut data, state);
+    let mut data = Data::new();
+    kinematics::forward_kinematics(&sim.model.mech, &mut data, state);
 
     let mut turn0 = [GpuMat3::default(); MAX_JOINTS];
     let mut turn0_lo = [GpuMat3::default(); MAX_JOINTS];
@@ -351,8 +350,9 @@ pub fn pack(base: &RobotModel, sim: &Simulation) -> Result<Packed, PackError> {
         turn0[j] = GpuMat3::from_matrix(&turn);
         turn0_lo[j] = mat3_lo(&turn);
     }
-    let ee0 = kinematics::ee_point(model, &data);
-    let trajectory = &sim.trajectory;
+    let ee0 = kinematics::ee_point(&sim.model.mech, &data);
+    let trajectory = &sim.model.trajectory;
+    let dt = sim.model.dt;
 
     let mut instance = GpuInstance::zeroed();
     instance.turn0 = turn0;
@@ -368,23 +368,25 @@ pub fn pack(base: &RobotModel, sim: &Simulation) -> Result<Packed, PackError> {
     let dk = trajectory.direction * trajectory.distance;
     instance.traj_dk = vec4(&dk, 0.0);
     instance.traj_dk_lo = vec4_lo(&dk);
-    let dt_over_t = sim.dt / trajectory.duration;
+    let dt_over_t = dt / trajectory.duration;
     instance.dt_over_t = [dt_over_t as f32, lo(dt_over_t), 0.0, 0.0];
-    let law = &sim.contact_law;
+    let law = &sim.model.contact;
     instance.contact = [
         law.stiffness as f32,
         law.damping as f32,
         law.friction as f32,
         law.friction_velocity as f32,
     ];
-    let stops = &sim.end_stops;
+    let stops = &sim.model.stops;
     instance.stops = [
         stops.lower as f32,
         stops.upper as f32,
         stops.stiffness as f32,
         stops.damping as f32,
     ];
-    if let Some((body, target)) = &sim.target {
+    let body = &sim.model.target;
+    let target = &sim.state.target;
+    if body.enabled > 0.5 {
         // The separation in f32 is the geometry the kernel simulates: the initial penetration
         // comes from the rounded vector, in f64, so that the gap is consistent with it.
         let sep = target.position - ee0;
@@ -401,42 +403,42 @@ pub fn pack(base: &RobotModel, sim: &Simulation) -> Result<Packed, PackError> {
         instance.target_w = vec4(&target.angular_velocity, 0.0);
         instance.target_enabled = 1;
     }
+    let c = &sim.model.control;
     let period;
-    match &sim.controller {
-        Controller::ModelBased(c) => {
+    instance.control[1] = c.dls_damping as f32;
+    match sim.kind {
+        ControllerKind::ModelBased => {
             instance.controller = CONTROLLER_MODEL_BASED;
             instance.mb_inv_mass = diagonal_blocks(&c.inverse_mass, "model_based Md^-1")?;
             instance.mb_damping = diagonal_blocks(&c.damping, "model_based D")?;
             instance.mb_stiffness = diagonal_blocks(&c.stiffness, "model_based E")?;
             instance.control[0] = c.nullspace_damping as f32;
-            instance.control[1] = c.dls_damping as f32;
             period = c.period;
         }
-        Controller::Prismatic(c) => {
+        ControllerKind::Prismatic => {
             instance.controller = CONTROLLER_PRISMATIC;
-            instance.control[1] = c.dls_damping as f32;
             instance.prismatic = [
                 c.joint_gain as f32,
                 c.pose_gain as f32,
-                c.stiffness as f32,
-                c.damping as f32,
+                c.slider_stiffness as f32,
+                c.slider_damping as f32,
             ];
-            instance.feedforward = c.velocity_feedforward as u32;
-            if let Some(ratio) = c.sensor_ratio {
+            instance.feedforward = (c.velocity_feedforward > 0.5) as u32;
+            if c.has_force_sensor > 0.5 {
                 instance.has_sensor = 1;
-                instance.sensor[0] = ratio as f32;
+                instance.sensor[0] = c.sensor_ratio as f32;
             }
-            period = sim.dt * sim.control_every as f64;
+            period = dt * sim.clock.control_every as f64;
         }
-        Controller::Passive => {
+        ControllerKind::Passive => {
             instance.controller = CONTROLLER_PASSIVE;
-            period = sim.dt * sim.control_every as f64;
+            period = dt * sim.clock.control_every as f64;
         }
     }
-    instance.control[2] = sim.max_joint_rate as f32;
-    instance.control[3] = sim.max_condition_number as f32;
+    instance.control[2] = sim.model.limits.max_joint_rate as f32;
+    instance.control[3] = sim.model.limits.max_condition_number as f32;
     instance.timing = [
-        sim.dt as f32,
+        dt as f32,
         (1.0 / trajectory.duration) as f32,
         trajectory.duration as f32,
         period as f32,
@@ -444,9 +446,9 @@ pub fn pack(base: &RobotModel, sim: &Simulation) -> Result<Packed, PackError> {
     for k in 0..model.nv() {
         instance.v0[k] = state.velocity[k] as f32;
     }
-    instance.total_steps = sim.total_steps as u32;
-    instance.control_every = sim.control_every.max(1) as u32;
-    instance.condition_every = sim.condition_every.max(1) as u32;
+    instance.total_steps = sim.clock.total_steps as u32;
+    instance.control_every = sim.clock.control_every.max(1) as u32;
+    instance.condition_every = sim.clock.condition_every.max(1) as u32;
 
     let mut gpu_state = GpuState::zeroed();
     for k in 0..model.nv() {
@@ -454,7 +456,7 @@ pub fn pack(base: &RobotModel, sim: &Simulation) -> Result<Packed, PackError> {
     }
     // Joint displacements from the initial angles start at zero (q_hi = q_lo = 0); the base sits
     // at the origin with identity attitude (cont = 0, the quaternion stored as w - 1).
-    if let Some((_, target)) = &sim.target {
+    if body.enabled > 0.5 {
         for k in 0..3 {
             gpu_state.cont_hi[C_TARGET_VEL + k] = target.velocity[k] as f32;
             gpu_state.cont_hi[C_TARGET_ANG + k] = target.angular_velocity[k] as f32;
@@ -466,10 +468,10 @@ pub fn pack(base: &RobotModel, sim: &Simulation) -> Result<Packed, PackError> {
         instance,
         state: gpu_state,
         metrics,
-        dt: sim.dt,
-        total_steps: sim.total_steps,
-        max_condition_number: sim.max_condition_number,
-        max_joint_rate: sim.max_joint_rate,
+        dt,
+        total_steps: sim.clock.total_steps,
+        max_condition_number: sim.model.limits.max_condition_number,
+        max_joint_rate: sim.model.limits.max_joint_rate,
     })
 }
 
@@ -521,7 +523,7 @@ fn f3(x: &[f32; 3]) -> [f64; 3] {
 /// [`super::DEVIATIONS`] for what differs).
 pub fn unpack(m: &GpuMetrics, packed: &Packed) -> RunMetrics {
     let dt = packed.dt;
-    let mut row = MetricsAccumulator::new(0.0).metrics;
+    let mut row = RunMetrics::empty(0.0);
     row.status = match m.status {
         STATUS_OK => Status::Ok,
         STATUS_STROKE_LIMIT => Status::StrokeLimit,
