@@ -187,25 +187,45 @@ pub fn bench(
         batch.len(),
         batch[0].scenario.steps()
     );
-    let one = CpuBackend::new(1);
-    let all = CpuBackend::new(cores);
-    let gpu = crate::backend::gpu::GpuBackend::new(adapter);
-    let lines = crate::backend::gpu::bench::bench(&loaded.model, &batch, None, Some(&one));
+    let scalar = CpuBackend::scalar(1);
+    let lines = crate::backend::gpu::bench::bench(&loaded.model, &batch, None, Some(&scalar));
     let one_rate = lines[0].instance_steps_per_second();
     println!("  {}", lines[0]);
-    if cores > 1 {
-        let line = &crate::backend::gpu::bench::bench(&loaded.model, &batch, None, Some(&all))[0];
+    let mut widths = vec![crate::backend::lanes::LaneWidth::detect()];
+    for w in [
+        crate::backend::lanes::LaneWidth::Avx2,
+        crate::backend::lanes::LaneWidth::Scalar,
+    ] {
+        if w.supported() && !widths.contains(&w) {
+            widths.push(w);
+        }
+    }
+    for w in widths {
+        let lanes = CpuBackend::with_width(1, Some(w));
+        let line = &crate::backend::gpu::bench::bench(&loaded.model, &batch, None, Some(&lanes))[0];
         println!(
-            "  {line} ({:.2} x one thread)",
+            "  {line} ({:.2} x the scalar path)",
             line.instance_steps_per_second() / one_rate
         );
     }
+    let one = CpuBackend::new(1);
+    let one_lanes = crate::backend::gpu::bench::bench(&loaded.model, &batch, None, Some(&one))[0]
+        .instance_steps_per_second();
+    if cores > 1 {
+        let all = CpuBackend::new(cores);
+        let line = &crate::backend::gpu::bench::bench(&loaded.model, &batch, None, Some(&all))[0];
+        println!(
+            "  {line} ({:.2} x one thread)",
+            line.instance_steps_per_second() / one_lanes
+        );
+    }
+    let gpu = crate::backend::gpu::GpuBackend::new(adapter);
     match &gpu {
         Ok(g) => {
             let line = &crate::backend::gpu::bench::bench(&loaded.model, &batch, Some(g), None)[0];
             println!(
                 "  {line} ({:.2} x one CPU thread)",
-                line.instance_steps_per_second() / one_rate
+                line.instance_steps_per_second() / one_lanes
             );
         }
         Err(e) => println!("  GPU backend not measured: {e}"),

@@ -3,7 +3,9 @@
 //! reference path) and the GPU backend take the same instances and return the same rows.
 
 pub mod cpu;
+pub mod flops;
 pub mod gpu;
+pub mod lanes;
 
 use crate::model::RobotModel;
 use crate::sim::metrics::RunMetrics;

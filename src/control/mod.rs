@@ -354,7 +354,7 @@ pub fn transpose_times<S: Real>(j: &ArmMatrix<S>, n: usize, y: &Vector6<S>) -> [
 /// J x for a 6 x n matrix.
 #[inline(always)]
 pub fn times<S: Real>(j: &ArmMatrix<S>, n: usize, x: &[S]) -> Vector6<S> {
-    let mut out = Vector6::from_element(S::zero());
+    let mut out = crate::dynamics::spatial::zero6();
     for r in 0..6 {
         let mut s = S::zero();
         for k in 0..n {
@@ -374,7 +374,7 @@ pub fn pose_error<S: Real>(
     r: &Matrix3<S>,
 ) -> Vector6<S> {
     let dp = x0 - x;
-    let rot = rotation_log(&(r0 * r.transpose()));
+    let rot = rotation_log(&crate::dynamics::spatial::mat_mat_t(r0, r));
     Vector6::new(dp.x, dp.y, dp.z, rot.x, rot.y, rot.z)
 }
 

@@ -13,6 +13,7 @@ use super::{
     Trajectory,
 };
 use crate::dynamics::kinematics::ee_point;
+use crate::dynamics::spatial::{mat6_vec, select6, zero6};
 use crate::model::MAX_REVOLUTE;
 use crate::real::Real;
 use nalgebra::Vector6;
@@ -37,7 +38,7 @@ pub fn command<S: Real>(
     let z = S::zero();
 
     // Measured EE twist (with the base's motion; the slider is locked).
-    let mut xd = Vector6::from_element(z);
+    let mut xd = zero6();
     for r in 0..6 {
         let mut s = z;
         for c in 0..6 + nr {
@@ -70,20 +71,22 @@ pub fn command<S: Real>(
         z,
     );
     let f_int = input.sensors.ee_wrench;
-    let a_d =
-        xdd0 + params.inverse_mass * (params.stiffness * e + params.damping * (xd0 - xd) + f_int);
+    let impedance =
+        mat6_vec(&params.stiffness, &e) + mat6_vec(&params.damping, &(xd0 - xd)) + f_int;
+    let a_d = xdd0 + mat6_vec(&params.inverse_mass, &impedance);
 
     // G = Jdot_D thetad by a backward difference over one control period.
     let prev = memory.previous_gjm;
     let mut djd = [[z; MAX_REVOLUTE]; 6];
+    let inverse_period = S::one() / params.period;
     for r in 0..6 {
         for k in 0..nr {
-            djd[r][k] = (jd[r][k] - prev[r][k]) / params.period;
+            djd[r][k] = (jd[r][k] - prev[r][k]) * inverse_period;
         }
     }
     let g_diff = times(&djd, nr, thetad);
     let has_previous = memory.has_previous_gjm.gt(S::splat(0.5));
-    let g = Vector6::from_fn(|r, _| S::select(has_previous, g_diff[r], z));
+    let g = select6(has_previous, &g_diff, &zero6());
     for r in 0..6 {
         for k in 0..nr {
             memory.previous_gjm[r][k] = S::select(update, jd[r][k], prev[r][k]);

@@ -9,6 +9,7 @@
 //!   u = (m_s / Md) (-E lambda - D lambdad + F_ax) - F_ax.
 
 use super::{control_point, pose_error, Command, ControlInput, ControlParams, Trajectory};
+use crate::dynamics::spatial::select6;
 use crate::real::Real;
 use nalgebra::Vector6;
 
@@ -46,7 +47,7 @@ pub fn command<S: Real>(
             z,
         );
     let ff = params.velocity_feedforward.gt(S::splat(0.5));
-    let desired_twist = Vector6::from_fn(|r, _| S::select(ff, feedforward[r], tracking[r]));
+    let desired_twist = select6(ff, &feedforward, &tracking);
     let thetad_cmd = input.pinv.apply(jw, nr, &desired_twist);
 
     let mut command = Command::default();

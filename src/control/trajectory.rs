@@ -1,6 +1,7 @@
 //! The virtual trajectory of the EE: a rest-to-rest quintic along the approach line, constant
 //! orientation, and the dominant-direction frame A.
 
+use crate::dynamics::spatial::Vec3Ops;
 use crate::real::Real;
 use nalgebra::{Matrix3, Vector3};
 
@@ -91,7 +92,7 @@ pub fn dominant_frame(k: &Vector3<f64>) -> Matrix3<f64> {
         x = Vector3::y() - z * z.y;
     }
     let x = x.normalize();
-    let y = z.cross(&x);
+    let y = z.cross3(&x);
     Matrix3::from_columns(&[x, y, z])
 }
 

@@ -1,7 +1,8 @@
 //! Composite rigid body algorithm: the joint-space mass matrix of the floating-base system.
 
-use super::spatial::{Force, Inertia};
+use super::spatial::{mat_t_vec, Force, Inertia};
 use super::Data;
+use crate::dynamics::spatial::Vec3Ops;
 use crate::model::Mechanism;
 use crate::real::Real;
 
@@ -49,8 +50,7 @@ fn base_force<S: Real>(
     position: &nalgebra::Vector3<S>,
     f: &Force<S>,
 ) -> [S; 6] {
-    let rt = rotation.transpose();
-    let lin = rt * f.lin;
-    let ang = rt * (f.ang - position.cross(&f.lin));
+    let lin = mat_t_vec(rotation, &f.lin);
+    let ang = mat_t_vec(rotation, &(f.ang - position.cross3(&f.lin)));
     [lin.x, lin.y, lin.z, ang.x, ang.y, ang.z]
 }

@@ -1,7 +1,8 @@
 //! Per-instance state and scratch of the dynamics algorithms, sized by the model maxima so
 //! that nothing is allocated during a step.
 
-use super::spatial::{zero3, Force, Inertia, Motion, Quat};
+use super::spatial::{mat_t_vec, zero3, Force, Inertia, Motion, Quat};
+use crate::dynamics::spatial::Vec3Ops;
 use crate::model::{MAX_BODIES, MAX_DOF, MAX_JOINTS};
 use crate::real::Real;
 use nalgebra::{Matrix3, Vector3};
@@ -98,16 +99,16 @@ impl<S: Real> Data<S> {
         if k < 3 {
             Motion::new(axis, zero3())
         } else {
-            Motion::new(self.position[0].cross(&axis), axis)
+            Motion::new(self.position[0].cross3(&axis), axis)
         }
     }
 
     /// `S_base^T f`: the generalized base force of a wrench `f` (about the base origin, in B).
     #[inline(always)]
     pub fn base_force(&self, f: &Force<S>) -> [S; 6] {
-        let rt = self.rotation[0].transpose();
-        let lin = rt * f.lin;
-        let ang = rt * (f.ang - self.position[0].cross(&f.lin));
+        let r = &self.rotation[0];
+        let lin = mat_t_vec(r, &f.lin);
+        let ang = mat_t_vec(r, &(f.ang - self.position[0].cross3(&f.lin)));
         [lin.x, lin.y, lin.z, ang.x, ang.y, ang.z]
     }
 }

@@ -1,8 +1,9 @@
 //! Forward kinematics: body poses, joint axes and motion subspaces, body inertias in I, and
 //! (with [`velocities`]) body twists.
 
-use super::spatial::{axis_angle_rotation, zero3, Inertia, Motion};
+use super::spatial::{axis_angle_rotation, mat_mat, mat_mat_t, mat_vec, zero3, Inertia, Motion};
 use super::{Data, RobotState};
+use crate::dynamics::spatial::Vec3Ops;
 use crate::model::{JointKind, Mechanism};
 use crate::real::Real;
 use nalgebra::Vector3;
@@ -19,22 +20,22 @@ pub fn forward_kinematics<S: Real>(
     data.position[0] = state.base_position;
     data.inertia[0] = Inertia::from_body(
         model.base_mass,
-        &(state.base_position + r0 * model.base_com),
-        &(r0 * model.base_inertia * r0.transpose()),
+        &(state.base_position + mat_vec(&r0, &model.base_com)),
+        &mat_mat_t(&mat_mat(&r0, &model.base_inertia), &r0),
     );
     for i in 0..model.n_joints {
         let parent_rotation = data.rotation[i];
-        let joint_rotation = parent_rotation * model.placement_rotation[i];
-        let origin = data.position[i] + parent_rotation * model.placement_translation[i];
-        let axis = joint_rotation * model.joint_axis[i];
+        let joint_rotation = mat_mat(&parent_rotation, &model.placement_rotation[i]);
+        let origin = data.position[i] + mat_vec(&parent_rotation, &model.placement_translation[i]);
+        let axis = mat_vec(&joint_rotation, &model.joint_axis[i]);
         let q = state.joint_positions[i];
         let (rotation, position, subspace) = match model.kinds[i] {
             JointKind::Revolute => {
                 let turn = axis_angle_rotation(&model.joint_axis[i], q);
                 (
-                    joint_rotation * turn,
+                    mat_mat(&joint_rotation, &turn),
                     origin,
-                    Motion::new(origin.cross(&axis), axis),
+                    Motion::new(origin.cross3(&axis), axis),
                 )
             }
             JointKind::Prismatic => (
@@ -50,8 +51,8 @@ pub fn forward_kinematics<S: Real>(
         data.motion_subspace[i] = subspace;
         data.inertia[i + 1] = Inertia::from_body(
             model.body_mass[i],
-            &(position + rotation * model.body_com[i]),
-            &(rotation * model.body_inertia[i] * rotation.transpose()),
+            &(position + mat_vec(&rotation, &model.body_com[i])),
+            &mat_mat_t(&mat_mat(&rotation, &model.body_inertia[i]), &rotation),
         );
     }
 }
@@ -76,5 +77,5 @@ pub fn velocities<S: Real>(model: &Mechanism<S>, data: &mut Data<S>, state: &Rob
 #[inline(always)]
 pub fn ee_point<S: Real>(model: &Mechanism<S>, data: &Data<S>) -> Vector3<S> {
     let last = model.n_joints;
-    data.position[last] + data.rotation[last] * model.ee_offset
+    data.position[last] + mat_vec(&data.rotation[last], &model.ee_offset)
 }

@@ -4,8 +4,10 @@
 
 use crate::real::{Mask, Real};
 
-/// In-place Cholesky factorisation A = L L^T of the leading `n x n` block (lower triangle holds
-/// L on return). The mask is clear in the lanes where A is not positive definite; there the
+/// In-place Cholesky factorisation A = L L^T of the leading `n x n` block: on return the
+/// strict lower triangle holds L and the diagonal holds 1 / L_jj (so that the solve multiplies
+/// instead of dividing; the GPU kernel stores it the same way). Reads and writes the lower
+/// triangle only. The mask is clear in the lanes where A is not positive definite; there the
 /// factor is garbage (a unit pivot replaces the bad one so that the other lanes go on).
 #[inline(always)]
 pub fn cholesky<S: Real, const N: usize>(a: &mut [[S; N]; N], n: usize) -> S::Mask {
@@ -17,9 +19,8 @@ pub fn cholesky<S: Real, const N: usize>(a: &mut [[S; N]; N], n: usize) -> S::Ma
         }
         let bad = d.le(S::zero()).or(d.is_finite().not());
         ok = ok.and(bad.not());
-        let d = S::select(bad, S::one(), d).sqrt();
-        a[j][j] = d;
-        let inv = S::one() / d;
+        let inv = S::one() / S::select(bad, S::one(), d).sqrt();
+        a[j][j] = inv;
         for i in j + 1..n {
             let mut s = a[i][j];
             for k in 0..j {
@@ -31,7 +32,7 @@ pub fn cholesky<S: Real, const N: usize>(a: &mut [[S; N]; N], n: usize) -> S::Ma
     ok
 }
 
-/// Solve L L^T x = b in place, L from [`cholesky`].
+/// Solve L L^T x = b in place, L from [`cholesky`] (reciprocal diagonal).
 #[inline(always)]
 pub fn cholesky_solve<S: Real, const N: usize>(l: &[[S; N]; N], n: usize, b: &mut [S; N]) {
     for i in 0..n {
@@ -39,14 +40,14 @@ pub fn cholesky_solve<S: Real, const N: usize>(l: &[[S; N]; N], n: usize, b: &mu
         for k in 0..i {
             s -= l[i][k] * b[k];
         }
-        b[i] = s / l[i][i];
+        b[i] = s * l[i][i];
     }
     for i in (0..n).rev() {
         let mut s = b[i];
         for k in i + 1..n {
             s -= l[k][i] * b[k];
         }
-        b[i] = s / l[i][i];
+        b[i] = s * l[i][i];
     }
 }
 

@@ -36,7 +36,38 @@ pub fn zero3<S: Real>() -> Vector3<S> {
 /// Euclidean norm of a 3-vector.
 #[inline(always)]
 pub fn norm3<S: Real>(v: &Vector3<S>) -> S {
-    v.dot(v).sqrt()
+    v.dot3(v).sqrt()
+}
+
+/// The zero 6-vector.
+#[inline(always)]
+pub fn zero6<S: Real>() -> nalgebra::Vector6<S> {
+    let z = S::zero();
+    nalgebra::Vector6::new(z, z, z, z, z, z)
+}
+
+/// Per lane: `a` where `m` is set, else `b`.
+#[inline(always)]
+pub fn select3<S: Real>(m: S::Mask, a: &Vector3<S>, b: &Vector3<S>) -> Vector3<S> {
+    Vector3::new(
+        S::select(m, a.x, b.x),
+        S::select(m, a.y, b.y),
+        S::select(m, a.z, b.z),
+    )
+}
+
+/// Per lane: `a` where `m` is set, else `b`.
+#[inline(always)]
+pub fn select6<S: Real>(
+    m: S::Mask,
+    a: &nalgebra::Vector6<S>,
+    b: &nalgebra::Vector6<S>,
+) -> nalgebra::Vector6<S> {
+    let mut out = *b;
+    for r in 0..6 {
+        out[r] = S::select(m, a[r], b[r]);
+    }
+    out
 }
 
 /// A vector of `f64` constants in every lane.
@@ -49,6 +80,123 @@ pub fn splat3<S: Real>(v: &Vector3<f64>) -> Vector3<S> {
 #[inline(always)]
 pub fn splat33<S: Real>(m: &Matrix3<f64>) -> Matrix3<S> {
     m.map(S::splat)
+}
+
+// Small matrix products written out, always inlined: inside the batch backend's vector entry
+// points a generic library call would be compiled apart, for the baseline instruction set.
+// Each sum runs in the order nalgebra's products use, so `f64` results are unchanged.
+
+/// Cross and dot products of 3-vectors, always inlined (nalgebra's own are compiled apart in
+/// the vector entry points of the batch backend).
+pub trait Vec3Ops<S: Real> {
+    /// `self x o`.
+    fn cross3(&self, o: &Vector3<S>) -> Vector3<S>;
+    /// `self . o`.
+    fn dot3(&self, o: &Vector3<S>) -> S;
+}
+
+impl<S: Real> Vec3Ops<S> for Vector3<S> {
+    #[inline(always)]
+    fn cross3(&self, o: &Vector3<S>) -> Vector3<S> {
+        Vector3::new(
+            self.y * o.z - self.z * o.y,
+            self.z * o.x - self.x * o.z,
+            self.x * o.y - self.y * o.x,
+        )
+    }
+    #[inline(always)]
+    fn dot3(&self, o: &Vector3<S>) -> S {
+        self.x * o.x + self.y * o.y + self.z * o.z
+    }
+}
+
+/// `m v`.
+#[inline(always)]
+pub fn mat_vec<S: Real>(m: &Matrix3<S>, v: &Vector3<S>) -> Vector3<S> {
+    Vector3::new(
+        m[(0, 0)] * v.x + m[(0, 1)] * v.y + m[(0, 2)] * v.z,
+        m[(1, 0)] * v.x + m[(1, 1)] * v.y + m[(1, 2)] * v.z,
+        m[(2, 0)] * v.x + m[(2, 1)] * v.y + m[(2, 2)] * v.z,
+    )
+}
+
+/// `m^T v`.
+#[inline(always)]
+pub fn mat_t_vec<S: Real>(m: &Matrix3<S>, v: &Vector3<S>) -> Vector3<S> {
+    Vector3::new(
+        m[(0, 0)] * v.x + m[(1, 0)] * v.y + m[(2, 0)] * v.z,
+        m[(0, 1)] * v.x + m[(1, 1)] * v.y + m[(2, 1)] * v.z,
+        m[(0, 2)] * v.x + m[(1, 2)] * v.y + m[(2, 2)] * v.z,
+    )
+}
+
+/// `a b`.
+#[inline(always)]
+pub fn mat_mat<S: Real>(a: &Matrix3<S>, b: &Matrix3<S>) -> Matrix3<S> {
+    let e =
+        |i: usize, j: usize| a[(i, 0)] * b[(0, j)] + a[(i, 1)] * b[(1, j)] + a[(i, 2)] * b[(2, j)];
+    Matrix3::new(
+        e(0, 0),
+        e(0, 1),
+        e(0, 2),
+        e(1, 0),
+        e(1, 1),
+        e(1, 2),
+        e(2, 0),
+        e(2, 1),
+        e(2, 2),
+    )
+}
+
+/// `a b^T`.
+#[inline(always)]
+pub fn mat_mat_t<S: Real>(a: &Matrix3<S>, b: &Matrix3<S>) -> Matrix3<S> {
+    let e =
+        |i: usize, j: usize| a[(i, 0)] * b[(j, 0)] + a[(i, 1)] * b[(j, 1)] + a[(i, 2)] * b[(j, 2)];
+    Matrix3::new(
+        e(0, 0),
+        e(0, 1),
+        e(0, 2),
+        e(1, 0),
+        e(1, 1),
+        e(1, 2),
+        e(2, 0),
+        e(2, 1),
+        e(2, 2),
+    )
+}
+
+/// `a b^T` of two vectors.
+#[inline(always)]
+pub fn outer<S: Real>(a: &Vector3<S>, b: &Vector3<S>) -> Matrix3<S> {
+    Matrix3::new(
+        a.x * b.x,
+        a.x * b.y,
+        a.x * b.z,
+        a.y * b.x,
+        a.y * b.y,
+        a.y * b.z,
+        a.z * b.x,
+        a.z * b.y,
+        a.z * b.z,
+    )
+}
+
+/// `m v` for 6 x 6.
+#[inline(always)]
+pub fn mat6_vec<S: Real>(
+    m: &nalgebra::Matrix6<S>,
+    v: &nalgebra::Vector6<S>,
+) -> nalgebra::Vector6<S> {
+    let mut out = zero6();
+    for i in 0..6 {
+        let mut s = m[(i, 0)] * v[0];
+        for k in 1..6 {
+            s += m[(i, k)] * v[k];
+        }
+        out[i] = s;
+    }
+    out
 }
 
 impl<S: Real> Motion<S> {
@@ -68,15 +216,15 @@ impl<S: Real> Motion<S> {
     /// Velocity of the world point `p` moving with this twist.
     #[inline(always)]
     pub fn point_velocity(&self, p: &Vector3<S>) -> Vector3<S> {
-        self.lin + self.ang.cross(p)
+        self.lin + self.ang.cross3(p)
     }
 
     /// Featherstone's motion cross product `self x m` (crm).
     #[inline(always)]
     pub fn cross_motion(&self, m: &Motion<S>) -> Motion<S> {
         Motion {
-            lin: self.ang.cross(&m.lin) + self.lin.cross(&m.ang),
-            ang: self.ang.cross(&m.ang),
+            lin: self.ang.cross3(&m.lin) + self.lin.cross3(&m.ang),
+            ang: self.ang.cross3(&m.ang),
         }
     }
 
@@ -84,15 +232,15 @@ impl<S: Real> Motion<S> {
     #[inline(always)]
     pub fn cross_force(&self, f: &Force<S>) -> Force<S> {
         Force {
-            lin: self.ang.cross(&f.lin),
-            ang: self.ang.cross(&f.ang) + self.lin.cross(&f.lin),
+            lin: self.ang.cross3(&f.lin),
+            ang: self.ang.cross3(&f.ang) + self.lin.cross3(&f.lin),
         }
     }
 
     /// The power pairing `m . f`.
     #[inline(always)]
     pub fn dot(&self, f: &Force<S>) -> S {
-        self.lin.dot(&f.lin) + self.ang.dot(&f.ang)
+        self.lin.dot3(&f.lin) + self.ang.dot3(&f.ang)
     }
 
     #[inline(always)]
@@ -133,7 +281,7 @@ impl<S: Real> Force<S> {
     pub fn at_point(f: &Vector3<S>, p: &Vector3<S>) -> Force<S> {
         Force {
             lin: *f,
-            ang: p.cross(f),
+            ang: p.cross3(f),
         }
     }
 
@@ -171,7 +319,10 @@ impl<S: Real> Inertia<S> {
         Inertia {
             mass: S::zero(),
             first_moment: zero3(),
-            rotational: Matrix3::from_element(S::zero()),
+            rotational: {
+                let z = S::zero();
+                Matrix3::new(z, z, z, z, z, z, z, z, z)
+            },
         }
     }
 
@@ -179,8 +330,8 @@ impl<S: Real> Inertia<S> {
     /// centre of mass (in I's axes).
     #[inline(always)]
     pub fn from_body(mass: S, com: &Vector3<S>, inertia_com: &Matrix3<S>) -> Self {
-        let c2 = com.dot(com);
-        let parallel_axis = Matrix3::from_diagonal_element(c2) - com * com.transpose();
+        let c2 = com.dot3(com);
+        let parallel_axis = Matrix3::from_diagonal_element(c2) - outer(com, com);
         Inertia {
             mass,
             first_moment: com * mass,
@@ -192,8 +343,8 @@ impl<S: Real> Inertia<S> {
     #[inline(always)]
     pub fn mul_motion(&self, m: &Motion<S>) -> Force<S> {
         Force {
-            lin: m.lin * self.mass + m.ang.cross(&self.first_moment),
-            ang: self.first_moment.cross(&m.lin) + self.rotational * m.ang,
+            lin: m.lin * self.mass + m.ang.cross3(&self.first_moment),
+            ang: self.first_moment.cross3(&m.lin) + mat_vec(&self.rotational, &m.ang),
         }
     }
 

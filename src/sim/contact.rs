@@ -1,7 +1,7 @@
 //! Sphere-sphere contact between the EE sphere and the target: Hunt-Crossley normal force,
 //! never pulling, and an optional regularised Coulomb friction.
 
-use crate::dynamics::spatial::{norm3, zero3};
+use crate::dynamics::spatial::{norm3, select3, zero3, Vec3Ops};
 use crate::real::{Mask, Real};
 use nalgebra::Vector3;
 
@@ -81,7 +81,7 @@ pub fn sphere_sphere<S: Real>(
     let normal = d / distance;
     let penetration = ee.radius + target.radius - distance;
     let active = penetration.gt(zero).and(enabled);
-    let approach_rate = -(target.velocity - ee.velocity).dot(&normal);
+    let approach_rate = -(target.velocity - ee.velocity).dot3(&normal);
     // delta^1.5 as delta sqrt(delta); the max also clears the lanes out of contact, where
     // sqrt of a negative delta is NaN.
     let depth = S::select(active, penetration, zero);
@@ -94,15 +94,14 @@ pub fn sphere_sphere<S: Real>(
     let point = ee.centre + normal * (ee.radius - S::splat(0.5) * penetration);
     let normal_part = normal * normal_force;
     // Friction where mu > 0 and the normal force is positive.
-    let v_target = target.velocity + target.angular_velocity.cross(&(point - target.centre));
-    let v_ee = ee.velocity + ee.angular_velocity.cross(&(point - ee.centre));
+    let v_target = target.velocity + target.angular_velocity.cross3(&(point - target.centre));
+    let v_ee = ee.velocity + ee.angular_velocity.cross3(&(point - ee.centre));
     let slip = v_target - v_ee;
-    let tangential = slip - normal * slip.dot(&normal);
+    let tangential = slip - normal * slip.dot3(&normal);
     let gain = law.friction * normal_force / norm3(&tangential).max(law.friction_velocity);
     let rubbing = law.friction.gt(zero).and(normal_force.gt(zero));
     let with_friction = normal_part - tangential * gain;
-    let force_on_target =
-        Vector3::from_fn(|r, _| S::select(rubbing, with_friction[r], normal_part[r]));
+    let force_on_target = select3(rubbing, &with_friction, &normal_part);
     Contact {
         active,
         penetration: S::select(enabled, penetration, S::splat(f64::NEG_INFINITY)),

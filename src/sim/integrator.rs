@@ -11,7 +11,7 @@ use super::contact::{sphere_sphere, Contact, Sphere};
 use super::metrics::{Accumulator, Status, StepValues};
 use super::{Clock, Scratch, SimModel, SimState};
 use crate::control::{self, control_point, Command, ControlInput, DampedPseudoInverse, Sensors};
-use crate::dynamics::spatial::{norm3, Force, Quat};
+use crate::dynamics::spatial::{mat_vec, norm3, select3, zero3, Force, Quat, Vec3Ops};
 use crate::dynamics::{crba::crba, forward::robot_momentum, kinematics, linalg, rnea, Data};
 use crate::model::{MAX_DOF, MAX_JOINTS};
 use crate::real::{to_degrees, Mask, Real};
@@ -121,7 +121,7 @@ pub fn observe_momentum<S: Real>(
     let t = &state.target;
     let body = &model.target;
     let p = t.velocity * body.mass;
-    let l = t.position.cross(&p) + t.angular_velocity * body.inertia;
+    let l = t.position.cross3(&p) + t.angular_velocity * body.inertia;
     total = total.add(&Force { lin: p, ang: l });
     largest_linear = norm3(&p).max(largest_linear);
     largest_angular = norm3(&l).max(largest_angular);
@@ -131,15 +131,6 @@ pub fn observe_momentum<S: Real>(
         largest_angular,
         lanes,
     );
-}
-
-#[inline(always)]
-fn pick3<S: Real>(m: S::Mask, a: &Vector3<S>, b: &Vector3<S>) -> Vector3<S> {
-    Vector3::new(
-        S::select(m, a.x, b.x),
-        S::select(m, a.y, b.y),
-        S::select(m, a.z, b.z),
-    )
 }
 
 #[inline(always)]
@@ -183,11 +174,7 @@ pub fn step<S: Real>(
     let contact = contact(model, state, data);
     let mut tau = [zero; MAX_DOF];
     let ee = kinematics::ee_point(mech, data);
-    let contact_on_ee = pick3(
-        contact.active,
-        &-contact.force_on_target,
-        &Vector3::from_element(zero),
-    );
+    let contact_on_ee = select3(contact.active, &-contact.force_on_target, &zero3());
     if contact.active.any() {
         rnea::add_wrench(
             data,
@@ -230,7 +217,7 @@ pub fn step<S: Real>(
         jacobians.compute(mech, data, &point);
     }
     if controlled.any() {
-        let moment = (contact.point - ee).cross(&contact_on_ee);
+        let moment = (contact.point - ee).cross3(&contact_on_ee);
         let sensors = Sensors {
             time: t,
             ee_wrench: Vector6::new(
@@ -241,7 +228,7 @@ pub fn step<S: Real>(
                 moment.y,
                 moment.z,
             ),
-            slider_axial_force: force_on_ee.dot(&data.joint_axis[slider]),
+            slider_axial_force: force_on_ee.dot3(&data.joint_axis[slider]),
         };
         let pinv = DampedPseudoInverse::new(&jacobians.gjm, nr, model.control.dls_damping);
         let input = ControlInput {
@@ -279,7 +266,11 @@ pub fn step<S: Real>(
     // which gives exactly the solution of the system without it.
     let n = 6 + nj;
     let v = robot.velocity;
-    let mut system = data.mass_matrix;
+    // The factorisation reads and writes the lower triangle only.
+    let system = &mut scratch.system;
+    for i in 0..n {
+        system[i][..=i].copy_from_slice(&data.mass_matrix[i][..=i]);
+    }
     let mut accel = [zero; MAX_DOF];
     for i in 0..n {
         accel[i] = tau[i] - data.bias[i];
@@ -292,17 +283,19 @@ pub fn step<S: Real>(
     }
     if locked.any() {
         let s = 6 + slider;
-        for k in 0..n {
-            let unit = if k == s { S::one() } else { zero };
-            system[s][k] = S::select(locked, unit, system[s][k]);
-            system[k][s] = S::select(locked, unit, system[k][s]);
+        for k in 0..s {
+            system[s][k] = S::select(locked, zero, system[s][k]);
         }
+        for k in s + 1..n {
+            system[k][s] = S::select(locked, zero, system[k][s]);
+        }
+        system[s][s] = S::select(locked, S::one(), system[s][s]);
         accel[s] = S::select(locked, zero, accel[s]);
     }
-    let positive_definite = linalg::cholesky(&mut system, n);
+    let positive_definite = linalg::cholesky(system, n);
     let not_positive_definite = proceed.and(positive_definite.not());
     let proceed = proceed.and(positive_definite);
-    linalg::cholesky_solve(&system, n, &mut accel);
+    linalg::cholesky_solve(system, n, &mut accel);
     let mut v_new = v;
     for i in 0..n {
         v_new[i] = S::select(proceed, v[i] + dt * accel[i], v[i]);
@@ -318,20 +311,20 @@ pub fn step<S: Real>(
     let target = &mut state.target;
     let body = &model.target;
     let pushed = contact.active.and(proceed);
-    let moment = (contact.point - target.position).cross(&contact.force_on_target);
-    let tv = pick3(
+    let moment = (contact.point - target.position).cross3(&contact.force_on_target);
+    let tv = select3(
         pushed,
         &(target.velocity + contact.force_on_target * (dt / body.mass)),
         &target.velocity,
     );
-    let tw = pick3(
+    let tw = select3(
         pushed,
         &(target.angular_velocity + moment * (dt / body.inertia)),
         &target.angular_velocity,
     );
     target.velocity = tv;
     target.angular_velocity = tw;
-    target.position = pick3(proceed, &(target.position + tv * dt), &target.position);
+    target.position = select3(proceed, &(target.position + tv * dt), &target.position);
     let turned = Quat::from_scaled_axis(&(tw * dt))
         .mul(&target.orientation)
         .normalized();
@@ -342,9 +335,9 @@ pub fn step<S: Real>(
     let r = data.rotation[0];
     let base_lin = Vector3::new(v_new[0], v_new[1], v_new[2]);
     let base_ang = Vector3::new(v_new[3], v_new[4], v_new[5]);
-    robot.base_position = pick3(
+    robot.base_position = select3(
         proceed,
-        &(robot.base_position + r * base_lin * dt),
+        &(robot.base_position + mat_vec(&r, &base_lin) * dt),
         &robot.base_position,
     );
     let turned = robot

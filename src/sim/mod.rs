@@ -130,10 +130,22 @@ crate::impl_lanewise!(SimState {
 });
 
 /// Scratch of one step (recomputed every step from the state).
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug)]
 pub struct Scratch<S: Real = f64> {
     pub data: Data<S>,
     pub jacobians: ArmJacobians<S>,
+    /// The implicit step's system M + dt C and its Cholesky factor (lower triangle only).
+    pub system: [[S; crate::model::MAX_DOF]; crate::model::MAX_DOF],
+}
+
+impl<S: Real> Default for Scratch<S> {
+    fn default() -> Self {
+        Scratch {
+            data: Data::new(),
+            jacobians: ArmJacobians::new(),
+            system: [[S::zero(); crate::model::MAX_DOF]; crate::model::MAX_DOF],
+        }
+    }
 }
 
 /// Which step an instance is at, how it ended, and its step counts: plain integers and text,
