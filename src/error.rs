@@ -2,6 +2,7 @@
 //! names the file, the line and column where known, the key, and what was expected, and maps to
 //! exit code 2. Everything else is a runtime failure (exit code 1).
 
+use serde::Deserialize;
 use std::fmt;
 
 /// One problem with one input file.
@@ -124,4 +125,236 @@ pub fn locate_key(text: &str, key: &str) -> Option<(usize, usize)> {
         }
     }
     header_line
+}
+
+/// One step of a path into a TOML document.
+#[derive(Clone, Debug, PartialEq)]
+enum Step {
+    Key(String),
+    Index(usize),
+}
+
+fn dotted(path: &[Step]) -> String {
+    let mut s = String::new();
+    for step in path {
+        match step {
+            Step::Key(k) => {
+                if !s.is_empty() {
+                    s.push('.');
+                }
+                s.push_str(k);
+            }
+            Step::Index(i) => s.push_str(&format!("[{i}]")),
+        }
+    }
+    s
+}
+
+type DeValue<'i> = toml::Spanned<toml::de::DeValue<'i>>;
+
+/// The deepest key or array entry of `value` whose key or value holds byte `at` (a table's
+/// own span may cover only its header, so every child is searched); false where none does.
+fn path_to(value: &toml::de::DeValue<'_>, at: usize, path: &mut Vec<Step>) -> bool {
+    match value {
+        toml::de::DeValue::Table(t) => {
+            for (k, v) in t.iter() {
+                path.push(Step::Key(k.get_ref().to_string()));
+                if k.span().contains(&at)
+                    || path_to(v.get_ref(), at, path)
+                    || v.span().contains(&at)
+                {
+                    return true;
+                }
+                path.pop();
+            }
+            false
+        }
+        toml::de::DeValue::Array(a) => {
+            for (i, v) in a.iter().enumerate() {
+                path.push(Step::Index(i));
+                if path_to(v.get_ref(), at, path) || v.span().contains(&at) {
+                    return true;
+                }
+                path.pop();
+            }
+            false
+        }
+        _ => false,
+    }
+}
+
+/// Remove the entry at `path` from `value`; false where there is none.
+fn remove_at(value: &mut toml::de::DeValue<'_>, path: &[Step]) -> bool {
+    let Some((first, rest)) = path.split_first() else {
+        return false;
+    };
+    match (value, first) {
+        (toml::de::DeValue::Table(t), Step::Key(k)) => {
+            if rest.is_empty() {
+                t.remove(k.as_str()).is_some()
+            } else {
+                t.iter_mut()
+                    .find(|(key, _)| key.get_ref() == k)
+                    .is_some_and(|(_, v)| remove_at(v.get_mut(), rest))
+            }
+        }
+        (toml::de::DeValue::Array(a), Step::Index(i)) => {
+            if rest.is_empty() {
+                let mut kept = toml::de::DeArray::new();
+                let mut removed = false;
+                for (j, v) in a.iter().enumerate() {
+                    if j == *i {
+                        removed = true;
+                    } else {
+                        kept.push(v.clone());
+                    }
+                }
+                *a = kept;
+                removed
+            } else {
+                a.get_mut(*i).is_some_and(|v| remove_at(v.get_mut(), rest))
+            }
+        }
+        _ => false,
+    }
+}
+
+/// What [`parse_toml`] made of a document: the value (where the keys that do fit make one),
+/// the table of the keys that fit, and every key that did not.
+pub struct Parsed<T> {
+    pub value: Option<T>,
+    pub table: toml::Table,
+    pub errors: Vec<InputError>,
+}
+
+/// Deserialize the TOML document `text` (`file` names it in errors) as `T`, or the table under
+/// key `sub` of it: every unknown key, wrongly typed value and incomplete entry is reported,
+/// each with its line, column and dotted key (`axes[1].max`, `scenario.slider.max`), not only
+/// the first. Bad entries are dropped and the rest deserialized again, so the value returned
+/// holds every key that fits (a struct with defaults takes the default for a dropped key),
+/// and the checks of its values can still run. A syntax error is reported alone. A missing
+/// `sub` gives no value and no error.
+pub fn parse_toml<T: serde::de::DeserializeOwned>(
+    text: &str,
+    file: &str,
+    sub: Option<&str>,
+) -> Result<Parsed<T>, InputErrors> {
+    let root = toml::de::DeTable::parse(text).map_err(|e| toml_error(&e, text, file))?;
+    let span = root.span();
+    let mut document: DeValue<'_> =
+        toml::Spanned::new(span, toml::de::DeValue::Table(root.into_inner()));
+    let mut errors = Vec::new();
+    for _ in 0..1000 {
+        let target = match sub {
+            None => Some(document.clone()),
+            Some(key) => match document.get_ref() {
+                toml::de::DeValue::Table(t) => t
+                    .iter()
+                    .find(|(k, _)| k.get_ref() == key)
+                    .map(|(_, v)| v.clone()),
+                _ => None,
+            },
+        };
+        let Some(target) = target else {
+            return Ok(Parsed {
+                value: None,
+                table: toml::Table::new(),
+                errors,
+            });
+        };
+        let result = T::deserialize(toml::de::ValueDeserializer::from(target.clone()));
+        match result {
+            Ok(value) => {
+                let table = toml::Table::deserialize(toml::de::ValueDeserializer::from(target))
+                    .unwrap_or_default();
+                return Ok(Parsed {
+                    value: Some(value),
+                    table,
+                    errors,
+                });
+            }
+            Err(e) => {
+                let mut path = Vec::new();
+                if let Some(s) = e.span() {
+                    if !path_to(document.get_ref(), s.start, &mut path) {
+                        path.clear();
+                    }
+                }
+                let (line, column) = e.span().map(|s| line_column(text, s.start)).unzip();
+                let message = e.message().trim().to_string();
+                let key = (!path.is_empty()).then(|| dotted(&path));
+                let removable = match sub {
+                    None => !path.is_empty(),
+                    Some(k) => path.len() > 1 && path[0] == Step::Key(k.to_string()),
+                };
+                errors.push(InputError {
+                    file: file.to_string(),
+                    line,
+                    column,
+                    key,
+                    message,
+                });
+                if !removable || !remove_at(document.get_mut(), &path) {
+                    return Ok(Parsed {
+                        value: None,
+                        table: toml::Table::new(),
+                        errors,
+                    });
+                }
+            }
+        }
+    }
+    Ok(Parsed {
+        value: None,
+        table: toml::Table::new(),
+        errors,
+    })
+}
+
+/// A TOML syntax or type error as an [`InputErrors`] with line, column and the key.
+pub fn toml_error(e: &toml::de::Error, text: &str, file: &str) -> InputErrors {
+    let (line, column) = e.span().map(|s| line_column(text, s.start)).unzip();
+    let key = e.span().and_then(|s| key_at(text, s.start));
+    InputErrors(vec![InputError {
+        file: file.to_string(),
+        line,
+        column,
+        key,
+        message: e.message().trim().to_string(),
+    }])
+}
+
+/// The dotted key written on the line that holds byte `offset` (table header prefix included;
+/// entries of an array of tables as `name[i]`).
+pub fn key_at(text: &str, offset: usize) -> Option<String> {
+    let (line, _) = line_column(text, offset);
+    let mut table = String::new();
+    let mut counts: std::collections::BTreeMap<String, usize> = Default::default();
+    for (i, raw) in text.lines().enumerate() {
+        let l = raw.trim();
+        if let Some(name) = l.strip_prefix("[[") {
+            let name = name.trim_end_matches(']').trim().to_string();
+            let n = counts.entry(name.clone()).or_insert(0);
+            table = format!("{name}[{n}]");
+            *n += 1;
+            if i + 1 == line {
+                return Some(table);
+            }
+        } else if l.starts_with('[') {
+            table = l.trim_matches(|c| c == '[' || c == ']').trim().to_string();
+            if i + 1 == line {
+                return Some(table);
+            }
+        } else if i + 1 == line {
+            let k = l
+                .split_once('=')
+                .map(|(k, _)| k.trim().trim_matches('"').to_string())?;
+            return Some(if table.is_empty() {
+                k
+            } else {
+                format!("{table}.{k}")
+            });
+        }
+    }
+    None
 }

@@ -5,8 +5,9 @@
 
 mod common;
 use common::{root, table, temp_dir};
-use ffsweep::cli::{metric_names, sweep, SweepArgs};
 use ffsweep::sweep::config::SweepConfig;
+use ffsweep::sweep::job::{self, SweepRequest};
+use ffsweep::sweep::load::model_facts;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
@@ -52,12 +53,10 @@ max = 3.0e-3
 }
 
 fn run_sweep(config: &Path, out: &Path, threads: usize) {
-    sweep(&SweepArgs {
-        config: config.to_path_buf(),
+    job::run_sweep(&SweepRequest {
         out: Some(out.to_path_buf()),
         threads,
-        backend: "cpu".into(),
-        ..SweepArgs::default()
+        ..SweepRequest::new(config)
     })
     .unwrap();
 }
@@ -374,7 +373,7 @@ fn mutated_shipped_configs_never_panic() {
                             }
                         }
                     }
-                } else if let Ok(config) = SweepConfig::from_text(&mutated, &path, &metric_names) {
+                } else if let Ok(config) = SweepConfig::from_text(&mutated, &path, &model_facts) {
                     let design = ffsweep::sweep::design::Design::new(&config);
                     if !design.is_empty() {
                         let instance = design.instance(design.len() - 1);

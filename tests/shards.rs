@@ -4,7 +4,8 @@
 
 mod common;
 use common::{root, table, temp_dir};
-use ffsweep::sweep::runner::{chunk_range, shard_chunks, Manifest};
+use ffsweep::sweep::manifest::Manifest;
+use ffsweep::sweep::shard::shard_chunks;
 
 use std::process::Command;
 
@@ -52,18 +53,11 @@ fn ffsweep(args: &[&str]) -> std::process::Output {
 fn shards_partition_the_instances() {
     for instances in [1u64, 14, 100, 1001] {
         for chunk_size in [1u64, 7, 64] {
-            let m = Manifest {
-                name: "x".into(),
-                engine_version: "0".into(),
-                config_hash: "0".into(),
-                instances,
-                chunk_size,
-                chunks: instances.div_ceil(chunk_size),
-            };
+            let m = Manifest::new("x", "0", instances, chunk_size);
             for n in [1u64, 3, 7] {
                 let mut ids: Vec<u64> = (1..=n)
                     .flat_map(|k| shard_chunks(&m, k, n))
-                    .flat_map(|c| chunk_range(&m, c))
+                    .flat_map(|c| m.chunk_range(c))
                     .collect();
                 ids.sort();
                 assert_eq!(

@@ -28,9 +28,14 @@ parameter = "approach.speed"
 min = 1.0e-3
 max = 3.0e-3
 
+[[axes]]
+parameter = "slider.damping"
+min = 100.0
+max = 1000.0
+
 [[heatmaps]]
 x = "approach.speed"
-y = "approach.speed"
+y = "slider.damping"
 metric = "peak_contact_force_N"
 bins = 3
 "#;

@@ -6,10 +6,11 @@ mod common;
 use common::root;
 use ffsweep::backend::cpu::{run_one, CpuBackend};
 use ffsweep::backend::Backend;
-use ffsweep::cli::{metric_names, sweep, SweepArgs};
 use ffsweep::sim::metrics::{CellValue, RunMetrics};
 use ffsweep::sweep::config::SweepConfig;
 use ffsweep::sweep::design::Design;
+use ffsweep::sweep::job::{run_sweep, SweepRequest};
+use ffsweep::sweep::load::model_facts;
 use std::path::PathBuf;
 
 fn temp_dir(name: &str) -> PathBuf {
@@ -82,7 +83,7 @@ fn write_config(dir: &std::path::Path, text: &str) -> PathBuf {
 fn rayon_batch_is_bit_identical_to_one_by_one_for_any_thread_count() {
     let dir = temp_dir("threads");
     let path = write_config(&dir, SMALL);
-    let config = SweepConfig::load(&path, &metric_names).unwrap();
+    let config = SweepConfig::load(&path, &model_facts).unwrap();
     let _ = std::fs::remove_file(&path);
     let model = common::model();
     let design = Design::new(&config);
@@ -104,12 +105,10 @@ fn runs_table_has_the_documented_schema_and_heatmaps_decode() {
     let dir = temp_dir("schema");
     let path = write_config(&dir, SMALL);
     let out = dir.join("out");
-    let result = sweep(&SweepArgs {
-        config: path.clone(),
+    let result = run_sweep(&SweepRequest {
         out: Some(out.clone()),
         threads: 2,
-        backend: "cpu".into(),
-        ..SweepArgs::default()
+        ..SweepRequest::new(&path)
     });
     let _ = std::fs::remove_file(&path);
     result.unwrap();

@@ -4,13 +4,17 @@
 mod common;
 use common::root;
 use ffsweep::error::InputErrors;
+use ffsweep::inputs::Source;
 use ffsweep::sim::scenario::{ControllerKind, Scenario};
-use ffsweep::sweep::config::SweepConfig;
+use ffsweep::sweep::config::{ModelFacts, SweepConfig};
 use ffsweep::sweep::design::Design;
 use ffsweep::sweep::instance::Instance;
 
-fn no_metrics(_: &Scenario) -> Result<Vec<String>, InputErrors> {
-    Ok(vec!["peak_contact_force_N".into()])
+fn no_metrics(_: &Scenario, _: &Source) -> Result<ModelFacts, InputErrors> {
+    Ok(ModelFacts {
+        n_revolute: 7,
+        metrics: vec!["peak_contact_force_N".into()],
+    })
 }
 
 fn config(text: &str) -> SweepConfig {

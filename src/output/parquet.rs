@@ -1,16 +1,22 @@
 //! Parquet tables: the runs table (one row per instance, columns from
 //! [`RunMetrics::columns`](crate::sim::metrics::RunMetrics::columns)) and the traces table (one
-//! long table, a row per trace sample, the controller label in the first column). Files are
-//! written to `<name>.parquet.tmp` and renamed into place, so a crash never leaves a half-written
-//! file under the final name. The units of the columns (also in the column-name suffixes) go into
-//! the file's key-value metadata as `ffsweep.unit.<column>` = unit.
+//! long table, a row per trace sample, the label in the first column).
+//!
+//! Every file is readable by every common client with default settings: text columns are
+//! Arrow `string` (not `string_view`), and the column units are stored twice, in the file's
+//! key-value metadata and in the Arrow schema's metadata (what `pyarrow.parquet.read_table(..)
+//! .schema.metadata` shows), as `ffsweep.unit.<column>` = unit. Files are written under a
+//! hidden temporary name in the same folder (a leading `.`, which dataset readers skip),
+//! synced, and renamed into place, so a crash never leaves a half-written file under the final
+//! name; on failure the temporary file is removed. A full disk is reported as such, naming the
+//! file.
 
 use crate::model::MAX_REVOLUTE;
 use crate::sim::metrics::{CellValue, Column};
 use crate::sim::trace::{Trace, TraceRow};
 use polars::prelude::{
-    Column as PlColumn, DataFrame, KeyValueMetadata, ParquetCompression, ParquetReader,
-    ParquetWriter, PolarsError, SerReader,
+    ArrowDataType, Column as PlColumn, CompatLevel, DataFrame, DataType, KeyValueMetadata,
+    ParquetCompression, ParquetReader, ParquetWriter, PolarsError, SchemaExt, SerReader,
 };
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -24,7 +30,7 @@ pub const UNIT_KEY_PREFIX: &str = "ffsweep.unit.";
 #[derive(Debug, thiserror::Error)]
 pub enum OutputError {
     /// Creating, writing, syncing or renaming a file failed.
-    #[error("{}: {source}", path.display())]
+    #[error("{}: {}", path.display(), describe_io(source))]
     Io {
         path: PathBuf,
         #[source]
@@ -43,6 +49,22 @@ pub enum OutputError {
     /// Plotters failed to draw or save a figure.
     #[error("{}: {message}", path.display())]
     Plot { path: PathBuf, message: String },
+}
+
+/// Whether an I/O error means that the disk (or the user's quota) is full.
+pub fn is_disk_full(e: &std::io::Error) -> bool {
+    e.kind() == std::io::ErrorKind::StorageFull
+        || e.kind() == std::io::ErrorKind::QuotaExceeded
+        || matches!(e.raw_os_error(), Some(28) | Some(122))
+}
+
+/// An I/O error as a user reads it: a full disk says so plainly.
+pub fn describe_io(e: &std::io::Error) -> String {
+    if is_disk_full(e) {
+        format!("the disk is full ({e})")
+    } else {
+        e.to_string()
+    }
 }
 
 impl OutputError {
@@ -66,6 +88,69 @@ impl OutputError {
             message: message.into(),
         }
     }
+
+    /// The same error, naming `path` instead (the final name of a file written under a
+    /// temporary one).
+    pub fn for_path(self, path: &Path) -> Self {
+        let path = path.to_path_buf();
+        match self {
+            OutputError::Io { source, .. } => OutputError::Io { path, source },
+            OutputError::Polars { source, .. } => OutputError::Polars { path, source },
+            OutputError::Schema { message, .. } => OutputError::Schema { path, message },
+            OutputError::Plot { message, .. } => OutputError::Plot { path, message },
+        }
+    }
+
+    /// Whether the failure was a full disk.
+    pub fn is_disk_full(&self) -> bool {
+        matches!(self, OutputError::Io { source, .. } if is_disk_full(source))
+    }
+}
+
+/// The hidden temporary name that a file at `path` is written under before the rename: in the
+/// same folder (so the rename is atomic), starting with `.` (so dataset readers such as
+/// `pyarrow.dataset` and globs such as `chunks/*.parquet` skip it), unique to this process and
+/// machine (shards on several machines may write into one folder).
+pub fn temp_path(path: &Path) -> PathBuf {
+    let name = path
+        .file_name()
+        .map_or_else(|| "file".into(), |n| n.to_string_lossy().into_owned());
+    let host: String = hostname()
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
+        .collect();
+    path.with_file_name(format!(".{name}.{host}-{}.tmp", std::process::id()))
+}
+
+/// Whether `name` is a temporary name made by [`temp_path`] for the file `target`.
+pub fn is_temp_name_for(name: &str, target: &str) -> bool {
+    name.strip_prefix('.')
+        .and_then(|n| n.strip_prefix(target))
+        .is_some_and(|rest| rest.starts_with('.') && rest.ends_with(".tmp"))
+}
+
+/// This machine's name (for shard records and unique temporary names).
+pub fn hostname() -> String {
+    std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .map(|s| s.trim().to_string())
+        .unwrap_or_else(|_| "host".into())
+}
+
+/// Write `bytes` to `path` through [`temp_path`] and a rename; the temporary file is removed
+/// on failure, and a full disk is named as such.
+pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
+    let tmp = temp_path(path);
+    let result = (|| {
+        let mut file = File::create(&tmp).map_err(|e| OutputError::io(path, e))?;
+        file.write_all(bytes)
+            .and_then(|()| file.sync_all())
+            .map_err(|e| OutputError::io(path, e))?;
+        std::fs::rename(&tmp, path).map_err(|e| OutputError::io(path, e))
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
 }
 
 /// Write the traces of several instances as one long table at `path`: a row per sample, first
@@ -77,6 +162,28 @@ impl OutputError {
 /// gets NaN in the columns it lacks. A trace with `n_revolute` above
 /// [`MAX_REVOLUTE`] is an error.
 pub fn write_traces(path: &Path, traces: &[(&str, &Trace)]) -> Result<(), OutputError> {
+    trace_table(path, traces, None)
+}
+
+/// The traces of sweep instances as one long table at `path`: the columns of
+/// [`write_traces`], after an integer `instance_id` column (the first) and the controller.
+pub fn write_instance_traces(
+    path: &Path,
+    traces: &[(u64, &str, &Trace)],
+) -> Result<(), OutputError> {
+    let labelled: Vec<(&str, &Trace)> = traces.iter().map(|(_, c, t)| (*c, *t)).collect();
+    let ids: Vec<i64> = traces
+        .iter()
+        .flat_map(|(id, _, t)| std::iter::repeat_n(*id as i64, t.rows.len()))
+        .collect();
+    trace_table(path, &labelled, Some(ids))
+}
+
+fn trace_table(
+    path: &Path,
+    traces: &[(&str, &Trace)],
+    ids: Option<Vec<i64>>,
+) -> Result<(), OutputError> {
     let n_joints = traces.iter().map(|(_, t)| t.n_revolute).max().unwrap_or(0);
     if n_joints > MAX_REVOLUTE {
         return Err(OutputError::schema(
@@ -87,6 +194,13 @@ pub fn write_traces(path: &Path, traces: &[(&str, &Trace)]) -> Result<(), Output
     let height: usize = traces.iter().map(|(_, t)| t.rows.len()).sum();
 
     let mut table = Table::default();
+    if let Some(ids) = ids {
+        table.push(
+            "instance_id".into(),
+            "",
+            PlColumn::new("instance_id".into(), ids),
+        );
+    }
     let labels: Vec<&str> = traces
         .iter()
         .flat_map(|(label, t)| std::iter::repeat_n(*label, t.rows.len()))
@@ -170,17 +284,36 @@ pub fn write_traces(path: &Path, traces: &[(&str, &Trace)]) -> Result<(), Output
 
     let Table { columns, units } = table;
     let mut df = DataFrame::new(height, columns).map_err(|e| OutputError::polars(path, e))?;
-    write_frame(path, &mut df, &units)
+    write_frame(path, &mut df, &metadata_of(&units, &[]))
 }
 
 /// Write the runs table at `path`: one row per instance, one column per [`Column`] name, typed
-/// from its [`CellValue`] (f64, i64, bool, string). Every row must have the same column names
-/// in the same order, with the same value kind in each column; otherwise nothing is written and
-/// the error says where the rows differ. The units go into the key-value metadata.
+/// from its [`CellValue`] (f64, i64, u64, bool, string). Every row must have the same column
+/// names in the same order, with the same value kind in each column; otherwise nothing is
+/// written and the error says where the rows differ. The units go into the metadata.
 pub fn write_runs(path: &Path, rows: &[Vec<Column>]) -> Result<(), OutputError> {
+    write_runs_with_metadata(path, rows, &[])
+}
+
+/// [`write_runs`] with extra key-value metadata (file and Arrow schema) besides the units.
+pub fn write_runs_with_metadata(
+    path: &Path,
+    rows: &[Vec<Column>],
+    extra: &[(String, String)],
+) -> Result<(), OutputError> {
+    let (mut df, units) = runs_frame(path, rows)?;
+    write_frame(path, &mut df, &metadata_of(&units, extra))
+}
+
+/// (column name, unit) of each column of a table, in order.
+pub type Units = Vec<(String, &'static str)>;
+
+/// The data frame of runs-table rows, and the units of its columns (checked as in
+/// [`write_runs`]).
+pub fn runs_frame(path: &Path, rows: &[Vec<Column>]) -> Result<(DataFrame, Units), OutputError> {
     let Some(first) = rows.first() else {
-        let mut df = DataFrame::new(0, Vec::new()).map_err(|e| OutputError::polars(path, e))?;
-        return write_frame(path, &mut df, &[]);
+        let df = DataFrame::new(0, Vec::new()).map_err(|e| OutputError::polars(path, e))?;
+        return Ok((df, Vec::new()));
     };
     let mut seen = std::collections::HashSet::new();
     for c in first {
@@ -252,6 +385,15 @@ pub fn write_runs(path: &Path, rows: &[Vec<Column>]) -> Result<(), OutputError> 
                         })
                         .collect::<Vec<i64>>(),
                 ),
+                CellValue::UInt(_) => PlColumn::new(
+                    name,
+                    cells
+                        .map(|v| match v {
+                            CellValue::UInt(x) => *x,
+                            _ => unreachable!(),
+                        })
+                        .collect::<Vec<u64>>(),
+                ),
                 CellValue::Bool(_) => PlColumn::new(
                     name,
                     cells
@@ -275,89 +417,171 @@ pub fn write_runs(path: &Path, rows: &[Vec<Column>]) -> Result<(), OutputError> 
         .collect();
     let units: Vec<(String, &'static str)> =
         first.iter().map(|c| (c.name.clone(), c.unit)).collect();
-    let mut df = DataFrame::new(rows.len(), columns).map_err(|e| OutputError::polars(path, e))?;
-    write_frame(path, &mut df, &units)
+    let df = DataFrame::new(rows.len(), columns).map_err(|e| OutputError::polars(path, e))?;
+    Ok((df, units))
+}
+
+/// The key-value metadata of a table: the units, then `extra`.
+fn metadata_of(
+    units: &[(String, &'static str)],
+    extra: &[(String, String)],
+) -> Vec<(String, String)> {
+    units
+        .iter()
+        .map(|(name, unit)| (format!("{UNIT_KEY_PREFIX}{name}"), unit.to_string()))
+        .chain(extra.iter().cloned())
+        .collect()
 }
 
 /// Read a Parquet table written by [`write_runs`] or [`write_traces`] (or any Parquet file).
 pub fn read_table(path: &Path) -> Result<DataFrame, OutputError> {
+    Ok(read_table_and_metadata(path)?.0)
+}
+
+/// Read a Parquet table and its file key-value metadata (the Arrow schema entry left out).
+pub fn read_table_and_metadata(
+    path: &Path,
+) -> Result<(DataFrame, BTreeMap<String, String>), OutputError> {
     let file = File::open(path).map_err(|e| OutputError::io(path, e))?;
-    ParquetReader::new(file)
-        .finish()
-        .map_err(|e| OutputError::polars(path, e))
+    // The Parquet reader panics on some corrupted footers: a panic is a read error here.
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        let mut reader = ParquetReader::new(file);
+        let metadata = key_values(&mut reader, path)?;
+        let df = reader.finish().map_err(|e| OutputError::polars(path, e))?;
+        Ok((df, metadata))
+    }))
+    .unwrap_or_else(|_| {
+        Err(OutputError::schema(
+            path,
+            "the Parquet reader failed on this file (corrupted?)",
+        ))
+    })
+}
+
+/// The file key-value metadata of a Parquet file, without reading its data.
+pub fn read_metadata(path: &Path) -> Result<BTreeMap<String, String>, OutputError> {
+    let file = File::open(path).map_err(|e| OutputError::io(path, e))?;
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        key_values(&mut ParquetReader::new(file), path)
+    }))
+    .unwrap_or_else(|_| {
+        Err(OutputError::schema(
+            path,
+            "the Parquet reader failed on this file (corrupted?)",
+        ))
+    })
+}
+
+fn key_values(
+    reader: &mut ParquetReader<File>,
+    path: &Path,
+) -> Result<BTreeMap<String, String>, OutputError> {
+    let metadata = reader
+        .get_metadata()
+        .map_err(|e| OutputError::polars(path, e))?;
+    Ok(metadata
+        .key_value_metadata()
+        .iter()
+        .flatten()
+        .filter(|kv| kv.key != ARROW_SCHEMA_KEY)
+        .map(|kv| (kv.key.clone(), kv.value.clone().unwrap_or_default()))
+        .collect())
 }
 
 /// The column units stored in a table's key-value metadata (column name -> unit; an empty unit
 /// for dimensionless and text columns). Empty for files without them.
 pub fn read_units(path: &Path) -> Result<BTreeMap<String, String>, OutputError> {
-    let file = File::open(path).map_err(|e| OutputError::io(path, e))?;
-    let mut reader = ParquetReader::new(file);
-    let metadata = reader
-        .get_metadata()
-        .map_err(|e| OutputError::polars(path, e))?;
-    let mut units = BTreeMap::new();
-    for kv in metadata.key_value_metadata().iter().flatten() {
-        if let Some(name) = kv.key.strip_prefix(UNIT_KEY_PREFIX) {
-            units.insert(name.to_string(), kv.value.clone().unwrap_or_default());
-        }
-    }
-    Ok(units)
+    Ok(units_in(&read_metadata(path)?))
 }
 
-/// Concatenate tables with the same schema into one file at `path` (written to a temporary
-/// name, then renamed), one input in memory at a time; `each` sees every input table in order.
-/// The units metadata of the first input is kept.
-pub fn concat_tables(
-    path: &Path,
-    inputs: &[PathBuf],
-    mut each: impl FnMut(&DataFrame) -> Result<(), OutputError>,
-) -> Result<(), OutputError> {
-    let tmp = temp_path(path);
-    let result = (|| {
-        let units = match inputs.first() {
-            Some(first) => read_units(first)?,
-            None => BTreeMap::new(),
-        };
-        let file = File::create(&tmp).map_err(|e| OutputError::io(&tmp, e))?;
-        let mut out = BufWriter::new(file);
-        let metadata = KeyValueMetadata::from_static(
-            units
-                .iter()
-                .map(|(name, unit)| (format!("{UNIT_KEY_PREFIX}{name}"), unit.clone()))
-                .collect(),
-        );
-        let mut writer = None;
-        for input in inputs {
-            let df = read_table(input)?;
-            if writer.is_none() {
-                writer = Some(
-                    ParquetWriter::new(&mut out)
-                        .with_compression(ParquetCompression::Zstd(None))
-                        .with_key_value_metadata(Some(metadata.clone()))
-                        .batched(df.schema())
-                        .map_err(|e| OutputError::polars(path, e))?,
-                );
+/// The units among key-value metadata.
+pub fn units_in(metadata: &BTreeMap<String, String>) -> BTreeMap<String, String> {
+    metadata
+        .iter()
+        .filter_map(|(k, v)| Some((k.strip_prefix(UNIT_KEY_PREFIX)?.to_string(), v.clone())))
+        .collect()
+}
+
+/// A checksum of a table's content: every column's name, type and values, in order (floats by
+/// their bits), through 64-bit FNV-1a. Equal tables give equal checksums; any changed value,
+/// row or column changes it (with the certainty of a 64-bit hash).
+pub fn table_checksum(df: &DataFrame) -> Result<u64, PolarsError> {
+    let mut h = Fnv1a::new();
+    h.write(&(df.height() as u64).to_le_bytes());
+    for c in df.columns() {
+        h.write(c.name().as_bytes());
+        h.write(&[0xff]);
+        h.write(format!("{}", c.dtype()).as_bytes());
+        h.write(&[0xff]);
+        let s = c.as_materialized_series();
+        match s.dtype() {
+            DataType::Float64 => {
+                for v in s.f64()?.iter() {
+                    h.write(&v.map_or(u64::MAX ^ 1, f64::to_bits).to_le_bytes());
+                }
             }
-            writer
-                .as_mut()
-                .expect("writer made above")
-                .write_batch(&df)
-                .map_err(|e| OutputError::polars(input, e))?;
-            each(&df)?;
+            DataType::Int64 => {
+                for v in s.i64()?.iter() {
+                    h.write(&v.map_or(i64::MIN, |x| x).to_le_bytes());
+                }
+            }
+            DataType::UInt64 => {
+                for v in s.u64()?.iter() {
+                    h.write(&v.map_or(u64::MAX, |x| x).to_le_bytes());
+                }
+            }
+            DataType::Boolean => {
+                for v in s.bool()?.iter() {
+                    h.write(&[v.map_or(2, u8::from)]);
+                }
+            }
+            DataType::String => {
+                for v in s.str()?.iter() {
+                    match v {
+                        Some(t) => {
+                            h.write(&(t.len() as u64).to_le_bytes());
+                            h.write(t.as_bytes());
+                        }
+                        None => h.write(&u64::MAX.to_le_bytes()),
+                    }
+                }
+            }
+            _ => {
+                for i in 0..s.len() {
+                    h.write(format!("{}", s.get(i)?).as_bytes());
+                    h.write(&[0xfe]);
+                }
+            }
         }
-        if let Some(w) = writer {
-            w.finish().map_err(|e| OutputError::polars(path, e))?;
-        }
-        out.flush().map_err(|e| OutputError::io(&tmp, e))?;
-        out.get_ref()
-            .sync_all()
-            .map_err(|e| OutputError::io(&tmp, e))?;
-        std::fs::rename(&tmp, path).map_err(|e| OutputError::io(path, e))
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
     }
-    result
+    Ok(h.finish())
+}
+
+/// 64-bit FNV-1a, streaming.
+#[derive(Clone, Copy, Debug)]
+pub struct Fnv1a(u64);
+
+impl Default for Fnv1a {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Fnv1a {
+    pub fn new() -> Self {
+        Fnv1a(0xcbf2_9ce4_8422_2325)
+    }
+
+    pub fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 ^= b as u64;
+            self.0 = self.0.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    }
+
+    pub fn finish(&self) -> u64 {
+        self.0
+    }
 }
 
 /// Columns under construction, with their units.
@@ -383,56 +607,208 @@ fn kind(v: &CellValue) -> &'static str {
     match v {
         CellValue::Float(_) => "float",
         CellValue::Int(_) => "int",
+        CellValue::UInt(_) => "unsigned int",
         CellValue::Bool(_) => "bool",
         CellValue::Text(_) => "text",
     }
 }
 
-/// The temporary name a table is written under before the rename.
-fn temp_path(path: &Path) -> PathBuf {
-    path.with_extension("parquet.tmp")
-}
-
-/// Write `df` (Zstd) with the units as key-value metadata to the temporary name, sync it, and
-/// rename it to `path`. The temporary file is removed when any step fails.
-fn write_frame(
+/// Write `df` (Zstd) with key-value `metadata` (file and Arrow schema) under the temporary
+/// name, sync it, and rename it to `path`. The temporary file is removed when any step fails.
+pub fn write_frame(
     path: &Path,
     df: &mut DataFrame,
-    units: &[(String, &'static str)],
+    metadata: &[(String, String)],
 ) -> Result<(), OutputError> {
     let tmp = temp_path(path);
-    let result = write_and_sync(&tmp, path, df, units)
-        .and_then(|()| std::fs::rename(&tmp, path).map_err(|e| OutputError::io(path, e)));
+    let result = (|| {
+        let file = File::create(&tmp).map_err(|e| OutputError::io(path, e))?;
+        let sink = RecordingWriter::new(file);
+        ParquetWriter::new(sink.clone())
+            .with_compression(ParquetCompression::Zstd(None))
+            .with_key_value_metadata(Some(key_value_metadata(df, metadata)))
+            .finish(df)
+            .map_err(|e| sink.error_or(path, e))?;
+        sink.flush_and_sync()
+            .map_err(|e| OutputError::io(path, e))?;
+        drop(sink);
+        std::fs::rename(&tmp, path).map_err(|e| OutputError::io(path, e))
+    })();
     if result.is_err() {
         let _ = std::fs::remove_file(&tmp);
     }
     result
 }
 
-fn write_and_sync(
-    tmp: &Path,
-    path: &Path,
-    df: &mut DataFrame,
-    units: &[(String, &'static str)],
-) -> Result<(), OutputError> {
-    let file = File::create(tmp).map_err(|e| OutputError::io(tmp, e))?;
-    let mut out = BufWriter::new(file);
-    let metadata = KeyValueMetadata::from_static(
-        units
-            .iter()
-            .map(|(name, unit)| (format!("{UNIT_KEY_PREFIX}{name}"), unit.to_string()))
-            .collect(),
-    );
-    ParquetWriter::new(&mut out)
-        .with_compression(ParquetCompression::Zstd(None))
-        .with_key_value_metadata(Some(metadata))
-        .finish(df)
-        .map_err(|e| OutputError::polars(path, e))?;
-    out.flush().map_err(|e| OutputError::io(tmp, e))?;
-    out.get_ref()
-        .sync_all()
-        .map_err(|e| OutputError::io(tmp, e))?;
-    Ok(())
+/// A Parquet file written one table at a time (tables of one schema), under a temporary name
+/// until [`TableWriter::finish`] renames it into place; dropped unfinished, it removes the
+/// temporary file. Memory holds one table at a time.
+pub struct TableWriter {
+    path: PathBuf,
+    tmp: PathBuf,
+    metadata: Vec<(String, String)>,
+    sink: Option<RecordingWriter>,
+    writer: Option<polars::prelude::BatchedWriter<RecordingWriter>>,
+    finished: bool,
+}
+
+impl TableWriter {
+    /// A writer of `path` with key-value `metadata` (the units as [`UNIT_KEY_PREFIX`]`<column>`
+    /// and any other keys), stored in the file and in the Arrow schema.
+    pub fn create(path: &Path, metadata: Vec<(String, String)>) -> TableWriter {
+        TableWriter {
+            path: path.to_path_buf(),
+            tmp: temp_path(path),
+            metadata,
+            sink: None,
+            writer: None,
+            finished: false,
+        }
+    }
+
+    /// Append the rows of `df` (every table must have the schema of the first).
+    pub fn write(&mut self, df: &DataFrame) -> Result<(), OutputError> {
+        if self.writer.is_none() {
+            let file = File::create(&self.tmp).map_err(|e| OutputError::io(&self.path, e))?;
+            let sink = RecordingWriter::new(file);
+            let writer = ParquetWriter::new(sink.clone())
+                .with_compression(ParquetCompression::Zstd(None))
+                .with_key_value_metadata(Some(key_value_metadata(df, &self.metadata)))
+                .batched(df.schema())
+                .map_err(|e| OutputError::polars(&self.path, e))?;
+            self.sink = Some(sink);
+            self.writer = Some(writer);
+        }
+        let writer = self.writer.as_mut().expect("made above");
+        let sink = self.sink.as_ref().expect("made above");
+        writer
+            .write_batch(df)
+            .map_err(|e| sink.error_or(&self.path, e))
+    }
+
+    /// Write the footer, sync, and rename into place. A writer that saw no table writes an
+    /// empty table.
+    pub fn finish(mut self) -> Result<(), OutputError> {
+        let (Some(writer), Some(sink)) = (self.writer.take(), self.sink.take()) else {
+            let mut df =
+                DataFrame::new(0, Vec::new()).map_err(|e| OutputError::polars(&self.path, e))?;
+            self.finished = true;
+            return write_frame(&self.path, &mut df, &self.metadata);
+        };
+        writer.finish().map_err(|e| sink.error_or(&self.path, e))?;
+        drop(writer);
+        sink.flush_and_sync()
+            .map_err(|e| OutputError::io(&self.path, e))?;
+        std::fs::rename(&self.tmp, &self.path).map_err(|e| OutputError::io(&self.path, e))?;
+        self.finished = true;
+        Ok(())
+    }
+}
+
+impl Drop for TableWriter {
+    fn drop(&mut self) {
+        if !self.finished {
+            self.writer = None;
+            self.sink = None;
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+    }
+}
+
+/// The key of the Arrow schema entry of a Parquet file's key-value metadata.
+const ARROW_SCHEMA_KEY: &str = "ARROW:schema";
+
+/// The key-value metadata of a table written from `df`: `metadata`, and an Arrow schema entry
+/// of our own in place of the one polars would write: text columns as plain `string` (polars
+/// writes `string_view`, which several pyarrow kernels do not support), and `metadata` as the
+/// schema's metadata too (readers show the schema's, not the file's).
+fn key_value_metadata(df: &DataFrame, metadata: &[(String, String)]) -> KeyValueMetadata {
+    let mut schema = df.schema().to_arrow(CompatLevel::newest());
+    for (_, field) in schema.iter_mut() {
+        field.dtype = match &field.dtype {
+            ArrowDataType::Utf8View | ArrowDataType::LargeUtf8 => ArrowDataType::Utf8,
+            ArrowDataType::BinaryView | ArrowDataType::LargeBinary => ArrowDataType::Binary,
+            other => other.clone(),
+        };
+    }
+    let schema_metadata = schema.metadata_mut();
+    for (k, v) in metadata {
+        schema_metadata.insert(k.as_str().into(), v.as_str().into());
+    }
+    let entry = polars_parquet::write::schema_to_metadata_key(&schema);
+    let mut kv = metadata.to_vec();
+    kv.push((entry.key, entry.value.unwrap_or_default()));
+    KeyValueMetadata::from_static(kv)
+}
+
+/// The file under a writer, shared with the code that syncs it, remembering the first I/O
+/// error (polars reports a failed write of the footer as a thrift error, losing the cause).
+#[derive(Clone)]
+struct RecordingWriter(std::sync::Arc<std::sync::Mutex<Recording>>);
+
+struct Recording {
+    out: BufWriter<File>,
+    /// The first I/O error: kind, OS error number and message.
+    error: Option<(std::io::ErrorKind, Option<i32>, String)>,
+}
+
+impl RecordingWriter {
+    fn new(file: File) -> Self {
+        RecordingWriter(std::sync::Arc::new(std::sync::Mutex::new(Recording {
+            out: BufWriter::with_capacity(1 << 20, file),
+            error: None,
+        })))
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, Recording> {
+        self.0
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+
+    fn record<T>(&self, result: std::io::Result<T>) -> std::io::Result<T> {
+        if let Err(e) = &result {
+            let mut r = self.lock();
+            if r.error.is_none() {
+                r.error = Some((e.kind(), e.raw_os_error(), e.to_string()));
+            }
+        }
+        result
+    }
+
+    /// The I/O error behind a polars failure, if there was one; else the polars error.
+    fn error_or(&self, path: &Path, e: PolarsError) -> OutputError {
+        match &self.lock().error {
+            Some((kind, raw, message)) => OutputError::io(
+                path,
+                raw.map_or_else(
+                    || std::io::Error::new(*kind, message.clone()),
+                    std::io::Error::from_raw_os_error,
+                ),
+            ),
+            None => OutputError::polars(path, e),
+        }
+    }
+
+    fn flush_and_sync(&self) -> std::io::Result<()> {
+        let result = {
+            let mut r = self.lock();
+            r.out.flush().and_then(|()| r.out.get_ref().sync_all())
+        };
+        self.record(result)
+    }
+}
+
+impl Write for RecordingWriter {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let result = self.lock().out.write(buf);
+        self.record(result)
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        let result = self.lock().out.flush();
+        self.record(result)
+    }
 }
 
 #[cfg(test)]

@@ -97,6 +97,8 @@ pub struct RunMetrics {
 pub enum CellValue {
     Float(f64),
     Int(i64),
+    /// An unsigned 64-bit integer (a seed).
+    UInt(u64),
     Bool(bool),
     Text(String),
 }

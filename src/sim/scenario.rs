@@ -2,7 +2,7 @@
 //! default of SPEC.md, so an empty file is the paper's case; unknown keys are errors. Angles are
 //! in degrees here (the engine converts), everything else SI.
 
-use crate::error::{line_column, locate_key, InputError, InputErrors};
+use crate::error::{locate_key, InputError, InputErrors};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -336,13 +336,17 @@ impl Scenario {
     }
 
     /// Parse a scenario from TOML text; `file` names it in errors.
+    /// Every problem of the file is reported at once: unknown keys, wrong types and
+    /// unphysical values together.
     pub fn from_toml(text: &str, file: &str) -> Result<Scenario, InputErrors> {
-        let scenario: Scenario = toml::from_str(text).map_err(|e| toml_error(&e, text, file))?;
-        let errors = scenario.validate(text, file);
-        if errors.is_empty() {
-            Ok(scenario)
-        } else {
-            Err(InputErrors(errors))
+        let parsed = crate::error::parse_toml::<Scenario>(text, file, None)?;
+        let mut errors = parsed.errors;
+        if let Some(scenario) = &parsed.value {
+            errors.extend(scenario.validate(text, file));
+        }
+        match parsed.value {
+            Some(scenario) if errors.is_empty() => Ok(scenario),
+            _ => Err(InputErrors(errors)),
         }
     }
 
@@ -403,6 +407,34 @@ impl Scenario {
             "robot.joint_angles_deg",
             "expected finite angles in degrees".into(),
         );
+        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        for (key, values) in [
+            ("robot.joint_rates_deg_s", &s.robot.joint_rates_deg_s[..]),
+            ("robot.base_velocity", &s.robot.base_velocity[..]),
+            (
+                "robot.base_angular_rate_deg_s",
+                &s.robot.base_angular_rate_deg_s[..],
+            ),
+            ("target.velocity", &s.target.velocity[..]),
+            (
+                "target.angular_velocity_deg_s",
+                &s.target.angular_velocity_deg_s[..],
+            ),
+            ("target.lateral_offset", &s.target.lateral_offset[..]),
+        ] {
+            check(
+                finite(values),
+                key,
+                "expected finite numbers (no nan or inf)".into(),
+            );
+        }
+        for (i, c) in s.run.controllers.iter().enumerate() {
+            check(
+                !s.run.controllers[..i].contains(c),
+                "run.controllers",
+                format!("controller `{}` is listed twice", c.name()),
+            );
+        }
         check(
             s.robot.joint_rates_deg_s.is_empty()
                 || s.robot.joint_rates_deg_s.len() == s.robot.joint_angles_deg.len(),
@@ -564,6 +596,36 @@ impl Scenario {
                 format!("expected a period >= integrator.dt, got {p}"),
             );
         }
+        // The number of steps: at least one, at most MAX_STEPS (blaming the time step where
+        // the duration itself is reasonable at the default step, else the duration's part).
+        if positive(s.integrator.dt) && positive(s.approach.speed) {
+            let steps = s.duration() / s.integrator.dt;
+            let key = if s.duration() / IntegratorSection::default().dt <= MAX_STEPS as f64 {
+                "integrator.dt"
+            } else if s.approach.hold_time >= s.approach_duration() {
+                "approach.hold_time"
+            } else {
+                "approach.speed"
+            };
+            check(
+                steps <= MAX_STEPS as f64,
+                key,
+                format!(
+                    "the run would take {steps:.3e} steps ({:.3e} s at integrator.dt = {:e} s); expected at most {MAX_STEPS:.0e} steps",
+                    s.duration(),
+                    s.integrator.dt
+                ),
+            );
+            check(
+                steps >= 0.5,
+                "approach.hold_time",
+                format!(
+                    "the run would take 0 steps ({:.3e} s at integrator.dt = {:e} s); expected at least 1",
+                    s.duration(),
+                    s.integrator.dt
+                ),
+            );
+        }
         check(
             positive(s.limits.max_joint_rate),
             "limits.max_joint_rate",
@@ -578,43 +640,7 @@ impl Scenario {
     }
 }
 
-/// A TOML syntax or type error as an [`InputErrors`] with line, column and the key.
-pub fn toml_error(e: &toml::de::Error, text: &str, file: &str) -> InputErrors {
-    let (line, column) = e.span().map(|s| line_column(text, s.start)).unzip();
-    let key = e.span().and_then(|s| key_at(text, s.start));
-    InputErrors(vec![InputError {
-        file: file.to_string(),
-        line,
-        column,
-        key,
-        message: e.message().trim().to_string(),
-    }])
-}
-
-/// The dotted key written on the line that holds byte `offset` (table header prefix included).
-fn key_at(text: &str, offset: usize) -> Option<String> {
-    let (line, _) = line_column(text, offset);
-    let mut table = String::new();
-    for (i, raw) in text.lines().enumerate() {
-        let l = raw.trim();
-        if l.starts_with('[') && !l.starts_with("[[") {
-            table = l.trim_matches(|c| c == '[' || c == ']').trim().to_string();
-            if i + 1 == line {
-                return Some(table);
-            }
-        } else if i + 1 == line {
-            let k = l
-                .split_once('=')
-                .map(|(k, _)| k.trim().trim_matches('"').to_string())?;
-            return Some(if table.is_empty() {
-                k
-            } else {
-                format!("{table}.{k}")
-            });
-        }
-    }
-    None
-}
+pub use crate::error::toml_error;
 
 #[cfg(test)]
 mod tests {

@@ -39,8 +39,9 @@
 
 use super::params;
 use super::sobol;
-use crate::error::{locate_key, InputError, InputErrors};
-use crate::sim::scenario::{toml_error, ControllerKind, Scenario};
+use crate::error::{locate_key, parse_toml, toml_error, InputError, InputErrors};
+use crate::inputs::{check_output_name, name_from_stem, names_urdf, resolve_urdf, Source};
+use crate::sim::scenario::{ControllerKind, Scenario, MAX_STEPS};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -51,6 +52,19 @@ pub const MAX_SAMPLES: u64 = 100_000_000;
 pub const MAX_AXIS_VALUES: u64 = 10_000_000;
 /// Largest number of instances of one sweep.
 pub const MAX_INSTANCES: u64 = 1_000_000_000_000;
+/// Largest number of instances of one chunk (the rows of a chunk are held in memory).
+pub const MAX_CHUNK_SIZE: u64 = 1_000_000;
+/// Largest number of bins per heatmap axis.
+pub const MAX_HEATMAP_BINS: usize = 1000;
+/// Largest number of cells of one heatmap panel.
+pub const MAX_HEATMAP_CELLS: u64 = 1_000_000;
+/// Bins per axis of a heatmap that names none (where the sampling is not a grid).
+pub const DEFAULT_BINS: usize = 16;
+/// Largest number of instance-steps of one sweep (about 12 days at 1e8 instance-steps/s).
+pub const MAX_TOTAL_STEPS: f64 = 1e14;
+/// Largest number of entries of the Latin hypercube's permutations (design points x axes;
+/// 4 bytes each).
+pub const MAX_LHS_ENTRIES: u64 = 250_000_000;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -186,6 +200,88 @@ pub struct SweepConfig {
     /// The base scenario file's text (empty: defaults).
     pub base_text: String,
     pub path: PathBuf,
+    /// Where `robot.urdf` was named (for errors about the robot model).
+    pub urdf_source: Source,
+    /// Revolute joints of the robot model (0 where the model was not read).
+    pub n_revolute: usize,
+}
+
+/// A scenario with every value written out, as TOML (what `ffsweep show` prints).
+pub fn resolved_toml(s: &Scenario) -> String {
+    toml::to_string(s)
+        .unwrap_or_else(|e| format!("# the scenario cannot be written as TOML: {e}\n"))
+}
+
+/// Integration steps of a scenario, as a real number (no overflow for absurd durations).
+pub fn steps_f64(s: &Scenario) -> f64 {
+    s.duration() / s.integrator.dt
+}
+
+/// The range of values dispersion `d` can give around nominal values in `nominal` (the
+/// parameter's range over the axes): its bounds where it has them, else the nominal range plus
+/// the draw's range (mean +- 6 std for a normal).
+fn dispersion_reach(d: &Dispersion, nominal: (f64, f64)) -> Option<(f64, f64)> {
+    if let Some([lo, hi]) = d.bounds {
+        return Some((lo, hi));
+    }
+    let (a, b) = match d.distribution {
+        Distribution::Normal => {
+            let sd = d.std?;
+            (d.mean - 6.0 * sd, d.mean + 6.0 * sd)
+        }
+        Distribution::Uniform => (d.min?, d.max?),
+    };
+    let corners = [nominal.0, nominal.1].into_iter().flat_map(|n| {
+        [a, b].map(|draw| {
+            if d.relative {
+                n * (1.0 + draw)
+            } else {
+                n + draw
+            }
+        })
+    });
+    let (lo, hi) = corners.fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), x| {
+        (l.min(x), h.max(x))
+    });
+    Some((lo, hi))
+}
+
+/// The steps of the longest instance a sweep can make: the parameters that set the duration
+/// and the time step at their extremes over the axes and dispersions.
+fn longest_steps(base: &Scenario, file: &SweepFile) -> f64 {
+    let range = |path: &str| -> Option<(f64, f64)> {
+        let p = params::find(path)?;
+        let v = (p.get)(base);
+        let mut r = match file.axes.iter().find(|a| a.parameter == path) {
+            Some(a) => a.range(),
+            None => (v, v),
+        };
+        if let Some(d) = file.dispersions.iter().find(|d| d.parameter == path) {
+            if let Some((lo, hi)) = dispersion_reach(d, r) {
+                r = (r.0.min(lo), r.1.max(hi));
+            }
+        }
+        Some(r)
+    };
+    let mut s = base.clone();
+    // Longest: the largest gap, overshoot and hold time, the slowest approach, the finest step.
+    for (path, largest) in [
+        ("approach.gap", true),
+        ("approach.overshoot", true),
+        ("approach.hold_time", true),
+        ("approach.speed", false),
+        ("integrator.dt", false),
+    ] {
+        if let (Some((lo, hi)), Some(p)) = (range(path), params::find(path)) {
+            let domain_lo = if p.domain == params::Domain::Finite {
+                lo
+            } else {
+                lo.max(f64::MIN_POSITIVE)
+            };
+            (p.set)(&mut s, if largest { hi } else { domain_lo });
+        }
+    }
+    steps_f64(&s)
 }
 
 impl Axis {
@@ -276,12 +372,22 @@ fn locate_in_entry(text: &str, name: &str, index: usize, key: &str) -> Option<us
     Some(start)
 }
 
+/// What the sweep needs to know of its robot model while it is checked.
+#[derive(Clone, Debug, Default)]
+pub struct ModelFacts {
+    /// Revolute joints of the model.
+    pub n_revolute: usize,
+    /// The metric columns a heatmap may name.
+    pub metrics: Vec<String>,
+}
+
+/// How a sweep config learns about its robot model: called with the base scenario and where
+/// its `robot.urdf` was named.
+pub type ModelProbe<'a> = &'a dyn Fn(&Scenario, &Source) -> Result<ModelFacts, InputErrors>;
+
 impl SweepConfig {
-    /// Load and validate a sweep file. `metrics` lists the metric columns a heatmap may name.
-    pub fn load(
-        path: &Path,
-        metrics: &dyn Fn(&Scenario) -> Result<Vec<String>, InputErrors>,
-    ) -> Result<SweepConfig, InputErrors> {
+    /// Load and validate a sweep file; `model` reads the robot model of the base scenario.
+    pub fn load(path: &Path, model: ModelProbe) -> Result<SweepConfig, InputErrors> {
         let file_name = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|e| {
             InputErrors(vec![InputError {
@@ -292,21 +398,37 @@ impl SweepConfig {
                 message: format!("cannot read the sweep file: {e}"),
             }])
         })?;
-        Self::from_text(&text, path, metrics)
+        Self::from_text(&text, path, model)
     }
 
+    /// Validate a sweep file's text: every problem of the file at once (unknown keys, wrong
+    /// types, bad ranges, values outside a parameter's domain, limits), each naming the file,
+    /// the line and the key.
     pub fn from_text(
         text: &str,
         path: &Path,
-        metrics: &dyn Fn(&Scenario) -> Result<Vec<String>, InputErrors>,
+        model: ModelProbe,
     ) -> Result<SweepConfig, InputErrors> {
         let file_name = path.display().to_string();
         let dir = path.parent().unwrap_or(Path::new("."));
-        let table: toml::Table =
+        let root: toml::Table =
             toml::from_str(text).map_err(|e| toml_error(&e, text, &file_name))?;
-        let plain_scenario = !table.contains_key("sweep");
+        let plain_scenario = !root.contains_key("sweep");
+        let mut errors = Vec::new();
+        let err_at = |line: Option<usize>, key: &str, message: String| InputError {
+            file: file_name.clone(),
+            line,
+            column: line.map(|_| 1),
+            key: Some(key.to_string()),
+            message,
+        };
         let file: SweepFile = if !plain_scenario {
-            toml::from_str(text).map_err(|e| toml_error(&e, text, &file_name))?
+            let parsed = parse_toml::<SweepFile>(text, &file_name, None)?;
+            errors.extend(parsed.errors);
+            match parsed.value {
+                Some(f) => f,
+                None => return Err(InputErrors(errors)),
+            }
         } else {
             // A plain scenario file: the sweep of its controllers, one instance each.
             SweepFile {
@@ -326,57 +448,57 @@ impl SweepConfig {
                 heatmaps: Vec::new(),
             }
         };
-        let mut errors = Vec::new();
-        let err_at = |line: Option<usize>, key: &str, message: String| InputError {
-            file: file_name.clone(),
-            line,
-            column: line.map(|_| 1),
-            key: Some(key.to_string()),
-            message,
-        };
 
-        // The base scenario, with the overrides.
-        let (mut table, base_text, base_name) = match &file.sweep.base {
+        // The base scenario and the overrides, each checked against the scenario's keys in
+        // its own file, so an error names the file and line where it is written.
+        let (base_table, base_text, base_name) = match &file.sweep.base {
             Some(b) => {
                 let base_path = dir.join(b);
                 let base_name = base_path.display().to_string();
                 let t = std::fs::read_to_string(&base_path).map_err(|e| {
                     let line = locate_key(text, "sweep.base").map(|(l, _)| l);
-                    InputErrors(vec![err_at(
+                    let mut all = errors.clone();
+                    all.push(err_at(
                         line,
                         "sweep.base",
                         format!("cannot read the base scenario {base_name}: {e}"),
-                    )])
+                    ));
+                    InputErrors(all)
                 })?;
-                let table: toml::Table =
-                    toml::from_str(&t).map_err(|e| toml_error(&e, &t, &base_name))?;
-                (table, t, base_name)
+                let parsed = parse_toml::<Scenario>(&t, &base_name, None)?;
+                errors.extend(parsed.errors);
+                (parsed.table, t, base_name)
             }
             None => (toml::Table::new(), String::new(), file_name.clone()),
         };
-        if let Some(o) = &file.scenario {
-            merge(&mut table, o);
+        let mut table = base_table.clone();
+        let mut overrides = toml::Table::new();
+        if !plain_scenario {
+            let parsed = parse_toml::<Scenario>(text, &file_name, Some("scenario"))?;
+            errors.extend(parsed.errors);
+            overrides = parsed.table;
+            merge(&mut table, &overrides);
         }
         let mut base: Scenario = match Scenario::deserialize(toml::Value::Table(table)) {
             Ok(s) => s,
             Err(e) => {
-                // Locate the offending key among the overrides or in the base file.
-                let message = e.message().trim().to_string();
-                return Err(InputErrors(vec![InputError {
+                errors.push(InputError {
                     file: file_name.clone(),
                     line: None,
                     column: None,
                     key: Some("scenario".into()),
                     message: format!(
-                        "{message} (in the [scenario] overrides or the base scenario {base_name})"
+                        "{} (in the [scenario] overrides or the base scenario {base_name})",
+                        e.message().trim()
                     ),
-                }]));
+                });
+                return Err(InputErrors(errors));
             }
         };
         for mut e in base.validate("", &file_name) {
             let key = e.key.clone().unwrap_or_default();
             let in_overrides = locate_key(text, &format!("scenario.{key}"));
-            match in_overrides.filter(|_| text.contains("[scenario")) {
+            match in_overrides.filter(|_| !plain_scenario && text.contains("[scenario")) {
                 Some((line, column)) => {
                     e.line = Some(line);
                     e.column = Some(column);
@@ -399,10 +521,35 @@ impl SweepConfig {
                 .unwrap_or_default(),
             None => dir.to_path_buf(),
         };
-        base.resolve_paths(&base_dir);
+        // Where robot.urdf was named: the overrides, the base scenario, or nowhere (the
+        // built-in arm).
+        let urdf_source = if names_urdf(&overrides) {
+            Source {
+                file: file_name.clone(),
+                line: locate_key(text, "scenario.robot.urdf").map(|(l, _)| l),
+                key: "scenario.robot.urdf".into(),
+            }
+        } else {
+            Source {
+                file: base_name.clone(),
+                line: locate_key(&base_text, "robot.urdf").map(|(l, _)| l),
+                key: "robot.urdf".into(),
+            }
+        };
+        if names_urdf(&overrides) {
+            // A path in the overrides is relative to the sweep file.
+            base.resolve_paths(dir);
+        } else {
+            resolve_urdf(&mut base, &base_dir, names_urdf(&base_table));
+        }
 
         let s = &file.sweep;
         let line = |key: &str| locate_key(text, key).map(|(l, _)| l);
+        if let Some(name) = &s.name {
+            if let Err(message) = check_output_name(name) {
+                errors.push(err_at(line("sweep.name"), "sweep.name", message));
+            }
+        }
         let controllers = s
             .controllers
             .clone()
@@ -414,6 +561,15 @@ impl SweepConfig {
                 "expected at least one controller".into(),
             ));
         }
+        for (i, c) in controllers.iter().enumerate() {
+            if controllers[..i].contains(c) {
+                errors.push(err_at(
+                    line("sweep.controllers"),
+                    "sweep.controllers",
+                    format!("controller `{}` is listed twice", c.name()),
+                ));
+            }
+        }
         if s.replicates == 0 {
             errors.push(err_at(
                 line("sweep.replicates"),
@@ -421,11 +577,14 @@ impl SweepConfig {
                 "expected at least 1 replicate".into(),
             ));
         }
-        if s.chunk_size == 0 {
+        if s.chunk_size == 0 || s.chunk_size > MAX_CHUNK_SIZE {
             errors.push(err_at(
                 line("sweep.chunk_size"),
                 "sweep.chunk_size",
-                "expected a chunk size of at least 1".into(),
+                format!(
+                    "expected a chunk size from 1 to {MAX_CHUNK_SIZE} instances, got {}",
+                    s.chunk_size
+                ),
             ));
         }
         if let Some(n) = s.samples {
@@ -433,7 +592,7 @@ impl SweepConfig {
                 errors.push(err_at(
                     line("sweep.samples"),
                     "sweep.samples",
-                    format!("expected at most {MAX_SAMPLES} samples"),
+                    format!("expected at most {MAX_SAMPLES} samples, got {n}"),
                 ));
             }
         }
@@ -441,7 +600,10 @@ impl SweepConfig {
             errors.push(err_at(
                 line("sweep.replicates"),
                 "sweep.replicates",
-                format!("expected at most {MAX_SAMPLES} replicates"),
+                format!(
+                    "expected at most {MAX_SAMPLES} replicates, got {}",
+                    s.replicates
+                ),
             ));
         }
         match s.sampling {
@@ -468,12 +630,37 @@ impl SweepConfig {
                 }
             }
         }
+
+        let facts = match model(&base, &urdf_source) {
+            Ok(m) => Some(m),
+            Err(e) => {
+                errors.extend(e.0);
+                None
+            }
+        };
+        // A parameter's domain, and a joint angle's joint against the model.
+        let check_parameter =
+            |p: &params::Parameter, errors: &mut Vec<InputError>, at: Option<usize>, key: &str| {
+                if let (Some(k), Some(f)) = (params::joint_index(p.path), &facts) {
+                    if k > f.n_revolute {
+                        errors.push(err_at(
+                            at,
+                            key,
+                            format!(
+                                "`{}` names joint {k}, but the robot model has {} revolute joints",
+                                p.path, f.n_revolute
+                            ),
+                        ));
+                    }
+                }
+            };
         let mut swept: Vec<&str> = Vec::new();
         for (i, a) in file.axes.iter().enumerate() {
             let at = |key: &str| locate_in_entry(text, "axes", i, key);
             let key = |k: &str| format!("axes[{i}].{k}");
-            if params::find(&a.parameter).is_none() {
-                errors.push(err_at(
+            let parameter = params::find(&a.parameter);
+            match parameter {
+                None => errors.push(err_at(
                     at("parameter"),
                     &key("parameter"),
                     format!(
@@ -481,7 +668,8 @@ impl SweepConfig {
                         a.parameter,
                         params::all_paths()
                     ),
-                ));
+                )),
+                Some(p) => check_parameter(p, &mut errors, at("parameter"), &key("parameter")),
             }
             if swept.contains(&a.parameter.as_str()) {
                 errors.push(err_at(
@@ -491,6 +679,17 @@ impl SweepConfig {
                 ));
             }
             swept.push(&a.parameter);
+            let domain_check = |errors: &mut Vec<InputError>, k: &str, x: f64| {
+                if let Some(p) = parameter {
+                    if x.is_finite() && !p.domain.contains(x) {
+                        errors.push(err_at(
+                            at(k),
+                            &key(k),
+                            format!("`{}` must be {}, got {x}", p.path, p.domain.describe()),
+                        ));
+                    }
+                }
+            };
             match &a.values {
                 Some(v) => {
                     if v.is_empty() {
@@ -504,7 +703,32 @@ impl SweepConfig {
                         errors.push(err_at(
                             at("values"),
                             &key("values"),
-                            "expected finite values".into(),
+                            "expected finite values (no nan or inf)".into(),
+                        ));
+                    }
+                    if let Some(x) = v.iter().find(|&&x| {
+                        x.is_finite() && parameter.is_some_and(|p| !p.domain.contains(x))
+                    }) {
+                        domain_check(&mut errors, "values", *x);
+                    }
+                    let mut sorted: Vec<f64> =
+                        v.iter().copied().filter(|x| x.is_finite()).collect();
+                    sorted.sort_by(f64::total_cmp);
+                    if let Some(w) = sorted.windows(2).find(|w| w[0] == w[1]) {
+                        errors.push(err_at(
+                            at("values"),
+                            &key("values"),
+                            format!("the value {} is listed twice", w[0]),
+                        ));
+                    }
+                    if v.len() as u64 > MAX_AXIS_VALUES {
+                        errors.push(err_at(
+                            at("values"),
+                            &key("values"),
+                            format!(
+                                "expected at most {MAX_AXIS_VALUES} values on one axis, got {}",
+                                v.len()
+                            ),
                         ));
                     }
                     if a.min.is_some() || a.max.is_some() || a.count.is_some() {
@@ -541,6 +765,8 @@ impl SweepConfig {
                                     format!("log spacing needs min > 0, got {lo}"),
                                 ));
                             }
+                            domain_check(&mut errors, "min", lo);
+                            domain_check(&mut errors, "max", hi);
                         }
                         _ => errors.push(err_at(
                             at("parameter"),
@@ -552,7 +778,10 @@ impl SweepConfig {
                         errors.push(err_at(
                             at("count"),
                             &key("count"),
-                            format!("expected at most {MAX_AXIS_VALUES} values on one axis"),
+                            format!(
+                                "expected at most {MAX_AXIS_VALUES} values on one axis, got {}",
+                                a.count.unwrap_or(0)
+                            ),
                         ));
                     }
                     if s.sampling == Sampling::Grid && a.count.unwrap_or(0) == 0 {
@@ -565,11 +794,13 @@ impl SweepConfig {
                 }
             }
         }
+        let mut dispersed: Vec<&str> = Vec::new();
         for (i, d) in file.dispersions.iter().enumerate() {
             let at = |key: &str| locate_in_entry(text, "dispersions", i, key);
             let key = |k: &str| format!("dispersions[{i}].{k}");
-            if params::find(&d.parameter).is_none() {
-                errors.push(err_at(
+            let parameter = params::find(&d.parameter);
+            match parameter {
+                None => errors.push(err_at(
                     at("parameter"),
                     &key("parameter"),
                     format!(
@@ -577,16 +808,42 @@ impl SweepConfig {
                         d.parameter,
                         params::all_paths()
                     ),
+                )),
+                Some(p) => check_parameter(p, &mut errors, at("parameter"), &key("parameter")),
+            }
+            if dispersed.contains(&d.parameter.as_str()) {
+                errors.push(err_at(
+                    at("parameter"),
+                    &key("parameter"),
+                    format!("parameter `{}` has two dispersions", d.parameter),
                 ));
+            }
+            dispersed.push(&d.parameter);
+            let mut finite = true;
+            for (k, v) in [
+                ("mean", Some(d.mean)),
+                ("std", d.std),
+                ("min", d.min),
+                ("max", d.max),
+            ] {
+                if let Some(x) = v.filter(|x| !x.is_finite()) {
+                    finite = false;
+                    errors.push(err_at(
+                        at(k),
+                        &key(k),
+                        format!("expected a finite number, got {x}"),
+                    ));
+                }
             }
             match d.distribution {
                 Distribution::Normal => match d.std {
                     Some(sd) if sd.is_finite() && sd >= 0.0 => {}
-                    Some(sd) => errors.push(err_at(
+                    Some(sd) if sd.is_finite() => errors.push(err_at(
                         at("std"),
                         &key("std"),
                         format!("expected a spread std >= 0, got {sd}"),
                     )),
+                    Some(_) => {}
                     None => errors.push(err_at(
                         at("distribution"),
                         &key("std"),
@@ -595,11 +852,16 @@ impl SweepConfig {
                 },
                 Distribution::Uniform => match (d.min, d.max) {
                     (Some(lo), Some(hi)) if lo.is_finite() && hi.is_finite() && lo <= hi => {}
-                    (Some(lo), Some(hi)) => errors.push(err_at(
-                        at("max"),
-                        &key("max"),
-                        format!("expected min <= max (a non-negative spread), got {lo} and {hi}"),
-                    )),
+                    (Some(lo), Some(hi)) if lo.is_finite() && hi.is_finite() => {
+                        errors.push(err_at(
+                            at("max"),
+                            &key("max"),
+                            format!(
+                                "expected min <= max (a non-negative spread), got {lo} and {hi}"
+                            ),
+                        ))
+                    }
+                    (Some(_), Some(_)) => {}
                     _ => errors.push(err_at(
                         at("distribution"),
                         &key("min"),
@@ -608,27 +870,76 @@ impl SweepConfig {
                 },
             }
             if let Some([lo, hi]) = d.bounds {
-                if lo >= hi || lo.is_nan() || hi.is_nan() {
+                if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+                    finite = false;
                     errors.push(err_at(
                         at("bounds"),
                         &key("bounds"),
-                        format!("expected bounds [low, high] with low < high, got [{lo}, {hi}]"),
+                        format!(
+                            "expected finite bounds [low, high] with low < high, got [{lo}, {hi}]"
+                        ),
                     ));
                 }
             }
-        }
-        let metric_names = match metrics(&base) {
-            Ok(m) => m,
-            Err(e) => {
-                errors.extend(e.0);
-                Vec::new()
+            // The values the dispersion can give, against the parameter's domain.
+            if let (Some(p), true) = (parameter, finite) {
+                let nominal = match file.axes.iter().find(|a| a.parameter == d.parameter) {
+                    Some(a) => a.range(),
+                    None => {
+                        let v = (p.get)(&base);
+                        (v, v)
+                    }
+                };
+                if !nominal.0.is_finite() || !nominal.1.is_finite() {
+                    errors.push(err_at(
+                        at("parameter"),
+                        &key("parameter"),
+                        format!("`{}` has no value in the base scenario to disperse around: set it in the scenario", p.path),
+                    ));
+                } else if let Some((lo, hi)) = dispersion_reach(d, nominal) {
+                    if !p.domain.contains(lo) || !p.domain.contains(hi) {
+                        let (k, how) = if d.bounds.is_some() {
+                            ("bounds", "its bounds are".to_string())
+                        } else {
+                            (
+                                if d.distribution == Distribution::Normal {
+                                    "std"
+                                } else {
+                                    "min"
+                                },
+                                format!(
+                                    "it can reach [{lo:e}, {hi:e}]{}",
+                                    if d.distribution == Distribution::Normal {
+                                        " (mean +- 6 std)"
+                                    } else {
+                                        ""
+                                    }
+                                ),
+                            )
+                        };
+                        errors.push(err_at(
+                            at(k),
+                            &key(k),
+                            format!(
+                                "`{}` must be {}, but {how}{}; give `bounds` inside that range",
+                                p.path,
+                                p.domain.describe(),
+                                if d.bounds.is_some() {
+                                    format!(" [{lo:e}, {hi:e}]")
+                                } else {
+                                    String::new()
+                                }
+                            ),
+                        ));
+                    }
+                }
             }
-        };
-        let dispersed: Vec<&str> = file
-            .dispersions
-            .iter()
-            .map(|d| d.parameter.as_str())
-            .collect();
+        }
+        let metric_names = facts
+            .as_ref()
+            .map(|f| f.metrics.clone())
+            .unwrap_or_default();
+        let mut heatmap_files: Vec<String> = Vec::new();
         for (i, h) in file.heatmaps.iter().enumerate() {
             let at = |key: &str| locate_in_entry(text, "heatmaps", i, key);
             let key = |k: &str| format!("heatmaps[{i}].{k}");
@@ -649,6 +960,13 @@ impl SweepConfig {
                     ));
                 }
             }
+            if h.x == h.y {
+                errors.push(err_at(
+                    at("y"),
+                    &key("y"),
+                    format!("x and y are both `{}`: a heatmap needs two parameters", h.x),
+                ));
+            }
             if !metric_names.is_empty() && !metric_names.contains(&h.metric) {
                 errors.push(err_at(
                     at("metric"),
@@ -660,13 +978,66 @@ impl SweepConfig {
                     ),
                 ));
             }
-            if h.bins == Some(0) {
-                errors.push(err_at(
+            match h.bins {
+                Some(0) => errors.push(err_at(
                     at("bins"),
                     &key("bins"),
                     "expected at least 1 bin".into(),
+                )),
+                Some(b) if b > MAX_HEATMAP_BINS => errors.push(err_at(
+                    at("bins"),
+                    &key("bins"),
+                    format!("expected at most {MAX_HEATMAP_BINS} bins per axis, got {b}"),
+                )),
+                _ => {}
+            }
+            // Grid axes are drawn one cell per value.
+            let cells = |p: &str| -> u64 {
+                let grid_axis = file
+                    .axes
+                    .iter()
+                    .find(|a| a.parameter == p && s.sampling == Sampling::Grid);
+                match grid_axis {
+                    Some(a) => a
+                        .values
+                        .as_ref()
+                        .map_or(a.count.unwrap_or(1), |v| v.len() as u64),
+                    None => h.bins.unwrap_or(DEFAULT_BINS) as u64,
+                }
+            };
+            let (cx, cy) = (cells(&h.x), cells(&h.y));
+            if cx.saturating_mul(cy) > MAX_HEATMAP_CELLS {
+                errors.push(err_at(
+                    at("x"),
+                    &key("x"),
+                    format!("the heatmap has {cx} x {cy} cells; expected at most {MAX_HEATMAP_CELLS} (fewer grid values or bins)"),
                 ));
             }
+            let file = format!("{}|{}|{}|{}", h.metric, h.x, h.y, h.aggregate.name());
+            if heatmap_files.contains(&file) {
+                errors.push(err_at(
+                    at("metric"),
+                    &key("metric"),
+                    "the same heatmap is listed twice".into(),
+                ));
+            }
+            heatmap_files.push(file);
+        }
+        if s.sampling == Sampling::Lhs
+            && s.samples
+                .unwrap_or(0)
+                .saturating_mul(file.axes.len() as u64)
+                > MAX_LHS_ENTRIES
+        {
+            errors.push(err_at(
+                line("sweep.samples"),
+                "sweep.samples",
+                format!(
+                    "a Latin hypercube keeps one permutation of its points per axis: {} points x {} axes is more than {MAX_LHS_ENTRIES} entries (1 GB); use fewer samples, or random or sobol sampling",
+                    s.samples.unwrap_or(0),
+                    file.axes.len()
+                ),
+            ));
         }
         if errors.is_empty() {
             let points: f64 = if s.sampling == Sampling::Grid {
@@ -693,29 +1064,79 @@ impl SweepConfig {
                 ));
             }
         }
+        if errors.is_empty() {
+            // Steps: the longest instance, from the extremes of the parameters that set the
+            // duration and the step, and the total.
+            let longest = longest_steps(&base, &file);
+            if longest > MAX_STEPS as f64 {
+                errors.push(err_at(
+                    line("sweep"),
+                    "sweep",
+                    format!(
+                        "an instance of this sweep runs up to {longest:.3e} steps (duration / integrator.dt at the extremes of the axes and dispersions); expected at most {MAX_STEPS:.0e} steps per instance"
+                    ),
+                ));
+            } else if longest < 1.0 {
+                errors.push(err_at(
+                    line("sweep"),
+                    "sweep",
+                    "an instance of this sweep runs 0 steps (duration shorter than half a time step)".into(),
+                ));
+            }
+        }
         if !errors.is_empty() {
             return Err(InputErrors(errors));
         }
-        let stem = path
-            .file_stem()
-            .map_or("sweep".into(), |x| x.to_string_lossy().into_owned());
         // A plain scenario swept gets its own folder name, apart from `ffsweep run`'s outputs.
         let name = s.name.clone().unwrap_or_else(|| {
+            let stem = name_from_stem(path, "sweep");
             if plain_scenario {
                 format!("{stem}_sweep")
             } else {
                 stem
             }
         });
-        Ok(SweepConfig {
+        let config = SweepConfig {
             name,
             base,
             controllers,
             text: text.to_string(),
             base_text,
             path: path.to_path_buf(),
+            urdf_source,
+            n_revolute: facts.map_or(0, |f| f.n_revolute),
             file,
-        })
+        };
+        let total = config.total_steps_estimate();
+        if total > MAX_TOTAL_STEPS {
+            return Err(InputErrors(vec![err_at(
+                line("sweep"),
+                "sweep",
+                format!("the sweep runs about {total:.3e} instance-steps in all; expected at most {MAX_TOTAL_STEPS:.0e}"),
+            )]));
+        }
+        Ok(config)
+    }
+
+    /// An estimate of the sweep's instance-steps in all: the mean steps of up to 1000
+    /// instances spread over the sweep, times the instance count.
+    pub fn total_steps_estimate(&self) -> f64 {
+        let n = self.instances();
+        if n == 0 {
+            return 0.0;
+        }
+        let design = super::design::Design::new(self);
+        let probes = n.min(1000);
+        let sum: f64 = (0..probes)
+            .map(|i| steps_f64(&design.instance(i * n / probes).scenario))
+            .sum();
+        sum / probes as f64 * n as f64
+    }
+
+    /// The base scenario as the sweep resolved it (overrides applied, every default written
+    /// out), as TOML.
+    pub fn resolved_base_toml(&self) -> String {
+        resolved_toml(&self.base)
     }
 
     /// Number of design points.

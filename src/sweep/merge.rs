@@ -3,10 +3,12 @@
 //! exact; p95 and medians are exact up to a reservoir of samples per cell (512) or per
 //! controller (4096) and estimated from a uniform reservoir beyond.
 
+use super::chunk::{self, ChunkProblem};
 use super::config::{Aggregate, HeatmapConfig, Sampling, Spacing, SweepConfig};
+use super::manifest::Manifest;
 use super::params;
 use super::rng::Rng;
-use super::runner::{chunk_path, Manifest, RunStats};
+use super::runner::{RunStats, TIMING_BACKEND_KEY, TIMING_SECONDS_KEY, TIMING_STEPS_KEY};
 use crate::error::Error;
 use crate::output::heatmap::{self, HeatmapPanel, HeatmapSpec};
 use crate::output::parquet;
@@ -359,16 +361,38 @@ pub fn heatmap_file(h: &HeatmapConfig) -> String {
     .replace(['/', ' '], "_")
 }
 
-/// Write runs.parquet, the heatmaps and summary.md of a finished sweep from its chunk files.
+/// What the chunk files say about the runs that made them.
+#[derive(Clone, Debug, Default)]
+pub struct ComputeRecord {
+    /// Wall time of every chunk, summed [s].
+    pub seconds: f64,
+    pub steps: u64,
+    /// The backends that ran the chunks.
+    pub backends: Vec<String>,
+}
+
+/// What a merge wrote.
+#[derive(Clone, Debug)]
+pub struct Merged {
+    /// The text of summary.md.
+    pub summary: String,
+    /// The files written, relative to the results folder.
+    pub outputs: Vec<String>,
+}
+
+/// Write runs.parquet, the heatmaps and summary.md of a finished sweep from its chunk files,
+/// each verified against the config: a missing chunk is a runtime error, a chunk that is
+/// damaged or not of this sweep refuses the merge (exit code 2) naming the file.
 pub fn merge(
     config: &SweepConfig,
     manifest: &Manifest,
     out: &Path,
     n_revolute: usize,
-    units: &BTreeMap<String, String>,
     stats: Option<&RunStats>,
-) -> Result<String, Error> {
-    let chunks: Vec<PathBuf> = (0..manifest.chunks).map(|k| chunk_path(out, k)).collect();
+) -> Result<Merged, Error> {
+    let chunks: Vec<PathBuf> = (0..manifest.chunks)
+        .map(|k| chunk::chunk_path(out, k))
+        .collect();
     let missing: Vec<String> = chunks
         .iter()
         .filter(|p| !p.exists())
@@ -382,10 +406,15 @@ pub fn merge(
             missing[0]
         )));
     }
-    let parameter_columns: Vec<String> = super::design::Design::new(config)
+    let design = super::design::Design::new(config);
+    let parameter_columns: Vec<String> = design
         .columns()
         .iter()
         .map(|p| p.path.to_string())
+        .collect();
+    let units: BTreeMap<String, String> = super::runner::schema(&design, n_revolute)
+        .into_iter()
+        .map(|(n, u)| (n, u.to_string()))
         .collect();
     let mut overview = Overview {
         rows: 0,
@@ -398,25 +427,46 @@ pub fn merge(
         ranges: BTreeMap::new(),
     };
     let runtime = |e: crate::output::OutputError| Error::Runtime(e.to_string());
-    let mut first_error = None;
-    parquet::concat_tables(&out.join("runs.parquet"), &chunks, |df| {
-        if first_error.is_none() {
-            if let Err(e) = observe(&mut overview, df, &parameter_columns, n_revolute) {
-                first_error = Some(e);
+    let refuse = |path: &Path, problem: ChunkProblem| {
+        Error::input(
+            path.display().to_string(),
+            None,
+            format!("refusing to merge: the chunk file is {problem}; run the sweep (or its shard) again to recompute it"),
+        )
+    };
+    let metadata: Vec<(String, String)> = units
+        .iter()
+        .map(|(name, unit)| (format!("{}{name}", parquet::UNIT_KEY_PREFIX), unit.clone()))
+        .collect();
+    let mut compute = ComputeRecord::default();
+    let mut table = parquet::TableWriter::create(&out.join("runs.parquet"), metadata);
+    for (k, path) in chunks.iter().enumerate() {
+        let (df, _, meta) = chunk::read_chunk_and_metadata(path, &manifest.chunk_spec(k as u64))
+            .map_err(|p| refuse(path, p))?;
+        compute.seconds += meta
+            .get(TIMING_SECONDS_KEY)
+            .and_then(|s| s.parse::<f64>().ok())
+            .unwrap_or(0.0);
+        compute.steps += meta
+            .get(TIMING_STEPS_KEY)
+            .and_then(|s| s.parse::<u64>().ok())
+            .unwrap_or(0);
+        if let Some(b) = meta.get(TIMING_BACKEND_KEY) {
+            if !compute.backends.contains(b) {
+                compute.backends.push(b.clone());
             }
         }
-        Ok(())
-    })
-    .map_err(runtime)?;
-    if let Some(e) = first_error {
-        return Err(e);
+        observe(&mut overview, &df, &parameter_columns, n_revolute)?;
+        table.write(&df).map_err(runtime)?;
     }
+    table.finish().map_err(runtime)?;
+    let mut outputs = vec!["runs.parquet".to_string()];
 
     // Heatmaps: a second pass over the chunks.
     let controllers: Vec<ControllerKind> = config.controllers.clone();
     let mut maps = Vec::new();
     for h in &config.file.heatmaps {
-        let bins = h.bins.unwrap_or(16);
+        let bins = h.bins.unwrap_or(super::config::DEFAULT_BINS);
         let bx = binning(
             config,
             &h.x,
@@ -433,8 +483,9 @@ pub fn merge(
         maps.push((h, bx, by, cells));
     }
     if !maps.is_empty() {
-        for chunk in &chunks {
-            let df = parquet::read_table(chunk).map_err(runtime)?;
+        for (k, path) in chunks.iter().enumerate() {
+            let (df, _) = chunk::read_chunk(path, &manifest.chunk_spec(k as u64))
+                .map_err(|p| refuse(path, p))?;
             let controller = text_column(&df, "controller")?;
             let status = text_column(&df, "status")?;
             for (h, bx, by, cells) in &mut maps {
@@ -510,13 +561,17 @@ pub fn merge(
         };
         let file = heatmap_file(h);
         heatmap::heatmap(&heatmap_dir.join(&file), &spec).map_err(runtime)?;
+        outputs.push(format!("heatmaps/{file}"));
         heatmap_lines.push(format!("- `heatmaps/{file}`: {}", spec.title));
     }
 
-    let text = summary(config, manifest, &overview, stats, &heatmap_lines);
-    std::fs::write(out.join("summary.md"), &text)
-        .map_err(|e| Error::Runtime(format!("{}: {e}", out.join("summary.md").display())))?;
-    Ok(text)
+    let text = summary(config, manifest, &overview, stats, &compute, &heatmap_lines);
+    parquet::write_atomically(&out.join("summary.md"), text.as_bytes()).map_err(runtime)?;
+    outputs.push("summary.md".into());
+    Ok(Merged {
+        summary: text,
+        outputs,
+    })
 }
 
 fn summary(
@@ -524,6 +579,7 @@ fn summary(
     manifest: &Manifest,
     o: &Overview,
     stats: Option<&RunStats>,
+    compute: &ComputeRecord,
     heatmaps: &[String],
 ) -> String {
     let f = &config.file;
@@ -582,6 +638,17 @@ fn summary(
         "- seed {}, {} chunks of up to {} instances\n",
         f.sweep.seed, manifest.chunks, manifest.chunk_size
     );
+    if compute.seconds > 0.0 {
+        let _ = writeln!(
+            s,
+            "The {} chunks took {:.1} s in all (summed over chunks, whichever run made them) on {}: {:.3e} instance-steps/s, {:.1} instances/s.\n",
+            manifest.chunks,
+            compute.seconds,
+            compute.backends.join(", "),
+            compute.steps as f64 / compute.seconds.max(1e-9),
+            manifest.instances as f64 / compute.seconds.max(1e-9),
+        );
+    }
     if let Some(st) = stats {
         let _ = writeln!(
             s,
@@ -595,6 +662,19 @@ fn summary(
             st.instances_run as f64 / st.seconds.max(1e-9),
             if st.chunks_skipped > 0 { format!("; {} chunks were already done and were kept", st.chunks_skipped) } else { String::new() }
         );
+        if !st.chunks_redone.is_empty() {
+            let _ = writeln!(
+                s,
+                "{} chunk files were damaged or not of this sweep and were run again: {}.\n",
+                st.chunks_redone.len(),
+                st.chunks_redone
+                    .iter()
+                    .take(10)
+                    .map(|(k, why)| format!("chunk {k} ({why})"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            );
+        }
     }
     let _ = writeln!(s, "## Instances by status\n");
     let statuses: Vec<&str> = Status::ALL.iter().map(|s| s.name()).collect();

@@ -2,11 +2,19 @@
 //! at random, by Latin hypercube or Sobol, with Monte Carlo dispersions on top; run in chunks
 //! on a backend and streamed to disk.
 
+pub mod chunk;
 pub mod config;
 pub mod design;
 pub mod instance;
+pub mod job;
+pub mod limits;
+pub mod load;
+pub mod lock;
+pub mod manifest;
 pub mod merge;
 pub mod params;
 pub mod rng;
 pub mod runner;
+pub mod shard;
+pub mod slurm;
 pub mod sobol;

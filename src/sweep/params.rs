@@ -4,23 +4,56 @@
 
 use crate::sim::scenario::Scenario;
 
+/// The values a parameter may take.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Domain {
+    /// Any finite number.
+    Finite,
+    /// A finite number > 0.
+    Positive,
+    /// A finite number >= 0.
+    NonNegative,
+}
+
+impl Domain {
+    pub fn contains(self, x: f64) -> bool {
+        x.is_finite()
+            && match self {
+                Domain::Finite => true,
+                Domain::Positive => x > 0.0,
+                Domain::NonNegative => x >= 0.0,
+            }
+    }
+
+    /// What the domain is, for error messages.
+    pub fn describe(self) -> &'static str {
+        match self {
+            Domain::Finite => "a finite number",
+            Domain::Positive => "a finite number > 0",
+            Domain::NonNegative => "a finite number >= 0",
+        }
+    }
+}
+
 /// One sweepable scalar of a scenario.
 pub struct Parameter {
     /// Dotted path, also the column name in `runs.parquet`.
     pub path: &'static str,
     /// Unit, written into the Parquet metadata and the plot labels.
     pub unit: &'static str,
-    pub description: &'static str,
+    /// The values the parameter may take: axis values and dispersions are checked against it
+    /// before a sweep runs.
+    pub domain: Domain,
     pub get: fn(&Scenario) -> f64,
     pub set: fn(&mut Scenario, f64),
 }
 
 macro_rules! scalar {
-    ($path:literal, $unit:literal, $desc:literal, $($field:ident).+) => {
+    ($path:literal, $unit:literal, $domain:ident, $($field:ident).+) => {
         Parameter {
             path: $path,
             unit: $unit,
-            description: $desc,
+            domain: Domain::$domain,
             get: |s| s.$($field).+,
             set: |s, v| s.$($field).+ = v,
         }
@@ -28,11 +61,11 @@ macro_rules! scalar {
 }
 
 macro_rules! component {
-    ($path:literal, $unit:literal, $desc:literal, $($field:ident).+ [$i:literal]) => {
+    ($path:literal, $unit:literal, $domain:ident, $($field:ident).+ [$i:literal]) => {
         Parameter {
             path: $path,
             unit: $unit,
-            description: $desc,
+            domain: Domain::$domain,
             get: |s| s.$($field).+[$i],
             set: |s, v| s.$($field).+[$i] = v,
         }
@@ -44,7 +77,7 @@ macro_rules! joint_angle {
         Parameter {
             path: $path,
             unit: "deg",
-            description: "initial angle of one revolute joint (1-based)",
+            domain: Domain::Finite,
             get: |s| {
                 s.robot
                     .joint_angles_deg
@@ -66,158 +99,93 @@ macro_rules! joint_angle {
 
 /// Every sweepable parameter. The controller kind is swept separately (`sweep.controllers`).
 pub static PARAMETERS: &[Parameter] = &[
-    scalar!(
-        "slider.stiffness",
-        "N/m",
-        "slider impedance stiffness E",
-        slider.stiffness
-    ),
-    scalar!(
-        "slider.damping",
-        "N s/m",
-        "slider impedance damping D",
-        slider.damping
-    ),
+    scalar!("slider.stiffness", "N/m", NonNegative, slider.stiffness),
+    scalar!("slider.damping", "N s/m", NonNegative, slider.damping),
     Parameter {
         path: "slider.mass",
         unit: "kg",
-        description: "slider impedance mass Md (the moving mass, unless slider.force_sensor)",
+        domain: Domain::Positive,
         get: |s| s.slider.mass.unwrap_or(f64::NAN),
         set: |s, v| s.slider.mass = Some(v),
     },
     scalar!(
         "model_based.mass_scale",
         "",
-        "factor on the model-based Md",
+        Positive,
         model_based.mass_scale
     ),
     scalar!(
         "model_based.damping_scale",
         "",
-        "factor on the model-based D",
+        NonNegative,
         model_based.damping_scale
     ),
     scalar!(
         "model_based.stiffness_scale",
         "",
-        "factor on the model-based E",
+        NonNegative,
         model_based.stiffness_scale
     ),
     scalar!(
         "model_based.nullspace_damping",
         "N m s/rad",
-        "self-motion damping K_n",
+        NonNegative,
         model_based.nullspace_damping
     ),
     scalar!(
         "tracking.joint_gain",
         "N m s/rad",
-        "G_thetad of the prismatic controller",
+        NonNegative,
         tracking.joint_gain
     ),
-    scalar!(
-        "tracking.pose_gain",
-        "1/s",
-        "G_ee of the prismatic controller",
-        tracking.pose_gain
-    ),
-    scalar!(
-        "approach.speed",
-        "m/s",
-        "mean approach speed v_a",
-        approach.speed
-    ),
-    scalar!(
-        "approach.gap",
-        "m",
-        "initial gap to the target",
-        approach.gap
-    ),
-    scalar!(
-        "approach.overshoot",
-        "m",
-        "virtual trajectory depth into the target",
-        approach.overshoot
-    ),
-    scalar!(
-        "approach.hold_time",
-        "s",
-        "time after the approach",
-        approach.hold_time
-    ),
-    scalar!("target.mass", "kg", "target mass", target.mass),
-    scalar!("target.radius", "m", "target radius", target.radius),
-    component!(
-        "target.velocity.x",
-        "m/s",
-        "target initial velocity, x of I",
-        target.velocity[0]
-    ),
-    component!(
-        "target.velocity.y",
-        "m/s",
-        "target initial velocity, y of I",
-        target.velocity[1]
-    ),
-    component!(
-        "target.velocity.z",
-        "m/s",
-        "target initial velocity, z of I",
-        target.velocity[2]
-    ),
+    scalar!("tracking.pose_gain", "1/s", NonNegative, tracking.pose_gain),
+    scalar!("approach.speed", "m/s", Positive, approach.speed),
+    scalar!("approach.gap", "m", NonNegative, approach.gap),
+    scalar!("approach.overshoot", "m", Finite, approach.overshoot),
+    scalar!("approach.hold_time", "s", NonNegative, approach.hold_time),
+    scalar!("target.mass", "kg", Positive, target.mass),
+    scalar!("target.radius", "m", Positive, target.radius),
+    component!("target.velocity.x", "m/s", Finite, target.velocity[0]),
+    component!("target.velocity.y", "m/s", Finite, target.velocity[1]),
+    component!("target.velocity.z", "m/s", Finite, target.velocity[2]),
     component!(
         "target.angular_velocity.x",
         "deg/s",
-        "target tumble rate, x of I",
+        Finite,
         target.angular_velocity_deg_s[0]
     ),
     component!(
         "target.angular_velocity.y",
         "deg/s",
-        "target tumble rate, y of I",
+        Finite,
         target.angular_velocity_deg_s[1]
     ),
     component!(
         "target.angular_velocity.z",
         "deg/s",
-        "target tumble rate, z of I",
+        Finite,
         target.angular_velocity_deg_s[2]
     ),
     component!(
         "target.lateral_offset.x",
         "m",
-        "target misalignment from the approach line along x_A",
+        Finite,
         target.lateral_offset[0]
     ),
     component!(
         "target.lateral_offset.y",
         "m",
-        "target misalignment from the approach line along y_A",
+        Finite,
         target.lateral_offset[1]
     ),
-    scalar!(
-        "contact.stiffness",
-        "N/m^1.5",
-        "Hunt-Crossley stiffness k",
-        contact.stiffness
-    ),
-    scalar!(
-        "contact.damping",
-        "s/m",
-        "Hunt-Crossley damping alpha",
-        contact.damping
-    ),
-    scalar!(
-        "contact.friction",
-        "",
-        "Coulomb friction coefficient",
-        contact.friction
-    ),
-    scalar!("integrator.dt", "s", "time step", integrator.dt),
+    scalar!("contact.stiffness", "N/m^1.5", Positive, contact.stiffness),
+    scalar!("contact.damping", "s/m", NonNegative, contact.damping),
+    scalar!("contact.friction", "", NonNegative, contact.friction),
+    scalar!("integrator.dt", "s", Positive, integrator.dt),
     Parameter {
         path: "control.period",
         unit: "s",
-        description: "zero-order-hold control period",
+        domain: Domain::Positive,
         get: |s| s.control.period.unwrap_or(s.integrator.dt),
         set: |s, v| s.control.period = Some(v),
     },
@@ -235,6 +203,11 @@ pub static PARAMETERS: &[Parameter] = &[
 /// The parameter at `path`.
 pub fn find(path: &str) -> Option<&'static Parameter> {
     PARAMETERS.iter().find(|p| p.path == path)
+}
+
+/// The 1-based joint index of a `robot.joint_angle.K` parameter.
+pub fn joint_index(path: &str) -> Option<usize> {
+    path.strip_prefix("robot.joint_angle.")?.parse().ok()
 }
 
 /// Every path, for error messages.
