@@ -205,14 +205,6 @@ impl Controller {
         }
     }
 
-    pub fn kind(&self) -> ControllerKind {
-        match self {
-            Controller::ModelBased(_) => ControllerKind::ModelBased,
-            Controller::Prismatic(_) => ControllerKind::Prismatic,
-            Controller::Passive => ControllerKind::Passive,
-        }
-    }
-
     /// The model-based controller locks the slider at lambda = 0 (a rigid EE of the same mass).
     pub fn slider_locked(&self) -> bool {
         matches!(self, Controller::ModelBased(_))

@@ -133,7 +133,12 @@ impl Simulation {
             for r in 0..6 {
                 mbb[r].copy_from_slice(&data.mass_matrix[r][..6]);
             }
-            crate::dynamics::linalg::cholesky(&mut mbb, 6);
+            if !crate::dynamics::linalg::cholesky(&mut mbb, 6) {
+                return Err(SetupError {
+                    key: "robot.zero_momentum".into(),
+                    message: "the base block of the mass matrix is not positive definite, so no base twist makes the momentum zero (check the model's masses and inertias)".into(),
+                });
+            }
             let mut rhs = [0.0; 6];
             for (r, value) in rhs.iter_mut().enumerate() {
                 *value = -(0..model.n_joints())

@@ -204,6 +204,26 @@ pub struct SweepConfig {
     pub urdf_source: Source,
     /// Revolute joints of the robot model (0 where the model was not read).
     pub n_revolute: usize,
+    /// What is legal but probably not meant (a swept parameter that a controller of the
+    /// sweep cannot feel), to tell the user once.
+    pub warnings: Vec<String>,
+}
+
+/// `errors` without those about an entry (`axes[1]`, ...) that already has one of the first
+/// `structural` errors (a dropped key makes misleading follow-on errors).
+fn drop_follow_on(errors: Vec<InputError>, structural: usize) -> Vec<InputError> {
+    let entry = |e: &InputError| -> Option<String> {
+        let key = e.key.as_deref()?;
+        let end = key.find(']')?;
+        Some(key[..=end].to_string())
+    };
+    let broken: Vec<String> = errors[..structural].iter().filter_map(entry).collect();
+    errors
+        .into_iter()
+        .enumerate()
+        .filter(|(i, e)| *i < structural || entry(e).is_none_or(|k| !broken.contains(&k)))
+        .map(|(_, e)| e)
+        .collect()
 }
 
 /// A scenario with every value written out, as TOML (what `ffsweep show` prints).
@@ -415,6 +435,8 @@ impl SweepConfig {
             toml::from_str(text).map_err(|e| toml_error(&e, text, &file_name))?;
         let plain_scenario = !root.contains_key("sweep");
         let mut errors = Vec::new();
+        // Errors of the file's structure; an entry that had one gets no further checks.
+        let mut parse_errors = 0;
         let err_at = |line: Option<usize>, key: &str, message: String| InputError {
             file: file_name.clone(),
             line,
@@ -425,6 +447,7 @@ impl SweepConfig {
         let file: SweepFile = if !plain_scenario {
             let parsed = parse_toml::<SweepFile>(text, &file_name, None)?;
             errors.extend(parsed.errors);
+            parse_errors = errors.len();
             match parsed.value {
                 Some(f) => f,
                 None => return Err(InputErrors(errors)),
@@ -1085,7 +1108,22 @@ impl SweepConfig {
             }
         }
         if !errors.is_empty() {
-            return Err(InputErrors(errors));
+            return Err(InputErrors(drop_follow_on(errors, parse_errors)));
+        }
+        let mut warnings = Vec::new();
+        for p in swept.iter().chain(dispersed.iter()) {
+            let (inert, why) = params::inert_under(p);
+            let blind: Vec<&str> = controllers
+                .iter()
+                .filter(|c| inert.contains(c))
+                .map(|c| c.name())
+                .collect();
+            if !blind.is_empty() {
+                warnings.push(format!(
+                    "`{p}` cannot affect controller {}: {why}; its rows of that controller differ only by the other parameters",
+                    blind.join(" and ")
+                ));
+            }
         }
         // A plain scenario swept gets its own folder name, apart from `ffsweep run`'s outputs.
         let name = s.name.clone().unwrap_or_else(|| {
@@ -1105,6 +1143,7 @@ impl SweepConfig {
             path: path.to_path_buf(),
             urdf_source,
             n_revolute: facts.map_or(0, |f| f.n_revolute),
+            warnings,
             file,
         };
         let total = config.total_steps_estimate();
@@ -1136,7 +1175,20 @@ impl SweepConfig {
     /// The base scenario as the sweep resolved it (overrides applied, every default written
     /// out), as TOML.
     pub fn resolved_base_toml(&self) -> String {
-        resolved_toml(&self.base)
+        format!(
+            "# The base scenario of sweep `{}` as it ran: overrides applied, every value written out.\n# Scenario hash {} (also in runs.parquet's metadata).\n\n{}",
+            self.name,
+            self.scenario_hash(),
+            resolved_toml(&self.base)
+        )
+    }
+
+    /// The FNV-1a hash of the resolved base scenario's TOML, as 16 hex digits.
+    pub fn scenario_hash(&self) -> String {
+        format!(
+            "{:016x}",
+            super::manifest::fnv1a(&[resolved_toml(&self.base).as_bytes()])
+        )
     }
 
     /// Number of design points.

@@ -199,6 +199,9 @@ pub fn run_sweep(req: &SweepRequest) -> Result<SweepOutcome, Error> {
     for n in &notices {
         eprintln!("notice: {n}");
     }
+    for w in &config.warnings {
+        eprintln!("warning: {w}");
+    }
     let mut record = req.shard.map(|(k, n)| ShardRecord {
         shard: k,
         shards: n,
@@ -437,7 +440,13 @@ impl std::fmt::Display for FolderStatus {
             self.instances,
             self.chunks
         )?;
-        if !self.had_manifest {
+        let untouched = self.done == 0 && self.unusable.is_empty() && self.shards.is_empty();
+        if !self.had_manifest && untouched {
+            writeln!(
+                f,
+                "nothing has run yet: no shard (or sweep) has started in this folder"
+            )?;
+        } else if !self.had_manifest {
             writeln!(
                 f,
                 "manifest.toml is missing (chunks were checked against the config)"
@@ -450,7 +459,7 @@ impl std::fmt::Display for FolderStatus {
             self.missing.len(),
             self.unusable.len()
         )?;
-        if self.shards.is_empty() && self.done == 0 && self.unusable.is_empty() {
+        if untouched && self.had_manifest {
             writeln!(f, "no chunk has been written yet")?;
         }
         for s in &self.shards {

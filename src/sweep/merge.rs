@@ -8,11 +8,13 @@ use super::config::{Aggregate, HeatmapConfig, Sampling, Spacing, SweepConfig};
 use super::manifest::Manifest;
 use super::params;
 use super::rng::Rng;
-use super::runner::{RunStats, TIMING_BACKEND_KEY, TIMING_SECONDS_KEY, TIMING_STEPS_KEY};
+use super::runner::{
+    RunStats, CONTROLLER, INSTANCE_ID, TIMING_BACKEND_KEY, TIMING_SECONDS_KEY, TIMING_STEPS_KEY,
+};
 use crate::error::Error;
 use crate::output::heatmap::{self, HeatmapPanel, HeatmapSpec};
 use crate::output::parquet;
-use crate::sim::metrics::Status;
+use crate::sim::metrics::{RunMetrics, Status};
 use crate::sim::scenario::ControllerKind;
 use polars::prelude::DataFrame;
 use std::collections::BTreeMap;
@@ -102,17 +104,72 @@ impl Cell {
     }
 }
 
-/// The main metrics of the top-line table: column name (or the derived
-/// `largest_peak_joint_torque_Nm`) and label.
-const MAIN_METRICS: [(&str, &str); 4] = [
-    (
-        "largest_peak_joint_torque_Nm",
-        "largest peak joint torque [N m]",
-    ),
-    ("peak_contact_force_N", "peak contact force [N]"),
-    ("contact_time_s", "contact time [s]"),
-    ("peak_base_rate_degps", "peak base angular rate [deg/s]"),
+/// The name of the metric column that `set` changes on a blank row of the one schema
+/// ([`RunMetrics::columns`]), so the merge never spells a column name again.
+fn column_set_by(set: fn(&mut RunMetrics), n_revolute: usize) -> String {
+    let blank = crate::backend::cpu::invalid(String::new());
+    let mut probe = blank.clone();
+    set(&mut probe);
+    blank
+        .columns(n_revolute)
+        .into_iter()
+        .zip(probe.columns(n_revolute))
+        .find(|(a, b)| format!("{:?}", a.value) != format!("{:?}", b.value))
+        .map(|(_, b)| b.name)
+        .expect("the probe changes one column")
+}
+
+/// The labels of the main metrics of the top-line tables.
+const LARGEST_TORQUE: &str = "largest peak joint torque [N m]";
+const MAIN_LABELS: [&str; 4] = [
+    LARGEST_TORQUE,
+    "peak contact force [N]",
+    "contact time [s]",
+    "peak base angular rate [deg/s]",
 ];
+
+/// The columns of the runs table the merge reads, derived from the one schema.
+struct Names {
+    status: String,
+    failure: String,
+    steps: String,
+    /// Peak torque of each revolute joint.
+    torques: Vec<String>,
+    /// The column of each of [`MAIN_LABELS`] (None: the largest peak joint torque, derived).
+    main: Vec<(Option<String>, &'static str)>,
+}
+
+impl Names {
+    fn new(n_revolute: usize) -> Names {
+        let torques = (0..n_revolute)
+            .map(|j| {
+                let blank = crate::backend::cpu::invalid(String::new());
+                let mut probe = blank.clone();
+                probe.peak_joint_torque[j] = 1.0;
+                blank
+                    .columns(n_revolute)
+                    .into_iter()
+                    .zip(probe.columns(n_revolute))
+                    .find(|(a, b)| format!("{:?}", a.value) != format!("{:?}", b.value))
+                    .map(|(_, b)| b.name)
+                    .expect("one torque column per joint")
+            })
+            .collect();
+        let by = |set: fn(&mut RunMetrics)| Some(column_set_by(set, n_revolute));
+        Names {
+            status: column_set_by(|m| m.status = Status::Ok, n_revolute),
+            failure: column_set_by(|m| m.failure = "x".into(), n_revolute),
+            steps: column_set_by(|m| m.steps = 1, n_revolute),
+            torques,
+            main: vec![
+                (None, MAIN_LABELS[0]),
+                (by(|m| m.peak_contact_force = 1.0), MAIN_LABELS[1]),
+                (by(|m| m.contact_time = 1.0), MAIN_LABELS[2]),
+                (by(|m| m.peak_base_rate = 1.0), MAIN_LABELS[3]),
+            ],
+        }
+    }
+}
 
 #[derive(Clone, Debug)]
 struct Extreme {
@@ -165,34 +222,44 @@ fn observe(
     o: &mut Overview,
     df: &DataFrame,
     parameter_columns: &[String],
-    n_revolute: usize,
+    names: &Names,
 ) -> Result<(), Error> {
-    let ids = float_column(df, "instance_id")?;
-    let controllers = text_column(df, "controller")?;
-    let status = text_column(df, "status")?;
-    let failure = text_column(df, "failure")?;
-    let steps = float_column(df, "steps")?;
+    let ids = float_column(df, INSTANCE_ID)?;
+    let controllers = text_column(df, CONTROLLER)?;
+    let status = text_column(df, &names.status)?;
+    let failure = text_column(df, &names.failure)?;
+    let steps = float_column(df, &names.steps)?;
+    // The parameters that can affect each controller (the others are left out of the
+    // descriptions of its rows).
+    let felt: BTreeMap<String, Vec<bool>> = ControllerKind::all()
+        .iter()
+        .map(|c| {
+            (
+                c.name().to_string(),
+                parameter_columns
+                    .iter()
+                    .map(|p| !params::inert_under(p).0.contains(c))
+                    .collect(),
+            )
+        })
+        .collect();
     let params: Vec<Vec<f64>> = parameter_columns
         .iter()
         .map(|p| float_column(df, p))
         .collect::<Result<_, _>>()?;
     let mut largest = vec![0.0f64; df.height()];
-    for j in 0..n_revolute {
-        for (l, v) in largest
-            .iter_mut()
-            .zip(float_column(df, &format!("peak_torque_joint{}_Nm", j + 1))?)
-        {
+    for column in &names.torques {
+        for (l, v) in largest.iter_mut().zip(float_column(df, column)?) {
             *l = l.max(v);
         }
     }
     let mut metric_values: Vec<(&'static str, Vec<f64>)> = Vec::new();
-    for (name, _) in MAIN_METRICS {
-        let v = if name == "largest_peak_joint_torque_Nm" {
-            largest.clone()
-        } else {
-            float_column(df, name)?
+    for (column, label) in &names.main {
+        let v = match column {
+            None => largest.clone(),
+            Some(c) => float_column(df, c)?,
         };
-        metric_values.push((name, v));
+        metric_values.push((label, v));
     }
     for (name, values) in parameter_columns.iter().zip(&params) {
         let r = o
@@ -211,10 +278,13 @@ fn observe(
             .entry((controllers[i].clone(), status[i].clone()))
             .or_insert(0) += 1;
         let describe = || {
+            let felt = felt.get(&controllers[i]);
             parameter_columns
                 .iter()
                 .zip(&params)
-                .map(|(n, v)| format!("{n} = {:.4e}", v[i]))
+                .enumerate()
+                .filter(|(k, _)| felt.is_none_or(|f| f[*k]))
+                .map(|(_, (n, v))| format!("{n} = {:.4e}", v[i]))
                 .collect::<Vec<_>>()
                 .join(", ")
         };
@@ -361,6 +431,11 @@ pub fn heatmap_file(h: &HeatmapConfig) -> String {
     .replace(['/', ' '], "_")
 }
 
+/// runs.parquet's metadata key of the config hash (the manifest's).
+pub const CONFIG_HASH_KEY: &str = "ffsweep.config_hash";
+/// runs.parquet's metadata key of the hash of the resolved base scenario (base_scenario.toml).
+pub const SCENARIO_HASH_KEY: &str = "ffsweep.scenario_hash";
+
 /// What the chunk files say about the runs that made them.
 #[derive(Clone, Debug, Default)]
 pub struct ComputeRecord {
@@ -416,6 +491,7 @@ pub fn merge(
         .into_iter()
         .map(|(n, u)| (n, u.to_string()))
         .collect();
+    let names = Names::new(n_revolute);
     let mut overview = Overview {
         rows: 0,
         steps: 0,
@@ -434,10 +510,12 @@ pub fn merge(
             format!("refusing to merge: the chunk file is {problem}; run the sweep (or its shard) again to recompute it"),
         )
     };
-    let metadata: Vec<(String, String)> = units
+    let mut metadata: Vec<(String, String)> = units
         .iter()
         .map(|(name, unit)| (format!("{}{name}", parquet::UNIT_KEY_PREFIX), unit.clone()))
         .collect();
+    metadata.push((CONFIG_HASH_KEY.into(), manifest.config_hash.clone()));
+    metadata.push((SCENARIO_HASH_KEY.into(), config.scenario_hash()));
     let mut compute = ComputeRecord::default();
     let mut table = parquet::TableWriter::create(&out.join("runs.parquet"), metadata);
     for (k, path) in chunks.iter().enumerate() {
@@ -456,7 +534,7 @@ pub fn merge(
                 compute.backends.push(b.clone());
             }
         }
-        observe(&mut overview, &df, &parameter_columns, n_revolute)?;
+        observe(&mut overview, &df, &parameter_columns, &names)?;
         table.write(&df).map_err(runtime)?;
     }
     table.finish().map_err(runtime)?;
@@ -486,8 +564,8 @@ pub fn merge(
         for (k, path) in chunks.iter().enumerate() {
             let (df, _) = chunk::read_chunk(path, &manifest.chunk_spec(k as u64))
                 .map_err(|p| refuse(path, p))?;
-            let controller = text_column(&df, "controller")?;
-            let status = text_column(&df, "status")?;
+            let controller = text_column(&df, CONTROLLER)?;
+            let status = text_column(&df, &names.status)?;
             for (h, bx, by, cells) in &mut maps {
                 let xs = float_column(&df, &h.x)?;
                 let ys = float_column(&df, &h.y)?;
@@ -635,9 +713,15 @@ fn summary(
     }
     let _ = writeln!(
         s,
-        "- seed {}, {} chunks of up to {} instances\n",
-        f.sweep.seed, manifest.chunks, manifest.chunk_size
+        "- seed {}, {} chunks of up to {} instances; resolved base scenario hash {} (`base_scenario.toml`)\n",
+        f.sweep.seed,
+        manifest.chunks,
+        manifest.chunk_size,
+        config.scenario_hash()
     );
+    for w in &config.warnings {
+        let _ = writeln!(s, "Note: {w}.\n");
+    }
     if compute.seconds > 0.0 {
         let _ = writeln!(
             s,
@@ -723,8 +807,8 @@ fn summary(
         "## Best and worst instances (status ok or stroke_limit)\n"
     );
     let _ = writeln!(s, "| metric | lowest | id (controller) | highest | id (controller) | parameters of the highest |\n|---|---:|---|---:|---|---|");
-    for (name, label) in MAIN_METRICS {
-        if let (Some(b), Some(w)) = (o.best.get(name), o.worst.get(name)) {
+    for label in MAIN_LABELS {
+        if let (Some(b), Some(w)) = (o.best.get(label), o.worst.get(label)) {
             let _ = writeln!(
                 s,
                 "| {label} | {:.4e} | {} ({}) | {:.4e} | {} ({}) | {} |",
@@ -745,11 +829,11 @@ fn summary(
     );
     let _ = writeln!(s, "|---|{}", "---:|".repeat(config.controllers.len()));
     let mut estimated = false;
-    for (name, label) in MAIN_METRICS {
+    for label in MAIN_LABELS {
         let cells: Vec<String> = config
             .controllers
             .iter()
-            .map(|c| match o.medians.get(&(c.name().to_string(), name)) {
+            .map(|c| match o.medians.get(&(c.name().to_string(), label)) {
                 Some(r) => {
                     estimated |= !r.is_exact();
                     format!("{:.4e}", r.quantile(0.5))
@@ -773,4 +857,33 @@ fn summary(
         );
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_columns_the_merge_reads_come_from_the_one_schema() {
+        for n in [6, 7, 9] {
+            let schema: Vec<String> = crate::backend::cpu::invalid(String::new())
+                .columns(n)
+                .into_iter()
+                .map(|c| c.name)
+                .collect();
+            let names = Names::new(n);
+            assert_eq!(names.torques.len(), n);
+            let mut read = vec![&names.status, &names.failure, &names.steps];
+            read.extend(&names.torques);
+            read.extend(names.main.iter().filter_map(|(c, _)| c.as_ref()));
+            for name in read {
+                assert!(schema.contains(name), "{name} is not a column of the schema");
+            }
+            let mut distinct = names.torques.clone();
+            distinct.sort();
+            distinct.dedup();
+            assert_eq!(distinct.len(), n, "one column per joint");
+            assert_eq!(names.main.len(), MAIN_LABELS.len());
+        }
+    }
 }

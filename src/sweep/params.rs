@@ -2,7 +2,7 @@
 //! (`slider.damping`, `target.velocity.x`). The config validator, the sampler, the column names
 //! and the heatmap axes all use this one list.
 
-use crate::sim::scenario::Scenario;
+use crate::sim::scenario::{ControllerKind, Scenario};
 
 /// The values a parameter may take.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -203,6 +203,30 @@ pub static PARAMETERS: &[Parameter] = &[
 /// The parameter at `path`.
 pub fn find(path: &str) -> Option<&'static Parameter> {
     PARAMETERS.iter().find(|p| p.path == path)
+}
+
+/// The controllers on which the parameter at `path` has no effect, and why: the slider
+/// impedance only acts under `prismatic` (the model-based controller locks the slider, the
+/// passive one applies no force), the model-based gains only under `model_based`, the
+/// tracking gains only under `prismatic`, and the passive controller computes nothing.
+pub fn inert_under(path: &str) -> (&'static [ControllerKind], &'static str) {
+    use ControllerKind::*;
+    match path {
+        "slider.stiffness" | "slider.damping" => (
+            &[ModelBased, Passive],
+            "only the prismatic controller sets the slider force (model_based locks the slider, passive applies none)",
+        ),
+        p if p.starts_with("model_based.") => (
+            &[Prismatic, Passive],
+            "only the model_based controller uses its impedance",
+        ),
+        p if p.starts_with("tracking.") => (
+            &[ModelBased, Passive],
+            "only the prismatic controller tracks with these gains",
+        ),
+        "control.period" => (&[Passive], "the passive controller computes no command"),
+        _ => (&[], ""),
+    }
 }
 
 /// The 1-based joint index of a `robot.joint_angle.K` parameter.

@@ -25,6 +25,13 @@ pub const TIMING_SECONDS_KEY: &str = "ffsweep.run.seconds";
 pub const TIMING_BACKEND_KEY: &str = "ffsweep.run.backend";
 pub const TIMING_STEPS_KEY: &str = "ffsweep.run.steps";
 
+/// The row's own columns (before the parameters and the metrics).
+pub const INSTANCE_ID: &str = "instance_id";
+pub const SEED: &str = "seed";
+pub const SAMPLE: &str = "sample";
+pub const REPLICATE: &str = "replicate";
+pub const CONTROLLER: &str = "controller";
+
 /// What one invocation did.
 #[derive(Clone, Debug, Default)]
 pub struct RunStats {
@@ -51,27 +58,27 @@ pub fn row(
 ) -> Vec<Column> {
     let mut row = vec![
         Column {
-            name: "instance_id".into(),
+            name: INSTANCE_ID.into(),
             unit: "",
             value: CellValue::Int(instance.id as i64),
         },
         Column {
-            name: "seed".into(),
+            name: SEED.into(),
             unit: "",
             value: CellValue::UInt(instance.seed),
         },
         Column {
-            name: "sample".into(),
+            name: SAMPLE.into(),
             unit: "",
             value: CellValue::Int(instance.sample as i64),
         },
         Column {
-            name: "replicate".into(),
+            name: REPLICATE.into(),
             unit: "",
             value: CellValue::Int(instance.replicate as i64),
         },
         Column {
-            name: "controller".into(),
+            name: CONTROLLER.into(),
             unit: "",
             value: CellValue::Text(instance.controller.name().into()),
         },
