@@ -132,7 +132,7 @@ enum Command {
         /// Memory per task of both jobs (Slurm syntax, e.g. 4G).
         #[arg(long)]
         mem: Option<String>,
-        /// Partition of the merge job (default: the shards' partition).
+        /// Partition of the merge job (default: the cluster's default partition).
         #[arg(long)]
         merge_partition: Option<String>,
         /// Time limit of the merge job (default: 01:00:00).

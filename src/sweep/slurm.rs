@@ -25,7 +25,8 @@ pub struct SlurmRequest {
     pub account: Option<String>,
     /// Memory per task (Slurm syntax, e.g. 4G).
     pub mem: Option<String>,
-    /// Partition of the merge job (default: the shards' partition).
+    /// Partition of the merge job (default: the cluster's default partition; the merge needs
+    /// one CPU, no GPU).
     pub merge_partition: Option<String>,
     /// Time limit of the merge job (default: 1 hour).
     pub merge_time: Option<String>,
@@ -264,7 +265,7 @@ pub fn write_scripts(req: &SlurmRequest) -> Result<SlurmScripts, Error> {
         shard_options.push_str(&format!("#SBATCH --cpus-per-task={c}\n"));
     }
     let mut merge_options = common;
-    if let Some(p) = req.merge_partition.as_ref().or(req.partition.as_ref()) {
+    if let Some(p) = &req.merge_partition {
         merge_options.push_str(&format!("#SBATCH --partition={p}\n"));
     }
     merge_options.push_str(&format!(
