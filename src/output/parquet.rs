@@ -640,6 +640,31 @@ pub fn write_frame(
     result
 }
 
+/// Concatenate tables with the same schema into one file at `path` (a temporary name, then
+/// renamed), one input in memory at a time; `each` sees every input table in order. The
+/// units of the first input are kept (file and Arrow schema metadata).
+pub fn concat_tables(
+    path: &Path,
+    inputs: &[PathBuf],
+    mut each: impl FnMut(&DataFrame) -> Result<(), OutputError>,
+) -> Result<(), OutputError> {
+    let units = match inputs.first() {
+        Some(first) => read_units(first)?,
+        None => BTreeMap::new(),
+    };
+    let metadata = units
+        .iter()
+        .map(|(name, unit)| (format!("{UNIT_KEY_PREFIX}{name}"), unit.clone()))
+        .collect();
+    let mut writer = TableWriter::create(path, metadata);
+    for input in inputs {
+        let df = read_table(input)?;
+        writer.write(&df)?;
+        each(&df)?;
+    }
+    writer.finish()
+}
+
 /// A Parquet file written one table at a time (tables of one schema), under a temporary name
 /// until [`TableWriter::finish`] renames it into place; dropped unfinished, it removes the
 /// temporary file. Memory holds one table at a time.
@@ -892,6 +917,42 @@ mod tests {
         assert_eq!(units.len(), 4);
         assert_eq!(units["peak_torque_joint1_Nm"], "N m");
         assert_eq!(units["status"], "");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn concatenated_tables_keep_the_rows_and_units_and_leave_no_temporary_file() {
+        let dir = test_dir("concat");
+        let (a, b) = (dir.join("a.parquet"), dir.join("b.parquet"));
+        write_runs(&a, &[run_row("ok", 1, 1.0, true)]).unwrap();
+        write_runs(
+            &b,
+            &[
+                run_row("diverged", 2, 2.0, false),
+                run_row("ok", 3, 3.0, true),
+            ],
+        )
+        .unwrap();
+        let out = dir.join("all.parquet");
+        let mut seen = 0;
+        concat_tables(&out, &[a, b], |df| {
+            seen += df.height();
+            Ok(())
+        })
+        .unwrap();
+        assert_eq!(seen, 3);
+        let df = read_table(&out).unwrap();
+        let steps = df.column("steps").unwrap().i64().unwrap();
+        assert_eq!(steps.iter().flatten().collect::<Vec<_>>(), [1, 2, 3]);
+        assert_eq!(read_units(&out).unwrap()["peak_torque_joint1_Nm"], "N m");
+        assert!(!temp_path(&out).exists());
+        // A writer dropped unfinished leaves nothing behind.
+        let mut w = TableWriter::create(&dir.join("unfinished.parquet"), Vec::new());
+        w.write(&df).unwrap();
+        assert!(temp_path(&dir.join("unfinished.parquet")).exists());
+        drop(w);
+        assert!(!temp_path(&dir.join("unfinished.parquet")).exists());
+        assert!(!dir.join("unfinished.parquet").exists());
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

@@ -877,7 +877,10 @@ mod tests {
             read.extend(&names.torques);
             read.extend(names.main.iter().filter_map(|(c, _)| c.as_ref()));
             for name in read {
-                assert!(schema.contains(name), "{name} is not a column of the schema");
+                assert!(
+                    schema.contains(name),
+                    "{name} is not a column of the schema"
+                );
             }
             let mut distinct = names.torques.clone();
             distinct.sort();

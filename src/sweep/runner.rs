@@ -9,7 +9,6 @@ use super::chunk::{self, ChunkProblem};
 use super::config::SweepConfig;
 use super::design::Design;
 use super::instance::Instance;
-use super::manifest::Manifest;
 use crate::backend::Backend;
 use crate::error::Error;
 use crate::model::RobotModel;
@@ -18,6 +17,20 @@ use std::io::IsTerminal;
 use std::path::Path;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
+
+// The chunk and manifest functions lived here before they got modules of their own; these
+// names keep working for callers of the earlier paths.
+pub use super::chunk::{chunk_dir, chunk_path, ENGINE_VERSION};
+pub use super::manifest::{fnv1a, manifest_for, prepare_folder, Manifest};
+
+/// Write `text` to `path` atomically (a hidden temporary name, then a rename; the temporary
+/// file removed on failure). [`crate::output::parquet::write_atomically`] with an I/O error.
+pub fn write_atomically(path: &Path, text: &str) -> std::io::Result<()> {
+    crate::output::parquet::write_atomically(path, text.as_bytes()).map_err(|e| match e {
+        crate::output::OutputError::Io { source, .. } => source,
+        other => std::io::Error::other(other.to_string()),
+    })
+}
 
 /// Metadata keys of a chunk file's timing (not part of its provenance: a rerun of the same
 /// chunk takes another time).
