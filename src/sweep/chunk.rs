@@ -94,9 +94,9 @@ fn footer_position(bytes: &[u8], value: &[u8]) -> Option<usize> {
         .map(|i| start + i)
 }
 
-/// 16 hex digits of FNV-1a over `bytes` with the 16 bytes at `at` read as the placeholder.
+/// 16 hex digits of the [`parquet::Checksum`] of `bytes` with the 16 bytes at `at` read as the placeholder.
 fn file_checksum(bytes: &[u8], at: usize) -> String {
-    let mut h = parquet::Fnv1a::new();
+    let mut h = parquet::Checksum::new();
     h.write(&bytes[..at]);
     h.write(FILE_CHECKSUM_PLACEHOLDER);
     h.write(&bytes[at + 16..]);
@@ -199,7 +199,7 @@ fn content_checksum(
     df: &DataFrame,
     units: &BTreeMap<String, String>,
 ) -> Result<String, polars::prelude::PolarsError> {
-    let mut h = parquet::Fnv1a::new();
+    let mut h = parquet::Checksum::new();
     h.write(&parquet::table_checksum(df)?.to_le_bytes());
     for (name, unit) in units {
         h.write(name.as_bytes());
