@@ -14,6 +14,7 @@ pub mod error;
 pub mod inputs;
 pub mod model;
 pub mod output;
+pub mod real;
 pub mod run;
 pub mod sim;
 pub mod sweep;

@@ -234,7 +234,7 @@ pub fn bench_steps(loaded: &Loaded, steps: u64) -> Result<Vec<(ControllerKind, f
     let mut lines = Vec::new();
     for kind in ControllerKind::all() {
         let mut sim = instance(loaded, &loaded.scenario, kind)?;
-        sim.total_steps = u64::MAX;
+        sim.clock.total_steps = u64::MAX;
         for _ in 0..1000 {
             sim.step();
         }
