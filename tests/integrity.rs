@@ -388,6 +388,12 @@ fn a_full_disk_is_named_and_a_resume_in_a_roomier_folder_completes_the_table() {
     let out = small.join("out");
     let o = sweep_into(&config, &out);
     let e = stderr(&o);
+    let top: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with('.') && n != ".locks")
+        .collect();
     let listing: Vec<String> = std::fs::read_dir(out.join("chunks"))
         .map(|d| {
             d.flatten()
@@ -410,8 +416,8 @@ fn a_full_disk_is_named_and_a_resume_in_a_roomier_folder_completes_the_table() {
     );
     assert!(!e.contains("thrift") && !e.contains("panicked"), "{e}");
     assert!(
-        listing.iter().all(|n| !n.starts_with('.')),
-        "no temporary file is left: {listing:?}"
+        listing.iter().all(|n| !n.starts_with('.')) && top.is_empty(),
+        "no temporary file is left: {listing:?} {top:?}"
     );
     assert!(!listing.is_empty() && listing.len() < 6, "{listing:?}");
     assert!(copied.success());

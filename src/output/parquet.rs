@@ -994,6 +994,24 @@ mod tests {
     }
 
     #[test]
+    fn a_failed_atomic_write_leaves_no_temporary_file() {
+        let dir = test_dir("atomic");
+        // The rename onto an existing folder fails after the temporary file was written.
+        let target = dir.join("manifest.toml");
+        std::fs::create_dir_all(&target).unwrap();
+        assert!(write_atomically(&target, b"name = \"x\"\n").is_err());
+        let left: Vec<String> = std::fs::read_dir(&dir)
+            .unwrap()
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .collect();
+        assert_eq!(left, ["manifest.toml"], "only the folder that was there");
+        write_atomically(&dir.join("ok.toml"), b"x").unwrap();
+        assert_eq!(std::fs::read(dir.join("ok.toml")).unwrap(), b"x");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
     fn runs_with_different_columns_are_refused() {
         let dir = test_dir("runs-bad");
         let path = dir.join("runs.parquet");
