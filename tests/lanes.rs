@@ -24,6 +24,7 @@ fn cells(row: &RunMetrics) -> Vec<(String, String)> {
                 CellValue::Float(x) if x.is_nan() => "NaN".to_string(),
                 CellValue::Float(x) => format!("{:016x}", x.to_bits()),
                 CellValue::Int(i) => i.to_string(),
+                CellValue::UInt(u) => u.to_string(),
                 CellValue::Bool(b) => b.to_string(),
                 CellValue::Text(t) => t,
             };
