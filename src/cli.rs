@@ -380,8 +380,50 @@ fn bench(
     use crate::backend::gpu::{self, bench};
     let loaded = crate::inputs::load(path.as_deref())?;
     println!("one step of `{}`, one thread:", loaded.file);
-    for (kind, us) in crate::run::bench_steps(&loaded, steps)? {
+    let timings = crate::run::bench_steps(&loaded, steps)?;
+    for (kind, us) in &timings {
         println!("  {:12} {us:8.3} us/step", kind.name());
+    }
+    // Operations per step, counted exactly on the 2 s case below (contact included).
+    let case = bench::paper_instances(&loaded.scenario, 2, 2.0);
+    println!("operations per step (counted, averaged over the 2 s case below):");
+    let mut stage_rows: Vec<(&str, Vec<u64>)> = Vec::new();
+    for kind in [
+        crate::sim::scenario::ControllerKind::ModelBased,
+        crate::sim::scenario::ControllerKind::Prismatic,
+        crate::sim::scenario::ControllerKind::Passive,
+    ] {
+        let ops =
+            crate::backend::flops::ops_per_step(&loaded.model, &case[0].scenario, kind, u64::MAX)
+                .map_err(|e| Error::Runtime(format!("{}: {}", e.key, e.message)))?;
+        let c = ops.per_step;
+        println!(
+            "  {:12} {:6} flops (add/sub {}, mul {}, div {}, sqrt {}), {} compares/selects, {} other",
+            kind.name(),
+            c.flops(),
+            c.add,
+            c.mul,
+            c.div,
+            c.sqrt,
+            c.compare_select,
+            c.other
+        );
+        for (name, s) in ops.by_stage {
+            match stage_rows.iter_mut().find(|(n, _)| *n == name) {
+                Some((_, v)) => v.push(s.flops()),
+                None => stage_rows.push((name, vec![s.flops()])),
+            }
+        }
+    }
+    println!("  flops by stage:        model_based  prismatic  passive");
+    for (name, v) in &stage_rows {
+        let cell = |k: usize| v.get(k).map_or(String::new(), |x| x.to_string());
+        println!(
+            "    {name:22} {:>9} {:>10} {:>8}",
+            cell(0),
+            cell(1),
+            cell(2)
+        );
     }
     // Batch throughput on one set of instances: `instances` copies of the case shortened to 2 s
     // of simulated time, alternating the controllers.

@@ -4,27 +4,51 @@
 //! condition check or not), so they are averaged over a run of steps.
 
 use crate::model::RobotModel;
-use crate::real::counting::{counts, Counting, OpCounts};
+use crate::real::counting::{clear_stages, counts, stage_counts, Counting, OpCounts};
 use crate::real::Lanewise;
 use crate::sim::integrator::{advance_clocks, step, StepLanes};
 use crate::sim::scenario::{ControllerKind, Scenario};
 use crate::sim::{Scratch, Setup, SetupError, SimModel, SimState};
 use std::sync::Arc;
 
+/// The operations of a run's steps.
+#[derive(Clone, Debug)]
+pub struct StepOps {
+    /// Steps counted.
+    pub steps: u64,
+    /// Per step, on average.
+    pub per_step: OpCounts,
+    /// Per step, on average, by stage of the step.
+    pub by_stage: Vec<(&'static str, OpCounts)>,
+}
+
+fn per(total: OpCounts, steps: u64) -> OpCounts {
+    let per = |x: u64| x / steps.max(1);
+    OpCounts {
+        add: per(total.add),
+        mul: per(total.mul),
+        div: per(total.div),
+        sqrt: per(total.sqrt),
+        other: per(total.other),
+        compare_select: per(total.compare_select),
+    }
+}
+
 /// Operations per step of `kind` on `scenario`, averaged over its first `steps` steps (or its
-/// whole run if shorter), with the number of steps counted.
+/// whole run if shorter).
 pub fn ops_per_step(
     model: &Arc<RobotModel>,
     scenario: &Scenario,
     kind: ControllerKind,
     steps: u64,
-) -> Result<(OpCounts, u64), SetupError> {
+) -> Result<StepOps, SetupError> {
     let setup = Setup::new(model, scenario, kind)?;
     let sim_model: SimModel<Counting> = Lanewise::broadcast(&setup.model);
     let mut state: SimState<Counting> = Lanewise::broadcast(&setup.state);
     let mut metrics = Lanewise::<Counting>::broadcast(&setup.metrics);
     let mut scratch = Scratch::<Counting>::default();
     let mut clocks = vec![setup.clock];
+    clear_stages();
     let before = counts();
     let mut done = 0;
     while done < steps && !clocks[0].finished() {
@@ -34,16 +58,15 @@ pub fn ops_per_step(
         done += 1;
     }
     let total = counts() - before;
-    let per = |x: u64| x / done.max(1);
-    Ok((
-        OpCounts {
-            add: per(total.add),
-            mul: per(total.mul),
-            div: per(total.div),
-            sqrt: per(total.sqrt),
-            other: per(total.other),
-            compare_select: per(total.compare_select),
-        },
-        done,
-    ))
+    let by_stage = stage_counts()
+        .into_iter()
+        .filter(|(name, _)| *name != "end")
+        .map(|(name, c)| (name, per(c, done)))
+        .collect();
+    clear_stages();
+    Ok(StepOps {
+        steps: done,
+        per_step: per(total, done),
+        by_stage,
+    })
 }

@@ -12,7 +12,7 @@
 //! with AVX2, else one instance at a time. The generic step is inlined into one entry point per width
 //! compiled with `#[target_feature]`, which is where the lane loops become vector instructions.
 
-use crate::model::{JointKind, RobotModel, MAX_JOINTS};
+use crate::model::{Mechanism, RobotModel, Structure};
 use crate::real::lanes::{Lanes4, Lanes8};
 use crate::real::{Lanewise, Real};
 use crate::sim::integrator::{advance_clocks, step, StepLanes};
@@ -115,23 +115,8 @@ impl LaneWidth {
 }
 
 /// The chain's structure, which every lane of a group shares.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
-struct Structure {
-    n_joints: usize,
-    n_revolute: usize,
-    prismatic: [bool; MAX_JOINTS],
-}
-
 fn structure(model: &RobotModel) -> Structure {
-    let mut prismatic = [false; MAX_JOINTS];
-    for (j, joint) in model.joints.iter().enumerate() {
-        prismatic[j] = joint.kind == JointKind::Prismatic;
-    }
-    Structure {
-        n_joints: model.n_joints(),
-        n_revolute: model.n_revolute,
-        prismatic,
-    }
+    Mechanism::from_model(model).structure
 }
 
 /// One instance's slot in the queue: its setup (resolved lazily by the worker that takes it).
@@ -317,13 +302,14 @@ pub fn run(
     let mut results: Vec<Option<RunMetrics>> = vec![None; instances.len()];
     // Group by the chain's structure (a group shares it), and within one by controller, so that
     // a group usually computes one controller.
+    let shared = structure(model);
     let mut keyed: Vec<(Structure, u8, usize)> = Vec::with_capacity(instances.len());
     for (index, instance) in instances.iter().enumerate() {
         if let Some(reason) = instance.invalid_reason() {
             results[index] = Some(RunMetrics::invalid(reason));
             continue;
         }
-        keyed.push((structure(model), instance.controller as u8, index));
+        keyed.push((shared, instance.controller as u8, index));
     }
     keyed.sort();
     let mut start = 0;

@@ -1,10 +1,12 @@
 //! Forward kinematics: body poses, joint axes and motion subspaces, body inertias in I, and
 //! (with [`velocities`]) body twists.
 
-use super::spatial::{axis_angle_rotation, mat_mat, mat_mat_t, mat_vec, zero3, Inertia, Motion};
+use super::spatial::{
+    axis_angle_rotation, mat_mat, mat_vec, rotate_inertia, turn_about_axis, zero3, Inertia, Motion,
+};
 use super::{Data, RobotState};
 use crate::dynamics::spatial::Vec3Ops;
-use crate::model::{JointKind, Mechanism};
+use crate::model::{AxisKind, JointKind, Mechanism};
 use crate::real::Real;
 use nalgebra::Vector3;
 
@@ -15,28 +17,41 @@ pub fn forward_kinematics<S: Real>(
     data: &mut Data<S>,
     state: &RobotState<S>,
 ) {
+    let structure = &model.structure;
     let r0 = state.base_orientation.to_rotation_matrix();
     data.rotation[0] = r0;
     data.position[0] = state.base_position;
     data.inertia[0] = Inertia::from_body(
         model.base_mass,
         &(state.base_position + mat_vec(&r0, &model.base_com)),
-        &mat_mat_t(&mat_mat(&r0, &model.base_inertia), &r0),
+        &rotate_inertia(&r0, &model.base_inertia, structure.base_inertia_diagonal),
     );
     for i in 0..model.n_joints {
         let parent_rotation = data.rotation[i];
-        let joint_rotation = mat_mat(&parent_rotation, &model.placement_rotation[i]);
+        let joint_rotation = if structure.identity_placement[i] {
+            parent_rotation
+        } else {
+            mat_mat(&parent_rotation, &model.placement_rotation[i])
+        };
         let origin = data.position[i] + mat_vec(&parent_rotation, &model.placement_translation[i]);
-        let axis = mat_vec(&joint_rotation, &model.joint_axis[i]);
+        let axis = match structure.axes[i] {
+            AxisKind::Coordinate(c) => joint_rotation.column(c).into_owned(),
+            AxisKind::General => mat_vec(&joint_rotation, &model.joint_axis[i]),
+        };
         let q = state.joint_positions[i];
         let (rotation, position, subspace) = match model.kinds[i] {
             JointKind::Revolute => {
-                let turn = axis_angle_rotation(&model.joint_axis[i], q);
-                (
-                    mat_mat(&joint_rotation, &turn),
-                    origin,
-                    Motion::new(origin.cross3(&axis), axis),
-                )
+                let rotation = match structure.axes[i] {
+                    AxisKind::Coordinate(c) => {
+                        let (sin, cos) = q.sin_cos();
+                        turn_about_axis(&joint_rotation, c, sin, cos)
+                    }
+                    AxisKind::General => mat_mat(
+                        &joint_rotation,
+                        &axis_angle_rotation(&model.joint_axis[i], q),
+                    ),
+                };
+                (rotation, origin, Motion::new(origin.cross3(&axis), axis))
             }
             JointKind::Prismatic => (
                 joint_rotation,
@@ -52,7 +67,11 @@ pub fn forward_kinematics<S: Real>(
         data.inertia[i + 1] = Inertia::from_body(
             model.body_mass[i],
             &(position + mat_vec(&rotation, &model.body_com[i])),
-            &mat_mat_t(&mat_mat(&rotation, &model.body_inertia[i]), &rotation),
+            &rotate_inertia(
+                &rotation,
+                &model.body_inertia[i],
+                structure.body_inertia_diagonal[i],
+            ),
         );
     }
 }

@@ -166,6 +166,46 @@ pub fn mat_mat_t<S: Real>(a: &Matrix3<S>, b: &Matrix3<S>) -> Matrix3<S> {
     )
 }
 
+/// `r i r^T` for a symmetric `i` (diagonal where `diagonal`), computed on one triangle.
+#[inline(always)]
+pub fn rotate_inertia<S: Real>(r: &Matrix3<S>, i: &Matrix3<S>, diagonal: bool) -> Matrix3<S> {
+    let a = if diagonal {
+        let (d0, d1, d2) = (i[(0, 0)], i[(1, 1)], i[(2, 2)]);
+        Matrix3::new(
+            r[(0, 0)] * d0,
+            r[(0, 1)] * d1,
+            r[(0, 2)] * d2,
+            r[(1, 0)] * d0,
+            r[(1, 1)] * d1,
+            r[(1, 2)] * d2,
+            r[(2, 0)] * d0,
+            r[(2, 1)] * d1,
+            r[(2, 2)] * d2,
+        )
+    } else {
+        mat_mat(r, i)
+    };
+    let e =
+        |p: usize, q: usize| a[(p, 0)] * r[(q, 0)] + a[(p, 1)] * r[(q, 1)] + a[(p, 2)] * r[(q, 2)];
+    let (m00, m01, m02, m11, m12, m22) = (e(0, 0), e(0, 1), e(0, 2), e(1, 1), e(1, 2), e(2, 2));
+    Matrix3::new(m00, m01, m02, m01, m11, m12, m02, m12, m22)
+}
+
+/// `r rot_c(angle)`: `r` turned about its own coordinate axis `c` (0, 1, 2) by the angle whose
+/// sine and cosine are given.
+#[inline(always)]
+pub fn turn_about_axis<S: Real>(r: &Matrix3<S>, c: usize, sin: S, cos: S) -> Matrix3<S> {
+    // The two other columns, in cyclic order: rot_c maps them (a, b) -> (a cos + b sin, ...).
+    let (a, b) = ((c + 1) % 3, (c + 2) % 3);
+    let mut out = *r;
+    for row in 0..3 {
+        let (ra, rb) = (r[(row, a)], r[(row, b)]);
+        out[(row, a)] = ra * cos + rb * sin;
+        out[(row, b)] = rb * cos - ra * sin;
+    }
+    out
+}
+
 /// `a b^T` of two vectors.
 #[inline(always)]
 pub fn outer<S: Real>(a: &Vector3<S>, b: &Vector3<S>) -> Matrix3<S> {

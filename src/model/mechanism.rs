@@ -8,6 +8,32 @@ use super::{JointKind, RobotModel, MAX_JOINTS};
 use crate::real::Real;
 use nalgebra::{Matrix3, Vector3};
 
+/// The direction of a joint axis, as far as the structure goes: along one of the joint frame's
+/// coordinate axes (the common case, which the kinematics computes with fewer operations) or
+/// any unit vector.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum AxisKind {
+    /// +x, +y or +z of the joint frame (0, 1, 2).
+    Coordinate(usize),
+    General,
+}
+
+/// What every lane of a group must share: the chain's shape, and which of its placements,
+/// axes and inertias have the special forms the kinematics exploits.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct Structure {
+    pub n_joints: usize,
+    pub n_revolute: usize,
+    pub kinds: [JointKind; MAX_JOINTS],
+    pub axes: [AxisKind; MAX_JOINTS],
+    /// The joint frame's rotation relative to its parent is the identity.
+    pub identity_placement: [bool; MAX_JOINTS],
+    /// The base's inertia is diagonal in the base frame.
+    pub base_inertia_diagonal: bool,
+    /// Each body's inertia is diagonal in its frame.
+    pub body_inertia_diagonal: [bool; MAX_JOINTS],
+}
+
 #[derive(Clone, Debug, PartialEq)]
 pub struct Mechanism<S: Real = f64> {
     /// Number of joints (revolute, then the prismatic stage).
@@ -16,6 +42,8 @@ pub struct Mechanism<S: Real = f64> {
     pub n_revolute: usize,
     /// Kind of each joint (padding past `n_joints`: revolute).
     pub kinds: [JointKind; MAX_JOINTS],
+    /// The special forms of the chain's numbers (shared by a lane group).
+    pub structure: Structure,
     /// Base mass [kg].
     pub base_mass: S,
     /// Base centre of mass in the base frame [m].
@@ -59,17 +87,37 @@ crate::impl_lanewise!(Mechanism {
         slider_lower,
         slider_upper,
     ],
-    shared: [n_joints, n_revolute, kinds],
+    shared: [n_joints, n_revolute, kinds, structure],
 });
 
 impl Mechanism<f64> {
     /// The numbers of `model`.
     pub fn from_model(model: &RobotModel) -> Self {
         let nj = model.n_joints();
+        let diagonal =
+            |i: &Matrix3<f64>| (0..3).all(|r| (0..3).all(|c| r == c || i[(r, c)] == 0.0));
+        let mut structure = Structure {
+            n_joints: nj,
+            n_revolute: model.n_revolute,
+            kinds: [JointKind::Revolute; MAX_JOINTS],
+            axes: [AxisKind::General; MAX_JOINTS],
+            identity_placement: [false; MAX_JOINTS],
+            base_inertia_diagonal: diagonal(&model.base.inertia_com),
+            body_inertia_diagonal: [false; MAX_JOINTS],
+        };
+        for (j, joint) in model.joints.iter().enumerate() {
+            structure.kinds[j] = joint.kind;
+            structure.axes[j] = (0..3)
+                .find(|&c| joint.axis == Vector3::ith(c, 1.0))
+                .map_or(AxisKind::General, AxisKind::Coordinate);
+            structure.identity_placement[j] = joint.placement_rotation == Matrix3::identity();
+            structure.body_inertia_diagonal[j] = diagonal(&model.bodies[j].inertia_com);
+        }
         let mut m = Mechanism {
             n_joints: nj,
             n_revolute: model.n_revolute,
             kinds: [JointKind::Revolute; MAX_JOINTS],
+            structure,
             base_mass: model.base.mass,
             base_com: model.base.com,
             base_inertia: model.base.inertia_com,

@@ -5,7 +5,7 @@
 pub mod mechanism;
 pub mod urdf;
 
-pub use mechanism::Mechanism;
+pub use mechanism::{AxisKind, Mechanism, Structure};
 
 use nalgebra::{Matrix3, Vector3};
 
@@ -21,7 +21,7 @@ pub const MAX_BODIES: usize = MAX_JOINTS + 1;
 /// Largest number of generalized velocities (6 for the floating base plus the joints).
 pub const MAX_DOF: usize = 6 + MAX_JOINTS;
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum JointKind {
     Revolute,
     Prismatic,

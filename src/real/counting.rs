@@ -36,6 +36,20 @@ impl OpCounts {
     }
 }
 
+impl std::ops::Add for OpCounts {
+    type Output = OpCounts;
+    fn add(self, o: OpCounts) -> OpCounts {
+        OpCounts {
+            add: self.add + o.add,
+            mul: self.mul + o.mul,
+            div: self.div + o.div,
+            sqrt: self.sqrt + o.sqrt,
+            other: self.other + o.other,
+            compare_select: self.compare_select + o.compare_select,
+        }
+    }
+}
+
 impl std::ops::Sub for OpCounts {
     type Output = OpCounts;
     fn sub(self, o: OpCounts) -> OpCounts {
@@ -67,6 +81,34 @@ fn bump(f: impl FnOnce(&mut OpCounts)) {
 /// The operations counted on this thread so far.
 pub fn counts() -> OpCounts {
     COUNTS.with(|c| c.get())
+}
+
+thread_local! {
+    static STAGES: std::cell::RefCell<Vec<(&'static str, OpCounts)>> =
+        const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// Forget the stage marks recorded on this thread.
+pub fn clear_stages() {
+    STAGES.with(|s| s.borrow_mut().clear());
+}
+
+/// Operations by stage since [`clear_stages`]: each stage's total over every time it ran, in
+/// order of first appearance.
+pub fn stage_counts() -> Vec<(&'static str, OpCounts)> {
+    STAGES.with(|s| {
+        let marks = s.borrow();
+        let mut out: Vec<(&'static str, OpCounts)> = Vec::new();
+        for w in marks.windows(2) {
+            let (name, start) = w[0];
+            let done = w[1].1 - start;
+            match out.iter_mut().find(|(n, _)| *n == name) {
+                Some((_, c)) => *c = *c + done,
+                None => out.push((name, done)),
+            }
+        }
+        out
+    })
 }
 
 /// An `f64` whose operations are counted (on the current thread).
@@ -221,6 +263,10 @@ impl Real for Counting {
         } else {
             b
         }
+    }
+    fn mark(stage: &'static str) {
+        let now = counts();
+        STAGES.with(|s| s.borrow_mut().push((stage, now)));
     }
 }
 

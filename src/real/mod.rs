@@ -153,6 +153,10 @@ pub trait Real:
     fn square(self) -> Self {
         self * self
     }
+    /// Mark the start of a stage of the step (named `stage`): a no-op except for the operation
+    /// counter, which attributes the operations that follow to it.
+    #[inline(always)]
+    fn mark(_stage: &'static str) {}
 }
 
 impl Real for f64 {

@@ -164,13 +164,18 @@ pub fn step<S: Real>(
     let no = S::Mask::splat(false);
 
     let data = &mut scratch.data;
+    S::mark("kinematics");
     kinematics::forward_kinematics(mech, data, &state.robot);
     kinematics::velocities(mech, data, &state.robot);
+    S::mark("mass matrix");
     crba(mech, data);
+    S::mark("bias forces");
     rnea::bias_forces(mech, data, &state.robot.velocity);
+    S::mark("momentum");
     observe_momentum(model, state, data, metrics, active);
 
     // Contact: equal and opposite forces at one point.
+    S::mark("contact and end stops");
     let contact = contact(model, state, data);
     let mut tau = [zero; MAX_DOF];
     let ee = kinematics::ee_point(mech, data);
@@ -212,10 +217,12 @@ pub fn step<S: Real>(
     let check = lanes.condition_due.and(active);
     let controlled = control_update.and(passive.not());
     let jacobians = &mut scratch.jacobians;
+    S::mark("jacobians");
     if controlled.or(check).any() {
         let point = control_point(mech, data, robot);
         jacobians.compute(mech, data, &point);
     }
+    S::mark("controller");
     if controlled.any() {
         let moment = (contact.point - ee).cross3(&contact_on_ee);
         let sensors = Sensors {
@@ -249,6 +256,7 @@ pub fn step<S: Real>(
         );
         memory.command = Command::select(controlled, &fresh, &memory.command);
     }
+    S::mark("condition number");
     let mut condition_number = zero;
     let mut singular = no;
     if check.any() {
@@ -264,6 +272,7 @@ pub fn step<S: Real>(
     // Implicit solve: (M + dt C) a = tau_ext + u_explicit - b - C v, on the whole system; a
     // locked slider's row and column are those of the identity with a zero right-hand side,
     // which gives exactly the solution of the system without it.
+    S::mark("implicit solve");
     let n = 6 + nj;
     let v = robot.velocity;
     // The factorisation reads and writes the lower triangle only.
@@ -307,6 +316,7 @@ pub fn step<S: Real>(
     }
     applied[slider] = S::select(locked, zero, applied[slider]);
 
+    S::mark("integration");
     // Target: a free rigid sphere (isotropic inertia: no gyroscopic term).
     let target = &mut state.target;
     let body = &model.target;
@@ -354,6 +364,7 @@ pub fn step<S: Real>(
     }
     robot.velocity = v_new;
 
+    S::mark("metrics and checks");
     let base_rate = to_degrees(norm3(&base_ang));
     let contact_force = norm3(&contact.force_on_target);
     let lambda_new = robot.joint_positions[slider];
@@ -391,6 +402,7 @@ pub fn step<S: Real>(
     let joint_rate_exceeded = proceed.and(finite).and(penetrated.not()).and(fast);
     let beyond_stroke = proceed.and(lambda_new.gt(stops.upper).or(lambda_new.lt(stops.lower)));
 
+    S::mark("end");
     StepOutcome {
         record: StepRecord {
             applied,
