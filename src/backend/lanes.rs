@@ -169,8 +169,12 @@ struct Group<S: Real> {
 
 impl<S: Real> Group<S> {
     fn new(first: &Setup) -> Self {
+        let frozen = SimModel {
+            dt: 0.0,
+            ..first.model.clone()
+        };
         Group {
-            model: Lanewise::<S>::broadcast(&first.model),
+            model: Lanewise::<S>::broadcast(&frozen),
             state: Lanewise::<S>::broadcast(&first.state),
             metrics: Lanewise::<S>::broadcast(&first.metrics),
             scratch: Scratch::default(),
@@ -193,6 +197,7 @@ impl<S: Real> Group<S> {
         self.slots[lane] = Some(index);
     }
 
+    /// Park `lane` on the filler instance with dt = 0, so that it stays as it is.
     fn idle(&mut self, lane: usize) {
         self.model.set_lane(lane, &self.filler.0);
         self.state.set_lane(lane, &self.filler.1);

@@ -11,9 +11,8 @@ pub mod passive;
 pub mod prismatic;
 pub mod trajectory;
 
-use crate::dynamics::jacobian::{
-    base_coupling, generalized_jacobian, point_jacobian, ArmMatrix, PointJacobian,
-};
+use crate::dynamics::jacobian::{generalized_jacobian, point_jacobian, ArmMatrix, PointJacobian};
+use crate::dynamics::reduction::BaseReduction;
 use crate::dynamics::{linalg, Data, RobotState};
 use crate::model::{Mechanism, MAX_DOF, MAX_JOINTS, MAX_REVOLUTE};
 use crate::real::{Mask, Real};
@@ -250,12 +249,21 @@ impl<S: Real> ArmJacobians<S> {
         }
     }
 
-    /// Jacobians of world point `point` moving with the EE body (needs the mass matrix).
+    /// Jacobians of world point `point` moving with the EE body, the base coupling taken
+    /// from the reduction of the mass matrix.
     #[inline(always)]
-    pub fn compute(&mut self, model: &Mechanism<S>, data: &Data<S>, point: &Vector3<S>) {
-        let mut mbb = [[S::zero(); 6]; 6];
+    pub fn compute(
+        &mut self,
+        model: &Mechanism<S>,
+        data: &Data<S>,
+        reduction: &BaseReduction<S>,
+        point: &Vector3<S>,
+    ) {
         point_jacobian(data, model.n_joints, point, &mut self.jacobian);
-        base_coupling(model, data, &mut mbb, &mut self.coupling);
+        for r in 0..6 {
+            self.coupling[r][..model.n_revolute]
+                .copy_from_slice(&reduction.coupling[r][..model.n_revolute]);
+        }
         generalized_jacobian(model, &self.jacobian, &self.coupling, &mut self.gjm);
     }
 
@@ -405,6 +413,8 @@ pub struct ControlInput<'a, S: Real = f64> {
     pub sensors: Sensors<S>,
     /// Jacobians of the control point ([`control_point`]).
     pub jacobians: &'a ArmJacobians<S>,
+    /// The mass matrix reduced onto the joints (Mm and the base coupling).
+    pub reduction: &'a BaseReduction<S>,
     /// The damped pseudo-inverse of `jacobians.gjm`.
     pub pinv: &'a DampedPseudoInverse<S>,
 }

@@ -33,7 +33,7 @@ pub fn command<S: Real>(
     let v = &input.state.velocity;
     let thetad = &v[6..6 + nr];
     let jd = &input.jacobians.gjm;
-    let coupling = &input.jacobians.coupling;
+    let reduction = input.reduction;
     let jac = &input.jacobians.jacobian;
     let z = S::zero();
 
@@ -97,9 +97,10 @@ pub fn command<S: Real>(
     let pinv = input.pinv;
     let thetadd_d = pinv.apply(jd, nr, &(a_d - g));
 
-    // Reduced mass matrix Mm = M_tt - M_tb Mbb^-1 M_bt and c_m = b_t - M_tb Mbb^-1 b_b.
-    let m = &data.mass_matrix;
+    // Reduced mass matrix Mm = M_tt - M_tb Mbb^-1 M_bt (the reduction's S on the revolute
+    // joints) and c_m = b_t - M_tb Mbb^-1 b_b = b_t - X^T b_b.
     let b = &data.bias;
+    let coupling = &reduction.coupling;
     let jt_f = transpose_times(jd, nr, &f_int);
     let mut w = [z; MAX_REVOLUTE];
     for k in 0..nr {
@@ -110,11 +111,7 @@ pub fn command<S: Real>(
     for i in 0..nr {
         let mut tau = z;
         for j in 0..nr {
-            let mut mm = m[6 + i][6 + j];
-            for k in 0..6 {
-                mm -= m[6 + i][k] * coupling[k][j];
-            }
-            tau += mm * thetadd_d[j];
+            tau += reduction.schur_entry(i, j) * thetadd_d[j];
         }
         let mut c_m = b[6 + i];
         for k in 0..6 {

@@ -2,7 +2,7 @@
 
 use super::Data;
 use crate::model::{Mechanism, MAX_DOF, MAX_REVOLUTE};
-use crate::real::{Mask, Real};
+use crate::real::Real;
 use nalgebra::Vector3;
 
 /// A 6 x nv Jacobian of a point: rows 0..3 the point's linear velocity in I, rows 3..6 the
@@ -40,36 +40,6 @@ fn put_column<S: Real>(jac: &mut PointJacobian<S>, c: usize, lin: &Vector3<S>, a
     for r in 0..3 {
         jac[r][c] = lin[r];
         jac[3 + r][c] = ang[r];
-    }
-}
-
-/// Mbb^-1 Mb_theta (6 x n_revolute): the base motion that momentum conservation couples to a
-/// unit rate of each revolute joint (with a minus sign). `mbb_factor` receives the Cholesky
-/// factor of the base block Mbb, reused by callers. Needs `data.mass_matrix`.
-#[inline(always)]
-pub fn base_coupling<S: Real>(
-    model: &Mechanism<S>,
-    data: &Data<S>,
-    mbb_factor: &mut [[S; 6]; 6],
-    coupling: &mut ArmMatrix<S>,
-) {
-    for r in 0..6 {
-        mbb_factor[r].copy_from_slice(&data.mass_matrix[r][..6]);
-    }
-    let ok = super::linalg::cholesky(mbb_factor, 6);
-    debug_assert!(
-        ok.all(),
-        "the base block of the mass matrix is positive definite"
-    );
-    for j in 0..model.n_revolute {
-        let mut col = [S::zero(); 6];
-        for r in 0..6 {
-            col[r] = data.mass_matrix[r][6 + j];
-        }
-        super::linalg::cholesky_solve(mbb_factor, 6, &mut col);
-        for r in 0..6 {
-            coupling[r][j] = col[r];
-        }
     }
 }
 

@@ -13,6 +13,7 @@ pub mod forward;
 pub mod jacobian;
 pub mod kinematics;
 pub mod linalg;
+pub mod reduction;
 pub mod rnea;
 pub mod spatial;
 

@@ -11,9 +11,11 @@ use super::contact::{sphere_sphere, Contact, Sphere};
 use super::metrics::{Accumulator, Status, StepValues};
 use super::{Clock, Scratch, SimModel, SimState};
 use crate::control::{self, control_point, Command, ControlInput, DampedPseudoInverse, Sensors};
+use crate::dynamics::reduction::reduce_base;
 use crate::dynamics::spatial::{mat_vec, norm3, select3, zero3, Force, Quat, Vec3Ops};
-use crate::dynamics::{crba::crba, forward::robot_momentum, kinematics, linalg, rnea, Data};
+use crate::dynamics::{crba::crba, kinematics, linalg, rnea, Data};
 use crate::model::{MAX_DOF, MAX_JOINTS};
+use crate::real::Lanewise;
 use crate::real::{to_degrees, Mask, Real};
 use nalgebra::{Vector3, Vector6};
 
@@ -100,47 +102,60 @@ pub fn contact<S: Real>(model: &SimModel<S>, state: &SimState<S>, data: &Data<S>
     )
 }
 
-/// Record the momentum of robot + target at the current kinematics, in the lanes of `lanes`.
+/// Record the momentum of robot + target at the current kinematics and mass matrix; the
+/// momenta of the single bodies (the drift's scale) in the lanes of `bodies` (they change slowly, so they are sampled as the condition number is).
+///
+/// The robot's total momentum h comes from the base rows of M v, which are S_b^T h:
+/// h_lin = R p_lin, h_ang = R p_ang + p_0 x h_lin (R, p_0 the base pose).
 #[inline(always)]
 pub fn observe_momentum<S: Real>(
     model: &SimModel<S>,
     state: &SimState<S>,
     data: &Data<S>,
     metrics: &mut Accumulator<S>,
-    lanes: S::Mask,
+    bodies: S::Mask,
 ) {
     let mech = &model.mech;
-    let mut total = robot_momentum(mech, data);
-    let mut largest_linear = S::zero();
-    let mut largest_angular = S::zero();
-    for b in 0..=mech.n_joints {
-        let h = data.inertia[b].mul_motion(&data.twist[b]);
-        largest_linear = norm3(&h.lin).max(largest_linear);
-        largest_angular = norm3(&h.ang).max(largest_angular);
+    let v = &state.robot.velocity;
+    let n = 6 + mech.n_joints;
+    let mut p = [S::zero(); 6];
+    for r in 0..6 {
+        let mut s = S::zero();
+        for c in 0..n {
+            s += data.mass_matrix[r][c] * v[c];
+        }
+        p[r] = s;
     }
+    let rot = &data.rotation[0];
+    let lin = mat_vec(rot, &Vector3::new(p[0], p[1], p[2]));
+    let ang = mat_vec(rot, &Vector3::new(p[3], p[4], p[5])) + data.position[0].cross3(&lin);
     let t = &state.target;
     let body = &model.target;
-    let p = t.velocity * body.mass;
-    let l = t.position.cross3(&p) + t.angular_velocity * body.inertia;
-    total = total.add(&Force { lin: p, ang: l });
-    largest_linear = norm3(&p).max(largest_linear);
-    largest_angular = norm3(&l).max(largest_angular);
+    let pt = t.velocity * body.mass;
+    let lt = t.position.cross3(&pt) + t.angular_velocity * body.inertia;
+    let total = Force {
+        lin: lin + pt,
+        ang: ang + lt,
+    };
+    // The largest squared norms, then one square root each (sqrt is monotonic and correctly
+    // rounded, so this is the largest norm to the bit).
+    let mut largest_linear = S::zero();
+    let mut largest_angular = S::zero();
+    if bodies.any() {
+        for b in 0..=mech.n_joints {
+            let h = data.inertia[b].mul_motion(&data.twist[b]);
+            largest_linear = h.lin.dot3(&h.lin).max(largest_linear);
+            largest_angular = h.ang.dot3(&h.ang).max(largest_angular);
+        }
+        largest_linear = pt.dot3(&pt).max(largest_linear);
+        largest_angular = lt.dot3(&lt).max(largest_angular);
+    }
     metrics.observe_momentum(
         (&total.lin, &total.ang),
-        largest_linear,
-        largest_angular,
-        lanes,
+        largest_linear.sqrt(),
+        largest_angular.sqrt(),
+        bodies,
     );
-}
-
-#[inline(always)]
-fn pick_quat<S: Real>(m: S::Mask, a: &Quat<S>, b: &Quat<S>) -> Quat<S> {
-    Quat {
-        w: S::select(m, a.w, b.w),
-        x: S::select(m, a.x, b.x),
-        y: S::select(m, a.y, b.y),
-        z: S::select(m, a.z, b.z),
-    }
 }
 
 /// Advance every lane of `lanes` by one step of its `dt`.
@@ -169,10 +184,11 @@ pub fn step<S: Real>(
     kinematics::velocities(mech, data, &state.robot);
     S::mark("mass matrix");
     crba(mech, data);
+    reduce_base(mech, data, &mut scratch.reduction);
     S::mark("bias forces");
     rnea::bias_forces(mech, data, &state.robot.velocity);
     S::mark("momentum");
-    observe_momentum(model, state, data, metrics, active);
+    observe_momentum(model, state, data, metrics, lanes.condition_due);
 
     // Contact: equal and opposite forces at one point.
     S::mark("contact and end stops");
@@ -220,7 +236,7 @@ pub fn step<S: Real>(
     S::mark("jacobians");
     if controlled.or(check).any() {
         let point = control_point(mech, data, robot);
-        jacobians.compute(mech, data, &point);
+        jacobians.compute(mech, data, &scratch.reduction, &point);
     }
     S::mark("controller");
     if controlled.any() {
@@ -244,6 +260,7 @@ pub fn step<S: Real>(
             state: robot,
             sensors,
             jacobians,
+            reduction: &scratch.reduction,
             pinv: &pinv,
         };
         let memory = &mut state.controller;
@@ -273,41 +290,70 @@ pub fn step<S: Real>(
     // locked slider's row and column are those of the identity with a zero right-hand side,
     // which gives exactly the solution of the system without it.
     S::mark("implicit solve");
-    let n = 6 + nj;
+    // Implicit solve: (M + dt C) a = tau_ext + u_explicit - b - C v, through the reduction of
+    // M onto the joints: (S + dt C) a_q = r_q - X^T r_b, a_b = Mbb^-1 r_b - X a_q. A locked
+    // slider's row and column of S + dt C are those of the identity with a zero right-hand
+    // side, which gives exactly the solution of the system without it.
     let v = robot.velocity;
-    // The factorisation reads and writes the lower triangle only.
-    let system = &mut scratch.system;
-    for i in 0..n {
-        system[i][..=i].copy_from_slice(&data.mass_matrix[i][..=i]);
-    }
-    let mut accel = [zero; MAX_DOF];
-    for i in 0..n {
-        accel[i] = tau[i] - data.bias[i];
-    }
+    let red = &scratch.reduction;
     let command = &state.controller.command;
+    let mut r_base = [zero; 6];
+    for k in 0..6 {
+        r_base[k] = tau[k] - data.bias[k];
+    }
+    let mut a_joint = [zero; MAX_JOINTS];
+    let system = &mut scratch.system;
     for j in 0..nj {
         let c = command.damping[j];
-        system[6 + j][6 + j] += dt * c;
-        accel[6 + j] += command.explicit[j] - c * v[6 + j];
+        let mut r = tau[6 + j] - data.bias[6 + j];
+        r += command.explicit[j] - c * v[6 + j];
+        for k in 0..6 {
+            r -= red.coupling[k][j] * r_base[k];
+        }
+        a_joint[j] = r;
+        system[j][..=j].copy_from_slice(&red.schur[j][..=j]);
+        system[j][j] += dt * c;
     }
     if locked.any() {
-        let s = 6 + slider;
-        for k in 0..s {
-            system[s][k] = S::select(locked, zero, system[s][k]);
+        for k in 0..slider {
+            system[slider][k] = S::select(locked, zero, system[slider][k]);
         }
-        for k in s + 1..n {
-            system[k][s] = S::select(locked, zero, system[k][s]);
+        for k in slider + 1..nj {
+            system[k][slider] = S::select(locked, zero, system[k][slider]);
         }
-        system[s][s] = S::select(locked, S::one(), system[s][s]);
-        accel[s] = S::select(locked, zero, accel[s]);
+        system[slider][slider] = S::select(locked, S::one(), system[slider][slider]);
+        a_joint[slider] = S::select(locked, zero, a_joint[slider]);
     }
-    let positive_definite = linalg::cholesky(system, n);
+    let positive_definite = linalg::cholesky(system, nj).and(red.base_positive_definite);
     let not_positive_definite = proceed.and(positive_definite.not());
     let proceed = proceed.and(positive_definite);
-    linalg::cholesky_solve(system, n, &mut accel);
+    linalg::cholesky_solve(system, nj, &mut a_joint);
+    red.solve_base(&mut r_base);
+    let n = 6 + nj;
+    let mut accel = [zero; MAX_DOF];
+    for k in 0..6 {
+        let mut a = r_base[k];
+        for j in 0..nj {
+            a -= red.coupling[k][j] * a_joint[j];
+        }
+        accel[k] = a;
+    }
+    accel[6..6 + nj].copy_from_slice(&a_joint[..nj]);
+    // Lanes that run this step but stop before integrating (singular, not positive definite)
+    // keep their state and metrics as they were: saved here, put back after the updates, which
+    // are unconditional (idle lanes have dt = 0 and stay as they are).
+    let skipped = active.and(proceed.not());
+    let saved: Vec<(usize, SimState, Accumulator)> = if skipped.any() {
+        (0..S::LANES)
+            .filter(|&i| skipped.lane(i))
+            .map(|i| (i, state.get_lane(i), metrics.get_lane(i)))
+            .collect()
+    } else {
+        Vec::new()
+    };
     let mut v_new = v;
     for i in 0..n {
-        v_new[i] = S::select(proceed, v[i] + dt * accel[i], v[i]);
+        v_new[i] = v[i] + dt * accel[i];
     }
     v_new[6 + slider] = S::select(locked, zero, v_new[6 + slider]);
     let mut applied = [zero; MAX_JOINTS];
@@ -320,7 +366,7 @@ pub fn step<S: Real>(
     // Target: a free rigid sphere (isotropic inertia: no gyroscopic term).
     let target = &mut state.target;
     let body = &model.target;
-    let pushed = contact.active.and(proceed);
+    let pushed = contact.active;
     let moment = (contact.point - target.position).cross3(&contact.force_on_target);
     let tv = select3(
         pushed,
@@ -334,33 +380,23 @@ pub fn step<S: Real>(
     );
     target.velocity = tv;
     target.angular_velocity = tw;
-    target.position = select3(proceed, &(target.position + tv * dt), &target.position);
-    let turned = Quat::from_scaled_axis(&(tw * dt))
+    target.position += tv * dt;
+    target.orientation = Quat::from_scaled_axis(&(tw * dt))
         .mul(&target.orientation)
         .normalized();
-    target.orientation = pick_quat(proceed, &turned, &target.orientation);
 
     // Positions from the end-of-step velocity.
     let robot = &mut state.robot;
     let r = data.rotation[0];
     let base_lin = Vector3::new(v_new[0], v_new[1], v_new[2]);
     let base_ang = Vector3::new(v_new[3], v_new[4], v_new[5]);
-    robot.base_position = select3(
-        proceed,
-        &(robot.base_position + mat_vec(&r, &base_lin) * dt),
-        &robot.base_position,
-    );
-    let turned = robot
+    robot.base_position += mat_vec(&r, &base_lin) * dt;
+    robot.base_orientation = robot
         .base_orientation
         .mul(&Quat::from_scaled_axis(&(base_ang * dt)))
         .normalized();
-    robot.base_orientation = pick_quat(proceed, &turned, &robot.base_orientation);
     for j in 0..nj {
-        robot.joint_positions[j] = S::select(
-            proceed,
-            robot.joint_positions[j] + dt * v_new[6 + j],
-            robot.joint_positions[j],
-        );
+        robot.joint_positions[j] += dt * v_new[6 + j];
     }
     robot.velocity = v_new;
 
@@ -368,22 +404,25 @@ pub fn step<S: Real>(
     let base_rate = to_degrees(norm3(&base_ang));
     let contact_force = norm3(&contact.force_on_target);
     let lambda_new = robot.joint_positions[slider];
-    metrics.observe_step(
-        &StepValues {
-            time: t,
-            dt,
-            applied_torque: &applied[..nr],
-            slider_force: applied[slider],
-            contact_force,
-            in_contact: contact.active,
-            penetration: contact.penetration,
-            slider_position: lambda_new,
-            base_rate_deg: base_rate,
-        },
-        proceed,
-    );
+    metrics.observe_step(&StepValues {
+        time: t,
+        dt,
+        applied_torque: &applied[..nr],
+        slider_force: applied[slider],
+        contact_force,
+        in_contact: contact.active,
+        penetration: contact.penetration,
+        slider_position: lambda_new,
+        base_rate_deg: base_rate,
+    });
+
+    for (i, kept, metrics_kept) in &saved {
+        state.set_lane(*i, kept);
+        metrics.set_lane(*i, metrics_kept);
+    }
 
     // Divergence and stroke checks.
+    let robot = &state.robot;
     let mut finite = S::Mask::splat(true);
     for i in 0..6 + nj {
         finite = finite.and(robot.velocity[i].is_finite());

@@ -391,23 +391,23 @@ pub struct StepValues<'a, S: Real> {
 }
 
 impl<S: Real> Accumulator<S> {
-    /// Record the total momentum (linear, angular about the origin) and the largest body
-    /// momenta at one instant, in the lanes of `lanes`.
+    /// Record the total momentum (linear, angular about the origin) at one instant, and the
+    /// largest body momenta in the lanes of `bodies`.
     #[inline(always)]
     pub fn observe_momentum(
         &mut self,
         total: (&Vector3<S>, &Vector3<S>),
         largest_linear: S,
         largest_angular: S,
-        lanes: S::Mask,
+        bodies: S::Mask,
     ) {
-        let pick = |a: S, b: S| S::select(lanes, a, b);
+        let pick = |a: S, b: S| S::select(bodies, a, b);
         self.largest_linear = pick(largest_linear.max(self.largest_linear), self.largest_linear);
         self.largest_angular = pick(
             largest_angular.max(self.largest_angular),
             self.largest_angular,
         );
-        let first = self.has_initial_momentum.lt(S::splat(0.5)).and(lanes);
+        let first = self.has_initial_momentum.lt(S::splat(0.5));
         for k in 0..3 {
             self.initial_momentum[k] = S::select(first, total.0[k], self.initial_momentum[k]);
             self.initial_momentum[3 + k] =
@@ -423,13 +423,13 @@ impl<S: Real> Accumulator<S> {
         }
         let (dp, dl) = (dp.sqrt(), dl.sqrt());
         let zero = S::zero();
-        let linear = lanes.and(self.largest_linear.gt(zero));
+        let linear = self.largest_linear.gt(zero);
         self.linear_momentum_drift = S::select(
             linear,
             (dp / self.largest_linear).max(self.linear_momentum_drift),
             self.linear_momentum_drift,
         );
-        let angular = lanes.and(self.largest_angular.gt(zero));
+        let angular = self.largest_angular.gt(zero);
         self.angular_momentum_drift = S::select(
             angular,
             (dl / self.largest_angular).max(self.angular_momentum_drift),
@@ -437,22 +437,15 @@ impl<S: Real> Accumulator<S> {
         );
     }
 
-    /// Record one step in the lanes of `lanes`.
+    /// Record one step.
     #[inline(always)]
-    pub fn observe_step(&mut self, v: &StepValues<S>, lanes: S::Mask) {
-        let pick = |new: S, old: S| S::select(lanes, new, old);
+    pub fn observe_step(&mut self, v: &StepValues<S>) {
         for (peak, tau) in self.peak_joint_torque.iter_mut().zip(v.applied_torque) {
-            *peak = pick(tau.abs().max(*peak), *peak);
+            *peak = tau.abs().max(*peak);
         }
-        self.peak_slider_force = pick(
-            v.slider_force.abs().max(self.peak_slider_force),
-            self.peak_slider_force,
-        );
-        self.peak_contact_force = pick(
-            v.contact_force.max(self.peak_contact_force),
-            self.peak_contact_force,
-        );
-        let touching = v.in_contact.and(lanes);
+        self.peak_slider_force = v.slider_force.abs().max(self.peak_slider_force);
+        self.peak_contact_force = v.contact_force.max(self.peak_contact_force);
+        let touching = v.in_contact;
         self.contact_time = S::select(touching, self.contact_time + v.dt, self.contact_time);
         let was = self.was_in_contact.gt(S::splat(0.5));
         let new_episode = touching.and(was.not());
@@ -467,20 +460,11 @@ impl<S: Real> Accumulator<S> {
                 .not(),
         );
         self.first_contact_time = S::select(first, v.time, self.first_contact_time);
-        self.was_in_contact = pick(
-            S::select(v.in_contact, S::one(), S::zero()),
-            self.was_in_contact,
-        );
-        self.max_penetration = pick(
-            v.penetration.max(self.max_penetration),
-            self.max_penetration,
-        );
-        self.slider_min = pick(v.slider_position.min(self.slider_min), self.slider_min);
-        self.slider_max = pick(v.slider_position.max(self.slider_max), self.slider_max);
-        self.peak_base_rate = pick(
-            v.base_rate_deg.max(self.peak_base_rate),
-            self.peak_base_rate,
-        );
+        self.was_in_contact = S::select(touching, S::one(), S::zero());
+        self.max_penetration = v.penetration.max(self.max_penetration);
+        self.slider_min = v.slider_position.min(self.slider_min);
+        self.slider_max = v.slider_position.max(self.slider_max);
+        self.peak_base_rate = v.base_rate_deg.max(self.peak_base_rate);
     }
 
     /// Record a GJM condition number in the lanes of `lanes`.

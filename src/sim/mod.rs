@@ -134,8 +134,10 @@ crate::impl_lanewise!(SimState {
 pub struct Scratch<S: Real = f64> {
     pub data: Data<S>,
     pub jacobians: ArmJacobians<S>,
-    /// The implicit step's system M + dt C and its Cholesky factor (lower triangle only).
-    pub system: [[S; crate::model::MAX_DOF]; crate::model::MAX_DOF],
+    /// The mass matrix reduced onto the joints by its base block.
+    pub reduction: crate::dynamics::reduction::BaseReduction<S>,
+    /// The joints' implicit system S + dt C and its Cholesky factor (lower triangle only).
+    pub system: [[S; crate::model::MAX_JOINTS]; crate::model::MAX_JOINTS],
 }
 
 impl<S: Real> Default for Scratch<S> {
@@ -143,7 +145,8 @@ impl<S: Real> Default for Scratch<S> {
         Scratch {
             data: Data::new(),
             jacobians: ArmJacobians::new(),
-            system: [[S::zero(); crate::model::MAX_DOF]; crate::model::MAX_DOF],
+            reduction: Default::default(),
+            system: [[S::zero(); crate::model::MAX_JOINTS]; crate::model::MAX_JOINTS],
         }
     }
 }
@@ -479,6 +482,7 @@ pub fn finish(
     kinematics::forward_kinematics(&model.mech, &mut data, &state.robot);
     kinematics::velocities(&model.mech, &mut data, &state.robot);
     if !clock.stopped {
+        crba(&model.mech, &mut data);
         integrator::observe_momentum(model, state, &data, metrics, true);
     }
     let r = data.rotation[0];
