@@ -378,25 +378,36 @@ fn bench(
 ) -> Result<(), Error> {
     use crate::backend::cpu::CpuBackend;
     use crate::backend::gpu::{self, bench};
+    use crate::backend::lanes::LaneWidth;
     let loaded = crate::inputs::load(path.as_deref())?;
-    println!("one step of `{}`, one thread:", loaded.file);
-    let timings = crate::run::bench_steps(&loaded, steps)?;
-    for (kind, us) in &timings {
+    let machine = crate::bench::Machine::detect();
+    let clock = machine
+        .clock_ghz
+        .map_or("clock unknown".to_string(), |(g, from)| {
+            format!("{g:.2} GHz ({from})")
+        });
+    println!(
+        "machine: {}, {} cores, {clock}, lanes: {} x{}",
+        machine.cpu,
+        machine.cores,
+        machine.lanes.name(),
+        machine.lanes.lanes()
+    );
+    println!(
+        "one step of `{}`, one thread, scalar reference path:",
+        loaded.file
+    );
+    for (kind, us) in crate::run::bench_steps(&loaded, steps)? {
         println!("  {:12} {us:8.3} us/step", kind.name());
     }
-    // Operations per step, counted exactly on the 2 s case below (contact included).
-    let case = bench::paper_instances(&loaded.scenario, 2, 2.0);
-    println!("operations per step (counted, averaged over the 2 s case below):");
-    let mut stage_rows: Vec<(&str, Vec<u64>)> = Vec::new();
-    for kind in [
-        crate::sim::scenario::ControllerKind::ModelBased,
-        crate::sim::scenario::ControllerKind::Prismatic,
-        crate::sim::scenario::ControllerKind::Passive,
-    ] {
-        let ops =
-            crate::backend::flops::ops_per_step(&loaded.model, &case[0].scenario, kind, u64::MAX)
-                .map_err(|e| Error::Runtime(format!("{}: {}", e.key, e.message)))?;
-        let c = ops.per_step;
+    // Batch throughput on one set of instances: `instances` copies of the case shortened to 2 s
+    // of simulated time, alternating the controllers.
+    let batch = bench::paper_instances(&loaded.scenario, instances, 2.0);
+    let ops = crate::bench::op_counts(&loaded.model, &batch[0].scenario)
+        .map_err(|e| Error::Runtime(format!("{}: {}", e.key, e.message)))?;
+    println!("operations per step (counted exactly, averaged over the 2 s case below):");
+    for (kind, o) in &ops {
+        let c = o.per_step;
         println!(
             "  {:12} {:6} flops (add/sub {}, mul {}, div {}, sqrt {}), {} compares/selects, {} other",
             kind.name(),
@@ -408,16 +419,16 @@ fn bench(
             c.compare_select,
             c.other
         );
-        for (name, s) in ops.by_stage {
-            match stage_rows.iter_mut().find(|(n, _)| *n == name) {
-                Some((_, v)) => v.push(s.flops()),
-                None => stage_rows.push((name, vec![s.flops()])),
-            }
-        }
     }
     println!("  flops by stage:        model_based  prismatic  passive");
-    for (name, v) in &stage_rows {
-        let cell = |k: usize| v.get(k).map_or(String::new(), |x| x.to_string());
+    for (k, (name, _)) in ops[0].1.by_stage.iter().enumerate() {
+        let cell = |c: usize| {
+            ops[c]
+                .1
+                .by_stage
+                .get(k)
+                .map_or(String::new(), |(_, s)| s.flops().to_string())
+        };
         println!(
             "    {name:22} {:>9} {:>10} {:>8}",
             cell(0),
@@ -425,16 +436,14 @@ fn bench(
             cell(2)
         );
     }
-    // Batch throughput on one set of instances: `instances` copies of the case shortened to 2 s
-    // of simulated time, alternating the controllers.
-    let batch = bench::paper_instances(&loaded.scenario, instances, 2.0);
+    // The batch alternates model_based and prismatic.
+    let batch_flops = (ops[0].1.per_step.flops() + ops[1].1.per_step.flops()) as f64 / 2.0;
     let cores = crate::sweep::limits::cores();
     println!(
         "backends, {} instances of {} steps (the paper case shortened to 2 s, both controllers):",
         batch.len(),
         batch[0].scenario.steps()
     );
-    use crate::backend::lanes::LaneWidth;
     let scalar = CpuBackend::scalar(1);
     let lines = bench::bench(&loaded.model, &batch, None, Some(&scalar));
     let one_rate = lines[0].instance_steps_per_second();
@@ -445,17 +454,26 @@ fn bench(
             widths.push(w);
         }
     }
+    let mut one_lanes = 0.0;
     for w in widths {
         let lanes = CpuBackend::with_width(1, Some(w));
         let line = &bench::bench(&loaded.model, &batch, None, Some(&lanes))[0];
-        println!(
-            "  {line} ({:.2} x the scalar path)",
-            line.instance_steps_per_second() / one_rate
-        );
+        let rate = line.instance_steps_per_second();
+        if one_lanes == 0.0 {
+            one_lanes = rate;
+        }
+        println!("  {line} ({:.2} x the scalar path)", rate / one_rate);
     }
-    let one = CpuBackend::new(1);
-    let one_lanes =
-        bench::bench(&loaded.model, &batch, None, Some(&one))[0].instance_steps_per_second();
+    let gflops = one_lanes * batch_flops / 1e9;
+    match machine.peak_gflops_per_core() {
+        Some(peak) => println!(
+            "  the lanes on one thread: {gflops:.1} Gflop/s, {:.0} % of this core's {peak:.1} Gflop/s without FMA ({} x{} x 2 units x clock)",
+            100.0 * gflops / peak,
+            machine.lanes.name(),
+            machine.lanes.lanes()
+        ),
+        None => println!("  the lanes on one thread: {gflops:.1} Gflop/s"),
+    }
     if cores > 1 {
         let all = CpuBackend::new(cores);
         let line = &bench::bench(&loaded.model, &batch, None, Some(&all))[0];
@@ -474,5 +492,21 @@ fn bench(
         }
         Err(e) => println!("  GPU backend not measured: {e}"),
     }
+    let mixed = crate::bench::mixed_instances(&loaded.scenario, instances);
+    println!(
+        "mixed lengths, {} instances of {} to {} steps, one in eight stopped at its first step:",
+        mixed.len(),
+        mixed.iter().map(|i| i.scenario.steps()).min().unwrap_or(0),
+        mixed.iter().map(|i| i.scenario.steps()).max().unwrap_or(0),
+    );
+    let lanes = CpuBackend::new(1);
+    let scalar_mixed = bench::bench(&loaded.model, &mixed, None, Some(&scalar))[0].clone();
+    let lanes_mixed = bench::bench(&loaded.model, &mixed, None, Some(&lanes))[0].clone();
+    println!("  {scalar_mixed}");
+    println!(
+        "  {lanes_mixed} ({:.2} x the scalar path; {:.2} x the lanes' rate on equal lengths)",
+        lanes_mixed.instance_steps_per_second() / scalar_mixed.instance_steps_per_second(),
+        lanes_mixed.instance_steps_per_second() / one_lanes
+    );
     Ok(())
 }

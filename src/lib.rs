@@ -7,6 +7,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod backend;
+pub mod bench;
 pub mod cli;
 pub mod control;
 pub mod dynamics;

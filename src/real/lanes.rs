@@ -204,7 +204,11 @@ macro_rules! lanes_type {
             /// Every lane is zero.
             #[inline(always)]
             fn is_zero(&self) -> bool {
-                self.0.iter().all(|&x| x == 0.0)
+                let mut zero = true;
+                for i in 0..$w {
+                    zero &= self.0[i] == 0.0;
+                }
+                zero
             }
         }
         impl num_traits::One for $name {

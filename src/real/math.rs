@@ -120,15 +120,24 @@ fn atan_nonnegative<S: Real>(t: S) -> S {
             ),
         ),
     );
-    let pick = |v: [f64; 4]| {
+    let hi = S::select(
+        i3,
+        c(ATAN_HI[3]),
         S::select(
-            i3,
-            c(v[3]),
-            S::select(i2, c(v[2]), S::select(i1, c(v[1]), c(v[0]))),
-        )
-    };
-    let hi = pick(ATAN_HI);
-    let lo = pick(ATAN_LO);
+            i2,
+            c(ATAN_HI[2]),
+            S::select(i1, c(ATAN_HI[1]), c(ATAN_HI[0])),
+        ),
+    );
+    let lo = S::select(
+        i3,
+        c(ATAN_LO[3]),
+        S::select(
+            i2,
+            c(ATAN_LO[2]),
+            S::select(i1, c(ATAN_LO[1]), c(ATAN_LO[0])),
+        ),
+    );
     let z = x * x;
     let w = z * z;
     let s1 = z
