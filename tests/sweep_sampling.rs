@@ -14,6 +14,7 @@ fn no_metrics(_: &Scenario, _: &Source) -> Result<ModelFacts, InputErrors> {
     Ok(ModelFacts {
         n_revolute: 7,
         metrics: vec!["peak_contact_force_N".into()],
+        model: None,
     })
 }
 

@@ -17,6 +17,7 @@ use crate::real::lanes::{Lanes4, Lanes8};
 use crate::real::{Lanewise, Real};
 use crate::sim::integrator::{advance_clocks, step, StepLanes};
 use crate::sim::metrics::{Accumulator, RunMetrics};
+use crate::sim::robot::{changes_robot, instance_model};
 use crate::sim::{finish, Clock, Scratch, Setup, SimModel, SimState};
 use crate::sweep::instance::Instance;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -314,7 +315,17 @@ pub fn run(
             results[index] = Some(RunMetrics::invalid(reason));
             continue;
         }
-        keyed.push((shared, instance.controller as u8, index));
+        // An instance with its own mass properties may change the structure (a tilted base
+        // inertia is no longer diagonal); one whose model is not physical gets its row from
+        // the setup, in whichever group.
+        let own = if changes_robot(&instance.scenario.robot) {
+            instance_model(model, &instance.scenario)
+                .map(|m| structure(&m))
+                .unwrap_or(shared)
+        } else {
+            shared
+        };
+        keyed.push((own, instance.controller as u8, index));
     }
     keyed.sort();
     let mut start = 0;

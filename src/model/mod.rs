@@ -21,6 +21,34 @@ pub const MAX_BODIES: usize = MAX_JOINTS + 1;
 /// Largest number of generalized velocities (6 for the floating base plus the joints).
 pub const MAX_DOF: usize = 6 + MAX_JOINTS;
 
+/// Whether three principal moments of inertia make a physical rigid body: each positive and at
+/// most the sum of the other two (within 1e-9 of their sum, for bodies that are flat).
+pub fn principal_moments_physical(m: [f64; 3]) -> bool {
+    let [a, b, c] = m;
+    let tol = 1e-9 * (a.abs() + b.abs() + c.abs());
+    a.is_finite()
+        && b.is_finite()
+        && c.is_finite()
+        && a > 0.0
+        && b > 0.0
+        && c > 0.0
+        && a + b >= c - tol
+        && b + c >= a - tol
+        && a + c >= b - tol
+}
+
+/// Whether an inertia tensor (symmetric 3 x 3) is physical: positive definite with principal
+/// moments that satisfy the triangle inequality. The principal moments where it is not.
+pub fn inertia_physical(i: &Matrix3<f64>) -> Result<(), [f64; 3]> {
+    let eig = i.symmetric_eigenvalues();
+    let m = [eig[0], eig[1], eig[2]];
+    if principal_moments_physical(m) {
+        Ok(())
+    } else {
+        Err(m)
+    }
+}
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum JointKind {
     Revolute,

@@ -301,10 +301,7 @@ fn parse_inertial(
         g("izz")?,
     );
     let local = Matrix3::new(ixx, ixy, ixz, ixy, iyy, iyz, ixz, iyz, izz);
-    let eig = local.symmetric_eigenvalues();
-    let (a, b, c) = (eig[0], eig[1], eig[2]);
-    let tol = 1e-9 * (a.abs() + b.abs() + c.abs());
-    if a <= 0.0 || b <= 0.0 || c <= 0.0 || a + b < c - tol || b + c < a - tol || a + c < b - tol {
+    if let Err([a, b, c]) = super::inertia_physical(&local) {
         return Err(UrdfError {
             file: file.into(),
             line: Some(il),

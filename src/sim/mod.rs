@@ -9,6 +9,7 @@
 pub mod contact;
 pub mod integrator;
 pub mod metrics;
+pub mod robot;
 pub mod scenario;
 pub mod trace;
 
@@ -234,11 +235,16 @@ impl Setup {
         scenario: &Scenario,
         kind: ControllerKind,
     ) -> Result<Setup, SetupError> {
+        let robot = if robot::changes_robot(&scenario.robot) {
+            Arc::new(robot::instance_model(base_model, scenario)?)
+        } else {
+            base_model.clone()
+        };
         let robot = match (scenario.slider.mass, scenario.slider.force_sensor) {
-            (Some(md), false) if md != base_model.end_effector_mass() => {
-                Arc::new(base_model.with_end_effector_mass(md))
+            (Some(md), false) if md != robot.end_effector_mass() => {
+                Arc::new(robot.with_end_effector_mass(md))
             }
-            _ => base_model.clone(),
+            _ => robot,
         };
         let nr = robot.n_revolute;
         let angles = &scenario.robot.joint_angles_deg;

@@ -4,6 +4,7 @@
 
 use crate::error::{locate_key, InputError, InputErrors};
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 /// Largest number of integration steps of one run.
@@ -92,6 +93,15 @@ pub struct RobotSection {
     pub base_angular_rate_deg_s: [f64; 3],
     /// Replace the base twist by the one that makes the robot's total momentum zero.
     pub zero_momentum: bool,
+    /// The base's mass properties where they differ from the URDF's.
+    pub base: BaseSection,
+    /// Where the arm is mounted on the base.
+    pub mount: MountSection,
+    /// The whole arm.
+    pub arm: ArmSection,
+    /// Changes to single links, keyed by the link's number: "1" is the body that revolute
+    /// joint 1 moves, up to the last revolute link (the slider body is `slider.mass`).
+    pub links: BTreeMap<String, LinkSection>,
 }
 
 impl Default for RobotSection {
@@ -103,6 +113,84 @@ impl Default for RobotSection {
             base_velocity: [0.0; 3],
             base_angular_rate_deg_s: [0.0; 3],
             zero_momentum: false,
+            base: BaseSection::default(),
+            mount: MountSection::default(),
+            arm: ArmSection::default(),
+            links: BTreeMap::new(),
+        }
+    }
+}
+
+/// The base (satellite) mass properties; each absent value is the URDF's.
+#[derive(Clone, Debug, Default, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct BaseSection {
+    /// Mass [kg].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mass: Option<f64>,
+    /// Principal moments of inertia about the base's centre of mass, along the base axes
+    /// [kg m^2] (any subset; the others are the URDF's, whose base inertia must then be
+    /// diagonal).
+    pub inertia: PrincipalInertia,
+    /// A rotation of the principal axes away from the base axes (rotation vector) [deg]: with
+    /// dispersed principal moments, a dispersion that stays physical by construction.
+    pub inertia_tilt_deg: [f64; 3],
+}
+
+/// Three principal moments of inertia, each optional [kg m^2].
+#[derive(Clone, Debug, Default, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct PrincipalInertia {
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub x: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub y: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub z: Option<f64>,
+}
+
+/// The arm's mount on the base.
+#[derive(Clone, Debug, Default, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct MountSection {
+    /// Offset of the mount point (joint 1's origin) from the URDF's, in the base frame [m].
+    pub offset: [f64; 3],
+}
+
+/// The whole arm.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct ArmSection {
+    /// Factor on the mass and the inertia of every revolute link (the same shapes, denser or
+    /// lighter), applied after the single links' changes.
+    pub mass_scale: f64,
+}
+
+impl Default for ArmSection {
+    fn default() -> Self {
+        ArmSection { mass_scale: 1.0 }
+    }
+}
+
+/// One link's mass properties.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct LinkSection {
+    /// Mass [kg]; absent: the URDF's.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mass: Option<f64>,
+    /// Factor on the inertia about the centre of mass.
+    pub inertia_scale: f64,
+    /// Offset of the centre of mass from the URDF's, in the link frame [m].
+    pub com_offset: [f64; 3],
+}
+
+impl Default for LinkSection {
+    fn default() -> Self {
+        LinkSection {
+            mass: None,
+            inertia_scale: 1.0,
+            com_offset: [0.0; 3],
         }
     }
 }
@@ -445,6 +533,82 @@ impl Scenario {
                 s.robot.joint_rates_deg_s.len()
             ),
         );
+        let r = &s.robot;
+        if let Some(m) = r.base.mass {
+            check(
+                positive(m),
+                "robot.base.mass",
+                format!("expected a positive mass in kg, got {m}"),
+            );
+        }
+        let moments = [
+            ("x", r.base.inertia.x),
+            ("y", r.base.inertia.y),
+            ("z", r.base.inertia.z),
+        ];
+        for (axis, value) in moments {
+            if let Some(i) = value {
+                check(
+                    positive(i),
+                    &format!("robot.base.inertia.{axis}"),
+                    format!("expected a positive moment of inertia in kg m^2, got {i}"),
+                );
+            }
+        }
+        if let (Some(x), Some(y), Some(z)) = (r.base.inertia.x, r.base.inertia.y, r.base.inertia.z)
+        {
+            check(
+                crate::model::principal_moments_physical([x, y, z]),
+                "robot.base.inertia",
+                format!(
+                    "the principal moments {x}, {y}, {z} break the triangle inequality (each must be at most the sum of the other two)"
+                ),
+            );
+        }
+        check(
+            r.base.inertia_tilt_deg.iter().all(|x| x.is_finite()),
+            "robot.base.inertia_tilt_deg",
+            "expected a finite rotation vector in degrees".into(),
+        );
+        check(
+            r.mount.offset.iter().all(|x| x.is_finite()),
+            "robot.mount.offset",
+            "expected a finite offset in m".into(),
+        );
+        check(
+            positive(r.arm.mass_scale),
+            "robot.arm.mass_scale",
+            format!("expected a positive factor, got {}", r.arm.mass_scale),
+        );
+        for (key, link) in &r.links {
+            let at = |field: &str| format!("robot.links.{key}.{field}");
+            let number = key.parse::<usize>().ok();
+            check(
+                number.is_some_and(|k| (1..=crate::model::MAX_REVOLUTE).contains(&k)),
+                &format!("robot.links.{key}"),
+                format!(
+                    "expected a link number from 1 to {}, got `{key}`",
+                    crate::model::MAX_REVOLUTE
+                ),
+            );
+            if let Some(m) = link.mass {
+                check(
+                    positive(m),
+                    &at("mass"),
+                    format!("expected a positive mass in kg, got {m}"),
+                );
+            }
+            check(
+                positive(link.inertia_scale),
+                &at("inertia_scale"),
+                format!("expected a positive factor, got {}", link.inertia_scale),
+            );
+            check(
+                link.com_offset.iter().all(|x| x.is_finite()),
+                &at("com_offset"),
+                "expected a finite offset in m".into(),
+            );
+        }
         check(
             positive(s.target.mass),
             "target.mass",

@@ -399,6 +399,8 @@ pub struct ModelFacts {
     pub n_revolute: usize,
     /// The metric columns a heatmap may name.
     pub metrics: Vec<String>,
+    /// The model itself, whose mass properties fill those the base scenario leaves open.
+    pub model: Option<std::sync::Arc<crate::model::RobotModel>>,
 }
 
 /// How a sweep config learns about its robot model: called with the base scenario and where
@@ -661,6 +663,11 @@ impl SweepConfig {
                 None
             }
         };
+        // The URDF's mass properties where the scenario leaves them open, so that they are
+        // nominal values like any other (relative dispersions, the resolved scenario).
+        if let Some(m) = facts.as_ref().and_then(|f| f.model.as_ref()) {
+            crate::sim::robot::fill_from_model(&mut base.robot, m);
+        }
         // A parameter's domain, and a joint angle's joint against the model.
         let check_parameter =
             |p: &params::Parameter, errors: &mut Vec<InputError>, at: Option<usize>, key: &str| {

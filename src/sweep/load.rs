@@ -33,6 +33,7 @@ pub fn model_facts(scenario: &Scenario, asked: &Source) -> Result<ModelFacts, In
     Ok(ModelFacts {
         n_revolute: model.n_revolute,
         metrics: metric_columns(model.n_revolute),
+        model: Some(std::sync::Arc::new(model)),
     })
 }
 

@@ -97,6 +97,64 @@ macro_rules! joint_angle {
     };
 }
 
+/// A base principal moment of inertia (NaN where the URDF's).
+macro_rules! base_inertia {
+    ($path:literal, $axis:ident) => {
+        Parameter {
+            path: $path,
+            unit: "kg m^2",
+            domain: Domain::Positive,
+            get: |s| s.robot.base.inertia.$axis.unwrap_or(f64::NAN),
+            set: |s, v| s.robot.base.inertia.$axis = Some(v),
+        }
+    };
+}
+
+/// The mass of link `$k` (NaN where the URDF's).
+macro_rules! link_mass {
+    ($k:literal, $path:literal) => {
+        Parameter {
+            path: $path,
+            unit: "kg",
+            domain: Domain::Positive,
+            get: |s| {
+                s.robot
+                    .links
+                    .get($k)
+                    .and_then(|l| l.mass)
+                    .unwrap_or(f64::NAN)
+            },
+            set: |s, v| s.robot.links.entry($k.into()).or_default().mass = Some(v),
+        }
+    };
+}
+
+/// The factor on link `$k`'s inertia.
+macro_rules! link_inertia_scale {
+    ($k:literal, $path:literal) => {
+        Parameter {
+            path: $path,
+            unit: "",
+            domain: Domain::Positive,
+            get: |s| s.robot.links.get($k).map_or(1.0, |l| l.inertia_scale),
+            set: |s, v| s.robot.links.entry($k.into()).or_default().inertia_scale = v,
+        }
+    };
+}
+
+/// One component of link `$k`'s centre-of-mass offset.
+macro_rules! link_com {
+    ($k:literal, $path:literal, $i:literal) => {
+        Parameter {
+            path: $path,
+            unit: "m",
+            domain: Domain::Finite,
+            get: |s| s.robot.links.get($k).map_or(0.0, |l| l.com_offset[$i]),
+            set: |s, v| s.robot.links.entry($k.into()).or_default().com_offset[$i] = v,
+        }
+    };
+}
+
 /// Every sweepable parameter. The controller kind is swept separately (`sweep.controllers`).
 pub static PARAMETERS: &[Parameter] = &[
     scalar!("slider.stiffness", "N/m", NonNegative, slider.stiffness),
@@ -198,6 +256,83 @@ pub static PARAMETERS: &[Parameter] = &[
     joint_angle!("robot.joint_angle.7", 6),
     joint_angle!("robot.joint_angle.8", 7),
     joint_angle!("robot.joint_angle.9", 8),
+    Parameter {
+        path: "robot.base.mass",
+        unit: "kg",
+        domain: Domain::Positive,
+        get: |s| s.robot.base.mass.unwrap_or(f64::NAN),
+        set: |s, v| s.robot.base.mass = Some(v),
+    },
+    base_inertia!("robot.base.inertia.x", x),
+    base_inertia!("robot.base.inertia.y", y),
+    base_inertia!("robot.base.inertia.z", z),
+    component!(
+        "robot.base.inertia_tilt.x",
+        "deg",
+        Finite,
+        robot.base.inertia_tilt_deg[0]
+    ),
+    component!(
+        "robot.base.inertia_tilt.y",
+        "deg",
+        Finite,
+        robot.base.inertia_tilt_deg[1]
+    ),
+    component!(
+        "robot.base.inertia_tilt.z",
+        "deg",
+        Finite,
+        robot.base.inertia_tilt_deg[2]
+    ),
+    component!("robot.mount.x", "m", Finite, robot.mount.offset[0]),
+    component!("robot.mount.y", "m", Finite, robot.mount.offset[1]),
+    component!("robot.mount.z", "m", Finite, robot.mount.offset[2]),
+    scalar!("robot.arm.mass_scale", "", Positive, robot.arm.mass_scale),
+    link_mass!("1", "robot.link1.mass"),
+    link_inertia_scale!("1", "robot.link1.inertia_scale"),
+    link_com!("1", "robot.link1.com.x", 0),
+    link_com!("1", "robot.link1.com.y", 1),
+    link_com!("1", "robot.link1.com.z", 2),
+    link_mass!("2", "robot.link2.mass"),
+    link_inertia_scale!("2", "robot.link2.inertia_scale"),
+    link_com!("2", "robot.link2.com.x", 0),
+    link_com!("2", "robot.link2.com.y", 1),
+    link_com!("2", "robot.link2.com.z", 2),
+    link_mass!("3", "robot.link3.mass"),
+    link_inertia_scale!("3", "robot.link3.inertia_scale"),
+    link_com!("3", "robot.link3.com.x", 0),
+    link_com!("3", "robot.link3.com.y", 1),
+    link_com!("3", "robot.link3.com.z", 2),
+    link_mass!("4", "robot.link4.mass"),
+    link_inertia_scale!("4", "robot.link4.inertia_scale"),
+    link_com!("4", "robot.link4.com.x", 0),
+    link_com!("4", "robot.link4.com.y", 1),
+    link_com!("4", "robot.link4.com.z", 2),
+    link_mass!("5", "robot.link5.mass"),
+    link_inertia_scale!("5", "robot.link5.inertia_scale"),
+    link_com!("5", "robot.link5.com.x", 0),
+    link_com!("5", "robot.link5.com.y", 1),
+    link_com!("5", "robot.link5.com.z", 2),
+    link_mass!("6", "robot.link6.mass"),
+    link_inertia_scale!("6", "robot.link6.inertia_scale"),
+    link_com!("6", "robot.link6.com.x", 0),
+    link_com!("6", "robot.link6.com.y", 1),
+    link_com!("6", "robot.link6.com.z", 2),
+    link_mass!("7", "robot.link7.mass"),
+    link_inertia_scale!("7", "robot.link7.inertia_scale"),
+    link_com!("7", "robot.link7.com.x", 0),
+    link_com!("7", "robot.link7.com.y", 1),
+    link_com!("7", "robot.link7.com.z", 2),
+    link_mass!("8", "robot.link8.mass"),
+    link_inertia_scale!("8", "robot.link8.inertia_scale"),
+    link_com!("8", "robot.link8.com.x", 0),
+    link_com!("8", "robot.link8.com.y", 1),
+    link_com!("8", "robot.link8.com.z", 2),
+    link_mass!("9", "robot.link9.mass"),
+    link_inertia_scale!("9", "robot.link9.inertia_scale"),
+    link_com!("9", "robot.link9.com.x", 0),
+    link_com!("9", "robot.link9.com.y", 1),
+    link_com!("9", "robot.link9.com.z", 2),
 ];
 
 /// The parameter at `path`.
@@ -229,9 +364,14 @@ pub fn inert_under(path: &str) -> (&'static [ControllerKind], &'static str) {
     }
 }
 
-/// The 1-based joint index of a `robot.joint_angle.K` parameter.
+/// The 1-based joint index of a `robot.joint_angle.K` or `robot.linkK.*` parameter (a link is
+/// the body its revolute joint moves).
 pub fn joint_index(path: &str) -> Option<usize> {
-    path.strip_prefix("robot.joint_angle.")?.parse().ok()
+    if let Some(k) = path.strip_prefix("robot.joint_angle.") {
+        return k.parse().ok();
+    }
+    let rest = path.strip_prefix("robot.link")?;
+    rest.split('.').next()?.parse().ok()
 }
 
 /// Every path, for error messages.

@@ -295,6 +295,29 @@ pub fn pack(base: &RobotModel, sim: &Simulation) -> Result<Packed, PackError> {
             "the instance's robot model differs from the backend's".into(),
         ));
     }
+    // The kernel reads one shared model buffer; an instance whose robot differs from it (other
+    // than in the slider body's mass properties, which come per instance) runs on the CPU.
+    let same_body = |a: &crate::model::Body, b: &crate::model::Body| {
+        a.mass == b.mass && a.com == b.com && a.inertia_com == b.inertia_com
+    };
+    let slider_index = model.slider();
+    let differs = !same_body(&model.base, &base.base)
+        || model.joints.iter().zip(&base.joints).any(|(a, b)| {
+            a.placement_translation != b.placement_translation
+                || a.placement_rotation != b.placement_rotation
+                || a.axis != b.axis
+        })
+        || model
+            .bodies
+            .iter()
+            .zip(&base.bodies)
+            .enumerate()
+            .any(|(k, (a, b))| k != slider_index && !same_body(a, b));
+    if differs {
+        return Err(PackError(
+            "its robot's mass properties or mount differ from the shared model's, which this kernel does not take per instance".into(),
+        ));
+    }
     if model.n_revolute > MAX_REVOLUTE || model.slider() + 1 != model.n_joints() {
         return Err(PackError(format!(
             "the GPU kernel supports up to {MAX_REVOLUTE} revolute joints and one slider"
