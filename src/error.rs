@@ -94,9 +94,31 @@ pub fn line_column(text: &str, offset: usize) -> (usize, usize) {
     (line, column)
 }
 
-/// Where dotted key `key` (e.g. `target.mass`) is written in TOML `text`: the line and column of
-/// the key, or of its table header where the key itself is absent.
+/// Where dotted key `key` (e.g. `target.mass`, or `schedule[1].ramp` inside the second
+/// `[[schedule]]` entry) is written in TOML `text`: the line and column of the key, or of its
+/// table header where the key itself is absent.
 pub fn locate_key(text: &str, key: &str) -> Option<(usize, usize)> {
+    if let Some((name, rest)) = key.split_once('[') {
+        let (index, leaf) = rest.split_once("].")?;
+        let index: usize = index.parse().ok()?;
+        let header = format!("[[{name}]]");
+        let start = text
+            .lines()
+            .enumerate()
+            .filter(|(_, l)| l.trim() == header)
+            .nth(index)?
+            .0;
+        for (i, raw) in text.lines().enumerate().skip(start + 1) {
+            let line = raw.trim();
+            if line.starts_with('[') {
+                break;
+            }
+            if line.split_once('=').is_some_and(|(k, _)| k.trim() == leaf) {
+                return Some((i + 1, raw.find(leaf).unwrap_or(0) + 1));
+            }
+        }
+        return Some((start + 1, 1));
+    }
     let (table, leaf) = match key.rsplit_once('.') {
         Some((t, l)) => (t, l),
         None => ("", key),

@@ -59,7 +59,12 @@ pub fn run_one(model: &Arc<RobotModel>, instance: &Instance) -> RunMetrics {
     if let Some(reason) = instance.invalid_reason() {
         return invalid(reason);
     }
-    match Simulation::new(model, &instance.scenario, instance.controller) {
+    match Simulation::with_seed(
+        model,
+        &instance.scenario,
+        instance.controller,
+        instance.seed,
+    ) {
         Ok(mut sim) => sim.run(None),
         Err(e) => invalid(format!("{}: {}", e.key, e.message)),
     }

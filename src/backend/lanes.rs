@@ -138,7 +138,12 @@ impl Work<'_> {
             let k = self.next.fetch_add(1, Ordering::Relaxed);
             let &index = self.order.get(k)?;
             let instance = &self.instances[index];
-            match Setup::new(self.model, &instance.scenario, instance.controller) {
+            match Setup::with_seed(
+                self.model,
+                &instance.scenario,
+                instance.controller,
+                instance.seed,
+            ) {
                 Ok(setup) => return Some((index, setup)),
                 Err(e) => self.store(
                     index,

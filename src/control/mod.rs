@@ -9,6 +9,7 @@
 pub mod model_based;
 pub mod passive;
 pub mod prismatic;
+pub mod schedule;
 pub mod trajectory;
 
 use crate::dynamics::jacobian::{generalized_jacobian, point_jacobian, ArmMatrix, PointJacobian};
@@ -91,6 +92,8 @@ pub struct ControlParams<S: Real = f64> {
     pub has_force_sensor: S,
     /// m_s / Md where it does.
     pub sensor_ratio: S,
+    /// The scenario's Md [kg] (m_s without one), which `sensor_ratio` refers to.
+    pub initial_virtual_mass: S,
     // Controller "model_based".
     /// Md^-1 in I.
     pub inverse_mass: Matrix6<S>,
@@ -98,6 +101,8 @@ pub struct ControlParams<S: Real = f64> {
     pub damping: Matrix6<S>,
     /// E in I.
     pub stiffness: Matrix6<S>,
+    /// The scenario's scale factors on Md, D, E, which the matrices above include.
+    pub initial_scales: [S; 3],
     /// K_n [N m s/rad].
     pub nullspace_damping: S,
     /// Control period [s], for the backward difference of J_D.
@@ -116,9 +121,11 @@ crate::impl_lanewise!(ControlParams {
         slider_damping,
         has_force_sensor,
         sensor_ratio,
+        initial_virtual_mass,
         inverse_mass,
         damping,
         stiffness,
+        initial_scales,
         nullspace_damping,
         period,
     ],
@@ -160,12 +167,14 @@ impl ControlParams<f64> {
             slider_damping: s.damping,
             has_force_sensor: flag(sensor_ratio.is_some()),
             sensor_ratio: sensor_ratio.unwrap_or(1.0),
+            initial_virtual_mass: s.mass.unwrap_or(end_effector_mass),
             inverse_mass: rotate_diagonal(&trajectory.frame, &inv_mass),
             damping: rotate_diagonal(&trajectory.frame, &mb.damping.map(|d| d * mb.damping_scale)),
             stiffness: rotate_diagonal(
                 &trajectory.frame,
                 &mb.stiffness.map(|e| e * mb.stiffness_scale),
             ),
+            initial_scales: [mb.mass_scale, mb.damping_scale, mb.stiffness_scale],
             nullspace_damping: mb.nullspace_damping,
             period: scenario.control.period.unwrap_or(scenario.integrator.dt),
         }
@@ -417,6 +426,8 @@ pub struct ControlInput<'a, S: Real = f64> {
     pub reduction: &'a BaseReduction<S>,
     /// The damped pseudo-inverse of `jacobians.gjm`.
     pub pinv: &'a DampedPseudoInverse<S>,
+    /// The impedance parameters the schedule puts in force now.
+    pub gains: &'a schedule::Gains<S>,
 }
 
 /// The point whose GJM the controllers use: W, the EE point with the slider at its rest

@@ -9,8 +9,8 @@
 //! backward difference of J_D over one control period (zero at the first update).
 
 use super::{
-    pose_error, times, transpose_times, Command, ControlInput, ControlParams, ControllerMemory,
-    Trajectory,
+    pose_error, schedule, times, transpose_times, Command, ControlInput, ControlParams,
+    ControllerMemory, Trajectory,
 };
 use crate::dynamics::kinematics::ee_point;
 use crate::dynamics::spatial::{mat6_vec, select6, zero6};
@@ -71,9 +71,16 @@ pub fn command<S: Real>(
         z,
     );
     let f_int = input.sensors.ee_wrench;
-    let impedance =
-        mat6_vec(&params.stiffness, &e) + mat6_vec(&params.damping, &(xd0 - xd)) + f_int;
-    let a_d = xdd0 + mat6_vec(&params.inverse_mass, &impedance);
+    // The schedule's scale factors relative to the scenario's (exactly 1 without a schedule).
+    let gains = input.gains;
+    let initial = &params.initial_scales;
+    let stiffness_factor = gains.value[schedule::STIFFNESS_SCALE] / initial[2];
+    let damping_factor = gains.value[schedule::DAMPING_SCALE] / initial[1];
+    let inverse_mass_factor = initial[0] / gains.value[schedule::MASS_SCALE];
+    let impedance = mat6_vec(&params.stiffness, &e) * stiffness_factor
+        + mat6_vec(&params.damping, &(xd0 - xd)) * damping_factor
+        + f_int;
+    let a_d = xdd0 + mat6_vec(&params.inverse_mass, &impedance) * inverse_mass_factor;
 
     // G = Jdot_D thetad by a backward difference over one control period.
     let prev = memory.previous_gjm;

@@ -5,10 +5,14 @@
 //!   tau_r = G_thetad (J_W+ G_ee e_W - thetad)       (the -G_thetad thetad part implicit)
 //!   u     = -E (lambda - lambda0) - D (lambdad - lambdad0)   (the -D lambdad part implicit)
 //!
+//! E, D, lambda0 (and Md) are those the impedance schedule puts in force (constant without one).
+//!
 //! With the axial-force-sensor option, a virtual mass Md != m_s:
-//!   u = (m_s / Md) (-E lambda - D lambdad + F_ax) - F_ax.
+//!   u = (m_s / Md) (-E (lambda - lambda0) - D (lambdad - lambdad0) + F_ax) - F_ax.
 
-use super::{control_point, pose_error, Command, ControlInput, ControlParams, Trajectory};
+use super::{
+    control_point, pose_error, schedule, Command, ControlInput, ControlParams, Trajectory,
+};
 use crate::dynamics::spatial::select6;
 use crate::real::Real;
 use nalgebra::Vector6;
@@ -55,14 +59,19 @@ pub fn command<S: Real>(
         command.explicit[k] = params.joint_gain * thetad_cmd[k];
         command.damping[k] = params.joint_gain;
     }
-    // Slider impedance about lambda0 = 0, lambdad0 = 0.
-    let position_only = -params.slider_stiffness * lambda;
-    let ratio = params.sensor_ratio;
+    // Slider impedance about the scheduled setpoint lambda0 (0 without a schedule) with its
+    // rate lambdad0; the -D lambdad part is implicit. Where an axial force sensor realises a
+    // virtual mass Md, its ratio m_s / Md follows a scheduled Md.
+    let gains = input.gains;
+    let stiffness = gains.value[schedule::STIFFNESS];
+    let damping = gains.value[schedule::DAMPING];
+    let position_only =
+        -stiffness * (lambda - gains.value[schedule::SETPOINT]) + damping * gains.setpoint_rate;
+    let ratio = params.sensor_ratio * (params.initial_virtual_mass / gains.value[schedule::MASS]);
     let f_ax = input.sensors.slider_axial_force;
-    let with_sensor = ratio * (-params.slider_stiffness * lambda + f_ax) - f_ax;
+    let with_sensor = ratio * (position_only + f_ax) - f_ax;
     let sensor = params.has_force_sensor.gt(S::splat(0.5));
     command.explicit[slider] = S::select(sensor, with_sensor, position_only);
-    command.damping[slider] =
-        S::select(sensor, ratio * params.slider_damping, params.slider_damping);
+    command.damping[slider] = S::select(sensor, ratio * damping, damping);
     command
 }

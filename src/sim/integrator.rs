@@ -9,7 +9,9 @@
 
 use super::contact::{sphere_sphere, Contact, Sphere};
 use super::metrics::{Accumulator, Status, StepValues};
-use super::{Clock, Scratch, SimModel, SimState};
+use super::noise::NoiseStream;
+use super::{capture, sensors, Clock, Scratch, SimModel, SimState};
+use crate::control::schedule::{self, Gains};
 use crate::control::{self, control_point, Command, ControlInput, DampedPseudoInverse, Sensors};
 use crate::dynamics::reduction::reduce_base;
 use crate::dynamics::spatial::{mat_vec, norm3, select3, zero3, Force, Quat, Vec3Ops};
@@ -41,18 +43,36 @@ pub struct StepLanes<S: Real> {
     pub control_due: S::Mask,
     /// Lanes whose GJM condition check is due.
     pub condition_due: S::Mask,
+    /// Per lane: the noise key (instance seed, control update index) of this step.
+    pub noise_keys: [(u64, u64); MAX_LANES],
 }
+
+/// Most lanes of a group.
+pub const MAX_LANES: usize = 8;
 
 impl<S: Real> StepLanes<S> {
     /// From one clock per lane (time = step index x dt, as `f64` computes it).
     #[inline(always)]
     pub fn from_clocks(clocks: &[Clock], dt: S) -> Self {
+        let mut noise_keys = [(0, 0); MAX_LANES];
+        for (key, c) in noise_keys.iter_mut().zip(clocks) {
+            *key = (c.noise_seed, c.step_index / c.control_every.max(1));
+        }
         StepLanes {
             active: S::Mask::from_fn(|i| !clocks[i].finished()),
             time: S::from_fn(|i| clocks[i].step_index as f64 * dt.lane(i)),
             control_due: S::Mask::from_fn(|i| clocks[i].control_due()),
             condition_due: S::Mask::from_fn(|i| clocks[i].condition_due()),
+            noise_keys,
         }
+    }
+
+    /// Each lane's standard normal of noise channel `channel` at this step's control update.
+    pub fn normal(&self, channel: u32) -> S {
+        S::from_fn(|i| {
+            let (seed, update) = self.noise_keys[i];
+            NoiseStream::new(seed, channel, update).normal()
+        })
     }
 }
 
@@ -195,6 +215,8 @@ pub fn step<S: Real>(
     let contact = contact(model, state, data);
     let mut tau = [zero; MAX_DOF];
     let ee = kinematics::ee_point(mech, data);
+    let ee_twist = data.twist[ee_body];
+    let ee_velocity = ee_twist.point_velocity(&ee);
     let contact_on_ee = select3(contact.active, &-contact.force_on_target, &zero3());
     if contact.active.any() {
         rnea::add_wrench(
@@ -208,7 +230,36 @@ pub fn step<S: Real>(
     if !(probe.x.is_zero() && probe.y.is_zero() && probe.z.is_zero()) {
         rnea::add_wrench(data, ee_body, &Force::at_point(&probe, &ee), &mut tau);
     }
-    let force_on_ee = contact_on_ee + probe;
+    let mut force_on_ee = contact_on_ee + probe;
+
+    // Capture: the hold, the capture, and the grasp's spring-damper (internal: equal and
+    // opposite at the EE centre and the grasped target point).
+    let capture_on = model.capture.enabled.gt(S::splat(0.5));
+    let mut grasp = zero3();
+    let mut grasp_point = ee;
+    if capture_on.any() {
+        let target = &state.target;
+        let relative = target.velocity - ee_velocity;
+        let events = capture::update(
+            &model.capture,
+            &mut state.capture,
+            t,
+            &contact,
+            &ee,
+            target,
+            &relative,
+            active.and(capture_on),
+        );
+        metrics.observe_separation(events.broke, events.normal_speed);
+        let (force, point, on) =
+            capture::grasp_force(&model.capture, &state.capture, &ee, &ee_velocity, target);
+        if on.any() {
+            rnea::add_wrench(data, ee_body, &Force::at_point(&force, &ee), &mut tau);
+            force_on_ee += force;
+            grasp = force;
+            grasp_point = point;
+        }
+    }
 
     // Slider end stops, beyond the stroke limits only (the locked slider has none).
     let locked = model.control.model_based_mask();
@@ -227,57 +278,143 @@ pub fn step<S: Real>(
     let stopping = above.or(below).and(locked.not());
     tau[6 + slider] = S::select(stopping, tau[6 + slider] + stop_force, tau[6 + slider]);
 
+    // The schedule: phases due at this step's start, and the parameters in force.
+    let sched = &model.schedule;
+    if sched.active.gt(S::splat(0.5)).any() {
+        schedule::advance(
+            sched,
+            &mut state.schedule,
+            t,
+            -contact.penetration,
+            state.capture.captured.gt(S::splat(0.5)),
+            state.capture.time,
+            active,
+        );
+    }
+    let gains: Gains<S> = schedule::gains_at(sched, &state.schedule, t);
+
     // Control (zero-order hold over each lane's control period).
     let passive = model.control.passive_mask();
     let control_update = lanes.control_due.and(active);
     let check = lanes.condition_due.and(active);
     let controlled = control_update.and(passive.not());
-    let jacobians = &mut scratch.jacobians;
+    let sensing = model.sensors.on.gt(S::splat(0.5)).and(controlled);
     S::mark("jacobians");
-    if controlled.or(check).any() {
+    // The true GJM for the condition check, and for the controllers where they see the true
+    // state; where they see a measured one, its own kinematics below.
+    if check.or(controlled.and(sensing.not())).any() {
         let point = control_point(mech, data, robot);
-        jacobians.compute(mech, data, &scratch.reduction, &point);
+        scratch
+            .jacobians
+            .compute(mech, data, &scratch.reduction, &point);
     }
     S::mark("controller");
     if controlled.any() {
         let moment = (contact.point - ee).cross3(&contact_on_ee);
-        let sensors = Sensors {
-            time: t,
-            ee_wrench: Vector6::new(
-                force_on_ee.x,
-                force_on_ee.y,
-                force_on_ee.z,
-                moment.x,
-                moment.y,
-                moment.z,
-            ),
-            slider_axial_force: force_on_ee.dot3(&data.joint_axis[slider]),
+        let true_wrench = Vector6::new(
+            force_on_ee.x,
+            force_on_ee.y,
+            force_on_ee.z,
+            moment.x,
+            moment.y,
+            moment.z,
+        );
+        // What the controllers see: the true state, or the sensors' measurement of it with
+        // its own kinematics, mass matrix and bias.
+        let mut wrench = true_wrench;
+        let mut seen = *robot;
+        if sensing.any() {
+            let m = sensors::measure(
+                &model.sensors,
+                &mut state.sensors,
+                robot,
+                &true_wrench,
+                nj,
+                slider,
+                sensing,
+                &mut |channel| lanes.normal(channel),
+            );
+            let on = model.sensors.on.gt(S::splat(0.5));
+            seen = m.state;
+            for c in 0..6 {
+                wrench[c] = S::select(on, m.wrench[c], true_wrench[c]);
+            }
+            let md = &mut scratch.measured;
+            kinematics::forward_kinematics(mech, md, &seen);
+            kinematics::velocities(mech, md, &seen);
+            crba(mech, md);
+            reduce_base(mech, md, &mut scratch.measured_reduction);
+            rnea::bias_forces(mech, md, &seen.velocity);
+            let point = control_point(mech, md, &seen);
+            scratch
+                .measured_jacobians
+                .compute(mech, md, &scratch.measured_reduction, &point);
+        }
+        let (cdata, creduction, cjacobians) = if sensing.any() {
+            (
+                &scratch.measured,
+                &scratch.measured_reduction,
+                &scratch.measured_jacobians,
+            )
+        } else {
+            (&scratch.data, &scratch.reduction, &scratch.jacobians)
         };
-        let pinv = DampedPseudoInverse::new(&jacobians.gjm, nr, model.control.dls_damping);
+        let force = Vector3::new(wrench[0], wrench[1], wrench[2]);
+        let sensed = Sensors {
+            time: t,
+            ee_wrench: wrench,
+            slider_axial_force: force.dot3(&cdata.joint_axis[slider]),
+        };
+        let pinv = DampedPseudoInverse::new(&cjacobians.gjm, nr, model.control.dls_damping);
         let input = ControlInput {
             model: mech,
-            data,
-            state: robot,
-            sensors,
-            jacobians,
-            reduction: &scratch.reduction,
+            data: cdata,
+            state: &seen,
+            sensors: sensed,
+            jacobians: cjacobians,
+            reduction: creduction,
             pinv: &pinv,
+            gains: &gains,
         };
         let memory = &mut state.controller;
-        let fresh = control::command(
+        let mut fresh = control::command(
             &model.control,
             &model.trajectory,
             &input,
             memory,
             controlled,
         );
-        memory.command = Command::select(controlled, &fresh, &memory.command);
+        // Measured rates: the noise of `noisy` rates enters explicitly (the true part stays
+        // implicit); `difference` rates are explicit altogether.
+        if sensing.any() {
+            let half = S::splat(0.5);
+            let noisy = model.sensors.noisy_rates.gt(half);
+            let difference = model.sensors.difference_rates.gt(half);
+            for j in 0..nj {
+                let c = fresh.damping[j];
+                let measured = seen.velocity[6 + j];
+                let noise = measured - robot.velocity[6 + j];
+                fresh.explicit[j] = S::select(
+                    difference,
+                    fresh.explicit[j] - c * measured,
+                    S::select(noisy, fresh.explicit[j] - c * noise, fresh.explicit[j]),
+                );
+                fresh.damping[j] = S::select(difference, zero, c);
+            }
+        }
+        // The computation delay.
+        let due = if model.actuators.delay.gt(zero).any() {
+            state.delay.push(&fresh, controlled, model.actuators.delay)
+        } else {
+            fresh
+        };
+        memory.command = Command::select(controlled, &due, &memory.command);
     }
     S::mark("condition number");
     let mut condition_number = zero;
     let mut singular = no;
     if check.any() {
-        condition_number = jacobians.condition_number(nr);
+        condition_number = scratch.jacobians.condition_number(nr);
         metrics.observe_condition(condition_number, check);
         let bad = condition_number
             .gt(model.limits.max_condition_number)
@@ -286,48 +423,87 @@ pub fn step<S: Real>(
     }
     let proceed = active.and(singular.not());
 
-    // Implicit solve: (M + dt C) a = tau_ext + u_explicit - b - C v, on the whole system; a
-    // locked slider's row and column are those of the identity with a zero right-hand side,
-    // which gives exactly the solution of the system without it.
     S::mark("implicit solve");
     // Implicit solve: (M + dt C) a = tau_ext + u_explicit - b - C v, through the reduction of
     // M onto the joints: (S + dt C) a_q = r_q - X^T r_b, a_b = Mbb^-1 r_b - X a_q. A locked
     // slider's row and column of S + dt C are those of the identity with a zero right-hand
     // side, which gives exactly the solution of the system without it.
+    let data = &scratch.data;
     let v = robot.velocity;
     let red = &scratch.reduction;
     let command = &state.controller.command;
+    let mut explicit = command.explicit;
+    let mut damping = command.damping;
     let mut r_base = [zero; 6];
     for k in 0..6 {
         r_base[k] = tau[k] - data.bias[k];
     }
-    let mut a_joint = [zero; MAX_JOINTS];
-    let system = &mut scratch.system;
-    for j in 0..nj {
-        let c = command.damping[j];
-        let mut r = tau[6 + j] - data.bias[6 + j];
-        r += command.explicit[j] - c * v[6 + j];
-        for k in 0..6 {
-            r -= red.coupling[k][j] * r_base[k];
+    let solve = |explicit: &[S; MAX_JOINTS],
+                 damping: &[S; MAX_JOINTS],
+                 system: &mut [[S; MAX_JOINTS]; MAX_JOINTS]| {
+        let mut a_joint = [zero; MAX_JOINTS];
+        for j in 0..nj {
+            let c = damping[j];
+            let mut r = tau[6 + j] - data.bias[6 + j];
+            r += explicit[j] - c * v[6 + j];
+            for k in 0..6 {
+                r -= red.coupling[k][j] * r_base[k];
+            }
+            a_joint[j] = r;
+            system[j][..=j].copy_from_slice(&red.schur[j][..=j]);
+            system[j][j] += dt * c;
         }
-        a_joint[j] = r;
-        system[j][..=j].copy_from_slice(&red.schur[j][..=j]);
-        system[j][j] += dt * c;
+        if locked.any() {
+            for k in 0..slider {
+                system[slider][k] = S::select(locked, zero, system[slider][k]);
+            }
+            for k in slider + 1..nj {
+                system[k][slider] = S::select(locked, zero, system[k][slider]);
+            }
+            system[slider][slider] = S::select(locked, S::one(), system[slider][slider]);
+            a_joint[slider] = S::select(locked, zero, a_joint[slider]);
+        }
+        let positive_definite = linalg::cholesky(system, nj);
+        linalg::cholesky_solve(system, nj, &mut a_joint);
+        (a_joint, positive_definite)
+    };
+    let (mut a_joint, mut positive_definite) = solve(&explicit, &damping, &mut scratch.system);
+    // Actuator limits: a joint whose torque in the implicit form passes its limit is held at
+    // the limit with its implicit term dropped, and the system solved again, until none does.
+    let mut saturated = no;
+    if model.actuators.limited.gt(S::splat(0.5)).any() {
+        let limit = &model.actuators.limit;
+        let mut clamped = [no; MAX_JOINTS];
+        for _ in 0..nj {
+            let mut newly = no;
+            for j in 0..nj {
+                let applied = explicit[j] - damping[j] * (v[6 + j] + dt * a_joint[j]);
+                let over = applied
+                    .abs()
+                    .gt(limit[j])
+                    .and(clamped[j].not())
+                    .and(locked.not().or(S::Mask::splat(j != slider)));
+                if !over.any() {
+                    continue;
+                }
+                let held = S::select(applied.lt(zero), -limit[j], limit[j]);
+                explicit[j] = S::select(over, held, explicit[j]);
+                damping[j] = S::select(over, zero, damping[j]);
+                clamped[j] = clamped[j].or(over);
+                newly = newly.or(over);
+            }
+            if !newly.any() {
+                break;
+            }
+            (a_joint, positive_definite) = solve(&explicit, &damping, &mut scratch.system);
+        }
+        for c in clamped.iter().take(nj) {
+            saturated = saturated.or(*c);
+        }
     }
-    if locked.any() {
-        for k in 0..slider {
-            system[slider][k] = S::select(locked, zero, system[slider][k]);
-        }
-        for k in slider + 1..nj {
-            system[k][slider] = S::select(locked, zero, system[k][slider]);
-        }
-        system[slider][slider] = S::select(locked, S::one(), system[slider][slider]);
-        a_joint[slider] = S::select(locked, zero, a_joint[slider]);
-    }
-    let positive_definite = linalg::cholesky(system, nj).and(red.base_positive_definite);
+    let positive_definite = positive_definite.and(red.base_positive_definite);
     let not_positive_definite = proceed.and(positive_definite.not());
     let proceed = proceed.and(positive_definite);
-    linalg::cholesky_solve(system, nj, &mut a_joint);
     red.solve_base(&mut r_base);
     let n = 6 + nj;
     let mut accel = [zero; MAX_DOF];
@@ -358,26 +534,40 @@ pub fn step<S: Real>(
     v_new[6 + slider] = S::select(locked, zero, v_new[6 + slider]);
     let mut applied = [zero; MAX_JOINTS];
     for j in 0..nj {
-        applied[j] = command.explicit[j] - command.damping[j] * v_new[6 + j];
+        applied[j] = explicit[j] - damping[j] * v_new[6 + j];
     }
     applied[slider] = S::select(locked, zero, applied[slider]);
 
     S::mark("integration");
-    // Target: a free rigid sphere (isotropic inertia: no gyroscopic term).
+    // Target: a free rigid sphere (isotropic inertia: no gyroscopic term), pushed by the
+    // contact and pulled by the grasp.
     let target = &mut state.target;
     let body = &model.target;
     let pushed = contact.active;
     let moment = (contact.point - target.position).cross3(&contact.force_on_target);
-    let tv = select3(
+    let mut tv = select3(
         pushed,
         &(target.velocity + contact.force_on_target * (dt / body.mass)),
         &target.velocity,
     );
-    let tw = select3(
+    let mut tw = select3(
         pushed,
         &(target.angular_velocity + moment * (dt / body.inertia)),
         &target.angular_velocity,
     );
+    if capture_on.any() {
+        let held = state
+            .capture
+            .captured
+            .gt(S::splat(0.5))
+            .and(model.capture.grasp.gt(S::splat(0.5)));
+        if held.any() {
+            let pull = -grasp;
+            let twist = (grasp_point - target.position).cross3(&pull);
+            tv = select3(held, &(tv + pull * (dt / body.mass)), &tv);
+            tw = select3(held, &(tw + twist * (dt / body.inertia)), &tw);
+        }
+    }
     target.velocity = tv;
     target.angular_velocity = tw;
     target.position += tv * dt;
@@ -415,6 +605,16 @@ pub fn step<S: Real>(
         slider_position: lambda_new,
         base_rate_deg: base_rate,
     });
+    if capture_on.any() {
+        metrics.observe_capture(
+            norm3(&grasp),
+            base_rate,
+            state.capture.captured.gt(S::splat(0.5)),
+        );
+    }
+    if saturated.any() {
+        metrics.observe_saturation(dt, saturated);
+    }
 
     for (i, kept, metrics_kept) in &saved {
         state.set_lane(*i, kept);

@@ -93,6 +93,25 @@ pub struct RunMetrics {
     pub angular_momentum_drift: f64,
     /// Largest condition number of the controller's GJM seen (sampled).
     pub max_condition_number: f64,
+    /// The target was captured (contact held for the gripper's closing time).
+    pub captured: bool,
+    /// When [s] (NaN: not captured).
+    pub capture_time: f64,
+    /// The largest relative normal speed (v_t - v_e) . n at the start of each break in the
+    /// held contact [m/s] (the rebound; NaN: the contact never broke).
+    pub separation_speed: f64,
+    /// Peak force of the grasp's spring-damper [N].
+    pub peak_grasp_force: f64,
+    /// Peak norm of the base angular rate after the capture [deg/s] (NaN: not captured).
+    pub peak_base_rate_after_capture: f64,
+    /// |v_t - v_e| of the sphere centres at the end [m/s] (NaN: no target).
+    pub final_relative_speed: f64,
+    /// Time with an actuator held at its limit [s].
+    pub saturation_time: f64,
+    /// RMS of the slider force over the time in contact [N] (NaN: no contact).
+    pub slider_force_rms_contact: f64,
+    /// When each phase of the schedule fired [s] (NaN: not).
+    pub phase_time: [f64; crate::sim::scenario::MAX_PHASES],
 }
 
 /// A value of one table cell.
@@ -212,6 +231,37 @@ impl RunMetrics {
             "",
             self.max_condition_number,
         ));
+        c.push(Column {
+            name: "captured".into(),
+            unit: "",
+            value: CellValue::Bool(self.captured),
+        });
+        c.push(f("capture_time_s".into(), "s", self.capture_time));
+        c.push(f(
+            "separation_speed_mps".into(),
+            "m/s",
+            self.separation_speed,
+        ));
+        c.push(f("peak_grasp_force_N".into(), "N", self.peak_grasp_force));
+        c.push(f(
+            "peak_base_rate_after_capture_degps".into(),
+            "deg/s",
+            self.peak_base_rate_after_capture,
+        ));
+        c.push(f(
+            "final_relative_speed_mps".into(),
+            "m/s",
+            self.final_relative_speed,
+        ));
+        c.push(f("saturation_time_s".into(), "s", self.saturation_time));
+        c.push(f(
+            "slider_force_rms_contact_N".into(),
+            "N",
+            self.slider_force_rms_contact,
+        ));
+        for (k, t) in self.phase_time.iter().enumerate() {
+            c.push(f(format!("phase{}_time_s", k + 1), "s", *t));
+        }
         c
     }
 
@@ -247,6 +297,15 @@ impl RunMetrics {
             linear_momentum_drift: 0.0,
             angular_momentum_drift: 0.0,
             max_condition_number: 0.0,
+            captured: false,
+            capture_time: f64::NAN,
+            separation_speed: f64::NAN,
+            peak_grasp_force: 0.0,
+            peak_base_rate_after_capture: f64::NAN,
+            final_relative_speed: f64::NAN,
+            saturation_time: 0.0,
+            slider_force_rms_contact: f64::NAN,
+            phase_time: [f64::NAN; crate::sim::scenario::MAX_PHASES],
         }
     }
 
@@ -296,6 +355,16 @@ pub struct Accumulator<S: Real = f64> {
     pub angular_momentum_drift: S,
     /// Largest GJM condition number seen.
     pub max_condition_number: S,
+    /// Largest separation speed at a break of the held contact [m/s] (NaN: none yet).
+    pub separation_speed: S,
+    /// Peak grasp force [N].
+    pub peak_grasp_force: S,
+    /// Peak base rate after capture [deg/s] (NaN: not captured yet).
+    pub peak_base_rate_after_capture: S,
+    /// Time with an actuator at its limit [s].
+    pub saturation_time: S,
+    /// Sum of the slider force squared over the steps in contact, times dt [N^2 s].
+    pub slider_force_squared: S,
 }
 
 crate::impl_lanewise!(Accumulator {
@@ -318,6 +387,11 @@ crate::impl_lanewise!(Accumulator {
         linear_momentum_drift,
         angular_momentum_drift,
         max_condition_number,
+        separation_speed,
+        peak_grasp_force,
+        peak_base_rate_after_capture,
+        saturation_time,
+        slider_force_squared,
     ],
 });
 
@@ -342,6 +416,11 @@ impl Accumulator<f64> {
             linear_momentum_drift: 0.0,
             angular_momentum_drift: 0.0,
             max_condition_number: 0.0,
+            separation_speed: f64::NAN,
+            peak_grasp_force: 0.0,
+            peak_base_rate_after_capture: f64::NAN,
+            saturation_time: 0.0,
+            slider_force_squared: 0.0,
         }
     }
 
@@ -365,6 +444,15 @@ impl Accumulator<f64> {
         m.linear_momentum_drift = self.linear_momentum_drift;
         m.angular_momentum_drift = self.angular_momentum_drift;
         m.max_condition_number = self.max_condition_number;
+        m.separation_speed = self.separation_speed;
+        m.peak_grasp_force = self.peak_grasp_force;
+        m.peak_base_rate_after_capture = self.peak_base_rate_after_capture;
+        m.saturation_time = self.saturation_time;
+        m.slider_force_rms_contact = if self.contact_time > 0.0 {
+            (self.slider_force_squared / self.contact_time).sqrt()
+        } else {
+            f64::NAN
+        };
         m
     }
 }
@@ -465,6 +553,50 @@ impl<S: Real> Accumulator<S> {
         self.slider_min = v.slider_position.min(self.slider_min);
         self.slider_max = v.slider_position.max(self.slider_max);
         self.peak_base_rate = v.base_rate_deg.max(self.peak_base_rate);
+        let u2 = v.slider_force * v.slider_force * v.dt;
+        self.slider_force_squared = S::select(
+            touching,
+            self.slider_force_squared + u2,
+            self.slider_force_squared,
+        );
+    }
+
+    /// Record a break of the held contact (in the lanes of `broke`) and its normal speed.
+    #[inline(always)]
+    pub fn observe_separation(&mut self, broke: S::Mask, normal_speed: S) {
+        if broke.any() {
+            let first = self.separation_speed.eq_mask(self.separation_speed).not();
+            let larger = normal_speed.gt(self.separation_speed).or(first);
+            self.separation_speed =
+                S::select(broke.and(larger), normal_speed, self.separation_speed);
+        }
+    }
+
+    /// Record one step's grasp force [N] and base rate [deg/s] (after capture, in the lanes of
+    /// `captured`).
+    #[inline(always)]
+    pub fn observe_capture(&mut self, grasp_force: S, base_rate_deg: S, captured: S::Mask) {
+        self.peak_grasp_force = grasp_force.max(self.peak_grasp_force);
+        let first = self
+            .peak_base_rate_after_capture
+            .eq_mask(self.peak_base_rate_after_capture)
+            .not();
+        self.peak_base_rate_after_capture = S::select(
+            captured,
+            S::select(
+                first,
+                base_rate_deg,
+                base_rate_deg.max(self.peak_base_rate_after_capture),
+            ),
+            self.peak_base_rate_after_capture,
+        );
+    }
+
+    /// Record a step of `dt` with an actuator at its limit, in the lanes of `saturated`.
+    #[inline(always)]
+    pub fn observe_saturation(&mut self, dt: S, saturated: S::Mask) {
+        self.saturation_time =
+            S::select(saturated, self.saturation_time + dt, self.saturation_time);
     }
 
     /// Record a GJM condition number in the lanes of `lanes`.

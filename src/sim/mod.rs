@@ -6,13 +6,19 @@
 //! ([`Real`](crate::real::Real)): [`Simulation`] is one instance in `f64` (the reference path,
 //! traces), and the batch backend runs the same step on lane vectors, one instance per lane.
 
+pub mod actuators;
+pub mod capture;
 pub mod contact;
 pub mod integrator;
 pub mod metrics;
+pub mod noise;
 pub mod robot;
 pub mod scenario;
+pub mod scenario_capture;
+pub mod sensors;
 pub mod trace;
 
+use crate::control::schedule::{ScheduleParams, ScheduleState};
 use crate::control::{ArmJacobians, ControlParams, ControllerMemory, Trajectory};
 use crate::dynamics::spatial::{zero3, Quat};
 use crate::dynamics::{crba::crba, kinematics, Data, RobotState};
@@ -102,6 +108,10 @@ pub struct SimModel<S: Real = f64> {
     /// for tests and disturbance studies of the controllers. The EE's ideal force sensor reads
     /// it. It is external, so it breaks momentum conservation by design.
     pub probe_force: Vector3<S>,
+    pub capture: capture::CaptureParams<S>,
+    pub schedule: crate::control::schedule::ScheduleParams<S>,
+    pub sensors: sensors::SensorParams<S>,
+    pub actuators: actuators::ActuatorParams<S>,
 }
 
 crate::impl_lanewise!(SimModel {
@@ -114,7 +124,11 @@ crate::impl_lanewise!(SimModel {
         target,
         control,
         limits,
-        probe_force
+        probe_force,
+        capture,
+        schedule,
+        sensors,
+        actuators,
     ],
 });
 
@@ -124,10 +138,15 @@ pub struct SimState<S: Real = f64> {
     pub robot: RobotState<S>,
     pub target: TargetState<S>,
     pub controller: ControllerMemory<S>,
+    pub capture: capture::CaptureState<S>,
+    pub schedule: crate::control::schedule::ScheduleState<S>,
+    pub sensors: sensors::SensorState<S>,
+    /// Commands computed and not yet applied (the computation delay).
+    pub delay: actuators::DelayLine<S>,
 }
 
 crate::impl_lanewise!(SimState {
-    lanes: [robot, target, controller],
+    lanes: [robot, target, controller, capture, schedule, sensors, delay],
 });
 
 /// Scratch of one step (recomputed every step from the state).
@@ -137,6 +156,10 @@ pub struct Scratch<S: Real = f64> {
     pub jacobians: ArmJacobians<S>,
     /// The mass matrix reduced onto the joints by its base block.
     pub reduction: crate::dynamics::reduction::BaseReduction<S>,
+    /// Kinematics, reduction and Jacobians of the measured state (where sensors are on).
+    pub measured: Data<S>,
+    pub measured_reduction: crate::dynamics::reduction::BaseReduction<S>,
+    pub measured_jacobians: ArmJacobians<S>,
     /// The joints' implicit system S + dt C and its Cholesky factor (lower triangle only).
     pub system: [[S; crate::model::MAX_JOINTS]; crate::model::MAX_JOINTS],
 }
@@ -147,6 +170,9 @@ impl<S: Real> Default for Scratch<S> {
             data: Data::new(),
             jacobians: ArmJacobians::new(),
             reduction: Default::default(),
+            measured: Data::new(),
+            measured_reduction: Default::default(),
+            measured_jacobians: ArmJacobians::new(),
             system: [[S::zero(); crate::model::MAX_JOINTS]; crate::model::MAX_JOINTS],
         }
     }
@@ -171,6 +197,8 @@ pub struct Clock {
     pub status: Status,
     /// Why it stopped (empty when it did not).
     pub failure: String,
+    /// The key of the instance's sensor noise (its seed).
+    pub noise_seed: u64,
 }
 
 impl Clock {
@@ -190,6 +218,7 @@ impl Clock {
             stopped: true,
             status: Status::Ok,
             failure: String::new(),
+            noise_seed: 0,
         }
     }
 
@@ -229,11 +258,22 @@ pub struct Setup {
 }
 
 impl Setup {
-    /// Resolve `scenario` under controller `kind` on `base_model`.
+    /// Resolve `scenario` under controller `kind` on `base_model`, with noise seed 0.
     pub fn new(
         base_model: &Arc<RobotModel>,
         scenario: &Scenario,
         kind: ControllerKind,
+    ) -> Result<Setup, SetupError> {
+        Self::with_seed(base_model, scenario, kind, 0)
+    }
+
+    /// Resolve `scenario` under controller `kind` on `base_model`; `seed` keys its sensor
+    /// noise (a sweep passes the instance's seed).
+    pub fn with_seed(
+        base_model: &Arc<RobotModel>,
+        scenario: &Scenario,
+        kind: ControllerKind,
+        seed: u64,
     ) -> Result<Setup, SetupError> {
         let robot = if robot::changes_robot(&scenario.robot) {
             Arc::new(robot::instance_model(base_model, scenario)?)
@@ -270,31 +310,6 @@ impl Setup {
         }
         let mut data = Data::new();
         kinematics::forward_kinematics(&mech, &mut data, &state);
-        if scenario.robot.zero_momentum {
-            // Base twist = -Mbb^-1 Mb_q qdot: the robot's total momentum is zero.
-            crba(&mech, &mut data);
-            let mut mbb = [[0.0; 6]; 6];
-            for r in 0..6 {
-                mbb[r].copy_from_slice(&data.mass_matrix[r][..6]);
-            }
-            if !crate::dynamics::linalg::cholesky(&mut mbb, 6) {
-                return Err(SetupError {
-                    key: "robot.zero_momentum".into(),
-                    message: "the base block of the mass matrix is not positive definite, so \
-                              no base twist cancels the arm's momentum"
-                        .into(),
-                });
-            }
-            let mut rhs = [0.0; 6];
-            for (r, value) in rhs.iter_mut().enumerate() {
-                *value = -(0..robot.n_joints())
-                    .map(|j| data.mass_matrix[r][6 + j] * state.velocity[6 + j])
-                    .sum::<f64>();
-            }
-            crate::dynamics::linalg::cholesky_solve(&mbb, 6, &mut rhs);
-            state.velocity[..6].copy_from_slice(&rhs);
-        }
-
         let ee = kinematics::ee_point(&mech, &data);
         let approach = data.joint_axis[robot.slider()];
         let trajectory = Trajectory::new(
@@ -341,6 +356,42 @@ impl Setup {
                 },
             )
         };
+        // The slider starts at rest at the setpoint in force at t = 0 (the trajectory and the
+        // target refer to it at lambda = 0); controller model_based locks it at 0.
+        let schedule = ScheduleParams::new(scenario, robot.end_effector_mass());
+        let lambda0 = match kind {
+            ControllerKind::ModelBased => 0.0,
+            _ => schedule.initial_setpoint(),
+        };
+        state.joint_positions[robot.slider()] = lambda0;
+        if scenario.robot.zero_momentum {
+            // Base twist = -Mbb^-1 Mb_q qdot: the robot's total momentum is zero.
+            if lambda0 != 0.0 {
+                kinematics::forward_kinematics(&mech, &mut data, &state);
+            }
+            crba(&mech, &mut data);
+            let mut mbb = [[0.0; 6]; 6];
+            for r in 0..6 {
+                mbb[r].copy_from_slice(&data.mass_matrix[r][..6]);
+            }
+            if !crate::dynamics::linalg::cholesky(&mut mbb, 6) {
+                return Err(SetupError {
+                    key: "robot.zero_momentum".into(),
+                    message: "the base block of the mass matrix is not positive definite, so \
+                              no base twist cancels the arm's momentum"
+                        .into(),
+                });
+            }
+            let mut rhs = [0.0; 6];
+            for (r, value) in rhs.iter_mut().enumerate() {
+                *value = -(0..robot.n_joints())
+                    .map(|j| data.mass_matrix[r][6 + j] * state.velocity[6 + j])
+                    .sum::<f64>();
+            }
+            crate::dynamics::linalg::cholesky_solve(&mbb, 6, &mut rhs);
+            state.velocity[..6].copy_from_slice(&rhs);
+        }
+
         let control = ControlParams::new(kind, scenario, robot.end_effector_mass(), &trajectory);
         let dt = scenario.integrator.dt;
         let control_every = scenario
@@ -371,6 +422,10 @@ impl Setup {
                 max_condition_number: scenario.limits.max_condition_number,
             },
             probe_force: zero3(),
+            capture: capture::CaptureParams::new(scenario),
+            sensors: sensors::SensorParams::new(scenario, dt * control_every as f64),
+            actuators: actuators::ActuatorParams::new(scenario, robot.n_revolute),
+            schedule: schedule.clone(),
         };
         let clock = Clock {
             step_index: 0,
@@ -381,6 +436,7 @@ impl Setup {
             stopped: false,
             status: Status::Ok,
             failure: String::new(),
+            noise_seed: seed,
         };
         Ok(Setup {
             robot,
@@ -389,9 +445,13 @@ impl Setup {
                 robot: state,
                 target: target_state,
                 controller: ControllerMemory::default(),
+                capture: capture::CaptureState::default(),
+                schedule: ScheduleState::new(&schedule),
+                sensors: sensors::SensorState::default(),
+                delay: actuators::DelayLine::default(),
             },
             clock,
-            metrics: Accumulator::new(0.0),
+            metrics: Accumulator::new(lambda0),
         })
     }
 }
@@ -416,7 +476,18 @@ impl Simulation {
         scenario: &Scenario,
         kind: ControllerKind,
     ) -> Result<Self, SetupError> {
-        let setup = Setup::new(base_model, scenario, kind)?;
+        Self::with_seed(base_model, scenario, kind, 0)
+    }
+
+    /// Build the instance of `scenario` under controller `kind`, its sensor noise keyed by
+    /// `seed` (a sweep passes the instance's seed).
+    pub fn with_seed(
+        base_model: &Arc<RobotModel>,
+        scenario: &Scenario,
+        kind: ControllerKind,
+        seed: u64,
+    ) -> Result<Self, SetupError> {
+        let setup = Setup::with_seed(base_model, scenario, kind, seed)?;
         Ok(Simulation::from_setup(setup, kind))
     }
 
@@ -501,5 +572,13 @@ pub fn finish(
     m.final_base_rate = ang.map(crate::real::to_degrees).into();
     m.final_target_velocity = state.target.velocity.into();
     m.in_contact_at_end = contact.active;
+    if model.target.enabled > 0.5 {
+        let ee = kinematics::ee_point(&model.mech, &data);
+        let ee_velocity = data.twist[model.mech.n_joints].point_velocity(&ee);
+        m.final_relative_speed = (state.target.velocity - ee_velocity).norm();
+    }
+    m.captured = state.capture.captured > 0.5;
+    m.capture_time = state.capture.time;
+    m.phase_time = state.schedule.fired_at;
     m
 }

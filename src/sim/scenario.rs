@@ -2,6 +2,10 @@
 //! default of SPEC.md, so an empty file is the paper's case; unknown keys are errors. Angles are
 //! in degrees here (the engine converts), everything else SI.
 
+pub use super::scenario_capture::{
+    ActuatorsSection, CaptureSection, Phase, SensorsSection, Trigger, VelocityMode, MAX_DELAY,
+    MAX_PHASES,
+};
 use crate::error::{locate_key, InputError, InputErrors};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -54,6 +58,11 @@ pub struct Scenario {
     pub control: ControlSection,
     pub integrator: IntegratorSection,
     pub limits: LimitsSection,
+    pub capture: CaptureSection,
+    pub sensors: SensorsSection,
+    pub actuators: ActuatorsSection,
+    /// Phases of the impedance schedule, in the order they trigger.
+    pub schedule: Vec<Phase>,
 }
 
 /// What `ffsweep run` does with the scenario.
@@ -285,6 +294,8 @@ pub struct SliderSection {
     pub mass: Option<f64>,
     /// Realise Md with an axial force sensor instead of changing the moving mass.
     pub force_sensor: bool,
+    /// The setpoint lambda0 [m] (the slider starts there, at rest); positive extends it.
+    pub setpoint: f64,
     /// End-stop spring beyond the stroke limits [N/m].
     pub end_stop_stiffness: f64,
     /// End-stop damper beyond the stroke limits [N s/m].
@@ -298,6 +309,7 @@ impl Default for SliderSection {
             damping: 500.0,
             mass: None,
             force_sensor: false,
+            setpoint: 0.0,
             end_stop_stiffness: 1e5,
             end_stop_damping: 100.0,
         }
@@ -799,6 +811,208 @@ impl Scenario {
             s.limits.max_condition_number > 1.0,
             "limits.max_condition_number",
             "expected a bound > 1".into(),
+        );
+        let finite = |x: f64| x.is_finite();
+        check(
+            finite(s.slider.setpoint),
+            "slider.setpoint",
+            format!("expected a finite setpoint in m, got {}", s.slider.setpoint),
+        );
+        let c = &s.capture;
+        check(
+            positive(c.closing_time),
+            "capture.closing_time",
+            format!(
+                "expected a positive closing time in s, got {}",
+                c.closing_time
+            ),
+        );
+        check(
+            non_negative(c.grasp_stiffness),
+            "capture.grasp_stiffness",
+            format!(
+                "expected a stiffness >= 0 in N/m, got {}",
+                c.grasp_stiffness
+            ),
+        );
+        check(
+            non_negative(c.grasp_damping),
+            "capture.grasp_damping",
+            format!("expected a damping >= 0 in N s/m, got {}", c.grasp_damping),
+        );
+        check(
+            !c.grasp || c.enabled,
+            "capture.grasp",
+            "a grasp needs capture.enabled = true".into(),
+        );
+        check(
+            s.schedule.len() <= MAX_PHASES,
+            "schedule",
+            format!(
+                "expected at most {MAX_PHASES} phases, got {}",
+                s.schedule.len()
+            ),
+        );
+        for (k, phase) in s.schedule.iter().enumerate() {
+            let key = |f: &str| format!("schedule[{k}].{f}");
+            match phase.trigger {
+                Trigger::Time => check(
+                    phase.at.is_some_and(non_negative),
+                    &key("at"),
+                    format!(
+                        "a `time` trigger needs `at`, a time >= 0 in s, got {:?}",
+                        phase.at
+                    ),
+                ),
+                Trigger::Gap => check(
+                    phase.gap.is_some_and(finite),
+                    &key("gap"),
+                    format!(
+                        "a `gap` trigger needs `gap`, a finite gap in m, got {:?}",
+                        phase.gap
+                    ),
+                ),
+                Trigger::Capture => check(
+                    c.enabled,
+                    &key("trigger"),
+                    "a `capture` trigger needs capture.enabled = true".into(),
+                ),
+            }
+            check(
+                non_negative(phase.delay),
+                &key("delay"),
+                format!("expected a delay >= 0 in s, got {}", phase.delay),
+            );
+            check(
+                non_negative(phase.ramp),
+                &key("ramp"),
+                format!("expected a ramp duration >= 0 in s, got {}", phase.ramp),
+            );
+            if let Some(x) = phase.setpoint {
+                check(
+                    finite(x),
+                    &key("setpoint"),
+                    format!("expected a finite setpoint in m, got {x}"),
+                );
+            }
+            for (name, value) in [
+                ("stiffness", phase.stiffness),
+                ("damping", phase.damping),
+                ("damping_scale", phase.damping_scale),
+                ("stiffness_scale", phase.stiffness_scale),
+            ] {
+                if let Some(x) = value {
+                    check(
+                        non_negative(x),
+                        &key(name),
+                        format!("expected a value >= 0, got {x}"),
+                    );
+                }
+            }
+            for (name, value) in [("mass", phase.mass), ("mass_scale", phase.mass_scale)] {
+                if let Some(x) = value {
+                    check(
+                        positive(x),
+                        &key(name),
+                        format!("expected a positive value, got {x}"),
+                    );
+                }
+            }
+            for (name, value, initial) in [
+                (
+                    "damping_scale",
+                    phase.damping_scale,
+                    s.model_based.damping_scale,
+                ),
+                (
+                    "stiffness_scale",
+                    phase.stiffness_scale,
+                    s.model_based.stiffness_scale,
+                ),
+            ] {
+                if value.is_some() {
+                    check(
+                        positive(initial),
+                        &key(name),
+                        format!(
+                            "a scheduled {name} is relative to model_based.{name}, which must then be > 0 (got {initial})"
+                        ),
+                    );
+                }
+            }
+            if phase.mass.is_some() {
+                check(
+                    s.slider.force_sensor,
+                    &key("mass"),
+                    "a scheduled slider mass Md needs slider.force_sensor = true (without it Md is the moving mass)".into(),
+                );
+            }
+        }
+        let sn = &s.sensors;
+        for (name, value) in [
+            ("sensors.joint_noise_deg", sn.joint_noise_deg),
+            ("sensors.joint_resolution_deg", sn.joint_resolution_deg),
+            ("sensors.slider_noise", sn.slider_noise),
+            ("sensors.slider_resolution", sn.slider_resolution),
+            ("sensors.joint_rate_noise_deg_s", sn.joint_rate_noise_deg_s),
+            ("sensors.slider_rate_noise", sn.slider_rate_noise),
+            ("sensors.rate_cutoff_hz", sn.rate_cutoff_hz),
+            ("sensors.force_noise", sn.force_noise),
+            ("sensors.torque_noise", sn.torque_noise),
+            ("sensors.force_cutoff_hz", sn.force_cutoff_hz),
+            ("sensors.attitude_noise_deg", sn.attitude_noise_deg),
+            ("sensors.rate_noise_deg_s", sn.rate_noise_deg_s),
+        ] {
+            check(
+                non_negative(value),
+                name,
+                format!("expected a value >= 0, got {value}"),
+            );
+        }
+        check(
+            sn.force_bias
+                .iter()
+                .chain(&sn.torque_bias)
+                .all(|x| x.is_finite()),
+            "sensors.force_bias",
+            "expected finite biases in N and N m".into(),
+        );
+        let a = &s.actuators;
+        if let Some(x) = a.torque_limit {
+            check(
+                positive(x),
+                "actuators.torque_limit",
+                format!("expected a positive torque in N m, got {x}"),
+            );
+        }
+        check(
+            a.torque_limits.iter().all(|&x| positive(x)),
+            "actuators.torque_limits",
+            "expected positive torques in N m".into(),
+        );
+        check(
+            a.torque_limits.len() <= crate::model::MAX_REVOLUTE,
+            "actuators.torque_limits",
+            format!(
+                "expected at most {} limits (one per revolute joint), got {}",
+                crate::model::MAX_REVOLUTE,
+                a.torque_limits.len()
+            ),
+        );
+        if let Some(x) = a.slider_force_limit {
+            check(
+                positive(x),
+                "actuators.slider_force_limit",
+                format!("expected a positive force in N, got {x}"),
+            );
+        }
+        check(
+            a.delay_periods as usize <= MAX_DELAY,
+            "actuators.delay_periods",
+            format!(
+                "expected at most {MAX_DELAY} control periods, got {}",
+                a.delay_periods
+            ),
         );
         errors
     }

@@ -296,8 +296,13 @@ pub fn write_traces(
     let mut traces = Vec::new();
     for &id in ids {
         let instance = design.instance(id);
-        let mut sim = Simulation::new(model, &instance.scenario, instance.controller)
-            .map_err(|e| Error::Runtime(format!("instance {id}: {}: {}", e.key, e.message)))?;
+        let mut sim = Simulation::with_seed(
+            model,
+            &instance.scenario,
+            instance.controller,
+            instance.seed,
+        )
+        .map_err(|e| Error::Runtime(format!("instance {id}: {}: {}", e.key, e.message)))?;
         let mut trace = Trace::new(
             instance.scenario.run.trace_rate,
             instance.scenario.integrator.dt,

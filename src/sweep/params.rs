@@ -155,10 +155,110 @@ macro_rules! link_com {
     };
 }
 
+/// A value of phase `$k` of the impedance schedule (NaN where the phase does not name it, or
+/// where the scenario has no such phase: a config that sweeps it is refused before it runs).
+macro_rules! phase_value {
+    ($k:literal, $path:expr, $unit:literal, $domain:ident, $field:ident) => {
+        Parameter {
+            path: $path,
+            unit: $unit,
+            domain: Domain::$domain,
+            get: |s| {
+                s.schedule
+                    .get($k)
+                    .and_then(|p| p.$field)
+                    .unwrap_or(f64::NAN)
+            },
+            set: |s, v| {
+                if let Some(p) = s.schedule.get_mut($k) {
+                    p.$field = Some(v);
+                }
+            },
+        }
+    };
+}
+
+/// A duration of phase `$k` (its delay after capture, its ramp).
+macro_rules! phase_duration {
+    ($k:literal, $path:expr, $field:ident) => {
+        Parameter {
+            path: $path,
+            unit: "s",
+            domain: Domain::NonNegative,
+            get: |s| s.schedule.get($k).map_or(f64::NAN, |p| p.$field),
+            set: |s, v| {
+                if let Some(p) = s.schedule.get_mut($k) {
+                    p.$field = v;
+                }
+            },
+        }
+    };
+}
+
+/// Every parameter of phase `$k`.
+macro_rules! phase {
+    ($k:literal) => {
+        [
+            phase_value!($k, concat!("schedule[", $k, "].at"), "s", NonNegative, at),
+            phase_value!($k, concat!("schedule[", $k, "].gap"), "m", Finite, gap),
+            phase_duration!($k, concat!("schedule[", $k, "].delay"), delay),
+            phase_duration!($k, concat!("schedule[", $k, "].ramp"), ramp),
+            phase_value!(
+                $k,
+                concat!("schedule[", $k, "].setpoint"),
+                "m",
+                Finite,
+                setpoint
+            ),
+            phase_value!(
+                $k,
+                concat!("schedule[", $k, "].stiffness"),
+                "N/m",
+                NonNegative,
+                stiffness
+            ),
+            phase_value!(
+                $k,
+                concat!("schedule[", $k, "].damping"),
+                "N s/m",
+                NonNegative,
+                damping
+            ),
+            phase_value!($k, concat!("schedule[", $k, "].mass"), "kg", Positive, mass),
+            phase_value!(
+                $k,
+                concat!("schedule[", $k, "].mass_scale"),
+                "",
+                Positive,
+                mass_scale
+            ),
+            phase_value!(
+                $k,
+                concat!("schedule[", $k, "].damping_scale"),
+                "",
+                NonNegative,
+                damping_scale
+            ),
+            phase_value!(
+                $k,
+                concat!("schedule[", $k, "].stiffness_scale"),
+                "",
+                NonNegative,
+                stiffness_scale
+            ),
+        ]
+    };
+}
+
+/// The parameters of the impedance schedule's phases.
+pub static SCHEDULE_PARAMETERS: [[Parameter; 11]; crate::sim::scenario::MAX_PHASES] =
+    [phase!(0), phase!(1), phase!(2), phase!(3)];
+
 /// Every sweepable parameter. The controller kind is swept separately (`sweep.controllers`).
 pub static PARAMETERS: &[Parameter] = &[
     scalar!("slider.stiffness", "N/m", NonNegative, slider.stiffness),
     scalar!("slider.damping", "N s/m", NonNegative, slider.damping),
+    scalar!("slider.setpoint", "m", Finite, slider.setpoint),
     Parameter {
         path: "slider.mass",
         unit: "kg",
@@ -246,6 +346,134 @@ pub static PARAMETERS: &[Parameter] = &[
         domain: Domain::Positive,
         get: |s| s.control.period.unwrap_or(s.integrator.dt),
         set: |s, v| s.control.period = Some(v),
+    },
+    scalar!(
+        "capture.closing_time",
+        "s",
+        NonNegative,
+        capture.closing_time
+    ),
+    scalar!(
+        "capture.grasp_stiffness",
+        "N/m",
+        NonNegative,
+        capture.grasp_stiffness
+    ),
+    scalar!(
+        "capture.grasp_damping",
+        "N s/m",
+        NonNegative,
+        capture.grasp_damping
+    ),
+    scalar!(
+        "sensors.joint_noise_deg",
+        "deg",
+        NonNegative,
+        sensors.joint_noise_deg
+    ),
+    scalar!(
+        "sensors.joint_resolution_deg",
+        "deg",
+        NonNegative,
+        sensors.joint_resolution_deg
+    ),
+    scalar!(
+        "sensors.slider_noise",
+        "m",
+        NonNegative,
+        sensors.slider_noise
+    ),
+    scalar!(
+        "sensors.slider_resolution",
+        "m",
+        NonNegative,
+        sensors.slider_resolution
+    ),
+    scalar!(
+        "sensors.joint_rate_noise_deg_s",
+        "deg/s",
+        NonNegative,
+        sensors.joint_rate_noise_deg_s
+    ),
+    scalar!(
+        "sensors.slider_rate_noise",
+        "m/s",
+        NonNegative,
+        sensors.slider_rate_noise
+    ),
+    scalar!(
+        "sensors.rate_cutoff_hz",
+        "Hz",
+        Positive,
+        sensors.rate_cutoff_hz
+    ),
+    scalar!("sensors.force_noise", "N", NonNegative, sensors.force_noise),
+    scalar!(
+        "sensors.torque_noise",
+        "N m",
+        NonNegative,
+        sensors.torque_noise
+    ),
+    component!("sensors.force_bias.x", "N", Finite, sensors.force_bias[0]),
+    component!("sensors.force_bias.y", "N", Finite, sensors.force_bias[1]),
+    component!("sensors.force_bias.z", "N", Finite, sensors.force_bias[2]),
+    component!(
+        "sensors.torque_bias.x",
+        "N m",
+        Finite,
+        sensors.torque_bias[0]
+    ),
+    component!(
+        "sensors.torque_bias.y",
+        "N m",
+        Finite,
+        sensors.torque_bias[1]
+    ),
+    component!(
+        "sensors.torque_bias.z",
+        "N m",
+        Finite,
+        sensors.torque_bias[2]
+    ),
+    scalar!(
+        "sensors.force_cutoff_hz",
+        "Hz",
+        Positive,
+        sensors.force_cutoff_hz
+    ),
+    scalar!(
+        "sensors.attitude_noise_deg",
+        "deg",
+        NonNegative,
+        sensors.attitude_noise_deg
+    ),
+    scalar!(
+        "sensors.rate_noise_deg_s",
+        "deg/s",
+        NonNegative,
+        sensors.rate_noise_deg_s
+    ),
+    Parameter {
+        path: "actuators.torque_limit",
+        unit: "N m",
+        domain: Domain::Positive,
+        get: |s| s.actuators.torque_limit.unwrap_or(f64::NAN),
+        set: |s, v| s.actuators.torque_limit = Some(v),
+    },
+    Parameter {
+        path: "actuators.slider_force_limit",
+        unit: "N",
+        domain: Domain::Positive,
+        get: |s| s.actuators.slider_force_limit.unwrap_or(f64::NAN),
+        set: |s, v| s.actuators.slider_force_limit = Some(v),
+    },
+    Parameter {
+        path: "actuators.delay_periods",
+        unit: "",
+        domain: Domain::NonNegative,
+        get: |s| f64::from(s.actuators.delay_periods),
+        // Whole control periods: a value between rounds to the nearest.
+        set: |s, v| s.actuators.delay_periods = v.round().clamp(0.0, u32::MAX as f64) as u32,
     },
     joint_angle!("robot.joint_angle.1", 0),
     joint_angle!("robot.joint_angle.2", 1),
@@ -337,7 +565,20 @@ pub static PARAMETERS: &[Parameter] = &[
 
 /// The parameter at `path`.
 pub fn find(path: &str) -> Option<&'static Parameter> {
-    PARAMETERS.iter().find(|p| p.path == path)
+    all().find(|p| p.path == path)
+}
+
+/// Every parameter: the scenario's and those of the schedule's phases.
+pub fn all() -> impl Iterator<Item = &'static Parameter> {
+    PARAMETERS
+        .iter()
+        .chain(SCHEDULE_PARAMETERS.iter().flatten())
+}
+
+/// The phase index of a `schedule[K].*` parameter.
+pub fn phase_index(path: &str) -> Option<usize> {
+    let rest = path.strip_prefix("schedule[")?;
+    rest.split(']').next()?.parse().ok()
 }
 
 /// The controllers on which the parameter at `path` has no effect, and why: the slider
@@ -347,10 +588,24 @@ pub fn find(path: &str) -> Option<&'static Parameter> {
 pub fn inert_under(path: &str) -> (&'static [ControllerKind], &'static str) {
     use ControllerKind::*;
     match path {
-        "slider.stiffness" | "slider.damping" => (
+        "slider.stiffness" | "slider.damping" | "slider.setpoint" => (
             &[ModelBased, Passive],
             "only the prismatic controller sets the slider force (model_based locks the slider, passive applies none)",
         ),
+        p if phase_index(p).is_some() && (p.ends_with("_scale")) => (
+            &[Prismatic, Passive],
+            "the schedule's scale factors act only on the model_based controller's impedance",
+        ),
+        p if phase_index(p).is_some()
+            && [".setpoint", ".stiffness", ".damping", ".mass"]
+                .iter()
+                .any(|f| p.ends_with(f)) =>
+        {
+            (
+                &[ModelBased, Passive],
+                "the schedule's slider values act only on the prismatic controller's slider",
+            )
+        }
         p if p.starts_with("model_based.") => (
             &[Prismatic, Passive],
             "only the model_based controller uses its impedance",
@@ -376,11 +631,7 @@ pub fn joint_index(path: &str) -> Option<usize> {
 
 /// Every path, for error messages.
 pub fn all_paths() -> String {
-    PARAMETERS
-        .iter()
-        .map(|p| p.path)
-        .collect::<Vec<_>>()
-        .join(", ")
+    all().map(|p| p.path).collect::<Vec<_>>().join(", ")
 }
 
 #[cfg(test)]
@@ -389,15 +640,31 @@ mod tests {
 
     #[test]
     fn every_parameter_round_trips_through_its_setter() {
-        for p in PARAMETERS {
+        for p in all() {
             let mut s = Scenario::default();
-            (p.set)(&mut s, 0.123);
-            assert_eq!((p.get)(&s), 0.123, "{}", p.path);
+            s.schedule = vec![
+                crate::sim::scenario::Phase::new(crate::sim::scenario::Trigger::Time);
+                crate::sim::scenario::MAX_PHASES
+            ];
+            // Whole control periods for the delay.
+            let v = if p.path == "actuators.delay_periods" {
+                3.0
+            } else {
+                0.123
+            };
+            (p.set)(&mut s, v);
+            assert_eq!((p.get)(&s), v, "{}", p.path);
+            if let Some(k) = phase_index(p.path) {
+                let mut without = Scenario::default();
+                (p.set)(&mut without, v);
+                assert!(
+                    (p.get)(&without).is_nan(),
+                    "{}: no phase {k}, no value",
+                    p.path
+                );
+            }
         }
         let mut seen = std::collections::HashSet::new();
-        assert!(
-            PARAMETERS.iter().all(|p| seen.insert(p.path)),
-            "paths are unique"
-        );
+        assert!(all().all(|p| seen.insert(p.path)), "paths are unique");
     }
 }

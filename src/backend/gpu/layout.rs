@@ -290,6 +290,26 @@ fn diagonal_blocks(m: &Matrix6<f64>, name: &str) -> Result<[GpuMat3; 2], PackErr
 /// instance's own model may differ only in the slider body's mass properties.
 pub fn pack(base: &RobotModel, sim: &Simulation) -> Result<Packed, PackError> {
     let model = &*sim.robot;
+    // Capture, the impedance schedule, sensors and actuators run on the CPU for now.
+    let m = &sim.model;
+    let extra = [
+        (m.capture.enabled > 0.5, "capture"),
+        (m.schedule.active > 0.5, "an impedance schedule"),
+        (m.sensors.on > 0.5, "sensor models"),
+        (
+            m.actuators.limited > 0.5 || m.actuators.delay > 0.0,
+            "actuator models",
+        ),
+        (
+            sim.state.robot.joint_positions[model.slider()] != 0.0,
+            "a slider setpoint",
+        ),
+    ];
+    if let Some((_, what)) = extra.iter().find(|(on, _)| *on) {
+        return Err(PackError(format!(
+            "it uses {what}, which the GPU kernel does not take yet"
+        )));
+    }
     if model.n_joints() != base.n_joints() || model.n_revolute != base.n_revolute {
         return Err(PackError(
             "the instance's robot model differs from the backend's".into(),

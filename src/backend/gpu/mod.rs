@@ -522,7 +522,7 @@ impl GpuBackend {
                 rows[i] = Some(cpu::invalid(reason));
                 continue;
             }
-            match Simulation::new(model, &inst.scenario, inst.controller) {
+            match Simulation::with_seed(model, &inst.scenario, inst.controller, inst.seed) {
                 Err(e) => rows[i] = Some(cpu::invalid(format!("{}: {}", e.key, e.message))),
                 Ok(sim) => match layout::pack(model, &sim) {
                     Ok(p) => {
