@@ -1,5 +1,5 @@
-// ffsweep GPU kernel, part 8 of 10: sphere-sphere contact (src/sim/contact.rs, SPEC section 3),
-// the gap from differences of displacements.
+// ffsweep GPU kernel, stage "contact": sphere-sphere contact (src/sim/contact.rs), the gap from
+// differences of displacements.
 //
 // With D0 = c_t0 - c_e0 (host, f64) and Delta = dc_t - dc_e the displacements since t = 0
 // (dc_e from the df reference of the dispatch plus the change since, kinematics.wgsl),
@@ -18,45 +18,57 @@ struct Contact {
     point_from_target: vec3<f32>,
 }
 
-fn target_velocity() -> vec3<f32> {
-    return vec3<f32>(st.cont_hi[C_TARGET_VEL], st.cont_hi[C_TARGET_VEL + 1u], st.cont_hi[C_TARGET_VEL + 2u]);
+// What the contact reads of the instance and the model.
+struct ContactParams {
+    // xyz: D0; w: |D0|.
+    sep: vec4<f32>,
+    // Target mass, radius, inertia, initial penetration r_e + R_t - |D0|.
+    props: vec4<f32>,
+    // Hunt-Crossley k, alpha; friction mu, v_eps.
+    law: vec4<f32>,
+    // The EE point in the slider frame (xyz) and the EE radius (w).
+    ee: vec4<f32>,
+    enabled: bool,
 }
 
-fn target_angular_velocity() -> vec3<f32> {
-    return vec3<f32>(st.cont_hi[C_TARGET_ANG], st.cont_hi[C_TARGET_ANG + 1u], st.cont_hi[C_TARGET_ANG + 2u]);
+fn target_velocity(s: State) -> vec3<f32> {
+    return vec3<f32>(s.cont_hi[C_TARGET_VEL], s.cont_hi[C_TARGET_VEL + 1u], s.cont_hi[C_TARGET_VEL + 2u]);
 }
 
-// The contact at the current kinematics (after forward_kinematics).
-fn contact() -> Contact {
+fn target_angular_velocity(s: State) -> vec3<f32> {
+    return vec3<f32>(s.cont_hi[C_TARGET_ANG], s.cont_hi[C_TARGET_ANG + 1u], s.cont_hi[C_TARGET_ANG + 2u]);
+}
+
+// The contact at kinematics `k` (reference `r`) and the target of state `s`.
+fn contact(k: Kinematics, r: Reference, s: State, p: ContactParams) -> Contact {
     var out = Contact(false, NEG_HUGE, vec3<f32>(0.0), vec3<f32>(0.0), vec3<f32>(0.0));
-    if (ins.target_enabled == 0u) {
+    if (!p.enabled) {
         return out;
     }
-    let ee = ee_position();
-    let tw = twist[N_JOINTS];
+    let d_ee = ee_change(k, p.ee.xyz);
+    let ee = r.ee_pos + d_ee;
+    let tw = k.twist[N_JOINTS];
     let v_e = tw.lin + cross(tw.ang, ee);
     let w_e = tw.ang;
-    let v_t = target_velocity();
-    let w_t = target_angular_velocity();
-    let sep = ins.target_sep;
-    // Delta = dc_t - dc_e, with dc_e = ee_ref (df, since t = 0) + ee_change() (since the reference).
-    let tgt_hi = vec3<f32>(st.cont_hi[C_TARGET_POS], st.cont_hi[C_TARGET_POS + 1u], st.cont_hi[C_TARGET_POS + 2u]);
-    let tgt_lo = vec3<f32>(st.cont_lo[C_TARGET_POS], st.cont_lo[C_TARGET_POS + 1u], st.cont_lo[C_TARGET_POS + 2u]);
-    let delta = ((tgt_hi - ee_ref.hi) - (tgt_lo + ee_ref.lo)) - ee_change();
-    let d = sep.xyz + delta;
+    let v_t = target_velocity(s);
+    let w_t = target_angular_velocity(s);
+    // Delta = dc_t - dc_e, with dc_e = r.ee (df, since t = 0) + d_ee (since the reference).
+    let tgt_hi = vec3<f32>(s.cont_hi[C_TARGET_POS], s.cont_hi[C_TARGET_POS + 1u], s.cont_hi[C_TARGET_POS + 2u]);
+    let tgt_lo = vec3<f32>(s.cont_lo[C_TARGET_POS], s.cont_lo[C_TARGET_POS + 1u], s.cont_lo[C_TARGET_POS + 2u]);
+    let delta = ((tgt_hi - r.ee.hi) - (tgt_lo + r.ee.lo)) - d_ee;
+    let d = p.sep.xyz + delta;
     let distance = length(d);
-    let change = (2.0 * dot(sep.xyz, delta) + dot(delta, delta)) / (distance + sep.w);
-    let penetration = ins.target_props.w - change;
+    let change = (2.0 * dot(p.sep.xyz, delta) + dot(delta, delta)) / (distance + p.sep.w);
+    let penetration = p.props.w - change;
     out.penetration = penetration;
     if (!(penetration > 0.0)) {
         return out;
     }
     let normal = d / distance;
-    let law = ins.contact;
+    let law = p.law;
     let approach_rate = -dot(v_t - v_e, normal);
     let fn_ = max(0.0, law.x * penetration * sqrt(penetration) * (1.0 + law.y * approach_rate));
-    let r_e = model.ee.w;
-    let from_ee = normal * (r_e - 0.5 * penetration);
+    let from_ee = normal * (p.ee.w - 0.5 * penetration);
     let from_target = from_ee - d;
     var force = normal * fn_;
     if (law.z > 0.0 && fn_ > 0.0) {

@@ -1,6 +1,6 @@
-// ffsweep GPU kernel, part 2 of 10: double-f32 ("df") arithmetic, value = hi + lo, about 48
-// significant bits. Used once per dispatch to compute the reference pose of the chain
-// (kinematics.wgsl, rebase) precisely enough that the tracking errors and the contact gap, which
+// ffsweep GPU kernel: double-f32 ("df") arithmetic, value = hi + lo, about 48 significant bits.
+// Used once per dispatch to compute the reference pose of the chain (reference.wgsl) precisely
+// enough that the tracking errors and the contact gap, which
 // are differences of millimetre displacements, keep about 1e-13 m.
 //
 // The error-free transformations are protected from the optimiser with `opaque` (common.wgsl):
@@ -113,21 +113,11 @@ fn df3_scale(a: Df3, s: vec2<f32>) -> Df3 {
     return df3_norm(p.hi, p.lo + (a.hi * s.y + a.lo * s.x));
 }
 
-// A df vector times an f32 vector, componentwise.
-fn df3_mul3(a: Df3, b: vec3<f32>) -> Df3 {
-    let p = two_prod3(a.hi, b);
-    return df3_norm(p.hi, p.lo + a.lo * b);
-}
-
-fn dfm3_col(m: DfM3, c: u32) -> Df3 {
-    return Df3(m.hi[c], m.lo[c]);
-}
-
 // m v for a df matrix and a df vector.
 fn dfm3_mul_vec(m: DfM3, v: Df3) -> Df3 {
-    var r = df3_scale(dfm3_col(m, 0u), vec2<f32>(v.hi.x, v.lo.x));
-    r = df3_add(r, df3_scale(dfm3_col(m, 1u), vec2<f32>(v.hi.y, v.lo.y)));
-    return df3_add(r, df3_scale(dfm3_col(m, 2u), vec2<f32>(v.hi.z, v.lo.z)));
+    var r = df3_scale(Df3(m.hi[0], m.lo[0]), vec2<f32>(v.hi.x, v.lo.x));
+    r = df3_add(r, df3_scale(Df3(m.hi[1], m.lo[1]), vec2<f32>(v.hi.y, v.lo.y)));
+    return df3_add(r, df3_scale(Df3(m.hi[2], m.lo[2]), vec2<f32>(v.hi.z, v.lo.z)));
 }
 
 fn dfm3_from_cols(a: Df3, b: Df3, c: Df3) -> DfM3 {
@@ -136,14 +126,14 @@ fn dfm3_from_cols(a: Df3, b: Df3, c: Df3) -> DfM3 {
 
 // a b for df matrices.
 fn dfm3_mul(a: DfM3, b: DfM3) -> DfM3 {
-    return dfm3_from_cols(dfm3_mul_vec(a, dfm3_col(b, 0u)), dfm3_mul_vec(a, dfm3_col(b, 1u)),
-                          dfm3_mul_vec(a, dfm3_col(b, 2u)));
+    return dfm3_from_cols(dfm3_mul_vec(a, Df3(b.hi[0], b.lo[0])), dfm3_mul_vec(a, Df3(b.hi[1], b.lo[1])),
+                          dfm3_mul_vec(a, Df3(b.hi[2], b.lo[2])));
 }
 
 fn dfm3_add(a: DfM3, b: DfM3) -> DfM3 {
-    return dfm3_from_cols(df3_add(dfm3_col(a, 0u), dfm3_col(b, 0u)),
-                          df3_add(dfm3_col(a, 1u), dfm3_col(b, 1u)),
-                          df3_add(dfm3_col(a, 2u), dfm3_col(b, 2u)));
+    return dfm3_from_cols(df3_add(Df3(a.hi[0], a.lo[0]), Df3(b.hi[0], b.lo[0])),
+                          df3_add(Df3(a.hi[1], a.lo[1]), Df3(b.hi[1], b.lo[1])),
+                          df3_add(Df3(a.hi[2], a.lo[2]), Df3(b.hi[2], b.lo[2])));
 }
 
 fn dfm3_transpose(a: DfM3) -> DfM3 {

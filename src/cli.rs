@@ -407,7 +407,7 @@ pub fn sweep(args: &SweepArgs) -> Result<(), Error> {
     print!("{text}");
     if !args.trace.is_empty() {
         let design = Design::new(&config);
-        let mut traces = Vec::new();
+        let mut instances = Vec::new();
         for &id in &args.trace {
             if id >= manifest.instances {
                 return Err(Error::input(
@@ -419,26 +419,60 @@ pub fn sweep(args: &SweepArgs) -> Result<(), Error> {
                     ),
                 ));
             }
-            let instance = design.instance(id);
-            let mut sim = Simulation::new(&model, &instance.scenario, instance.controller)
-                .map_err(|e| Error::Runtime(format!("instance {id}: {}: {}", e.key, e.message)))?;
-            let mut trace = Trace::new(
-                instance.scenario.run.trace_rate,
-                instance.scenario.integrator.dt,
-                model.n_revolute,
-            );
-            sim.run(Some(&mut trace));
-            traces.push((
-                format!("instance {id} ({})", instance.controller.name()),
-                trace,
-            ));
+            instances.push(design.instance(id));
         }
+        let traces = sweep_traces(&model, &instances, backend.gpu())?;
         let refs: Vec<(&str, &Trace)> = traces.iter().map(|(l, t)| (l.as_str(), t)).collect();
         crate::output::parquet::write_traces(&out.join("traces.parquet"), &refs)
             .map_err(|e| Error::Runtime(e.to_string()))?;
     }
     eprintln!("wrote {}", out.display());
     Ok(())
+}
+
+/// The traces of `instances`, labelled: on the GPU where the sweep ran there (its samples read
+/// back at the trace rate), else on the CPU; a GPU failure falls back to the CPU with a warning.
+fn sweep_traces(
+    model: &Arc<RobotModel>,
+    instances: &[crate::sweep::instance::Instance],
+    gpu: Option<&crate::backend::gpu::GpuBackend>,
+) -> Result<Vec<(String, Trace)>, Error> {
+    let label = |i: &crate::sweep::instance::Instance| {
+        format!("instance {} ({})", i.id, i.controller.name())
+    };
+    if let Some(g) = gpu {
+        match g.run_traced(model, instances) {
+            Ok(rows) if rows.iter().all(|(_, t)| t.is_some()) => {
+                return Ok(instances
+                    .iter()
+                    .zip(rows)
+                    .map(|(i, (_, t))| (label(i), t.unwrap()))
+                    .collect());
+            }
+            Ok(_) => {
+                eprintln!("warning: an instance could not be traced on the GPU; tracing on the CPU")
+            }
+            Err(e) => eprintln!("warning: tracing on the GPU failed ({e}); tracing on the CPU"),
+        }
+    }
+    let mut traces = Vec::new();
+    for instance in instances {
+        let mut sim =
+            Simulation::new(model, &instance.scenario, instance.controller).map_err(|e| {
+                Error::Runtime(format!(
+                    "instance {}: {}: {}",
+                    instance.id, e.key, e.message
+                ))
+            })?;
+        let mut trace = Trace::new(
+            instance.scenario.run.trace_rate,
+            instance.scenario.integrator.dt,
+            model.n_revolute,
+        );
+        sim.run(Some(&mut trace));
+        traces.push((label(instance), trace));
+    }
+    Ok(traces)
 }
 
 /// The sweep behind a results folder, checked against its manifest.
@@ -751,7 +785,8 @@ pub fn make_backend(
     Ok(backend)
 }
 
-/// `ffsweep devices`: the adapters this machine offers, with the limits that matter.
+/// `ffsweep devices`: the adapters this machine offers, with the limits that matter, and the
+/// kernel's memory per invocation for each supported joint count.
 pub fn devices() -> Result<(), Error> {
     let adapters = crate::backend::gpu::list_adapters();
     if adapters.is_empty() {
@@ -760,6 +795,34 @@ pub fn devices() -> Result<(), Error> {
     for a in adapters {
         println!("{a}");
     }
+    println!("kernel memory per invocation (private + function, from naga's IR; an upper bound):");
+    for n in crate::model::MIN_REVOLUTE..=crate::model::MAX_REVOLUTE {
+        match crate::backend::gpu::memory::kernel_memory(n) {
+            Ok(r) => println!(
+                "  {n:2} revolute joints: {:5} bytes ({} private, {} function)",
+                r.total(),
+                r.private_bytes,
+                r.function_bytes
+            ),
+            Err(e) => println!("  {n:2} revolute joints: the kernel does not generate: {e}"),
+        }
+    }
+    Ok(())
+}
+
+/// `ffsweep check --dump-shader FILE`: write the generated kernel for the sweep's robot model.
+pub fn dump_shader(path: &Path, file: &Path) -> Result<(), Error> {
+    use crate::backend::gpu::shader;
+    let loaded = load_sweep(path)?;
+    let shape = shader::KernelShape::new(loaded.model.n_revolute)
+        .map_err(|e| Error::input(path.display().to_string(), Some("robot.urdf"), e.0))?;
+    let source = shader::kernel_source(shape).map_err(|e| Error::Runtime(e.0))?;
+    std::fs::write(file, source).map_err(|e| Error::Runtime(format!("{}: {e}", file.display())))?;
+    eprintln!(
+        "wrote the kernel for {} revolute joints to {}",
+        shape.n_revolute,
+        file.display()
+    );
     Ok(())
 }
 

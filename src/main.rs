@@ -121,12 +121,17 @@ enum Command {
         /// Worker threads of the CPU backend (0: one per core).
         #[arg(long, default_value_t = 0)]
         threads: usize,
+        /// Write the generated WGSL kernel for the sweep's robot model to this file and stop.
+        #[arg(long, value_name = "FILE")]
+        dump_shader: Option<PathBuf>,
     },
-    /// List the GPU adapters with their limits.
+    /// List the GPU adapters with their limits, and the kernel's memory per invocation.
     Devices,
 }
 
 fn main() -> ExitCode {
+    // Before any thread starts: the Vulkan loader wants a runtime directory.
+    ffsweep::backend::gpu::ensure_runtime_dir();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Run { scenario, out } => ffsweep::cli::run(scenario.as_deref(), out.as_deref()),
@@ -186,9 +191,15 @@ fn main() -> ExitCode {
         } => ffsweep::cli::bench(scenario.as_deref(), steps, instances, adapter.as_deref()),
         Command::Check {
             config,
+            dump_shader: Some(file),
+            ..
+        } => ffsweep::cli::dump_shader(&config, &file),
+        Command::Check {
+            config,
             instances,
             adapter,
             threads,
+            dump_shader: None,
         } => match ffsweep::cli::check(&config, instances, adapter.as_deref(), threads) {
             Ok(true) => Ok(()),
             Ok(false) => return ExitCode::from(1),

@@ -15,7 +15,7 @@ use ffsweep::sim::scenario::{ControllerKind, Scenario};
 use ffsweep::sweep::instance::Instance;
 
 fn gpu() -> Option<&'static GpuBackend> {
-    gpu::backend_for_tests()
+    gpu::testing::backend_for_tests()
 }
 
 /// A small deterministic generator (xorshift64*), so that the instances are the same on every run.

@@ -39,7 +39,7 @@ fn instances(paper: &Scenario, n: usize, seconds: f64) -> Vec<Instance> {
 
 #[test]
 fn compensated_summation_survives_the_optimiser() {
-    let Some(gpu) = gpu::backend_for_tests() else {
+    let Some(gpu) = gpu::testing::backend_for_tests() else {
         return;
     };
     let n = 60_000u32; // within the loop cap
@@ -64,7 +64,7 @@ fn compensated_summation_survives_the_optimiser() {
 
 #[test]
 fn the_loop_cap_is_real_on_lavapipe_and_the_canary_sees_it() {
-    let Some(gpu) = gpu::backend_for_tests() else {
+    let Some(gpu) = gpu::testing::backend_for_tests() else {
         return;
     };
     let (small, canary_small) = gpu.probe_loop_cap(1000).unwrap();
@@ -85,7 +85,7 @@ fn the_loop_cap_is_real_on_lavapipe_and_the_canary_sees_it() {
 
 #[test]
 fn a_dispatch_past_the_loop_cap_is_caught_and_the_chunk_reruns_on_the_cpu() {
-    let Some(gpu) = gpu::fresh_backend_for_tests() else {
+    let Some(gpu) = gpu::testing::fresh_backend_for_tests() else {
         return;
     };
     let (model, paper) = common::paper();
@@ -95,11 +95,11 @@ fn a_dispatch_past_the_loop_cap_is_caught_and_the_chunk_reruns_on_the_cpu() {
     let one = vec![Instance::single(s, ControllerKind::Prismatic)];
     // The host's count is tight: the largest dispatch it allows within 99 % of the cap runs
     // clean, and one 10 % longer than it allows within the whole cap is caught.
-    let most = budget::steps_within(&model, budget::LAVAPIPE_LOOP_CAP * 99 / 100, 100);
+    let most = budget::steps_within(budget::LAVAPIPE_LOOP_CAP * 99 / 100, 100);
     gpu.set_steps_per_dispatch(most);
     gpu.run_checked(&model, &one)
         .expect("a dispatch within the counted budget runs clean");
-    let past = budget::steps_within(&model, budget::LAVAPIPE_LOOP_CAP, 100) * 11 / 10;
+    let past = budget::steps_within(budget::LAVAPIPE_LOOP_CAP, 100) * 11 / 10;
     eprintln!("clean at {most} steps per dispatch; trying {past}");
     // Past the cap: on lavapipe the kernel reports it, the host refuses the rows.
     gpu.set_steps_per_dispatch(past);
@@ -126,7 +126,7 @@ fn a_dispatch_past_the_loop_cap_is_caught_and_the_chunk_reruns_on_the_cpu() {
 
 #[test]
 fn a_failed_chunk_falls_back_to_the_cpu_and_is_counted() {
-    let Some(gpu) = gpu::fresh_backend_for_tests() else {
+    let Some(gpu) = gpu::testing::fresh_backend_for_tests() else {
         return;
     };
     let (model, paper) = common::paper();
@@ -136,15 +136,18 @@ fn a_failed_chunk_falls_back_to_the_cpu_and_is_counted() {
     let rows = gpu.run(&model, &insts);
     assert_eq!(gpu.fallback_chunks(), 1);
     let cpu = CpuBackend::new(0).run(&model, &insts);
-    // The first chunk (3 instances) is the CPU's, bit for bit; the others ran on the GPU.
+    // The first chunk (3 instances) is the CPU's, bit for bit; the others ran on the GPU (f32:
+    // not the CPU's bits).
     assert_eq!(format!("{:?}", &rows[..3]), format!("{:?}", &cpu[..3]));
-    assert!(rows[3..].iter().all(|r| r.linear_momentum_drift.is_nan()));
+    for (g, c) in rows[3..].iter().zip(&cpu[3..]) {
+        assert_ne!(format!("{g:?}"), format!("{c:?}"));
+    }
     assert!(gpu.fallback_notes()[0].contains("injected"));
 }
 
 #[test]
 fn chunking_does_not_change_the_results() {
-    let Some(gpu) = gpu::fresh_backend_for_tests() else {
+    let Some(gpu) = gpu::testing::fresh_backend_for_tests() else {
         return;
     };
     let (model, paper) = common::paper();
@@ -182,7 +185,7 @@ fn chunking_does_not_change_the_results() {
 
 #[test]
 fn results_are_identical_run_to_run_on_the_same_adapter() {
-    let Some(gpu) = gpu::fresh_backend_for_tests() else {
+    let Some(gpu) = gpu::testing::fresh_backend_for_tests() else {
         return;
     };
     let (model, paper) = common::paper();
@@ -213,7 +216,7 @@ fn results_are_identical_run_to_run_on_the_same_adapter() {
 
 #[test]
 fn invalid_instances_get_the_cpu_rows() {
-    let Some(gpu) = gpu::backend_for_tests() else {
+    let Some(gpu) = gpu::testing::backend_for_tests() else {
         return;
     };
     let (model, paper) = common::paper();
@@ -240,7 +243,7 @@ fn invalid_instances_get_the_cpu_rows() {
 
 #[test]
 fn adapters_are_listed_and_auto_prefers_a_real_gpu() {
-    let Some(gpu) = gpu::backend_for_tests() else {
+    let Some(gpu) = gpu::testing::backend_for_tests() else {
         return;
     };
     let adapters = gpu::list_adapters();

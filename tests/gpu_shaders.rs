@@ -1,42 +1,75 @@
-//! The WGSL kernel without a GPU: every shader parses and validates with naga, the generated
-//! straight-line linear algebra is current, every `Gpu*` host struct agrees with its WGSL twin
-//! in size and field offsets, and the shared constants agree with the Rust ones.
+//! The WGSL kernel without a GPU: the generated kernel of every supported joint count parses and
+//! validates with naga (and is written under target/generated-shaders/ for inspection), indexes
+//! no value at run time, has no loop but the counted ones; every `Gpu*` host struct agrees with
+//! its WGSL twin in size and field offsets; the shared constants agree with the Rust ones; every
+//! buffer field and constant of the kernel is used; the memory per invocation is within its goal.
 
-use ffsweep::backend::gpu::{budget, layout, shader};
-use ffsweep::model::{MAX_BODIES, MAX_DOF, MAX_JOINTS, MAX_REVOLUTE};
+use ffsweep::backend::gpu::{budget, layout, memory, shader};
+use ffsweep::model::{MAX_DOF, MAX_JOINTS, MAX_REVOLUTE, MIN_REVOLUTE};
 use naga::proc::Layouter;
-use naga::valid::{Capabilities, ValidationFlags, Validator};
+use naga::valid::{Capabilities, ModuleInfo, ValidationFlags, Validator};
+use shader::KernelShape;
 use std::mem::{offset_of, size_of};
 
-fn parse(source: &str) -> naga::Module {
-    naga::front::wgsl::parse_str(source)
-        .unwrap_or_else(|e| panic!("WGSL does not parse:\n{}", e.emit_to_string(source)))
+fn shape(n: usize) -> KernelShape {
+    KernelShape::new(n).unwrap()
 }
 
-fn validate(source: &str) -> naga::Module {
-    let module = parse(source);
+fn validate(source: &str) -> (naga::Module, ModuleInfo) {
+    let module = naga::front::wgsl::parse_str(source)
+        .unwrap_or_else(|e| panic!("WGSL does not parse:\n{}", e.emit_to_string(source)));
     // The kernel needs nothing beyond core WGSL: validate against no optional capability.
-    Validator::new(ValidationFlags::all(), Capabilities::empty())
+    let info = Validator::new(ValidationFlags::all(), Capabilities::empty())
         .validate(&module)
         .unwrap_or_else(|e| panic!("WGSL does not validate:\n{}", e.emit_to_string(source)));
-    module
+    (module, info)
+}
+
+fn kernel(n: usize) -> String {
+    shader::kernel_source(shape(n)).unwrap()
 }
 
 #[test]
-fn every_shader_parses_and_validates() {
-    let kernel = validate(&shader::source());
-    assert!(
-        kernel
-            .entry_points
-            .iter()
-            .any(|e| e.name == shader::ENTRY_POINT && e.stage == naga::ShaderStage::Compute),
-        "the kernel has the compute entry point `{}`",
-        shader::ENTRY_POINT
-    );
-    let probe = validate(&shader::probe_source());
-    let names: Vec<_> = probe.entry_points.iter().map(|e| e.name.as_str()).collect();
-    assert!(names.contains(&"probe_sum") && names.contains(&"probe_loop_cap"));
-    // Every file of shaders/ is part of one of the two modules.
+fn the_kernel_of_every_joint_count_validates_and_is_written_for_inspection() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("target/generated-shaders");
+    std::fs::create_dir_all(&dir).unwrap();
+    for n in MIN_REVOLUTE..=MAX_REVOLUTE {
+        let source = kernel(n);
+        let (module, _) = validate(&source);
+        assert!(
+            module
+                .entry_points
+                .iter()
+                .any(|e| e.name == shader::ENTRY_POINT && e.stage == naga::ShaderStage::Compute),
+            "the kernel has the compute entry point `{}`",
+            shader::ENTRY_POINT
+        );
+        assert!(source.contains(&format!("const N_REVOLUTE: u32 = {n}u;")));
+        std::fs::write(
+            dir.join(format!("ffsweep_kernel_{n}_revolute.wgsl")),
+            &source,
+        )
+        .unwrap();
+        let (tests, _) = validate(&shader::test_source(shape(n)).unwrap());
+        let names: Vec<_> = tests.entry_points.iter().map(|e| e.name.as_str()).collect();
+        for entry in [
+            "test_kinematics",
+            "test_crba",
+            "test_rnea",
+            "test_momentum",
+            "test_contact",
+            "test_jacobian",
+            "test_controller",
+            "test_solve",
+            "test_step",
+            "test_noise",
+            "probe_sum",
+            "probe_loop_cap",
+        ] {
+            assert!(names.contains(&entry), "{entry} in the test module");
+        }
+    }
+    // Every file of shaders/ is part of a module.
     let mut files: Vec<String> = std::fs::read_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/shaders"))
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
@@ -45,30 +78,58 @@ fn every_shader_parses_and_validates() {
     files.sort();
     for f in &files {
         assert!(
-            shader::FILES.iter().any(|(n, _)| n == f) || f == "probe.wgsl",
+            shader::STAGES.iter().any(|(n, _)| n == f)
+                || *f == shader::STAGE_TESTS.0
+                || *f == shader::PROBES.0,
             "shaders/{f} is in no module"
         );
     }
 }
 
 #[test]
-fn unrolled_linear_algebra_is_current() {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/shaders/linalg_unrolled.wgsl");
-    let generated = shader::unrolled_linalg();
-    if std::env::var("FFSWEEP_WRITE_SHADERS").as_deref() == Ok("1") {
-        std::fs::write(path, &generated).unwrap();
+fn the_generated_kernel_indexes_no_value_at_run_time() {
+    // A runtime index into a value (not a variable) makes naga copy the whole value to a
+    // temporary, and lavapipe lowers runtime-indexed arrays to code whose cost grows with their
+    // size: the kernel indexes with constants only, except the buffers by instance and model.
+    let (module, info) = validate(&kernel(7));
+    let mut dynamic = Vec::new();
+    for (handle, f) in module.functions.iter() {
+        let fi = &info[handle];
+        for (h, e) in f.expressions.iter() {
+            if let naga::Expression::Access { base, .. } = e {
+                let pointer = matches!(
+                    fi[*base].ty.inner_with(&module.types),
+                    naga::TypeInner::Pointer { .. } | naga::TypeInner::ValuePointer { .. }
+                );
+                if !pointer {
+                    dynamic.push(format!("{} {:?}", f.name.as_deref().unwrap_or("?"), h));
+                }
+            }
+        }
     }
-    let on_disk = std::fs::read_to_string(path).unwrap();
     assert!(
-        on_disk == generated,
-        "shaders/linalg_unrolled.wgsl is stale: FFSWEEP_WRITE_SHADERS=1 cargo test --release --test gpu_shaders"
+        dynamic.is_empty(),
+        "runtime indices into values: {dynamic:?}"
     );
-    // Straight-line: no loop at all.
-    assert!(
-        !generated.contains("for (")
-            && !generated.contains("loop {")
-            && !generated.contains("while")
-    );
+}
+
+#[test]
+fn the_generator_expands_loops_for_the_model() {
+    // The loops over joints are written once and expanded: a larger model makes a longer
+    // kernel, with the same loops left (the counted ones).
+    let six = kernel(6);
+    let max = kernel(MAX_REVOLUTE);
+    assert!(max.len() > six.len() * 5 / 4);
+    assert!(!six.contains("@unroll") && !six.contains("@tri("));
+    for n in [6, 7, MAX_REVOLUTE] {
+        let s = kernel(n);
+        let loops =
+            s.matches("for (").count() + s.matches("loop {").count() + s.matches("while ").count();
+        assert_eq!(
+            loops, 3,
+            "a new loop in the kernel must be counted in budget.rs"
+        );
+    }
 }
 
 /// (name, offset) of the WGSL struct's members, and its size.
@@ -109,9 +170,6 @@ macro_rules! check_twin {
         );
         let listed: Vec<&str> = vec![$(stringify!($field)),*];
         for (name, _) in &members {
-            if name.starts_with("_pad") {
-                continue;
-            }
             assert!(listed.contains(&name.as_str()), "{}.{} has no Rust twin field", $wgsl, name);
         }
         $(
@@ -133,150 +191,163 @@ macro_rules! check_twin {
 
 #[test]
 fn host_structs_match_their_wgsl_twins() {
-    let module = validate(&shader::source());
-    let mut layouter = Layouter::default();
-    layouter.update(module.to_ctx()).unwrap();
-    let m = &module;
-    let l = &layouter;
-    check_twin!(m, l, "Mat3", layout::GpuMat3, [c0, c1, c2]);
-    check_twin!(
-        m,
-        l,
-        "Params",
-        layout::GpuParams,
-        [n_instances, steps, zero, canary]
-    );
-    check_twin!(m, l, "Body", layout::GpuBody, [com_mass, inertia]);
-    check_twin!(
-        m,
-        l,
-        "Joint",
-        layout::GpuJoint,
-        [rotation, translation, translation_lo, axis, axis_lo, kind]
-    );
-    check_twin!(
-        m,
-        l,
-        "Model",
-        layout::GpuModel,
-        [
-            base,
-            bodies,
-            joints,
-            ee,
-            ee_lo,
-            n_revolute,
-            n_joints,
-            slider_lower,
-            slider_upper
-        ]
-    );
-    check_twin!(
-        m,
-        l,
-        "Instance",
-        layout::GpuInstance,
-        [
-            turn0,
-            turn0_lo,
-            ee_rot0,
-            ee_body,
-            trajectory,
-            timing,
-            target_sep,
-            target_props,
-            target_v,
-            target_w,
-            ee0,
-            ee0_lo,
-            traj_dk,
-            traj_dk_lo,
-            dt_over_t,
-            contact,
-            stops,
-            mb_inv_mass,
-            mb_damping,
-            mb_stiffness,
-            control,
-            prismatic,
-            sensor,
-            v0,
-            controller,
-            total_steps,
-            control_every,
-            condition_every,
-            target_enabled,
-            feedforward,
-            has_sensor
-        ]
-    );
-    check_twin!(
-        m,
-        l,
-        "State",
-        layout::GpuState,
-        [
-            vel_hi,
-            vel_lo,
-            q_hi,
-            q_lo,
-            cont_hi,
-            cont_lo,
-            cmd_explicit,
-            cmd_damping,
-            step,
-            flags
-        ]
-    );
-    check_twin!(
-        m,
-        l,
-        "Metrics",
-        layout::GpuMetrics,
-        [
-            status,
-            steps,
-            contact_steps,
-            contact_episodes,
-            first_contact_step,
-            end_flags,
-            fault,
-            failure_code,
-            failure_step,
-            failure_joint,
-            dispatches,
-            failure_value,
-            peak_joint_torque,
-            peak_slider_force,
-            peak_contact_force,
-            max_penetration,
-            slider_min,
-            slider_max,
-            peak_base_rate,
-            max_condition_number,
-            final_base_velocity,
-            final_base_rate,
-            final_target_velocity
-        ]
-    );
-    // Array strides of the buffers (WGSL array<T> stride is the struct size rounded to its
-    // alignment; the Rust slices are packed).
-    for (name, rust) in [
-        ("Instance", size_of::<layout::GpuInstance>()),
-        ("State", size_of::<layout::GpuState>()),
-        ("Metrics", size_of::<layout::GpuMetrics>()),
-    ] {
-        let (handle, _) = module
-            .types
-            .iter()
-            .find(|(_, t)| t.name.as_deref() == Some(name))
-            .unwrap();
-        let lay = layouter[handle];
-        assert_eq!(
-            lay.alignment.round_up(lay.size) as usize,
-            rust,
-            "stride of {name}"
+    for n in [MIN_REVOLUTE, MAX_REVOLUTE] {
+        let (module, _) = validate(&kernel(n));
+        let mut layouter = Layouter::default();
+        layouter.update(module.to_ctx()).unwrap();
+        let m = &module;
+        let l = &layouter;
+        check_twin!(
+            m,
+            l,
+            "Params",
+            layout::GpuParams,
+            [n_instances, steps, zero, canary]
         );
+        check_twin!(m, l, "Body", layout::GpuBody, [com_mass, inertia]);
+        check_twin!(
+            m,
+            l,
+            "Joint",
+            layout::GpuJoint,
+            [rotation, translation, translation_lo, axis, axis_lo]
+        );
+        check_twin!(
+            m,
+            l,
+            "Model",
+            layout::GpuModel,
+            [base, bodies, joints, ee, ee_lo]
+        );
+        check_twin!(
+            m,
+            l,
+            "Instance",
+            layout::GpuInstance,
+            [
+                turn0,
+                turn0_lo,
+                ee_rot0,
+                ee_rot0_lo,
+                ee0,
+                ee0_lo,
+                traj_dk,
+                traj_dk_lo,
+                target_sep,
+                target_props,
+                contact,
+                stops,
+                mb_inv_mass,
+                mb_damping,
+                mb_stiffness,
+                control,
+                prismatic,
+                timing,
+                sensor_ratio,
+                model,
+                controller,
+                total_steps,
+                control_every,
+                condition_every,
+                target_enabled,
+                feedforward,
+                has_sensor,
+                trace_every,
+                trace_offset
+            ]
+        );
+        check_twin!(
+            m,
+            l,
+            "State",
+            layout::GpuState,
+            [
+                vel_hi,
+                vel_lo,
+                q_hi,
+                q_lo,
+                cont_hi,
+                cont_lo,
+                cmd_explicit,
+                cmd_damping,
+                step,
+                flags,
+                trace_count
+            ]
+        );
+        check_twin!(
+            m,
+            l,
+            "Metrics",
+            layout::GpuMetrics,
+            [
+                status,
+                steps,
+                contact_steps,
+                contact_episodes,
+                first_contact_step,
+                end_flags,
+                fault,
+                failure_code,
+                failure_step,
+                failure_joint,
+                failure_value,
+                peak_joint_torque,
+                peak_slider_force,
+                peak_contact_force,
+                max_penetration,
+                slider_min,
+                slider_max,
+                peak_base_rate,
+                max_condition_number,
+                final_base_velocity,
+                final_base_rate,
+                final_target_velocity,
+                momentum0,
+                largest_linear,
+                largest_angular,
+                linear_drift,
+                angular_drift
+            ]
+        );
+        check_twin!(
+            m,
+            l,
+            "TraceSample",
+            layout::GpuTraceSample,
+            [
+                step,
+                contact_force,
+                penetration,
+                vel,
+                q_hi,
+                q_lo,
+                applied,
+                cont_hi,
+                cont_lo
+            ]
+        );
+        // Array strides of the buffers (WGSL array<T> stride is the struct size rounded to its
+        // alignment; the Rust slices are packed).
+        for (name, rust) in [
+            ("Model", size_of::<layout::GpuModel>()),
+            ("Instance", size_of::<layout::GpuInstance>()),
+            ("State", size_of::<layout::GpuState>()),
+            ("Metrics", size_of::<layout::GpuMetrics>()),
+            ("TraceSample", size_of::<layout::GpuTraceSample>()),
+        ] {
+            let (handle, _) = module
+                .types
+                .iter()
+                .find(|(_, t)| t.name.as_deref() == Some(name))
+                .unwrap();
+            let lay = layouter[handle];
+            assert_eq!(
+                lay.alignment.round_up(lay.size) as usize,
+                rust,
+                "stride of {name}"
+            );
+        }
     }
 }
 
@@ -294,13 +365,14 @@ fn wgsl_u32_constant(module: &naga::Module, name: &str) -> u32 {
 
 #[test]
 fn shared_constants_agree() {
-    let module = validate(&shader::source());
+    let (module, _) = validate(&kernel(7));
     let c = |n| wgsl_u32_constant(&module, n);
     assert_eq!(c("MAX_REVOLUTE") as usize, MAX_REVOLUTE);
     assert_eq!(c("MAX_JOINTS") as usize, MAX_JOINTS);
-    assert_eq!(c("MAX_BODIES") as usize, MAX_BODIES);
     assert_eq!(c("MAX_DOF") as usize, MAX_DOF);
-    assert_eq!(c("SCHUR") as usize, MAX_JOINTS);
+    assert_eq!(c("N_REVOLUTE"), 7);
+    assert_eq!(c("N_JOINTS"), 8);
+    assert_eq!(c("NV"), 14);
     assert_eq!(c("CONTROLLER_MODEL_BASED"), layout::CONTROLLER_MODEL_BASED);
     assert_eq!(c("CONTROLLER_PRISMATIC"), layout::CONTROLLER_PRISMATIC);
     assert_eq!(c("CONTROLLER_PASSIVE"), layout::CONTROLLER_PASSIVE);
@@ -313,72 +385,118 @@ fn shared_constants_agree() {
     assert_eq!(c("FAIL_JOINT_RATE"), layout::FAIL_JOINT_RATE);
     assert_eq!(c("FAIL_SINGULAR"), layout::FAIL_SINGULAR);
     assert_eq!(c("FAIL_NOT_PD"), layout::FAIL_NOT_PD);
+    assert_eq!(c("FLAG_STOPPED"), layout::FLAG_STOPPED);
     assert_eq!(c("END_IN_CONTACT"), layout::END_IN_CONTACT);
     assert_eq!(c("END_FINALIZED"), layout::END_FINALIZED);
     assert_eq!(c("FAULT_SHORT_COUNT"), layout::FAULT_SHORT_COUNT);
     assert_eq!(c("FAULT_LOOP_CAP"), layout::FAULT_LOOP_CAP);
     assert_eq!(c("NO_STEP"), layout::NO_STEP);
+    assert_eq!(c("C_BASE_POS") as usize, layout::C_BASE_POS);
     assert_eq!(c("C_BASE_QUAT") as usize, layout::C_BASE_QUAT);
+    assert_eq!(c("C_TARGET_POS") as usize, layout::C_TARGET_POS);
     assert_eq!(c("C_TARGET_VEL") as usize, layout::C_TARGET_VEL);
     assert_eq!(c("C_TARGET_ANG") as usize, layout::C_TARGET_ANG);
     assert_eq!(
         c("JACOBI_SWEEPS") as u64,
         budget::CONDITION_CHECK_ITERATIONS
     );
-    // The pipeline constants the host sets exist, with the maxima as defaults.
-    for (name, default) in [
-        ("N_JOINTS", MAX_JOINTS as u32),
-        ("N_REVOLUTE", MAX_REVOLUTE as u32),
-        ("WORKGROUP_SIZE", ffsweep::backend::gpu::WORKGROUP_SIZE),
-    ] {
-        let (_, o) = module
-            .overrides
-            .iter()
-            .find(|(_, o)| o.name.as_deref() == Some(name))
-            .unwrap_or_else(|| panic!("no pipeline constant {name}"));
-        match o.init.map(|h| &module.global_expressions[h]) {
-            Some(naga::Expression::Literal(naga::Literal::U32(v))) => {
-                assert_eq!(*v, default, "{name}")
-            }
-            e => panic!("{name}: unexpected default {e:?}"),
+    // The one pipeline constant the host sets exists, with the GPU size as default.
+    let (_, o) = module
+        .overrides
+        .iter()
+        .find(|(_, o)| o.name.as_deref() == Some("WORKGROUP_SIZE"))
+        .expect("the pipeline constant WORKGROUP_SIZE");
+    match o.init.map(|h| &module.global_expressions[h]) {
+        Some(naga::Expression::Literal(naga::Literal::U32(v))) => {
+            assert_eq!(*v, ffsweep::backend::gpu::WORKGROUP_SIZE)
         }
+        e => panic!("WORKGROUP_SIZE: unexpected default {e:?}"),
     }
     let entry = module
         .entry_points
         .iter()
         .find(|e| e.name == shader::ENTRY_POINT)
         .unwrap();
-    assert!(
-        entry.workgroup_size_overrides.is_some(),
-        "the workgroup size is the pipeline constant"
-    );
+    assert!(entry.workgroup_size_overrides.is_some());
+}
+
+/// Words of `text` that are identifiers.
+fn words(text: &str) -> Vec<&str> {
+    text.split(|c: char| !(c.is_ascii_alphanumeric() || c == '_'))
+        .filter(|w| !w.is_empty())
+        .collect()
+}
+
+#[test]
+fn every_constant_and_buffer_field_of_the_kernel_is_used() {
+    // Code only: comments do not count as a use.
+    let source = kernel(7);
+    let code: String = source
+        .lines()
+        .map(|l| l.split("//").next().unwrap())
+        .collect::<Vec<_>>()
+        .join("\n");
+    let all = words(&code);
+    let (module, _) = validate(&source);
+    for (_, c) in module.constants.iter() {
+        let name = c.name.as_deref().unwrap();
+        let uses = all.iter().filter(|w| **w == name).count();
+        assert!(uses >= 2, "the WGSL constant {name} is never used");
+    }
+    // Every member of a buffer struct is read or written somewhere as `.member`.
+    for name in [
+        "Params",
+        "Body",
+        "Joint",
+        "Model",
+        "Instance",
+        "State",
+        "Metrics",
+        "TraceSample",
+    ] {
+        let (_, ty) = module
+            .types
+            .iter()
+            .find(|(_, t)| t.name.as_deref() == Some(name))
+            .unwrap();
+        let naga::TypeInner::Struct { members, .. } = &ty.inner else {
+            unreachable!()
+        };
+        for m in members {
+            let member = m.name.as_deref().unwrap();
+            assert!(
+                code.contains(&format!(".{member}")),
+                "{name}.{member} is never used by the kernel"
+            );
+        }
+    }
 }
 
 #[test]
 fn the_loop_budget_fits_lavapipe() {
-    let model = ffsweep::model::urdf::load(std::path::Path::new(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/sweeps/paper_arm.urdf"
-    )))
-    .unwrap();
-    let per_step = budget::iterations_per_step(&model);
-    let steps = budget::lavapipe_steps_per_dispatch(&model, 100);
-    let total = budget::iterations_per_dispatch(&model, steps, 100);
-    let most = budget::steps_within(&model, budget::LAVAPIPE_LOOP_CAP / 2, 100);
+    let steps = budget::lavapipe_steps_per_dispatch(100);
+    let total = budget::iterations_per_dispatch(steps, 100);
+    let most = budget::steps_within(budget::LAVAPIPE_LOOP_CAP / 2, 100);
     eprintln!(
-        "paper model: {per_step} loop iteration(s) per step (+{} per condition check), {steps} steps per dispatch on lavapipe ({total} iterations; the loop budget alone would allow {most})",
+        "{} loop iteration(s) per step (+{} per condition check), {steps} steps per dispatch on lavapipe ({total} iterations; the loop budget alone would allow {most})",
+        budget::ITERATIONS_PER_STEP,
         budget::CONDITION_CHECK_ITERATIONS
     );
     assert!(total <= budget::LAVAPIPE_LOOP_CAP / 2);
-    assert!(budget::iterations_per_dispatch(&model, most, 100) <= budget::LAVAPIPE_LOOP_CAP / 2);
-    assert!(budget::iterations_per_dispatch(&model, most + 1, 100) > budget::LAVAPIPE_LOOP_CAP / 2);
+    assert!(budget::iterations_per_dispatch(most, 100) <= budget::LAVAPIPE_LOOP_CAP / 2);
+    assert!(budget::iterations_per_dispatch(most + 1, 100) > budget::LAVAPIPE_LOOP_CAP / 2);
     assert_eq!(steps, most.min(budget::LAVAPIPE_MAX_STEPS_PER_DISPATCH));
-    // The kernel itself has exactly three loops: the step loop, the Jacobi sweeps, the canary.
-    let loops = shader::source().matches("for (").count()
-        + shader::source().matches("loop {").count()
-        + shader::source().matches("while ").count();
-    assert_eq!(
-        loops, 3,
-        "a new loop in the kernel must be counted in budget.rs"
-    );
+}
+
+#[test]
+fn the_memory_per_invocation_is_within_its_goal() {
+    for n in MIN_REVOLUTE..=MAX_REVOLUTE {
+        let r = memory::kernel_memory(n).unwrap();
+        eprintln!("{n} revolute joints: {r}");
+        assert_eq!(r.private_bytes, 0, "no var<private> state");
+    }
+    // The shipped arm (7 revolute joints): at most what the kernel held when all its state
+    // was module-level private (14,847 bytes by this measure).
+    let shipped = memory::kernel_memory(7).unwrap();
+    assert!(shipped.total() <= 14_847, "{shipped}");
 }

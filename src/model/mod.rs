@@ -8,7 +8,7 @@ use nalgebra::{Matrix3, Vector3};
 
 /// Largest number of revolute joints a model may have (the prismatic stage comes on top).
 /// Every per-instance array is sized from this, so the step never allocates.
-pub const MAX_REVOLUTE: usize = 9;
+pub const MAX_REVOLUTE: usize = 12;
 /// Smallest number of revolute joints: a 6-DoF pose task needs at least six.
 pub const MIN_REVOLUTE: usize = 6;
 /// Largest number of joints (revolute plus the one prismatic stage).

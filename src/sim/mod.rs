@@ -4,6 +4,7 @@
 pub mod contact;
 pub mod integrator;
 pub mod metrics;
+pub mod noise;
 pub mod scenario;
 pub mod trace;
 

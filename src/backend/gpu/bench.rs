@@ -98,7 +98,7 @@ pub fn bench(
     if let Some(g) = gpu {
         let start = Instant::now();
         // A compile failure shows as a fallback to the CPU in the run below.
-        let _ = g.pipeline(model);
+        let _ = g.pipeline(model.n_revolute);
         let setup_seconds = start.elapsed().as_secs_f64();
         let before = g.fallback_chunks();
         let (steps, seconds) = time(g, model, instances);

@@ -1,15 +1,15 @@
 //! Loop-iteration budget of the kernel per dispatch.
 //!
 //! lavapipe (Mesa's llvmpipe Vulkan driver) runs at most 65,535 loop iterations per invocation
-//! per dispatch, counted over all loops together, and then leaves every loop silently
-//! (TECH-NOTES.md). The kernel has three loops (shaders/step.wgsl, `Loops:` annotations): the
-//! step loop, the Jacobi sweeps of the condition check, and the canary loop; everything else is
-//! written out. The driver adds one more iteration per step: Mesa lowers the early returns of
-//! `step_once` into a one-iteration loop (measured: 2 iterations per step, 8 more per condition
-//! check). tests/gpu_kernel.rs checks on lavapipe that a dispatch of the largest counted size
-//! completes and that one past the cap is caught.
-
-use crate::model::RobotModel;
+//! per dispatch, counted over all loops together, and then leaves every loop silently. The
+//! kernel has three loops (shaders/main.wgsl and condition.wgsl, `Loops:` annotations): the step
+//! loop, the Jacobi sweeps of the condition check, and the canary loop; every loop over joints,
+//! bodies and matrix entries is unrolled by the generator (src/backend/gpu/shader.rs), so the
+//! count does not depend on the model. The driver adds one more iteration per step: Mesa lowers
+//! the early returns of `step_once` into a one-iteration loop (measured: 2 iterations per step,
+//! 8 more per condition check). tests/gpu_kernel.rs checks on lavapipe that a dispatch of the
+//! largest counted size completes and that one past the cap is caught, and tests/gpu_shaders.rs
+//! that the kernel has no other loop.
 
 /// The driver's cap (LP_MAX_TGSI_LOOP_ITERATIONS).
 pub const LAVAPIPE_LOOP_CAP: u64 = 65_535;
@@ -20,7 +20,7 @@ pub const LAVAPIPE_MARGIN: f64 = 0.5;
 /// Steps per dispatch on a real GPU (no loop cap; kept moderate so that no dispatch runs long).
 pub const REAL_GPU_STEPS_PER_DISPATCH: u32 = 1000;
 
-/// Loop iterations of one condition-number check (JACOBI_SWEEPS; its 15 pairs are written out).
+/// Loop iterations of one condition-number check (JACOBI_SWEEPS; its 15 pairs are unrolled).
 pub const CONDITION_CHECK_ITERATIONS: u64 = 8;
 
 /// Most steps per dispatch on lavapipe, whatever the loop budget allows: a dispatch of a large
@@ -31,30 +31,27 @@ pub const LAVAPIPE_MAX_STEPS_PER_DISPATCH: u32 = 1000;
 pub const LAVAPIPE_INSTANCE_STEPS_PER_DISPATCH: u64 = 20_000_000;
 
 /// Loop iterations of one step: one pass of the step loop, and the one-iteration loop the driver
-/// makes of step_once's early returns. Every loop over joints, bodies and matrix entries in the
-/// kernel is written out as calls with constant indices (see shaders/common.wgsl); the condition
-/// check, every `condition_every` steps, adds CONDITION_CHECK_ITERATIONS.
-pub fn iterations_per_step(_model: &RobotModel) -> u64 {
-    2
-}
+/// makes of step_once's early returns; the condition check, every `condition_every` steps, adds
+/// CONDITION_CHECK_ITERATIONS.
+pub const ITERATIONS_PER_STEP: u64 = 2;
 
 /// Upper bound of the loop iterations of one dispatch of `steps` steps, with condition checks
 /// every `condition_every` steps (the smallest of the instances).
-pub fn iterations_per_dispatch(model: &RobotModel, steps: u32, condition_every: u64) -> u64 {
+pub fn iterations_per_dispatch(steps: u32, condition_every: u64) -> u64 {
     let steps = steps as u64;
     let checks = steps / condition_every.max(1) + 1;
     // `steps` passes of the step loop, one more pass that finishes or breaks, the checks, the
     // canary loop (2).
-    steps * iterations_per_step(model) + 1 + checks * CONDITION_CHECK_ITERATIONS + 2
+    steps * ITERATIONS_PER_STEP + 1 + checks * CONDITION_CHECK_ITERATIONS + 2
 }
 
 /// The largest number of steps per dispatch whose count stays within `budget` iterations.
-pub fn steps_within(model: &RobotModel, budget: u64, condition_every: u64) -> u32 {
+pub fn steps_within(budget: u64, condition_every: u64) -> u32 {
     let mut lo = 1u32;
     let mut hi = u32::MAX / 2;
     while lo < hi {
         let mid = lo + (hi - lo).div_ceil(2);
-        if iterations_per_dispatch(model, mid, condition_every) <= budget {
+        if iterations_per_dispatch(mid, condition_every) <= budget {
             lo = mid;
         } else {
             hi = mid - 1;
@@ -65,9 +62,8 @@ pub fn steps_within(model: &RobotModel, budget: u64, condition_every: u64) -> u3
 
 /// Steps per dispatch for lavapipe: within the margin times the cap, and at most
 /// LAVAPIPE_MAX_STEPS_PER_DISPATCH.
-pub fn lavapipe_steps_per_dispatch(model: &RobotModel, condition_every: u64) -> u32 {
+pub fn lavapipe_steps_per_dispatch(condition_every: u64) -> u32 {
     steps_within(
-        model,
         (LAVAPIPE_LOOP_CAP as f64 * LAVAPIPE_MARGIN) as u64,
         condition_every,
     )

@@ -222,7 +222,7 @@ pub fn check(
 ) -> CheckReport {
     // The kernel's compile for this model is not part of the timing (a failure shows below as a
     // fallback).
-    let _ = gpu.pipeline(model);
+    let _ = gpu.pipeline(model.n_revolute);
     let before = gpu.fallback_chunks();
     let start = Instant::now();
     let gpu_rows = gpu.run(model, instances);

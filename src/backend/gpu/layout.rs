@@ -1,39 +1,49 @@
 //! Host twins of the kernel's buffer structs (shaders/common.wgsl), and their packing from a
-//! resolved [`Simulation`]. Each `Gpu*` struct names its WGSL twin; tests/gpu_shaders.rs checks
-//! with naga's layouter that sizes and field offsets agree. Everything is `#[repr(C)]` of
-//! 4-byte fields, with 16-byte groups (`[f32; 4]`, [`GpuMat3`]) placed at multiples of 16 and
-//! explicit padding, so that the C layout is the WGSL storage layout.
+//! resolved [`Simulation`] and unpacking into the CPU's rows and traces. Each `Gpu*` struct names
+//! its WGSL twin; tests/gpu_shaders.rs checks with naga's layouter that sizes and field offsets
+//! agree.
+//!
+//! The twins use glam's types where one has the WGSL layout: [`Vec4`] for `vec4<f32>`, [`Vec3A`]
+//! for a `vec3<f32>` member (16-byte aligned, its fourth lane padding) and [`Mat3A`] for
+//! `mat3x3<f32>` (three 16-byte aligned columns), all `Pod` through glam's `bytemuck` feature
+//! on the SIMD targets (x86_64 SSE2, aarch64 NEON). glam's scalar fallback (other targets, or its
+//! `scalar-math` feature) makes `Vec3A` and `Mat3A` only `AnyBitPattern`, so these twins would not
+//! compile there. Arrays of scalars (`array<f32, N>`) stay Rust arrays: glam has no type of that
+//! layout.
+//!
+//! This file and [`Simulation::new`] are where the GPU backend reads the CPU path's internals
+//! (the resolved instance, its model and initial state, the trace rows).
 
 use crate::control::Controller;
 use crate::dynamics::{kinematics, Data};
 use crate::model::{JointKind, RobotModel, MAX_DOF, MAX_JOINTS, MAX_REVOLUTE};
-use crate::sim::metrics::{MetricsAccumulator, RunMetrics, Status};
+use crate::sim::metrics::{RunMetrics, Status};
+use crate::sim::trace::{Trace, TraceRow};
 use crate::sim::Simulation;
 use bytemuck::{Pod, Zeroable};
-use nalgebra::{Matrix3, Matrix6, Rotation3, Unit, Vector3};
+use glam::{Mat3A, Vec3A, Vec4};
+use nalgebra::{Matrix3, Matrix6, Quaternion, Rotation3, Unit, UnitQuaternion, Vector3};
 
-/// WGSL twin: `Mat3` (three columns, w unused).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
-pub struct GpuMat3 {
-    pub c0: [f32; 4],
-    pub c1: [f32; 4],
-    pub c2: [f32; 4],
+fn mat3(m: &Matrix3<f64>) -> Mat3A {
+    Mat3A::from_cols_array(&[
+        m[(0, 0)] as f32,
+        m[(1, 0)] as f32,
+        m[(2, 0)] as f32,
+        m[(0, 1)] as f32,
+        m[(1, 1)] as f32,
+        m[(2, 1)] as f32,
+        m[(0, 2)] as f32,
+        m[(1, 2)] as f32,
+        m[(2, 2)] as f32,
+    ])
 }
 
-impl GpuMat3 {
-    pub fn from_matrix(m: &Matrix3<f64>) -> Self {
-        let col = |c: usize| [m[(0, c)] as f32, m[(1, c)] as f32, m[(2, c)] as f32, 0.0];
-        GpuMat3 {
-            c0: col(0),
-            c1: col(1),
-            c2: col(2),
-        }
-    }
+fn vec3(v: &Vector3<f64>) -> Vec3A {
+    Vec3A::new(v.x as f32, v.y as f32, v.z as f32)
 }
 
-fn vec4(v: &Vector3<f64>, w: f64) -> [f32; 4] {
-    [v.x as f32, v.y as f32, v.z as f32, w as f32]
+fn vec4(v: &Vector3<f64>, w: f64) -> Vec4 {
+    Vec4::new(v.x as f32, v.y as f32, v.z as f32, w as f32)
 }
 
 /// The part of `x` that its f32 rounding misses (x = hi + lo to about 48 bits).
@@ -41,17 +51,12 @@ fn lo(x: f64) -> f32 {
     (x - (x as f32) as f64) as f32
 }
 
-fn vec4_lo(v: &Vector3<f64>) -> [f32; 4] {
-    [lo(v.x), lo(v.y), lo(v.z), 0.0]
+fn vec3_lo(v: &Vector3<f64>) -> Vec3A {
+    Vec3A::new(lo(v.x), lo(v.y), lo(v.z))
 }
 
-fn mat3_lo(m: &Matrix3<f64>) -> GpuMat3 {
-    let col = |c: usize| [lo(m[(0, c)]), lo(m[(1, c)]), lo(m[(2, c)]), 0.0];
-    GpuMat3 {
-        c0: col(0),
-        c1: col(1),
-        c2: col(2),
-    }
+fn mat3_lo(m: &Matrix3<f64>) -> Mat3A {
+    mat3(&m.map(|x| x - (x as f32) as f64))
 }
 
 /// WGSL twin: `Params` (uniform).
@@ -67,19 +72,32 @@ pub struct GpuParams {
     pub canary: u32,
 }
 
+impl GpuParams {
+    pub fn new(n_instances: u32, steps: u32) -> Self {
+        GpuParams {
+            n_instances,
+            steps,
+            zero: 0,
+            canary: 2,
+        }
+    }
+}
+
 /// WGSL twin: `Body`.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct GpuBody {
-    pub com_mass: [f32; 4],
-    pub inertia: GpuMat3,
+    /// Centre of mass (xyz) [m], mass (w) [kg].
+    pub com_mass: Vec4,
+    /// Inertia about the centre of mass in body axes [kg m^2].
+    pub inertia: Mat3A,
 }
 
 impl GpuBody {
     pub fn from_body(b: &crate::model::Body) -> Self {
         GpuBody {
             com_mass: vec4(&b.com, b.mass),
-            inertia: GpuMat3::from_matrix(&b.inertia_com),
+            inertia: mat3(&b.inertia_com),
         }
     }
 }
@@ -88,17 +106,14 @@ impl GpuBody {
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct GpuJoint {
-    pub rotation: GpuMat3,
-    pub translation: [f32; 4],
-    pub translation_lo: [f32; 4],
-    pub axis: [f32; 4],
-    pub axis_lo: [f32; 4],
-    /// 0 revolute, 1 prismatic.
-    pub kind: u32,
-    pub _pad: [u32; 3],
+    pub rotation: Mat3A,
+    pub translation: Vec3A,
+    pub translation_lo: Vec3A,
+    pub axis: Vec3A,
+    pub axis_lo: Vec3A,
 }
 
-/// WGSL twin: `Model`.
+/// WGSL twin: `Model`: one robot model.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct GpuModel {
@@ -106,12 +121,8 @@ pub struct GpuModel {
     pub bodies: [GpuBody; MAX_JOINTS],
     pub joints: [GpuJoint; MAX_JOINTS],
     /// EE point in the slider frame (xyz), EE radius (w).
-    pub ee: [f32; 4],
-    pub ee_lo: [f32; 4],
-    pub n_revolute: u32,
-    pub n_joints: u32,
-    pub slider_lower: f32,
-    pub slider_upper: f32,
+    pub ee: Vec4,
+    pub ee_lo: Vec3A,
 }
 
 impl GpuModel {
@@ -119,26 +130,17 @@ impl GpuModel {
         let mut m = GpuModel {
             base: GpuBody::from_body(&model.base),
             ee: vec4(&model.ee_offset, model.ee_radius),
-            ee_lo: vec4_lo(&model.ee_offset),
-            n_revolute: model.n_revolute as u32,
-            n_joints: model.n_joints() as u32,
-            slider_lower: model.slider_limits.0 as f32,
-            slider_upper: model.slider_limits.1 as f32,
+            ee_lo: vec3_lo(&model.ee_offset),
             ..Default::default()
         };
         for (i, (joint, body)) in model.joints.iter().zip(&model.bodies).enumerate() {
             m.bodies[i] = GpuBody::from_body(body);
             m.joints[i] = GpuJoint {
-                rotation: GpuMat3::from_matrix(&joint.placement_rotation),
-                translation: vec4(&joint.placement_translation, 0.0),
-                translation_lo: vec4_lo(&joint.placement_translation),
-                axis: vec4(&joint.axis, 0.0),
-                axis_lo: vec4_lo(&joint.axis),
-                kind: match joint.kind {
-                    JointKind::Revolute => 0,
-                    JointKind::Prismatic => 1,
-                },
-                _pad: [0; 3],
+                rotation: mat3(&joint.placement_rotation),
+                translation: vec3(&joint.placement_translation),
+                translation_lo: vec3_lo(&joint.placement_translation),
+                axis: vec3(&joint.axis),
+                axis_lo: vec3_lo(&joint.axis),
             };
         }
         m
@@ -149,30 +151,26 @@ impl GpuModel {
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
 pub struct GpuInstance {
-    pub turn0: [GpuMat3; MAX_JOINTS],
-    pub turn0_lo: [GpuMat3; MAX_JOINTS],
-    pub ee_rot0: [GpuMat3; 2],
-    pub ee_body: GpuBody,
-    pub trajectory: [f32; 4],
-    pub timing: [f32; 4],
-    pub target_sep: [f32; 4],
-    pub target_props: [f32; 4],
-    pub target_v: [f32; 4],
-    pub target_w: [f32; 4],
-    pub ee0: [f32; 4],
-    pub ee0_lo: [f32; 4],
-    pub traj_dk: [f32; 4],
-    pub traj_dk_lo: [f32; 4],
-    pub dt_over_t: [f32; 4],
-    pub contact: [f32; 4],
-    pub stops: [f32; 4],
-    pub mb_inv_mass: [GpuMat3; 2],
-    pub mb_damping: [GpuMat3; 2],
-    pub mb_stiffness: [GpuMat3; 2],
-    pub control: [f32; 4],
-    pub prismatic: [f32; 4],
-    pub sensor: [f32; 4],
-    pub v0: [f32; MAX_DOF],
+    pub turn0: [Mat3A; MAX_JOINTS],
+    pub turn0_lo: [Mat3A; MAX_JOINTS],
+    pub ee_rot0: Mat3A,
+    pub ee_rot0_lo: Mat3A,
+    pub ee0: Vec3A,
+    pub ee0_lo: Vec3A,
+    pub traj_dk: Vec3A,
+    pub traj_dk_lo: Vec3A,
+    pub target_sep: Vec4,
+    pub target_props: Vec4,
+    pub contact: Vec4,
+    pub stops: Vec4,
+    pub mb_inv_mass: [Mat3A; 2],
+    pub mb_damping: [Mat3A; 2],
+    pub mb_stiffness: [Mat3A; 2],
+    pub control: Vec4,
+    pub prismatic: Vec4,
+    pub timing: Vec4,
+    pub sensor_ratio: f32,
+    pub model: u32,
     pub controller: u32,
     pub total_steps: u32,
     pub control_every: u32,
@@ -180,7 +178,9 @@ pub struct GpuInstance {
     pub target_enabled: u32,
     pub feedforward: u32,
     pub has_sensor: u32,
-    pub _pad0: u32,
+    pub trace_every: u32,
+    pub trace_offset: u32,
+    pub _pad: u32,
 }
 
 /// WGSL twin: `State`: the evolving state of one instance ((hi, lo) Kahan pairs).
@@ -197,7 +197,7 @@ pub struct GpuState {
     pub cmd_damping: [f32; MAX_JOINTS],
     pub step: u32,
     pub flags: u32,
-    pub _pad: [u32; 2],
+    pub trace_count: u32,
 }
 
 /// WGSL twin: `Metrics`: one instance's metrics as accumulated on the device.
@@ -214,7 +214,6 @@ pub struct GpuMetrics {
     pub failure_code: u32,
     pub failure_step: u32,
     pub failure_joint: u32,
-    pub dispatches: u32,
     pub failure_value: f32,
     pub peak_joint_torque: [f32; MAX_REVOLUTE],
     pub peak_slider_force: f32,
@@ -227,6 +226,26 @@ pub struct GpuMetrics {
     pub final_base_velocity: [f32; 3],
     pub final_base_rate: [f32; 3],
     pub final_target_velocity: [f32; 3],
+    pub momentum0: [f32; 6],
+    pub largest_linear: f32,
+    pub largest_angular: f32,
+    pub linear_drift: f32,
+    pub angular_drift: f32,
+}
+
+/// WGSL twin: `TraceSample`: the state after a traced step.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
+pub struct GpuTraceSample {
+    pub step: u32,
+    pub contact_force: f32,
+    pub penetration: f32,
+    pub vel: [f32; MAX_DOF],
+    pub q_hi: [f32; MAX_JOINTS],
+    pub q_lo: [f32; MAX_JOINTS],
+    pub applied: [f32; MAX_JOINTS],
+    pub cont_hi: [f32; 16],
+    pub cont_lo: [f32; 16],
 }
 
 // Constants shared with shaders/common.wgsl (tests/gpu_shaders.rs checks they agree).
@@ -242,13 +261,17 @@ pub const FAIL_PENETRATION: u32 = 2;
 pub const FAIL_JOINT_RATE: u32 = 3;
 pub const FAIL_SINGULAR: u32 = 4;
 pub const FAIL_NOT_PD: u32 = 5;
+pub const FLAG_STOPPED: u32 = 1;
 pub const END_IN_CONTACT: u32 = 1;
 pub const END_FINALIZED: u32 = 2;
 pub const FAULT_SHORT_COUNT: u32 = 1;
 pub const FAULT_LOOP_CAP: u32 = 2;
 pub const NO_STEP: u32 = u32::MAX;
-/// Index of the base attitude (w - 1, x, y, z) in `GpuState::cont_hi`.
+/// Indices into `GpuState::cont_hi`: base position, base attitude (w - 1, x, y, z), target
+/// displacement, velocity, angular velocity.
+pub const C_BASE_POS: usize = 0;
 pub const C_BASE_QUAT: usize = 3;
+pub const C_TARGET_POS: usize = 7;
 pub const C_TARGET_VEL: usize = 10;
 pub const C_TARGET_ANG: usize = 13;
 
@@ -256,16 +279,36 @@ pub const C_TARGET_ANG: usize = 13;
 #[derive(Debug, Clone, PartialEq)]
 pub struct PackError(pub String);
 
-/// What the host keeps of an instance besides the buffers: enough to turn its metrics into a row.
+/// What the host keeps of an instance besides its buffers: enough to turn its metrics and trace
+/// samples into the CPU's row and trace.
 #[derive(Clone, Debug)]
 pub struct Packed {
     pub instance: GpuInstance,
     pub state: GpuState,
     pub metrics: GpuMetrics,
+    /// The instance's robot model (the kernel reads it by `instance.model`).
+    pub model: std::sync::Arc<RobotModel>,
+    /// Revolute joints of the model: the kernel that runs it.
+    pub n_revolute: usize,
     pub dt: f64,
     pub total_steps: u64,
     pub max_condition_number: f64,
     pub max_joint_rate: f64,
+    /// Initial joint angles [rad] and target centre [m], the origins of the trace's samples.
+    pub q0: [f64; MAX_JOINTS],
+    pub target0: [f64; 3],
+    /// The trace (its initial row) where the instance is traced.
+    pub trace: Option<Trace>,
+}
+
+impl Packed {
+    /// Trace samples the kernel may write: one per `every` steps and one at the end.
+    pub fn trace_capacity(&self) -> usize {
+        match &self.trace {
+            Some(t) => (self.total_steps / t.every.max(1) + 2) as usize,
+            None => 0,
+        }
+    }
 }
 
 fn block(m: &Matrix6<f64>, r: usize, c: usize) -> Matrix3<f64> {
@@ -273,34 +316,30 @@ fn block(m: &Matrix6<f64>, r: usize, c: usize) -> Matrix3<f64> {
 }
 
 /// The (linear, angular) diagonal blocks of a 6x6 matrix, which must be block-diagonal.
-fn diagonal_blocks(m: &Matrix6<f64>, name: &str) -> Result<[GpuMat3; 2], PackError> {
+fn diagonal_blocks(m: &Matrix6<f64>, name: &str) -> Result<[Mat3A; 2], PackError> {
     let off = block(m, 0, 3).abs().max() + block(m, 3, 0).abs().max();
     if off > 1e-12 * m.abs().max() {
         return Err(PackError(format!(
             "{name} is not block-diagonal (linear/angular coupling is not supported on the GPU)"
         )));
     }
-    Ok([
-        GpuMat3::from_matrix(&block(m, 0, 0)),
-        GpuMat3::from_matrix(&block(m, 3, 3)),
-    ])
+    Ok([mat3(&block(m, 0, 0)), mat3(&block(m, 3, 3))])
 }
 
-/// Pack one resolved instance. `base` is the model the backend was given (its buffer); the
-/// instance's own model may differ only in the slider body's mass properties.
-pub fn pack(base: &RobotModel, sim: &Simulation) -> Result<Packed, PackError> {
+/// Pack one resolved instance: its constants, its initial state and its own robot model
+/// (`sim.model`). With `trace_rate` [Hz] the kernel also records its trace.
+pub fn pack(sim: &Simulation, trace_rate: Option<f64>) -> Result<Packed, PackError> {
     let model = &*sim.model;
-    if model.n_joints() != base.n_joints() || model.n_revolute != base.n_revolute {
-        return Err(PackError(
-            "the instance's robot model differs from the backend's".into(),
-        ));
-    }
-    if model.n_revolute > MAX_REVOLUTE || model.slider() + 1 != model.n_joints() {
+    let nr = model.n_revolute;
+    if crate::backend::gpu::shader::KernelShape::new(nr).is_err()
+        || model.slider() + 1 != model.n_joints()
+    {
         return Err(PackError(format!(
-            "the GPU kernel supports up to {MAX_REVOLUTE} revolute joints and one slider"
+            "the GPU kernel supports {} to {MAX_REVOLUTE} revolute joints and one slider",
+            crate::model::MIN_REVOLUTE
         )));
     }
-    if model.joints[..model.n_revolute]
+    if model.joints[..nr]
         .iter()
         .any(|j| j.kind != JointKind::Revolute)
         || model.joints[model.slider()].kind != JointKind::Prismatic
@@ -315,7 +354,7 @@ pub fn pack(base: &RobotModel, sim: &Simulation) -> Result<Packed, PackError> {
     if state.joint_positions[slider] != 0.0 {
         return Err(PackError("the slider must start at lambda = 0".into()));
     }
-    if (state.base_orientation.into_inner() - nalgebra::Quaternion::identity()).norm() > 0.0
+    if (state.base_orientation.into_inner() - Quaternion::identity()).norm() > 0.0
         || state.base_position != Vector3::zeros()
     {
         return Err(PackError(
@@ -334,8 +373,7 @@ pub fn pack(base: &RobotModel, sim: &Simulation) -> Result<Packed, PackError> {
     let mut data = Data::new(model);
     kinematics::forward_kinematics(model, &mut data, state);
 
-    let mut turn0 = [GpuMat3::default(); MAX_JOINTS];
-    let mut turn0_lo = [GpuMat3::default(); MAX_JOINTS];
+    let mut instance = GpuInstance::zeroed();
     for (j, joint) in model.joints.iter().enumerate() {
         let turn = match joint.kind {
             JointKind::Revolute => {
@@ -348,102 +386,84 @@ pub fn pack(base: &RobotModel, sim: &Simulation) -> Result<Packed, PackError> {
             }
             JointKind::Prismatic => joint.placement_rotation,
         };
-        turn0[j] = GpuMat3::from_matrix(&turn);
-        turn0_lo[j] = mat3_lo(&turn);
+        instance.turn0[j] = mat3(&turn);
+        instance.turn0_lo[j] = mat3_lo(&turn);
     }
     let ee0 = kinematics::ee_point(model, &data);
     let trajectory = &sim.trajectory;
-
-    let mut instance = GpuInstance::zeroed();
-    instance.turn0 = turn0;
-    instance.turn0_lo = turn0_lo;
-    instance.ee_rot0 = [
-        GpuMat3::from_matrix(&data.rotation[nj]),
-        mat3_lo(&data.rotation[nj]),
-    ];
-    instance.ee_body = GpuBody::from_body(&model.bodies[slider]);
-    instance.trajectory = vec4(&trajectory.direction, trajectory.distance);
-    instance.ee0 = vec4(&ee0, 0.0);
-    instance.ee0_lo = vec4_lo(&ee0);
+    instance.ee_rot0 = mat3(&data.rotation[nj]);
+    instance.ee_rot0_lo = mat3_lo(&data.rotation[nj]);
+    instance.ee0 = vec3(&ee0);
+    instance.ee0_lo = vec3_lo(&ee0);
     let dk = trajectory.direction * trajectory.distance;
-    instance.traj_dk = vec4(&dk, 0.0);
-    instance.traj_dk_lo = vec4_lo(&dk);
+    instance.traj_dk = vec3(&dk);
+    instance.traj_dk_lo = vec3_lo(&dk);
     let dt_over_t = sim.dt / trajectory.duration;
-    instance.dt_over_t = [dt_over_t as f32, lo(dt_over_t), 0.0, 0.0];
+    instance.timing = Vec4::new(
+        sim.dt as f32,
+        trajectory.duration as f32,
+        dt_over_t as f32,
+        lo(dt_over_t),
+    );
     let law = &sim.contact_law;
-    instance.contact = [
+    instance.contact = Vec4::new(
         law.stiffness as f32,
         law.damping as f32,
         law.friction as f32,
         law.friction_velocity as f32,
-    ];
+    );
     let stops = &sim.end_stops;
-    instance.stops = [
+    instance.stops = Vec4::new(
         stops.lower as f32,
         stops.upper as f32,
         stops.stiffness as f32,
         stops.damping as f32,
-    ];
+    );
+    let mut target0 = [0.0; 3];
     if let Some((body, target)) = &sim.target {
         // The separation in f32 is the geometry the kernel simulates: the initial penetration
         // comes from the rounded vector, in f64, so that the gap is consistent with it.
         let sep = target.position - ee0;
         let sep32 = Vector3::new(sep.x as f32, sep.y as f32, sep.z as f32);
         let norm = sep32.cast::<f64>().norm();
-        instance.target_sep = [sep32.x, sep32.y, sep32.z, norm as f32];
-        instance.target_props = [
+        instance.target_sep = Vec4::new(sep32.x, sep32.y, sep32.z, norm as f32);
+        instance.target_props = Vec4::new(
             body.mass as f32,
             body.radius as f32,
             body.inertia as f32,
             (model.ee_radius + body.radius - norm) as f32,
-        ];
-        instance.target_v = vec4(&target.velocity, 0.0);
-        instance.target_w = vec4(&target.angular_velocity, 0.0);
+        );
         instance.target_enabled = 1;
+        target0 = target.position.into();
     }
-    let period;
     match &sim.controller {
         Controller::ModelBased(c) => {
             instance.controller = CONTROLLER_MODEL_BASED;
             instance.mb_inv_mass = diagonal_blocks(&c.inverse_mass, "model_based Md^-1")?;
             instance.mb_damping = diagonal_blocks(&c.damping, "model_based D")?;
             instance.mb_stiffness = diagonal_blocks(&c.stiffness, "model_based E")?;
-            instance.control[0] = c.nullspace_damping as f32;
-            instance.control[1] = c.dls_damping as f32;
-            period = c.period;
+            instance.control.x = c.nullspace_damping as f32;
+            instance.control.y = c.dls_damping as f32;
         }
         Controller::Prismatic(c) => {
             instance.controller = CONTROLLER_PRISMATIC;
-            instance.control[1] = c.dls_damping as f32;
-            instance.prismatic = [
+            instance.control.y = c.dls_damping as f32;
+            instance.prismatic = Vec4::new(
                 c.joint_gain as f32,
                 c.pose_gain as f32,
                 c.stiffness as f32,
                 c.damping as f32,
-            ];
+            );
             instance.feedforward = c.velocity_feedforward as u32;
             if let Some(ratio) = c.sensor_ratio {
                 instance.has_sensor = 1;
-                instance.sensor[0] = ratio as f32;
+                instance.sensor_ratio = ratio as f32;
             }
-            period = sim.dt * sim.control_every as f64;
         }
-        Controller::Passive => {
-            instance.controller = CONTROLLER_PASSIVE;
-            period = sim.dt * sim.control_every as f64;
-        }
+        Controller::Passive => instance.controller = CONTROLLER_PASSIVE,
     }
-    instance.control[2] = sim.max_joint_rate as f32;
-    instance.control[3] = sim.max_condition_number as f32;
-    instance.timing = [
-        sim.dt as f32,
-        (1.0 / trajectory.duration) as f32,
-        trajectory.duration as f32,
-        period as f32,
-    ];
-    for k in 0..model.nv() {
-        instance.v0[k] = state.velocity[k] as f32;
-    }
+    instance.control.z = sim.max_joint_rate as f32;
+    instance.control.w = sim.max_condition_number as f32;
     instance.total_steps = sim.total_steps as u32;
     instance.control_every = sim.control_every.max(1) as u32;
     instance.condition_every = sim.condition_every.max(1) as u32;
@@ -462,14 +482,27 @@ pub fn pack(base: &RobotModel, sim: &Simulation) -> Result<Packed, PackError> {
     }
     let mut metrics = GpuMetrics::zeroed();
     metrics.first_contact_step = NO_STEP;
+    let trace = trace_rate.map(|rate| {
+        let mut t = Trace::new(rate, sim.dt, nr);
+        t.record_initial(sim);
+        instance.trace_every = t.every.min(u32::MAX as u64) as u32;
+        t
+    });
+    let mut q0 = [0.0; MAX_JOINTS];
+    q0[..nj].copy_from_slice(&state.joint_positions[..nj]);
     Ok(Packed {
         instance,
         state: gpu_state,
         metrics,
+        model: sim.model.clone(),
+        n_revolute: nr,
         dt: sim.dt,
         total_steps: sim.total_steps,
         max_condition_number: sim.max_condition_number,
         max_joint_rate: sim.max_joint_rate,
+        q0,
+        target0,
+        trace,
     })
 }
 
@@ -518,61 +551,123 @@ fn f3(x: &[f32; 3]) -> [f64; 3] {
 }
 
 /// The row of an instance from its device metrics (the CPU's definitions; see
-/// [`super::DEVIATIONS`] for what differs).
+/// [`super::DEVIATIONS`] for what differs). Every field is named here, so that a metric added
+/// to [`RunMetrics`] must be given its GPU value (or NaN where the kernel does not compute it)
+/// before this compiles.
 pub fn unpack(m: &GpuMetrics, packed: &Packed) -> RunMetrics {
     let dt = packed.dt;
-    let mut row = MetricsAccumulator::new(0.0).metrics;
-    row.status = match m.status {
-        STATUS_OK => Status::Ok,
-        STATUS_STROKE_LIMIT => Status::StrokeLimit,
-        STATUS_DIVERGED => Status::Diverged,
-        _ => Status::Singular,
-    };
     let t = m.failure_step as f64 * dt;
     let value = m.failure_value as f64;
-    row.failure = match m.failure_code {
-        FAIL_NOT_FINITE => format!("state not finite at t = {t:.4} s"),
-        FAIL_PENETRATION => {
-            format!("penetration {value:.4} m passed the EE radius at t = {t:.4} s")
-        }
-        FAIL_JOINT_RATE => format!(
-            "joint {} rate {value:.3} rad/s passed {} rad/s at t = {t:.4} s",
-            m.failure_joint + 1,
-            packed.max_joint_rate
-        ),
-        FAIL_SINGULAR => format!(
-            "GJM condition number {:.3e} passed {:.3e} at t = {t:.4} s",
-            f(m.failure_value),
-            packed.max_condition_number
-        ),
-        FAIL_NOT_PD => format!("mass matrix not positive definite at t = {t:.4} s"),
-        _ => String::new(),
-    };
-    row.steps = m.steps as u64;
-    row.simulated_time = m.steps as f64 * dt;
-    for j in 0..MAX_REVOLUTE {
-        row.peak_joint_torque[j] = m.peak_joint_torque[j] as f64;
+    let mut peak_joint_torque = [0.0; MAX_REVOLUTE];
+    for (p, x) in peak_joint_torque.iter_mut().zip(&m.peak_joint_torque) {
+        *p = *x as f64;
     }
-    row.peak_slider_force = m.peak_slider_force as f64;
-    row.peak_contact_force = m.peak_contact_force as f64;
-    row.contact_time = m.contact_steps as f64 * dt;
-    row.contact_episodes = m.contact_episodes;
-    row.first_contact_time = if m.first_contact_step == NO_STEP {
-        f64::NAN
-    } else {
-        m.first_contact_step as f64 * dt
+    let drift = |d: f32, largest: f32| {
+        if largest > 0.0 {
+            d as f64
+        } else {
+            0.0
+        }
     };
-    row.max_penetration = m.max_penetration as f64;
-    row.slider_min = m.slider_min as f64;
-    row.slider_max = m.slider_max as f64;
-    row.final_base_velocity = f3(&m.final_base_velocity);
-    row.final_base_rate = f3(&m.final_base_rate);
-    row.peak_base_rate = m.peak_base_rate as f64;
-    row.final_target_velocity = f3(&m.final_target_velocity);
-    row.in_contact_at_end = m.end_flags & END_IN_CONTACT != 0;
-    // Not computed on the device (see DEVIATIONS).
-    row.linear_momentum_drift = f64::NAN;
-    row.angular_momentum_drift = f64::NAN;
-    row.max_condition_number = f(m.max_condition_number);
-    row
+    RunMetrics {
+        status: match m.status {
+            STATUS_OK => Status::Ok,
+            STATUS_STROKE_LIMIT => Status::StrokeLimit,
+            STATUS_DIVERGED => Status::Diverged,
+            _ => Status::Singular,
+        },
+        failure: match m.failure_code {
+            FAIL_NOT_FINITE => format!("state not finite at t = {t:.4} s"),
+            FAIL_PENETRATION => {
+                format!("penetration {value:.4} m passed the EE radius at t = {t:.4} s")
+            }
+            FAIL_JOINT_RATE => format!(
+                "joint {} rate {value:.3} rad/s passed {} rad/s at t = {t:.4} s",
+                m.failure_joint + 1,
+                packed.max_joint_rate
+            ),
+            FAIL_SINGULAR => format!(
+                "GJM condition number {:.3e} passed {:.3e} at t = {t:.4} s",
+                f(m.failure_value),
+                packed.max_condition_number
+            ),
+            FAIL_NOT_PD => format!("mass matrix not positive definite at t = {t:.4} s"),
+            _ => String::new(),
+        },
+        steps: m.steps as u64,
+        simulated_time: m.steps as f64 * dt,
+        peak_joint_torque,
+        peak_slider_force: m.peak_slider_force as f64,
+        peak_contact_force: m.peak_contact_force as f64,
+        contact_time: m.contact_steps as f64 * dt,
+        contact_episodes: m.contact_episodes,
+        first_contact_time: if m.first_contact_step == NO_STEP {
+            f64::NAN
+        } else {
+            m.first_contact_step as f64 * dt
+        },
+        max_penetration: m.max_penetration as f64,
+        slider_min: m.slider_min as f64,
+        slider_max: m.slider_max as f64,
+        final_base_velocity: f3(&m.final_base_velocity),
+        final_base_rate: f3(&m.final_base_rate),
+        peak_base_rate: m.peak_base_rate as f64,
+        final_target_velocity: f3(&m.final_target_velocity),
+        in_contact_at_end: m.end_flags & END_IN_CONTACT != 0,
+        linear_momentum_drift: drift(m.linear_drift, m.largest_linear),
+        angular_momentum_drift: drift(m.angular_drift, m.largest_angular),
+        max_condition_number: f(m.max_condition_number),
+    }
+}
+
+/// The trace of a traced instance: its initial row (from the host) and the rows of the kernel's
+/// samples, with the CPU's definitions (src/sim/trace.rs).
+pub fn unpack_trace(samples: &[GpuTraceSample], packed: &Packed) -> Option<Trace> {
+    let mut trace = packed.trace.clone()?;
+    let nr = packed.n_revolute;
+    let slider = nr;
+    let pair = |hi: f32, lo: f32| hi as f64 - lo as f64;
+    for s in samples {
+        let cont = |k: usize| pair(s.cont_hi[k], s.cont_lo[k]);
+        let attitude = UnitQuaternion::from_quaternion(Quaternion::new(
+            1.0 + cont(C_BASE_QUAT),
+            cont(C_BASE_QUAT + 1),
+            cont(C_BASE_QUAT + 2),
+            cont(C_BASE_QUAT + 3),
+        ));
+        let r = attitude.to_rotation_matrix();
+        let v = |k: usize| s.vel[k] as f64;
+        let mut row = TraceRow {
+            time: s.step as f64 * packed.dt,
+            slider_position: pair(s.q_hi[slider], s.q_lo[slider]),
+            slider_rate: v(6 + slider),
+            slider_force: s.applied[slider] as f64,
+            contact_force: s.contact_force as f64,
+            penetration: if s.penetration <= -3.0e38 {
+                f64::NEG_INFINITY
+            } else {
+                s.penetration as f64
+            },
+            base_position: [cont(C_BASE_POS), cont(C_BASE_POS + 1), cont(C_BASE_POS + 2)],
+            base_attitude: [attitude.w, attitude.i, attitude.j, attitude.k],
+            base_velocity: (r * Vector3::new(v(0), v(1), v(2))).into(),
+            base_rate_deg_s: (r * Vector3::new(v(3), v(4), v(5)))
+                .map(f64::to_degrees)
+                .into(),
+            ..TraceRow::default()
+        };
+        for k in 0..nr {
+            row.joint_angle_deg[k] = (packed.q0[k] + pair(s.q_hi[k], s.q_lo[k])).to_degrees();
+            row.joint_rate_deg_s[k] = v(6 + k).to_degrees();
+            row.joint_torque[k] = s.applied[k] as f64;
+        }
+        if packed.instance.target_enabled != 0 {
+            for k in 0..3 {
+                row.target_position[k] = packed.target0[k] + cont(C_TARGET_POS + k);
+                row.target_velocity[k] = cont(C_TARGET_VEL + k);
+            }
+        }
+        trace.rows.push(row);
+    }
+    Some(trace)
 }

@@ -1,47 +1,59 @@
 //! The GPU backend: the whole step of SPEC sections 3 to 8 in WGSL (`shaders/`), one instance
 //! per invocation in f32, through wgpu (Vulkan).
 //!
+//! - The kernel is generated per joint count ([`shader`]): the stage files of `shaders/`, each a
+//!   function of explicit inputs returning its outputs, in the order of the CPU step, with their
+//!   loops over joints unrolled for the model. One pipeline per joint count, built on first use.
 //! - Each instance is resolved on the host by [`Simulation::new`] (initial state and pose,
 //!   target, trajectory, gains rotated into I, contact law, end stops, step counts) and packed
-//!   into [`layout::GpuInstance`] (constants), [`layout::GpuState`] (what evolves) and
-//!   [`layout::GpuMetrics`] (what is accumulated, the only buffer read back). The robot model
-//!   comes from [`layout::GpuModel`], built from the URDF model.
+//!   ([`layout::pack`]) into [`layout::GpuInstance`] (constants), [`layout::GpuState`] (what
+//!   evolves), [`layout::GpuMetrics`] (what is accumulated, read back at the end) and its robot
+//!   model [`layout::GpuModel`] (instances of one chunk may carry different models of the same
+//!   joint count; identical models are stored once).
 //! - A chunk of instances runs as a sequence of dispatches of `steps_per_dispatch` steps each
 //!   (1000; on lavapipe also within half its loop cap by the kernel's loop count, [`budget`],
-//!   and fewer for chunks of more than 20,000 instances); each
-//!   invocation checks the steps it completed and a canary loop, and the host checks every
-//!   instance's metrics ([`layout::check_metrics`]). A chunk that fails on the device (error,
-//!   lost device, short count, loop cap) is rerun on the CPU backend and counted
-//!   ([`GpuBackend::fallback_chunks`]).
+//!   and fewer for chunks of more than 20,000 instances); each invocation checks the steps it
+//!   completed and a canary loop, and the host checks every instance's metrics
+//!   ([`layout::check_metrics`]). A chunk that fails on the device (error, lost device, short
+//!   count, loop cap) is rerun on the CPU backend and counted ([`GpuBackend::fallback_chunks`]).
 //! - f32 precision (SPEC section 9): every dispatch starts by computing the pose of the chain in
 //!   double-f32 from the host's f64 initial data (the reference pose); each step then works with
 //!   f32 changes from it, so tracking errors and the contact gap, differences of millimetre
 //!   displacements, keep about 1e-13 m. Integrated coordinates and velocities are compensated
 //!   (Kahan) sums with the opaque-zero trick; the base attitude is a quaternion stored as
-//!   (w - 1, x, y, z) and renormalised every step by a small correction. Every loop over joints
-//!   is written out in WGSL with constant indices under the pipeline constants N_JOINTS and
-//!   N_REVOLUTE, set from the model (lavapipe's cost of a dynamically indexed array grows with
-//!   its size). [`DEVIATIONS`] lists what differs from the CPU path.
+//!   (w - 1, x, y, z) and renormalised every step by a small correction. [`DEVIATIONS`] lists
+//!   what differs from the CPU path.
+//! - Traces: with [`GpuBackend::run_traced`] the kernel writes a sample of each traced instance
+//!   at its trace rate, read back at the end and turned into the CPU's trace rows.
 
+mod adapter;
 pub mod bench;
 pub mod budget;
 pub mod check;
+mod dispatch;
 pub mod layout;
+pub mod memory;
+mod select;
 pub mod shader;
+#[cfg(feature = "test-hooks")]
+pub mod testing;
 
-use super::cpu::{self, CpuBackend};
+use super::cpu;
 use super::Backend;
 use crate::model::RobotModel;
 use crate::sim::metrics::RunMetrics;
+use crate::sim::trace::Trace;
 use crate::sim::Simulation;
 use crate::sweep::instance::Instance;
-use layout::{GpuInstance, GpuMetrics, GpuModel, GpuParams, GpuState, Packed};
 use rayon::prelude::*;
-use std::fmt;
+use shader::KernelShape;
+use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, AtomicU32, AtomicUsize, Ordering};
-use std::sync::{Arc, Mutex, OnceLock};
+use std::sync::{Arc, Mutex};
 
+pub use adapter::{ensure_runtime_dir, list_adapters, AdapterInfoLine};
 pub use check::{check, CheckReport};
+pub use select::{select_backend, BackendChoice, SelectedBackend};
 
 /// Where the GPU path differs from the CPU reference by design (also printed by `check`).
 pub const DEVIATIONS: &str = "\
@@ -52,7 +64,9 @@ differences of displacements; integrated coordinates and velocities are compensa
 - Controller model_based's G = Jdot_D thetad is the analytic time derivative of the GJM along \
 the current motion; the CPU takes the backward difference of J_D over one control period. They \
 agree to first order in the period (in f32 that difference would drown in the rounding of J_D).
-- linear_momentum_drift and angular_momentum_drift are not computed on the device: reported NaN.
+- linear_momentum_drift and angular_momentum_drift are computed in plain f32: a figure below \
+about 1e-6 (a few f32 roundings of the body momenta summed, relative to the largest) is \
+rounding, not drift.
 - The target's attitude is not integrated (nothing depends on it: the sphere is isotropic and \
 friction uses its angular velocity only).
 - max_condition_number and the singular status come from an f32 one-sided Jacobi SVD of the GJM \
@@ -77,130 +91,20 @@ pub enum GpuError {
     Run(String),
 }
 
-/// One adapter as `ffsweep devices` lists it.
-#[derive(Clone, Debug)]
-pub struct AdapterInfoLine {
-    pub name: String,
-    pub backend: String,
-    pub device_type: String,
-    pub driver: String,
-    pub is_real_gpu: bool,
-    pub max_storage_buffer_binding_size: u64,
-    pub max_buffer_size: u64,
-    pub max_compute_workgroups_per_dimension: u32,
-    pub max_compute_invocations_per_workgroup: u32,
-    /// Instances per chunk the backend would use on it.
-    pub max_chunk: usize,
-}
-
-impl fmt::Display for AdapterInfoLine {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(
-            f,
-            "{} ({}, {}{}{}): storage binding {} MiB, buffer {} MiB, {} workgroups/dim, {} invocations/workgroup, up to {} instances per chunk{}",
-            self.name,
-            self.backend,
-            self.device_type,
-            if self.driver.is_empty() { "" } else { ", " },
-            self.driver,
-            self.max_storage_buffer_binding_size >> 20,
-            self.max_buffer_size >> 20,
-            self.max_compute_workgroups_per_dimension,
-            self.max_compute_invocations_per_workgroup,
-            self.max_chunk,
-            if self.is_real_gpu { "" } else { " [not a real GPU]" }
-        )
-    }
-}
-
-/// Workgroup size of the kernel on a GPU (the pipeline constant WORKGROUP_SIZE of step.wgsl).
+/// Workgroup size of the kernel on a GPU (the pipeline constant WORKGROUP_SIZE of main.wgsl).
 pub const WORKGROUP_SIZE: u32 = 64;
 /// Workgroup size on lavapipe: one SIMD group of its 256-bit vectors, so that small batches
 /// spread over the CPU cores (lavapipe runs a workgroup on one thread).
 pub const LAVAPIPE_WORKGROUP_SIZE: u32 = 8;
 /// Soft cap of instances per chunk.
 pub const MAX_CHUNK: usize = 1 << 16;
-/// Steps of work per queue submission (a batch of dispatches), to keep the queue short.
-const STEPS_PER_SUBMIT: u64 = 20_000;
 
-fn is_real(info: &wgpu::AdapterInfo) -> bool {
-    matches!(
-        info.device_type,
-        wgpu::DeviceType::DiscreteGpu
-            | wgpu::DeviceType::IntegratedGpu
-            | wgpu::DeviceType::VirtualGpu
-    )
-}
-
-fn type_rank(info: &wgpu::AdapterInfo) -> u32 {
-    match info.device_type {
-        wgpu::DeviceType::DiscreteGpu => 0,
-        wgpu::DeviceType::IntegratedGpu => 1,
-        wgpu::DeviceType::VirtualGpu => 2,
-        wgpu::DeviceType::Other => 3,
-        wgpu::DeviceType::Cpu => 4,
-    }
-}
-
-fn max_chunk_for(limits: &wgpu::Limits) -> usize {
-    let per = std::mem::size_of::<GpuInstance>()
-        .max(std::mem::size_of::<GpuState>())
-        .max(std::mem::size_of::<GpuMetrics>()) as u64;
-    let by_binding = limits
-        .max_storage_buffer_binding_size
-        .min(limits.max_buffer_size)
-        / per;
-    let by_dispatch = limits.max_compute_workgroups_per_dimension as u64
-        * LAVAPIPE_WORKGROUP_SIZE.min(WORKGROUP_SIZE) as u64;
-    (by_binding.min(by_dispatch) as usize).clamp(1, MAX_CHUNK)
-}
-
-fn instance() -> wgpu::Instance {
-    wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env())
-}
-
-fn adapters() -> Vec<wgpu::Adapter> {
-    pollster::block_on(instance().enumerate_adapters(wgpu::Backends::all()))
-}
-
-/// Every adapter wgpu sees, with the limits that matter here.
-pub fn list_adapters() -> Vec<AdapterInfoLine> {
-    adapters()
-        .iter()
-        .map(|a| {
-            let info = a.get_info();
-            let limits = a.limits();
-            AdapterInfoLine {
-                name: info.name.clone(),
-                backend: format!("{:?}", info.backend),
-                device_type: format!("{:?}", info.device_type),
-                driver: [info.driver.as_str(), info.driver_info.as_str()]
-                    .iter()
-                    .filter(|s| !s.is_empty())
-                    .copied()
-                    .collect::<Vec<_>>()
-                    .join(" "),
-                is_real_gpu: is_real(&info),
-                max_storage_buffer_binding_size: limits.max_storage_buffer_binding_size,
-                max_buffer_size: limits.max_buffer_size,
-                max_compute_workgroups_per_dimension: limits.max_compute_workgroups_per_dimension,
-                max_compute_invocations_per_workgroup: limits.max_compute_invocations_per_workgroup,
-                max_chunk: max_chunk_for(&limits),
-            }
-        })
-        .collect()
-}
-
-/// Buffers of one chunk, reused by the next while large enough.
-struct Buffers {
-    capacity: usize,
-    params: wgpu::Buffer,
-    model: wgpu::Buffer,
-    instances: wgpu::Buffer,
-    states: wgpu::Buffer,
-    metrics: wgpu::Buffer,
-    readback: wgpu::Buffer,
-    bind_group: wgpu::BindGroup,
+/// Settings that tests change (through the `testing` module of the `test-hooks` feature).
+#[derive(Default)]
+struct Overrides {
+    steps_per_dispatch: AtomicU32,
+    max_chunk: AtomicUsize,
+    inject_failures: AtomicUsize,
 }
 
 /// The GPU backend (see the module documentation).
@@ -209,26 +113,62 @@ pub struct GpuBackend {
     limits: wgpu::Limits,
     device: wgpu::Device,
     queue: wgpu::Queue,
-    module: wgpu::ShaderModule,
-    pipeline_layout: wgpu::PipelineLayout,
-    /// The kernel specialised per model size: ((n_joints, n_revolute), pipeline), built once.
-    pipelines: Mutex<Vec<((u32, u32), wgpu::ComputePipeline)>>,
     layout: wgpu::BindGroupLayout,
-    buffers: Mutex<Option<Buffers>>,
+    pipeline_layout: wgpu::PipelineLayout,
+    /// The kernel per joint count (n_revolute), built once.
+    pipelines: Mutex<HashMap<usize, wgpu::ComputePipeline>>,
+    buffers: Mutex<Option<dispatch::Buffers>>,
     errors: Arc<Mutex<Vec<String>>>,
     lost: Arc<AtomicBool>,
     fallbacks: AtomicUsize,
     notes: Mutex<Vec<String>>,
-    steps_override: AtomicU32,
-    chunk_override: AtomicUsize,
-    inject_failures: AtomicUsize,
+    overrides: Overrides,
+    /// The stage-test module per joint count.
+    #[cfg(feature = "test-hooks")]
+    test_modules: Mutex<HashMap<usize, wgpu::ShaderModule>>,
+}
+
+/// One storage binding of the kernel's layout.
+fn storage_entry(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::COMPUTE,
+        ty: wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Storage { read_only },
+            has_dynamic_offset: false,
+            min_binding_size: None,
+        },
+        count: None,
+    }
+}
+
+/// The bindings of shaders/common.wgsl: params (uniform), models, instances, states, metrics,
+/// traces.
+fn kernel_layout_entries() -> Vec<wgpu::BindGroupLayoutEntry> {
+    vec![
+        wgpu::BindGroupLayoutEntry {
+            binding: 0,
+            visibility: wgpu::ShaderStages::COMPUTE,
+            ty: wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Uniform,
+                has_dynamic_offset: false,
+                min_binding_size: None,
+            },
+            count: None,
+        },
+        storage_entry(1, true),
+        storage_entry(2, true),
+        storage_entry(3, false),
+        storage_entry(4, false),
+        storage_entry(5, false),
+    ]
 }
 
 impl GpuBackend {
     /// Open an adapter: the first whose name contains `adapter_filter` (case-insensitive), or
     /// else the best one (a discrete GPU before an integrated one before a CPU driver).
     pub fn new(adapter_filter: Option<&str>) -> Result<GpuBackend, GpuError> {
-        let all = adapters();
+        let all = adapter::adapters();
         let names = || {
             all.iter()
                 .map(|a| a.get_info().name)
@@ -250,7 +190,10 @@ impl GpuBackend {
                         available: names(),
                     })?
             }
-            None => all.iter().min_by_key(|a| type_rank(&a.get_info())).unwrap(),
+            None => all
+                .iter()
+                .min_by_key(|a| adapter::type_rank(&a.get_info()))
+                .unwrap(),
         };
         let info = adapter.get_info();
         let limits = adapter.limits();
@@ -278,89 +221,57 @@ impl GpuBackend {
                     .push(format!("device lost ({reason:?}): {message}"));
             });
         }
-        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("ffsweep step"),
-            source: wgpu::ShaderSource::Wgsl(shader::source().into()),
-        });
-        let storage = |binding: u32, read_only: bool| wgpu::BindGroupLayoutEntry {
-            binding,
-            visibility: wgpu::ShaderStages::COMPUTE,
-            ty: wgpu::BindingType::Buffer {
-                ty: wgpu::BufferBindingType::Storage { read_only },
-                has_dynamic_offset: false,
-                min_binding_size: None,
-            },
-            count: None,
-        };
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("ffsweep step"),
-            entries: &[
-                wgpu::BindGroupLayoutEntry {
-                    binding: 0,
-                    visibility: wgpu::ShaderStages::COMPUTE,
-                    ty: wgpu::BindingType::Buffer {
-                        ty: wgpu::BufferBindingType::Uniform,
-                        has_dynamic_offset: false,
-                        min_binding_size: None,
-                    },
-                    count: None,
-                },
-                storage(1, true),
-                storage(2, true),
-                storage(3, false),
-                storage(4, false),
-            ],
+            entries: &kernel_layout_entries(),
         });
         let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("ffsweep step"),
             bind_group_layouts: &[Some(&layout)],
             immediate_size: 0,
         });
-        if let Some(e) = pollster::block_on(scope.pop()) {
-            return Err(GpuError::Shader(e.to_string()));
-        }
         Ok(GpuBackend {
             info,
             limits,
             device,
             queue,
-            module,
-            pipeline_layout,
-            pipelines: Mutex::new(Vec::new()),
             layout,
+            pipeline_layout,
+            pipelines: Mutex::new(HashMap::new()),
             buffers: Mutex::new(None),
             errors,
             lost,
             fallbacks: AtomicUsize::new(0),
             notes: Mutex::new(Vec::new()),
-            steps_override: AtomicU32::new(0),
-            chunk_override: AtomicUsize::new(0),
-            inject_failures: AtomicUsize::new(0),
+            overrides: Overrides::default(),
+            #[cfg(feature = "test-hooks")]
+            test_modules: Mutex::new(HashMap::new()),
         })
     }
 
-    /// The kernel for `model`: the WGSL module with the pipeline constants N_JOINTS and
-    /// N_REVOLUTE set from the model (every loop over joints is written out in WGSL, guarded by
-    /// them). Built on first use, then reused.
-    pub fn pipeline(&self, model: &RobotModel) -> Result<wgpu::ComputePipeline, GpuError> {
-        let key = (model.n_joints() as u32, model.n_revolute as u32);
+    /// The kernel for models of `n_revolute` revolute joints, generated ([`shader`]) and built
+    /// on first use, then reused.
+    pub fn pipeline(&self, n_revolute: usize) -> Result<wgpu::ComputePipeline, GpuError> {
         let mut pipelines = self.pipelines.lock().unwrap();
-        if let Some((_, p)) = pipelines.iter().find(|(k, _)| *k == key) {
+        if let Some(p) = pipelines.get(&n_revolute) {
             return Ok(p.clone());
         }
+        let shape = KernelShape::new(n_revolute).map_err(|e| GpuError::Shader(e.0))?;
+        let source = shader::kernel_source(shape).map_err(|e| GpuError::Shader(e.0))?;
         let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let constants = [
-            ("N_JOINTS", key.0 as f64),
-            ("N_REVOLUTE", key.1 as f64),
-            ("WORKGROUP_SIZE", self.workgroup_size() as f64),
-        ];
+        let module = self
+            .device
+            .create_shader_module(wgpu::ShaderModuleDescriptor {
+                label: Some("ffsweep step"),
+                source: wgpu::ShaderSource::Wgsl(source.into()),
+            });
+        let constants = [("WORKGROUP_SIZE", self.workgroup_size() as f64)];
         let pipeline = self
             .device
             .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
                 label: Some("ffsweep step"),
                 layout: Some(&self.pipeline_layout),
-                module: &self.module,
+                module: &module,
                 entry_point: Some(shader::ENTRY_POINT),
                 compilation_options: wgpu::PipelineCompilationOptions {
                     constants: &constants,
@@ -373,38 +284,8 @@ impl GpuBackend {
         }
         self.take_errors()?;
         self.warm_up(&pipeline)?;
-        pipelines.push((key, pipeline.clone()));
+        pipelines.insert(n_revolute, pipeline.clone());
         Ok(pipeline)
-    }
-
-    /// One empty dispatch (no instance): lavapipe compiles the kernel to machine code at its
-    /// first dispatch (about 10 s for this kernel on 2 cores), so that this happens here, once,
-    /// and not in the first chunk's time.
-    fn warm_up(&self, pipeline: &wgpu::ComputePipeline) -> Result<(), GpuError> {
-        let mut guard = self.buffers.lock().unwrap();
-        let b = self.ensure_buffers(&mut guard, 1);
-        let params = GpuParams {
-            n_instances: 0,
-            steps: 1,
-            zero: 0,
-            canary: 2,
-        };
-        self.queue
-            .write_buffer(&b.params, 0, bytemuck::bytes_of(&params));
-        let mut encoder = self
-            .device
-            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: None });
-        {
-            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                label: Some("ffsweep warm-up"),
-                timestamp_writes: None,
-            });
-            pass.set_pipeline(pipeline);
-            pass.set_bind_group(0, &b.bind_group, &[]);
-            pass.dispatch_workgroups(1, 1, 1);
-        }
-        self.queue.submit([encoder.finish()]);
-        self.wait()
     }
 
     /// Invocations per workgroup on this adapter.
@@ -422,7 +303,7 @@ impl GpuBackend {
 
     /// A discrete, integrated or virtual GPU (not a CPU driver such as lavapipe).
     pub fn is_real_gpu(&self) -> bool {
-        is_real(&self.info)
+        adapter::is_real(&self.info)
     }
 
     /// Whether the adapter is Mesa's llvmpipe (lavapipe), with its silent loop cap.
@@ -441,45 +322,30 @@ impl GpuBackend {
         self.notes.lock().unwrap().clone()
     }
 
-    /// Override the steps per dispatch (0: the adapter's default). For tests and tuning.
-    pub fn set_steps_per_dispatch(&self, steps: u32) {
-        self.steps_override.store(steps, Ordering::SeqCst);
-    }
-
-    /// Override the instances per chunk (0: from the device limits). For tests.
-    pub fn set_max_chunk(&self, instances: usize) {
-        self.chunk_override.store(instances, Ordering::SeqCst);
-    }
-
-    /// Make the next `n` chunks fail as a lost device would (tests of the CPU fallback).
-    pub fn inject_failures(&self, n: usize) {
-        self.inject_failures.store(n, Ordering::SeqCst);
-    }
-
     /// Instances per chunk: from the buffer-binding and dispatch limits.
     pub fn max_chunk(&self) -> usize {
-        match self.chunk_override.load(Ordering::SeqCst) {
-            0 => max_chunk_for(&self.limits),
+        match self.overrides.max_chunk.load(Ordering::SeqCst) {
+            0 => adapter::max_chunk_for(&self.limits),
             n => n,
         }
     }
 
-    /// Steps per dispatch for `model` with condition checks every `condition_every` steps:
-    /// within half of lavapipe's loop cap and at most 1000 there, 1000 on a real GPU.
-    pub fn steps_per_dispatch(&self, model: &RobotModel, condition_every: u64) -> u32 {
-        self.steps_for(model, condition_every, 1)
+    /// Steps per dispatch with condition checks every `condition_every` steps: within half of
+    /// lavapipe's loop cap and at most 1000 there, 1000 on a real GPU.
+    pub fn steps_per_dispatch(&self, condition_every: u64) -> u32 {
+        self.steps_for(condition_every, 1)
     }
 
     /// Steps per dispatch for a chunk of `instances`: on lavapipe, which runs the invocations on
     /// the CPU cores, also short enough that a dispatch of a large chunk stays within about
     /// LAVAPIPE_INSTANCE_STEPS_PER_DISPATCH instance-steps (at least 100 steps).
-    pub fn steps_for(&self, model: &RobotModel, condition_every: u64, instances: usize) -> u32 {
-        match self.steps_override.load(Ordering::SeqCst) {
+    pub fn steps_for(&self, condition_every: u64, instances: usize) -> u32 {
+        match self.overrides.steps_per_dispatch.load(Ordering::SeqCst) {
             0 if self.is_lavapipe() => {
                 let by_work = (budget::LAVAPIPE_INSTANCE_STEPS_PER_DISPATCH
                     / instances.max(1) as u64)
                     .clamp(100, u32::MAX as u64) as u32;
-                budget::lavapipe_steps_per_dispatch(model, condition_every).min(by_work)
+                budget::lavapipe_steps_per_dispatch(condition_every).min(by_work)
             }
             0 => budget::REAL_GPU_STEPS_PER_DISPATCH,
             n => n,
@@ -494,75 +360,89 @@ impl GpuBackend {
     ) -> Result<Vec<RunMetrics>, GpuError> {
         let mut rows = Vec::with_capacity(instances.len());
         for chunk in instances.chunks(self.max_chunk()) {
-            rows.extend(self.run_chunk(model, chunk)?);
+            rows.extend(
+                self.run_chunk(model, chunk, None)?
+                    .into_iter()
+                    .map(|(r, _)| r),
+            );
         }
         Ok(rows)
+    }
+
+    /// Run resolved instances, each with its own robot model (`sim.model`), on the device, with
+    /// no CPU fallback. Instances the kernel cannot take (see [`layout::pack`]) run on the CPU.
+    pub fn run_simulations(&self, sims: Vec<Simulation>) -> Result<Vec<RunMetrics>, GpuError> {
+        let mut rows = Vec::with_capacity(sims.len());
+        let mut sims = sims.into_iter();
+        loop {
+            let slots: Vec<Slot> = sims
+                .by_ref()
+                .take(self.max_chunk())
+                .map(|sim| self.slot(sim, None))
+                .collect();
+            if slots.is_empty() {
+                break;
+            }
+            rows.extend(self.run_slots(slots)?.into_iter().map(|(r, _)| r));
+        }
+        Ok(rows)
+    }
+
+    /// Pack a resolved instance for the device, or run it on the CPU where the kernel cannot
+    /// take it (with a note).
+    fn slot(&self, mut sim: Simulation, trace_rate: Option<f64>) -> Slot {
+        match layout::pack(&sim, trace_rate) {
+            Ok(p) => Slot::Gpu(Box::new(p)),
+            Err(e) => {
+                self.notes
+                    .lock()
+                    .unwrap()
+                    .push(format!("an instance ran on the CPU: {}", e.0));
+                let mut trace = trace_rate.map(|r| Trace::new(r, sim.dt, sim.model.n_revolute));
+                let row = sim.run(trace.as_mut());
+                Slot::Done(Box::new((row, trace)))
+            }
+        }
+    }
+
+    /// Run `instances` with the trace of each at its scenario's trace rate, read back from the
+    /// device; no CPU fallback (the caller decides).
+    pub fn run_traced(
+        &self,
+        model: &Arc<RobotModel>,
+        instances: &[Instance],
+    ) -> Result<Vec<(RunMetrics, Option<Trace>)>, GpuError> {
+        let mut out = Vec::with_capacity(instances.len());
+        for chunk in instances.chunks(self.max_chunk()) {
+            let rates: Vec<f64> = chunk.iter().map(|i| i.scenario.run.trace_rate).collect();
+            out.extend(self.run_chunk(model, chunk, Some(&rates))?);
+        }
+        Ok(out)
     }
 
     fn run_chunk(
         &self,
         model: &Arc<RobotModel>,
         chunk: &[Instance],
-    ) -> Result<Vec<RunMetrics>, GpuError> {
-        if self.lost.load(Ordering::SeqCst) {
-            return Err(GpuError::Run("the device was lost earlier".into()));
-        }
-        if self
-            .inject_failures
-            .fetch_update(Ordering::SeqCst, Ordering::SeqCst, |n| n.checked_sub(1))
-            .is_ok()
-        {
-            return Err(GpuError::Run("injected device failure (test)".into()));
-        }
-        let mut rows: Vec<Option<RunMetrics>> = vec![None; chunk.len()];
-        let mut packed: Vec<Packed> = Vec::new();
-        let mut slots = Vec::new();
-        for (i, inst) in chunk.iter().enumerate() {
-            if let Some(reason) = inst.invalid_reason() {
-                rows[i] = Some(cpu::invalid(reason));
-                continue;
-            }
-            match Simulation::new(model, &inst.scenario, inst.controller) {
-                Err(e) => rows[i] = Some(cpu::invalid(format!("{}: {}", e.key, e.message))),
-                Ok(sim) => match layout::pack(model, &sim) {
-                    Ok(p) => {
-                        packed.push(p);
-                        slots.push(i);
-                    }
-                    Err(e) => {
-                        self.notes
-                            .lock()
-                            .unwrap()
-                            .push(format!("instance {} ran on the CPU: {}", inst.id, e.0));
-                        rows[i] = Some(cpu::run_one(model, inst));
-                    }
-                },
-            }
-        }
-        if !packed.is_empty() {
-            // Neighbouring invocations run in lockstep (a SIMD group on lavapipe, a warp on a
-            // GPU): grouping instances of the same controller, contact setting and length keeps
-            // them on the same code path. Each instance is computed alone, so the order changes
-            // no result.
-            let mut order: Vec<usize> = (0..packed.len()).collect();
-            order.sort_by_key(|&k| {
-                let i = &packed[k].instance;
-                (
-                    i.controller,
-                    i.target_enabled,
-                    std::cmp::Reverse(i.total_steps),
-                )
-            });
-            let packed: Vec<Packed> = order.iter().map(|&k| packed[k].clone()).collect();
-            let slots: Vec<usize> = order.iter().map(|&k| slots[k]).collect();
-            let out = self.execute(model, &packed)?;
-            for ((m, p), &i) in out.iter().zip(&packed).zip(&slots) {
-                layout::check_metrics(m, p)
-                    .map_err(|e| GpuError::Run(format!("instance {}: {e}", chunk[i].id)))?;
-                rows[i] = Some(layout::unpack(m, p));
-            }
-        }
-        Ok(rows.into_iter().map(|r| r.unwrap()).collect())
+        trace_rates: Option<&[f64]>,
+    ) -> Result<Vec<(RunMetrics, Option<Trace>)>, GpuError> {
+        let slots = chunk
+            .iter()
+            .enumerate()
+            .map(|(k, inst)| {
+                if let Some(reason) = inst.invalid_reason() {
+                    return Slot::Done(Box::new((cpu::invalid(reason), None)));
+                }
+                match Simulation::new(model, &inst.scenario, inst.controller) {
+                    Err(e) => Slot::Done(Box::new((
+                        cpu::invalid(format!("{}: {}", e.key, e.message)),
+                        None,
+                    ))),
+                    Ok(sim) => self.slot(sim, trace_rates.map(|r| r[k])),
+                }
+            })
+            .collect();
+        self.run_slots(slots)
     }
 
     fn take_errors(&self) -> Result<(), GpuError> {
@@ -585,277 +465,13 @@ impl GpuBackend {
             .map_err(|e| GpuError::Run(format!("poll: {e}")))?;
         self.take_errors()
     }
+}
 
-    fn ensure_buffers<'a>(&self, guard: &'a mut Option<Buffers>, n: usize) -> &'a Buffers {
-        if guard.as_ref().is_none_or(|b| b.capacity < n) {
-            let capacity = n.max(guard.as_ref().map_or(0, |b| b.capacity));
-            let device = &self.device;
-            let buffer = |label: &str, size: usize, usage: wgpu::BufferUsages| {
-                device.create_buffer(&wgpu::BufferDescriptor {
-                    label: Some(label),
-                    size: size.max(16) as u64,
-                    usage,
-                    mapped_at_creation: false,
-                })
-            };
-            use wgpu::BufferUsages as U;
-            let params = buffer(
-                "params",
-                std::mem::size_of::<GpuParams>(),
-                U::UNIFORM | U::COPY_DST,
-            );
-            let model = buffer(
-                "model",
-                std::mem::size_of::<GpuModel>(),
-                U::STORAGE | U::COPY_DST,
-            );
-            let instances = buffer(
-                "instances",
-                capacity * std::mem::size_of::<GpuInstance>(),
-                U::STORAGE | U::COPY_DST,
-            );
-            let states = buffer(
-                "states",
-                capacity * std::mem::size_of::<GpuState>(),
-                U::STORAGE | U::COPY_DST,
-            );
-            let metrics_size = capacity * std::mem::size_of::<GpuMetrics>();
-            let metrics = buffer(
-                "metrics",
-                metrics_size,
-                U::STORAGE | U::COPY_DST | U::COPY_SRC,
-            );
-            let readback = buffer("readback", metrics_size, U::MAP_READ | U::COPY_DST);
-            let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("ffsweep step"),
-                layout: &self.layout,
-                entries: &[
-                    wgpu::BindGroupEntry {
-                        binding: 0,
-                        resource: params.as_entire_binding(),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 1,
-                        resource: model.as_entire_binding(),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 2,
-                        resource: instances.as_entire_binding(),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 3,
-                        resource: states.as_entire_binding(),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 4,
-                        resource: metrics.as_entire_binding(),
-                    },
-                ],
-            });
-            *guard = Some(Buffers {
-                capacity,
-                params,
-                model,
-                instances,
-                states,
-                metrics,
-                readback,
-                bind_group,
-            });
-        }
-        guard.as_ref().unwrap()
-    }
-
-    /// Run packed instances to their end on the device; their metrics, in order.
-    fn execute(&self, model: &RobotModel, packed: &[Packed]) -> Result<Vec<GpuMetrics>, GpuError> {
-        let n = packed.len();
-        let pipeline = self.pipeline(model)?;
-        let mut guard = self.buffers.lock().unwrap();
-        let b = self.ensure_buffers(&mut guard, n);
-        let q = &self.queue;
-        let instances: Vec<GpuInstance> = packed.iter().map(|p| p.instance).collect();
-        let states: Vec<GpuState> = packed.iter().map(|p| p.state).collect();
-        let metrics: Vec<GpuMetrics> = packed.iter().map(|p| p.metrics).collect();
-        q.write_buffer(
-            &b.model,
-            0,
-            bytemuck::bytes_of(&GpuModel::from_model(model)),
-        );
-        q.write_buffer(&b.instances, 0, bytemuck::cast_slice(&instances));
-        q.write_buffer(&b.states, 0, bytemuck::cast_slice(&states));
-        q.write_buffer(&b.metrics, 0, bytemuck::cast_slice(&metrics));
-        let condition_every = packed
-            .iter()
-            .map(|p| p.instance.condition_every as u64)
-            .min()
-            .unwrap_or(1);
-        let steps = self.steps_for(model, condition_every, n).max(1);
-        let params = GpuParams {
-            n_instances: n as u32,
-            steps,
-            zero: 0,
-            canary: 2,
-        };
-        q.write_buffer(&b.params, 0, bytemuck::bytes_of(&params));
-        let most = packed.iter().map(|p| p.total_steps).max().unwrap_or(0);
-        // The last dispatch only finalizes the instances that ended on a dispatch boundary.
-        let dispatches = most.div_ceil(steps as u64) + 1;
-        let per_submit = (STEPS_PER_SUBMIT / steps as u64).max(1);
-        let groups = (n as u32).div_ceil(self.workgroup_size());
-        let mut done = 0;
-        while done < dispatches {
-            let batch = per_submit.min(dispatches - done);
-            let mut encoder = self
-                .device
-                .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: None });
-            {
-                let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                    label: Some("ffsweep steps"),
-                    timestamp_writes: None,
-                });
-                pass.set_pipeline(&pipeline);
-                pass.set_bind_group(0, &b.bind_group, &[]);
-                for _ in 0..batch {
-                    pass.dispatch_workgroups(groups, 1, 1);
-                }
-            }
-            q.submit([encoder.finish()]);
-            self.wait()?;
-            done += batch;
-        }
-        let size = (n * std::mem::size_of::<GpuMetrics>()) as u64;
-        let mut encoder = self
-            .device
-            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: None });
-        encoder.copy_buffer_to_buffer(&b.metrics, 0, &b.readback, 0, size);
-        q.submit([encoder.finish()]);
-        let slice = b.readback.slice(0..size);
-        let mapped = Arc::new(Mutex::new(None));
-        {
-            let mapped = mapped.clone();
-            slice.map_async(wgpu::MapMode::Read, move |r| {
-                *mapped.lock().unwrap() = Some(r);
-            });
-        }
-        self.wait()?;
-        match mapped.lock().unwrap().take() {
-            Some(Ok(())) => {}
-            Some(Err(e)) => return Err(GpuError::Run(format!("readback: {e}"))),
-            None => return Err(GpuError::Run("readback never completed".into())),
-        }
-        let out = {
-            let view = slice
-                .get_mapped_range()
-                .map_err(|e| GpuError::Run(format!("readback: {e}")))?;
-            bytemuck::cast_slice::<u8, GpuMetrics>(&view).to_vec()
-        };
-        b.readback.unmap();
-        Ok(out)
-    }
-
-    fn probe(&self, entry: &str, n: u32, term: f32) -> Result<Vec<f32>, GpuError> {
-        use wgpu::util::DeviceExt;
-        let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let module = self
-            .device
-            .create_shader_module(wgpu::ShaderModuleDescriptor {
-                label: Some("ffsweep probe"),
-                source: wgpu::ShaderSource::Wgsl(shader::probe_source().into()),
-            });
-        let pipeline = self
-            .device
-            .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                label: Some("ffsweep probe"),
-                layout: None,
-                module: &module,
-                entry_point: Some(entry),
-                compilation_options: Default::default(),
-                cache: None,
-            });
-        let params = GpuParams {
-            n_instances: 1,
-            steps: 0,
-            zero: 0,
-            canary: 2,
-        };
-        let input = [n, term.to_bits(), 0, 0];
-        let d = &self.device;
-        let uniform = |contents: &[u8]| {
-            d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                label: None,
-                contents,
-                usage: wgpu::BufferUsages::UNIFORM,
-            })
-        };
-        let params_buf = uniform(bytemuck::bytes_of(&params));
-        let input_buf = uniform(bytemuck::cast_slice(&input));
-        let out = d.create_buffer(&wgpu::BufferDescriptor {
-            label: None,
-            size: 16,
-            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
-            mapped_at_creation: false,
-        });
-        let readback = d.create_buffer(&wgpu::BufferDescriptor {
-            label: None,
-            size: 16,
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let bind_group = d.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: None,
-            layout: &pipeline.get_bind_group_layout(0),
-            entries: &[
-                wgpu::BindGroupEntry {
-                    binding: 0,
-                    resource: params_buf.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 5,
-                    resource: out.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 6,
-                    resource: input_buf.as_entire_binding(),
-                },
-            ],
-        });
-        if let Some(e) = pollster::block_on(scope.pop()) {
-            return Err(GpuError::Shader(e.to_string()));
-        }
-        let mut encoder = d.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: None });
-        {
-            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                label: None,
-                timestamp_writes: None,
-            });
-            pass.set_pipeline(&pipeline);
-            pass.set_bind_group(0, &bind_group, &[]);
-            pass.dispatch_workgroups(1, 1, 1);
-        }
-        encoder.copy_buffer_to_buffer(&out, 0, &readback, 0, 16);
-        self.queue.submit([encoder.finish()]);
-        readback.slice(..).map_async(wgpu::MapMode::Read, |_| {});
-        self.wait()?;
-        let view = readback
-            .slice(..)
-            .get_mapped_range()
-            .map_err(|e| GpuError::Run(e.to_string()))?;
-        Ok(bytemuck::cast_slice::<u8, f32>(&view).to_vec())
-    }
-
-    /// The probe of the compensated sum: [naive, compensated (hi - lo), hi] of `n` copies of
-    /// `term`, summed on the device with common.wgsl's `kahan`.
-    pub fn probe_compensated_sum(&self, n: u32, term: f32) -> Result<[f32; 3], GpuError> {
-        let v = self.probe("probe_sum", n, term)?;
-        Ok([v[0], v[1], v[2]])
-    }
-
-    /// The probe of the loop cap: (iterations done of a loop of `n`, canary count; 2 when the
-    /// cap was not hit).
-    pub fn probe_loop_cap(&self, n: u32) -> Result<(u32, u32), GpuError> {
-        let v = self.probe("probe_loop_cap", n, 0.0)?;
-        Ok((v[0] as u32, v[1] as u32))
-    }
+/// One instance of a chunk: packed for the device, or already given its row (invalid, or run on
+/// the CPU because the kernel cannot take it).
+enum Slot {
+    Gpu(Box<layout::Packed>),
+    Done(Box<(RunMetrics, Option<Trace>)>),
 }
 
 impl Backend for GpuBackend {
@@ -871,8 +487,8 @@ impl Backend for GpuBackend {
     fn run(&self, model: &Arc<RobotModel>, instances: &[Instance]) -> Vec<RunMetrics> {
         let mut rows = Vec::with_capacity(instances.len());
         for chunk in instances.chunks(self.max_chunk()) {
-            match self.run_chunk(model, chunk) {
-                Ok(r) => rows.extend(r),
+            match self.run_chunk(model, chunk, None) {
+                Ok(r) => rows.extend(r.into_iter().map(|(r, _)| r)),
                 Err(e) => {
                     let note = format!(
                         "a chunk of {} instances (ids {}..={}) failed on {} and was rerun on the CPU: {e}",
@@ -895,123 +511,4 @@ impl Backend for GpuBackend {
         }
         rows
     }
-}
-
-/// `--backend` of the CLI.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum BackendChoice {
-    Cpu,
-    Gpu,
-    /// A real GPU when there is one, else the CPU backend (with a printed notice).
-    Auto,
-}
-
-impl std::str::FromStr for BackendChoice {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "cpu" => Ok(BackendChoice::Cpu),
-            "gpu" => Ok(BackendChoice::Gpu),
-            "auto" => Ok(BackendChoice::Auto),
-            _ => Err(format!("expected cpu, gpu or auto, got '{s}'")),
-        }
-    }
-}
-
-/// The backend a command runs on.
-pub enum SelectedBackend {
-    Cpu(CpuBackend),
-    Gpu(Box<GpuBackend>),
-}
-
-impl SelectedBackend {
-    pub fn backend(&self) -> &dyn Backend {
-        match self {
-            SelectedBackend::Cpu(b) => b,
-            SelectedBackend::Gpu(b) => b.as_ref(),
-        }
-    }
-
-    /// GPU chunks rerun on the CPU (0 for the CPU backend).
-    pub fn fallback_chunks(&self) -> usize {
-        match self {
-            SelectedBackend::Cpu(_) => 0,
-            SelectedBackend::Gpu(b) => b.fallback_chunks(),
-        }
-    }
-}
-
-/// Pick the backend of `--backend choice [--adapter SUBSTRING]`; `threads` for the CPU backend.
-/// Returns the backend and, for `auto` without a real GPU, the notice to print. With `auto`, an
-/// `--adapter` that names a CPU driver (e.g. llvmpipe) is honoured.
-pub fn select_backend(
-    choice: BackendChoice,
-    adapter: Option<&str>,
-    threads: usize,
-) -> Result<(SelectedBackend, Option<String>), GpuError> {
-    match choice {
-        BackendChoice::Cpu => Ok((SelectedBackend::Cpu(CpuBackend::new(threads)), None)),
-        BackendChoice::Gpu => Ok((
-            SelectedBackend::Gpu(Box::new(GpuBackend::new(adapter)?)),
-            None,
-        )),
-        BackendChoice::Auto => match GpuBackend::new(adapter) {
-            Ok(gpu) if gpu.is_real_gpu() || adapter.is_some() => {
-                Ok((SelectedBackend::Gpu(Box::new(gpu)), None))
-            }
-            Ok(gpu) => Ok((
-                SelectedBackend::Cpu(CpuBackend::new(threads)),
-                Some(format!(
-                    "notice: no real GPU found (only {}); running on the CPU backend",
-                    gpu.adapter_info().name
-                )),
-            )),
-            Err(e) => Ok((
-                SelectedBackend::Cpu(CpuBackend::new(threads)),
-                Some(format!("notice: {e}; running on the CPU backend")),
-            )),
-        },
-    }
-}
-
-fn open_for_tests() -> Option<GpuBackend> {
-    let filter = std::env::var("FFSWEEP_GPU_ADAPTER").ok();
-    match GpuBackend::new(filter.as_deref()) {
-        Ok(b) => {
-            eprintln!("GPU tests run on {}", b.name());
-            Some(b)
-        }
-        Err(e) => {
-            if std::env::var("CI").as_deref() == Ok("true") {
-                panic!("CI=true and no usable GPU adapter: {e}");
-            }
-            eprintln!(
-                "\n********************************************************\n\
-                 GPU TEST SKIPPED: no adapter ({e}).\n\
-                 Install mesa-vulkan-drivers and libvulkan1 for lavapipe,\n\
-                 or set FFSWEEP_GPU_ADAPTER.\n\
-                 ********************************************************\n"
-            );
-            None
-        }
-    }
-}
-
-/// The backend of the GPU tests: the adapter named by `FFSWEEP_GPU_ADAPTER`, else the best one.
-/// Where there is none, it prints loudly that the test is skipped and returns None, except under
-/// `CI=true`, where no adapter is a failure. Shared by the tests of one binary (one pipeline
-/// compile); tests that change its settings use [`fresh_backend_for_tests`].
-pub fn backend_for_tests() -> Option<&'static GpuBackend> {
-    static BACKEND: OnceLock<Option<GpuBackend>> = OnceLock::new();
-    let backend = BACKEND.get_or_init(open_for_tests);
-    if backend.is_none() {
-        eprintln!("GPU TEST SKIPPED: no adapter");
-    }
-    backend.as_ref()
-}
-
-/// A backend of its own for a test that changes its settings (same rules as
-/// [`backend_for_tests`]).
-pub fn fresh_backend_for_tests() -> Option<GpuBackend> {
-    open_for_tests()
 }

@@ -1,15 +1,38 @@
-//! The WGSL kernel: the files of `shaders/` concatenated in a fixed order into one module, and
-//! the generator of `shaders/linalg_unrolled.wgsl` (straight-line Cholesky factorisations and
-//! solves of fixed size: lavapipe counts every loop iteration against its silent per-dispatch cap,
-//! so small fixed-size linear algebra is written without loops).
+//! The WGSL kernel and its generator.
+//!
+//! The stage files of `shaders/` are WGSL templates, concatenated in the order of the CPU
+//! algorithm ([`STAGES`]) and expanded for one joint count ([`KernelShape`]):
+//!
+//! - a header of size constants for the model (`N_REVOLUTE`, `N_JOINTS`, `N_BODIES`, `NV`, ...)
+//!   and the model maxima shared with the host (`MAX_REVOLUTE`, ..., from [`crate::model`]), so
+//!   that every working array is sized for the model and the maximum is one Rust constant;
+//! - loops over joints, bodies and matrix entries written once as loops and marked
+//!   `// @unroll` at the end of their `for` line: the generator writes the loop body once per
+//!   index, each copy in its own block with the loop variable replaced by the index
+//!   (`for (var j = 0u; j < N_JOINTS; j++) { // @unroll`; bounds may use the size constants and
+//!   enclosing loop variables; `<`, `<=`, `>`, `>=` with `++` or `--`). lavapipe counts every
+//!   loop iteration against its silent per-dispatch cap (see [`super::budget`]) and lowers a
+//!   runtime-indexed array to code whose cost grows with its size, so the kernel indexes its
+//!   arrays with constants only;
+//! - `@tri(r, c)`: the index of entry (r, c) of a symmetric matrix stored as its packed lower
+//!   triangle (row by row), computed by the generator (either order of r and c);
+//! - straight-line Cholesky factorisations and solves of sizes 6 and `N_JOINTS`
+//!   ([`linear_algebra`]).
+//!
+//! The generated source of any supported model is inspectable: `ffsweep check CONFIG
+//! --dump-shader FILE` writes it, and the shader tests write the kernel of every joint count
+//! under `target/generated-shaders/`.
 
-/// The shader files in the order they are concatenated.
-pub const FILES: [(&str, &str); 10] = [
+use crate::model::{MAX_DOF, MAX_JOINTS, MAX_REVOLUTE, MIN_REVOLUTE};
+use std::collections::HashMap;
+
+/// The stage files in the order they are concatenated (the order of the CPU step).
+pub const STAGES: [(&str, &str); 20] = [
     ("common.wgsl", include_str!("../../../shaders/common.wgsl")),
     ("df.wgsl", include_str!("../../../shaders/df.wgsl")),
     (
-        "linalg_unrolled.wgsl",
-        include_str!("../../../shaders/linalg_unrolled.wgsl"),
+        "reference.wgsl",
+        include_str!("../../../shaders/reference.wgsl"),
     ),
     (
         "kinematics.wgsl",
@@ -18,67 +41,515 @@ pub const FILES: [(&str, &str); 10] = [
     ("crba.wgsl", include_str!("../../../shaders/crba.wgsl")),
     ("rnea.wgsl", include_str!("../../../shaders/rnea.wgsl")),
     (
-        "jacobian.wgsl",
-        include_str!("../../../shaders/jacobian.wgsl"),
+        "momentum.wgsl",
+        include_str!("../../../shaders/momentum.wgsl"),
     ),
     (
         "contact.wgsl",
         include_str!("../../../shaders/contact.wgsl"),
     ),
     (
-        "control.wgsl",
-        include_str!("../../../shaders/control.wgsl"),
+        "jacobian.wgsl",
+        include_str!("../../../shaders/jacobian.wgsl"),
     ),
+    (
+        "trajectory.wgsl",
+        include_str!("../../../shaders/trajectory.wgsl"),
+    ),
+    (
+        "model_based.wgsl",
+        include_str!("../../../shaders/model_based.wgsl"),
+    ),
+    (
+        "prismatic.wgsl",
+        include_str!("../../../shaders/prismatic.wgsl"),
+    ),
+    (
+        "condition.wgsl",
+        include_str!("../../../shaders/condition.wgsl"),
+    ),
+    ("solve.wgsl", include_str!("../../../shaders/solve.wgsl")),
+    (
+        "integrate.wgsl",
+        include_str!("../../../shaders/integrate.wgsl"),
+    ),
+    (
+        "metrics.wgsl",
+        include_str!("../../../shaders/metrics.wgsl"),
+    ),
+    ("trace.wgsl", include_str!("../../../shaders/trace.wgsl")),
+    ("noise.wgsl", include_str!("../../../shaders/noise.wgsl")),
     ("step.wgsl", include_str!("../../../shaders/step.wgsl")),
+    ("main.wgsl", include_str!("../../../shaders/main.wgsl")),
 ];
+
+/// Test entry points, one per stage (appended to the kernel for the stage tests only).
+pub const STAGE_TESTS: (&str, &str) = (
+    "stage_tests.wgsl",
+    include_str!("../../../shaders/stage_tests.wgsl"),
+);
+
+/// Probes of the driver (compensated summation, the loop cap), appended to the kernel.
+pub const PROBES: (&str, &str) = ("probe.wgsl", include_str!("../../../shaders/probe.wgsl"));
 
 /// The simulation kernel's entry point.
 pub const ENTRY_POINT: &str = "main";
 
-/// The whole simulation module.
-pub fn source() -> String {
-    let mut s = String::new();
-    for (name, text) in FILES {
-        s.push_str(&format!("// ===== shaders/{name} =====\n"));
-        s.push_str(text);
-        s.push('\n');
+/// The joint count a kernel is generated for: `n_revolute` revolute joints and the slider.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct KernelShape {
+    pub n_revolute: usize,
+}
+
+impl KernelShape {
+    /// A shape within the supported range (MIN_REVOLUTE..=MAX_REVOLUTE).
+    pub fn new(n_revolute: usize) -> Result<KernelShape, ShaderError> {
+        if !(MIN_REVOLUTE..=MAX_REVOLUTE).contains(&n_revolute) {
+            return Err(ShaderError(format!(
+                "the GPU kernel supports {MIN_REVOLUTE} to {MAX_REVOLUTE} revolute joints, not {n_revolute}"
+            )));
+        }
+        Ok(KernelShape { n_revolute })
     }
-    s
-}
 
-/// A small probe module (compensated summation and the loop cap), built on common.wgsl's
-/// helpers and bindings, for the tests that check lavapipe's behaviour.
-pub fn probe_source() -> String {
-    let mut s = String::from(FILES[0].1);
-    s.push_str(include_str!("../../../shaders/probe.wgsl"));
-    s
-}
-
-/// The text of `shaders/linalg_unrolled.wgsl` (tests/gpu_shaders.rs checks the file is current;
-/// `FFSWEEP_WRITE_SHADERS=1 cargo test --release --test gpu_shaders` rewrites it).
-pub fn unrolled_linalg() -> String {
-    let mut s = String::new();
-    s.push_str(
-        "// ffsweep GPU kernel, part 3 of 10: straight-line Cholesky factorisation and solve of\n\
-         // fixed size (row-major n x n arrays, lower triangle), mirroring src/dynamics/linalg.rs.\n\
-         // GENERATED by src/backend/gpu/shader.rs (unrolled_linalg); do not edit by hand:\n\
-         // FFSWEEP_WRITE_SHADERS=1 cargo test --release --test gpu_shaders rewrites it.\n\
-         // No loops: lavapipe counts every loop iteration against its per-dispatch cap.\n",
-    );
-    for n in [6usize, 10] {
-        s.push_str(&cholesky(n));
-        s.push_str(&cholesky_solve(n));
+    pub fn n_joints(&self) -> usize {
+        self.n_revolute + 1
     }
-    s
+
+    pub fn n_bodies(&self) -> usize {
+        self.n_revolute + 2
+    }
+
+    /// Generalized velocities (6 for the base, one per joint).
+    pub fn nv(&self) -> usize {
+        6 + self.n_joints()
+    }
+
+    /// The named integer constants of the header, as the generator evaluates them.
+    pub fn constants(&self) -> Vec<(&'static str, i64)> {
+        let tri = |n: usize| (n * (n + 1) / 2) as i64;
+        vec![
+            ("MAX_REVOLUTE", MAX_REVOLUTE as i64),
+            ("MAX_JOINTS", MAX_JOINTS as i64),
+            ("MAX_DOF", MAX_DOF as i64),
+            ("N_REVOLUTE", self.n_revolute as i64),
+            ("N_JOINTS", self.n_joints() as i64),
+            ("N_BODIES", self.n_bodies() as i64),
+            ("NV", self.nv() as i64),
+            ("SLIDER", self.n_revolute as i64),
+            ("N_TRI_V", tri(self.nv())),
+            ("N_TRI_J", tri(self.n_joints())),
+        ]
+    }
 }
 
-fn cholesky(n: usize) -> String {
-    let a = |i: usize, j: usize| format!("(*a)[{}]", i * n + j);
+/// A template that does not expand (a defect of the shader sources).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ShaderError(pub String);
+
+impl std::fmt::Display for ShaderError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+fn header(shape: &KernelShape) -> String {
     let mut s = format!(
-        "\n// In-place Cholesky A = L L^T of a {n}x{n} SPD matrix (lower triangle), the diagonal holding\n\
-         // 1 / L_jj (the solve multiplies); false where A is not positive definite.\n\
-         fn chol{n}(a: ptr<function, array<f32, {}>>) -> bool {{\n    var d: f32;\n    var inv: f32;\n",
-        n * n
+        "// ffsweep GPU kernel for a model of {} revolute joints and one prismatic stage.\n\
+         // GENERATED by src/backend/gpu/shader.rs from the templates of shaders/; do not edit.\n\n\
+         // Model maxima, equal to crate::model::{{MAX_REVOLUTE, MAX_JOINTS, MAX_DOF}}: the sizes of\n\
+         // the buffer structs (their host twins in src/backend/gpu/layout.rs are sized by them).\n",
+        shape.n_revolute
+    );
+    let comments = [
+        ("N_REVOLUTE", "// This model: revolute joints 0..N_REVOLUTE, then the slider (joint SLIDER);\n// bodies: 0 the base, j + 1 moved by joint j; NV generalized velocities; N_TRI_*: sizes of\n// packed lower triangles (NV x NV, N_JOINTS x N_JOINTS).\n"),
+    ];
+    for (name, value) in shape.constants() {
+        if let Some((_, c)) = comments.iter().find(|(n, _)| *n == name) {
+            s.push_str(c);
+        }
+        s.push_str(&format!("const {name}: u32 = {value}u;\n"));
+    }
+    s
+}
+
+/// The simulation kernel for `shape`: header, stages, generated linear algebra.
+pub fn kernel_source(shape: KernelShape) -> Result<String, ShaderError> {
+    let mut s = header(&shape);
+    s.push_str(&format!(
+        "\n// ===== generated: linear algebra =====\n{}",
+        linear_algebra(shape.n_joints())
+    ));
+    for (name, text) in STAGES {
+        s.push_str(&format!("\n// ===== shaders/{name} =====\n"));
+        s.push_str(&expand(text, &shape).map_err(|e| ShaderError(format!("shaders/{name}: {e}")))?);
+    }
+    Ok(s)
+}
+
+/// The kernel with the stage test entry points and the driver probes (for tests).
+pub fn test_source(shape: KernelShape) -> Result<String, ShaderError> {
+    let mut s = kernel_source(shape)?;
+    for (name, text) in [STAGE_TESTS, PROBES] {
+        s.push_str(&format!("\n// ===== shaders/{name} =====\n"));
+        s.push_str(&expand(text, &shape).map_err(|e| ShaderError(format!("shaders/{name}: {e}")))?);
+    }
+    Ok(s)
+}
+
+// ---------------------------------------------------------------------------------------------
+// Template expansion.
+
+/// Expand the `@unroll` loops and `@tri` indices of one template for `shape`.
+pub fn expand(template: &str, shape: &KernelShape) -> Result<String, String> {
+    let consts: HashMap<String, i64> = shape
+        .constants()
+        .into_iter()
+        .map(|(k, v)| (k.to_string(), v))
+        .collect();
+    let lines: Vec<&str> = template.lines().collect();
+    let mut out = String::with_capacity(template.len() * 4);
+    expand_lines(&lines, &consts, &mut out)?;
+    // `@tri` in code, not in comments.
+    let mut result = String::with_capacity(out.len());
+    for line in out.lines() {
+        let (code, comment) = match line.find("//") {
+            Some(at) => line.split_at(at),
+            None => (line, ""),
+        };
+        result.push_str(&substitute_tri(code, &consts)?);
+        result.push_str(comment);
+        result.push('\n');
+    }
+    Ok(result)
+}
+
+struct UnrollLoop<'a> {
+    indent: &'a str,
+    var: String,
+    first: String,
+    cmp: &'a str,
+    bound: String,
+    step: i64,
+}
+
+/// `for (var NAME = A; NAME CMP B; NAME++) { // @unroll`
+fn parse_unroll(line: &str) -> Result<Option<UnrollLoop<'_>>, String> {
+    let trimmed = line.trim_end();
+    let Some(head) = trimmed.strip_suffix("// @unroll") else {
+        return Ok(None);
+    };
+    let indent_len = line.len() - line.trim_start().len();
+    let indent = &line[..indent_len];
+    let bad = || format!("cannot read the @unroll loop `{}`", line.trim());
+    let head = head.trim();
+    let inner = head
+        .strip_prefix("for (")
+        .and_then(|h| h.strip_suffix(") {"))
+        .ok_or_else(bad)?;
+    let parts: Vec<&str> = inner.split(';').map(str::trim).collect();
+    if parts.len() != 3 {
+        return Err(bad());
+    }
+    let init = parts[0].strip_prefix("var ").ok_or_else(bad)?;
+    let (var, first) = init.split_once('=').ok_or_else(bad)?;
+    let var = var.trim().trim_end_matches(": u32").trim().to_string();
+    let cond = parts[1];
+    let (cmp, bound) = ["<=", ">=", "<", ">"]
+        .iter()
+        .find_map(|op| {
+            cond.split_once(&format!(" {op} "))
+                .filter(|(v, _)| v.trim() == var)
+                .map(|(_, b)| (*op, b.trim().to_string()))
+        })
+        .ok_or_else(bad)?;
+    let step = match parts[2].strip_prefix(var.as_str()) {
+        Some("++") => 1,
+        Some("--") => -1,
+        _ => return Err(bad()),
+    };
+    Ok(Some(UnrollLoop {
+        indent,
+        var,
+        first: first.trim().to_string(),
+        cmp,
+        bound,
+        step,
+    }))
+}
+
+/// Braces opened minus closed on a line, ignoring a trailing `//` comment.
+fn brace_balance(line: &str) -> i64 {
+    let code = line.split("//").next().unwrap_or("");
+    code.matches('{').count() as i64 - code.matches('}').count() as i64
+}
+
+fn expand_lines(
+    lines: &[&str],
+    consts: &HashMap<String, i64>,
+    out: &mut String,
+) -> Result<(), String> {
+    let mut i = 0;
+    while i < lines.len() {
+        let line = lines[i];
+        let Some(lp) = parse_unroll(line)? else {
+            out.push_str(line);
+            out.push('\n');
+            i += 1;
+            continue;
+        };
+        // The body: up to the line that closes the loop's brace.
+        let mut depth = 1;
+        let mut end = None;
+        for (k, l) in lines.iter().enumerate().skip(i + 1) {
+            depth += brace_balance(l);
+            if depth == 0 {
+                end = Some(k);
+                break;
+            }
+        }
+        let end = end.ok_or_else(|| format!("unclosed @unroll loop `{}`", line.trim()))?;
+        if lines[end].trim() != "}" {
+            return Err(format!(
+                "the @unroll loop `{}` must end with a line holding only `}}`",
+                line.trim()
+            ));
+        }
+        let body = &lines[i + 1..end];
+        let first = eval(&lp.first, consts)?;
+        let bound = eval(&lp.bound, consts)?;
+        let mut v = first;
+        let holds = |v: i64| match lp.cmp {
+            "<" => v < bound,
+            "<=" => v <= bound,
+            ">" => v > bound,
+            _ => v >= bound,
+        };
+        let mut count = 0;
+        while holds(v) {
+            count += 1;
+            if count > 4096 {
+                return Err(format!("the @unroll loop `{}` does not end", line.trim()));
+            }
+            let substituted: Vec<String> = body
+                .iter()
+                .map(|l| substitute_word(l, &lp.var, &format!("{v}u")))
+                .collect();
+            let refs: Vec<&str> = substituted.iter().map(String::as_str).collect();
+            out.push_str(&format!("{}{{\n", lp.indent));
+            expand_lines(&refs, consts, out)?;
+            out.push_str(&format!("{}}}\n", lp.indent));
+            v += lp.step;
+        }
+        i = end + 1;
+    }
+    Ok(())
+}
+
+fn is_ident(c: char) -> bool {
+    c.is_ascii_alphanumeric() || c == '_'
+}
+
+/// Replace the identifier `word` (not a member after `.`) by `with`.
+fn substitute_word(line: &str, word: &str, with: &str) -> String {
+    let mut out = String::with_capacity(line.len() + 8);
+    let chars: Vec<char> = line.chars().collect();
+    let w: Vec<char> = word.chars().collect();
+    let mut i = 0;
+    while i < chars.len() {
+        let starts = chars[i..].starts_with(&w)
+            && (i == 0 || !(is_ident(chars[i - 1]) || chars[i - 1] == '.'))
+            && chars.get(i + w.len()).is_none_or(|&c| !is_ident(c));
+        if starts {
+            out.push_str(with);
+            i += w.len();
+        } else {
+            out.push(chars[i]);
+            i += 1;
+        }
+    }
+    out
+}
+
+/// Replace every `@tri(r, c)` by the literal packed lower-triangle index.
+fn substitute_tri(text: &str, consts: &HashMap<String, i64>) -> Result<String, String> {
+    let mut out = String::with_capacity(text.len());
+    let mut rest = text;
+    while let Some(at) = rest.find("@tri(") {
+        out.push_str(&rest[..at]);
+        let args_start = at + "@tri(".len();
+        let mut depth = 1;
+        let mut comma = None;
+        let mut close = None;
+        for (k, ch) in rest[args_start..].char_indices() {
+            match ch {
+                '(' => depth += 1,
+                ')' => {
+                    depth -= 1;
+                    if depth == 0 {
+                        close = Some(args_start + k);
+                        break;
+                    }
+                }
+                ',' if depth == 1 => comma = Some(args_start + k),
+                _ => {}
+            }
+        }
+        let (Some(comma), Some(close)) = (comma, close) else {
+            return Err(format!(
+                "cannot read `{}`",
+                &rest[at..(at + 40).min(rest.len())]
+            ));
+        };
+        let r = eval(&rest[args_start..comma], consts)?;
+        let c = eval(&rest[comma + 1..close], consts)?;
+        let (r, c) = if r >= c { (r, c) } else { (c, r) };
+        if c < 0 {
+            return Err(format!("negative index in `{}`", &rest[at..=close]));
+        }
+        out.push_str(&format!("{}u", r * (r + 1) / 2 + c));
+        rest = &rest[close + 1..];
+    }
+    out.push_str(rest);
+    Ok(out)
+}
+
+/// Evaluate an integer expression of literals (`3`, `3u`), the size constants, `+ - * /` and
+/// parentheses.
+fn eval(expr: &str, consts: &HashMap<String, i64>) -> Result<i64, String> {
+    let tokens = tokenize(expr)?;
+    let mut pos = 0;
+    let v = parse_sum(&tokens, &mut pos, consts)?;
+    if pos != tokens.len() {
+        return Err(format!("cannot evaluate `{expr}`"));
+    }
+    Ok(v)
+}
+
+#[derive(Clone, Debug, PartialEq)]
+enum Token {
+    Num(i64),
+    Name(String),
+    Op(char),
+}
+
+fn tokenize(expr: &str) -> Result<Vec<Token>, String> {
+    let mut out = Vec::new();
+    let chars: Vec<char> = expr.chars().collect();
+    let mut i = 0;
+    while i < chars.len() {
+        let c = chars[i];
+        if c.is_whitespace() {
+            i += 1;
+        } else if c.is_ascii_digit() {
+            let start = i;
+            while i < chars.len() && chars[i].is_ascii_digit() {
+                i += 1;
+            }
+            let n: String = chars[start..i].iter().collect();
+            out.push(Token::Num(
+                n.parse().map_err(|_| format!("bad number in `{expr}`"))?,
+            ));
+            if i < chars.len() && (chars[i] == 'u' || chars[i] == 'i') {
+                i += 1;
+            }
+        } else if is_ident(c) {
+            let start = i;
+            while i < chars.len() && is_ident(chars[i]) {
+                i += 1;
+            }
+            out.push(Token::Name(chars[start..i].iter().collect()));
+        } else if "+-*/()".contains(c) {
+            out.push(Token::Op(c));
+            i += 1;
+        } else {
+            return Err(format!("cannot evaluate `{expr}` at `{c}`"));
+        }
+    }
+    Ok(out)
+}
+
+fn parse_sum(t: &[Token], pos: &mut usize, c: &HashMap<String, i64>) -> Result<i64, String> {
+    let mut v = parse_product(t, pos, c)?;
+    while let Some(Token::Op(op @ ('+' | '-'))) = t.get(*pos) {
+        *pos += 1;
+        let r = parse_product(t, pos, c)?;
+        v = if *op == '+' { v + r } else { v - r };
+    }
+    Ok(v)
+}
+
+fn parse_product(t: &[Token], pos: &mut usize, c: &HashMap<String, i64>) -> Result<i64, String> {
+    let mut v = parse_atom(t, pos, c)?;
+    while let Some(Token::Op(op @ ('*' | '/'))) = t.get(*pos) {
+        *pos += 1;
+        let r = parse_atom(t, pos, c)?;
+        v = if *op == '*' {
+            v * r
+        } else {
+            v.checked_div(r).ok_or("division by zero")?
+        };
+    }
+    Ok(v)
+}
+
+fn parse_atom(t: &[Token], pos: &mut usize, c: &HashMap<String, i64>) -> Result<i64, String> {
+    match t.get(*pos) {
+        Some(Token::Num(n)) => {
+            *pos += 1;
+            Ok(*n)
+        }
+        Some(Token::Name(name)) => {
+            *pos += 1;
+            c.get(name)
+                .copied()
+                .ok_or_else(|| format!("`{name}` is not a size constant"))
+        }
+        Some(Token::Op('(')) => {
+            *pos += 1;
+            let v = parse_sum(t, pos, c)?;
+            if t.get(*pos) != Some(&Token::Op(')')) {
+                return Err("unbalanced parentheses".into());
+            }
+            *pos += 1;
+            Ok(v)
+        }
+        Some(Token::Op('-')) => {
+            *pos += 1;
+            Ok(-parse_atom(t, pos, c)?)
+        }
+        _ => Err("incomplete expression".into()),
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Straight-line linear algebra.
+
+/// Cholesky factorisations and solves of sizes 6 (`chol_6`, the base block and the damped
+/// least-squares systems) and `n_joints` (`chol_j`, the joints' Schur complement), on packed
+/// lower triangles (row by row), mirroring src/dynamics/linalg.rs. The factor keeps 1 / L_jj on
+/// its diagonal (the solves multiply).
+pub fn linear_algebra(n_joints: usize) -> String {
+    let mut s = String::new();
+    for (name, n) in [("6", 6usize), ("j", n_joints)] {
+        s.push_str(&cholesky(name, n));
+        s.push_str(&cholesky_solve(name, n));
+    }
+    s
+}
+
+fn tri(r: usize, c: usize) -> usize {
+    let (r, c) = if r >= c { (r, c) } else { (c, r) };
+    r * (r + 1) / 2 + c
+}
+
+fn cholesky(name: &str, n: usize) -> String {
+    let a = |i: usize, j: usize| format!("(*a)[{}]", tri(i, j));
+    let mut s = format!(
+        "\n// In-place Cholesky A = L L^T of a {n}x{n} SPD matrix (packed lower triangle), the diagonal\n\
+         // holding 1 / L_jj; false where A is not positive definite.\n\
+         fn chol_{name}(a: ptr<function, array<f32, {}>>) -> bool {{\n    var d: f32;\n    var inv: f32;\n",
+        n * (n + 1) / 2
     );
     for j in 0..n {
         let mut d = a(j, j);
@@ -103,13 +574,13 @@ fn cholesky(n: usize) -> String {
     s
 }
 
-fn cholesky_solve(n: usize) -> String {
-    let l = |i: usize, j: usize| format!("(*l)[{}]", i * n + j);
+fn cholesky_solve(name: &str, n: usize) -> String {
+    let l = |i: usize, j: usize| format!("(*l)[{}]", tri(i, j));
     let b = |i: usize| format!("(*b)[{i}]");
     let mut s = format!(
-        "\n// Solve L L^T x = b in place, L from chol{n} (1 / L_jj on the diagonal).\n\
-         fn chol{n}_solve(l: ptr<function, array<f32, {}>>, b: ptr<function, array<f32, {n}>>) {{\n",
-        n * n
+        "\n// Solve L L^T x = b in place, L from chol_{name}.\n\
+         fn chol_{name}_solve(l: ptr<function, array<f32, {}>>, b: ptr<function, array<f32, {n}>>) {{\n",
+        n * (n + 1) / 2
     );
     for i in 0..n {
         let mut e = b(i);
@@ -127,4 +598,61 @@ fn cholesky_solve(n: usize) -> String {
     }
     s.push_str("}\n");
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn shape(n: usize) -> KernelShape {
+        KernelShape::new(n).unwrap()
+    }
+
+    #[test]
+    fn unroll_writes_the_body_once_per_index_in_its_own_block() {
+        let t = "fn f() {\n    for (var j = 0u; j < N_REVOLUTE; j++) { // @unroll\n        a[j] = b[j + 1u] + x.j;\n    }\n}\n";
+        let out = expand(t, &shape(6)).unwrap();
+        assert_eq!(out.matches("a[").count(), 6);
+        assert!(out.contains("        a[5u] = b[5u + 1u] + x.j;\n"));
+        assert!(out.contains("    {\n        a[0u]"));
+        assert!(!out.contains("@unroll"));
+    }
+
+    #[test]
+    fn nested_and_descending_loops_use_the_outer_index() {
+        let t = "    for (var j = N_JOINTS - 1u; j >= 0u; j--) { // @unroll\n        for (var k = 0u; k <= j; k++) { // @unroll\n            m[@tri(j, k)] = 1.0;\n        }\n    }\n";
+        let out = expand(t, &shape(6)).unwrap();
+        // 7 joints: 7 + 6 + ... + 1 entries, each index of the packed triangle once.
+        let mut idx: Vec<u32> = out
+            .lines()
+            .filter_map(|l| l.trim().strip_prefix("m["))
+            .map(|l| l.split('u').next().unwrap().parse().unwrap())
+            .collect();
+        idx.sort();
+        assert_eq!(idx, (0..28).collect::<Vec<_>>());
+        assert!(out.find("m[27u]").unwrap() < out.find("m[0u]").unwrap());
+    }
+
+    #[test]
+    fn tri_is_symmetric_and_bad_templates_are_refused() {
+        let c: HashMap<String, i64> = HashMap::new();
+        assert_eq!(substitute_tri("x[@tri(2, 5)]", &c).unwrap(), "x[17u]");
+        assert_eq!(substitute_tri("x[@tri((1 + 4), 2)]", &c).unwrap(), "x[17u]");
+        assert!(expand(
+            "for (var j = 0u; j < NOPE; j++) { // @unroll\n}\n",
+            &shape(6)
+        )
+        .is_err());
+        assert!(expand("for (var j = 0u; j < 3u; j++) { // @unroll\n", &shape(6)).is_err());
+        assert!(KernelShape::new(MIN_REVOLUTE - 1).is_err());
+        assert!(KernelShape::new(MAX_REVOLUTE + 1).is_err());
+    }
+
+    #[test]
+    fn substitution_spares_members_and_longer_names() {
+        assert_eq!(
+            substitute_word("jd[j] + v.j + j2 + (j)", "j", "4u"),
+            "jd[4u] + v.j + j2 + (4u)"
+        );
+    }
 }

@@ -1,0 +1,44 @@
+// ffsweep GPU kernel, stage "prismatic": the controller of the paper's eqs. 41 and 43
+// (src/control/prismatic.rs): the revolute joints track the virtual trajectory with the GJM
+// Cartesian velocity controller at W (the EE point with the slider at rest), the slider alone
+// provides the impedance along the approach:
+//   tau_r = G_thetad (J_W+ G_ee e_W - thetad)       (the -G_thetad thetad part implicit)
+//   u     = -E (lambda - lambda0) - D (lambdad - lambdad0)   (the -D lambdad part implicit)
+
+// The controller's gains.
+struct PrismaticParams {
+    // G_thetad, G_ee, slider E, slider D.
+    gains: vec4<f32>,
+    dls_damping: f32,
+    // m_s / Md with the axial force sensor (has_sensor), else unused.
+    sensor_ratio: f32,
+    has_sensor: bool,
+    feedforward: bool,
+}
+
+// The command at state `s` (kinematics `k`, reference `r`, J_W `jw` at W, desired pose `pose`),
+// with `axial` the contact force on the EE along the slider axis.
+fn prismatic(k: Kinematics, r: Reference, jw: Gjm, axial: f32, s: State, pose: Pose,
+             p: PrismaticParams) -> Command {
+    let virt = trajectory_at(r, pose.trajectory, s.step);
+    let lambda = s.q_hi[SLIDER];
+    let e_w = r.error_w + virt.offset_change - (ee_change(k, pose.ee) - stroke_change(k));
+    var desired = Force(e_w * p.gains.y, orientation_error(k, r, pose.ee_rot0) * p.gains.y);
+    if (p.feedforward) {
+        desired.lin += virt.velocity;
+    }
+    let thetad_cmd = dls_apply(dls(jw, p.dls_damping), jw, desired);
+    var out: Command;
+    for (var j = 0u; j < N_REVOLUTE; j++) { // @unroll
+        out.force[j] = p.gains.x * thetad_cmd[j];
+        out.damping[j] = p.gains.x;
+    }
+    if (!p.has_sensor) {
+        out.force[SLIDER] = -p.gains.z * lambda;
+        out.damping[SLIDER] = p.gains.w;
+    } else {
+        out.force[SLIDER] = p.sensor_ratio * (-p.gains.z * lambda + axial) - axial;
+        out.damping[SLIDER] = p.sensor_ratio * p.gains.w;
+    }
+    return out;
+}

@@ -1,0 +1,280 @@
+// ffsweep GPU stage tests (not part of the simulation kernel): one entry point per stage,
+// appended to the kernel for the tests only (src/backend/gpu/shader.rs, test_source). Case c
+// (one invocation) runs the stages of instance c at state c up to the stage under test, from
+// the same packed buffers as the kernel, and writes the stage's outputs as f32 from
+// test_out[c * TEST_STRIDE] (as bit patterns) in the order the host reads them
+// (tests/gpu_stages.rs).
+
+const TEST_STRIDE: u32 = 512u;
+
+@group(0) @binding(6) var<storage, read> test_in: array<u32>;
+@group(0) @binding(7) var<storage, read_write> test_out: array<u32>;
+
+fn put(o: ptr<function, u32>, x: f32) {
+    test_out[*o] = bitcast<u32>(x);
+    *o += 1u;
+}
+
+fn put_u32(o: ptr<function, u32>, x: u32) {
+    test_out[*o] = x;
+    *o += 1u;
+}
+
+fn put3(o: ptr<function, u32>, v: vec3<f32>) {
+    put(o, v.x);
+    put(o, v.y);
+    put(o, v.z);
+}
+
+fn put_mat(o: ptr<function, u32>, m: mat3x3<f32>) {
+    // Row-major, as nalgebra's (r, c) indexing reads it.
+    put3(o, vec3<f32>(m[0][0], m[1][0], m[2][0]));
+    put3(o, vec3<f32>(m[0][1], m[1][1], m[2][1]));
+    put3(o, vec3<f32>(m[0][2], m[1][2], m[2][2]));
+}
+
+fn put_motion(o: ptr<function, u32>, m: Motion) {
+    put3(o, m.lin);
+    put3(o, m.ang);
+}
+
+fn put_gjm(o: ptr<function, u32>, j: Gjm) {
+    for (var r = 0u; r < 6u; r++) { // @unroll
+        for (var c = 0u; c < N_REVOLUTE; c++) { // @unroll
+            put(o, j.j[r][c]);
+        }
+    }
+}
+
+fn put_command(o: ptr<function, u32>, cmd: Command) {
+    for (var j = 0u; j < N_JOINTS; j++) { // @unroll
+        put(o, cmd.force[j]);
+    }
+    for (var j = 0u; j < N_JOINTS; j++) { // @unroll
+        put(o, cmd.damping[j]);
+    }
+}
+
+// The stages every test needs: the reference and the kinematics of case c.
+struct Case {
+    m: u32,
+    p: StepParams,
+    s: State,
+    r: Reference,
+    k: Kinematics,
+}
+
+fn load_case(c: u32) -> Case {
+    let m = instances[c].model;
+    let s = states[c];
+    let r = reference(m, c, s);
+    return Case(m, step_params(c, m), s, r, kinematics(chain(m), r, s));
+}
+
+// Bodies: inertia (h, mass, rot), twist; joints: subspace; EE: point, displacement since t = 0,
+// rotation; base: rotation, origin.
+@compute @workgroup_size(1)
+fn test_kinematics(@builtin(global_invocation_id) id: vec3<u32>) {
+    let c = id.x;
+    let t = load_case(c);
+    var o = c * TEST_STRIDE;
+    for (var b = 0u; b < N_BODIES; b++) { // @unroll
+        put3(&o, t.k.inertia[b].h);
+        put(&o, t.k.inertia[b].mass);
+        put_mat(&o, t.k.inertia[b].rot);
+        put_motion(&o, t.k.twist[b]);
+    }
+    for (var j = 0u; j < N_JOINTS; j++) { // @unroll
+        put_motion(&o, t.k.sub[j]);
+    }
+    let d_ee = ee_change(t.k, models[t.m].ee.xyz);
+    put3(&o, t.r.ee_pos + d_ee);
+    put3(&o, (t.r.ee.hi + t.r.ee.lo) + d_ee);
+    put_mat(&o, t.r.rot[N_JOINTS] + t.k.ee_drot);
+    put_mat(&o, t.k.rot0);
+    put3(&o, t.k.pos0);
+}
+
+// M, row by row, every entry.
+@compute @workgroup_size(1)
+fn test_crba(@builtin(global_invocation_id) id: vec3<u32>) {
+    let c = id.x;
+    let t = load_case(c);
+    let mm = crba(t.k);
+    var o = c * TEST_STRIDE;
+    for (var r = 0u; r < NV; r++) { // @unroll
+        for (var q = 0u; q < NV; q++) { // @unroll
+            put(&o, mm.m[@tri(r, q)]);
+        }
+    }
+}
+
+// b(q, v); the generalized force of a unit-free test wrench (test_in: 6 f32 bit patterns per
+// case) on the EE body.
+@compute @workgroup_size(1)
+fn test_rnea(@builtin(global_invocation_id) id: vec3<u32>) {
+    let c = id.x;
+    let t = load_case(c);
+    let b = bias_forces(t.k, t.s);
+    let w = Force(vec3<f32>(bitcast<f32>(test_in[c * 8u]), bitcast<f32>(test_in[c * 8u + 1u]), bitcast<f32>(test_in[c * 8u + 2u])),
+                  vec3<f32>(bitcast<f32>(test_in[c * 8u + 3u]), bitcast<f32>(test_in[c * 8u + 4u]), bitcast<f32>(test_in[c * 8u + 5u])));
+    let f = ee_wrench_forces(t.k, w);
+    var o = c * TEST_STRIDE;
+    for (var k = 0u; k < NV; k++) { // @unroll
+        put(&o, b[k]);
+    }
+    for (var k = 0u; k < NV; k++) { // @unroll
+        put(&o, f[k]);
+    }
+}
+
+// Total momentum (linear, angular), largest body momenta.
+@compute @workgroup_size(1)
+fn test_momentum(@builtin(global_invocation_id) id: vec3<u32>) {
+    let c = id.x;
+    let t = load_case(c);
+    let mo = momentum(t.k, target_body(t.p.target_body, t.s));
+    var o = c * TEST_STRIDE;
+    put3(&o, mo.total.lin);
+    put3(&o, mo.total.ang);
+    put(&o, mo.largest_linear);
+    put(&o, mo.largest_angular);
+}
+
+// In contact (1/0), penetration, force on the target, contact point minus the EE point.
+@compute @workgroup_size(1)
+fn test_contact(@builtin(global_invocation_id) id: vec3<u32>) {
+    let c = id.x;
+    let t = load_case(c);
+    let ct = contact(t.k, t.r, t.s, t.p.contact);
+    var o = c * TEST_STRIDE;
+    put(&o, select(0.0, 1.0, ct.in_contact));
+    put(&o, ct.penetration);
+    put3(&o, ct.force_on_target);
+    put3(&o, ct.point_from_ee);
+}
+
+// X (6 x N_JOINTS), J_D at the EE point, its twist J v, J_W at W, Jdot_D thetad at the EE point.
+@compute @workgroup_size(1)
+fn test_jacobian(@builtin(global_invocation_id) id: vec3<u32>) {
+    let c = id.x;
+    let t = load_case(c);
+    let cpl = base_coupling(crba(t.k));
+    let d_ee = ee_change(t.k, models[t.m].ee.xyz);
+    let jd = generalized_jacobian(t.k, t.r, cpl, d_ee, t.s);
+    let jw = generalized_jacobian(t.k, t.r, cpl, d_ee - (t.r.stroke.hi + stroke_change(t.k)), t.s);
+    let thetad = revolute_rates(t.s);
+    let g = gjm_rate_times(t.k, t.r, cpl, thetad, coupling_times(cpl, thetad), d_ee);
+    var o = c * TEST_STRIDE;
+    put(&o, select(0.0, 1.0, cpl.ok));
+    for (var r = 0u; r < 6u; r++) { // @unroll
+        for (var j = 0u; j < N_JOINTS; j++) { // @unroll
+            put(&o, cpl.x[r][j]);
+        }
+    }
+    put_gjm(&o, jd);
+    put_motion(&o, jd.xd);
+    put_gjm(&o, jw);
+    put3(&o, g.lin);
+    put3(&o, g.ang);
+}
+
+// The command of the instance's controller at its first control update (explicit, then the
+// implicit gains), and the GJM condition number of its control point.
+@compute @workgroup_size(1)
+fn test_controller(@builtin(global_invocation_id) id: vec3<u32>) {
+    let c = id.x;
+    let t = load_case(c);
+    let mm = crba(t.k);
+    let bias = bias_forces(t.k, t.s);
+    let cpl = base_coupling(mm);
+    let cp = t.p.contact;
+    let ct = contact(t.k, t.r, t.s, cp);
+    let d_ee = ee_change(t.k, cp.ee.xyz);
+    let on_ee = -ct.force_on_target;
+    let controller = t.p.controller;
+    var point = d_ee;
+    if (controller == CONTROLLER_PRISMATIC) {
+        point = d_ee - (t.r.stroke.hi + stroke_change(t.k));
+    }
+    let jd = generalized_jacobian(t.k, t.r, cpl, point, t.s);
+    var cmd = passive();
+    if (controller == CONTROLLER_MODEL_BASED) {
+        cmd = model_based(t.k, t.r, mm, bias, cpl, jd, Force(on_ee, cross(ct.point_from_ee, on_ee)), t.s,
+                          t.p.pose, t.p.model_based, false);
+    } else if (controller == CONTROLLER_PRISMATIC) {
+        cmd = prismatic(t.k, t.r, jd, dot(on_ee, t.k.sub[SLIDER].lin), t.s, t.p.pose, t.p.prismatic);
+    }
+    var o = c * TEST_STRIDE;
+    put_command(&o, cmd);
+    put(&o, condition_number(jd));
+}
+
+// The implicit solve with the command held in the state (ok, accelerations).
+@compute @workgroup_size(1)
+fn test_solve(@builtin(global_invocation_id) id: vec3<u32>) {
+    let c = id.x;
+    let t = load_case(c);
+    let mm = crba(t.k);
+    let cpl = base_coupling(mm);
+    let cp = t.p.contact;
+    let ct = contact(t.k, t.r, t.s, cp);
+    var genf: array<f32, NV>;
+    if (ct.in_contact) {
+        let on_ee = -ct.force_on_target;
+        genf = ee_wrench_forces(t.k, force_at_point(on_ee, t.r.ee_pos + ee_change(t.k, cp.ee.xyz) + ct.point_from_ee));
+    }
+    let locked = t.p.controller == CONTROLLER_MODEL_BASED;
+    let sol = implicit_solve(mm, bias_forces(t.k, t.s), genf, t.s, cpl, t.p.dt, locked);
+    var o = c * TEST_STRIDE;
+    put(&o, select(0.0, 1.0, sol.ok));
+    for (var k = 0u; k < NV; k++) { // @unroll
+        put(&o, sol.accel[k]);
+    }
+}
+
+// One whole step (step_once, the held command of the state replaced where control is due):
+// the new velocities, joint displacements (hi - lo), continuous state (hi - lo), what the step
+// applied, and the flags.
+@compute @workgroup_size(1)
+fn test_step(@builtin(global_invocation_id) id: vec3<u32>) {
+    let c = id.x;
+    let t = load_case(c);
+    var s = t.s;
+    var mt = metrics[c];
+    let rec = step_once(t.p, t.r, t.k, &s, &mt);
+    var o = c * TEST_STRIDE;
+    for (var k = 0u; k < NV; k++) { // @unroll
+        put(&o, s.vel_hi[k] - s.vel_lo[k]);
+    }
+    for (var j = 0u; j < N_JOINTS; j++) { // @unroll
+        put(&o, s.q_hi[j] - s.q_lo[j]);
+    }
+    for (var k = 0u; k < 16u; k++) { // @unroll
+        put(&o, s.cont_hi[k] - s.cont_lo[k]);
+    }
+    for (var j = 0u; j < N_JOINTS; j++) { // @unroll
+        put(&o, rec.applied[j]);
+    }
+    put(&o, rec.contact_force);
+    put(&o, f32(s.flags & FLAG_STOPPED));
+}
+
+// Philox4x32-10 streams: test_in holds (seed lo, seed hi, channel, index lo, index hi) per case;
+// test_out the first 8 u32 words of the stream (as bits) and the first normal pair (f32).
+@compute @workgroup_size(1)
+fn test_noise(@builtin(global_invocation_id) id: vec3<u32>) {
+    let c = id.x;
+    let b = c * 8u;
+    var n = noise_stream(vec2<u32>(test_in[b], test_in[b + 1u]), test_in[b + 2u],
+                         vec2<u32>(test_in[b + 3u], test_in[b + 4u]));
+    var o = c * TEST_STRIDE;
+    for (var k = 0u; k < 8u; k++) { // @unroll
+        put_u32(&o, noise_next_u32(&n));
+    }
+    var m = noise_stream(vec2<u32>(test_in[b], test_in[b + 1u]), test_in[b + 2u],
+                         vec2<u32>(test_in[b + 3u], test_in[b + 4u]));
+    let z = noise_normal_pair(&m);
+    put(&o, z.x);
+    put(&o, z.y);
+}
