@@ -55,7 +55,10 @@ fn put_command(o: ptr<function, u32>, cmd: Command) {
     }
 }
 
-// The stages every test needs: the reference and the kinematics of case c.
+// The stages every test needs: the reference and the kinematics of case c. The reference is
+// taken at another state, as at the start of a dispatch: the joints and the base halfway from
+// their initial values, 500 steps earlier, so that the kinematics works with real changes
+// since the reference.
 struct Case {
     m: u32,
     p: StepParams,
@@ -67,7 +70,19 @@ struct Case {
 fn load_case(c: u32) -> Case {
     let m = instances[c].model;
     let s = states[c];
-    let r = reference(m, c, s);
+    var earlier = s;
+    for (var j = 0u; j < N_JOINTS; j++) { // @unroll
+        earlier.q_hi[j] = 0.5 * s.q_hi[j];
+        earlier.q_lo[j] = 0.5 * s.q_lo[j];
+    }
+    for (var k = 0u; k < 3u; k++) { // @unroll
+        earlier.cont_hi[C_BASE_POS + k] = 0.5 * s.cont_hi[C_BASE_POS + k];
+        earlier.cont_hi[C_BASE_QUAT + 1u + k] = 0.5 * s.cont_hi[C_BASE_QUAT + 1u + k];
+    }
+    // Half the rotation angle: w - 1 a quarter (to second order, the unit norm kept to 1e-9).
+    earlier.cont_hi[C_BASE_QUAT] = 0.25 * s.cont_hi[C_BASE_QUAT];
+    earlier.step = s.step - min(s.step, 500u);
+    let r = reference(m, c, earlier);
     return Case(m, step_params(c, m), s, r, kinematics(chain(m), r, s));
 }
 

@@ -246,50 +246,14 @@ fn random_and_special_instances_match_the_cpu_within_the_budget() {
     assert!(count(Status::Singular) >= 1);
 }
 
-/// The paper's URDF changed into another arm: `revolute` joints (6 or 9), a rotated joint frame
-/// and an oblique axis, so that nothing of the paper's robot is assumed by the kernel.
-fn other_arm(revolute: usize) -> String {
-    let text = std::fs::read_to_string(common::root().join("sweeps/paper_arm.urdf")).unwrap();
-    // A rotated joint frame and an oblique (unit) axis.
-    let mut text = text
-        .replacen(
-            "<origin xyz=\"0 0 0.6\" rpy=\"0 0 0\"/>",
-            "<origin xyz=\"0 0.01 0.6\" rpy=\"0.1 -0.2 0.3\"/>",
-            1,
-        )
-        .replacen("<axis xyz=\"0 0 1\"/>", "<axis xyz=\"0.6 0 0.8\"/>", 2);
-    let joint7 = text.find("<joint name=\"joint7\"").unwrap();
-    let slider = text.find("<joint name=\"slider\"").unwrap();
-    if revolute == 6 {
-        text.replace_range(joint7..slider, "");
-        text = text.replace(
-            "<parent link=\"link7\"/>\n    <child link=\"end_effector\"/>",
-            "<parent link=\"link6\"/>\n    <child link=\"end_effector\"/>",
-        );
-    } else {
-        let extra = "  <joint name=\"joint8\" type=\"revolute\">\n    <parent link=\"link7\"/>\n    <child link=\"link8\"/>\n    <origin xyz=\"0 0 0.1\" rpy=\"0 0 0\"/>\n    <axis xyz=\"0 1 0\"/>\n    <limit lower=\"-6.2832\" upper=\"6.2832\" effort=\"100\" velocity=\"10\"/>\n  </joint>\n  <link name=\"link8\">\n    <inertial>\n      <origin xyz=\"0 0 0.05\" rpy=\"0 0 0\"/>\n      <mass value=\"0.3\"/>\n      <inertia ixx=\"2e-4\" ixy=\"0\" ixz=\"0\" iyy=\"2e-4\" iyz=\"0\" izz=\"1e-4\"/>\n    </inertial>\n  </link>\n  <joint name=\"joint9\" type=\"revolute\">\n    <parent link=\"link8\"/>\n    <child link=\"link9\"/>\n    <origin xyz=\"0 0 0.1\" rpy=\"0 0 0\"/>\n    <axis xyz=\"1 0 0\"/>\n    <limit lower=\"-6.2832\" upper=\"6.2832\" effort=\"100\" velocity=\"10\"/>\n  </joint>\n  <link name=\"link9\">\n    <inertial>\n      <origin xyz=\"0 0 0.05\" rpy=\"0 0 0\"/>\n      <mass value=\"0.3\"/>\n      <inertia ixx=\"2e-4\" ixy=\"0\" ixz=\"0\" iyy=\"1e-4\" iyz=\"0\" izz=\"2e-4\"/>\n    </inertial>\n  </link>\n";
-        text.insert_str(slider, extra);
-        text = text.replace(
-            "<parent link=\"link7\"/>\n    <child link=\"end_effector\"/>",
-            "<parent link=\"link9\"/>\n    <child link=\"end_effector\"/>",
-        );
-    }
-    text
-}
-
 #[test]
 fn other_arms_match_the_cpu_within_the_budget() {
     let Some(gpu) = gpu() else { return };
     let (_, paper) = common::paper();
-    for (revolute, angles) in [
-        (6, vec![10.0, -57.0, -7.0, -72.0, 7.0, 65.0]),
-        (
-            9,
-            vec![10.0, -57.0, -7.0, -72.0, 7.0, 65.0, 0.0, 20.0, -15.0],
-        ),
-    ] {
+    for revolute in [6, 7, 9, ffsweep::model::MAX_REVOLUTE] {
+        let angles = common::arm_angles(revolute);
         let model = std::sync::Arc::new(
-            ffsweep::model::urdf::parse(&other_arm(revolute), "other_arm.urdf")
+            ffsweep::model::urdf::parse(&common::arm_urdf(revolute), "other_arm.urdf")
                 .expect("the URDF loads"),
         );
         assert_eq!(model.n_revolute, revolute);

@@ -76,3 +76,55 @@ pub fn cells(df: &polars::prelude::DataFrame) -> Vec<Vec<String>> {
 pub fn table(dir: &Path) -> Vec<Vec<String>> {
     cells(&ffsweep::output::parquet::read_table(&dir.join("runs.parquet")).unwrap())
 }
+
+/// The paper's URDF changed into another arm of `revolute` joints (6 to the maximum): a rotated
+/// joint frame and an oblique axis, then joint 7 removed (6) or joints 8, 9, ... added (short
+/// light links, axes y, x, z in turn), so that nothing of the paper's robot is assumed.
+pub fn arm_urdf(revolute: usize) -> String {
+    let text = std::fs::read_to_string(root().join("sweeps/paper_arm.urdf")).unwrap();
+    let mut text = text
+        .replacen(
+            "<origin xyz=\"0 0 0.6\" rpy=\"0 0 0\"/>",
+            "<origin xyz=\"0 0.01 0.6\" rpy=\"0.1 -0.2 0.3\"/>",
+            1,
+        )
+        .replacen("<axis xyz=\"0 0 1\"/>", "<axis xyz=\"0.6 0 0.8\"/>", 2);
+    let joint7 = text.find("<joint name=\"joint7\"").unwrap();
+    let slider = text.find("<joint name=\"slider\"").unwrap();
+    let last = if revolute == 6 {
+        text.replace_range(joint7..slider, "");
+        "link6".to_string()
+    } else {
+        let mut extra = String::new();
+        for j in 8..=revolute {
+            let axis = ["0 1 0", "1 0 0", "0 0 1"][(j - 8) % 3];
+            extra.push_str(&format!(
+                "  <joint name=\"joint{j}\" type=\"revolute\">\n    <parent link=\"link{p}\"/>\n    <child link=\"link{j}\"/>\n    <origin xyz=\"0 0 0.1\" rpy=\"0 0 0\"/>\n    <axis xyz=\"{axis}\"/>\n    <limit lower=\"-6.2832\" upper=\"6.2832\" effort=\"100\" velocity=\"10\"/>\n  </joint>\n  <link name=\"link{j}\">\n    <inertial>\n      <origin xyz=\"0 0 0.05\" rpy=\"0 0 0\"/>\n      <mass value=\"0.3\"/>\n      <inertia ixx=\"2e-4\" ixy=\"0\" ixz=\"0\" iyy=\"{iyy}\" iyz=\"0\" izz=\"{izz}\"/>\n    </inertial>\n  </link>\n",
+                p = j - 1,
+                iyy = if j % 2 == 0 { "2e-4" } else { "1e-4" },
+                izz = if j % 2 == 0 { "1e-4" } else { "2e-4" },
+            ));
+        }
+        text.insert_str(slider, &extra);
+        format!("link{}", revolute.max(7))
+    };
+    text.replace(
+        "<parent link=\"link7\"/>\n    <child link=\"end_effector\"/>",
+        &format!("<parent link=\"{last}\"/>\n    <child link=\"end_effector\"/>"),
+    )
+}
+
+/// Initial joint angles [deg] for [`arm_urdf`]: the paper's pose, then 20, -15, 10, ... for
+/// the added joints.
+pub fn arm_angles(revolute: usize) -> Vec<f64> {
+    let paper = [10.0, -57.0, -7.0, -72.0, 7.0, 65.0, 0.0];
+    (0..revolute)
+        .map(|k| {
+            if k < paper.len() {
+                paper[k]
+            } else {
+                [20.0, -15.0, 10.0][(k - paper.len()) % 3]
+            }
+        })
+        .collect()
+}

@@ -175,6 +175,20 @@ fn header(shape: &KernelShape) -> String {
 
 /// The simulation kernel for `shape`: header, stages, generated linear algebra.
 pub fn kernel_source(shape: KernelShape) -> Result<String, ShaderError> {
+    kernel_source_from(shape, &|_, text| text.to_string())
+}
+
+/// The kernel with the stage test entry points and the driver probes (for tests).
+pub fn test_source(shape: KernelShape) -> Result<String, ShaderError> {
+    test_source_from(shape, &|_, text| text.to_string())
+}
+
+/// A template file's text: the one compiled in, or another (a test of the tests reads a changed
+/// copy of shaders/).
+pub type Templates<'a> = dyn Fn(&str, &str) -> String + 'a;
+
+/// [`kernel_source`] with the templates from `files` (name, compiled-in text -> text).
+pub fn kernel_source_from(shape: KernelShape, files: &Templates) -> Result<String, ShaderError> {
     let mut s = header(&shape);
     s.push_str(&format!(
         "\n// ===== generated: linear algebra =====\n{}",
@@ -182,17 +196,23 @@ pub fn kernel_source(shape: KernelShape) -> Result<String, ShaderError> {
     ));
     for (name, text) in STAGES {
         s.push_str(&format!("\n// ===== shaders/{name} =====\n"));
-        s.push_str(&expand(text, &shape).map_err(|e| ShaderError(format!("shaders/{name}: {e}")))?);
+        s.push_str(
+            &expand(&files(name, text), &shape)
+                .map_err(|e| ShaderError(format!("shaders/{name}: {e}")))?,
+        );
     }
     Ok(s)
 }
 
-/// The kernel with the stage test entry points and the driver probes (for tests).
-pub fn test_source(shape: KernelShape) -> Result<String, ShaderError> {
-    let mut s = kernel_source(shape)?;
+/// [`test_source`] with the templates from `files`.
+pub fn test_source_from(shape: KernelShape, files: &Templates) -> Result<String, ShaderError> {
+    let mut s = kernel_source_from(shape, files)?;
     for (name, text) in [STAGE_TESTS, PROBES] {
         s.push_str(&format!("\n// ===== shaders/{name} =====\n"));
-        s.push_str(&expand(text, &shape).map_err(|e| ShaderError(format!("shaders/{name}: {e}")))?);
+        s.push_str(
+            &expand(&files(name, text), &shape)
+                .map_err(|e| ShaderError(format!("shaders/{name}: {e}")))?,
+        );
     }
     Ok(s)
 }

@@ -1,6 +1,7 @@
 //! Test hooks of the GPU backend (the `test-hooks` feature, which the test suite enables; not
 //! part of the public API of a normal build): the shared test backend, settings that tests
-//! change, the driver probes and the stage test entry points (shaders/stage_tests.wgsl).
+//! change, the driver probes and the stage test entry points (shaders/stage_tests.wgsl), whose
+//! module can be built from the templates of another folder (`FFSWEEP_SHADER_DIR`).
 
 use super::layout::{GpuParams, Packed};
 use super::shader::{self, KernelShape};
@@ -124,7 +125,17 @@ impl GpuBackend {
                 m.clone()
             } else {
                 let shape = KernelShape::new(n_revolute).map_err(|e| GpuError::Shader(e.0))?;
-                let source = shader::test_source(shape).map_err(|e| GpuError::Shader(e.0))?;
+                // FFSWEEP_SHADER_DIR: the templates of another shaders/ folder, so that a stage
+                // broken on purpose there shows which stage tests catch it.
+                let dir = std::env::var_os("FFSWEEP_SHADER_DIR").map(std::path::PathBuf::from);
+                let files = |name: &str, text: &str| match &dir {
+                    Some(d) => {
+                        std::fs::read_to_string(d.join(name)).unwrap_or_else(|_| text.into())
+                    }
+                    None => text.to_string(),
+                };
+                let source =
+                    shader::test_source_from(shape, &files).map_err(|e| GpuError::Shader(e.0))?;
                 let m = d.create_shader_module(wgpu::ShaderModuleDescriptor {
                     label: Some("ffsweep stage tests"),
                     source: wgpu::ShaderSource::Wgsl(source.into()),

@@ -1,0 +1,460 @@
+//! The CPU side of the GPU stage tests: random states of an arm as a CPU `Simulation` and the
+//! packed GPU twin of the very same state, and the f64 reference of each stage there.
+//!
+//! Every call the GPU tests make into the CPU path's internals is in this file (besides
+//! `ffsweep::backend::gpu::layout::pack`), so that a change of those internals is adapted here.
+#![allow(clippy::needless_range_loop)]
+
+use ffsweep::backend::gpu::layout::{
+    self, Packed, C_BASE_POS, C_BASE_QUAT, C_TARGET_ANG, C_TARGET_POS, C_TARGET_VEL,
+};
+use ffsweep::control::{ArmJacobians, Command, ControlInput, Controller, Sensors};
+use ffsweep::dynamics::spatial::Force;
+use ffsweep::dynamics::{crba::crba, forward, kinematics, linalg, rnea, Data};
+use ffsweep::model::{RobotModel, MAX_DOF};
+use ffsweep::sim::contact::Contact;
+use ffsweep::sim::scenario::{ControllerKind, Scenario};
+use ffsweep::sim::Simulation;
+use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3, Vector6};
+use std::sync::Arc;
+
+/// A small deterministic generator (xorshift64*).
+pub struct Rng(pub u64);
+
+impl Rng {
+    pub fn next(&mut self) -> f64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.next()
+    }
+
+    /// A value in [lo, hi] that f32 holds exactly.
+    pub fn f32_range(&mut self, lo: f64, hi: f64) -> f32 {
+        self.range(lo, hi) as f32
+    }
+}
+
+/// One random state: the CPU simulation there and its packed GPU twin.
+pub struct Case {
+    pub sim: Simulation,
+    pub packed: Packed,
+    pub scenario: Scenario,
+    pub kind: ControllerKind,
+    /// The EE point at t = 0 [m].
+    pub ee0: Vector3<f64>,
+}
+
+/// A random instance of `paper` under `kind` on `model`, moved to a random state: joint angles
+/// around the paper's pose (initial angles, then displacements of up to 0.05 rad, as a dispatch
+/// reaches), a displaced and turned base, random rates, the slider moved (unless locked), the
+/// target placed within `-1..2 mm` of contact along the approach (when `near_contact`, else
+/// 5 to 20 mm away), a random step of the approach, a random held command.
+pub fn random_case(
+    model: &Arc<RobotModel>,
+    paper: &Scenario,
+    rng: &mut Rng,
+    kind: ControllerKind,
+    near_contact: bool,
+) -> Case {
+    let nr = model.n_revolute;
+    let nj = model.n_joints();
+    let mut s = paper.clone();
+    let pose: Vec<f64> = paper
+        .robot
+        .joint_angles_deg
+        .iter()
+        .copied()
+        .chain(std::iter::repeat(15.0))
+        .take(nr)
+        .collect();
+    s.robot.joint_angles_deg = pose.iter().map(|a| a + rng.range(-15.0, 15.0)).collect();
+    s.contact.friction = if rng.next() < 0.5 { 0.3 } else { 0.0 };
+    s.target.mass = rng.range(100.0, 3000.0);
+    s.approach.hold_time = 0.5;
+    let sim0 = Simulation::new(model, &s, kind).expect("the instance builds");
+    let mut packed = layout::pack(&sim0, None).expect("the instance packs");
+    let mut sim = Simulation::new(model, &s, kind).unwrap();
+    let ee0 = {
+        let mut d = Data::new(model);
+        kinematics::forward_kinematics(model, &mut d, &sim.state);
+        kinematics::ee_point(model, &d)
+    };
+    let locked = kind == ControllerKind::ModelBased;
+    let g = &mut packed.state;
+    // Joint displacements (f32 values, the same numbers on both sides).
+    for j in 0..nj {
+        let dq = if j < nr {
+            rng.f32_range(-0.05, 0.05)
+        } else if locked {
+            0.0
+        } else {
+            rng.f32_range(-0.02, 0.02)
+        };
+        g.q_hi[j] = dq;
+        g.q_lo[j] = 0.0;
+        sim.state.joint_positions[j] += dq as f64;
+    }
+    // The base: displaced, turned by up to 0.02 rad (a unit quaternion in f32 as (w - 1, x, y, z)).
+    for k in 0..3 {
+        let x = rng.f32_range(-0.01, 0.01);
+        g.cont_hi[C_BASE_POS + k] = x;
+        sim.state.base_position[k] = x as f64;
+    }
+    let v: [f32; 3] = [
+        rng.f32_range(-0.01, 0.01),
+        rng.f32_range(-0.01, 0.01),
+        rng.f32_range(-0.01, 0.01),
+    ];
+    let vv = v.iter().map(|x| (*x as f64).powi(2)).sum::<f64>();
+    let wm1 = (-vv / (1.0 + (1.0 - vv).sqrt())) as f32;
+    g.cont_hi[C_BASE_QUAT] = wm1;
+    for k in 0..3 {
+        g.cont_hi[C_BASE_QUAT + 1 + k] = v[k];
+    }
+    sim.state.base_orientation = UnitQuaternion::from_quaternion(Quaternion::new(
+        1.0 + wm1 as f64,
+        v[0] as f64,
+        v[1] as f64,
+        v[2] as f64,
+    ));
+    // Rates: base [m/s, rad/s] in B, joints [rad/s, m/s].
+    for k in 0..6 + nj {
+        let x = if k < 3 {
+            rng.f32_range(-0.01, 0.01)
+        } else if k < 6 {
+            rng.f32_range(-0.02, 0.02)
+        } else if k < 6 + nr {
+            rng.f32_range(-0.3, 0.3)
+        } else if locked {
+            0.0
+        } else {
+            rng.f32_range(-0.01, 0.01)
+        };
+        g.vel_hi[k] = x;
+        g.vel_lo[k] = 0.0;
+        sim.state.velocity[k] = x as f64;
+    }
+    // The target near the EE at this state, along the initial separation.
+    let mut data = Data::new(model);
+    kinematics::forward_kinematics(model, &mut data, &sim.state);
+    let ee = kinematics::ee_point(model, &data);
+    if let Some((body, target)) = &mut sim.target {
+        let n = (target.position - ee0).normalize();
+        let delta = if near_contact {
+            rng.range(-1e-3, 2e-3)
+        } else {
+            -rng.range(5e-3, 2e-2)
+        };
+        let want = ee + n * (model.ee_radius + body.radius - delta);
+        for k in 0..3 {
+            let d = (want[k] - target.position[k]) as f32;
+            g.cont_hi[C_TARGET_POS + k] = d;
+            target.position[k] += d as f64;
+            let vt = rng.f32_range(-1e-3, 1e-3);
+            g.cont_hi[C_TARGET_VEL + k] = vt;
+            target.velocity[k] = vt as f64;
+            let wt = rng.f32_range(-0.05, 0.05);
+            g.cont_hi[C_TARGET_ANG + k] = wt;
+            target.angular_velocity[k] = wt as f64;
+        }
+    }
+    // A step of the approach where control and the condition check are due on both paths.
+    let every = sim.condition_every.max(1);
+    let step = (rng.range(0.0, sim.total_steps as f64 * 0.9) as u64 / every) * every;
+    g.step = step as u32;
+    sim.step_index = step;
+    // A held command (the solve's input where control is not due).
+    for j in 0..nj {
+        g.cmd_explicit[j] = rng.f32_range(-0.5, 0.5);
+        g.cmd_damping[j] = rng.f32_range(0.0, 200.0);
+    }
+    // The simulation's own scratch at the new state (its contact reads it).
+    let model = sim.model.clone();
+    kinematics::forward_kinematics(&model, &mut sim.data, &sim.state);
+    kinematics::velocities(&model, &mut sim.data, &sim.state);
+    Case {
+        sim,
+        packed,
+        scenario: s,
+        kind,
+        ee0,
+    }
+}
+
+/// The f64 scratch at the case's state after kinematics, velocities, mass matrix and bias.
+pub fn data(case: &Case) -> Data {
+    let model = &case.sim.model;
+    let mut d = Data::new(model);
+    kinematics::forward_kinematics(model, &mut d, &case.sim.state);
+    kinematics::velocities(model, &mut d, &case.sim.state);
+    crba(model, &mut d);
+    rnea::bias_forces(model, &mut d, &case.sim.state.velocity);
+    d
+}
+
+pub fn ee_point(case: &Case, d: &Data) -> Vector3<f64> {
+    kinematics::ee_point(&case.sim.model, d)
+}
+
+/// The generalized force of wrench `w` (in I about the origin) on the EE body.
+pub fn ee_wrench_forces(case: &Case, d: &Data, w: &Force) -> Vec<f64> {
+    let mut tau = [0.0; MAX_DOF];
+    rnea::add_wrench(d, case.sim.model.n_joints(), w, &mut tau);
+    tau[..case.sim.model.nv()].to_vec()
+}
+
+/// Largest |body force| of the bias recursion (the scale of the sums that make the bias).
+pub fn bias_scale(case: &Case, d: &Data) -> f64 {
+    (0..=case.sim.model.n_joints())
+        .map(|b| d.force[b].lin.norm().max(d.force[b].ang.norm()))
+        .fold(0.0, f64::max)
+}
+
+/// Total momentum (linear, angular about the origin) of robot and target, and the largest body
+/// momenta (Simulation's observation).
+pub fn momentum(case: &Case, d: &Data) -> ([f64; 6], f64, f64) {
+    let model = &case.sim.model;
+    let mut total = forward::robot_momentum(model, d);
+    let (mut lin, mut ang) = (0.0f64, 0.0f64);
+    for b in 0..=model.n_joints() {
+        let h = d.inertia[b].mul_motion(&d.twist[b]);
+        lin = lin.max(h.lin.norm());
+        ang = ang.max(h.ang.norm());
+    }
+    if let Some((body, t)) = &case.sim.target {
+        let p = t.velocity * body.mass;
+        let l = t.position.cross(&p) + t.angular_velocity * body.inertia;
+        total = total.add(&Force { lin: p, ang: l });
+        lin = lin.max(p.norm());
+        ang = ang.max(l.norm());
+    }
+    (
+        [
+            total.lin.x,
+            total.lin.y,
+            total.lin.z,
+            total.ang.x,
+            total.ang.y,
+            total.ang.z,
+        ],
+        lin,
+        ang,
+    )
+}
+
+/// The contact at the case's state (the CPU's sphere-sphere law).
+pub fn contact(case: &Case) -> Contact {
+    case.sim.contact()
+}
+
+/// The separation of target and EE centres at t = 0, |D0| [m].
+pub fn initial_separation(case: &Case) -> f64 {
+    case.sim
+        .target
+        .as_ref()
+        .map_or(0.0, |(_, t)| (t.position - case.ee0).norm())
+}
+
+/// Where the controller's GJM is taken: the EE point, or W for controller prismatic.
+pub fn control_point(case: &Case, d: &Data) -> Vector3<f64> {
+    case.sim
+        .controller
+        .control_point(&case.sim.model, d, &case.sim.state)
+}
+
+/// The CPU's Jacobians at `point`: the base coupling X = Mbb^-1 Mb_q over every joint (the
+/// CPU's `coupling` has the revolute columns; the slider's is solved here the same way), J_D
+/// and the point's twist J v over the base and the revolute joints.
+pub fn jacobians(
+    case: &Case,
+    d: &Data,
+    point: &Vector3<f64>,
+) -> (Vec<[f64; 6]>, ArmJacobians, [f64; 6]) {
+    let model = &case.sim.model;
+    let mut j = ArmJacobians::new();
+    j.compute(model, d, point);
+    let mut mbb = [[0.0; 6]; 6];
+    for r in 0..6 {
+        mbb[r].copy_from_slice(&d.mass_matrix[r][..6]);
+    }
+    assert!(linalg::cholesky(&mut mbb, 6));
+    let x = (0..model.n_joints())
+        .map(|c| {
+            let mut col = [0.0; 6];
+            for (r, v) in col.iter_mut().enumerate() {
+                *v = d.mass_matrix[r][6 + c];
+            }
+            linalg::cholesky_solve(&mbb, 6, &mut col);
+            col
+        })
+        .collect();
+    let v = &case.sim.state.velocity;
+    let mut xd = [0.0; 6];
+    for (r, out) in xd.iter_mut().enumerate() {
+        *out = (0..6 + model.n_revolute)
+            .map(|c| j.jacobian[r][c] * v[c])
+            .sum();
+    }
+    (x, j, xd)
+}
+
+/// The condition number of Mbb (its extreme eigenvalues' ratio).
+pub fn base_block_condition(d: &Data) -> f64 {
+    let m = nalgebra::Matrix6::from_fn(|r, c| d.mass_matrix[r][c]);
+    let e = m.symmetric_eigenvalues();
+    e.max() / e.min()
+}
+
+/// Jdot_D thetad at the EE point by a central difference of J_D along the motion (positions
+/// moved by +-h times the velocity, velocity fixed), in f64.
+pub fn gjm_rate(case: &Case, h: f64) -> [f64; 6] {
+    let model = &case.sim.model;
+    let nr = model.n_revolute;
+    let gjm_at = |sign: f64| {
+        let mut st = case.sim.state;
+        let v = st.velocity;
+        let r = st.base_orientation.to_rotation_matrix();
+        st.base_position += r * Vector3::new(v[0], v[1], v[2]) * (sign * h);
+        st.base_orientation *=
+            UnitQuaternion::from_scaled_axis(Vector3::new(v[3], v[4], v[5]) * (sign * h));
+        for j in 0..model.n_joints() {
+            st.joint_positions[j] += sign * h * v[6 + j];
+        }
+        let mut d = Data::new(model);
+        kinematics::forward_kinematics(model, &mut d, &st);
+        crba(model, &mut d);
+        let p = kinematics::ee_point(model, &d);
+        let mut j = ArmJacobians::new();
+        j.compute(model, &d, &p);
+        j.gjm
+    };
+    let (plus, minus) = (gjm_at(1.0), gjm_at(-1.0));
+    let v = &case.sim.state.velocity;
+    let mut g = [0.0; 6];
+    for (r, out) in g.iter_mut().enumerate() {
+        *out = (0..nr)
+            .map(|k| (plus[r][k] - minus[r][k]) / (2.0 * h) * v[6 + k])
+            .sum();
+    }
+    g
+}
+
+/// The command of the case's controller at its first control update (G = 0 for model_based,
+/// as the CPU's backward difference has no previous J_D), and the GJM's condition number at
+/// the controller's point.
+pub fn command(case: &Case) -> (Command, f64) {
+    let model = &case.sim.model;
+    let d = data(case);
+    let point = control_point(case, &d);
+    let mut j = ArmJacobians::new();
+    j.compute(model, &d, &point);
+    let c = case.sim.contact();
+    let on_ee = -c.force_on_target;
+    let moment = (c.point - ee_point(case, &d)).cross(&on_ee);
+    let sensors = Sensors {
+        time: case.sim.time(),
+        ee_wrench: Vector6::new(on_ee.x, on_ee.y, on_ee.z, moment.x, moment.y, moment.z),
+        slider_axial_force: on_ee.dot(&d.joint_axis[model.slider()]),
+    };
+    let input = ControlInput {
+        model,
+        data: &d,
+        state: &case.sim.state,
+        sensors,
+        jacobians: &j,
+    };
+    let mut controller = Controller::new(case.kind, &case.scenario, model, &case.sim.trajectory);
+    let cmd = controller.command(&input, &case.sim.trajectory);
+    (cmd, j.condition_number(model.n_revolute))
+}
+
+/// The implicit solve (M + dt C) a = f - b + u - C v with the case's held command, as the CPU's
+/// step forms and solves it; None where not positive definite.
+pub fn implicit_solve(case: &Case, explicit: &[f64], damping: &[f64]) -> Option<Vec<f64>> {
+    let model = &case.sim.model;
+    let d = data(case);
+    let c = case.sim.contact();
+    let mut tau = [0.0; MAX_DOF];
+    if c.active {
+        rnea::add_wrench(
+            &d,
+            model.n_joints(),
+            &Force::at_point(&-c.force_on_target, &c.point),
+            &mut tau,
+        );
+    }
+    let locked = matches!(case.sim.controller, Controller::ModelBased(_));
+    let nr = model.n_revolute;
+    let n = if locked { 6 + nr } else { model.nv() };
+    let v = &case.sim.state.velocity;
+    let mut system = d.mass_matrix;
+    let mut a = [0.0; MAX_DOF];
+    for i in 0..n {
+        a[i] = tau[i] - d.bias[i];
+    }
+    for j in 0..n - 6 {
+        system[6 + j][6 + j] += case.sim.dt * damping[j];
+        a[6 + j] += explicit[j] - damping[j] * v[6 + j];
+    }
+    if !linalg::cholesky(&mut system, n) {
+        return None;
+    }
+    linalg::cholesky_solve(&system, n, &mut a);
+    Some(a[..model.nv()].to_vec())
+}
+
+/// The state after one CPU step from the case (velocities, joint positions, base position and
+/// attitude, target position and velocity, applied joint forces, stopped).
+pub struct AfterStep {
+    pub velocity: Vec<f64>,
+    pub joints: Vec<f64>,
+    pub base_position: Vector3<f64>,
+    pub base_attitude: UnitQuaternion<f64>,
+    pub target_position: Vector3<f64>,
+    pub target_velocity: Vector3<f64>,
+    pub applied: Vec<f64>,
+    pub stopped: bool,
+}
+
+pub fn step(case: &mut Case) -> AfterStep {
+    let record = case.sim.step();
+    let model = case.sim.model.clone();
+    let st = &case.sim.state;
+    let (tp, tv) = case
+        .sim
+        .target
+        .as_ref()
+        .map_or((Vector3::zeros(), Vector3::zeros()), |(_, t)| {
+            (t.position, t.velocity)
+        });
+    AfterStep {
+        velocity: st.velocity[..model.nv()].to_vec(),
+        joints: st.joint_positions[..model.n_joints()].to_vec(),
+        base_position: st.base_position,
+        base_attitude: st.base_orientation,
+        target_position: tp,
+        target_velocity: tv,
+        applied: record.applied[..model.n_joints()].to_vec(),
+        stopped: case.sim.finished() && case.sim.step_index < case.sim.total_steps,
+    }
+}
+
+/// A rotation as its row-major entries.
+pub fn rows(m: &Matrix3<f64>) -> [f64; 9] {
+    [
+        m[(0, 0)],
+        m[(0, 1)],
+        m[(0, 2)],
+        m[(1, 0)],
+        m[(1, 1)],
+        m[(1, 2)],
+        m[(2, 0)],
+        m[(2, 1)],
+        m[(2, 2)],
+    ]
+}
