@@ -50,14 +50,21 @@ pub(super) fn is_real(info: &wgpu::AdapterInfo) -> bool {
     )
 }
 
-pub(super) fn type_rank(info: &wgpu::AdapterInfo) -> u32 {
-    match info.device_type {
+/// The preference among adapters: a discrete GPU before an integrated one before a CPU driver,
+/// and for the same kind the native APIs before OpenGL.
+pub(super) fn type_rank(info: &wgpu::AdapterInfo) -> (u32, u32) {
+    let kind = match info.device_type {
         wgpu::DeviceType::DiscreteGpu => 0,
         wgpu::DeviceType::IntegratedGpu => 1,
         wgpu::DeviceType::VirtualGpu => 2,
         wgpu::DeviceType::Other => 3,
         wgpu::DeviceType::Cpu => 4,
-    }
+    };
+    let api = match info.backend {
+        wgpu::Backend::Vulkan | wgpu::Backend::Metal | wgpu::Backend::Dx12 => 0,
+        _ => 1,
+    };
+    (kind, api)
 }
 
 /// Instances per chunk within the adapter's limits: every per-instance buffer (the models
