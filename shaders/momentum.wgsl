@@ -1,7 +1,7 @@
 // ffsweep GPU kernel, stage "momentum": the total momentum of robot and target and the largest
 // body momenta (src/sim/integrator.rs, observe_momentum; src/sim/metrics.rs), for the momentum
-// drift diagnostic. Plain f32: the drift's absolute precision is a few f32 roundings of the
-// body momenta summed, about 1e-6 of the largest body momentum (src/backend/gpu/mod.rs).
+// drift diagnostic. Plain f32: the drift reads about 1e-5 of the largest body momentum where
+// there is none (DEVIATIONS in src/backend/gpu/mod.rs).
 
 struct Momentum {
     // Linear and angular (about I's origin) momentum of robot and target.

@@ -281,3 +281,263 @@ fn other_arms_match_the_cpu_within_the_budget() {
         assert_eq!(report.compared, 3, "the runs end normally");
     }
 }
+
+/// The largest |value| of a family over the samples of the traces.
+fn family_max(traces: &[&Trace], f: &dyn Fn(&ffsweep::sim::trace::TraceRow) -> Vec<f64>) -> f64 {
+    traces
+        .iter()
+        .flat_map(|t| t.rows.iter().flat_map(f))
+        .map(f64::abs)
+        .fold(0.0, f64::max)
+}
+
+use ffsweep::sim::trace::Trace;
+
+#[test]
+fn traces_read_back_from_the_gpu_match_the_cpus_within_the_budget() {
+    let Some(gpu) = gpu() else { return };
+    let (model, paper) = common::paper();
+    // Both controllers through contact, one free-space and one tumbling passive drift; traced at
+    // 200 Hz and, for one, at 1 kHz.
+    let mut s = paper.clone();
+    let travel = s.approach.gap + s.approach.overshoot;
+    s.approach.speed = travel / 1.5;
+    s.approach.hold_time = 0.5;
+    let mut specials = Vec::new();
+    specials.push(instance(0, s.clone(), ControllerKind::ModelBased));
+    specials.push(instance(1, s.clone(), ControllerKind::Prismatic));
+    let mut t = s.clone();
+    t.run.trace_rate = 1000.0;
+    t.contact.friction = 0.3;
+    t.target.lateral_offset = [0.02, -0.01];
+    specials.push(instance(2, t, ControllerKind::Prismatic));
+    let mut f = s.clone();
+    f.target.enabled = false;
+    f.robot.base_angular_rate_deg_s = [0.5, -1.0, 2.0];
+    specials.push(instance(3, f, ControllerKind::Passive));
+    let rows = gpu.run_traced(&model, &specials).unwrap();
+    let cpu: Vec<Trace> = specials
+        .iter()
+        .map(|i| {
+            let mut sim = ffsweep::sim::Simulation::new(&model, &i.scenario, i.controller).unwrap();
+            let mut trace = Trace::new(
+                i.scenario.run.trace_rate,
+                i.scenario.integrator.dt,
+                model.n_revolute,
+            );
+            sim.run(Some(&mut trace));
+            trace
+        })
+        .collect();
+    let gpu_traces: Vec<&Trace> = rows.iter().map(|(_, t)| t.as_ref().unwrap()).collect();
+    let cpu_refs: Vec<&Trace> = cpu.iter().collect();
+    let nr = model.n_revolute;
+    // Each sample within the budget of its family (|gpu - cpu| / max(|cpu|, floor), the floor
+    // 1e-4 of the family's largest value over the traces), except the joint torques: the torque a
+    // step applies under controller prismatic is the small difference of its command and its
+    // implicit damping G_thetad thetad+ (each about 4.5 N m here), and f32 resolves the samples
+    // to about 1e-5 of the largest joint torque (9 % of the budget at the floor). Their samples
+    // are judged at the floor itself, and their peaks over the trace (the quantity the budget
+    // is written for) at the budget.
+    type Family = (
+        &'static str,
+        f64,
+        bool,
+        fn(&ffsweep::sim::trace::TraceRow) -> Vec<f64>,
+    );
+    let families: [Family; 7] = [
+        ("joint torque", 0.01, false, |r| {
+            r.joint_torque[..7].to_vec()
+        }),
+        ("slider force", 0.01, true, |r| vec![r.slider_force]),
+        ("contact force", 0.01, true, |r| vec![r.contact_force]),
+        ("base rate", 0.02, true, |r| r.base_rate_deg_s.to_vec()),
+        ("base velocity", 0.02, true, |r| r.base_velocity.to_vec()),
+        // Not budgeted by the specification; judged at the tighter 1 %.
+        ("joint angle", 0.01, true, |r| {
+            r.joint_angle_deg[..7].to_vec()
+        }),
+        ("target velocity", 0.01, true, |r| {
+            r.target_velocity.to_vec()
+        }),
+    ];
+    assert_eq!(nr, 7);
+    for (name, budget, per_sample, f) in families {
+        let floor = 1e-4 * family_max(&cpu_refs, &f);
+        let mut worst = (0.0f64, String::new());
+        let mut worst_abs = 0.0f64;
+        for (k, (g, c)) in gpu_traces.iter().zip(&cpu).enumerate() {
+            assert_eq!(g.rows.len(), c.rows.len(), "instance {k}: samples");
+            for (rg, rc) in g.rows.iter().zip(&c.rows) {
+                assert!(
+                    (rg.time - rc.time).abs() < 1e-9,
+                    "instance {k}: sample times"
+                );
+                for (x, y) in f(rg).into_iter().zip(f(rc)) {
+                    let d = (x - y).abs() / y.abs().max(floor);
+                    worst_abs = worst_abs.max((x - y).abs());
+                    if d > worst.0 {
+                        worst = (
+                            d,
+                            format!("instance {k} at {:.3} s: gpu {x:.6e} cpu {y:.6e}", rc.time),
+                        );
+                    }
+                }
+            }
+        }
+        eprintln!(
+            "trace {name:16} worst {:.3e} (budget {budget}, floor {floor:.3e}; largest |gpu - cpu| {worst_abs:.3e}) {}",
+            worst.0, worst.1
+        );
+        if per_sample {
+            assert!(worst.0 <= budget, "trace {name}: {}", worst.1);
+        } else {
+            assert!(worst_abs <= floor, "trace {name}: {}", worst.1);
+            for (k, (g, c)) in gpu_traces.iter().zip(&cpu).enumerate() {
+                for j in 0..nr {
+                    let peak = |t: &Trace| {
+                        t.rows
+                            .iter()
+                            .map(|r| r.joint_torque[j].abs())
+                            .fold(0.0, f64::max)
+                    };
+                    let d = (peak(g) - peak(c)).abs() / peak(c).max(floor);
+                    assert!(
+                        d <= budget,
+                        "instance {k}: peak of joint {} over the trace: {d:.3e}",
+                        j + 1
+                    );
+                }
+            }
+        }
+    }
+    // The positions are the CPU's to well within a micrometre.
+    for (g, c) in gpu_traces.iter().zip(&cpu) {
+        for (rg, rc) in g.rows.iter().zip(&c.rows) {
+            for k in 0..3 {
+                assert!((rg.base_position[k] - rc.base_position[k]).abs() < 1e-7);
+                assert!((rg.target_position[k] - rc.target_position[k]).abs() < 1e-7);
+            }
+            assert!((rg.slider_position - rc.slider_position).abs() < 1e-7);
+            assert!((rg.penetration - rc.penetration).abs() < 1e-7 || rc.penetration.is_infinite());
+        }
+    }
+    // The rows of the traced run are the untraced run's.
+    let plain = ffsweep::backend::Backend::run(gpu, &model, &specials);
+    for ((row, _), p) in rows.iter().zip(&plain) {
+        assert_eq!(format!("{row:?}"), format!("{p:?}"));
+    }
+}
+
+#[test]
+fn the_momentum_drift_is_computed_on_the_gpu_within_its_stated_precision() {
+    let Some(gpu) = gpu() else { return };
+    let (model, paper) = common::paper();
+    // The paper's two full cases (the drift of the conservation test) and a tumbling drift.
+    let mut drift = paper.clone();
+    drift.target.enabled = false;
+    drift.robot.joint_rates_deg_s = vec![3.0, -2.0, 1.0, 2.0, -3.0, 1.0, 4.0];
+    drift.robot.zero_momentum = true;
+    let instances = vec![
+        instance(0, paper.clone(), ControllerKind::ModelBased),
+        instance(1, paper.clone(), ControllerKind::Prismatic),
+        instance(2, drift, ControllerKind::Passive),
+    ];
+    let g = ffsweep::backend::Backend::run(gpu, &model, &instances);
+    let c = ffsweep::backend::Backend::run(&CpuBackend::new(0), &model, &instances);
+    // The GPU sums the momenta of 9 bodies and the target in f32, each an inertia times a twist
+    // (about 80 roundings on the chain): its absolute error relative to the largest body
+    // momentum is about (9 + 2) gamma(80) = 5.2e-5 at worst, 1e-6 in practice (DEVIATIONS).
+    let u = 2f64.powi(-24);
+    let tol = 11.0 * 80.0 * u;
+    for (k, (g, c)) in g.iter().zip(&c).enumerate() {
+        eprintln!(
+            "instance {k}: linear drift gpu {:.3e} cpu {:.3e}, angular gpu {:.3e} cpu {:.3e}",
+            g.linear_momentum_drift,
+            c.linear_momentum_drift,
+            g.angular_momentum_drift,
+            c.angular_momentum_drift
+        );
+        assert!(g.linear_momentum_drift.is_finite() && g.angular_momentum_drift.is_finite());
+        assert!((g.linear_momentum_drift - c.linear_momentum_drift).abs() <= tol);
+        assert!((g.angular_momentum_drift - c.angular_momentum_drift).abs() <= tol);
+        // The CPU's drift is resolved: the GPU's is below the specification's bound 1e-5.
+        assert!(g.linear_momentum_drift < 1e-5 + tol && g.angular_momentum_drift < 1e-5 + tol);
+    }
+}
+
+#[test]
+fn instances_with_their_own_robot_models_match_the_cpu_within_the_budget() {
+    let Some(gpu) = gpu() else { return };
+    let (model, paper) = common::paper();
+    let mut s = paper.clone();
+    let travel = s.approach.gap + s.approach.overshoot;
+    s.approach.speed = travel / 1.2;
+    s.approach.hold_time = 0.5;
+    // Models built by editing a clone of the URDF's: one link's mass and inertia, the base's
+    // mass, the base's inertia, a link's CoM, the mount of the arm, the slider's mass; each
+    // model used by instances of both controllers, mixed in one chunk with the shared model.
+    let edit = |f: &dyn Fn(&mut ffsweep::model::RobotModel)| {
+        let mut m = (*model).clone();
+        f(&mut m);
+        std::sync::Arc::new(m)
+    };
+    let models = [
+        model.clone(),
+        edit(&|m| {
+            m.bodies[2].mass *= 1.6;
+            m.bodies[2].inertia_com *= 1.4;
+        }),
+        edit(&|m| m.base.mass = 250.0),
+        edit(&|m| {
+            m.base.inertia_com =
+                nalgebra::Matrix3::from_diagonal(&nalgebra::Vector3::new(4.0, 5.5, 8.0))
+        }),
+        edit(&|m| m.bodies[3].com += nalgebra::Vector3::new(0.01, -0.02, 0.05)),
+        edit(&|m| m.joints[0].placement_translation += nalgebra::Vector3::new(0.05, -0.03, 0.02)),
+        std::sync::Arc::new(model.with_end_effector_mass(6.0)),
+    ];
+    let mut sims_gpu = Vec::new();
+    let mut sims_cpu = Vec::new();
+    let mut ids = Vec::new();
+    for (k, m) in models.iter().enumerate() {
+        for kind in [ControllerKind::ModelBased, ControllerKind::Prismatic] {
+            sims_gpu.push(ffsweep::sim::Simulation::new(m, &s, kind).unwrap());
+            sims_cpu.push(ffsweep::sim::Simulation::new(m, &s, kind).unwrap());
+            ids.push(instance((2 * k + ids.len() % 2) as u64, s.clone(), kind));
+        }
+    }
+    let gpu_rows = gpu.run_simulations(sims_gpu).unwrap();
+    let cpu_rows: Vec<_> = sims_cpu.into_iter().map(|mut sim| sim.run(None)).collect();
+    let report = check::compare(&ids, &gpu_rows, &cpu_rows, model.n_revolute);
+    assert_report(&report);
+    assert_eq!(report.compared, ids.len());
+    // Each model changes the run (against the shared model's), by more than the GPU differs
+    // from the CPU on it: the kernel ran each instance with its own model.
+    let key = |r: &ffsweep::sim::metrics::RunMetrics| {
+        [
+            r.peak_joint_torque[1],
+            r.final_base_velocity[0],
+            r.peak_contact_force,
+        ]
+    };
+    for k in 1..models.len() {
+        for c in 0..2 {
+            let (shared, own, own_gpu) = (
+                key(&cpu_rows[c]),
+                key(&cpu_rows[2 * k + c]),
+                key(&gpu_rows[2 * k + c]),
+            );
+            let changed = (0..3)
+                .map(|i| (own[i] - shared[i]).abs() / shared[i].abs())
+                .fold(0.0, f64::max);
+            let off = (0..3)
+                .map(|i| (own_gpu[i] - own[i]).abs() / own[i].abs())
+                .fold(0.0, f64::max);
+            assert!(
+                changed > 10.0 * off && changed > 1e-4,
+                "model {k}: changed {changed:.2e}, gpu off by {off:.2e}"
+            );
+        }
+    }
+}

@@ -167,20 +167,28 @@ fn chunking_does_not_change_the_results() {
             r.contact_episodes,
         )
     };
+    let largest = whole
+        .iter()
+        .map(|r| r.max_joint_torque())
+        .fold(0.0, f64::max);
+    let mut worst = 0.0f64;
     for ((a, b), c) in whole.iter().zip(&chunked).zip(&short_dispatches) {
         assert_eq!(key(a), key(b), "chunk size changed a row");
         // Another dispatch length re-bases the reference pose at other steps: f32 rounding-level
-        // differences only (far inside the SPEC section 9 budget against the CPU).
+        // differences, which small torques (1e-4 of the largest) amplify; judged like the GPU
+        // against the CPU, with the budget's 1 % and its floor of 1e-4 of the largest torque.
         assert_eq!(a.status, c.status);
         assert_eq!(a.steps, c.steps);
         for j in 0..7 {
-            let d = (a.peak_joint_torque[j] - c.peak_joint_torque[j]).abs();
-            assert!(
-                d <= 1e-3 * a.peak_joint_torque[j].max(1e-4 * a.max_joint_torque()),
-                "joint {j}: {d}"
-            );
+            let d = (a.peak_joint_torque[j] - c.peak_joint_torque[j]).abs()
+                / a.peak_joint_torque[j].max(1e-4 * largest);
+            worst = worst.max(d);
+            assert!(d <= 0.01, "joint {}: {d:.3e}", j + 1);
         }
     }
+    eprintln!(
+        "37 steps per dispatch against the default: worst peak torque difference {worst:.3e}"
+    );
 }
 
 #[test]
@@ -262,4 +270,59 @@ fn adapters_are_listed_and_auto_prefers_a_real_gpu() {
     let (cpu, _) = gpu::select_backend(BackendChoice::Cpu, None, 1).unwrap();
     assert!(cpu.backend().name().starts_with("cpu"));
     assert!(gpu::select_backend(BackendChoice::Gpu, Some("no such adapter"), 1).is_err());
+}
+
+#[test]
+fn a_sweep_on_the_gpu_writes_the_traces_it_read_back_from_the_gpu() {
+    let Some(_) = gpu::testing::backend_for_tests() else {
+        return;
+    };
+    // The paper's two cases as a sweep, traced, on each backend.
+    let dir = common::temp_dir("gpu-traces");
+    let config = common::root().join("sweeps/paper.toml");
+    let run = |backend: &str| {
+        let out = dir.join(backend);
+        let status = std::process::Command::new(env!("CARGO_BIN_EXE_ffsweep"))
+            .args([
+                "sweep",
+                config.to_str().unwrap(),
+                "--backend",
+                backend,
+                "--trace",
+                "0,1",
+                "--out",
+            ])
+            .arg(&out)
+            .status()
+            .unwrap();
+        assert!(status.success(), "ffsweep sweep --backend {backend}");
+        ffsweep::output::parquet::read_table(&out.join("traces.parquet")).unwrap()
+    };
+    let g = run("gpu");
+    let c = run("cpu");
+    assert_eq!(g.height(), c.height());
+    assert_eq!(
+        g.height(),
+        2 * 4001,
+        "20 s at 200 Hz, and the initial row, per controller"
+    );
+    let col = |t: &polars::prelude::DataFrame, name: &str| -> Vec<f64> {
+        t.column(name)
+            .unwrap()
+            .f64()
+            .unwrap()
+            .into_no_null_iter()
+            .collect()
+    };
+    // Contact force samples within the budget (1 %, floor 1e-4 of the largest); the rows are
+    // the GPU's (f32: not the CPU's bits).
+    let (fg, fc) = (col(&g, "contact_force_N"), col(&c, "contact_force_N"));
+    let floor = 1e-4 * fc.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    let worst = fg
+        .iter()
+        .zip(&fc)
+        .map(|(x, y)| (x - y).abs() / y.abs().max(floor))
+        .fold(0.0, f64::max);
+    assert!(worst <= 0.01, "contact force samples: {worst:.3e}");
+    assert_ne!(fg, fc);
 }

@@ -421,17 +421,18 @@ pub fn pack(sim: &Simulation, trace_rate: Option<f64>) -> Result<Packed, PackErr
     );
     let mut target0 = [0.0; 3];
     if let Some((body, target)) = &sim.target {
-        // The separation in f32 is the geometry the kernel simulates: the initial penetration
-        // comes from the rounded vector, in f64, so that the gap is consistent with it.
+        // The kernel takes the gap as the initial one (f64) minus the change of |D| since t = 0,
+        // computed from the f32 rounding of D0 and the displacements: the rounding of D0 (about
+        // 3e-8 m) enters only through the direction, at |Delta| / |D0| of it.
         let sep = target.position - ee0;
         let sep32 = Vector3::new(sep.x as f32, sep.y as f32, sep.z as f32);
-        let norm = sep32.cast::<f64>().norm();
-        instance.target_sep = Vec4::new(sep32.x, sep32.y, sep32.z, norm as f32);
+        let norm32 = sep32.cast::<f64>().norm();
+        instance.target_sep = Vec4::new(sep32.x, sep32.y, sep32.z, norm32 as f32);
         instance.target_props = Vec4::new(
             body.mass as f32,
             body.radius as f32,
             body.inertia as f32,
-            (model.ee_radius + body.radius - norm) as f32,
+            (model.ee_radius + body.radius - sep.norm()) as f32,
         );
         instance.target_enabled = 1;
         target0 = target.position.into();

@@ -64,8 +64,9 @@ differences of displacements; integrated coordinates and velocities are compensa
 - Controller model_based's G = Jdot_D thetad is the analytic time derivative of the GJM along \
 the current motion; the CPU takes the backward difference of J_D over one control period. They \
 agree to first order in the period (in f32 that difference would drown in the rounding of J_D).
-- linear_momentum_drift and angular_momentum_drift are computed in plain f32: a figure below \
-about 1e-6 (a few f32 roundings of the body momenta summed, relative to the largest) is \
+- linear_momentum_drift and angular_momentum_drift are computed in plain f32 (the momenta of the \
+bodies and the target summed each step): measured on the paper's cases they read up to 2e-6 \
+(linear) and 1e-5 (angular) where the CPU's are 2e-7 and 3e-6, so a figure below about 1e-5 is \
 rounding, not drift.
 - The target's attitude is not integrated (nothing depends on it: the sphere is isotropic and \
 friction uses its angular velocity only).
