@@ -154,28 +154,32 @@ fn write_run_outputs(
 }
 
 /// `ffsweep bench`: microseconds per step on one thread per controller, then instance-steps
-/// per second of the CPU backend on 1 thread and on all threads, over the same instances.
+/// per second of the CPU backend on 1 thread and on all threads, over the same instances, and of
+/// the GPU backend (also with a robot model per instance); with `gpu_only` the GPU alone.
 pub fn bench(
     path: Option<&Path>,
     steps: u64,
     instances: usize,
     adapter: Option<&str>,
+    gpu_only: bool,
 ) -> Result<(), Error> {
     use crate::backend::cpu::CpuBackend;
     let loaded = load_or_embedded(path)?;
-    println!("one step of `{}`, one thread:", loaded.file);
-    for kind in ControllerKind::all() {
-        let mut sim = instance(&loaded, &loaded.scenario, kind)?;
-        sim.total_steps = u64::MAX;
-        for _ in 0..1000 {
-            sim.step();
+    if !gpu_only {
+        println!("one step of `{}`, one thread:", loaded.file);
+        for kind in ControllerKind::all() {
+            let mut sim = instance(&loaded, &loaded.scenario, kind)?;
+            sim.total_steps = u64::MAX;
+            for _ in 0..1000 {
+                sim.step();
+            }
+            let start = Instant::now();
+            for _ in 0..steps {
+                sim.step();
+            }
+            let us = start.elapsed().as_secs_f64() / steps as f64 * 1e6;
+            println!("  {:12} {:8.3} us/step", kind.name(), us);
         }
-        let start = Instant::now();
-        for _ in 0..steps {
-            sim.step();
-        }
-        let us = start.elapsed().as_secs_f64() / steps as f64 * 1e6;
-        println!("  {:12} {:8.3} us/step", kind.name(), us);
     }
     // Batch throughput on one set of instances: `instances` copies of the case shortened to 2 s
     // of simulated time (approach in 1.5 s, then 0.5 s of hold), alternating the controllers;
@@ -187,25 +191,40 @@ pub fn bench(
         batch.len(),
         batch[0].scenario.steps()
     );
-    let one = CpuBackend::new(1);
-    let all = CpuBackend::new(cores);
     let gpu = crate::backend::gpu::GpuBackend::new(adapter);
-    let lines = crate::backend::gpu::bench::bench(&loaded.model, &batch, None, Some(&one));
-    let one_rate = lines[0].instance_steps_per_second();
-    println!("  {}", lines[0]);
-    if cores > 1 {
-        let line = &crate::backend::gpu::bench::bench(&loaded.model, &batch, None, Some(&all))[0];
-        println!(
-            "  {line} ({:.2} x one thread)",
-            line.instance_steps_per_second() / one_rate
-        );
+    let mut one_rate = None;
+    if !gpu_only {
+        let one = CpuBackend::new(1);
+        let all = CpuBackend::new(cores);
+        let lines = crate::backend::gpu::bench::bench(&loaded.model, &batch, None, Some(&one));
+        one_rate = Some(lines[0].instance_steps_per_second());
+        println!("  {}", lines[0]);
+        if cores > 1 {
+            let line =
+                &crate::backend::gpu::bench::bench(&loaded.model, &batch, None, Some(&all))[0];
+            println!(
+                "  {line} ({:.2} x one thread)",
+                line.instance_steps_per_second() / lines[0].instance_steps_per_second()
+            );
+        }
     }
     match &gpu {
         Ok(g) => {
             let line = &crate::backend::gpu::bench::bench(&loaded.model, &batch, Some(g), None)[0];
+            match one_rate {
+                Some(r) => println!(
+                    "  {line} ({:.2} x one CPU thread)",
+                    line.instance_steps_per_second() / r
+                ),
+                None => println!("  {line}"),
+            }
+            let models = crate::backend::gpu::bench::bench_models(&loaded.model, &batch, g);
+            for l in &models {
+                println!("  {l}");
+            }
             println!(
-                "  {line} ({:.2} x one CPU thread)",
-                line.instance_steps_per_second() / one_rate
+                "  a model per instance: {:.3} x the instance-steps/s of one shared model",
+                models[1].instance_steps_per_second() / models[0].instance_steps_per_second()
             );
         }
         Err(e) => println!("  GPU backend not measured: {e}"),

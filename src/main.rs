@@ -106,6 +106,9 @@ enum Command {
         /// GPU adapter whose name contains this text.
         #[arg(long)]
         adapter: Option<String>,
+        /// Measure the GPU backend only (for batches too large for one CPU thread).
+        #[arg(long)]
+        gpu_only: bool,
     },
     /// Run the same instances on the GPU and CPU backends and compare every metric with the
     /// precision budget (exit 1 where it is exceeded).
@@ -188,7 +191,14 @@ fn main() -> ExitCode {
             steps,
             instances,
             adapter,
-        } => ffsweep::cli::bench(scenario.as_deref(), steps, instances, adapter.as_deref()),
+            gpu_only,
+        } => ffsweep::cli::bench(
+            scenario.as_deref(),
+            steps,
+            instances,
+            adapter.as_deref(),
+            gpu_only,
+        ),
         Command::Check {
             config,
             dump_shader: Some(file),

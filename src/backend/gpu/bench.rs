@@ -86,6 +86,68 @@ fn time(backend: &dyn Backend, model: &Arc<RobotModel>, instances: &[Instance]) 
     (rows.iter().map(|r| r.steps).sum(), seconds)
 }
 
+/// The GPU on the same instances with one shared robot model and with a model per instance:
+/// each instance's model a copy of `model` with the base mass changed by one part in a million
+/// per instance, so that no two models are equal and each is stored and read on its own. Both
+/// through [`GpuBackend::run_simulations`]; the kernel is compiled before; the fastest of three
+/// alternating runs of each.
+pub fn bench_models(
+    model: &Arc<RobotModel>,
+    instances: &[Instance],
+    gpu: &GpuBackend,
+) -> Vec<BenchLine> {
+    let _ = gpu.pipeline(model.n_revolute);
+    let sims = |own: bool| -> Vec<crate::sim::Simulation> {
+        instances
+            .iter()
+            .enumerate()
+            .filter_map(|(k, i)| {
+                let m = if own {
+                    let mut m = (**model).clone();
+                    m.base.mass *= 1.0 + 1e-6 * (k + 1) as f64;
+                    Arc::new(m)
+                } else {
+                    model.clone()
+                };
+                crate::sim::Simulation::new(&m, &i.scenario, i.controller).ok()
+            })
+            .collect()
+    };
+    // Three runs of each, alternating, the fastest of each kept (other work on the machine
+    // slows single runs).
+    let mut lines: Vec<BenchLine> = Vec::new();
+    for round in 0..3 {
+        for (k, (label, own)) in [("one shared model", false), ("a model per instance", true)]
+            .into_iter()
+            .enumerate()
+        {
+            let batch = sims(own);
+            let n = batch.len();
+            let start = Instant::now();
+            let rows = gpu.run_simulations(batch);
+            let seconds = start.elapsed().as_secs_f64();
+            let (steps, fallback) = match rows {
+                Ok(r) => (r.iter().map(|m| m.steps).sum(), 0),
+                Err(_) => (0, 1),
+            };
+            let line = BenchLine {
+                backend: format!("{}, {label}", gpu.name()),
+                instances: n,
+                instance_steps: steps,
+                seconds,
+                fallback_chunks: fallback,
+                setup_seconds: 0.0,
+            };
+            if round == 0 {
+                lines.push(line);
+            } else if line.instance_steps_per_second() > lines[k].instance_steps_per_second() {
+                lines[k] = line;
+            }
+        }
+    }
+    lines
+}
+
 /// Time the given backends on the same instances (GPU first; its kernel is compiled before the
 /// timed run and that time reported apart).
 pub fn bench(
