@@ -297,13 +297,35 @@ struct Inertia {
     // First moment m c.
     h: vec3<f32>,
     mass: f32,
-    // Rotational inertia about I's origin.
-    rot: mat3x3<f32>,
+    // Rotational inertia about I's origin (symmetric): its diagonal and (xy, xz, yz).
+    diag: vec3<f32>,
+    off: vec3<f32>,
+}
+
+// A symmetric matrix from its diagonal and (xy, xz, yz), and back (the upper triangle).
+fn sym_mat(diag: vec3<f32>, off: vec3<f32>) -> mat3x3<f32> {
+    return mat3x3<f32>(vec3<f32>(diag.x, off.x, off.y), vec3<f32>(off.x, diag.y, off.z),
+                       vec3<f32>(off.y, off.z, diag.z));
+}
+
+fn sym_diag(m: mat3x3<f32>) -> vec3<f32> {
+    return vec3<f32>(m[0][0], m[1][1], m[2][2]);
+}
+
+fn sym_off(m: mat3x3<f32>) -> vec3<f32> {
+    return vec3<f32>(m[1][0], m[2][0], m[2][1]);
+}
+
+// The rotational inertia of `i` times w.
+fn sym_mul(i: Inertia, w: vec3<f32>) -> vec3<f32> {
+    return vec3<f32>(i.diag.x * w.x + i.off.x * w.y + i.off.y * w.z,
+                     i.off.x * w.x + i.diag.y * w.y + i.off.z * w.z,
+                     i.off.y * w.x + i.off.z * w.y + i.diag.z * w.z);
 }
 
 const MOTION_ZERO: Motion = Motion(vec3<f32>(0.0), vec3<f32>(0.0));
 const FORCE_ZERO: Force = Force(vec3<f32>(0.0), vec3<f32>(0.0));
-const INERTIA_ZERO: Inertia = Inertia(vec3<f32>(0.0), 0.0, mat3x3<f32>(vec3<f32>(0.0), vec3<f32>(0.0), vec3<f32>(0.0)));
+const INERTIA_ZERO: Inertia = Inertia(vec3<f32>(0.0), 0.0, vec3<f32>(0.0), vec3<f32>(0.0));
 
 fn motion_add(a: Motion, b: Motion) -> Motion {
     return Motion(a.lin + b.lin, a.ang + b.ang);
@@ -336,23 +358,36 @@ fn power(m: Motion, f: Force) -> f32 {
 }
 
 fn inertia_mul(i: Inertia, m: Motion) -> Force {
-    return Force(m.lin * i.mass + cross(m.ang, i.h), cross(i.h, m.lin) + i.rot * m.ang);
+    return Force(m.lin * i.mass + cross(m.ang, i.h), cross(i.h, m.lin) + sym_mul(i, m.ang));
 }
 
 fn inertia_add(a: Inertia, b: Inertia) -> Inertia {
-    return Inertia(a.h + b.h, a.mass + b.mass, a.rot + b.rot);
+    return Inertia(a.h + b.h, a.mass + b.mass, a.diag + b.diag, a.off + b.off);
 }
 
 // A body of mass `mass`, centre of mass `com` (in I), inertia `icom` about it in I's axes.
 fn inertia_from_body(mass: f32, com: vec3<f32>, icom: mat3x3<f32>) -> Inertia {
     let parallel = IDENTITY3 * dot(com, com) - outer(com, com);
-    return Inertia(com * mass, mass, icom + parallel * mass);
+    let rot = icom + parallel * mass;
+    return Inertia(com * mass, mass, sym_diag(rot), sym_off(rot));
+}
+
+// Mass properties of one body as the kinematics holds them: centre of mass (xyz) and mass
+// (w), and the inertia about the centre of mass in body axes (symmetric).
+struct BodyInertia {
+    com_mass: vec4<f32>,
+    diag: vec3<f32>,
+    off: vec3<f32>,
+}
+
+fn body_of(b: Body) -> BodyInertia {
+    return BodyInertia(b.com_mass, sym_diag(b.inertia), sym_off(b.inertia));
 }
 
 // The spatial inertia in I of body `b` at rotation r and origin p.
-fn body_inertia(b: Body, r: mat3x3<f32>, p: vec3<f32>) -> Inertia {
+fn body_inertia(b: BodyInertia, r: mat3x3<f32>, p: vec3<f32>) -> Inertia {
     let com = p + r * b.com_mass.xyz;
-    let icom = r * b.inertia * transpose(r);
+    let icom = r * sym_mat(b.diag, b.off) * transpose(r);
     return inertia_from_body(b.com_mass.w, com, icom);
 }
 

@@ -31,16 +31,16 @@ struct ContactParams {
     enabled: bool,
 }
 
-fn target_velocity(s: State) -> vec3<f32> {
-    return vec3<f32>(s.cont_hi[C_TARGET_VEL], s.cont_hi[C_TARGET_VEL + 1u], s.cont_hi[C_TARGET_VEL + 2u]);
+fn target_velocity(s: ptr<function, State>) -> vec3<f32> {
+    return vec3<f32>((*s).cont_hi[C_TARGET_VEL], (*s).cont_hi[C_TARGET_VEL + 1u], (*s).cont_hi[C_TARGET_VEL + 2u]);
 }
 
-fn target_angular_velocity(s: State) -> vec3<f32> {
-    return vec3<f32>(s.cont_hi[C_TARGET_ANG], s.cont_hi[C_TARGET_ANG + 1u], s.cont_hi[C_TARGET_ANG + 2u]);
+fn target_angular_velocity(s: ptr<function, State>) -> vec3<f32> {
+    return vec3<f32>((*s).cont_hi[C_TARGET_ANG], (*s).cont_hi[C_TARGET_ANG + 1u], (*s).cont_hi[C_TARGET_ANG + 2u]);
 }
 
 // The contact at kinematics `k` (reference `r`) and the target of state `s`.
-fn contact(k: Kinematics, r: Reference, s: State, p: ContactParams) -> Contact {
+fn contact(k: Kinematics, r: Reference, s: ptr<function, State>, p: ContactParams) -> Contact {
     var out = Contact(false, NEG_HUGE, vec3<f32>(0.0), vec3<f32>(0.0), vec3<f32>(0.0));
     if (!p.enabled) {
         return out;
@@ -53,8 +53,8 @@ fn contact(k: Kinematics, r: Reference, s: State, p: ContactParams) -> Contact {
     let v_t = target_velocity(s);
     let w_t = target_angular_velocity(s);
     // Delta = dc_t - dc_e, with dc_e = r.ee (df, since t = 0) + d_ee (since the reference).
-    let tgt_hi = vec3<f32>(s.cont_hi[C_TARGET_POS], s.cont_hi[C_TARGET_POS + 1u], s.cont_hi[C_TARGET_POS + 2u]);
-    let tgt_lo = vec3<f32>(s.cont_lo[C_TARGET_POS], s.cont_lo[C_TARGET_POS + 1u], s.cont_lo[C_TARGET_POS + 2u]);
+    let tgt_hi = vec3<f32>((*s).cont_hi[C_TARGET_POS], (*s).cont_hi[C_TARGET_POS + 1u], (*s).cont_hi[C_TARGET_POS + 2u]);
+    let tgt_lo = vec3<f32>((*s).cont_lo[C_TARGET_POS], (*s).cont_lo[C_TARGET_POS + 1u], (*s).cont_lo[C_TARGET_POS + 2u]);
     let delta = ((tgt_hi - r.ee.hi) - (tgt_lo + r.ee.lo)) - d_ee;
     let d = p.sep.xyz + delta;
     let distance = length(d);

@@ -87,7 +87,7 @@ fn integrate(s: ptr<function, State>, accel: array<f32, NV>, rot0: mat3x3<f32>, 
             add_cont3(s, C_TARGET_VEL, c.force_on_target * (dt / t.mass));
             add_cont3(s, C_TARGET_ANG, cross(c.point_from_target, c.force_on_target) * (dt / t.inertia));
         }
-        add_cont3(s, C_TARGET_POS, target_velocity(*s) * dt);
+        add_cont3(s, C_TARGET_POS, target_velocity(s) * dt);
     }
     // Positions from the end-of-step velocity.
     let v_lin = vec3<f32>((*s).vel_hi[0], (*s).vel_hi[1], (*s).vel_hi[2]);
@@ -102,10 +102,10 @@ fn integrate(s: ptr<function, State>, accel: array<f32, NV>, rot0: mat3x3<f32>, 
 
 // The joint forces applied over the step: the explicit command and the implicit gains at the
 // end-of-step velocity.
-fn applied_forces(s: State) -> array<f32, N_JOINTS> {
+fn applied_forces(s: ptr<function, State>) -> array<f32, N_JOINTS> {
     var out: array<f32, N_JOINTS>;
     for (var j = 0u; j < N_JOINTS; j++) { // @unroll
-        out[j] = s.cmd_explicit[j] - s.cmd_damping[j] * s.vel_hi[6u + j];
+        out[j] = (*s).cmd_explicit[j] - (*s).cmd_damping[j] * (*s).vel_hi[6u + j];
     }
     return out;
 }

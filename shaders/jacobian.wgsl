@@ -46,7 +46,7 @@ fn base_coupling(mm: MassMatrix) -> Coupling {
 // J_D = J_theta - J_b Mbb^-1 Mb_theta (SPEC section 5) of the point `dp` away from the
 // reference EE point (the EE point or W), rigidly moving with the EE body, and its twist at the
 // velocities of state `s`. Lever arms come from differences of displacements.
-fn generalized_jacobian(k: Kinematics, r: Reference, c: Coupling, dp: vec3<f32>, s: State) -> Gjm {
+fn generalized_jacobian(k: Kinematics, r: Reference, c: Coupling, dp: vec3<f32>, s: ptr<function, State>) -> Gjm {
     var out: Gjm;
     let to_base = r.lever_base + (dp - k.dpos0);
     // The base columns of the point Jacobian: (R_c, 0) and (R_c x (p - p0), R_c).
@@ -55,15 +55,15 @@ fn generalized_jacobian(k: Kinematics, r: Reference, c: Coupling, dp: vec3<f32>,
     let base_ang = array<vec3<f32>, 6>(vec3<f32>(0.0), vec3<f32>(0.0), vec3<f32>(0.0), k.rot0[0], k.rot0[1], k.rot0[2]);
     var xd = MOTION_ZERO;
     for (var b = 0u; b < 6u; b++) { // @unroll
-        xd.lin += base_lin[b] * s.vel_hi[b];
-        xd.ang += base_ang[b] * s.vel_hi[b];
+        xd.lin += base_lin[b] * (*s).vel_hi[b];
+        xd.ang += base_ang[b] * (*s).vel_hi[b];
     }
     for (var j = 0u; j < N_REVOLUTE; j++) { // @unroll
         let axis = k.sub[j].ang;
         let lever = r.lever[j] + (dp - k.dorigin[j]);
         let col = cross(axis, lever);
-        xd.lin += col * s.vel_hi[6u + j];
-        xd.ang += axis * s.vel_hi[6u + j];
+        xd.lin += col * (*s).vel_hi[6u + j];
+        xd.ang += axis * (*s).vel_hi[6u + j];
         let lin = col - base_lin[0] * c.x[0][j] - base_lin[1] * c.x[1][j] - base_lin[2] * c.x[2][j]
             - base_lin[3] * c.x[3][j] - base_lin[4] * c.x[4][j] - base_lin[5] * c.x[5][j];
         let ang = axis - base_ang[3] * c.x[3][j] - base_ang[4] * c.x[4][j] - base_ang[5] * c.x[5][j];
@@ -94,8 +94,9 @@ fn inertia_rate(i: Inertia, t: Motion) -> Inertia {
     let w = t.ang;
     let dh = v * i.mass + cross(w, i.h);
     let k = skew(w);
-    let d_rot = IDENTITY3 * (2.0 * dot(i.h, v)) - outer(v, i.h) - outer(i.h, v) + k * i.rot - i.rot * k;
-    return Inertia(dh, 0.0, d_rot);
+    let rot = sym_mat(i.diag, i.off);
+    let d_rot = IDENTITY3 * (2.0 * dot(i.h, v)) - outer(v, i.h) - outer(i.h, v) + k * rot - rot * k;
+    return Inertia(dh, 0.0, sym_diag(d_rot), sym_off(d_rot));
 }
 
 // d/dt base_force(f) given f and its rate df (the base turns with omega0, its origin moves at

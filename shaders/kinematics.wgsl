@@ -5,7 +5,7 @@
 // Every rotation is R = R_ref + dR and every origin p = p_ref + dp, with dR and dp the change
 // since the reference, computed from the joint changes dq = q - q_ref in f32 (full relative
 // precision on quantities that stay far below one ulp of R or p). With turn[j] = P_j
-// Rot(a_j, q_ref_j) and E_j = Rot(a_j, dq_j) = I + dE_j:
+// Rot(a_j, q_ref_j) = R_ref[j]^T R_ref[j+1] and E_j = Rot(a_j, dq_j) = I + dE_j:
 //   R[j+1] = R[j] turn[j] E_j,   dR[j+1] = dR[j] turn[j] E_j + R_ref[j+1] dE_j,
 //   dp(joint origin) = dp[j] + dR[j] t_j (plus the slider's stroke for the prismatic stage).
 
@@ -29,25 +29,25 @@ struct Kinematics {
 // The robot model as the kinematics reads it every step, loaded once per dispatch (lavapipe
 // makes every load from a storage buffer indexed per instance a gather).
 struct Chain {
-    base: Body,
+    base: BodyInertia,
     // Per joint: the axis in the joint frame, in the parent body frame, and the joint origin in
     // the parent body frame.
     axis: array<vec3<f32>, N_JOINTS>,
     parent_axis: array<vec3<f32>, N_JOINTS>,
     translation: array<vec3<f32>, N_JOINTS>,
     // bodies[j] is moved by joint j.
-    bodies: array<Body, N_JOINTS>,
+    bodies: array<BodyInertia, N_JOINTS>,
 }
 
 fn chain(m: u32) -> Chain {
     var out: Chain;
-    out.base = models[m].base;
+    out.base = body_of(models[m].base);
     for (var j = 0u; j < N_JOINTS; j++) { // @unroll
         let joint = models[m].joints[j];
         out.axis[j] = joint.axis;
         out.parent_axis[j] = joint.rotation * joint.axis;
         out.translation[j] = joint.translation;
-        out.bodies[j] = models[m].bodies[j];
+        out.bodies[j] = body_of(models[m].bodies[j]);
     }
     return out;
 }
@@ -77,17 +77,17 @@ fn quat_rotation_change(r: vec4<f32>, d: vec4<f32>) -> mat3x3<f32> {
 
 // Poses, motion subspaces, spatial inertias and twists of every body of robot `c` at state `s`,
 // against reference `r`.
-fn kinematics(c: Chain, r: Reference, s: State) -> Kinematics {
+fn kinematics(c: Chain, r: Reference, s: ptr<function, State>) -> Kinematics {
     var k: Kinematics;
     let rq = vec4<f32>(1.0 + r.base[C_BASE_QUAT].x, r.base[C_BASE_QUAT + 1u].x,
                        r.base[C_BASE_QUAT + 2u].x, r.base[C_BASE_QUAT + 3u].x);
     var dq4: vec4<f32>;
     for (var q = 0u; q < 4u; q++) { // @unroll
-        dq4[q] = pair_delta(s.cont_hi[C_BASE_QUAT + q], s.cont_lo[C_BASE_QUAT + q], r.base[C_BASE_QUAT + q]);
+        dq4[q] = pair_delta((*s).cont_hi[C_BASE_QUAT + q], (*s).cont_lo[C_BASE_QUAT + q], r.base[C_BASE_QUAT + q]);
     }
-    let dp0 = vec3<f32>(pair_delta(s.cont_hi[C_BASE_POS], s.cont_lo[C_BASE_POS], r.base[C_BASE_POS]),
-                        pair_delta(s.cont_hi[C_BASE_POS + 1u], s.cont_lo[C_BASE_POS + 1u], r.base[C_BASE_POS + 1u]),
-                        pair_delta(s.cont_hi[C_BASE_POS + 2u], s.cont_lo[C_BASE_POS + 2u], r.base[C_BASE_POS + 2u]));
+    let dp0 = vec3<f32>(pair_delta((*s).cont_hi[C_BASE_POS], (*s).cont_lo[C_BASE_POS], r.base[C_BASE_POS]),
+                        pair_delta((*s).cont_hi[C_BASE_POS + 1u], (*s).cont_lo[C_BASE_POS + 1u], r.base[C_BASE_POS + 1u]),
+                        pair_delta((*s).cont_hi[C_BASE_POS + 2u], (*s).cont_lo[C_BASE_POS + 2u], r.base[C_BASE_POS + 2u]));
     var drot = quat_rotation_change(rq, dq4);
     var dpos = dp0;
     var rot = r.rot[0] + drot;
@@ -95,41 +95,44 @@ fn kinematics(c: Chain, r: Reference, s: State) -> Kinematics {
     k.pos0 = r.pos[0] + dp0;
     k.dpos0 = dp0;
     k.inertia[0] = body_inertia(c.base, rot, k.pos0);
-    let v_lin = rot * vec3<f32>(s.vel_hi[0], s.vel_hi[1], s.vel_hi[2]);
-    let v_ang = rot * vec3<f32>(s.vel_hi[3], s.vel_hi[4], s.vel_hi[5]);
+    let v_lin = rot * vec3<f32>((*s).vel_hi[0], (*s).vel_hi[1], (*s).vel_hi[2]);
+    let v_ang = rot * vec3<f32>((*s).vel_hi[3], (*s).vel_hi[4], (*s).vel_hi[5]);
     k.twist[0] = Motion(v_lin + cross(k.pos0, v_ang), v_ang);
     for (var j = 0u; j < N_REVOLUTE; j++) { // @unroll
         let axis = rot * c.parent_axis[j];
         let d_origin = dpos + drot * c.translation[j];
         let p0 = r.pos[j + 1u];
-        let dq = pair_delta(s.q_hi[j], s.q_lo[j], r.q[j]);
+        let dq = pair_delta((*s).q_hi[j], (*s).q_lo[j], r.q[j]);
         let kk = skew(c.axis[j]);
         let h = sin(0.5 * dq);
         let de = kk * sin(dq) + (kk * kk) * (2.0 * h * h);
-        drot = drot * r.turn[j] * (IDENTITY3 + de) + r.rot[j + 1u] * de;
+        // The turn from the reference rotations (its f32 error, a few u, multiplies the small
+        // dR only).
+        let turn = transpose(r.rot[j]) * r.rot[j + 1u];
+        drot = drot * turn * (IDENTITY3 + de) + r.rot[j + 1u] * de;
         dpos = d_origin;
         rot = r.rot[j + 1u] + drot;
         let sub = Motion(cross(p0 + d_origin, axis), axis);
         k.sub[j] = sub;
         k.dorigin[j] = d_origin;
         k.inertia[j + 1u] = body_inertia(c.bodies[j], rot, p0 + dpos);
-        k.twist[j + 1u] = motion_add(k.twist[j], motion_scale(sub, s.vel_hi[6u + j]));
+        k.twist[j + 1u] = motion_add(k.twist[j], motion_scale(sub, (*s).vel_hi[6u + j]));
     }
     // The slider: p = origin + axis lambda; its change is d_origin + axis d_lambda + (axis
     // change) lambda_ref.
     let local_axis = c.parent_axis[SLIDER];
     let axis = rot * local_axis;
     let d_origin = dpos + drot * c.translation[SLIDER];
-    let dq = pair_delta(s.q_hi[SLIDER], s.q_lo[SLIDER], r.q[SLIDER]);
+    let dq = pair_delta((*s).q_hi[SLIDER], (*s).q_lo[SLIDER], r.q[SLIDER]);
     let d_axis = drot * local_axis;
-    drot = drot * r.turn[SLIDER];
+    drot = drot * (transpose(r.rot[SLIDER]) * r.rot[N_JOINTS]);
     dpos = d_origin + axis * dq + d_axis * r.q[SLIDER].x;
     rot = r.rot[N_JOINTS] + drot;
     let sub = Motion(axis, vec3<f32>(0.0));
     k.sub[SLIDER] = sub;
     k.dorigin[SLIDER] = d_origin;
     k.inertia[N_JOINTS] = body_inertia(c.bodies[SLIDER], rot, r.pos[N_JOINTS] + dpos);
-    k.twist[N_JOINTS] = motion_add(k.twist[SLIDER], motion_scale(sub, s.vel_hi[6u + SLIDER]));
+    k.twist[N_JOINTS] = motion_add(k.twist[SLIDER], motion_scale(sub, (*s).vel_hi[6u + SLIDER]));
     k.ee_drot = drot;
     k.ee_dpos = dpos;
     return k;

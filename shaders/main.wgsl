@@ -26,7 +26,7 @@ fn main(@builtin(global_invocation_id) global_id: vec3<u32>) {
     let m = instances[i].model;
     let total = instances[i].total_steps;
     let trace_every = instances[i].trace_every;
-    let r = reference(m, i, s);
+    let r = reference(m, i, &s);
     let p = step_params(i, m);
     let c = chain(m);
     let stopped_at_entry = (s.flags & FLAG_STOPPED) != 0u;
@@ -36,14 +36,14 @@ fn main(@builtin(global_invocation_id) global_id: vec3<u32>) {
     }
     var done = 0u;
     for (var n = 0u; n <= params.steps; n++) {
-        let k = kinematics(c, r, s);
+        let k = kinematics(c, r, &s);
         let stopped = (s.flags & FLAG_STOPPED) != 0u;
         if (stopped || s.step >= total) {
             // Simulation::finish.
             if (!stopped) {
-                observe_momentum(&mt, momentum(k, target_body(p.target_body, s)), s.step == 0u);
+                observe_momentum(&mt, momentum(k, target_body(p.target_body, &s)), s.step == 0u);
             }
-            finalize(&mt, s, k, contact(k, r, s, p.contact), p.contact.enabled);
+            finalize(&mt, &s, k, contact(k, r, &s, p.contact), p.contact.enabled);
             s.flags |= FLAG_FINALIZED;
             break;
         }
@@ -54,7 +54,7 @@ fn main(@builtin(global_invocation_id) global_id: vec3<u32>) {
         done += 1u;
         if (trace_every != 0u
             && (s.step % trace_every == 0u || (s.flags & FLAG_STOPPED) != 0u || s.step >= total)) {
-            trace_sample(instances[i].trace_offset + s.trace_count, s, rec);
+            trace_sample(instances[i].trace_offset + s.trace_count, &s, rec);
             s.trace_count += 1u;
         }
     }

@@ -41,9 +41,9 @@ fn observe_step(mt: ptr<function, Metrics>, step: u32, applied: array<f32, N_JOI
 }
 
 // Final values at state `s` (kinematics `k`, contact `c`).
-fn finalize(mt: ptr<function, Metrics>, s: State, k: Kinematics, c: Contact, target_enabled: bool) {
-    let lin = k.rot0 * vec3<f32>(s.vel_hi[0], s.vel_hi[1], s.vel_hi[2]);
-    let ang = k.rot0 * vec3<f32>(s.vel_hi[3], s.vel_hi[4], s.vel_hi[5]) * RAD_TO_DEG;
+fn finalize(mt: ptr<function, Metrics>, s: ptr<function, State>, k: Kinematics, c: Contact, target_enabled: bool) {
+    let lin = k.rot0 * vec3<f32>((*s).vel_hi[0], (*s).vel_hi[1], (*s).vel_hi[2]);
+    let ang = k.rot0 * vec3<f32>((*s).vel_hi[3], (*s).vel_hi[4], (*s).vel_hi[5]) * RAD_TO_DEG;
     (*mt).final_base_velocity = array<f32, 3>(lin.x, lin.y, lin.z);
     (*mt).final_base_rate = array<f32, 3>(ang.x, ang.y, ang.z);
     if (target_enabled) {

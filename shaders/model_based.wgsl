@@ -14,10 +14,10 @@ struct ModelBasedParams {
     dls_damping: f32,
 }
 
-fn revolute_rates(s: State) -> Row {
+fn revolute_rates(s: ptr<function, State>) -> Row {
     var out: Row;
     for (var j = 0u; j < N_REVOLUTE; j++) { // @unroll
-        out[j] = s.vel_hi[6u + j];
+        out[j] = (*s).vel_hi[6u + j];
     }
     return out;
 }
@@ -38,11 +38,11 @@ fn coupling_times(c: Coupling, y: Row) -> array<f32, 6> {
 // on the EE about the EE point. `has_previous`: a control update happened before (G is zero at the first, as the
 // CPU's backward difference).
 fn model_based(k: Kinematics, r: Reference, mm: MassMatrix, bias: array<f32, NV>, c: Coupling,
-               jd: Gjm, wrench: Force, s: State, pose: Pose, p: ModelBasedParams,
+               jd: Gjm, wrench: Force, s: ptr<function, State>, pose: Pose, p: ModelBasedParams,
                has_previous: bool) -> Command {
     let thetad = revolute_rates(s);
     let d_ee = ee_change(k, pose.ee);
-    let virt = trajectory_at(r, pose.trajectory, s.step);
+    let virt = trajectory_at(r, pose.trajectory, (*s).step);
     let e_lin = r.error_ee + virt.offset_change - d_ee;
     let e_ang = orientation_error(k, r, pose.ee_rot0);
     let a_lin = virt.acceleration + p.inv_mass[0] * (p.stiffness[0] * e_lin

@@ -58,10 +58,10 @@ fn observe_momentum(mt: ptr<function, Metrics>, mo: Momentum, first: bool) {
 }
 
 // The target at state `s`: its centre is the initial one plus its displacement.
-fn target_body(t: TargetParams, s: State) -> TargetBody {
-    let disp = vec3<f32>(s.cont_hi[C_TARGET_POS] - s.cont_lo[C_TARGET_POS],
-                         s.cont_hi[C_TARGET_POS + 1u] - s.cont_lo[C_TARGET_POS + 1u],
-                         s.cont_hi[C_TARGET_POS + 2u] - s.cont_lo[C_TARGET_POS + 2u]);
+fn target_body(t: TargetParams, s: ptr<function, State>) -> TargetBody {
+    let disp = vec3<f32>((*s).cont_hi[C_TARGET_POS] - (*s).cont_lo[C_TARGET_POS],
+                         (*s).cont_hi[C_TARGET_POS + 1u] - (*s).cont_lo[C_TARGET_POS + 1u],
+                         (*s).cont_hi[C_TARGET_POS + 2u] - (*s).cont_lo[C_TARGET_POS + 2u]);
     return TargetBody(t.centre0 + disp, target_velocity(s), target_angular_velocity(s), t.mass,
                       t.inertia, t.enabled);
 }

@@ -18,10 +18,10 @@ struct PrismaticParams {
 
 // The command at state `s` (kinematics `k`, reference `r`, J_W `jw` at W, desired pose `pose`),
 // with `axial` the contact force on the EE along the slider axis.
-fn prismatic(k: Kinematics, r: Reference, jw: Gjm, axial: f32, s: State, pose: Pose,
+fn prismatic(k: Kinematics, r: Reference, jw: Gjm, axial: f32, s: ptr<function, State>, pose: Pose,
              p: PrismaticParams) -> Command {
-    let virt = trajectory_at(r, pose.trajectory, s.step);
-    let lambda = s.q_hi[SLIDER];
+    let virt = trajectory_at(r, pose.trajectory, (*s).step);
+    let lambda = (*s).q_hi[SLIDER];
     let e_w = r.error_w + virt.offset_change - (ee_change(k, pose.ee) - stroke_change(k));
     var desired = Force(e_w * p.gains.y, orientation_error(k, r, pose.ee_rot0) * p.gains.y);
     if (p.feedforward) {

@@ -8,8 +8,6 @@ struct Reference {
     // Body rotations and origins (f32 roundings of the df chain).
     rot: array<mat3x3<f32>, N_BODIES>,
     pos: array<vec3<f32>, N_BODIES>,
-    // turn[j] = P_j Rot(a_j, q_j) at the reference: R[j+1] = R[j] turn[j].
-    turn: array<mat3x3<f32>, N_JOINTS>,
     // The state at the reference: joint displacements (df, value hi + lo), base position and
     // attitude (w - 1, x, y, z).
     q: array<vec2<f32>, N_JOINTS>,
@@ -84,13 +82,13 @@ fn turned(a: DfM3, axis: Df3, q: vec2<f32>) -> DfM3 {
 }
 
 // The reference pose and trajectory of instance `i` (robot model `m`) at state `s`.
-fn reference(m: u32, i: u32, s: State) -> Reference {
+fn reference(m: u32, i: u32, s: ptr<function, State>) -> Reference {
     var r: Reference;
     for (var k = 0u; k < 7u; k++) { // @unroll
-        r.base[k] = pair_df(s.cont_hi[k], s.cont_lo[k]);
+        r.base[k] = pair_df((*s).cont_hi[k], (*s).cont_lo[k]);
     }
     for (var j = 0u; j < N_JOINTS; j++) { // @unroll
-        r.q[j] = pair_df(s.q_hi[j], s.q_lo[j]);
+        r.q[j] = pair_df((*s).q_hi[j], (*s).q_lo[j]);
     }
     var chain_rot = quat_rotation_df(r.base[C_BASE_QUAT], r.base[C_BASE_QUAT + 1u],
                                      r.base[C_BASE_QUAT + 2u], r.base[C_BASE_QUAT + 3u]);
@@ -107,7 +105,6 @@ fn reference(m: u32, i: u32, s: State) -> Reference {
         let b = turned(DfM3(instances[i].turn0[j], instances[i].turn0_lo[j]), Df3(joint.axis, joint.axis_lo), r.q[j]);
         chain_rot = dfm3_mul(chain_rot, b);
         chain_pos = origin[j];
-        r.turn[j] = b.hi;
         r.rot[j + 1u] = chain_rot.hi;
         r.pos[j + 1u] = chain_pos.hi;
     }
@@ -118,7 +115,6 @@ fn reference(m: u32, i: u32, s: State) -> Reference {
     chain_rot = dfm3_mul(chain_rot, b);
     r.stroke = df3_scale(dfm3_mul_vec(chain_rot, Df3(slider.axis, slider.axis_lo)), r.q[SLIDER]);
     chain_pos = df3_add(origin[SLIDER], r.stroke);
-    r.turn[SLIDER] = b.hi;
     r.rot[N_JOINTS] = chain_rot.hi;
     r.pos[N_JOINTS] = chain_pos.hi;
 
@@ -140,9 +136,9 @@ fn reference(m: u32, i: u32, s: State) -> Reference {
     att[2][2] = d2.x + d2.y;
     r.attitude = att;
     // The virtual trajectory at the reference: x0 - x0(0) = s(u) (g + p) k_a.
-    r.step = s.step;
+    r.step = (*s).step;
     let dt_over_t = instances[i].timing.zw;
-    let step_f = f32(s.step);
+    let step_f = f32((*s).step);
     let p = two_prod(step_f, dt_over_t.x);
     r.u = df_norm(p.x, p.y + step_f * dt_over_t.y);
     var sq = df(1.0);

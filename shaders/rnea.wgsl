@@ -3,14 +3,14 @@
 
 // b(q, v): Coriolis and centrifugal bias at kinematics `k` and joint rates of state `s`, no
 // gravity.
-fn bias_forces(k: Kinematics, s: State) -> array<f32, NV> {
+fn bias_forces(k: Kinematics, s: ptr<function, State>) -> array<f32, NV> {
     var bias: array<f32, NV>;
     var body_force: array<Force, N_BODIES>;
     var accel = MOTION_ZERO;
     body_force[0] = cross_force(k.twist[0], inertia_mul(k.inertia[0], k.twist[0]));
     for (var i = 0u; i < N_JOINTS; i++) { // @unroll
         let vi = k.twist[i + 1u];
-        accel = motion_add(accel, cross_motion(vi, motion_scale(k.sub[i], s.vel_hi[6u + i])));
+        accel = motion_add(accel, cross_motion(vi, motion_scale(k.sub[i], (*s).vel_hi[6u + i])));
         let inert = k.inertia[i + 1u];
         body_force[i + 1u] = force_add(inertia_mul(inert, accel), cross_force(vi, inertia_mul(inert, vi)));
     }

@@ -10,7 +10,7 @@ struct Solve {
     accel: array<f32, NV>,
 }
 
-fn implicit_solve(mm: MassMatrix, bias: array<f32, NV>, genf: array<f32, NV>, s: State, c: Coupling,
+fn implicit_solve(mm: MassMatrix, bias: array<f32, NV>, genf: array<f32, NV>, s: ptr<function, State>, c: Coupling,
                   dt: f32, locked: bool) -> Solve {
     var y_b = array<f32, 6>(genf[0] - bias[0], genf[1] - bias[1], genf[2] - bias[2],
                             genf[3] - bias[3], genf[4] - bias[4], genf[5] - bias[5]);
@@ -26,8 +26,8 @@ fn implicit_solve(mm: MassMatrix, bias: array<f32, NV>, genf: array<f32, NV>, s:
                        + mm.m[@tri(6u + i, 2u)] * c.x[2][j] + mm.m[@tri(6u + i, 3u)] * c.x[3][j]
                        + mm.m[@tri(6u + i, 4u)] * c.x[4][j] + mm.m[@tri(6u + i, 5u)] * c.x[5][j]);
             }
-            schur[@tri(i, i)] += dt * s.cmd_damping[i];
-            rhs[i] = genf[6u + i] - bias[6u + i] + s.cmd_explicit[i] - s.cmd_damping[i] * s.vel_hi[6u + i]
+            schur[@tri(i, i)] += dt * (*s).cmd_damping[i];
+            rhs[i] = genf[6u + i] - bias[6u + i] + (*s).cmd_explicit[i] - (*s).cmd_damping[i] * (*s).vel_hi[6u + i]
                 - (mm.m[@tri(6u + i, 0u)] * y_b[0] + mm.m[@tri(6u + i, 1u)] * y_b[1] + mm.m[@tri(6u + i, 2u)] * y_b[2]
                    + mm.m[@tri(6u + i, 3u)] * y_b[3] + mm.m[@tri(6u + i, 4u)] * y_b[4] + mm.m[@tri(6u + i, 5u)] * y_b[5]);
         } else {

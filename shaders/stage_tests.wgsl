@@ -69,7 +69,7 @@ struct Case {
 
 fn load_case(c: u32) -> Case {
     let m = instances[c].model;
-    let s = states[c];
+    var s = states[c];
     var earlier = s;
     for (var j = 0u; j < N_JOINTS; j++) { // @unroll
         earlier.q_hi[j] = 0.5 * s.q_hi[j];
@@ -82,8 +82,8 @@ fn load_case(c: u32) -> Case {
     // Half the rotation angle: w - 1 a quarter (to second order, the unit norm kept to 1e-9).
     earlier.cont_hi[C_BASE_QUAT] = 0.25 * s.cont_hi[C_BASE_QUAT];
     earlier.step = s.step - min(s.step, 500u);
-    let r = reference(m, c, earlier);
-    return Case(m, step_params(c, m), s, r, kinematics(chain(m), r, s));
+    let r = reference(m, c, &earlier);
+    return Case(m, step_params(c, m), s, r, kinematics(chain(m), r, &s));
 }
 
 // Bodies: inertia (h, mass, rot), twist; joints: subspace; EE: point, displacement since t = 0,
@@ -92,11 +92,12 @@ fn load_case(c: u32) -> Case {
 fn test_kinematics(@builtin(global_invocation_id) id: vec3<u32>) {
     let c = id.x;
     let t = load_case(c);
+    var s = t.s;
     var o = c * TEST_STRIDE;
     for (var b = 0u; b < N_BODIES; b++) { // @unroll
         put3(&o, t.k.inertia[b].h);
         put(&o, t.k.inertia[b].mass);
-        put_mat(&o, t.k.inertia[b].rot);
+        put_mat(&o, sym_mat(t.k.inertia[b].diag, t.k.inertia[b].off));
         put_motion(&o, t.k.twist[b]);
     }
     for (var j = 0u; j < N_JOINTS; j++) { // @unroll
@@ -115,6 +116,7 @@ fn test_kinematics(@builtin(global_invocation_id) id: vec3<u32>) {
 fn test_crba(@builtin(global_invocation_id) id: vec3<u32>) {
     let c = id.x;
     let t = load_case(c);
+    var s = t.s;
     let mm = crba(t.k);
     var o = c * TEST_STRIDE;
     for (var r = 0u; r < NV; r++) { // @unroll
@@ -130,7 +132,8 @@ fn test_crba(@builtin(global_invocation_id) id: vec3<u32>) {
 fn test_rnea(@builtin(global_invocation_id) id: vec3<u32>) {
     let c = id.x;
     let t = load_case(c);
-    let b = bias_forces(t.k, t.s);
+    var s = t.s;
+    let b = bias_forces(t.k, &s);
     let w = Force(vec3<f32>(bitcast<f32>(test_in[c * 8u]), bitcast<f32>(test_in[c * 8u + 1u]), bitcast<f32>(test_in[c * 8u + 2u])),
                   vec3<f32>(bitcast<f32>(test_in[c * 8u + 3u]), bitcast<f32>(test_in[c * 8u + 4u]), bitcast<f32>(test_in[c * 8u + 5u])));
     let f = ee_wrench_forces(t.k, w);
@@ -148,7 +151,8 @@ fn test_rnea(@builtin(global_invocation_id) id: vec3<u32>) {
 fn test_momentum(@builtin(global_invocation_id) id: vec3<u32>) {
     let c = id.x;
     let t = load_case(c);
-    let mo = momentum(t.k, target_body(t.p.target_body, t.s));
+    var s = t.s;
+    let mo = momentum(t.k, target_body(t.p.target_body, &s));
     var o = c * TEST_STRIDE;
     put3(&o, mo.total.lin);
     put3(&o, mo.total.ang);
@@ -161,7 +165,8 @@ fn test_momentum(@builtin(global_invocation_id) id: vec3<u32>) {
 fn test_contact(@builtin(global_invocation_id) id: vec3<u32>) {
     let c = id.x;
     let t = load_case(c);
-    let ct = contact(t.k, t.r, t.s, t.p.contact);
+    var s = t.s;
+    let ct = contact(t.k, t.r, &s, t.p.contact);
     var o = c * TEST_STRIDE;
     put(&o, select(0.0, 1.0, ct.in_contact));
     put(&o, ct.penetration);
@@ -174,11 +179,12 @@ fn test_contact(@builtin(global_invocation_id) id: vec3<u32>) {
 fn test_jacobian(@builtin(global_invocation_id) id: vec3<u32>) {
     let c = id.x;
     let t = load_case(c);
+    var s = t.s;
     let cpl = base_coupling(crba(t.k));
     let d_ee = ee_change(t.k, models[t.m].ee.xyz);
-    let jd = generalized_jacobian(t.k, t.r, cpl, d_ee, t.s);
-    let jw = generalized_jacobian(t.k, t.r, cpl, d_ee - (t.r.stroke.hi + stroke_change(t.k)), t.s);
-    let thetad = revolute_rates(t.s);
+    let jd = generalized_jacobian(t.k, t.r, cpl, d_ee, &s);
+    let jw = generalized_jacobian(t.k, t.r, cpl, d_ee - (t.r.stroke.hi + stroke_change(t.k)), &s);
+    let thetad = revolute_rates(&s);
     let g = gjm_rate_times(t.k, t.r, cpl, thetad, coupling_times(cpl, thetad), d_ee);
     var o = c * TEST_STRIDE;
     put(&o, select(0.0, 1.0, cpl.ok));
@@ -200,11 +206,12 @@ fn test_jacobian(@builtin(global_invocation_id) id: vec3<u32>) {
 fn test_controller(@builtin(global_invocation_id) id: vec3<u32>) {
     let c = id.x;
     let t = load_case(c);
+    var s = t.s;
     let mm = crba(t.k);
-    let bias = bias_forces(t.k, t.s);
+    let bias = bias_forces(t.k, &s);
     let cpl = base_coupling(mm);
     let cp = t.p.contact;
-    let ct = contact(t.k, t.r, t.s, cp);
+    let ct = contact(t.k, t.r, &s, cp);
     let d_ee = ee_change(t.k, cp.ee.xyz);
     let on_ee = -ct.force_on_target;
     let controller = t.p.controller;
@@ -212,13 +219,13 @@ fn test_controller(@builtin(global_invocation_id) id: vec3<u32>) {
     if (controller == CONTROLLER_PRISMATIC) {
         point = d_ee - (t.r.stroke.hi + stroke_change(t.k));
     }
-    let jd = generalized_jacobian(t.k, t.r, cpl, point, t.s);
+    let jd = generalized_jacobian(t.k, t.r, cpl, point, &s);
     var cmd = passive();
     if (controller == CONTROLLER_MODEL_BASED) {
-        cmd = model_based(t.k, t.r, mm, bias, cpl, jd, Force(on_ee, cross(ct.point_from_ee, on_ee)), t.s,
+        cmd = model_based(t.k, t.r, mm, bias, cpl, jd, Force(on_ee, cross(ct.point_from_ee, on_ee)), &s,
                           t.p.pose, t.p.model_based, false);
     } else if (controller == CONTROLLER_PRISMATIC) {
-        cmd = prismatic(t.k, t.r, jd, dot(on_ee, t.k.sub[SLIDER].lin), t.s, t.p.pose, t.p.prismatic);
+        cmd = prismatic(t.k, t.r, jd, dot(on_ee, t.k.sub[SLIDER].lin), &s, t.p.pose, t.p.prismatic);
     }
     var o = c * TEST_STRIDE;
     put_command(&o, cmd);
@@ -230,17 +237,18 @@ fn test_controller(@builtin(global_invocation_id) id: vec3<u32>) {
 fn test_solve(@builtin(global_invocation_id) id: vec3<u32>) {
     let c = id.x;
     let t = load_case(c);
+    var s = t.s;
     let mm = crba(t.k);
     let cpl = base_coupling(mm);
     let cp = t.p.contact;
-    let ct = contact(t.k, t.r, t.s, cp);
+    let ct = contact(t.k, t.r, &s, cp);
     var genf: array<f32, NV>;
     if (ct.in_contact) {
         let on_ee = -ct.force_on_target;
         genf = ee_wrench_forces(t.k, force_at_point(on_ee, t.r.ee_pos + ee_change(t.k, cp.ee.xyz) + ct.point_from_ee));
     }
     let locked = t.p.controller == CONTROLLER_MODEL_BASED;
-    let sol = implicit_solve(mm, bias_forces(t.k, t.s), genf, t.s, cpl, t.p.dt, locked);
+    let sol = implicit_solve(mm, bias_forces(t.k, &s), genf, &s, cpl, t.p.dt, locked);
     var o = c * TEST_STRIDE;
     put(&o, select(0.0, 1.0, sol.ok));
     for (var k = 0u; k < NV; k++) { // @unroll

@@ -56,12 +56,12 @@ fn step_once(p: StepParams, r: Reference, k: Kinematics, s: ptr<function, State>
     var rec: StepRecord;
 
     let mm = crba(k);
-    let bias = bias_forces(k, *s);
-    observe_momentum(mt, momentum(k, target_body(p.target_body, *s)), step == 0u);
+    let bias = bias_forces(k, s);
+    observe_momentum(mt, momentum(k, target_body(p.target_body, s)), step == 0u);
 
     // Contact: equal and opposite forces at one point.
     let cp = p.contact;
-    let c = contact(k, r, *s, cp);
+    let c = contact(k, r, s, cp);
     rec.penetration = c.penetration;
     let d_ee = ee_change(k, cp.ee.xyz);
     let contact_on_ee = -c.force_on_target;
@@ -100,17 +100,17 @@ fn step_once(p: StepParams, r: Reference, k: Kinematics, s: ptr<function, State>
             // W: the EE point minus the stroke axis * lambda.
             point = d_ee - (r.stroke.hi + stroke_change(k));
         }
-        jd = generalized_jacobian(k, r, cpl, point, *s);
+        jd = generalized_jacobian(k, r, cpl, point, s);
     }
     if (control_due) {
         let wrench = Force(contact_on_ee, cross(c.point_from_ee, contact_on_ee));
         var cmd = passive();
         if (controller == CONTROLLER_MODEL_BASED) {
-            cmd = model_based(k, r, mm, bias, cpl, jd, wrench, *s, p.pose, p.model_based,
+            cmd = model_based(k, r, mm, bias, cpl, jd, wrench, s, p.pose, p.model_based,
                               ((*s).flags & FLAG_HAS_PREVIOUS_GJM) != 0u);
             (*s).flags |= FLAG_HAS_PREVIOUS_GJM;
         } else if (controller == CONTROLLER_PRISMATIC) {
-            cmd = prismatic(k, r, jd, dot(contact_on_ee, k.sub[SLIDER].lin), *s, p.pose, p.prismatic);
+            cmd = prismatic(k, r, jd, dot(contact_on_ee, k.sub[SLIDER].lin), s, p.pose, p.prismatic);
         }
         for (var j = 0u; j < N_JOINTS; j++) { // @unroll
             (*s).cmd_explicit[j] = cmd.force[j];
@@ -126,13 +126,13 @@ fn step_once(p: StepParams, r: Reference, k: Kinematics, s: ptr<function, State>
         }
     }
 
-    let sol = implicit_solve(mm, bias, genf, *s, cpl, dt, locked);
+    let sol = implicit_solve(mm, bias, genf, s, cpl, dt, locked);
     if (!sol.ok) {
         stop(s, mt, STATUS_DIVERGED, FAIL_NOT_PD, 0.0, 0u);
         return rec;
     }
     integrate(s, sol.accel, k.rot0, c, p.target_body, dt, locked);
-    rec.applied = applied_forces(*s);
+    rec.applied = applied_forces(s);
     rec.contact_force = length(c.force_on_target);
 
     let lambda_new = (*s).q_hi[SLIDER];

@@ -826,6 +826,11 @@ pub fn devices() -> Result<(), Error> {
             Err(e) => println!("  {n:2} revolute joints: the kernel does not generate: {e}"),
         }
     }
+    if let Ok([mb, pr, pa]) = crate::backend::gpu::memory::step_flops(7, 100, 1000) {
+        println!(
+            "floating-point operations per step, 7 revolute joints (counted from naga's IR): model_based {mb}, prismatic {pr}, passive {pa}"
+        );
+    }
     Ok(())
 }
 

@@ -495,8 +495,19 @@ fn the_memory_per_invocation_is_within_its_goal() {
         eprintln!("{n} revolute joints: {r}");
         assert_eq!(r.private_bytes, 0, "no var<private> state");
     }
-    // The shipped arm (7 revolute joints): at most what the kernel held when all its state
-    // was module-level private (14,847 bytes by this measure).
+    // The shipped arm (7 revolute joints): 7,062 bytes (the kernel with all its state in
+    // module-level private variables held 14,847 by this measure). A change that holds more
+    // must say so here.
     let shipped = memory::kernel_memory(7).unwrap();
-    assert!(shipped.total() <= 14_847, "{shipped}");
+    assert!(shipped.total() <= 7_100, "{shipped}");
+}
+
+#[test]
+fn the_operation_count_per_step_is_consistent() {
+    let [mb, pr, pa] = memory::step_flops(7, 100, 1000).unwrap();
+    eprintln!("floating-point operations per step: model_based {mb}, prismatic {pr}, passive {pa}");
+    assert!(mb > pr && pr > pa && pa > 5_000);
+    // More joints, more work.
+    let [mb12, _, _] = memory::step_flops(MAX_REVOLUTE, 100, 1000).unwrap();
+    assert!(mb12 > mb * 3 / 2);
 }

@@ -1,4 +1,5 @@
-//! Per-invocation memory of the kernel, from naga's IR of the generated WGSL.
+//! Per-invocation memory and floating-point operations of the kernel, from naga's IR of the
+//! generated WGSL.
 //!
 //! A real GPU keeps about 1 KB per thread in registers (255 32-bit registers on NVIDIA); what a
 //! kernel holds beyond that spills to local memory. The figure here is the most bytes one
@@ -13,8 +14,9 @@
 //!   use, through the end of a loop for values used inside it), and at a call, the callee's
 //!   peak on top.
 //!
-//! Compile-time constants and pointers take no room. It is an upper bound of what a compiler
-//! must keep: it reuses no variable's room and keeps every value in full.
+//! Compile-time constants, pointers and struct or array members of values (views of them) take
+//! no room. It is an upper bound of what a compiler must keep: it reuses no variable's room and
+//! keeps every value in full.
 
 use naga::proc::Layouter;
 use naga::valid::{Capabilities, FunctionInfo, ModuleInfo, ValidationFlags, Validator};
@@ -113,6 +115,10 @@ fn operands(e: &Expression, out: &mut Vec<Handle<Expression>>) {
         }
         _ => {}
     }
+}
+
+fn is_composite(inner: &TypeInner) -> bool {
+    matches!(inner, TypeInner::Struct { .. } | TypeInner::Array { .. })
 }
 
 /// Uses and definitions of one function's expressions over its statements in program order.
@@ -239,9 +245,13 @@ impl Analysis<'_> {
             | E::LocalVariable(_) => return 0,
             _ => {}
         }
+        let composite_view = matches!(f.expressions[h], E::Access { .. } | E::AccessIndex { .. });
         match &fi[h].ty {
-            naga::proc::TypeResolution::Handle(t) => match self.module.types[*t].inner {
+            naga::proc::TypeResolution::Handle(t) => match &self.module.types[*t].inner {
                 TypeInner::Pointer { .. } | TypeInner::ValuePointer { .. } => 0,
+                // A member or element of a value that is itself a struct or an array is a view
+                // of that value, not a copy.
+                inner if composite_view && is_composite(inner) => 0,
                 _ => self.layouter[*t].size,
             },
             naga::proc::TypeResolution::Value(inner) => match inner {
@@ -365,4 +375,214 @@ pub fn kernel_memory(n_revolute: usize) -> Result<MemoryReport, String> {
     let shape = super::shader::KernelShape::new(n_revolute).map_err(|e| e.0)?;
     let source = super::shader::kernel_source(shape).map_err(|e| e.0)?;
     analyze(&source, super::shader::ENTRY_POINT)
+}
+
+/// Floating-point operations of the kernel's functions, counted from naga's IR: an f32 add,
+/// subtract, multiply or divide per component (a 3x3 matrix times a vector: 15, times a
+/// matrix: 45), a dot product of n components 2n - 1, a cross product 9, a length 2n,
+/// a square root, transcendental or fused multiply-add 1 each; calls add their callee's count,
+/// and a real loop its body's times `loop_trips` (the kernel's only loops inside a step are
+/// the condition check's Jacobi sweeps). Both sides of every branch count.
+pub fn function_flops(source: &str, loop_trips: u64) -> Result<Vec<(String, u64)>, String> {
+    let module = naga::front::wgsl::parse_str(source).map_err(|e| e.emit_to_string(source))?;
+    let info = Validator::new(ValidationFlags::all(), Capabilities::all())
+        .validate(&module)
+        .map_err(|e| e.emit_to_string(source))?;
+    let mut memo: HashMap<Handle<Function>, u64> = HashMap::new();
+    let mut out = Vec::new();
+    for (h, f) in module.functions.iter() {
+        let n = flops_of(&module, &info, h, &mut memo, loop_trips);
+        out.push((f.name.clone().unwrap_or_default(), n));
+    }
+    Ok(out)
+}
+
+fn components(inner: &TypeInner) -> (u64, u64) {
+    match inner {
+        TypeInner::Scalar(s) if s.kind == naga::ScalarKind::Float => (1, 1),
+        TypeInner::Vector { size, scalar } if scalar.kind == naga::ScalarKind::Float => {
+            (*size as u64, 1)
+        }
+        TypeInner::Matrix { columns, rows, .. } => (*columns as u64, *rows as u64),
+        _ => (0, 0),
+    }
+}
+
+fn flops_of(
+    module: &Module,
+    info: &ModuleInfo,
+    h: Handle<Function>,
+    memo: &mut HashMap<Handle<Function>, u64>,
+    trips: u64,
+) -> u64 {
+    if let Some(n) = memo.get(&h) {
+        return *n;
+    }
+    let f = &module.functions[h];
+    let fi = &info[h];
+    let n = block_flops(module, info, f, fi, &f.body, memo, trips);
+    memo.insert(h, n);
+    n
+}
+
+fn expression_flops(
+    module: &Module,
+    f: &Function,
+    fi: &FunctionInfo,
+    e: Handle<Expression>,
+) -> u64 {
+    use naga::{BinaryOperator as B, MathFunction as M};
+    let ty = |h: Handle<Expression>| fi[h].ty.inner_with(&module.types).clone();
+    match &f.expressions[e] {
+        Expression::Binary { op, left, right } => {
+            if !matches!(op, B::Add | B::Subtract | B::Multiply | B::Divide) {
+                return 0;
+            }
+            let (l, r) = (ty(*left), ty(*right));
+            match (&l, &r, op) {
+                // matrix * vector, vector * matrix, matrix * matrix
+                (
+                    TypeInner::Matrix { columns, rows, .. },
+                    TypeInner::Vector { .. },
+                    B::Multiply,
+                ) => (*rows as u64) * (2 * *columns as u64 - 1),
+                (
+                    TypeInner::Vector { size, .. },
+                    TypeInner::Matrix { columns, .. },
+                    B::Multiply,
+                ) => (*columns as u64) * (2 * *size as u64 - 1),
+                (
+                    TypeInner::Matrix {
+                        columns: c1,
+                        rows: r1,
+                        ..
+                    },
+                    TypeInner::Matrix { columns: c2, .. },
+                    B::Multiply,
+                ) => (*r1 as u64) * (*c2 as u64) * (2 * *c1 as u64 - 1),
+                _ => {
+                    let (a, b) = components(&ty(e));
+                    a * b
+                }
+            }
+        }
+        Expression::Unary {
+            op: naga::UnaryOperator::Negate,
+            ..
+        } => 0,
+        Expression::Math { fun, arg, .. } => {
+            let (n, _) = components(&ty(*arg));
+            match fun {
+                M::Dot => 2 * n - 1,
+                M::Cross => 9,
+                M::Length => 2 * n,
+                M::Distance => 3 * n,
+                M::Normalize => 3 * n + 1,
+                M::Outer => {
+                    let (a, b) = components(&ty(e));
+                    a * b
+                }
+                M::Sqrt
+                | M::InverseSqrt
+                | M::Sin
+                | M::Cos
+                | M::Tan
+                | M::Atan
+                | M::Atan2
+                | M::Asin
+                | M::Acos
+                | M::Exp
+                | M::Exp2
+                | M::Log
+                | M::Log2
+                | M::Pow
+                | M::Fma => {
+                    let (a, b) = components(&ty(e));
+                    a * b
+                }
+                _ => 0,
+            }
+        }
+        _ => 0,
+    }
+}
+
+fn block_flops(
+    module: &Module,
+    info: &ModuleInfo,
+    f: &Function,
+    fi: &FunctionInfo,
+    b: &Block,
+    memo: &mut HashMap<Handle<Function>, u64>,
+    trips: u64,
+) -> u64 {
+    let mut n = 0;
+    for s in b.iter() {
+        n += match s {
+            Statement::Emit(range) => range
+                .clone()
+                .map(|e| expression_flops(module, f, fi, e))
+                .sum(),
+            Statement::Block(inner) => block_flops(module, info, f, fi, inner, memo, trips),
+            Statement::If { accept, reject, .. } => {
+                block_flops(module, info, f, fi, accept, memo, trips)
+                    + block_flops(module, info, f, fi, reject, memo, trips)
+            }
+            Statement::Switch { cases, .. } => cases
+                .iter()
+                .map(|c| block_flops(module, info, f, fi, &c.body, memo, trips))
+                .sum(),
+            Statement::Loop {
+                body, continuing, ..
+            } => {
+                trips
+                    * (block_flops(module, info, f, fi, body, memo, trips)
+                        + block_flops(module, info, f, fi, continuing, memo, trips))
+            }
+            Statement::Call { function, .. } => flops_of(module, info, *function, memo, trips),
+            _ => 0,
+        };
+    }
+    n
+}
+
+/// The floating-point operations of the kernel's stage functions for `n_revolute` revolute
+/// joints (see [`function_flops`]; the condition check's sweeps counted JACOBI_SWEEPS times).
+pub fn kernel_flops(n_revolute: usize) -> Result<Vec<(String, u64)>, String> {
+    let shape = super::shader::KernelShape::new(n_revolute).map_err(|e| e.0)?;
+    let source = super::shader::kernel_source(shape).map_err(|e| e.0)?;
+    function_flops(&source, super::budget::CONDITION_CHECK_ITERATIONS)
+}
+
+/// Floating-point operations of one step per controller (model_based, prismatic, passive), for
+/// `n_revolute` revolute joints, with control every step and the condition check every
+/// `condition_every` steps, the reference of a dispatch spread over `steps_per_dispatch` steps.
+pub fn step_flops(
+    n_revolute: usize,
+    condition_every: u64,
+    steps_per_dispatch: u64,
+) -> Result<[u64; 3], String> {
+    let f = kernel_flops(n_revolute)?;
+    let get = |name: &str| {
+        f.iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, c)| *c)
+            .ok_or_else(|| format!("no function {name}"))
+    };
+    let (step, mb, pr, cond) = (
+        get("step_once")?,
+        get("model_based")?,
+        get("prismatic")?,
+        get("condition_number")?,
+    );
+    // step_once holds both controllers and one condition check; the kinematics and the
+    // dispatch's reference are the entry point's.
+    let common = step - mb - pr - cond
+        + cond / condition_every.max(1)
+        + get("kinematics")?
+        + get("reference")? / steps_per_dispatch.max(1);
+    // The passive controller skips the Jacobians where no check is due.
+    let passive = common - get("generalized_jacobian")?
+        + get("generalized_jacobian")? / condition_every.max(1);
+    Ok([common + mb, common + pr, passive])
 }
