@@ -1,5 +1,5 @@
-// ffsweep GPU kernel, stage "integrate": semi-implicit Euler (src/sim/integrator.rs, SPEC
-// section 7): v+ = v + dt a, q+ = q (+) dt v+, the target a free sphere. Integrated coordinates
+// ffsweep GPU kernel, stage "integrate": semi-implicit Euler (src/sim/integrator.rs, as the
+// CPU step): v+ = v + dt a, q+ = q (+) dt v+, the target a free sphere. Integrated coordinates
 // and velocities are Kahan pairs (value = hi - lo) summed with the opaque-zero trick of
 // common.wgsl; the base attitude is the quaternion (w - 1, x, y, z), renormalised every step by
 // a small correction.

@@ -43,7 +43,7 @@ fn base_coupling(mm: MassMatrix) -> Coupling {
     return out;
 }
 
-// J_D = J_theta - J_b Mbb^-1 Mb_theta (SPEC section 5) of the point `dp` away from the
+// J_D = J_theta - J_b Mbb^-1 Mb_theta (the paper's eq. 25 with M's blocks) of the point `dp` away from the
 // reference EE point (the EE point or W), rigidly moving with the EE body, and its twist at the
 // velocities of state `s`. Lever arms come from differences of displacements.
 fn generalized_jacobian(k: Kinematics, r: Reference, c: Coupling, dp: vec3<f32>, s: ptr<function, State>) -> Gjm {

@@ -1,5 +1,5 @@
 // ffsweep GPU kernel, stage "solve": the implicit solve of the step (src/sim/integrator.rs,
-// SPEC section 7): (M + dt C) a = f - b + u_explicit - C v, with C the diagonal of the held
+// as the CPU step): (M + dt C) a = f - b + u_explicit - C v, with C the diagonal of the held
 // command's velocity gains. By blocks: the base block Mbb (its Cholesky factor from the coupling
 // stage), X = Mbb^-1 Mb_q, then the Schur complement S = M_qq + dt C - M_qb X of the joints.
 // Where the slider is locked its row of S is the identity and its acceleration zero.

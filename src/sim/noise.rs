@@ -1,4 +1,4 @@
-//! Counter-based random numbers for the sensor models (SPEC section 11): every noise sample is a
+//! Counter-based random numbers for the sensor models: every noise sample is a
 //! pure function of (instance seed, channel, control-update index), so an instance draws the
 //! same noise on every path and reruns identically anywhere. Philox4x32-10 (J. K. Salmon,
 //! M. A. Moraes, R. O. Dror, D. E. Shaw, "Parallel random numbers: as easy as 1, 2, 3", SC 2011);
