@@ -154,3 +154,61 @@ fn bad_scenario_is_refused_with_file_line_key_and_exit_code_2() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("robot.joint_angles_deg"));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn devices_prints_no_runtime_dir_error_when_xdg_runtime_dir_is_unset_or_wrong() {
+    // The Vulkan loader's window-system layers complain without a runtime directory, although
+    // nothing here needs a display: the command gives itself one.
+    for value in [None, Some("/nonexistent/ffsweep")] {
+        let mut cmd = ffsweep();
+        cmd.arg("devices");
+        match value {
+            None => cmd.env_remove("XDG_RUNTIME_DIR"),
+            Some(v) => cmd.env("XDG_RUNTIME_DIR", v),
+        };
+        let out = cmd.output().unwrap();
+        assert!(out.status.success());
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !stderr.contains("XDG_RUNTIME_DIR"),
+            "XDG_RUNTIME_DIR={value:?}: {stderr}"
+        );
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(stdout.contains("kernel memory per invocation"), "{stdout}");
+        assert!(
+            stdout.contains("floating-point operations per step"),
+            "{stdout}"
+        );
+    }
+}
+
+#[test]
+fn check_dump_shader_writes_the_kernel_for_the_sweeps_arm() {
+    let out = temp_dir("dump-shader").join("kernel.wgsl");
+    let status = ffsweep()
+        .args([
+            "check",
+            root()
+                .join("sweeps/approach_vs_mass.toml")
+                .to_str()
+                .unwrap(),
+            "--dump-shader",
+            out.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        status.status.success(),
+        "{}",
+        String::from_utf8_lossy(&status.stderr)
+    );
+    let source = std::fs::read_to_string(&out).unwrap();
+    assert!(source.contains("const N_REVOLUTE: u32 = 7u;"));
+    let module = naga::front::wgsl::parse_str(&source).expect("the dumped kernel parses");
+    naga::valid::Validator::new(
+        naga::valid::ValidationFlags::all(),
+        naga::valid::Capabilities::empty(),
+    )
+    .validate(&module)
+    .expect("the dumped kernel validates");
+}

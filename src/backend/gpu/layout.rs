@@ -59,7 +59,8 @@ fn mat3_lo(m: &Matrix3<f64>) -> Mat3A {
     mat3(&m.map(|x| x - (x as f32) as f64))
 }
 
-/// WGSL twin: `Params` (uniform).
+/// WGSL twin: `Params` (uniform). Four named u32 fields, not a glam `UVec4`, which has the
+/// layout but not the names.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct GpuParams {
