@@ -7,11 +7,15 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod backend;
+pub mod bench;
 pub mod cli;
 pub mod control;
 pub mod dynamics;
 pub mod error;
+pub mod inputs;
 pub mod model;
 pub mod output;
+pub mod real;
+pub mod run;
 pub mod sim;
 pub mod sweep;

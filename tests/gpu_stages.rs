@@ -174,7 +174,7 @@ fn scaled_magnitudes(a: &nalgebra::DMatrix<f64>, x: &[f64]) -> Vec<f64> {
 /// The system (M + dt C) of the implicit solve at the case, with the held command's gains
 /// (the locked slider's row left out where it is locked).
 fn system(case: &Case, d: &ffsweep::dynamics::Data, damping: &[f64]) -> nalgebra::DMatrix<f64> {
-    let model = &case.sim.model;
+    let model = &case.sim.robot;
     let locked = case.kind == ControllerKind::ModelBased;
     let n = if locked {
         6 + model.n_revolute
@@ -183,7 +183,7 @@ fn system(case: &Case, d: &ffsweep::dynamics::Data, damping: &[f64]) -> nalgebra
     };
     let mut m = nalgebra::DMatrix::from_fn(n, n, |r, c| d.mass_matrix[r][c]);
     for j in 0..n - 6 {
-        m[(6 + j, 6 + j)] += case.sim.dt * damping[j];
+        m[(6 + j, 6 + j)] += case.sim.dt() * damping[j];
     }
     m
 }
@@ -214,10 +214,10 @@ fn kinematics_stage(revolute: usize, seed: u64) {
         let twist_scale: f64 = (0..nb - 1)
             .map(|j| {
                 (d.motion_subspace[j].lin.norm() + d.motion_subspace[j].ang.norm())
-                    * case.sim.state.velocity[6 + j].abs()
+                    * case.sim.state.robot.velocity[6 + j].abs()
             })
             .sum::<f64>()
-            + case.sim.state.velocity[..6]
+            + case.sim.state.robot.velocity[..6]
                 .iter()
                 .map(|v| v.abs())
                 .sum::<f64>()
@@ -355,7 +355,7 @@ fn crba_stage(revolute: usize, seed: u64) {
     let nbf = (revolute + 2) as f64;
     for (k, (case, words)) in cases.iter().zip(&out).enumerate() {
         let d = stages::data(case);
-        let nv = case.sim.model.nv();
+        let nv = case.sim.robot.nv();
         let mut o = Out { words, at: 0 };
         let scale = max_abs((0..nv).flat_map(|r| d.mass_matrix[r][..nv].to_vec()));
         // The kinematics' inertias (6 nb + 16), the composite sum over the bodies (nb), an
@@ -404,7 +404,7 @@ fn stage_rnea_matches_the_cpu() {
     let nbf = 9.0;
     for (k, (case, words)) in cases.iter().zip(&out).enumerate() {
         let d = stages::data(case);
-        let nv = case.sim.model.nv();
+        let nv = case.sim.robot.nv();
         let l = length(&d, 9);
         let mut o = Out { words, at: 0 };
         // The bias sums body forces that cancel: its scale is theirs. The recursion adds two
@@ -508,7 +508,7 @@ fn stage_contact_matches_the_cpu() {
                 "",
                 *x,
                 *y,
-                tol_gap + gamma(20.0) * case.sim.model.ee_radius + df(length(&d, 9)),
+                tol_gap + gamma(20.0) * case.sim.robot.ee_radius + df(length(&d, 9)),
             );
         }
     }
@@ -522,14 +522,15 @@ fn stage_contact_matches_the_cpu() {
 /// (1 + alpha delta_dot): 1.5 times the gap's relative error plus the approach rate's; friction:
 /// mu F_n times the slip direction's error.
 fn contact_tolerances(case: &Case, d: &ffsweep::dynamics::Data) -> (f64, f64) {
-    let nb = case.sim.model.n_joints() + 1;
+    let nb = case.sim.robot.n_joints() + 1;
     let nbf = nb as f64;
     let l = length(d, nb);
     let c = stages::contact(case);
     let ee = stages::ee_point(case, d);
-    let Some((_, target)) = case.sim.target.as_ref() else {
+    if case.sim.model.target.enabled <= 0.5 {
         return (f64::MIN_POSITIVE, f64::MIN_POSITIVE);
-    };
+    }
+    let target = &case.sim.state.target;
     let moved = (ee - case.ee0).norm()
         + (target.position - nalgebra::Vector3::from(case.packed.target0)).norm();
     let d0 = stages::initial_separation(case);
@@ -538,13 +539,13 @@ fn contact_tolerances(case: &Case, d: &ffsweep::dynamics::Data) -> (f64, f64) {
         return (tol_gap, f64::MIN_POSITIVE);
     }
     let fnorm = c.force_on_target.norm();
-    let mu = case.sim.contact_law.friction;
+    let mu = case.sim.model.contact.friction;
     let tw = d.twist[nb - 1];
     let v_scale = tw.lin.norm()
         + tw.ang.norm() * (1.0 + l)
         + target.velocity.norm()
         + target.angular_velocity.norm();
-    let slip_tol = gamma(6.0 * nbf + 30.0) * v_scale / case.sim.contact_law.friction_velocity;
+    let slip_tol = gamma(6.0 * nbf + 30.0) * v_scale / case.sim.model.contact.friction_velocity;
     let tol_f = fnorm * (1.5 * tol_gap / c.penetration + gamma(30.0))
         + mu * c.normal_force * slip_tol.min(2.0);
     (tol_gap, tol_f.max(f64::MIN_POSITIVE))
@@ -560,7 +561,7 @@ fn stage_jacobian_matches_the_cpu() {
     for (k, (case, words)) in cases.iter().zip(&out).enumerate() {
         let d = stages::data(case);
         let l = length(&d, 9);
-        let model = &case.sim.model;
+        let model = &case.sim.robot;
         let nr = model.n_revolute;
         let kappa = stages::base_block_condition(&d);
         let ee = stages::ee_point(case, &d);
@@ -591,7 +592,7 @@ fn stage_jacobian_matches_the_cpu() {
                 report.check("GJM", k, &format!("({r}, {c})"), o.f(), j.gjm[r][c], tol_j);
             }
         }
-        let v = &case.sim.state.velocity;
+        let v = &case.sim.state.robot.velocity;
         let v_scale: f64 = v[..6].iter().map(|x| x.abs()).sum::<f64>() * (1.0 + l)
             + v[6..6 + nr].iter().map(|x| x.abs()).sum::<f64>() * l;
         for (c, y) in xd.iter().enumerate() {
@@ -609,7 +610,7 @@ fn stage_jacobian_matches_the_cpu() {
             ControllerKind::Prismatic => point,
             _ => {
                 let s = model.slider();
-                ee - d.joint_axis[s] * case.sim.state.joint_positions[s]
+                ee - d.joint_axis[s] * case.sim.state.robot.joint_positions[s]
             }
         };
         let (_, jw, _) = stages::jacobians(case, &d, &w);
@@ -654,7 +655,7 @@ fn stage_controllers_match_the_cpu() {
     for (k, (case, words)) in cases.iter().zip(&out).enumerate() {
         let d = stages::data(case);
         let l = length(&d, 9);
-        let model = &case.sim.model;
+        let model = &case.sim.robot;
         let nj = model.n_joints();
         let (cmd, cond) = stages::command(case);
         let mut o = Out { words, at: 0 };
@@ -665,7 +666,7 @@ fn stage_controllers_match_the_cpu() {
         // damped pseudo-inverse (its condition, at most that of the GJM squared), whose errors
         // add; the scale is the command's magnitude and that of the velocity feedback it holds.
         let kappa = stages::base_block_condition(&d) + cond * cond;
-        let v = &case.sim.state.velocity;
+        let v = &case.sim.state.robot.velocity;
         let gains = match case.kind {
             ControllerKind::Prismatic => case.scenario.tracking.joint_gain,
             ControllerKind::ModelBased => case.scenario.model_based.nullspace_damping,
@@ -718,7 +719,7 @@ fn stage_implicit_solve_matches_the_cpu() {
     let nbf = 9.0;
     for (k, (case, words)) in cases.iter().zip(&out).enumerate() {
         let d = stages::data(case);
-        let model = &case.sim.model;
+        let model = &case.sim.robot;
         let nj = model.n_joints();
         let g = &case.packed.state;
         let explicit: Vec<f64> = g.cmd_explicit[..nj].iter().map(|x| *x as f64).collect();
@@ -754,14 +755,17 @@ fn step_stage(revolute: usize, seed: u64) {
     for (k, (case, words)) in cases.iter_mut().zip(&out).enumerate() {
         let d = stages::data(case);
         let l = length(&d, revolute + 2);
-        let model = case.sim.model.clone();
+        let model = case.sim.robot.clone();
         let (nv, nj) = (model.nv(), model.n_joints());
-        let dt = case.sim.dt;
-        let before_v = case.sim.state.velocity;
-        let before_q = case.sim.state.joint_positions;
+        let dt = case.sim.dt();
+        let before_v = case.sim.state.robot.velocity;
+        let before_q = case.sim.state.robot.joint_positions;
         let q0 = case.packed.q0;
-        let before_base = case.sim.state.base_position;
-        let before_target = case.sim.target.map(|(_, t)| (t.position, t.velocity));
+        let before_base = case.sim.state.robot.base_position;
+        let before_target = (case.sim.model.target.enabled > 0.5).then_some((
+            case.sim.state.target.position,
+            case.sim.state.target.velocity,
+        ));
         let (_, tol_f) = contact_tolerances(case, &d);
         // The command where control is due (the controller stage's tolerance), and the solve
         // with it (the solve stage's, in the scaled system's norm).
@@ -833,7 +837,7 @@ fn step_stage(revolute: usize, seed: u64) {
         }
         if let Some((p0, v0)) = before_target {
             // The target: its velocity changes by F dt / m with the contact force's error.
-            let (body, _) = case.sim.target.unwrap();
+            let body = case.sim.model.target;
             let tol_v = tol_f * dt / body.mass;
             let t0 = case.packed.target0;
             for c in 0..3 {

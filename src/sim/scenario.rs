@@ -2,8 +2,9 @@
 //! default of SPEC.md, so an empty file is the paper's case; unknown keys are errors. Angles are
 //! in degrees here (the engine converts), everything else SI.
 
-use crate::error::{line_column, locate_key, InputError, InputErrors};
+use crate::error::{locate_key, InputError, InputErrors};
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 /// Largest number of integration steps of one run.
@@ -92,6 +93,15 @@ pub struct RobotSection {
     pub base_angular_rate_deg_s: [f64; 3],
     /// Replace the base twist by the one that makes the robot's total momentum zero.
     pub zero_momentum: bool,
+    /// The base's mass properties where they differ from the URDF's.
+    pub base: BaseSection,
+    /// Where the arm is mounted on the base.
+    pub mount: MountSection,
+    /// The whole arm.
+    pub arm: ArmSection,
+    /// Changes to single links, keyed by the link's number: "1" is the body that revolute
+    /// joint 1 moves, up to the last revolute link (the slider body is `slider.mass`).
+    pub links: BTreeMap<String, LinkSection>,
 }
 
 impl Default for RobotSection {
@@ -103,6 +113,84 @@ impl Default for RobotSection {
             base_velocity: [0.0; 3],
             base_angular_rate_deg_s: [0.0; 3],
             zero_momentum: false,
+            base: BaseSection::default(),
+            mount: MountSection::default(),
+            arm: ArmSection::default(),
+            links: BTreeMap::new(),
+        }
+    }
+}
+
+/// The base (satellite) mass properties; each absent value is the URDF's.
+#[derive(Clone, Debug, Default, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct BaseSection {
+    /// Mass [kg].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mass: Option<f64>,
+    /// Principal moments of inertia about the base's centre of mass, along the base axes
+    /// [kg m^2] (any subset; the others are the URDF's, whose base inertia must then be
+    /// diagonal).
+    pub inertia: PrincipalInertia,
+    /// A rotation of the principal axes away from the base axes (rotation vector) [deg]: with
+    /// dispersed principal moments, a dispersion that stays physical by construction.
+    pub inertia_tilt_deg: [f64; 3],
+}
+
+/// Three principal moments of inertia, each optional [kg m^2].
+#[derive(Clone, Debug, Default, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct PrincipalInertia {
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub x: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub y: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub z: Option<f64>,
+}
+
+/// The arm's mount on the base.
+#[derive(Clone, Debug, Default, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct MountSection {
+    /// Offset of the mount point (joint 1's origin) from the URDF's, in the base frame [m].
+    pub offset: [f64; 3],
+}
+
+/// The whole arm.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct ArmSection {
+    /// Factor on the mass and the inertia of every revolute link (the same shapes, denser or
+    /// lighter), applied after the single links' changes.
+    pub mass_scale: f64,
+}
+
+impl Default for ArmSection {
+    fn default() -> Self {
+        ArmSection { mass_scale: 1.0 }
+    }
+}
+
+/// One link's mass properties.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct LinkSection {
+    /// Mass [kg]; absent: the URDF's.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mass: Option<f64>,
+    /// Factor on the inertia about the centre of mass.
+    pub inertia_scale: f64,
+    /// Offset of the centre of mass from the URDF's, in the link frame [m].
+    pub com_offset: [f64; 3],
+}
+
+impl Default for LinkSection {
+    fn default() -> Self {
+        LinkSection {
+            mass: None,
+            inertia_scale: 1.0,
+            com_offset: [0.0; 3],
         }
     }
 }
@@ -336,13 +424,17 @@ impl Scenario {
     }
 
     /// Parse a scenario from TOML text; `file` names it in errors.
+    /// Every problem of the file is reported at once: unknown keys, wrong types and
+    /// unphysical values together.
     pub fn from_toml(text: &str, file: &str) -> Result<Scenario, InputErrors> {
-        let scenario: Scenario = toml::from_str(text).map_err(|e| toml_error(&e, text, file))?;
-        let errors = scenario.validate(text, file);
-        if errors.is_empty() {
-            Ok(scenario)
-        } else {
-            Err(InputErrors(errors))
+        let parsed = crate::error::parse_toml::<Scenario>(text, file, None)?;
+        let mut errors = parsed.errors;
+        if let Some(scenario) = &parsed.value {
+            errors.extend(scenario.validate(text, file));
+        }
+        match parsed.value {
+            Some(scenario) if errors.is_empty() => Ok(scenario),
+            _ => Err(InputErrors(errors)),
         }
     }
 
@@ -403,6 +495,34 @@ impl Scenario {
             "robot.joint_angles_deg",
             "expected finite angles in degrees".into(),
         );
+        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        for (key, values) in [
+            ("robot.joint_rates_deg_s", &s.robot.joint_rates_deg_s[..]),
+            ("robot.base_velocity", &s.robot.base_velocity[..]),
+            (
+                "robot.base_angular_rate_deg_s",
+                &s.robot.base_angular_rate_deg_s[..],
+            ),
+            ("target.velocity", &s.target.velocity[..]),
+            (
+                "target.angular_velocity_deg_s",
+                &s.target.angular_velocity_deg_s[..],
+            ),
+            ("target.lateral_offset", &s.target.lateral_offset[..]),
+        ] {
+            check(
+                finite(values),
+                key,
+                "expected finite numbers (no nan or inf)".into(),
+            );
+        }
+        for (i, c) in s.run.controllers.iter().enumerate() {
+            check(
+                !s.run.controllers[..i].contains(c),
+                "run.controllers",
+                format!("controller `{}` is listed twice", c.name()),
+            );
+        }
         check(
             s.robot.joint_rates_deg_s.is_empty()
                 || s.robot.joint_rates_deg_s.len() == s.robot.joint_angles_deg.len(),
@@ -413,6 +533,82 @@ impl Scenario {
                 s.robot.joint_rates_deg_s.len()
             ),
         );
+        let r = &s.robot;
+        if let Some(m) = r.base.mass {
+            check(
+                positive(m),
+                "robot.base.mass",
+                format!("expected a positive mass in kg, got {m}"),
+            );
+        }
+        let moments = [
+            ("x", r.base.inertia.x),
+            ("y", r.base.inertia.y),
+            ("z", r.base.inertia.z),
+        ];
+        for (axis, value) in moments {
+            if let Some(i) = value {
+                check(
+                    positive(i),
+                    &format!("robot.base.inertia.{axis}"),
+                    format!("expected a positive moment of inertia in kg m^2, got {i}"),
+                );
+            }
+        }
+        if let (Some(x), Some(y), Some(z)) = (r.base.inertia.x, r.base.inertia.y, r.base.inertia.z)
+        {
+            check(
+                crate::model::principal_moments_physical([x, y, z]),
+                "robot.base.inertia",
+                format!(
+                    "the principal moments {x}, {y}, {z} break the triangle inequality (each must be at most the sum of the other two)"
+                ),
+            );
+        }
+        check(
+            r.base.inertia_tilt_deg.iter().all(|x| x.is_finite()),
+            "robot.base.inertia_tilt_deg",
+            "expected a finite rotation vector in degrees".into(),
+        );
+        check(
+            r.mount.offset.iter().all(|x| x.is_finite()),
+            "robot.mount.offset",
+            "expected a finite offset in m".into(),
+        );
+        check(
+            positive(r.arm.mass_scale),
+            "robot.arm.mass_scale",
+            format!("expected a positive factor, got {}", r.arm.mass_scale),
+        );
+        for (key, link) in &r.links {
+            let at = |field: &str| format!("robot.links.{key}.{field}");
+            let number = key.parse::<usize>().ok();
+            check(
+                number.is_some_and(|k| (1..=crate::model::MAX_REVOLUTE).contains(&k)),
+                &format!("robot.links.{key}"),
+                format!(
+                    "expected a link number from 1 to {}, got `{key}`",
+                    crate::model::MAX_REVOLUTE
+                ),
+            );
+            if let Some(m) = link.mass {
+                check(
+                    positive(m),
+                    &at("mass"),
+                    format!("expected a positive mass in kg, got {m}"),
+                );
+            }
+            check(
+                positive(link.inertia_scale),
+                &at("inertia_scale"),
+                format!("expected a positive factor, got {}", link.inertia_scale),
+            );
+            check(
+                link.com_offset.iter().all(|x| x.is_finite()),
+                &at("com_offset"),
+                "expected a finite offset in m".into(),
+            );
+        }
         check(
             positive(s.target.mass),
             "target.mass",
@@ -564,6 +760,36 @@ impl Scenario {
                 format!("expected a period >= integrator.dt, got {p}"),
             );
         }
+        // The number of steps: at least one, at most MAX_STEPS (blaming the time step where
+        // the duration itself is reasonable at the default step, else the duration's part).
+        if positive(s.integrator.dt) && positive(s.approach.speed) {
+            let steps = s.duration() / s.integrator.dt;
+            let key = if s.duration() / IntegratorSection::default().dt <= MAX_STEPS as f64 {
+                "integrator.dt"
+            } else if s.approach.hold_time >= s.approach_duration() {
+                "approach.hold_time"
+            } else {
+                "approach.speed"
+            };
+            check(
+                steps <= MAX_STEPS as f64,
+                key,
+                format!(
+                    "the run would take {steps:.3e} steps ({:.3e} s at integrator.dt = {:e} s); expected at most {MAX_STEPS:.0e} steps",
+                    s.duration(),
+                    s.integrator.dt
+                ),
+            );
+            check(
+                steps >= 0.5,
+                "approach.hold_time",
+                format!(
+                    "the run would take 0 steps ({:.3e} s at integrator.dt = {:e} s); expected at least 1",
+                    s.duration(),
+                    s.integrator.dt
+                ),
+            );
+        }
         check(
             positive(s.limits.max_joint_rate),
             "limits.max_joint_rate",
@@ -578,43 +804,7 @@ impl Scenario {
     }
 }
 
-/// A TOML syntax or type error as an [`InputErrors`] with line, column and the key.
-pub fn toml_error(e: &toml::de::Error, text: &str, file: &str) -> InputErrors {
-    let (line, column) = e.span().map(|s| line_column(text, s.start)).unzip();
-    let key = e.span().and_then(|s| key_at(text, s.start));
-    InputErrors(vec![InputError {
-        file: file.to_string(),
-        line,
-        column,
-        key,
-        message: e.message().trim().to_string(),
-    }])
-}
-
-/// The dotted key written on the line that holds byte `offset` (table header prefix included).
-fn key_at(text: &str, offset: usize) -> Option<String> {
-    let (line, _) = line_column(text, offset);
-    let mut table = String::new();
-    for (i, raw) in text.lines().enumerate() {
-        let l = raw.trim();
-        if l.starts_with('[') && !l.starts_with("[[") {
-            table = l.trim_matches(|c| c == '[' || c == ']').trim().to_string();
-            if i + 1 == line {
-                return Some(table);
-            }
-        } else if i + 1 == line {
-            let k = l
-                .split_once('=')
-                .map(|(k, _)| k.trim().trim_matches('"').to_string())?;
-            return Some(if table.is_empty() {
-                k
-            } else {
-                format!("{table}.{k}")
-            });
-        }
-    }
-    None
-}
+pub use crate::error::toml_error;
 
 #[cfg(test)]
 mod tests {

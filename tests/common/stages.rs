@@ -8,14 +8,17 @@
 use ffsweep::backend::gpu::layout::{
     self, Packed, C_BASE_POS, C_BASE_QUAT, C_TARGET_ANG, C_TARGET_POS, C_TARGET_VEL,
 };
-use ffsweep::control::{ArmJacobians, Command, ControlInput, Controller, Sensors};
-use ffsweep::dynamics::spatial::Force;
+use ffsweep::control::{
+    self, ArmJacobians, Command, ControlInput, ControllerMemory, DampedPseudoInverse, Sensors,
+};
+use ffsweep::dynamics::reduction::{reduce_base, BaseReduction};
+use ffsweep::dynamics::spatial::{Force, Quat};
 use ffsweep::dynamics::{crba::crba, forward, kinematics, linalg, rnea, Data};
 use ffsweep::model::{RobotModel, MAX_DOF};
 use ffsweep::sim::contact::Contact;
 use ffsweep::sim::scenario::{ControllerKind, Scenario};
 use ffsweep::sim::Simulation;
-use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3, Vector6};
+use nalgebra::{Matrix3, UnitQuaternion, Vector3, Vector6};
 use std::sync::Arc;
 
 /// A small deterministic generator (xorshift64*).
@@ -80,9 +83,9 @@ pub fn random_case(
     let mut packed = layout::pack(&sim0, None).expect("the instance packs");
     let mut sim = Simulation::new(model, &s, kind).unwrap();
     let ee0 = {
-        let mut d = Data::new(model);
-        kinematics::forward_kinematics(model, &mut d, &sim.state);
-        kinematics::ee_point(model, &d)
+        let mut d = Data::new();
+        kinematics::forward_kinematics(&sim.model.mech, &mut d, &sim.state.robot);
+        kinematics::ee_point(&sim.model.mech, &d)
     };
     let locked = kind == ControllerKind::ModelBased;
     let g = &mut packed.state;
@@ -97,13 +100,13 @@ pub fn random_case(
         };
         g.q_hi[j] = dq;
         g.q_lo[j] = 0.0;
-        sim.state.joint_positions[j] += dq as f64;
+        sim.state.robot.joint_positions[j] += dq as f64;
     }
     // The base: displaced, turned by up to 0.02 rad (a unit quaternion in f32 as (w - 1, x, y, z)).
     for k in 0..3 {
         let x = rng.f32_range(-0.01, 0.01);
         g.cont_hi[C_BASE_POS + k] = x;
-        sim.state.base_position[k] = x as f64;
+        sim.state.robot.base_position[k] = x as f64;
     }
     let v: [f32; 3] = [
         rng.f32_range(-0.01, 0.01),
@@ -116,12 +119,13 @@ pub fn random_case(
     for k in 0..3 {
         g.cont_hi[C_BASE_QUAT + 1 + k] = v[k];
     }
-    sim.state.base_orientation = UnitQuaternion::from_quaternion(Quaternion::new(
-        1.0 + wm1 as f64,
-        v[0] as f64,
-        v[1] as f64,
-        v[2] as f64,
-    ));
+    sim.state.robot.base_orientation = Quat {
+        w: 1.0 + wm1 as f64,
+        x: v[0] as f64,
+        y: v[1] as f64,
+        z: v[2] as f64,
+    }
+    .normalized();
     // Rates: base [m/s, rad/s] in B, joints [rad/s, m/s].
     for k in 0..6 + nj {
         let x = if k < 3 {
@@ -137,13 +141,15 @@ pub fn random_case(
         };
         g.vel_hi[k] = x;
         g.vel_lo[k] = 0.0;
-        sim.state.velocity[k] = x as f64;
+        sim.state.robot.velocity[k] = x as f64;
     }
     // The target near the EE at this state, along the initial separation.
-    let mut data = Data::new(model);
-    kinematics::forward_kinematics(model, &mut data, &sim.state);
-    let ee = kinematics::ee_point(model, &data);
-    if let Some((body, target)) = &mut sim.target {
+    let mut data = Data::new();
+    kinematics::forward_kinematics(&sim.model.mech, &mut data, &sim.state.robot);
+    let ee = kinematics::ee_point(&sim.model.mech, &data);
+    if sim.model.target.enabled > 0.5 {
+        let body = &sim.model.target;
+        let target = &mut sim.state.target;
         let n = (target.position - ee0).normalize();
         let delta = if near_contact {
             rng.range(-1e-3, 2e-3)
@@ -164,19 +170,15 @@ pub fn random_case(
         }
     }
     // A step of the approach where control and the condition check are due on both paths.
-    let every = sim.condition_every.max(1);
-    let step = (rng.range(0.0, sim.total_steps as f64 * 0.9) as u64 / every) * every;
+    let every = sim.clock.condition_every.max(1);
+    let step = (rng.range(0.0, sim.clock.total_steps as f64 * 0.9) as u64 / every) * every;
     g.step = step as u32;
-    sim.step_index = step;
+    sim.clock.step_index = step;
     // A held command (the solve's input where control is not due).
     for j in 0..nj {
         g.cmd_explicit[j] = rng.f32_range(-0.5, 0.5);
         g.cmd_damping[j] = rng.f32_range(0.0, 200.0);
     }
-    // The simulation's own scratch at the new state (its contact reads it).
-    let model = sim.model.clone();
-    kinematics::forward_kinematics(&model, &mut sim.data, &sim.state);
-    kinematics::velocities(&model, &mut sim.data, &sim.state);
     Case {
         sim,
         packed,
@@ -188,29 +190,38 @@ pub fn random_case(
 
 /// The f64 scratch at the case's state after kinematics, velocities, mass matrix and bias.
 pub fn data(case: &Case) -> Data {
-    let model = &case.sim.model;
-    let mut d = Data::new(model);
-    kinematics::forward_kinematics(model, &mut d, &case.sim.state);
-    kinematics::velocities(model, &mut d, &case.sim.state);
-    crba(model, &mut d);
-    rnea::bias_forces(model, &mut d, &case.sim.state.velocity);
+    let mech = &case.sim.model.mech;
+    let state = &case.sim.state.robot;
+    let mut d = Data::new();
+    kinematics::forward_kinematics(mech, &mut d, state);
+    kinematics::velocities(mech, &mut d, state);
+    crba(mech, &mut d);
+    rnea::bias_forces(mech, &mut d, &state.velocity);
     d
 }
 
+/// The reduction of the mass matrix in `d` by its base block (the CPU's base coupling).
+pub fn reduction(case: &Case, d: &Data) -> BaseReduction {
+    let mut red = BaseReduction::default();
+    reduce_base(&case.sim.model.mech, d, &mut red);
+    red
+}
+
 pub fn ee_point(case: &Case, d: &Data) -> Vector3<f64> {
-    kinematics::ee_point(&case.sim.model, d)
+    kinematics::ee_point(&case.sim.model.mech, d)
 }
 
 /// The generalized force of wrench `w` (in I about the origin) on the EE body.
 pub fn ee_wrench_forces(case: &Case, d: &Data, w: &Force) -> Vec<f64> {
     let mut tau = [0.0; MAX_DOF];
-    rnea::add_wrench(d, case.sim.model.n_joints(), w, &mut tau);
-    tau[..case.sim.model.nv()].to_vec()
+    let mech = &case.sim.model.mech;
+    rnea::add_wrench(d, mech.n_joints, w, &mut tau);
+    tau[..mech.nv()].to_vec()
 }
 
 /// Largest |body force| of the bias recursion (the scale of the sums that make the bias).
 pub fn bias_scale(case: &Case, d: &Data) -> f64 {
-    (0..=case.sim.model.n_joints())
+    (0..=case.sim.model.mech.n_joints)
         .map(|b| d.force[b].lin.norm().max(d.force[b].ang.norm()))
         .fold(0.0, f64::max)
 }
@@ -218,15 +229,17 @@ pub fn bias_scale(case: &Case, d: &Data) -> f64 {
 /// Total momentum (linear, angular about the origin) of robot and target, and the largest body
 /// momenta (Simulation's observation).
 pub fn momentum(case: &Case, d: &Data) -> ([f64; 6], f64, f64) {
-    let model = &case.sim.model;
-    let mut total = forward::robot_momentum(model, d);
+    let mech = &case.sim.model.mech;
+    let mut total = forward::robot_momentum(mech, d);
     let (mut lin, mut ang) = (0.0f64, 0.0f64);
-    for b in 0..=model.n_joints() {
+    for b in 0..=mech.n_joints {
         let h = d.inertia[b].mul_motion(&d.twist[b]);
         lin = lin.max(h.lin.norm());
         ang = ang.max(h.ang.norm());
     }
-    if let Some((body, t)) = &case.sim.target {
+    if case.sim.model.target.enabled > 0.5 {
+        let body = &case.sim.model.target;
+        let t = &case.sim.state.target;
         let p = t.velocity * body.mass;
         let l = t.position.cross(&p) + t.angular_velocity * body.inertia;
         total = total.add(&Force { lin: p, ang: l });
@@ -254,17 +267,16 @@ pub fn contact(case: &Case) -> Contact {
 
 /// The separation of target and EE centres at t = 0, |D0| [m].
 pub fn initial_separation(case: &Case) -> f64 {
-    case.sim
-        .target
-        .as_ref()
-        .map_or(0.0, |(_, t)| (t.position - case.ee0).norm())
+    if case.sim.model.target.enabled > 0.5 {
+        (case.sim.state.target.position - case.ee0).norm()
+    } else {
+        0.0
+    }
 }
 
 /// Where the controller's GJM is taken: the EE point, or W for controller prismatic.
 pub fn control_point(case: &Case, d: &Data) -> Vector3<f64> {
-    case.sim
-        .controller
-        .control_point(&case.sim.model, d, &case.sim.state)
+    control::control_point(&case.sim.model.mech, d, &case.sim.state.robot)
 }
 
 /// The CPU's Jacobians at `point`: the base coupling X = Mbb^-1 Mb_q over every joint (the
@@ -275,15 +287,15 @@ pub fn jacobians(
     d: &Data,
     point: &Vector3<f64>,
 ) -> (Vec<[f64; 6]>, ArmJacobians, [f64; 6]) {
-    let model = &case.sim.model;
+    let model = &case.sim.model.mech;
     let mut j = ArmJacobians::new();
-    j.compute(model, d, point);
+    j.compute(model, d, &reduction(case, d), point);
     let mut mbb = [[0.0; 6]; 6];
     for r in 0..6 {
         mbb[r].copy_from_slice(&d.mass_matrix[r][..6]);
     }
     assert!(linalg::cholesky(&mut mbb, 6));
-    let x = (0..model.n_joints())
+    let x = (0..model.n_joints)
         .map(|c| {
             let mut col = [0.0; 6];
             for (r, v) in col.iter_mut().enumerate() {
@@ -293,7 +305,7 @@ pub fn jacobians(
             col
         })
         .collect();
-    let v = &case.sim.state.velocity;
+    let v = &case.sim.state.robot.velocity;
     let mut xd = [0.0; 6];
     for (r, out) in xd.iter_mut().enumerate() {
         *out = (0..6 + model.n_revolute)
@@ -313,28 +325,31 @@ pub fn base_block_condition(d: &Data) -> f64 {
 /// Jdot_D thetad at the EE point by a central difference of J_D along the motion (positions
 /// moved by +-h times the velocity, velocity fixed), in f64.
 pub fn gjm_rate(case: &Case, h: f64) -> [f64; 6] {
-    let model = &case.sim.model;
+    let model = &case.sim.model.mech;
     let nr = model.n_revolute;
     let gjm_at = |sign: f64| {
-        let mut st = case.sim.state;
+        let mut st = case.sim.state.robot;
         let v = st.velocity;
         let r = st.base_orientation.to_rotation_matrix();
         st.base_position += r * Vector3::new(v[0], v[1], v[2]) * (sign * h);
-        st.base_orientation *=
-            UnitQuaternion::from_scaled_axis(Vector3::new(v[3], v[4], v[5]) * (sign * h));
-        for j in 0..model.n_joints() {
+        st.base_orientation = st.base_orientation.mul(&Quat::from_scaled_axis(
+            &(Vector3::new(v[3], v[4], v[5]) * (sign * h)),
+        ));
+        for j in 0..model.n_joints {
             st.joint_positions[j] += sign * h * v[6 + j];
         }
-        let mut d = Data::new(model);
+        let mut d = Data::new();
         kinematics::forward_kinematics(model, &mut d, &st);
         crba(model, &mut d);
+        let mut red = BaseReduction::default();
+        reduce_base(model, &d, &mut red);
         let p = kinematics::ee_point(model, &d);
         let mut j = ArmJacobians::new();
-        j.compute(model, &d, &p);
+        j.compute(model, &d, &red, &p);
         j.gjm
     };
     let (plus, minus) = (gjm_at(1.0), gjm_at(-1.0));
-    let v = &case.sim.state.velocity;
+    let v = &case.sim.state.robot.velocity;
     let mut g = [0.0; 6];
     for (r, out) in g.iter_mut().enumerate() {
         *out = (0..nr)
@@ -348,11 +363,12 @@ pub fn gjm_rate(case: &Case, h: f64) -> [f64; 6] {
 /// as the CPU's backward difference has no previous J_D), and the GJM's condition number at
 /// the controller's point.
 pub fn command(case: &Case) -> (Command, f64) {
-    let model = &case.sim.model;
+    let model = &case.sim.model.mech;
     let d = data(case);
+    let red = reduction(case, &d);
     let point = control_point(case, &d);
     let mut j = ArmJacobians::new();
-    j.compute(model, &d, &point);
+    j.compute(model, &d, &red, &point);
     let c = case.sim.contact();
     let on_ee = -c.force_on_target;
     let moment = (c.point - ee_point(case, &d)).cross(&on_ee);
@@ -361,44 +377,55 @@ pub fn command(case: &Case) -> (Command, f64) {
         ee_wrench: Vector6::new(on_ee.x, on_ee.y, on_ee.z, moment.x, moment.y, moment.z),
         slider_axial_force: on_ee.dot(&d.joint_axis[model.slider()]),
     };
+    let params = &case.sim.model.control;
+    let pinv = DampedPseudoInverse::new(&j.gjm, model.n_revolute, params.dls_damping);
     let input = ControlInput {
         model,
         data: &d,
-        state: &case.sim.state,
+        state: &case.sim.state.robot,
         sensors,
         jacobians: &j,
+        reduction: &red,
+        pinv: &pinv,
     };
-    let mut controller = Controller::new(case.kind, &case.scenario, model, &case.sim.trajectory);
-    let cmd = controller.command(&input, &case.sim.trajectory);
+    // A fresh memory: no previous J_D, as at the first control update.
+    let mut memory = ControllerMemory::default();
+    let cmd = control::command(
+        params,
+        &case.sim.model.trajectory,
+        &input,
+        &mut memory,
+        true,
+    );
     (cmd, j.condition_number(model.n_revolute))
 }
 
 /// The implicit solve (M + dt C) a = f - b + u - C v with the case's held command, as the CPU's
 /// step forms and solves it; None where not positive definite.
 pub fn implicit_solve(case: &Case, explicit: &[f64], damping: &[f64]) -> Option<Vec<f64>> {
-    let model = &case.sim.model;
+    let model = &case.sim.model.mech;
     let d = data(case);
     let c = case.sim.contact();
     let mut tau = [0.0; MAX_DOF];
     if c.active {
         rnea::add_wrench(
             &d,
-            model.n_joints(),
+            model.n_joints,
             &Force::at_point(&-c.force_on_target, &c.point),
             &mut tau,
         );
     }
-    let locked = matches!(case.sim.controller, Controller::ModelBased(_));
+    let locked = case.kind == ControllerKind::ModelBased;
     let nr = model.n_revolute;
     let n = if locked { 6 + nr } else { model.nv() };
-    let v = &case.sim.state.velocity;
+    let v = &case.sim.state.robot.velocity;
     let mut system = d.mass_matrix;
     let mut a = [0.0; MAX_DOF];
     for i in 0..n {
         a[i] = tau[i] - d.bias[i];
     }
     for j in 0..n - 6 {
-        system[6 + j][6 + j] += case.sim.dt * damping[j];
+        system[6 + j][6 + j] += case.sim.dt() * damping[j];
         a[6 + j] += explicit[j] - damping[j] * v[6 + j];
     }
     if !linalg::cholesky(&mut system, n) {
@@ -423,24 +450,24 @@ pub struct AfterStep {
 
 pub fn step(case: &mut Case) -> AfterStep {
     let record = case.sim.step();
-    let model = case.sim.model.clone();
-    let st = &case.sim.state;
-    let (tp, tv) = case
-        .sim
-        .target
-        .as_ref()
-        .map_or((Vector3::zeros(), Vector3::zeros()), |(_, t)| {
-            (t.position, t.velocity)
-        });
+    let model = &case.sim.model.mech;
+    let st = &case.sim.state.robot;
+    let (tp, tv) = if case.sim.model.target.enabled > 0.5 {
+        let t = &case.sim.state.target;
+        (t.position, t.velocity)
+    } else {
+        (Vector3::zeros(), Vector3::zeros())
+    };
+    let clock = &case.sim.clock;
     AfterStep {
         velocity: st.velocity[..model.nv()].to_vec(),
-        joints: st.joint_positions[..model.n_joints()].to_vec(),
+        joints: st.joint_positions[..model.n_joints].to_vec(),
         base_position: st.base_position,
-        base_attitude: st.base_orientation,
+        base_attitude: st.base_orientation.to_unit_quaternion(),
         target_position: tp,
         target_velocity: tv,
-        applied: record.applied[..model.n_joints()].to_vec(),
-        stopped: case.sim.finished() && case.sim.step_index < case.sim.total_steps,
+        applied: record.applied[..model.n_joints].to_vec(),
+        stopped: case.sim.finished() && clock.step_index < clock.total_steps,
     }
 }
 

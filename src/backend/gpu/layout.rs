@@ -14,10 +14,10 @@
 //! This file and [`Simulation::new`] are where the GPU backend reads the CPU path's internals
 //! (the resolved instance, its model and initial state, the trace rows).
 
-use crate::control::Controller;
 use crate::dynamics::{kinematics, Data};
 use crate::model::{JointKind, RobotModel, MAX_DOF, MAX_JOINTS, MAX_REVOLUTE};
 use crate::sim::metrics::{RunMetrics, Status};
+use crate::sim::scenario::ControllerKind;
 use crate::sim::trace::{Trace, TraceRow};
 use crate::sim::Simulation;
 use bytemuck::{Pod, Zeroable};
@@ -328,9 +328,9 @@ fn diagonal_blocks(m: &Matrix6<f64>, name: &str) -> Result<[Mat3A; 2], PackError
 }
 
 /// Pack one resolved instance: its constants, its initial state and its own robot model
-/// (`sim.model`). With `trace_rate` [Hz] the kernel also records its trace.
+/// (`sim.robot`, which carries the scenario's mass properties and mount). With `trace_rate` [Hz] the kernel also records its trace.
 pub fn pack(sim: &Simulation, trace_rate: Option<f64>) -> Result<Packed, PackError> {
-    let model = &*sim.model;
+    let model = &*sim.robot;
     let nr = model.n_revolute;
     if crate::backend::gpu::shader::KernelShape::new(nr).is_err()
         || model.slider() + 1 != model.n_joints()
@@ -349,30 +349,29 @@ pub fn pack(sim: &Simulation, trace_rate: Option<f64>) -> Result<Packed, PackErr
             "the GPU kernel expects revolute joints then one prismatic stage".into(),
         ));
     }
-    let state = &sim.state;
+    let state = &sim.state.robot;
     let nj = model.n_joints();
     let slider = model.slider();
     if state.joint_positions[slider] != 0.0 {
         return Err(PackError("the slider must start at lambda = 0".into()));
     }
-    if (state.base_orientation.into_inner() - Quaternion::identity()).norm() > 0.0
-        || state.base_position != Vector3::zeros()
-    {
+    let q = &state.base_orientation;
+    if (q.w, q.x, q.y, q.z) != (1.0, 0.0, 0.0, 0.0) || state.base_position != Vector3::zeros() {
         return Err(PackError(
             "the base must start at the origin, aligned with I".into(),
         ));
     }
-    if sim.external_ee_force != Vector3::zeros() {
+    if sim.model.probe_force != Vector3::zeros() {
         return Err(PackError(
             "a probe force is not supported on the GPU".into(),
         ));
     }
     // Step indices go through f32 exactly up to 2^24 (the trajectory time).
-    if sim.total_steps >= 1 << 24 {
+    if sim.clock.total_steps >= 1 << 24 {
         return Err(PackError("too many steps for the GPU kernel".into()));
     }
-    let mut data = Data::new(model);
-    kinematics::forward_kinematics(model, &mut data, state);
+    let mut data = Data::new();
+    kinematics::forward_kinematics(&sim.model.mech, &mut data, state);
 
     let mut instance = GpuInstance::zeroed();
     for (j, joint) in model.joints.iter().enumerate() {
@@ -390,8 +389,9 @@ pub fn pack(sim: &Simulation, trace_rate: Option<f64>) -> Result<Packed, PackErr
         instance.turn0[j] = mat3(&turn);
         instance.turn0_lo[j] = mat3_lo(&turn);
     }
-    let ee0 = kinematics::ee_point(model, &data);
-    let trajectory = &sim.trajectory;
+    let ee0 = kinematics::ee_point(&sim.model.mech, &data);
+    let trajectory = &sim.model.trajectory;
+    let dt = sim.model.dt;
     instance.ee_rot0 = mat3(&data.rotation[nj]);
     instance.ee_rot0_lo = mat3_lo(&data.rotation[nj]);
     instance.ee0 = vec3(&ee0);
@@ -399,21 +399,21 @@ pub fn pack(sim: &Simulation, trace_rate: Option<f64>) -> Result<Packed, PackErr
     let dk = trajectory.direction * trajectory.distance;
     instance.traj_dk = vec3(&dk);
     instance.traj_dk_lo = vec3_lo(&dk);
-    let dt_over_t = sim.dt / trajectory.duration;
+    let dt_over_t = dt / trajectory.duration;
     instance.timing = Vec4::new(
-        sim.dt as f32,
+        dt as f32,
         trajectory.duration as f32,
         dt_over_t as f32,
         lo(dt_over_t),
     );
-    let law = &sim.contact_law;
+    let law = &sim.model.contact;
     instance.contact = Vec4::new(
         law.stiffness as f32,
         law.damping as f32,
         law.friction as f32,
         law.friction_velocity as f32,
     );
-    let stops = &sim.end_stops;
+    let stops = &sim.model.stops;
     instance.stops = Vec4::new(
         stops.lower as f32,
         stops.upper as f32,
@@ -421,7 +421,9 @@ pub fn pack(sim: &Simulation, trace_rate: Option<f64>) -> Result<Packed, PackErr
         stops.damping as f32,
     );
     let mut target0 = [0.0; 3];
-    if let Some((body, target)) = &sim.target {
+    let body = &sim.model.target;
+    let target = &sim.state.target;
+    if body.enabled > 0.5 {
         // The kernel takes the gap as the initial one (f64) minus the change of |D| since t = 0,
         // computed from the f32 rounding of D0 and the displacements: the rounding of D0 (about
         // 3e-8 m) enters only through the direction, at |Delta| / |D0| of it.
@@ -438,37 +440,39 @@ pub fn pack(sim: &Simulation, trace_rate: Option<f64>) -> Result<Packed, PackErr
         instance.target_enabled = 1;
         target0 = target.position.into();
     }
-    match &sim.controller {
-        Controller::ModelBased(c) => {
+    let c = &sim.model.control;
+    instance.control.y = c.dls_damping as f32;
+    match sim.kind {
+        ControllerKind::ModelBased => {
             instance.controller = CONTROLLER_MODEL_BASED;
             instance.mb_inv_mass = diagonal_blocks(&c.inverse_mass, "model_based Md^-1")?;
             instance.mb_damping = diagonal_blocks(&c.damping, "model_based D")?;
             instance.mb_stiffness = diagonal_blocks(&c.stiffness, "model_based E")?;
             instance.control.x = c.nullspace_damping as f32;
-            instance.control.y = c.dls_damping as f32;
         }
-        Controller::Prismatic(c) => {
+        ControllerKind::Prismatic => {
             instance.controller = CONTROLLER_PRISMATIC;
-            instance.control.y = c.dls_damping as f32;
             instance.prismatic = Vec4::new(
                 c.joint_gain as f32,
                 c.pose_gain as f32,
-                c.stiffness as f32,
-                c.damping as f32,
+                c.slider_stiffness as f32,
+                c.slider_damping as f32,
             );
-            instance.feedforward = c.velocity_feedforward as u32;
-            if let Some(ratio) = c.sensor_ratio {
+            instance.feedforward = (c.velocity_feedforward > 0.5) as u32;
+            if c.has_force_sensor > 0.5 {
                 instance.has_sensor = 1;
-                instance.sensor_ratio = ratio as f32;
+                instance.sensor_ratio = c.sensor_ratio as f32;
             }
         }
-        Controller::Passive => instance.controller = CONTROLLER_PASSIVE,
+        ControllerKind::Passive => instance.controller = CONTROLLER_PASSIVE,
     }
-    instance.control.z = sim.max_joint_rate as f32;
-    instance.control.w = sim.max_condition_number as f32;
-    instance.total_steps = sim.total_steps as u32;
-    instance.control_every = sim.control_every.max(1) as u32;
-    instance.condition_every = sim.condition_every.max(1) as u32;
+    let limits = &sim.model.limits;
+    instance.control.z = limits.max_joint_rate as f32;
+    instance.control.w = limits.max_condition_number as f32;
+    let clock = &sim.clock;
+    instance.total_steps = clock.total_steps as u32;
+    instance.control_every = clock.control_every.max(1) as u32;
+    instance.condition_every = clock.condition_every.max(1) as u32;
 
     let mut gpu_state = GpuState::zeroed();
     for k in 0..model.nv() {
@@ -476,7 +480,7 @@ pub fn pack(sim: &Simulation, trace_rate: Option<f64>) -> Result<Packed, PackErr
     }
     // Joint displacements from the initial angles start at zero (q_hi = q_lo = 0); the base sits
     // at the origin with identity attitude (cont = 0, the quaternion stored as w - 1).
-    if let Some((_, target)) = &sim.target {
+    if body.enabled > 0.5 {
         for k in 0..3 {
             gpu_state.cont_hi[C_TARGET_VEL + k] = target.velocity[k] as f32;
             gpu_state.cont_hi[C_TARGET_ANG + k] = target.angular_velocity[k] as f32;
@@ -485,7 +489,7 @@ pub fn pack(sim: &Simulation, trace_rate: Option<f64>) -> Result<Packed, PackErr
     let mut metrics = GpuMetrics::zeroed();
     metrics.first_contact_step = NO_STEP;
     let trace = trace_rate.map(|rate| {
-        let mut t = Trace::new(rate, sim.dt, nr);
+        let mut t = Trace::new(rate, dt, nr);
         t.record_initial(sim);
         instance.trace_every = t.every.min(u32::MAX as u64) as u32;
         t
@@ -496,12 +500,12 @@ pub fn pack(sim: &Simulation, trace_rate: Option<f64>) -> Result<Packed, PackErr
         instance,
         state: gpu_state,
         metrics,
-        model: sim.model.clone(),
+        model: sim.robot.clone(),
         n_revolute: nr,
-        dt: sim.dt,
-        total_steps: sim.total_steps,
-        max_condition_number: sim.max_condition_number,
-        max_joint_rate: sim.max_joint_rate,
+        dt,
+        total_steps: clock.total_steps,
+        max_condition_number: limits.max_condition_number,
+        max_joint_rate: limits.max_joint_rate,
         q0,
         target0,
         trace,

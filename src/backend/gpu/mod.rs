@@ -370,7 +370,7 @@ impl GpuBackend {
         Ok(rows)
     }
 
-    /// Run resolved instances, each with its own robot model (`sim.model`), on the device, with
+    /// Run resolved instances, each with its own robot model (`sim.robot`), on the device, with
     /// no CPU fallback. Instances the kernel cannot take (see [`layout::pack`]) run on the CPU.
     pub fn run_simulations(&self, sims: Vec<Simulation>) -> Result<Vec<RunMetrics>, GpuError> {
         let mut rows = Vec::with_capacity(sims.len());
@@ -399,7 +399,7 @@ impl GpuBackend {
                     .lock()
                     .unwrap()
                     .push(format!("an instance ran on the CPU: {}", e.0));
-                let mut trace = trace_rate.map(|r| Trace::new(r, sim.dt, sim.model.n_revolute));
+                let mut trace = trace_rate.map(|r| Trace::new(r, sim.dt(), sim.robot.n_revolute));
                 let row = sim.run(trace.as_mut());
                 Slot::Done(Box::new((row, trace)))
             }
