@@ -541,3 +541,160 @@ fn instances_with_their_own_robot_models_match_the_cpu_within_the_budget() {
         }
     }
 }
+
+/// `n` instances of the shortened paper case with the robot's mass properties and mount
+/// dispersed through the scenario (`[robot.base]`, `[robot.mount]`, `[robot.arm]`,
+/// `[robot.links.K]`), as a sweep or Monte Carlo draws them: base mass and principal moments
+/// +-10 % and their axes tilted by up to 5 deg about each axis, the mount moved by up to 2 cm
+/// along each axis, every revolute link's mass +-5 %, its inertia +-10 % and its centre of
+/// mass moved by up to 5 mm along each axis, the whole arm's mass +-5 %; both controllers. A
+/// draw whose inertia is not physical (the base's moments can break the triangle inequality
+/// at +-10 %) is drawn again, so that every instance runs.
+fn dispersed_robot_instances(
+    model: &ffsweep::model::RobotModel,
+    paper: &Scenario,
+    n: usize,
+    seed: u64,
+) -> Vec<Instance> {
+    use ffsweep::sim::scenario::LinkSection;
+    let mut r = Rng(seed);
+    let mut short = paper.clone();
+    let travel = short.approach.gap + short.approach.overshoot;
+    short.approach.speed = travel / 1.2;
+    short.approach.hold_time = 0.5;
+    let base = &model.base;
+    (0..n)
+        .map(|k| loop {
+            let mut s = short.clone();
+            let robot = &mut s.robot;
+            robot.base.mass = Some(base.mass * r.range(0.9, 1.1));
+            robot.base.inertia.x = Some(base.inertia_com[(0, 0)] * r.range(0.9, 1.1));
+            robot.base.inertia.y = Some(base.inertia_com[(1, 1)] * r.range(0.9, 1.1));
+            robot.base.inertia.z = Some(base.inertia_com[(2, 2)] * r.range(0.9, 1.1));
+            robot.base.inertia_tilt_deg =
+                [r.range(-5.0, 5.0), r.range(-5.0, 5.0), r.range(-5.0, 5.0)];
+            robot.mount.offset = [
+                r.range(-0.02, 0.02),
+                r.range(-0.02, 0.02),
+                r.range(-0.02, 0.02),
+            ];
+            for link in 1..=model.n_revolute {
+                robot.links.insert(
+                    link.to_string(),
+                    LinkSection {
+                        mass: Some(model.bodies[link - 1].mass * r.range(0.95, 1.05)),
+                        inertia_scale: r.range(0.9, 1.1),
+                        com_offset: [
+                            r.range(-0.005, 0.005),
+                            r.range(-0.005, 0.005),
+                            r.range(-0.005, 0.005),
+                        ],
+                    },
+                );
+            }
+            robot.arm.mass_scale = r.range(0.95, 1.05);
+            if ffsweep::sim::robot::instance_model(model, &s).is_err() {
+                continue;
+            }
+            let kind = if k % 2 == 0 {
+                ControllerKind::ModelBased
+            } else {
+                ControllerKind::Prismatic
+            };
+            break instance(k as u64, s, kind);
+        })
+        .collect()
+}
+
+#[test]
+fn instances_with_dispersed_robots_from_the_scenario_match_the_cpu_within_the_budget() {
+    let Some(gpu) = gpu() else { return };
+    let (model, paper) = common::paper();
+    let instances = dispersed_robot_instances(&model, &paper, 101, 0x00b0_d1e5);
+    // Every instance goes to the kernel with its own model, the one the CPU builds from the
+    // scenario (none is refused and run on the CPU instead).
+    for i in &instances {
+        let sim = ffsweep::sim::Simulation::new(&model, &i.scenario, i.controller).unwrap();
+        let packed = gpu::layout::pack(&sim, None)
+            .unwrap_or_else(|e| panic!("instance {} is refused: {}", i.id, e.0));
+        assert!(std::sync::Arc::ptr_eq(&packed.model, &sim.robot));
+        assert_eq!(packed.model.base.mass, i.scenario.robot.base.mass.unwrap());
+    }
+    let cpu = CpuBackend::new(0);
+    let (chunks_before, notes_before) = (gpu.fallback_chunks(), gpu.fallback_notes().len());
+    let start = std::time::Instant::now();
+    let gpu_rows = ffsweep::backend::Backend::run(gpu, &model, &instances);
+    let gpu_seconds = start.elapsed().as_secs_f64();
+    let notes: Vec<String> = gpu.fallback_notes()[notes_before..].to_vec();
+    let start = std::time::Instant::now();
+    let cpu_rows = ffsweep::backend::Backend::run(&cpu, &model, &instances);
+    let cpu_seconds = start.elapsed().as_secs_f64();
+    let mut report = check::compare(&instances, &gpu_rows, &cpu_rows, model.n_revolute);
+    report.gpu_seconds = gpu_seconds;
+    report.cpu_seconds = cpu_seconds;
+    report.gpu = ffsweep::backend::Backend::name(gpu);
+    report.cpu = ffsweep::backend::Backend::name(&cpu);
+    report.fallback_chunks = gpu.fallback_chunks() - chunks_before;
+    assert!(
+        notes
+            .iter()
+            .all(|n| !n.contains("an instance ran on the CPU")),
+        "{notes:?}"
+    );
+    assert_report(&report);
+    assert_eq!(
+        report.compared,
+        instances.len(),
+        "every instance runs to its end"
+    );
+    // The models matter, and the kernel used each instance's: every GPU row is nearer its own
+    // model's CPU row than the shared model's row of the same scenario is.
+    let shared: Vec<Instance> = instances
+        .iter()
+        .map(|i| {
+            let mut s = i.scenario.clone();
+            s.robot.base = Default::default();
+            s.robot.mount = Default::default();
+            s.robot.arm = Default::default();
+            s.robot.links.clear();
+            instance(i.id, s, i.controller)
+        })
+        .collect();
+    let shared_rows = ffsweep::backend::Backend::run(&cpu, &model, &shared);
+    let key = |r: &ffsweep::sim::metrics::RunMetrics| {
+        let mut k: Vec<f64> = r.peak_joint_torque[..model.n_revolute].to_vec();
+        k.extend(r.final_base_velocity);
+        k.extend(r.final_base_rate);
+        k.push(r.peak_contact_force);
+        k
+    };
+    // Relative differences with the budget's floor: 1e-4 of the largest value of each metric
+    // over the instances.
+    let keys: Vec<Vec<f64>> = cpu_rows.iter().map(key).collect();
+    let floor: Vec<f64> = (0..keys[0].len())
+        .map(|c| 1e-4 * keys.iter().map(|k| k[c].abs()).fold(0.0, f64::max))
+        .collect();
+    let farthest = |a: &[f64], b: &[f64]| {
+        a.iter()
+            .zip(b)
+            .zip(&floor)
+            .map(|((x, y), f)| (x - y).abs() / y.abs().max(*f))
+            .fold(0.0, f64::max)
+    };
+    let (mut least_change, mut most_off) = (f64::INFINITY, 0.0f64);
+    for k in 0..instances.len() {
+        let (own, other, on_gpu) = (key(&cpu_rows[k]), key(&shared_rows[k]), key(&gpu_rows[k]));
+        let changed = farthest(&other, &own);
+        let off = farthest(&on_gpu, &own);
+        least_change = least_change.min(changed);
+        most_off = most_off.max(off);
+        assert!(
+            off < changed,
+            "instance {k}: the GPU is off its own model's row by {off:.2e}, the shared model's row by {changed:.2e}"
+        );
+    }
+    eprintln!(
+        "{} instances with dispersed robots: the smallest change from the shared model {least_change:.2e}, the largest GPU-CPU difference {most_off:.2e} (largest relative difference of the peak joint torques, final base velocity and rate, peak contact force)",
+        instances.len()
+    );
+}

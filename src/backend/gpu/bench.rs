@@ -87,8 +87,9 @@ fn time(backend: &dyn Backend, model: &Arc<RobotModel>, instances: &[Instance]) 
 }
 
 /// The GPU on the same instances with one shared robot model and with a model per instance:
-/// each instance's model a copy of `model` with the base mass changed by one part in a million
-/// per instance, so that no two models are equal and each is stored and read on its own. Both
+/// each instance's scenario sets the base mass (`robot.base.mass`) to the URDF's changed by one
+/// part in a million per instance, so that the instance's model is built from the scenario as
+/// a sweep's is, no two models are equal and each is stored and read on its own. Both
 /// through [`GpuBackend::run_simulations`]; the kernel is compiled before; the fastest of three
 /// alternating runs of each.
 pub fn bench_models(
@@ -102,14 +103,12 @@ pub fn bench_models(
             .iter()
             .enumerate()
             .filter_map(|(k, i)| {
-                let m = if own {
-                    let mut m = (**model).clone();
-                    m.base.mass *= 1.0 + 1e-6 * (k + 1) as f64;
-                    Arc::new(m)
-                } else {
-                    model.clone()
-                };
-                crate::sim::Simulation::new(&m, &i.scenario, i.controller).ok()
+                let mut scenario = i.scenario.clone();
+                if own {
+                    scenario.robot.base.mass =
+                        Some(model.base.mass * (1.0 + 1e-6 * (k + 1) as f64));
+                }
+                crate::sim::Simulation::new(model, &scenario, i.controller).ok()
             })
             .collect()
     };
