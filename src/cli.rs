@@ -158,6 +158,9 @@ enum Command {
         /// GPU adapter whose name contains this text.
         #[arg(long)]
         adapter: Option<String>,
+        /// Measure the GPU backend only (for batches too large for one CPU thread).
+        #[arg(long)]
+        gpu_only: bool,
     },
     /// Run the same instances on the GPU and CPU backends and compare every metric with the
     /// precision budget (exit 1 where it is exceeded).
@@ -173,13 +176,18 @@ enum Command {
         /// Worker threads of the CPU backend (0: one per core).
         #[arg(long, default_value_t = 0)]
         threads: usize,
+        /// Write the generated WGSL kernel for the sweep's robot model to this file and stop.
+        #[arg(long, value_name = "FILE")]
+        dump_shader: Option<PathBuf>,
     },
-    /// List the GPU adapters with their limits.
+    /// List the GPU adapters with their limits, and the kernel's memory per invocation.
     Devices,
 }
 
 /// Run the command line; the process exit code.
 pub fn main() -> ExitCode {
+    // Before any thread starts: the Vulkan loader wants a runtime directory.
+    crate::backend::gpu::ensure_runtime_dir();
     let cli = Cli::parse();
     match dispatch(cli.command) {
         Ok(code) => code,
@@ -339,12 +347,25 @@ fn dispatch(command: Command) -> Result<ExitCode, Error> {
             steps,
             instances,
             adapter,
-        } => bench(scenario, steps, instances, adapter.as_deref())?,
+            gpu_only,
+        } => bench(scenario, steps, instances, adapter.as_deref(), gpu_only)?,
+        Command::Check {
+            config,
+            dump_shader: Some(file),
+            ..
+        } => {
+            let (n_revolute, written) = crate::run::dump_shader(&config, &file)?;
+            eprintln!(
+                "wrote the kernel for {n_revolute} revolute joints to {}",
+                written.display()
+            );
+        }
         Command::Check {
             config,
             instances,
             adapter,
             threads,
+            dump_shader: None,
         } => {
             let (header, report) =
                 crate::run::check_backends(&config, instances, adapter.as_deref(), threads)?;
@@ -362,23 +383,47 @@ fn dispatch(command: Command) -> Result<ExitCode, Error> {
             for a in adapters {
                 println!("{a}");
             }
+            devices_kernel();
         }
     }
     Ok(ExitCode::SUCCESS)
 }
 
+/// The kernel's memory per invocation for each supported joint count, and its operations per
+/// step (the second half of `ffsweep devices`).
+fn devices_kernel() {
+    println!("kernel memory per invocation (private + function, from naga's IR; an upper bound):");
+    for n in crate::model::MIN_REVOLUTE..=crate::model::MAX_REVOLUTE {
+        match crate::backend::gpu::memory::kernel_memory(n) {
+            Ok(r) => println!(
+                "  {n:2} revolute joints: {:5} bytes ({} private, {} function)",
+                r.total(),
+                r.private_bytes,
+                r.function_bytes
+            ),
+            Err(e) => println!("  {n:2} revolute joints: the kernel does not generate: {e}"),
+        }
+    }
+    if let Ok([mb, pr, pa]) = crate::backend::gpu::memory::step_flops(7, 100, 1000) {
+        println!(
+            "floating-point operations per step, 7 revolute joints (counted from naga's IR): model_based {mb}, prismatic {pr}, passive {pa}"
+        );
+    }
+}
+
 /// `ffsweep bench`: microseconds per step on one thread per controller, then instance-steps
-/// per second of the CPU backend on 1 thread and on all threads, and of the GPU backend, over
-/// the same instances (printed as each is measured).
+/// per second of the CPU backend on 1 thread and on all threads, and of the GPU backend (also
+/// with a robot model per instance), over the same instances (printed as each is measured);
+/// with `gpu_only` the machine, the operation counts and the GPU alone.
 fn bench(
     path: Option<PathBuf>,
     steps: u64,
     instances: usize,
     adapter: Option<&str>,
+    gpu_only: bool,
 ) -> Result<(), Error> {
     use crate::backend::cpu::CpuBackend;
     use crate::backend::gpu::{self, bench};
-    use crate::backend::lanes::LaneWidth;
     let loaded = crate::inputs::load(path.as_deref())?;
     let machine = crate::bench::Machine::detect();
     let clock = machine
@@ -393,12 +438,14 @@ fn bench(
         machine.lanes.name(),
         machine.lanes.lanes()
     );
-    println!(
-        "one step of `{}`, one thread, scalar reference path:",
-        loaded.file
-    );
-    for (kind, us) in crate::run::bench_steps(&loaded, steps)? {
-        println!("  {:12} {us:8.3} us/step", kind.name());
+    if !gpu_only {
+        println!(
+            "one step of `{}`, one thread, scalar reference path:",
+            loaded.file
+        );
+        for (kind, us) in crate::run::bench_steps(&loaded, steps)? {
+            println!("  {:12} {us:8.3} us/step", kind.name());
+        }
     }
     // Batch throughput on one set of instances: `instances` copies of the case shortened to 2 s
     // of simulated time, alternating the controllers.
@@ -438,14 +485,74 @@ fn bench(
     }
     // The batch alternates model_based and prismatic.
     let batch_flops = (ops[0].1.per_step.flops() + ops[1].1.per_step.flops()) as f64 / 2.0;
-    let cores = crate::sweep::limits::cores();
     println!(
         "backends, {} instances of {} steps (the paper case shortened to 2 s, both controllers):",
         batch.len(),
         batch[0].scenario.steps()
     );
     let scalar = CpuBackend::scalar(1);
-    let lines = bench::bench(&loaded.model, &batch, None, Some(&scalar));
+    // The lanes' rate on one thread, the reference of the GPU's and the mixed batch's ratios.
+    let mut one_lanes = None;
+    if !gpu_only {
+        one_lanes = Some(bench_cpu(&loaded, &batch, batch_flops, &machine, &scalar));
+    }
+    match gpu::GpuBackend::new(adapter) {
+        Ok(g) => {
+            let line = &bench::bench(&loaded.model, &batch, Some(&g), None)[0];
+            match one_lanes {
+                Some(r) => println!(
+                    "  {line} ({:.2} x one CPU thread)",
+                    line.instance_steps_per_second() / r
+                ),
+                None => println!("  {line}"),
+            }
+            let models = bench::bench_models(&loaded.model, &batch, &g);
+            for l in &models {
+                println!("  {l}");
+            }
+            println!(
+                "  a model per instance: {:.3} x the instance-steps/s of one shared model",
+                models[1].instance_steps_per_second() / models[0].instance_steps_per_second()
+            );
+        }
+        Err(e) => println!("  GPU backend not measured: {e}"),
+    }
+    let Some(one_lanes) = one_lanes else {
+        return Ok(());
+    };
+    let mixed = crate::bench::mixed_instances(&loaded.scenario, instances);
+    println!(
+        "mixed lengths, {} instances of {} to {} steps, one in eight stopped at its first step:",
+        mixed.len(),
+        mixed.iter().map(|i| i.scenario.steps()).min().unwrap_or(0),
+        mixed.iter().map(|i| i.scenario.steps()).max().unwrap_or(0),
+    );
+    let lanes = CpuBackend::new(1);
+    let scalar_mixed = bench::bench(&loaded.model, &mixed, None, Some(&scalar))[0].clone();
+    let lanes_mixed = bench::bench(&loaded.model, &mixed, None, Some(&lanes))[0].clone();
+    println!("  {scalar_mixed}");
+    println!(
+        "  {lanes_mixed} ({:.2} x the scalar path; {:.2} x the lanes' rate on equal lengths)",
+        lanes_mixed.instance_steps_per_second() / scalar_mixed.instance_steps_per_second(),
+        lanes_mixed.instance_steps_per_second() / one_lanes
+    );
+    Ok(())
+}
+
+/// The CPU lines of `ffsweep bench`: the scalar path and each lane width on one thread, the
+/// lanes' share of the core's peak, and all threads; the lanes' rate on one thread.
+fn bench_cpu(
+    loaded: &crate::inputs::Loaded,
+    batch: &[crate::sweep::instance::Instance],
+    batch_flops: f64,
+    machine: &crate::bench::Machine,
+    scalar: &crate::backend::cpu::CpuBackend,
+) -> f64 {
+    use crate::backend::cpu::CpuBackend;
+    use crate::backend::gpu::bench;
+    use crate::backend::lanes::LaneWidth;
+    let cores = crate::sweep::limits::cores();
+    let lines = bench::bench(&loaded.model, batch, None, Some(scalar));
     let one_rate = lines[0].instance_steps_per_second();
     println!("  {}", lines[0]);
     let mut widths = vec![LaneWidth::detect()];
@@ -457,7 +564,7 @@ fn bench(
     let mut one_lanes = 0.0;
     for w in widths {
         let lanes = CpuBackend::with_width(1, Some(w));
-        let line = &bench::bench(&loaded.model, &batch, None, Some(&lanes))[0];
+        let line = &bench::bench(&loaded.model, batch, None, Some(&lanes))[0];
         let rate = line.instance_steps_per_second();
         if one_lanes == 0.0 {
             one_lanes = rate;
@@ -476,37 +583,11 @@ fn bench(
     }
     if cores > 1 {
         let all = CpuBackend::new(cores);
-        let line = &bench::bench(&loaded.model, &batch, None, Some(&all))[0];
+        let line = &bench::bench(&loaded.model, batch, None, Some(&all))[0];
         println!(
             "  {line} ({:.2} x one thread)",
             line.instance_steps_per_second() / one_lanes
         );
     }
-    match gpu::GpuBackend::new(adapter) {
-        Ok(g) => {
-            let line = &bench::bench(&loaded.model, &batch, Some(&g), None)[0];
-            println!(
-                "  {line} ({:.2} x one CPU thread)",
-                line.instance_steps_per_second() / one_lanes
-            );
-        }
-        Err(e) => println!("  GPU backend not measured: {e}"),
-    }
-    let mixed = crate::bench::mixed_instances(&loaded.scenario, instances);
-    println!(
-        "mixed lengths, {} instances of {} to {} steps, one in eight stopped at its first step:",
-        mixed.len(),
-        mixed.iter().map(|i| i.scenario.steps()).min().unwrap_or(0),
-        mixed.iter().map(|i| i.scenario.steps()).max().unwrap_or(0),
-    );
-    let lanes = CpuBackend::new(1);
-    let scalar_mixed = bench::bench(&loaded.model, &mixed, None, Some(&scalar))[0].clone();
-    let lanes_mixed = bench::bench(&loaded.model, &mixed, None, Some(&lanes))[0].clone();
-    println!("  {scalar_mixed}");
-    println!(
-        "  {lanes_mixed} ({:.2} x the scalar path; {:.2} x the lanes' rate on equal lengths)",
-        lanes_mixed.instance_steps_per_second() / scalar_mixed.instance_steps_per_second(),
-        lanes_mixed.instance_steps_per_second() / one_lanes
-    );
-    Ok(())
+    one_lanes
 }

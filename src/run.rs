@@ -161,7 +161,7 @@ pub fn run_sweep_instances(
     check_trace_memory(&path.display().to_string(), samples)?;
     let out = job::default_out(out, &format!("{}_instances", config.name));
     create_out(&out)?;
-    let mut files = job::write_traces(config, &loaded.model, &out, ids)?;
+    let mut files = job::write_traces(config, &loaded.model, &out, ids, None)?;
     let mut rows = Vec::new();
     let mut instances = Vec::new();
     for &id in ids {
@@ -276,4 +276,16 @@ pub fn check_backends(
     );
     let report = gpu::check(&loaded.model, &chosen, &gpu, &cpu);
     Ok((header, report))
+}
+
+/// `ffsweep check --dump-shader FILE`: write the generated kernel for the sweep's robot model;
+/// the joint count it was generated for, and the file.
+pub fn dump_shader(path: &Path, file: &Path) -> Result<(usize, std::path::PathBuf), Error> {
+    use crate::backend::gpu::shader;
+    let loaded = load_sweep(path)?;
+    let shape = shader::KernelShape::new(loaded.model.n_revolute)
+        .map_err(|e| Error::input(path.display().to_string(), Some("robot.urdf"), e.0))?;
+    let source = shader::kernel_source(shape).map_err(|e| Error::Runtime(e.0))?;
+    std::fs::write(file, source).map_err(|e| Error::Runtime(format!("{}: {e}", file.display())))?;
+    Ok((shape.n_revolute, file.to_path_buf()))
 }

@@ -39,7 +39,7 @@ fn instances(paper: &Scenario, n: usize, seconds: f64) -> Vec<Instance> {
 
 #[test]
 fn compensated_summation_survives_the_optimiser() {
-    let Some(gpu) = gpu::backend_for_tests() else {
+    let Some(gpu) = gpu::testing::backend_for_tests() else {
         return;
     };
     let n = 60_000u32; // within the loop cap
@@ -64,7 +64,7 @@ fn compensated_summation_survives_the_optimiser() {
 
 #[test]
 fn the_loop_cap_is_real_on_lavapipe_and_the_canary_sees_it() {
-    let Some(gpu) = gpu::backend_for_tests() else {
+    let Some(gpu) = gpu::testing::backend_for_tests() else {
         return;
     };
     let (small, canary_small) = gpu.probe_loop_cap(1000).unwrap();
@@ -85,7 +85,7 @@ fn the_loop_cap_is_real_on_lavapipe_and_the_canary_sees_it() {
 
 #[test]
 fn a_dispatch_past_the_loop_cap_is_caught_and_the_chunk_reruns_on_the_cpu() {
-    let Some(gpu) = gpu::fresh_backend_for_tests() else {
+    let Some(gpu) = gpu::testing::fresh_backend_for_tests() else {
         return;
     };
     let (model, paper) = common::paper();
@@ -95,11 +95,11 @@ fn a_dispatch_past_the_loop_cap_is_caught_and_the_chunk_reruns_on_the_cpu() {
     let one = vec![Instance::single(s, ControllerKind::Prismatic)];
     // The host's count is tight: the largest dispatch it allows within 99 % of the cap runs
     // clean, and one 10 % longer than it allows within the whole cap is caught.
-    let most = budget::steps_within(&model, budget::LAVAPIPE_LOOP_CAP * 99 / 100, 100);
+    let most = budget::steps_within(budget::LAVAPIPE_LOOP_CAP * 99 / 100, 100);
     gpu.set_steps_per_dispatch(most);
     gpu.run_checked(&model, &one)
         .expect("a dispatch within the counted budget runs clean");
-    let past = budget::steps_within(&model, budget::LAVAPIPE_LOOP_CAP, 100) * 11 / 10;
+    let past = budget::steps_within(budget::LAVAPIPE_LOOP_CAP, 100) * 11 / 10;
     eprintln!("clean at {most} steps per dispatch; trying {past}");
     // Past the cap: on lavapipe the kernel reports it, the host refuses the rows.
     gpu.set_steps_per_dispatch(past);
@@ -126,7 +126,7 @@ fn a_dispatch_past_the_loop_cap_is_caught_and_the_chunk_reruns_on_the_cpu() {
 
 #[test]
 fn a_failed_chunk_falls_back_to_the_cpu_and_is_counted() {
-    let Some(gpu) = gpu::fresh_backend_for_tests() else {
+    let Some(gpu) = gpu::testing::fresh_backend_for_tests() else {
         return;
     };
     let (model, paper) = common::paper();
@@ -136,15 +136,18 @@ fn a_failed_chunk_falls_back_to_the_cpu_and_is_counted() {
     let rows = gpu.run(&model, &insts);
     assert_eq!(gpu.fallback_chunks(), 1);
     let cpu = CpuBackend::new(0).run(&model, &insts);
-    // The first chunk (3 instances) is the CPU's, bit for bit; the others ran on the GPU.
+    // The first chunk (3 instances) is the CPU's, bit for bit; the others ran on the GPU (f32:
+    // not the CPU's bits).
     assert_eq!(format!("{:?}", &rows[..3]), format!("{:?}", &cpu[..3]));
-    assert!(rows[3..].iter().all(|r| r.linear_momentum_drift.is_nan()));
+    for (g, c) in rows[3..].iter().zip(&cpu[3..]) {
+        assert_ne!(format!("{g:?}"), format!("{c:?}"));
+    }
     assert!(gpu.fallback_notes()[0].contains("injected"));
 }
 
 #[test]
 fn chunking_does_not_change_the_results() {
-    let Some(gpu) = gpu::fresh_backend_for_tests() else {
+    let Some(gpu) = gpu::testing::fresh_backend_for_tests() else {
         return;
     };
     let (model, paper) = common::paper();
@@ -164,25 +167,33 @@ fn chunking_does_not_change_the_results() {
             r.contact_episodes,
         )
     };
+    let largest = whole
+        .iter()
+        .map(|r| r.max_joint_torque())
+        .fold(0.0, f64::max);
+    let mut worst = 0.0f64;
     for ((a, b), c) in whole.iter().zip(&chunked).zip(&short_dispatches) {
         assert_eq!(key(a), key(b), "chunk size changed a row");
         // Another dispatch length re-bases the reference pose at other steps: f32 rounding-level
-        // differences only (far inside the SPEC section 9 budget against the CPU).
+        // differences, which small torques (1e-4 of the largest) amplify; judged like the GPU
+        // against the CPU, with the budget's 1 % and its floor of 1e-4 of the largest torque.
         assert_eq!(a.status, c.status);
         assert_eq!(a.steps, c.steps);
         for j in 0..7 {
-            let d = (a.peak_joint_torque[j] - c.peak_joint_torque[j]).abs();
-            assert!(
-                d <= 1e-3 * a.peak_joint_torque[j].max(1e-4 * a.max_joint_torque()),
-                "joint {j}: {d}"
-            );
+            let d = (a.peak_joint_torque[j] - c.peak_joint_torque[j]).abs()
+                / a.peak_joint_torque[j].max(1e-4 * largest);
+            worst = worst.max(d);
+            assert!(d <= 0.01, "joint {}: {d:.3e}", j + 1);
         }
     }
+    eprintln!(
+        "37 steps per dispatch against the default: worst peak torque difference {worst:.3e}"
+    );
 }
 
 #[test]
 fn results_are_identical_run_to_run_on_the_same_adapter() {
-    let Some(gpu) = gpu::fresh_backend_for_tests() else {
+    let Some(gpu) = gpu::testing::fresh_backend_for_tests() else {
         return;
     };
     let (model, paper) = common::paper();
@@ -213,7 +224,7 @@ fn results_are_identical_run_to_run_on_the_same_adapter() {
 
 #[test]
 fn invalid_instances_get_the_cpu_rows() {
-    let Some(gpu) = gpu::backend_for_tests() else {
+    let Some(gpu) = gpu::testing::backend_for_tests() else {
         return;
     };
     let (model, paper) = common::paper();
@@ -240,7 +251,7 @@ fn invalid_instances_get_the_cpu_rows() {
 
 #[test]
 fn adapters_are_listed_and_auto_prefers_a_real_gpu() {
-    let Some(gpu) = gpu::backend_for_tests() else {
+    let Some(gpu) = gpu::testing::backend_for_tests() else {
         return;
     };
     let adapters = gpu::list_adapters();
@@ -259,4 +270,59 @@ fn adapters_are_listed_and_auto_prefers_a_real_gpu() {
     let (cpu, _) = gpu::select_backend(BackendChoice::Cpu, None, 1).unwrap();
     assert!(cpu.backend().name().starts_with("cpu"));
     assert!(gpu::select_backend(BackendChoice::Gpu, Some("no such adapter"), 1).is_err());
+}
+
+#[test]
+fn a_sweep_on_the_gpu_writes_the_traces_it_read_back_from_the_gpu() {
+    let Some(_) = gpu::testing::backend_for_tests() else {
+        return;
+    };
+    // The paper's two cases as a sweep, traced, on each backend.
+    let dir = common::temp_dir("gpu-traces");
+    let config = common::root().join("sweeps/paper.toml");
+    let run = |backend: &str| {
+        let out = dir.join(backend);
+        let status = std::process::Command::new(env!("CARGO_BIN_EXE_ffsweep"))
+            .args([
+                "sweep",
+                config.to_str().unwrap(),
+                "--backend",
+                backend,
+                "--trace",
+                "0,1",
+                "--out",
+            ])
+            .arg(&out)
+            .status()
+            .unwrap();
+        assert!(status.success(), "ffsweep sweep --backend {backend}");
+        ffsweep::output::parquet::read_table(&out.join("traces.parquet")).unwrap()
+    };
+    let g = run("gpu");
+    let c = run("cpu");
+    assert_eq!(g.height(), c.height());
+    assert_eq!(
+        g.height(),
+        2 * 4001,
+        "20 s at 200 Hz, and the initial row, per controller"
+    );
+    let col = |t: &polars::prelude::DataFrame, name: &str| -> Vec<f64> {
+        t.column(name)
+            .unwrap()
+            .f64()
+            .unwrap()
+            .into_no_null_iter()
+            .collect()
+    };
+    // Contact force samples within the budget (1 %, floor 1e-4 of the largest); the rows are
+    // the GPU's (f32: not the CPU's bits).
+    let (fg, fc) = (col(&g, "contact_force_N"), col(&c, "contact_force_N"));
+    let floor = 1e-4 * fc.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    let worst = fg
+        .iter()
+        .zip(&fc)
+        .map(|(x, y)| (x - y).abs() / y.abs().max(floor))
+        .fold(0.0, f64::max);
+    assert!(worst <= 0.01, "contact force samples: {worst:.3e}");
+    assert_ne!(fg, fc);
 }

@@ -104,7 +104,7 @@ pub struct RunMetrics {
     pub peak_grasp_force: f64,
     /// Peak norm of the base angular rate after the capture [deg/s] (NaN: not captured).
     pub peak_base_rate_after_capture: f64,
-    /// |v_t - v_e| of the sphere centres at the end [m/s] (NaN: no target).
+    /// |v_t - v_e| of the sphere centres at the end [m/s] (NaN: no target, or capture off).
     pub final_relative_speed: f64,
     /// Time with an actuator held at its limit [s].
     pub saturation_time: f64,

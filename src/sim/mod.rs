@@ -572,7 +572,7 @@ pub fn finish(
     m.final_base_rate = ang.map(crate::real::to_degrees).into();
     m.final_target_velocity = state.target.velocity.into();
     m.in_contact_at_end = contact.active;
-    if model.target.enabled > 0.5 {
+    if model.target.enabled > 0.5 && model.capture.enabled > 0.5 {
         let ee = kinematics::ee_point(&model.mech, &data);
         let ee_velocity = data.twist[model.mech.n_joints].point_velocity(&ee);
         m.final_relative_speed = (state.target.velocity - ee_velocity).norm();

@@ -254,7 +254,13 @@ pub fn run_sweep(req: &SweepRequest) -> Result<SweepOutcome, Error> {
     let merged = merge::merge(&config, &manifest, &out, model.n_revolute, Some(&stats))?;
     let mut outputs = merged.outputs.clone();
     if !req.trace.is_empty() {
-        outputs.extend(write_traces(&config, &model, &out, &req.trace)?);
+        outputs.extend(write_traces(
+            &config,
+            &model,
+            &out,
+            &req.trace,
+            backend.gpu(),
+        )?);
     }
     record_outputs(&out, &outputs)?;
     Ok(SweepOutcome {
@@ -285,17 +291,60 @@ pub const TRACE_PLOTS: [TracePlot; 3] = [
 
 /// Run instances `ids` of a sweep again with traces: `traces.parquet` (an integer
 /// `instance_id` column, the controller, then the time histories) and the trace plots.
-/// Returns the files written (relative to `out`).
+/// On the GPU where the sweep ran there (its samples read back at the trace rate), else on
+/// the CPU; a GPU failure falls back to the CPU with a warning. Returns the files written
+/// (relative to `out`).
 pub fn write_traces(
     config: &super::config::SweepConfig,
     model: &std::sync::Arc<crate::model::RobotModel>,
     out: &Path,
     ids: &[u64],
+    gpu: Option<&crate::backend::gpu::GpuBackend>,
 ) -> Result<Vec<String>, Error> {
     let design = Design::new(config);
+    let instances: Vec<_> = ids.iter().map(|&id| design.instance(id)).collect();
+    let traces = instance_traces(model, &instances, gpu)?;
+    let runtime = |e: crate::output::OutputError| Error::Runtime(e.to_string());
+    let ids: Vec<(u64, &str, &Trace)> = traces.iter().map(|(i, c, t)| (*i, *c, t)).collect();
+    parquet::write_instance_traces(&out.join("traces.parquet"), &ids).map_err(runtime)?;
+    let labelled: Vec<(String, &Trace)> = traces
+        .iter()
+        .map(|(id, c, t)| (format!("instance {id} ({c})"), t))
+        .collect();
+    let refs: Vec<(&str, &Trace)> = labelled.iter().map(|(l, t)| (l.as_str(), *t)).collect();
+    let mut written = vec!["traces.parquet".to_string()];
+    for (file, draw) in TRACE_PLOTS {
+        draw(&out.join(file), &refs).map_err(runtime)?;
+        written.push(file.to_string());
+    }
+    Ok(written)
+}
+
+/// The traces of `instances` (id, controller, trace), on `gpu` where given and every instance
+/// traces there, else on the CPU.
+fn instance_traces(
+    model: &std::sync::Arc<crate::model::RobotModel>,
+    instances: &[crate::sweep::instance::Instance],
+    gpu: Option<&crate::backend::gpu::GpuBackend>,
+) -> Result<Vec<(u64, &'static str, Trace)>, Error> {
+    if let Some(g) = gpu {
+        match g.run_traced(model, instances) {
+            Ok(rows) if rows.iter().all(|(_, t)| t.is_some()) => {
+                return Ok(instances
+                    .iter()
+                    .zip(rows)
+                    .filter_map(|(i, (_, t))| Some((i.id, i.controller.name(), t?)))
+                    .collect());
+            }
+            Ok(_) => {
+                eprintln!("warning: an instance could not be traced on the GPU; tracing on the CPU")
+            }
+            Err(e) => eprintln!("warning: tracing on the GPU failed ({e}); tracing on the CPU"),
+        }
+    }
     let mut traces = Vec::new();
-    for &id in ids {
-        let instance = design.instance(id);
+    for instance in instances {
+        let id = instance.id;
         let mut sim = Simulation::with_seed(
             model,
             &instance.scenario,
@@ -311,20 +360,7 @@ pub fn write_traces(
         sim.run(Some(&mut trace));
         traces.push((id, instance.controller.name(), trace));
     }
-    let runtime = |e: crate::output::OutputError| Error::Runtime(e.to_string());
-    let ids: Vec<(u64, &str, &Trace)> = traces.iter().map(|(i, c, t)| (*i, *c, t)).collect();
-    parquet::write_instance_traces(&out.join("traces.parquet"), &ids).map_err(runtime)?;
-    let labelled: Vec<(String, &Trace)> = traces
-        .iter()
-        .map(|(id, c, t)| (format!("instance {id} ({c})"), t))
-        .collect();
-    let refs: Vec<(&str, &Trace)> = labelled.iter().map(|(l, t)| (l.as_str(), *t)).collect();
-    let mut written = vec!["traces.parquet".to_string()];
-    for (file, draw) in TRACE_PLOTS {
-        draw(&out.join(file), &refs).map_err(runtime)?;
-        written.push(file.to_string());
-    }
-    Ok(written)
+    Ok(traces)
 }
 
 /// The sweep behind a results folder, checked against its manifest (when it has one).

@@ -86,6 +86,67 @@ fn time(backend: &dyn Backend, model: &Arc<RobotModel>, instances: &[Instance]) 
     (rows.iter().map(|r| r.steps).sum(), seconds)
 }
 
+/// The GPU on the same instances with one shared robot model and with a model per instance:
+/// each instance's scenario sets the base mass (`robot.base.mass`) to the URDF's changed by one
+/// part in a million per instance, so that the instance's model is built from the scenario as
+/// a sweep's is, no two models are equal and each is stored and read on its own. Both
+/// through [`GpuBackend::run_simulations`]; the kernel is compiled before; the fastest of three
+/// alternating runs of each.
+pub fn bench_models(
+    model: &Arc<RobotModel>,
+    instances: &[Instance],
+    gpu: &GpuBackend,
+) -> Vec<BenchLine> {
+    let _ = gpu.pipeline(model.n_revolute);
+    let sims = |own: bool| -> Vec<crate::sim::Simulation> {
+        instances
+            .iter()
+            .enumerate()
+            .filter_map(|(k, i)| {
+                let mut scenario = i.scenario.clone();
+                if own {
+                    scenario.robot.base.mass =
+                        Some(model.base.mass * (1.0 + 1e-6 * (k + 1) as f64));
+                }
+                crate::sim::Simulation::new(model, &scenario, i.controller).ok()
+            })
+            .collect()
+    };
+    // Three runs of each, alternating, the fastest of each kept (other work on the machine
+    // slows single runs).
+    let mut lines: Vec<BenchLine> = Vec::new();
+    for round in 0..3 {
+        for (k, (label, own)) in [("one shared model", false), ("a model per instance", true)]
+            .into_iter()
+            .enumerate()
+        {
+            let batch = sims(own);
+            let n = batch.len();
+            let start = Instant::now();
+            let rows = gpu.run_simulations(batch);
+            let seconds = start.elapsed().as_secs_f64();
+            let (steps, fallback) = match rows {
+                Ok(r) => (r.iter().map(|m| m.steps).sum(), 0),
+                Err(_) => (0, 1),
+            };
+            let line = BenchLine {
+                backend: format!("{}, {label}", gpu.name()),
+                instances: n,
+                instance_steps: steps,
+                seconds,
+                fallback_chunks: fallback,
+                setup_seconds: 0.0,
+            };
+            if round == 0 {
+                lines.push(line);
+            } else if line.instance_steps_per_second() > lines[k].instance_steps_per_second() {
+                lines[k] = line;
+            }
+        }
+    }
+    lines
+}
+
 /// Time the given backends on the same instances (GPU first; its kernel is compiled before the
 /// timed run and that time reported apart).
 pub fn bench(
@@ -98,7 +159,7 @@ pub fn bench(
     if let Some(g) = gpu {
         let start = Instant::now();
         // A compile failure shows as a fallback to the CPU in the run below.
-        let _ = g.pipeline(model);
+        let _ = g.pipeline(model.n_revolute);
         let setup_seconds = start.elapsed().as_secs_f64();
         let before = g.fallback_chunks();
         let (steps, seconds) = time(g, model, instances);
