@@ -13,5 +13,6 @@ pub mod dynamics;
 pub mod error;
 pub mod model;
 pub mod output;
+pub mod search;
 pub mod sim;
 pub mod sweep;
