@@ -794,3 +794,45 @@ pub fn check(
     println!("{report}");
     Ok(report.passed())
 }
+
+/// Options of `ffsweep optimize` and `ffsweep sensitivity`.
+#[derive(Clone, Debug, Default)]
+pub struct StudyArgs {
+    pub config: PathBuf,
+    pub backend: String,
+    pub adapter: Option<String>,
+    pub threads: usize,
+    pub out: Option<PathBuf>,
+    /// Evaluations per controller (optimize only; None: the config's).
+    pub budget: Option<u64>,
+    pub restart: bool,
+}
+
+/// `ffsweep optimize`: run (or resume) an optimisation and print its summary.
+pub fn optimize(args: &StudyArgs) -> Result<(), Error> {
+    let backend = make_backend(&args.backend, args.threads, args.adapter.as_deref())?;
+    let text = crate::study::run_optimize(
+        &args.config,
+        args.out.as_deref(),
+        args.budget,
+        args.restart,
+        backend.backend(),
+        &metric_names,
+    )?;
+    print!("{text}");
+    Ok(())
+}
+
+/// `ffsweep sensitivity`: run (or resume) a sensitivity study and print its summary.
+pub fn sensitivity(args: &StudyArgs) -> Result<(), Error> {
+    let backend = make_backend(&args.backend, args.threads, args.adapter.as_deref())?;
+    let text = crate::study::run_sensitivity(
+        &args.config,
+        args.out.as_deref(),
+        args.restart,
+        backend.backend(),
+        &metric_names,
+    )?;
+    print!("{text}");
+    Ok(())
+}

@@ -15,4 +15,5 @@ pub mod model;
 pub mod output;
 pub mod search;
 pub mod sim;
+pub mod study;
 pub mod sweep;

@@ -1,4 +1,5 @@
-//! The ffsweep command line: `run` (one scenario, every controller it lists), `bench`.
+//! The ffsweep command line: `run` (one scenario, every controller it lists), `sweep`,
+//! `optimize`, `sensitivity`, `merge`, `status`, `slurm`, `bench`, `check`, `devices`.
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -53,6 +54,52 @@ enum Command {
         /// Run only shard K of N (e.g. 2/8) into the shared results folder; merge with `ffsweep merge`.
         #[arg(long)]
         shard: Option<String>,
+    },
+    /// Optimise each controller's parameters (CMA-ES with restarts, or NSGA-II for two
+    /// objectives), one generation per batch; resumable.
+    Optimize {
+        /// Optimisation config (TOML), e.g. sweeps/optimize_paper.toml.
+        config: PathBuf,
+        /// Backend: cpu, gpu or auto (auto prefers a real GPU, else the CPU).
+        #[arg(long, default_value = "cpu")]
+        backend: String,
+        /// GPU adapter whose name contains this text.
+        #[arg(long)]
+        adapter: Option<String>,
+        /// Worker threads of the CPU backend (0: one per core).
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
+        /// Output folder (default: results/NAME).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Candidate evaluations per controller (default: the config's `budget`); a larger one
+        /// continues an earlier run.
+        #[arg(long)]
+        budget: Option<u64>,
+        /// Delete earlier results in the output folder and start over.
+        #[arg(long)]
+        restart: bool,
+    },
+    /// Global sensitivity of metrics to factors: Sobol indices (Saltelli design) or Morris
+    /// screening, with bootstrap intervals; resumable.
+    Sensitivity {
+        /// Sensitivity config (TOML), e.g. sweeps/sensitivity.toml.
+        config: PathBuf,
+        /// Backend: cpu, gpu or auto.
+        #[arg(long, default_value = "cpu")]
+        backend: String,
+        /// GPU adapter whose name contains this text.
+        #[arg(long)]
+        adapter: Option<String>,
+        /// Worker threads of the CPU backend (0: one per core).
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
+        /// Output folder (default: results/NAME).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Delete earlier results in the output folder and start over.
+        #[arg(long)]
+        restart: bool,
     },
     /// Merge the chunk files of a (sharded) sweep: runs.parquet, heatmaps, summary.md.
     Merge {
@@ -150,6 +197,39 @@ fn main() -> ExitCode {
             backend,
             adapter,
             shard,
+        }),
+        Command::Optimize {
+            config,
+            backend,
+            adapter,
+            threads,
+            out,
+            budget,
+            restart,
+        } => ffsweep::cli::optimize(&ffsweep::cli::StudyArgs {
+            config,
+            backend,
+            adapter,
+            threads,
+            out,
+            budget,
+            restart,
+        }),
+        Command::Sensitivity {
+            config,
+            backend,
+            adapter,
+            threads,
+            out,
+            restart,
+        } => ffsweep::cli::sensitivity(&ffsweep::cli::StudyArgs {
+            config,
+            backend,
+            adapter,
+            threads,
+            out,
+            budget: None,
+            restart,
         }),
         Command::Merge { dir } => ffsweep::cli::merge_folder(&dir),
         Command::Status { dir } => match ffsweep::cli::status(&dir) {

@@ -2,6 +2,7 @@
 //! nothing of physics: they read [`RunMetrics::columns`](crate::sim::metrics::RunMetrics::columns)
 //! and [`Trace`](crate::sim::trace::Trace) rows.
 
+pub mod charts;
 pub mod heatmap;
 pub mod parquet;
 pub mod plots;

@@ -262,7 +262,7 @@ fn array_entry_line(text: &str, name: &str, index: usize) -> Option<usize> {
 }
 
 /// Line of `key` inside the `index`-th `[[name]]` entry (or the entry's header).
-fn locate_in_entry(text: &str, name: &str, index: usize, key: &str) -> Option<usize> {
+pub fn locate_in_entry(text: &str, name: &str, index: usize, key: &str) -> Option<usize> {
     let start = array_entry_line(text, name, index)?;
     for (i, line) in text.lines().enumerate().skip(start) {
         let l = line.trim();
@@ -274,6 +274,165 @@ fn locate_in_entry(text: &str, name: &str, index: usize, key: &str) -> Option<us
         }
     }
     Some(start)
+}
+
+/// The base scenario of a sweep-like config (`base`, relative to the config at `path`; None:
+/// the defaults) with the `[scenario]` overrides merged in, validated, its paths resolved:
+/// (scenario, the base file's text, the problems found). An unreadable or malformed base is
+/// an error at once; `base_key` names the key that gave the base (e.g. `sweep.base`).
+pub fn load_base(
+    text: &str,
+    path: &Path,
+    base_key: &str,
+    base_file: Option<&Path>,
+    overrides: Option<&toml::Table>,
+) -> Result<(Scenario, String, Vec<InputError>), InputErrors> {
+    let file_name = path.display().to_string();
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let mut errors = Vec::new();
+    let err_at = |line: Option<usize>, key: &str, message: String| InputError {
+        file: file_name.clone(),
+        line,
+        column: line.map(|_| 1),
+        key: Some(key.to_string()),
+        message,
+    };
+    // The base scenario, with the overrides.
+    let (mut table, base_text, base_name) = match base_file {
+        Some(b) => {
+            let base_path = dir.join(b);
+            let base_name = base_path.display().to_string();
+            let t = std::fs::read_to_string(&base_path).map_err(|e| {
+                let line = locate_key(text, base_key).map(|(l, _)| l);
+                InputErrors(vec![err_at(
+                    line,
+                    base_key,
+                    format!("cannot read the base scenario {base_name}: {e}"),
+                )])
+            })?;
+            let table: toml::Table =
+                toml::from_str(&t).map_err(|e| toml_error(&e, &t, &base_name))?;
+            (table, t, base_name)
+        }
+        None => (toml::Table::new(), String::new(), file_name.clone()),
+    };
+    if let Some(o) = overrides {
+        merge(&mut table, o);
+    }
+    let mut base: Scenario = match Scenario::deserialize(toml::Value::Table(table)) {
+        Ok(s) => s,
+        Err(e) => {
+            // Locate the offending key among the overrides or in the base file.
+            let message = e.message().trim().to_string();
+            return Err(InputErrors(vec![InputError {
+                file: file_name.clone(),
+                line: None,
+                column: None,
+                key: Some("scenario".into()),
+                message: format!(
+                    "{message} (in the [scenario] overrides or the base scenario {base_name})"
+                ),
+            }]));
+        }
+    };
+    for mut e in base.validate("", &file_name) {
+        let key = e.key.clone().unwrap_or_default();
+        let in_overrides = locate_key(text, &format!("scenario.{key}"));
+        match in_overrides.filter(|_| text.contains("[scenario")) {
+            Some((line, column)) => {
+                e.line = Some(line);
+                e.column = Some(column);
+                e.key = Some(format!("scenario.{key}"));
+            }
+            None => {
+                e.file = base_name.clone();
+                let (line, column) = locate_key(&base_text, &key).unzip();
+                e.line = line;
+                e.column = column;
+            }
+        }
+        errors.push(e);
+    }
+    let base_dir = match base_file {
+        Some(b) => dir
+            .join(b)
+            .parent()
+            .map(Path::to_path_buf)
+            .unwrap_or_default(),
+        None => dir.to_path_buf(),
+    };
+    base.resolve_paths(&base_dir);
+
+    Ok((base, base_text, errors))
+}
+
+/// The problems of a list of `[[dispersions]]` entries of the config `text` (named `file_name`).
+pub fn validate_dispersions(
+    text: &str,
+    file_name: &str,
+    dispersions: &[Dispersion],
+) -> Vec<InputError> {
+    let mut errors = Vec::new();
+    let err_at = |line: Option<usize>, key: &str, message: String| InputError {
+        file: file_name.to_string(),
+        line,
+        column: line.map(|_| 1),
+        key: Some(key.to_string()),
+        message,
+    };
+    for (i, d) in dispersions.iter().enumerate() {
+        let at = |key: &str| locate_in_entry(text, "dispersions", i, key);
+        let key = |k: &str| format!("dispersions[{i}].{k}");
+        if params::find(&d.parameter).is_none() {
+            errors.push(err_at(
+                at("parameter"),
+                &key("parameter"),
+                format!(
+                    "unknown parameter `{}`; expected one of: {}",
+                    d.parameter,
+                    params::all_paths()
+                ),
+            ));
+        }
+        match d.distribution {
+            Distribution::Normal => match d.std {
+                Some(sd) if sd.is_finite() && sd >= 0.0 => {}
+                Some(sd) => errors.push(err_at(
+                    at("std"),
+                    &key("std"),
+                    format!("expected a spread std >= 0, got {sd}"),
+                )),
+                None => errors.push(err_at(
+                    at("distribution"),
+                    &key("std"),
+                    "a normal dispersion needs `std`".into(),
+                )),
+            },
+            Distribution::Uniform => match (d.min, d.max) {
+                (Some(lo), Some(hi)) if lo.is_finite() && hi.is_finite() && lo <= hi => {}
+                (Some(lo), Some(hi)) => errors.push(err_at(
+                    at("max"),
+                    &key("max"),
+                    format!("expected min <= max (a non-negative spread), got {lo} and {hi}"),
+                )),
+                _ => errors.push(err_at(
+                    at("distribution"),
+                    &key("min"),
+                    "a uniform dispersion needs `min` and `max`".into(),
+                )),
+            },
+        }
+        if let Some([lo, hi]) = d.bounds {
+            if lo >= hi || lo.is_nan() || hi.is_nan() {
+                errors.push(err_at(
+                    at("bounds"),
+                    &key("bounds"),
+                    format!("expected bounds [low, high] with low < high, got [{lo}, {hi}]"),
+                ));
+            }
+        }
+    }
+    errors
 }
 
 impl SweepConfig {
@@ -301,7 +460,6 @@ impl SweepConfig {
         metrics: &dyn Fn(&Scenario) -> Result<Vec<String>, InputErrors>,
     ) -> Result<SweepConfig, InputErrors> {
         let file_name = path.display().to_string();
-        let dir = path.parent().unwrap_or(Path::new("."));
         let table: toml::Table =
             toml::from_str(text).map_err(|e| toml_error(&e, text, &file_name))?;
         let plain_scenario = !table.contains_key("sweep");
@@ -336,70 +494,19 @@ impl SweepConfig {
         };
 
         // The base scenario, with the overrides.
-        let (mut table, base_text, base_name) = match &file.sweep.base {
-            Some(b) => {
-                let base_path = dir.join(b);
-                let base_name = base_path.display().to_string();
-                let t = std::fs::read_to_string(&base_path).map_err(|e| {
-                    let line = locate_key(text, "sweep.base").map(|(l, _)| l);
-                    InputErrors(vec![err_at(
-                        line,
-                        "sweep.base",
-                        format!("cannot read the base scenario {base_name}: {e}"),
-                    )])
-                })?;
-                let table: toml::Table =
-                    toml::from_str(&t).map_err(|e| toml_error(&e, &t, &base_name))?;
-                (table, t, base_name)
+        let (base, base_text) = match load_base(
+            text,
+            path,
+            "sweep.base",
+            file.sweep.base.as_deref(),
+            file.scenario.as_ref(),
+        ) {
+            Ok((base, base_text, e)) => {
+                errors.extend(e);
+                (base, base_text)
             }
-            None => (toml::Table::new(), String::new(), file_name.clone()),
+            Err(e) => return Err(e),
         };
-        if let Some(o) = &file.scenario {
-            merge(&mut table, o);
-        }
-        let mut base: Scenario = match Scenario::deserialize(toml::Value::Table(table)) {
-            Ok(s) => s,
-            Err(e) => {
-                // Locate the offending key among the overrides or in the base file.
-                let message = e.message().trim().to_string();
-                return Err(InputErrors(vec![InputError {
-                    file: file_name.clone(),
-                    line: None,
-                    column: None,
-                    key: Some("scenario".into()),
-                    message: format!(
-                        "{message} (in the [scenario] overrides or the base scenario {base_name})"
-                    ),
-                }]));
-            }
-        };
-        for mut e in base.validate("", &file_name) {
-            let key = e.key.clone().unwrap_or_default();
-            let in_overrides = locate_key(text, &format!("scenario.{key}"));
-            match in_overrides.filter(|_| text.contains("[scenario")) {
-                Some((line, column)) => {
-                    e.line = Some(line);
-                    e.column = Some(column);
-                    e.key = Some(format!("scenario.{key}"));
-                }
-                None => {
-                    e.file = base_name.clone();
-                    let (line, column) = locate_key(&base_text, &key).unzip();
-                    e.line = line;
-                    e.column = column;
-                }
-            }
-            errors.push(e);
-        }
-        let base_dir = match &file.sweep.base {
-            Some(b) => dir
-                .join(b)
-                .parent()
-                .map(Path::to_path_buf)
-                .unwrap_or_default(),
-            None => dir.to_path_buf(),
-        };
-        base.resolve_paths(&base_dir);
 
         let s = &file.sweep;
         let line = |key: &str| locate_key(text, key).map(|(l, _)| l);
@@ -565,58 +672,7 @@ impl SweepConfig {
                 }
             }
         }
-        for (i, d) in file.dispersions.iter().enumerate() {
-            let at = |key: &str| locate_in_entry(text, "dispersions", i, key);
-            let key = |k: &str| format!("dispersions[{i}].{k}");
-            if params::find(&d.parameter).is_none() {
-                errors.push(err_at(
-                    at("parameter"),
-                    &key("parameter"),
-                    format!(
-                        "unknown parameter `{}`; expected one of: {}",
-                        d.parameter,
-                        params::all_paths()
-                    ),
-                ));
-            }
-            match d.distribution {
-                Distribution::Normal => match d.std {
-                    Some(sd) if sd.is_finite() && sd >= 0.0 => {}
-                    Some(sd) => errors.push(err_at(
-                        at("std"),
-                        &key("std"),
-                        format!("expected a spread std >= 0, got {sd}"),
-                    )),
-                    None => errors.push(err_at(
-                        at("distribution"),
-                        &key("std"),
-                        "a normal dispersion needs `std`".into(),
-                    )),
-                },
-                Distribution::Uniform => match (d.min, d.max) {
-                    (Some(lo), Some(hi)) if lo.is_finite() && hi.is_finite() && lo <= hi => {}
-                    (Some(lo), Some(hi)) => errors.push(err_at(
-                        at("max"),
-                        &key("max"),
-                        format!("expected min <= max (a non-negative spread), got {lo} and {hi}"),
-                    )),
-                    _ => errors.push(err_at(
-                        at("distribution"),
-                        &key("min"),
-                        "a uniform dispersion needs `min` and `max`".into(),
-                    )),
-                },
-            }
-            if let Some([lo, hi]) = d.bounds {
-                if lo >= hi || lo.is_nan() || hi.is_nan() {
-                    errors.push(err_at(
-                        at("bounds"),
-                        &key("bounds"),
-                        format!("expected bounds [low, high] with low < high, got [{lo}, {hi}]"),
-                    ));
-                }
-            }
-        }
+        errors.extend(validate_dispersions(text, &file_name, &file.dispersions));
         let metric_names = match metrics(&base) {
             Ok(m) => m,
             Err(e) => {

@@ -6,11 +6,12 @@
 //! Instance ids: `id = sample * controllers + controller`, `sample = point * replicates +
 //! replicate`; every controller runs on identical parameters and dispersion draws.
 
-use super::config::{Distribution, Sampling, SweepConfig};
+use super::config::{Dispersion, Distribution, Sampling, SweepConfig};
 use super::instance::Instance;
 use super::params::{self, Parameter};
 use super::rng::{derive, Rng};
 use super::sobol::Sobol;
+use crate::sim::scenario::Scenario;
 
 const PURPOSE_POINT: u64 = 1;
 const PURPOSE_LHS: u64 = 2;
@@ -153,32 +154,12 @@ impl<'a> Design<'a> {
         }
         let seed = derive(config.file.sweep.seed, PURPOSE_DISPERSION, sample);
         let mut rng = Rng::new(seed);
-        for (p, d) in self.dispersion_params.iter().zip(&config.file.dispersions) {
-            let nominal = (p.get)(&scenario);
-            let mut value = f64::NAN;
-            for _ in 0..64 {
-                let draw = match d.distribution {
-                    Distribution::Normal => d.mean + d.std.unwrap_or(0.0) * rng.normal(),
-                    Distribution::Uniform => {
-                        let (lo, hi) = (d.min.unwrap_or(0.0), d.max.unwrap_or(0.0));
-                        lo + (hi - lo) * rng.uniform()
-                    }
-                };
-                value = if d.relative {
-                    nominal * (1.0 + draw)
-                } else {
-                    nominal + draw
-                };
-                match d.bounds {
-                    Some([lo, hi]) if value < lo || value > hi => continue,
-                    _ => break,
-                }
-            }
-            if let Some([lo, hi]) = d.bounds {
-                value = value.clamp(lo, hi);
-            }
-            (p.set)(&mut scenario, value);
-        }
+        disperse(
+            &mut scenario,
+            &self.dispersion_params,
+            &config.file.dispersions,
+            &mut rng,
+        );
         let parameters = self
             .columns
             .iter()
@@ -193,5 +174,43 @@ impl<'a> Design<'a> {
             scenario,
             parameters,
         }
+    }
+}
+
+/// Apply `dispersions` (with their parameters `params`, in the same order) to `scenario`,
+/// drawing from `rng`: each value is redrawn up to 64 times while outside its bounds, then
+/// clamped. The same `rng` state gives the same draws, which is what makes replicate r of
+/// every design point (or candidate) see the same dispersion (common random numbers).
+pub fn disperse(
+    scenario: &mut Scenario,
+    params: &[&'static Parameter],
+    dispersions: &[Dispersion],
+    rng: &mut Rng,
+) {
+    for (p, d) in params.iter().zip(dispersions) {
+        let nominal = (p.get)(scenario);
+        let mut value = f64::NAN;
+        for _ in 0..64 {
+            let draw = match d.distribution {
+                Distribution::Normal => d.mean + d.std.unwrap_or(0.0) * rng.normal(),
+                Distribution::Uniform => {
+                    let (lo, hi) = (d.min.unwrap_or(0.0), d.max.unwrap_or(0.0));
+                    lo + (hi - lo) * rng.uniform()
+                }
+            };
+            value = if d.relative {
+                nominal * (1.0 + draw)
+            } else {
+                nominal + draw
+            };
+            match d.bounds {
+                Some([lo, hi]) if value < lo || value > hi => continue,
+                _ => break,
+            }
+        }
+        if let Some([lo, hi]) = d.bounds {
+            value = value.clamp(lo, hi);
+        }
+        (p.set)(scenario, value);
     }
 }

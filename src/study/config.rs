@@ -1,0 +1,981 @@
+//! Optimisation and sensitivity configs (TOML). Both name a base scenario and overrides as a
+//! sweep does (the same `base` and `[scenario]` keys, loaded by the sweep engine's
+//! [`load_base`]), address parameters by the dotted paths of the sweep registry
+//! ([`crate::sweep::params`]) and are validated before anything runs, every problem at once,
+//! each with its file, line, key and what was expected.
+//!
+//! An optimisation config:
+//!
+//! ```toml
+//! [optimize]
+//! name = "slider_opt"          # results/NAME (default: the file's stem)
+//! base = "paper.toml"          # a scenario file, relative to this one
+//! controllers = ["prismatic"]  # each controller is optimised on its own (default: the base's)
+//! replicates = 4               # dispersion draws per candidate, the same for every candidate
+//! seed = 1
+//! budget = 200                 # candidate evaluations per controller (whole generations)
+//! algorithm = "cmaes"          # cmaes (one objective) | nsga2 (two); default by objectives
+//! restarts = "ipop"            # ipop | bipop | none (cmaes)
+//! population = 0               # 0: cmaes 4 + 3 ln n, nsga2 40
+//! sigma0 = 0.25                # cmaes initial step, in units of the normalised box
+//! tol_x = 1e-6                 # cmaes TolX in the normalised box (a run ends, a restart begins)
+//! tol_fun = 1e-12              # cmaes TolFun, in the objective's unit
+//!
+//! [scenario.approach]          # overrides of the base scenario
+//! gap = 0.001
+//!
+//! [[variables]]                # decision variables: a box, linear or log
+//! parameter = "slider.stiffness"
+//! min = 4.0
+//! max = 4000.0
+//! spacing = "log"
+//! controllers = ["prismatic"]  # which controllers' optimisations it belongs to (default: all)
+//! start = 40.0                 # the first run's start (default: the box centre)
+//!
+//! [[objectives]]               # one (CMA-ES) or two (NSGA-II, a Pareto front); minimised
+//! metric = "peak_base_rate_degps"
+//! aggregate = "mean"           # over the replicates: mean | median | p95 | max | min
+//!
+//! [[constraints]]              # metric at_most / at_least / equals a limit
+//! metric = "peak_contact_force_N"
+//! aggregate = "max"            # the aggregate over the replicates must hold, or:
+//! at_most = 1.0
+//!
+//! [[constraints]]
+//! metric = "contact_episodes"  # any metric column, numeric or boolean
+//! equals = 1                   # without `aggregate`: per replicate,
+//! fraction = 0.9               # on at least this fraction of them (default 1: every one)
+//!
+//! [[dispersions]]              # as in sweeps: replicate r draws the same for every candidate
+//! parameter = "approach.speed"
+//! distribution = "normal"
+//! std = 0.2
+//! relative = true
+//! ```
+//!
+//! A sensitivity config:
+//!
+//! ```toml
+//! [sensitivity]
+//! name = "sens"
+//! base = "paper.toml"
+//! controllers = ["prismatic"]
+//! method = "sobol"             # sobol (first-order and total indices) | morris (screening)
+//! samples = 256                # sobol: base samples N, N (d + 2) runs; morris: trajectories
+//! levels = 4                   # morris grid levels (even)
+//! seed = 1
+//! resamples = 1000             # bootstrap resamples of the confidence intervals
+//! confidence = 0.95
+//! chunk_size = 64
+//! metrics = ["peak_base_rate_degps", "largest_peak_joint_torque_Nm"]
+//!
+//! [[factors]]                  # uniform (log-uniform with spacing = "log") on [min, max]
+//! parameter = "approach.speed"
+//! min = 2.0e-4
+//! max = 8.0e-4
+//! ```
+//!
+//! Metrics are the columns of the runs table that are numbers or booleans (a boolean reads as
+//! 0 or 1), and `largest_peak_joint_torque_Nm`, the largest peak torque over the revolute joints.
+
+use crate::error::{locate_key, InputError, InputErrors};
+use crate::search::restarts::Restarts;
+use crate::sim::scenario::{toml_error, ControllerKind, Scenario};
+use crate::sweep::config::{load_base, locate_in_entry, validate_dispersions, Dispersion, Spacing};
+use crate::sweep::params::{self, Parameter};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// The derived metric: the largest peak torque over the revolute joints [N m].
+pub const LARGEST_TORQUE: &str = "largest_peak_joint_torque_Nm";
+
+/// Largest evaluation budget per controller and largest number of replicates.
+pub const MAX_BUDGET: u64 = 100_000_000;
+/// Largest population.
+pub const MAX_POPULATION: usize = 1_000_000;
+
+/// An aggregate over the replicates of a candidate.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Aggregate {
+    #[default]
+    Mean,
+    Median,
+    P95,
+    Max,
+    Min,
+}
+
+impl Aggregate {
+    pub fn name(self) -> &'static str {
+        match self {
+            Aggregate::Mean => "mean",
+            Aggregate::Median => "median",
+            Aggregate::P95 => "p95",
+            Aggregate::Max => "max",
+            Aggregate::Min => "min",
+        }
+    }
+
+    /// The aggregate of `values` (NaN for none).
+    pub fn of(self, values: &[f64]) -> f64 {
+        use crate::search::stats::{mean, quantile};
+        if values.is_empty() {
+            return f64::NAN;
+        }
+        match self {
+            Aggregate::Mean => mean(values),
+            Aggregate::Median => quantile(values, 0.5),
+            Aggregate::P95 => quantile(values, 0.95),
+            Aggregate::Max => values.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+            Aggregate::Min => values.iter().copied().fold(f64::INFINITY, f64::min),
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Algorithm {
+    Cmaes,
+    Nsga2,
+}
+
+impl Algorithm {
+    pub fn name(self) -> &'static str {
+        match self {
+            Algorithm::Cmaes => "cmaes",
+            Algorithm::Nsga2 => "nsga2",
+        }
+    }
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct OptimizeFile {
+    pub optimize: OptimizeSection,
+    #[serde(default)]
+    pub scenario: Option<toml::Table>,
+    #[serde(default)]
+    pub variables: Vec<Variable>,
+    #[serde(default)]
+    pub objectives: Vec<Objective>,
+    #[serde(default)]
+    pub constraints: Vec<Constraint>,
+    #[serde(default)]
+    pub dispersions: Vec<Dispersion>,
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct OptimizeSection {
+    pub name: Option<String>,
+    pub base: Option<PathBuf>,
+    pub controllers: Option<Vec<ControllerKind>>,
+    #[serde(default = "one")]
+    pub replicates: u64,
+    #[serde(default)]
+    pub seed: u64,
+    #[serde(default = "default_budget")]
+    pub budget: u64,
+    pub algorithm: Option<Algorithm>,
+    #[serde(default)]
+    pub restarts: Restarts,
+    #[serde(default)]
+    pub population: usize,
+    #[serde(default = "default_sigma0")]
+    pub sigma0: f64,
+    #[serde(default = "default_tol_x")]
+    pub tol_x: f64,
+    #[serde(default = "default_tol_fun")]
+    pub tol_fun: f64,
+}
+
+fn one() -> u64 {
+    1
+}
+fn default_budget() -> u64 {
+    200
+}
+fn default_sigma0() -> f64 {
+    0.25
+}
+fn default_tol_x() -> f64 {
+    1e-6
+}
+fn default_tol_fun() -> f64 {
+    1e-12
+}
+
+/// A decision variable (or a sensitivity factor): a parameter on a box, linear or log.
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Variable {
+    pub parameter: String,
+    pub min: f64,
+    pub max: f64,
+    #[serde(default)]
+    pub spacing: Spacing,
+    /// The controllers whose optimisation it belongs to (None: all).
+    pub controllers: Option<Vec<ControllerKind>>,
+    /// The first run's start (None: the box centre, in the spacing's coordinate).
+    pub start: Option<f64>,
+}
+
+impl Variable {
+    /// The value at unit coordinate `u` in [0, 1].
+    pub fn at_unit(&self, u: f64) -> f64 {
+        match self.spacing {
+            Spacing::Linear => self.min + u * (self.max - self.min),
+            Spacing::Log => (self.min.ln() + u * (self.max.ln() - self.min.ln())).exp(),
+        }
+    }
+
+    /// The unit coordinate of `value`.
+    pub fn to_unit(&self, value: f64) -> f64 {
+        match self.spacing {
+            Spacing::Linear => (value - self.min) / (self.max - self.min),
+            Spacing::Log => (value.ln() - self.min.ln()) / (self.max.ln() - self.min.ln()),
+        }
+    }
+
+    pub fn applies_to(&self, controller: ControllerKind) -> bool {
+        self.controllers
+            .as_ref()
+            .is_none_or(|c| c.contains(&controller))
+    }
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Objective {
+    pub metric: String,
+    #[serde(default)]
+    pub aggregate: Aggregate,
+}
+
+impl Objective {
+    /// The history column of this objective's value, e.g. `mean_peak_base_rate_degps`.
+    pub fn column(&self) -> String {
+        format!("{}_{}", self.aggregate.name(), self.metric)
+    }
+}
+
+/// A constraint limit: a number, or a boolean for `equals` on a boolean metric.
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(untagged)]
+pub enum Limit {
+    Bool(bool),
+    Number(f64),
+}
+
+impl Limit {
+    pub fn value(self) -> f64 {
+        match self {
+            Limit::Bool(b) => b as u8 as f64,
+            Limit::Number(x) => x,
+        }
+    }
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Constraint {
+    pub metric: String,
+    /// Aggregate over the replicates that must satisfy the limit (None: per replicate).
+    pub aggregate: Option<Aggregate>,
+    pub at_most: Option<Limit>,
+    pub at_least: Option<Limit>,
+    pub equals: Option<Limit>,
+    /// Per replicate: the fraction of replicates that must satisfy it (default 1).
+    pub fraction: Option<f64>,
+}
+
+/// How a constraint compares.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Relation {
+    AtMost,
+    AtLeast,
+    Equals,
+}
+
+impl Constraint {
+    /// The relation and the limit (validated: exactly one is given).
+    pub fn relation(&self) -> (Relation, f64) {
+        match (self.at_most, self.at_least, self.equals) {
+            (Some(l), _, _) => (Relation::AtMost, l.value()),
+            (_, Some(l), _) => (Relation::AtLeast, l.value()),
+            (_, _, Some(l)) => (Relation::Equals, l.value()),
+            _ => (Relation::AtMost, f64::NAN),
+        }
+    }
+
+    /// A short description, e.g. `max contact_time_s >= 1.8` or `contact_episodes == 1 on 90 % of replicates`.
+    pub fn describe(&self) -> String {
+        let (rel, limit) = self.relation();
+        let op = match rel {
+            Relation::AtMost => "<=",
+            Relation::AtLeast => ">=",
+            Relation::Equals => "==",
+        };
+        let limit = match (self.equals, rel) {
+            (Some(Limit::Bool(b)), Relation::Equals) => b.to_string(),
+            _ => format!("{limit}"),
+        };
+        match self.aggregate {
+            Some(a) => format!("{} {} {op} {limit}", a.name(), self.metric),
+            None => {
+                let f = self.fraction.unwrap_or(1.0);
+                if f >= 1.0 {
+                    format!("{} {op} {limit} on every replicate", self.metric)
+                } else {
+                    format!(
+                        "{} {op} {limit} on at least {:.0} % of replicates",
+                        self.metric,
+                        100.0 * f
+                    )
+                }
+            }
+        }
+    }
+
+    /// The history column of this constraint's value.
+    pub fn column(&self, index: usize) -> String {
+        match self.aggregate {
+            Some(a) => format!("c{index}_{}_{}", a.name(), self.metric),
+            None => format!("c{index}_fraction_{}", self.metric),
+        }
+    }
+}
+
+/// One controller's optimisation: which variables (indices into the config's list) it tunes.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ControllerStudy {
+    pub controller: ControllerKind,
+    pub variables: Vec<usize>,
+}
+
+/// A validated optimisation config.
+#[derive(Clone)]
+pub struct OptimizeConfig {
+    pub file: OptimizeFile,
+    pub name: String,
+    pub base: Scenario,
+    pub algorithm: Algorithm,
+    pub studies: Vec<ControllerStudy>,
+    pub variable_params: Vec<&'static Parameter>,
+    pub dispersion_params: Vec<&'static Parameter>,
+    /// The config file's text, as it ran, and the base scenario's.
+    pub text: String,
+    pub base_text: String,
+    pub path: PathBuf,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Method {
+    #[default]
+    Sobol,
+    Morris,
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensitivityFile {
+    pub sensitivity: SensitivitySection,
+    #[serde(default)]
+    pub scenario: Option<toml::Table>,
+    #[serde(default)]
+    pub factors: Vec<Factor>,
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensitivitySection {
+    pub name: Option<String>,
+    pub base: Option<PathBuf>,
+    pub controllers: Option<Vec<ControllerKind>>,
+    #[serde(default)]
+    pub method: Method,
+    pub samples: u64,
+    #[serde(default = "default_levels")]
+    pub levels: u32,
+    #[serde(default)]
+    pub seed: u64,
+    #[serde(default = "default_resamples")]
+    pub resamples: usize,
+    #[serde(default = "default_confidence")]
+    pub confidence: f64,
+    #[serde(default = "default_chunk")]
+    pub chunk_size: u64,
+    pub metrics: Vec<String>,
+}
+
+fn default_levels() -> u32 {
+    4
+}
+fn default_resamples() -> usize {
+    1000
+}
+fn default_confidence() -> f64 {
+    0.95
+}
+fn default_chunk() -> u64 {
+    64
+}
+
+/// A sensitivity factor: uniform (or log-uniform) on [min, max].
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Factor {
+    pub parameter: String,
+    pub min: f64,
+    pub max: f64,
+    #[serde(default)]
+    pub spacing: Spacing,
+}
+
+impl Factor {
+    pub fn at_unit(&self, u: f64) -> f64 {
+        match self.spacing {
+            Spacing::Linear => self.min + u * (self.max - self.min),
+            Spacing::Log => (self.min.ln() + u * (self.max.ln() - self.min.ln())).exp(),
+        }
+    }
+}
+
+/// A validated sensitivity config.
+#[derive(Clone)]
+pub struct SensitivityConfig {
+    pub file: SensitivityFile,
+    pub name: String,
+    pub base: Scenario,
+    pub controllers: Vec<ControllerKind>,
+    pub factor_params: Vec<&'static Parameter>,
+    pub text: String,
+    pub base_text: String,
+    pub path: PathBuf,
+}
+
+/// The metric names a config may use, given the table's (from `metrics`), plus the derived one.
+type MetricNames<'a> = &'a dyn Fn(&Scenario) -> Result<Vec<String>, InputErrors>;
+
+fn read(path: &Path) -> Result<String, InputErrors> {
+    std::fs::read_to_string(path).map_err(|e| {
+        InputErrors(vec![InputError {
+            file: path.display().to_string(),
+            line: None,
+            column: None,
+            key: None,
+            message: format!("cannot read the config: {e}"),
+        }])
+    })
+}
+
+/// Problems with a box [min, max] of `parameter` at entry `i` of `[[list]]`.
+fn check_box(
+    text: &str,
+    file: &str,
+    list: &str,
+    i: usize,
+    parameter: &str,
+    (min, max): (f64, f64),
+    spacing: Spacing,
+) -> Vec<InputError> {
+    let mut errors = Vec::new();
+    let at = |key: &str| locate_in_entry(text, list, i, key);
+    let err = |key: &str, message: String| InputError {
+        file: file.to_string(),
+        line: at(key),
+        column: at(key).map(|_| 1),
+        key: Some(format!("{list}[{i}].{key}")),
+        message,
+    };
+    if params::find(parameter).is_none() {
+        errors.push(err(
+            "parameter",
+            format!(
+                "unknown parameter `{parameter}`; expected one of: {}",
+                params::all_paths()
+            ),
+        ));
+    }
+    if !(min.is_finite() && max.is_finite() && min < max) {
+        errors.push(err(
+            "max",
+            format!("expected finite min < max, got min = {min}, max = {max}"),
+        ));
+    }
+    if spacing == Spacing::Log && min <= 0.0 {
+        errors.push(err("min", format!("log spacing needs min > 0, got {min}")));
+    }
+    errors
+}
+
+fn error_at(text: &str, file: &str, key: &str, message: String) -> InputError {
+    let line = locate_key(text, key).map(|(l, _)| l);
+    InputError {
+        file: file.to_string(),
+        line,
+        column: line.map(|_| 1),
+        key: Some(key.to_string()),
+        message,
+    }
+}
+
+fn check_metric(
+    known: &[String],
+    metric: &str,
+    err: impl Fn(String) -> InputError,
+) -> Option<InputError> {
+    (!known.is_empty() && !known.iter().any(|m| m == metric)).then(|| {
+        err(format!(
+            "unknown metric `{metric}`; expected one of: {}",
+            known.join(", ")
+        ))
+    })
+}
+
+fn known_metrics(
+    base: &Scenario,
+    metrics: MetricNames,
+    errors: &mut Vec<InputError>,
+) -> Vec<String> {
+    match metrics(base) {
+        Ok(mut m) => {
+            m.push(LARGEST_TORQUE.to_string());
+            m
+        }
+        Err(e) => {
+            errors.extend(e.0);
+            Vec::new()
+        }
+    }
+}
+
+fn stem(path: &Path, fallback: &str) -> String {
+    path.file_stem()
+        .map_or(fallback.into(), |x| x.to_string_lossy().into_owned())
+}
+
+impl OptimizeConfig {
+    pub fn load(path: &Path, metrics: MetricNames) -> Result<OptimizeConfig, InputErrors> {
+        let text = read(path)?;
+        Self::from_text(&text, path, metrics)
+    }
+
+    pub fn from_text(
+        text: &str,
+        path: &Path,
+        metrics: MetricNames,
+    ) -> Result<OptimizeConfig, InputErrors> {
+        let file_name = path.display().to_string();
+        let file: OptimizeFile =
+            toml::from_str(text).map_err(|e| toml_error(&e, text, &file_name))?;
+        let (base, base_text, mut errors) = load_base(
+            text,
+            path,
+            "optimize.base",
+            file.optimize.base.as_deref(),
+            file.scenario.as_ref(),
+        )?;
+        let o = &file.optimize;
+        let top = |key: &str, message: String| error_at(text, &file_name, key, message);
+        let controllers = o
+            .controllers
+            .clone()
+            .unwrap_or_else(|| base.run.controllers.clone());
+        if controllers.is_empty() {
+            errors.push(top(
+                "optimize.controllers",
+                "expected at least one controller".into(),
+            ));
+        }
+        let mut unique = controllers.clone();
+        unique.sort();
+        unique.dedup();
+        if unique.len() != controllers.len() {
+            errors.push(top(
+                "optimize.controllers",
+                "each controller may be named once".into(),
+            ));
+        }
+        if o.replicates == 0 || o.replicates > MAX_BUDGET {
+            errors.push(top(
+                "optimize.replicates",
+                format!(
+                    "expected 1 to {MAX_BUDGET} replicates, got {}",
+                    o.replicates
+                ),
+            ));
+        }
+        if o.budget == 0 || o.budget > MAX_BUDGET {
+            errors.push(top(
+                "optimize.budget",
+                format!(
+                    "expected a budget of 1 to {MAX_BUDGET} evaluations, got {}",
+                    o.budget
+                ),
+            ));
+        }
+        if o.population > MAX_POPULATION || o.population == 1 {
+            errors.push(top(
+                "optimize.population",
+                format!(
+                    "expected 0 (the default) or 2 to {MAX_POPULATION}, got {}",
+                    o.population
+                ),
+            ));
+        }
+        for (key, v) in [
+            ("optimize.sigma0", o.sigma0),
+            ("optimize.tol_x", o.tol_x),
+            ("optimize.tol_fun", o.tol_fun),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                errors.push(top(key, format!("expected a positive number, got {v}")));
+            }
+        }
+        let objectives = file.objectives.len();
+        let algorithm = match (o.algorithm, objectives) {
+            (Some(Algorithm::Cmaes), 2) => {
+                errors.push(top(
+                    "optimize.algorithm",
+                    "two objectives make a Pareto front: use algorithm = \"nsga2\" (or one objective)".into(),
+                ));
+                Algorithm::Cmaes
+            }
+            (Some(a), _) => a,
+            (None, 2) => Algorithm::Nsga2,
+            (None, _) => Algorithm::Cmaes,
+        };
+        if !(1..=2).contains(&objectives) {
+            errors.push(top(
+                "objectives",
+                format!("expected one or two [[objectives]], got {objectives}"),
+            ));
+        }
+        let mut variable_params = Vec::new();
+        for (i, v) in file.variables.iter().enumerate() {
+            errors.extend(check_box(
+                text,
+                &file_name,
+                "variables",
+                i,
+                &v.parameter,
+                (v.min, v.max),
+                v.spacing,
+            ));
+            let at = |key: &str| locate_in_entry(text, "variables", i, key);
+            let err = |key: &str, message: String| InputError {
+                file: file_name.clone(),
+                line: at(key),
+                column: at(key).map(|_| 1),
+                key: Some(format!("variables[{i}].{key}")),
+                message,
+            };
+            if let Some(s) = v.start {
+                if !(s >= v.min && s <= v.max) {
+                    errors.push(err(
+                        "start",
+                        format!("expected a start inside [{}, {}], got {s}", v.min, v.max),
+                    ));
+                }
+            }
+            if let Some(cs) = &v.controllers {
+                if let Some(c) = cs.iter().find(|c| !controllers.contains(c)) {
+                    errors.push(err(
+                        "controllers",
+                        format!(
+                            "controller `{}` is not optimised here (optimize.controllers: {})",
+                            c.name(),
+                            controllers
+                                .iter()
+                                .map(|c| c.name())
+                                .collect::<Vec<_>>()
+                                .join(", ")
+                        ),
+                    ));
+                }
+            }
+            for (j, w) in file.variables[..i].iter().enumerate() {
+                let overlap = controllers
+                    .iter()
+                    .any(|&c| v.applies_to(c) && w.applies_to(c));
+                if w.parameter == v.parameter && overlap {
+                    errors.push(err(
+                        "parameter",
+                        format!(
+                            "parameter `{}` is already variable {j} for the same controller",
+                            v.parameter
+                        ),
+                    ));
+                }
+            }
+            if let Some(p) = params::find(&v.parameter) {
+                variable_params.push(p);
+            }
+        }
+        let studies: Vec<ControllerStudy> = controllers
+            .iter()
+            .map(|&c| ControllerStudy {
+                controller: c,
+                variables: (0..file.variables.len())
+                    .filter(|&i| file.variables[i].applies_to(c))
+                    .collect(),
+            })
+            .collect();
+        for s in &studies {
+            if s.variables.is_empty() {
+                errors.push(top(
+                    "variables",
+                    format!(
+                        "controller `{}` has no decision variables: add [[variables]] for it",
+                        s.controller.name()
+                    ),
+                ));
+            }
+        }
+        errors.extend(validate_dispersions(text, &file_name, &file.dispersions));
+        let dispersion_params: Vec<&'static Parameter> = file
+            .dispersions
+            .iter()
+            .filter_map(|d| params::find(&d.parameter))
+            .collect();
+        let known = known_metrics(&base, metrics, &mut errors);
+        for (i, ob) in file.objectives.iter().enumerate() {
+            let at = locate_in_entry(text, "objectives", i, "metric");
+            if let Some(e) = check_metric(&known, &ob.metric, |message| InputError {
+                file: file_name.clone(),
+                line: at,
+                column: at.map(|_| 1),
+                key: Some(format!("objectives[{i}].metric")),
+                message,
+            }) {
+                errors.push(e);
+            }
+        }
+        for (i, c) in file.constraints.iter().enumerate() {
+            let at = |key: &str| locate_in_entry(text, "constraints", i, key);
+            let err = |key: &str, message: String| InputError {
+                file: file_name.clone(),
+                line: at(key),
+                column: at(key).map(|_| 1),
+                key: Some(format!("constraints[{i}].{key}")),
+                message,
+            };
+            if let Some(e) = check_metric(&known, &c.metric, |m| err("metric", m)) {
+                errors.push(e);
+            }
+            let given = [c.at_most, c.at_least, c.equals]
+                .iter()
+                .filter(|l| l.is_some())
+                .count();
+            if given != 1 {
+                errors.push(err(
+                    "metric",
+                    format!("expected exactly one of `at_most`, `at_least`, `equals`; got {given}"),
+                ));
+            }
+            for (key, l) in [("at_most", c.at_most), ("at_least", c.at_least)] {
+                match l {
+                    Some(Limit::Bool(_)) => errors.push(err(
+                        key,
+                        "a boolean limit only makes sense with `equals`".into(),
+                    )),
+                    Some(Limit::Number(x)) if !x.is_finite() => {
+                        errors.push(err(key, format!("expected a finite limit, got {x}")))
+                    }
+                    _ => {}
+                }
+            }
+            if c.equals.is_some() && c.aggregate.is_some() {
+                errors.push(err(
+                    "aggregate",
+                    "`equals` is checked per replicate: remove `aggregate` (use `fraction`)".into(),
+                ));
+            }
+            if let Some(f) = c.fraction {
+                if c.aggregate.is_some() {
+                    errors.push(err(
+                        "fraction",
+                        "give either `aggregate` (the aggregate must hold) or `fraction` (that fraction of replicates must satisfy it), not both".into(),
+                    ));
+                }
+                if !(f > 0.0 && f <= 1.0) {
+                    errors.push(err(
+                        "fraction",
+                        format!("expected a fraction in (0, 1], got {f}"),
+                    ));
+                }
+            }
+        }
+        if !errors.is_empty() {
+            return Err(InputErrors(errors));
+        }
+        let name = o.name.clone().unwrap_or_else(|| stem(path, "optimize"));
+        Ok(OptimizeConfig {
+            name,
+            base,
+            algorithm,
+            studies,
+            variable_params,
+            dispersion_params,
+            text: text.to_string(),
+            base_text,
+            path: path.to_path_buf(),
+            file,
+        })
+    }
+
+    pub fn controllers(&self) -> Vec<ControllerKind> {
+        self.studies.iter().map(|s| s.controller).collect()
+    }
+}
+
+impl SensitivityConfig {
+    pub fn load(path: &Path, metrics: MetricNames) -> Result<SensitivityConfig, InputErrors> {
+        let text = read(path)?;
+        Self::from_text(&text, path, metrics)
+    }
+
+    pub fn from_text(
+        text: &str,
+        path: &Path,
+        metrics: MetricNames,
+    ) -> Result<SensitivityConfig, InputErrors> {
+        let file_name = path.display().to_string();
+        let file: SensitivityFile =
+            toml::from_str(text).map_err(|e| toml_error(&e, text, &file_name))?;
+        let (base, base_text, mut errors) = load_base(
+            text,
+            path,
+            "sensitivity.base",
+            file.sensitivity.base.as_deref(),
+            file.scenario.as_ref(),
+        )?;
+        let s = &file.sensitivity;
+        let top = |key: &str, message: String| error_at(text, &file_name, key, message);
+        let controllers = s
+            .controllers
+            .clone()
+            .unwrap_or_else(|| base.run.controllers.clone());
+        if controllers.is_empty() {
+            errors.push(top(
+                "sensitivity.controllers",
+                "expected at least one controller".into(),
+            ));
+        }
+        if s.samples == 0 || s.samples > crate::sweep::config::MAX_SAMPLES {
+            errors.push(top(
+                "sensitivity.samples",
+                format!(
+                    "expected 1 to {} samples, got {}",
+                    crate::sweep::config::MAX_SAMPLES,
+                    s.samples
+                ),
+            ));
+        }
+        if s.method == Method::Morris && (s.levels < 2 || s.levels % 2 == 1) {
+            errors.push(top(
+                "sensitivity.levels",
+                format!("expected an even number of levels >= 2, got {}", s.levels),
+            ));
+        }
+        if !(s.confidence > 0.0 && s.confidence < 1.0) {
+            errors.push(top(
+                "sensitivity.confidence",
+                format!(
+                    "expected a confidence level in (0, 1), got {}",
+                    s.confidence
+                ),
+            ));
+        }
+        if s.resamples > 1_000_000 {
+            errors.push(top(
+                "sensitivity.resamples",
+                format!("expected at most 1000000 resamples, got {}", s.resamples),
+            ));
+        }
+        if s.chunk_size == 0 {
+            errors.push(top(
+                "sensitivity.chunk_size",
+                "expected a chunk size of at least 1".into(),
+            ));
+        }
+        if file.factors.is_empty() {
+            errors.push(top(
+                "factors",
+                "expected at least one [[factors]] entry".into(),
+            ));
+        }
+        let mut factor_params = Vec::new();
+        for (i, f) in file.factors.iter().enumerate() {
+            errors.extend(check_box(
+                text,
+                &file_name,
+                "factors",
+                i,
+                &f.parameter,
+                (f.min, f.max),
+                f.spacing,
+            ));
+            if file.factors[..i].iter().any(|g| g.parameter == f.parameter) {
+                let at = locate_in_entry(text, "factors", i, "parameter");
+                errors.push(InputError {
+                    file: file_name.clone(),
+                    line: at,
+                    column: at.map(|_| 1),
+                    key: Some(format!("factors[{i}].parameter")),
+                    message: format!("parameter `{}` is a factor twice", f.parameter),
+                });
+            }
+            if let Some(p) = params::find(&f.parameter) {
+                factor_params.push(p);
+            }
+        }
+        if s.metrics.is_empty() {
+            errors.push(top(
+                "sensitivity.metrics",
+                "expected at least one metric".into(),
+            ));
+        }
+        let known = known_metrics(&base, metrics, &mut errors);
+        for m in &s.metrics {
+            if let Some(e) = check_metric(&known, m, |message| top("sensitivity.metrics", message))
+            {
+                errors.push(e);
+            }
+        }
+        if !errors.is_empty() {
+            return Err(InputErrors(errors));
+        }
+        let name = s.name.clone().unwrap_or_else(|| stem(path, "sensitivity"));
+        Ok(SensitivityConfig {
+            name,
+            base,
+            controllers,
+            factor_params,
+            text: text.to_string(),
+            base_text,
+            path: path.to_path_buf(),
+            file,
+        })
+    }
+}
+
+impl std::fmt::Debug for OptimizeConfig {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "OptimizeConfig({}, {})", self.name, self.path.display())
+    }
+}
+
+impl std::fmt::Debug for SensitivityConfig {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "SensitivityConfig({}, {})",
+            self.name,
+            self.path.display()
+        )
+    }
+}
