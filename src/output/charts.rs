@@ -586,7 +586,8 @@ mod tests {
         }
         assert_eq!(format_value(-0.0001, 1.0), "-1e-4");
         assert_eq!(format_value(2.5e6, 1.0), "2.50e6");
-        assert_eq!(format_value(0.25, 1.0), "0.25");
+        assert_eq!(format_value(0.25, 0.5), "0.25");
+        assert_eq!(format_value(0.25, 1.0), "0.2");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

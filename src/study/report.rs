@@ -135,11 +135,7 @@ fn history_rows(config: &OptimizeConfig, outcome: &OptimizeOutcome) -> Vec<Vec<C
 type OptimumMetrics = (Vec<(String, f64)>, u64, u64);
 
 /// The mean over a candidate's replicates of every numeric metric column, from its chunk.
-fn optimum_metrics(
-    store: &Store,
-    chunk: u64,
-    candidate: usize,
-) -> Result<OptimumMetrics, Error> {
+fn optimum_metrics(store: &Store, chunk: u64, candidate: usize) -> Result<OptimumMetrics, Error> {
     let df = store.read(chunk)?;
     let index = float_column(&df, "candidate")?;
     let status = text_column(&df, "status")?;
