@@ -16,8 +16,8 @@ use std::path::Path;
 const FONT: &str = "sans-serif";
 /// Size of a scatter plot or convergence plot [px].
 pub const CHART_SIZE: (u32, u32) = (1100, 750);
-/// The marker colour of Pareto-efficient points (their ring) and of the front line.
-pub const PARETO_COLOR: RGBColor = RGBColor(0, 0, 0);
+/// The ring colour of Pareto-efficient points (used nowhere else in a chart).
+pub const PARETO_COLOR: RGBColor = RGBColor(230, 0, 126);
 
 type DrawResult<DB> = Result<(), DrawingAreaErrorKind<<DB as DrawingBackend>::ErrorType>>;
 

@@ -63,6 +63,10 @@ pub struct HeatmapSpec {
     pub colorbar_label: String,
     /// Drawn side by side, left to right.
     pub panels: Vec<HeatmapPanel>,
+    /// A diverging colour scale (blue, near-white at the centre, red) centred on this value
+    /// and symmetric about it, e.g. 0 for differences and 1 for ratios: "no change" is the
+    /// middle colour. None: viridis over the data's range.
+    pub diverging: Option<f64>,
 }
 
 /// Size of the figure of `n_panels` panels [px]: [`PANEL_WIDTH`] per panel (at least one) plus
@@ -91,6 +95,11 @@ pub fn heatmap(path: &Path, spec: &HeatmapSpec) -> Result<(), OutputError> {
     write_png(path, heatmap_size(spec.panels.len()), |root| {
         draw_heatmap(root, spec, &prepared)
     })
+}
+
+/// The colour range `spec` is drawn with (None: no cell has data), or why it cannot be drawn.
+pub fn colour_range(spec: &HeatmapSpec) -> Result<Option<(f64, f64)>, String> {
+    prepare(spec).map(|p| p.scale)
 }
 
 /// Cell edges for grid values `values` (cell centres, increasing, all > 0) on a log axis:
@@ -283,6 +292,8 @@ struct Prepared {
     scale_labels: Vec<String>,
     /// Whether any cell has no data.
     any_missing: bool,
+    /// The diverging scale's centre, if any.
+    diverging: Option<f64>,
 }
 
 /// The value of a cell if it has a finite one.
@@ -328,7 +339,10 @@ fn prepare(spec: &HeatmapSpec) -> Result<Prepared, String> {
             None => Some((v, v)),
             Some((lo, hi)) => Some((lo.min(v), hi.max(v))),
         });
-    let scale = bounds.map(padded_scale);
+    let scale = match spec.diverging {
+        None => bounds.map(padded_scale),
+        Some(c) => bounds.map(|(lo, hi)| centred_scale(c, (lo, hi))),
+    };
     let (scale_ticks, scale_labels) = match scale {
         Some((lo, hi)) => {
             let ticks = linear_ticks(lo, hi, 7);
@@ -344,6 +358,7 @@ fn prepare(spec: &HeatmapSpec) -> Result<Prepared, String> {
         scale_ticks,
         scale_labels,
         any_missing,
+        diverging: spec.diverging,
     })
 }
 
@@ -367,6 +382,45 @@ fn padded_scale((lo, hi): (f64, f64)) -> (f64, f64) {
     }
 }
 
+/// The colour range symmetric about `centre` that holds `(lo, hi)`: centre -+ the largest
+/// distance; centre -+ 1 (or 10 % of a non-zero centre) when every value is the centre.
+fn centred_scale(centre: f64, (lo, hi): (f64, f64)) -> (f64, f64) {
+    let h = (lo - centre).abs().max((hi - centre).abs());
+    let h = if h > 0.0 && h.is_finite() {
+        h
+    } else if centre == 0.0 {
+        1.0
+    } else {
+        0.1 * centre.abs()
+    };
+    (centre - h, centre + h)
+}
+
+/// The diverging palette (ColorBrewer RdBu, reversed: blue low, red high) at `t` in 0..=1;
+/// t = 0.5 is the near-white centre (247, 247, 247).
+pub fn diverging_color(t: f64) -> RGBColor {
+    const STOPS: [(u8, u8, u8); 11] = [
+        (5, 48, 97),
+        (33, 102, 172),
+        (67, 147, 195),
+        (146, 197, 222),
+        (209, 229, 240),
+        (247, 247, 247),
+        (253, 219, 199),
+        (244, 165, 130),
+        (214, 96, 77),
+        (178, 24, 43),
+        (103, 0, 31),
+    ];
+    let t = if t.is_nan() { 0.5 } else { t.clamp(0.0, 1.0) };
+    let x = t * (STOPS.len() - 1) as f64;
+    let i = (x.floor() as usize).min(STOPS.len() - 2);
+    let f = x - i as f64;
+    let mix = |a: u8, b: u8| (a as f64 + (b as f64 - a as f64) * f).round() as u8;
+    let (a, b) = (STOPS[i], STOPS[i + 1]);
+    RGBColor(mix(a.0, b.0), mix(a.1, b.1), mix(a.2, b.2))
+}
+
 /// Where `v` lies on the colour range `(lo, hi)`, clamped to 0..=1 (0.5 if undefined).
 fn scale_fraction(v: f64, (lo, hi): (f64, f64)) -> f64 {
     // Halved so that neither difference can overflow.
@@ -378,9 +432,13 @@ fn scale_fraction(v: f64, (lo, hi): (f64, f64)) -> f64 {
     }
 }
 
-/// The viridis colour of `v` on the colour range `scale`.
-fn color_of(v: f64, scale: (f64, f64)) -> RGBColor {
-    ViridisRGB::get_color(scale_fraction(v, scale))
+/// The colour of `v` on the colour range `scale`: viridis, or the diverging palette.
+fn color_of(v: f64, scale: (f64, f64), diverging: bool) -> RGBColor {
+    if diverging {
+        diverging_color(scale_fraction(v, scale))
+    } else {
+        ViridisRGB::get_color(scale_fraction(v, scale))
+    }
 }
 
 /// "Nice" ticks in `lo..=hi`, about `target` of them, at multiples of 1, 2 or 5 times a power
@@ -601,7 +659,7 @@ fn draw_panel<DB: DrawingBackend>(
         let (xe, ye) = (&xe, &ye);
         row.iter().enumerate().map(move |(ix, v)| {
             let color = match (finite(*v), prepared.scale) {
-                (Some(v), Some(scale)) => color_of(v, scale),
+                (Some(v), Some(scale)) => color_of(v, scale, prepared.diverging.is_some()),
                 _ => MISSING,
             };
             Rectangle::new([(xe[ix], ye[iy]), (xe[ix + 1], ye[iy + 1])], color.filled())
@@ -670,7 +728,7 @@ fn draw_colorbar<DB: DrawingBackend>(
             let step = (hi - lo) / COLORBAR_STEPS as f64;
             chart.draw_series((0..COLORBAR_STEPS).map(|i| {
                 let y0 = lo + step * i as f64;
-                let color = color_of(y0 + step / 2.0, scale);
+                let color = color_of(y0 + step / 2.0, scale, prepared.diverging.is_some());
                 Rectangle::new([(0.0, y0), (1.0, y0 + step)], color.filled())
             }))?;
         }
@@ -748,6 +806,7 @@ mod tests {
             y_log: false,
             colorbar_label: "peak contact force [N]".into(),
             panels,
+            diverging: None,
         }
     }
 
@@ -1057,7 +1116,14 @@ mod tests {
         assert_eq!(scale_fraction(5.0, (0.0, 10.0)), 0.5);
         assert_eq!(scale_fraction(-5.0, (0.0, 10.0)), 0.0);
         assert_eq!(scale_fraction(f64::MAX, (-f64::MAX, f64::MAX)), 1.0);
-        assert_eq!(color_of(0.0, (0.0, 1.0)), RGBColor(68, 1, 84));
-        assert_eq!(color_of(1.0, (0.0, 1.0)), RGBColor(254, 232, 37));
+        assert_eq!(color_of(0.0, (0.0, 1.0), false), RGBColor(68, 1, 84));
+        assert_eq!(color_of(1.0, (0.0, 1.0), false), RGBColor(254, 232, 37));
+        // The diverging scale: symmetric about its centre, near-white there.
+        assert_eq!(centred_scale(0.0, (-1.0, 3.0)), (-3.0, 3.0));
+        assert_eq!(centred_scale(1.0, (1.0, 1.0)), (0.9, 1.1));
+        assert_eq!(centred_scale(0.0, (0.0, 0.0)), (-1.0, 1.0));
+        assert_eq!(color_of(0.0, (-3.0, 3.0), true), RGBColor(247, 247, 247));
+        assert_eq!(diverging_color(0.0), RGBColor(5, 48, 97));
+        assert_eq!(diverging_color(1.0), RGBColor(103, 0, 31));
     }
 }

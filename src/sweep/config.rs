@@ -35,6 +35,14 @@
 //! metric = "peak_contact_force_N"
 //! aggregate = "mean"           # mean | max | p95
 //! bins = 16                    # cells per axis where the sampling is not a grid
+//! compare = "difference"       # optional: one panel, the second controller minus the first
+//! controllers = ["model_based", "prismatic"]   # (or "ratio"); see `figures`
+//!
+//! [[scatter]]                  # one metric against another over every instance
+//! x = "peak_torque_joint2_Nm"
+//! y = "peak_base_rate_degps"
+//! color = "controller"         # or a parameter or metric
+//! pareto = true                # ring the Pareto-efficient instances
 //! ```
 
 use super::params;
@@ -107,6 +115,8 @@ pub struct SweepFile {
     pub dispersions: Vec<Dispersion>,
     #[serde(default)]
     pub heatmaps: Vec<HeatmapConfig>,
+    #[serde(default)]
+    pub scatter: Vec<super::figures::ScatterConfig>,
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize)]
@@ -172,6 +182,10 @@ pub struct HeatmapConfig {
     #[serde(default)]
     pub aggregate: Aggregate,
     pub bins: Option<usize>,
+    /// Compare two controllers per cell instead of drawing each (see [`super::figures`]).
+    pub compare: Option<super::figures::Compare>,
+    /// The two controllers compared (default: the sweep's first two).
+    pub controllers: Option<Vec<ControllerKind>>,
 }
 
 /// A validated sweep: the config, the base scenario with overrides, and where it came from.
@@ -482,6 +496,7 @@ impl SweepConfig {
                 axes: Vec::new(),
                 dispersions: Vec::new(),
                 heatmaps: Vec::new(),
+                scatter: Vec::new(),
             }
         };
         let mut errors = Vec::new();
@@ -723,6 +738,29 @@ impl SweepConfig {
                     "expected at least 1 bin".into(),
                 ));
             }
+            errors.extend(super::figures::validate_compare(
+                h,
+                &controllers,
+                &|k: &str, m: String| err_at(at(k), &key(k), m),
+            ));
+        }
+        let scatter_columns: Vec<String> = if metric_names.is_empty() {
+            Vec::new()
+        } else {
+            metric_names
+                .iter()
+                .cloned()
+                .chain(swept.iter().chain(&dispersed).map(|s| s.to_string()))
+                .collect()
+        };
+        for (i, sc) in file.scatter.iter().enumerate() {
+            let at = |key: &str| locate_in_entry(text, "scatter", i, key);
+            let key = |k: &str| format!("scatter[{i}].{k}");
+            errors.extend(super::figures::validate_scatter(
+                sc,
+                &scatter_columns,
+                &|k: &str, m: String| err_at(at(k), &key(k), m),
+            ));
         }
         if errors.is_empty() {
             let points: f64 = if s.sampling == Sampling::Grid {

@@ -349,8 +349,13 @@ fn label(parameter: &str) -> String {
 
 /// The file name of heatmap `h`.
 pub fn heatmap_file(h: &HeatmapConfig) -> String {
+    let compare = match h.compare {
+        None => "",
+        Some(super::figures::Compare::Difference) => "__difference",
+        Some(super::figures::Compare::Ratio) => "__ratio",
+    };
     format!(
-        "{}__{}_vs_{}__{}.png",
+        "{}__{}_vs_{}__{}{compare}.png",
         h.metric,
         h.y,
         h.x,
@@ -483,6 +488,37 @@ pub fn merge(
             let _ = write!(title, " (up to {per_cell} instances per cell)");
         }
         let unit = units.get(&h.metric).cloned().unwrap_or_default();
+        let values: Vec<Vec<Vec<Option<f64>>>> = cells
+            .iter()
+            .map(|grid| {
+                grid.iter()
+                    .map(|row| row.iter().map(|c| c.value(h.aggregate)).collect())
+                    .collect()
+            })
+            .collect();
+        let (panels, diverging) = match h.compare {
+            None => (
+                controllers
+                    .iter()
+                    .zip(values)
+                    .map(|(k, values)| HeatmapPanel {
+                        title: k.name().to_string(),
+                        values,
+                    })
+                    .collect(),
+                None,
+            ),
+            Some(c) => {
+                let (panel, centre) = super::figures::comparison_panel(h, &controllers, &values);
+                title = format!("{c:?} of the {title}").to_lowercase();
+                (vec![panel], Some(centre))
+            }
+        };
+        let metric_label = if unit.is_empty() {
+            h.metric.clone()
+        } else {
+            format!("{} [{unit}]", h.metric)
+        };
         let spec = HeatmapSpec {
             title,
             x_label: label(&h.x),
@@ -491,29 +527,31 @@ pub fn merge(
             y_edges: by.edges.clone(),
             x_log: bx.log,
             y_log: by.log,
-            colorbar_label: if unit.is_empty() {
-                h.metric.clone()
-            } else {
-                format!("{} [{unit}]", h.metric)
+            colorbar_label: match h.compare {
+                None => metric_label,
+                Some(super::figures::Compare::Difference) => {
+                    format!("difference of {metric_label}")
+                }
+                Some(super::figures::Compare::Ratio) => format!("ratio of {}", h.metric),
             },
-            panels: controllers
-                .iter()
-                .zip(cells)
-                .map(|(k, grid)| HeatmapPanel {
-                    title: k.name().to_string(),
-                    values: grid
-                        .iter()
-                        .map(|row| row.iter().map(|c| c.value(h.aggregate)).collect())
-                        .collect(),
-                })
-                .collect(),
+            panels,
+            diverging,
         };
         let file = heatmap_file(h);
         heatmap::heatmap(&heatmap_dir.join(&file), &spec).map_err(runtime)?;
         heatmap_lines.push(format!("- `heatmaps/{file}`: {}", spec.title));
     }
 
-    let text = summary(config, manifest, &overview, stats, &heatmap_lines);
+    let scatter_lines = super::figures::draw_scatters(config, &chunks, &out.join("figures"), units)
+        .map_err(Error::Runtime)?;
+    let text = summary(
+        config,
+        manifest,
+        &overview,
+        stats,
+        &heatmap_lines,
+        &scatter_lines,
+    );
     std::fs::write(out.join("summary.md"), &text)
         .map_err(|e| Error::Runtime(format!("{}: {e}", out.join("summary.md").display())))?;
     Ok(text)
@@ -525,6 +563,7 @@ fn summary(
     o: &Overview,
     stats: Option<&RunStats>,
     heatmaps: &[String],
+    scatters: &[String],
 ) -> String {
     let f = &config.file;
     let mut s = String::new();
@@ -690,6 +729,16 @@ fn summary(
         let _ = writeln!(
             s,
             "\nCells aggregate the instances with status ok or stroke_limit; grey cells have none."
+        );
+    }
+    if !scatters.is_empty() {
+        let _ = writeln!(s, "\n## Scatter plots\n");
+        for line in scatters {
+            let _ = writeln!(s, "{line}");
+        }
+        let _ = writeln!(
+            s,
+            "\nPoints are the instances with status ok or stroke_limit."
         );
     }
     s

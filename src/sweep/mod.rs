@@ -4,6 +4,7 @@
 
 pub mod config;
 pub mod design;
+pub mod figures;
 pub mod instance;
 pub mod merge;
 pub mod params;

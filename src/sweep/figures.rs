@@ -1,0 +1,418 @@
+//! The comparison and trade-off figures of a sweep: a heatmap may compare two controllers per
+//! cell (`compare = "difference"`: the second minus the first; `"ratio"`: the second over the
+//! first), drawn on a diverging colour scale centred on no change (0 or 1); a `[[scatter]]`
+//! entry plots one metric (or parameter) against another over every instance, coloured by
+//! controller or by a parameter or metric, with the Pareto-efficient instances (none lower in
+//! both coordinates) ringed and joined.
+//!
+//! ```toml
+//! [[heatmaps]]
+//! x = "slider.stiffness"
+//! y = "slider.damping"
+//! metric = "peak_base_rate_degps"
+//! compare = "difference"                      # or "ratio"
+//! controllers = ["model_based", "prismatic"]  # default: the sweep's first two
+//!
+//! [[scatter]]
+//! x = "peak_torque_joint2_Nm"
+//! y = "peak_base_rate_degps"
+//! color = "controller"                        # or a parameter or metric
+//! pareto = true                               # mark the efficient instances (lower is better)
+//! x_log = false
+//! y_log = false
+//! ```
+//!
+//! Scatter plots stream over the chunk files: every Pareto-efficient instance is kept exactly
+//! (the front is updated point by point), the other points are a uniform sample of at most
+//! [`MAX_POINTS`] per group.
+
+use super::config::{HeatmapConfig, SweepConfig};
+use crate::error::InputError;
+use crate::output::charts::{self, ScatterGroup, ScatterSpec};
+use crate::output::heatmap::HeatmapPanel;
+use crate::output::parquet;
+use crate::sim::metrics::Status;
+use crate::sim::scenario::ControllerKind;
+use crate::sweep::rng::Rng;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// Points drawn per scatter group besides the front.
+pub const MAX_POINTS: usize = 200_000;
+
+/// How a comparison heatmap compares its two controllers.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Compare {
+    Difference,
+    Ratio,
+}
+
+/// One `[[scatter]]` entry.
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScatterConfig {
+    pub x: String,
+    pub y: String,
+    /// "controller" (default) or a parameter or metric.
+    pub color: Option<String>,
+    #[serde(default = "yes")]
+    pub pareto: bool,
+    #[serde(default)]
+    pub x_log: bool,
+    #[serde(default)]
+    pub y_log: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+/// The two controllers a comparison heatmap compares (validated: two of the sweep's).
+pub fn compared(h: &HeatmapConfig, controllers: &[ControllerKind]) -> Option<(usize, usize)> {
+    h.compare?;
+    let pick = |k: ControllerKind| controllers.iter().position(|&c| c == k);
+    match &h.controllers {
+        Some(pair) if pair.len() == 2 => Some((pick(pair[0])?, pick(pair[1])?)),
+        Some(_) => None,
+        None if controllers.len() >= 2 => Some((0, 1)),
+        None => None,
+    }
+}
+
+/// Problems of the comparison settings of heatmap `i`.
+pub fn validate_compare(
+    h: &HeatmapConfig,
+    controllers: &[ControllerKind],
+    err: &dyn Fn(&str, String) -> InputError,
+) -> Vec<InputError> {
+    let mut errors = Vec::new();
+    match (&h.compare, &h.controllers) {
+        (None, Some(_)) => errors.push(err(
+            "controllers",
+            "`controllers` picks the two controllers of a comparison: add `compare`".into(),
+        )),
+        (Some(_), Some(pair)) => {
+            if pair.len() != 2 || pair[0] == pair[1] {
+                errors.push(err(
+                    "controllers",
+                    "expected two different controllers, e.g. [\"model_based\", \"prismatic\"]"
+                        .into(),
+                ));
+            } else if let Some(c) = pair.iter().find(|c| !controllers.contains(c)) {
+                errors.push(err(
+                    "controllers",
+                    format!("controller `{}` is not in this sweep", c.name()),
+                ));
+            }
+        }
+        (Some(_), None) if controllers.len() < 2 => errors.push(err(
+            "compare",
+            "a comparison needs two controllers in sweep.controllers".into(),
+        )),
+        _ => {}
+    }
+    errors
+}
+
+/// The comparison panel of heatmap `h` from the per-controller cell values, and the centre of
+/// its diverging scale (0 or 1).
+pub fn comparison_panel(
+    h: &HeatmapConfig,
+    controllers: &[ControllerKind],
+    values: &[Vec<Vec<Option<f64>>>],
+) -> (HeatmapPanel, f64) {
+    let (a, b) = compared(h, controllers).expect("validated comparison");
+    let compare = h.compare.expect("a comparison");
+    let cell = |iy: usize, ix: usize| match (values[a][iy][ix], values[b][iy][ix]) {
+        (Some(va), Some(vb)) => match compare {
+            Compare::Difference => Some(vb - va),
+            Compare::Ratio => Some(vb / va).filter(|r| r.is_finite()),
+        },
+        _ => None,
+    };
+    let ny = values[a].len();
+    let nx = values[a].first().map_or(0, Vec::len);
+    let (op, centre) = match compare {
+        Compare::Difference => ("-", 0.0),
+        Compare::Ratio => ("/", 1.0),
+    };
+    (
+        HeatmapPanel {
+            title: format!("{} {op} {}", controllers[b].name(), controllers[a].name()),
+            values: (0..ny)
+                .map(|iy| (0..nx).map(|ix| cell(iy, ix)).collect())
+                .collect(),
+        },
+        centre,
+    )
+}
+
+/// The file name of scatter plot `s`.
+pub fn scatter_file(s: &ScatterConfig) -> String {
+    format!(
+        "{}_vs_{}__by_{}.png",
+        s.y,
+        s.x,
+        s.color.as_deref().unwrap_or("controller")
+    )
+    .replace(['/', ' '], "_")
+}
+
+/// Problems of scatter entry `s`, given the columns it may name.
+pub fn validate_scatter(
+    s: &ScatterConfig,
+    columns: &[String],
+    err: &dyn Fn(&str, String) -> InputError,
+) -> Vec<InputError> {
+    let mut errors = Vec::new();
+    let known = |v: &str| columns.is_empty() || columns.iter().any(|c| c == v);
+    for (key, v) in [
+        ("x", Some(&s.x)),
+        ("y", Some(&s.y)),
+        ("color", s.color.as_ref()),
+    ] {
+        let Some(v) = v else { continue };
+        if key == "color" && v == "controller" {
+            continue;
+        }
+        if !known(v) {
+            errors.push(err(
+                key,
+                format!(
+                    "unknown column `{v}`; expected a metric or a parameter of this sweep: {}",
+                    columns.join(", ")
+                ),
+            ));
+        }
+    }
+    errors
+}
+
+/// A streaming 2-D Pareto front (minimisation): the points no other seen so far dominates.
+#[derive(Clone, Debug, Default)]
+pub struct Front {
+    points: Vec<(f64, f64)>,
+}
+
+impl Front {
+    /// Offer a point; true when it is on the front now.
+    pub fn offer(&mut self, p: (f64, f64)) -> bool {
+        if !(p.0.is_finite() && p.1.is_finite()) {
+            return false;
+        }
+        let dominated =
+            |a: &(f64, f64), b: &(f64, f64)| a.0 <= b.0 && a.1 <= b.1 && (a.0 < b.0 || a.1 < b.1);
+        if self.points.iter().any(|q| dominated(q, &p)) {
+            return false;
+        }
+        self.points.retain(|q| !dominated(&p, q));
+        self.points.push(p);
+        true
+    }
+
+    pub fn points(&self) -> &[(f64, f64)] {
+        &self.points
+    }
+}
+
+/// One group's points while streaming.
+struct Group {
+    label: String,
+    sample: Vec<(f64, f64, f64)>,
+    seen: u64,
+    rng: Rng,
+    front: Front,
+}
+
+impl Group {
+    fn new(label: String) -> Self {
+        Group {
+            label,
+            sample: Vec::new(),
+            seen: 0,
+            rng: Rng::new(0x5CA7),
+            front: Front::default(),
+        }
+    }
+
+    fn push(&mut self, p: (f64, f64, f64)) {
+        self.front.offer((p.0, p.1));
+        self.seen += 1;
+        if self.sample.len() < MAX_POINTS {
+            self.sample.push(p);
+        } else {
+            let j = self.rng.below(self.seen) as usize;
+            if j < MAX_POINTS {
+                self.sample[j] = p;
+            }
+        }
+    }
+}
+
+fn float_column(df: &polars::prelude::DataFrame, name: &str) -> Result<Vec<f64>, String> {
+    let c = df
+        .column(name)
+        .and_then(|c| c.cast(&polars::prelude::DataType::Float64))
+        .map_err(|e| format!("column {name}: {e}"))?;
+    let ca = c.f64().map_err(|e| e.to_string())?;
+    Ok((0..ca.len())
+        .map(|i| ca.get(i).unwrap_or(f64::NAN))
+        .collect())
+}
+
+fn text_column(df: &polars::prelude::DataFrame, name: &str) -> Result<Vec<String>, String> {
+    let c = df.column(name).map_err(|e| format!("column {name}: {e}"))?;
+    let ca = c.str().map_err(|e| e.to_string())?;
+    Ok((0..ca.len())
+        .map(|i| ca.get(i).unwrap_or("").to_string())
+        .collect())
+}
+
+/// Draw every `[[scatter]]` of `config` from the chunk files into `dir`, one pass over the
+/// chunks; instances that did not run to the end are left out. Returns summary lines.
+pub fn draw_scatters(
+    config: &SweepConfig,
+    chunks: &[PathBuf],
+    dir: &Path,
+    units: &std::collections::BTreeMap<String, String>,
+) -> Result<Vec<String>, String> {
+    let scatters = &config.file.scatter;
+    if scatters.is_empty() {
+        return Ok(Vec::new());
+    }
+    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let by_controller = |s: &ScatterConfig| s.color.as_deref().is_none_or(|c| c == "controller");
+    let mut groups: Vec<Vec<Group>> = scatters
+        .iter()
+        .map(|s| {
+            if by_controller(s) {
+                config
+                    .controllers
+                    .iter()
+                    .map(|c| Group::new(c.name().to_string()))
+                    .collect()
+            } else {
+                vec![Group::new("all instances".into())]
+            }
+        })
+        .collect();
+    for chunk in chunks {
+        let df = parquet::read_table(chunk).map_err(|e| e.to_string())?;
+        let status = text_column(&df, "status")?;
+        let controller = text_column(&df, "controller")?;
+        for (s, gs) in scatters.iter().zip(groups.iter_mut()) {
+            let xs = float_column(&df, &s.x)?;
+            let ys = float_column(&df, &s.y)?;
+            let cs = match &s.color {
+                Some(c) if c != "controller" => Some(float_column(&df, c)?),
+                _ => None,
+            };
+            for i in 0..df.height() {
+                if status[i] != Status::Ok.name() && status[i] != Status::StrokeLimit.name() {
+                    continue;
+                }
+                let g = if by_controller(s) {
+                    match config
+                        .controllers
+                        .iter()
+                        .position(|k| k.name() == controller[i])
+                    {
+                        Some(g) => g,
+                        None => continue,
+                    }
+                } else {
+                    0
+                };
+                let v = cs.as_ref().map_or(f64::NAN, |c| c[i]);
+                gs[g].push((xs[i], ys[i], v));
+            }
+        }
+    }
+    let label = |name: &str| match units.get(name).filter(|u| !u.is_empty()) {
+        Some(u) => format!("{name} [{u}]"),
+        None => match super::params::find(name) {
+            Some(p) if !p.unit.is_empty() => format!("{name} [{}]", p.unit),
+            _ => name.to_string(),
+        },
+    };
+    let mut lines = Vec::new();
+    for (s, gs) in scatters.iter().zip(groups) {
+        let total: u64 = gs.iter().map(|g| g.seen).sum();
+        let groups: Vec<ScatterGroup> = gs
+            .into_iter()
+            .map(|g| {
+                // The sampled points, then any front point the sample missed.
+                let mut points: Vec<(f64, f64)> = g.sample.iter().map(|p| (p.0, p.1)).collect();
+                let mut values: Vec<f64> = g.sample.iter().map(|p| p.2).collect();
+                let front: Vec<(f64, f64)> = g.front.points().to_vec();
+                for f in &front {
+                    if !points.contains(f) {
+                        points.push(*f);
+                        values.push(f64::NAN);
+                    }
+                }
+                let efficient = if s.pareto {
+                    points.iter().map(|p| front.contains(p)).collect()
+                } else {
+                    Vec::new()
+                };
+                ScatterGroup {
+                    label: g.label,
+                    points,
+                    efficient,
+                    values: if by_controller(s) { Vec::new() } else { values },
+                }
+            })
+            .collect();
+        let file = scatter_file(s);
+        let color = s.color.clone().unwrap_or_else(|| "controller".into());
+        let spec = ScatterSpec {
+            title: format!("{} against {} ({total} instances)", s.y, s.x),
+            x_label: label(&s.x),
+            y_label: label(&s.y),
+            x_log: s.x_log,
+            y_log: s.y_log,
+            value_label: (!by_controller(s)).then(|| label(&color)),
+            groups,
+        };
+        charts::scatter(&dir.join(&file), &spec).map_err(|e| e.to_string())?;
+        lines.push(format!(
+            "- `figures/{file}`: {}, coloured by {color}{}",
+            spec.title,
+            if s.pareto {
+                ", the Pareto-efficient instances (lower in both) ringed"
+            } else {
+                ""
+            }
+        ));
+    }
+    Ok(lines)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn streaming_front_keeps_exactly_the_non_dominated_points() {
+        let mut rng = Rng::new(11);
+        let pts: Vec<(f64, f64)> = (0..2000)
+            .map(|_| {
+                (
+                    (rng.uniform() * 50.0).floor(),
+                    (rng.uniform() * 50.0).floor(),
+                )
+            })
+            .collect();
+        let mut f = Front::default();
+        for p in &pts {
+            f.offer(*p);
+        }
+        let as_vec: Vec<Vec<f64>> = pts.iter().map(|p| vec![p.0, p.1]).collect();
+        let efficient = crate::search::pareto::efficient(&as_vec);
+        for (p, e) in pts.iter().zip(efficient) {
+            assert_eq!(f.points().contains(p), e, "{p:?}");
+        }
+    }
+}
