@@ -577,3 +577,21 @@ fn bad_optimisation_configs_are_refused_with_file_line_and_key() {
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn the_shipped_study_configs_load() {
+    let o =
+        OptimizeConfig::load(&root().join("sweeps/optimize_paper.toml"), &metric_names).unwrap();
+    assert_eq!(o.studies.len(), 2);
+    assert_eq!(o.studies[0].variables.len(), 2);
+    assert_eq!(o.studies[1].variables.len(), 3);
+    let s = ffsweep::study::config::SensitivityConfig::load(
+        &root().join("sweeps/sensitivity.toml"),
+        &metric_names,
+    )
+    .unwrap();
+    assert_eq!(s.file.factors.len(), 8);
+    for name in ["approach_vs_mass", "monte_carlo"] {
+        ffsweep::cli::load_sweep(&root().join(format!("sweeps/{name}.toml"))).unwrap();
+    }
+}
