@@ -199,9 +199,7 @@ pareto = false
     assert_eq!(count(&px, ring), 0, "rings drawn with pareto = false");
     let summary = std::fs::read_to_string(out.join("summary.md")).unwrap();
     assert!(summary.contains("## Scatter plots"), "{summary}");
-    if std::env::var_os("FFSWEEP_KEEP").is_none() {
-        std::fs::remove_dir_all(&dir).unwrap();
-    }
+    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]

@@ -865,6 +865,15 @@ impl SensitivityConfig {
                 "expected at least one controller".into(),
             ));
         }
+        let mut unique = controllers.clone();
+        unique.sort();
+        unique.dedup();
+        if unique.len() != controllers.len() {
+            errors.push(top(
+                "sensitivity.controllers",
+                "each controller may be named once".into(),
+            ));
+        }
         if s.samples == 0 || s.samples > crate::sweep::config::MAX_SAMPLES {
             errors.push(top(
                 "sensitivity.samples",

@@ -10,7 +10,9 @@
 //! holds on fewer than the required fraction of replicates contributes the shortfall in
 //! fraction plus the mean per-replicate violation (so that the optimiser is led towards it);
 //! replicates that stopped early (diverged, singular, invalid) contribute their fraction and
-//! make the candidate infeasible. A candidate is feasible when the total is 0.
+//! make the candidate infeasible, and so does an objective that is not a finite number (it
+//! adds 1: e.g. `first_contact_time_s` of a run without contact). A candidate is feasible when
+//! the total is 0.
 
 use super::config::{Constraint, OptimizeConfig, Relation, LARGEST_TORQUE};
 use crate::search::constraints::{violation, Fitness};
@@ -266,6 +268,9 @@ pub fn evaluate(
         constraint_values.push(value);
         margins.push(margin);
         total += v;
+    }
+    if objectives.iter().any(|o| !o.is_finite()) {
+        total += 1.0; // not a number (e.g. no contact for first_contact_time_s): infeasible
     }
     if ok.is_empty() {
         total = f64::INFINITY;

@@ -83,11 +83,8 @@ pub fn run_optimize(
         backend,
         &store,
         &optimize::OptimizeOptions {
-            out: out.clone(),
             budget,
-            restart,
             progress: true,
-            max_new_generations: None,
         },
     )?;
     let text = report::write_outputs(&config, &outcome, &store)?;

@@ -36,23 +36,16 @@ use crate::search::restarts::{RestartCmaEs, RunRecord};
 use crate::sim::metrics::Column;
 use crate::sweep::instance::Instance;
 use crate::sweep::rng::derive;
-use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
 
 /// Options of one `ffsweep optimize` invocation.
 #[derive(Clone, Debug, Default)]
 pub struct OptimizeOptions {
-    pub out: PathBuf,
     /// Evaluations per controller (None: the config's).
     pub budget: Option<u64>,
-    /// Delete earlier results in `out` and start over.
-    pub restart: bool,
     /// Print a line per generation on stderr.
     pub progress: bool,
-    /// Stop after this many generations have been run in this invocation (None: no limit);
-    /// for tests of an interrupted run.
-    pub max_new_generations: Option<u64>,
 }
 
 /// One controller's optimiser.
@@ -278,7 +271,6 @@ pub fn optimize(
         backend: backend.name(),
         chunks: Vec::new(),
     };
-    let mut new_generations = 0u64;
     for generation in 0u64.. {
         let t_ask = Instant::now();
         // Ask every controller that goes on.
@@ -326,17 +318,6 @@ pub fn optimize(
             asked.push((s, candidates));
         }
         if asked.is_empty() {
-            break;
-        }
-        let fresh: Vec<&(usize, Vec<Candidate>)> = asked
-            .iter()
-            .filter(|(s, _)| !store.has(generation * n_controllers + *s as u64))
-            .collect();
-        if !fresh.is_empty()
-            && options
-                .max_new_generations
-                .is_some_and(|m| new_generations >= m)
-        {
             break;
         }
         // Make the instances of every controller's candidates that are not on disk.
@@ -406,7 +387,6 @@ pub fn optimize(
         out.optimizer_seconds += optimizer_time;
         if sim_time > 0.0 {
             out.worst_overhead = out.worst_overhead.max(optimizer_time / sim_time);
-            new_generations += 1;
         }
         if options.progress {
             let line: Vec<String> = outcomes
