@@ -447,7 +447,9 @@ fn draw_bars<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, spec: &BarSpec) 
                 [a - b, a + b]
             })
         });
-        let xr = Range::of(ends.chain([0.0]), false, 0.05);
+        let mut xr = Range::of(ends.chain([0.0]), false, 0.05);
+        // Room on the right for the legend, clear of the bars.
+        xr.hi += 0.3 * (xr.hi - xr.lo);
         // Categories top to bottom: category c spans y in [n - c - 1, n - c].
         let cats = spec.categories.clone();
         let mut chart = ChartBuilder::on(area)

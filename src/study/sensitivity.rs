@@ -582,11 +582,19 @@ fn summary(
             } else {
                 [v[2], v[3], v[0], v[1]]
             };
-            let _ = writeln!(
-                t,
-                "| {} | `{}` | {:.4} | {:.4} | {:.4e} | {:.4e} |",
-                r.controller, r.factor, cells[0], cells[1], cells[2], cells[3]
-            );
+            let _ = if sobol {
+                writeln!(
+                    t,
+                    "| {} | `{}` | {:.4} | {:.4} | {:.4} | {:.4} |",
+                    r.controller, r.factor, cells[0], cells[1], cells[2], cells[3]
+                )
+            } else {
+                writeln!(
+                    t,
+                    "| {} | `{}` | {:.4e} | {:.4e} | {:.4e} | {:.4e} |",
+                    r.controller, r.factor, cells[0], cells[1], cells[2], cells[3]
+                )
+            };
             if r.dropped > 0 {
                 let note = format!(
                     "{}: {} {} left out (instances that stopped early)",
