@@ -6,9 +6,11 @@
 
 mod common;
 use common::{cells, root, temp_dir};
-use ffsweep::cli::{metric_names, optimize, sweep, StudyArgs, SweepArgs};
 use ffsweep::output::parquet::read_table;
 use ffsweep::study::config::OptimizeConfig;
+use ffsweep::study::{run_optimize as optimize, StudyRequest};
+use ffsweep::sweep::job::{run_sweep, SweepRequest};
+use ffsweep::sweep::load::model_facts;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
@@ -24,13 +26,11 @@ fn base() -> String {
 }
 
 fn run_optimize(config: &Path, out: &Path, threads: usize, budget: Option<u64>) {
-    optimize(&StudyArgs {
-        config: config.to_path_buf(),
-        backend: "cpu".into(),
+    optimize(&StudyRequest {
         threads,
         out: Some(out.to_path_buf()),
         budget,
-        ..StudyArgs::default()
+        ..StudyRequest::new(config)
     })
     .unwrap();
 }
@@ -95,11 +95,9 @@ spacing = "log"
             base()
         ),
     );
-    sweep(&SweepArgs {
-        config: grid.clone(),
+    run_sweep(&SweepRequest {
         out: Some(dir.join("grid")),
-        backend: "cpu".into(),
-        ..SweepArgs::default()
+        ..SweepRequest::new(&grid)
     })
     .unwrap();
     let df = read_table(&dir.join("grid/runs.parquet")).unwrap();
@@ -554,7 +552,7 @@ fn bad_optimisation_configs_are_refused_with_file_line_and_key() {
     ];
     for (i, (text, key)) in cases.iter().enumerate() {
         let path = write(&dir, &format!("bad{i}.toml"), text);
-        let err = OptimizeConfig::load(&path, &metric_names).unwrap_err();
+        let err = OptimizeConfig::load(&path, &model_facts).unwrap_err();
         let message = err.to_string();
         assert!(
             message.contains(&format!("key `{key}`")),
@@ -578,20 +576,81 @@ fn bad_optimisation_configs_are_refused_with_file_line_and_key() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// Every problem of a study file at once, each with the line and the key where it is written:
+/// a typo in a `[[variables]]` entry, a string where a number belongs in an `[[objectives]]`
+/// entry, a typo and a negative mass in the `[scenario]` overrides, a box outside the
+/// parameter's domain, a name that is not a plain folder name, and a URDF that does not exist
+/// (named by the line that asked for it).
+#[test]
+fn every_problem_of_a_study_file_is_reported_at_once_with_its_line() {
+    let dir = temp_dir("optimize-all-errors");
+    let good = std::fs::read_to_string(small_config(&dir, 1)).unwrap();
+    let text = good
+        .replace(
+            "spacing = \"log\"\ncontrollers = [\"prismatic\"]\n\n[[variables]]\nparameter = \"slider.damping\"",
+            "spacing = \"log\"\ncontrollers = [\"prismatic\"]\nstrat = 3.0\n\n[[variables]]\nparameter = \"slider.damping\"",
+        )
+        .replace("aggregate = \"max\"\n", "aggregate = 3\n")
+        .replace("hold_time = 0.2", "hold_time = 0.2\nhold_tim = 1.0\n\n[scenario.target]\nmass = -3.0")
+        .replace("min = 50.0\nmax = 2000.0", "min = -50.0\nmax = 2000.0")
+        .replace("name = \"", "name = \"../");
+    let path = write(&dir, "all.toml", &text);
+    let message = OptimizeConfig::load(&path, &model_facts)
+        .unwrap_err()
+        .to_string();
+    let line_of = |needle: &str| {
+        text.lines()
+            .position(|l| l.trim_start().starts_with(needle))
+            .map(|i| i + 1)
+            .unwrap_or_else(|| panic!("{needle} is not in the config"))
+    };
+    for (key, needle) in [
+        ("variables[0].strat", "strat"),
+        ("objectives[0].aggregate", "aggregate = 3"),
+        ("scenario.approach.hold_tim", "hold_tim ="),
+        ("scenario.target.mass", "mass = -3.0"),
+        ("variables[1].min", "min = -50.0"),
+        ("optimize.name", "name = \"../"),
+    ] {
+        let line = line_of(needle);
+        assert!(
+            message.contains(&format!("all.toml:{line}:"))
+                && message.contains(&format!("key `{key}`")),
+            "{key} at line {line} is not reported: {message}"
+        );
+    }
+    // A missing URDF names the study file and the line that asked for it.
+    let text = good.replace(
+        "hold_time = 0.2",
+        "hold_time = 0.2\n\n[scenario.robot]\nurdf = \"missing.urdf\"",
+    );
+    let path = write(&dir, "urdf.toml", &text);
+    let message = OptimizeConfig::load(&path, &model_facts)
+        .unwrap_err()
+        .to_string();
+    let line = text.lines().position(|l| l.starts_with("urdf")).unwrap() + 1;
+    assert!(
+        message.contains(&format!("urdf.toml:{line}:"))
+            && message.contains("key `scenario.robot.urdf`")
+            && message.contains("missing.urdf"),
+        "{message}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 #[test]
 fn the_shipped_study_configs_load() {
-    let o =
-        OptimizeConfig::load(&root().join("sweeps/optimize_paper.toml"), &metric_names).unwrap();
+    let o = OptimizeConfig::load(&root().join("sweeps/optimize_paper.toml"), &model_facts).unwrap();
     assert_eq!(o.studies.len(), 2);
     assert_eq!(o.studies[0].variables.len(), 2);
     assert_eq!(o.studies[1].variables.len(), 3);
     let s = ffsweep::study::config::SensitivityConfig::load(
         &root().join("sweeps/sensitivity.toml"),
-        &metric_names,
+        &model_facts,
     )
     .unwrap();
     assert_eq!(s.file.factors.len(), 8);
     for name in ["approach_vs_mass", "monte_carlo"] {
-        ffsweep::cli::load_sweep(&root().join(format!("sweeps/{name}.toml"))).unwrap();
+        ffsweep::sweep::load::load_sweep(&root().join(format!("sweeps/{name}.toml"))).unwrap();
     }
 }

@@ -6,10 +6,11 @@
 
 mod common;
 use common::{cells, root, temp_dir};
-use ffsweep::cli::{metric_names, sensitivity, StudyArgs};
 use ffsweep::output::parquet::read_table;
 use ffsweep::study::config::SensitivityConfig;
 use ffsweep::study::store::{float_column, text_column};
+use ffsweep::study::{run_sensitivity as sensitivity, StudyRequest};
+use ffsweep::sweep::load::model_facts;
 use std::path::{Path, PathBuf};
 
 fn config(dir: &Path, method: &str, samples: u64) -> PathBuf {
@@ -57,11 +58,9 @@ max = 2.0
 }
 
 fn run(config: &Path, out: &Path) {
-    sensitivity(&StudyArgs {
-        config: config.to_path_buf(),
-        backend: "cpu".into(),
+    sensitivity(&StudyRequest {
         out: Some(out.to_path_buf()),
-        ..StudyArgs::default()
+        ..StudyRequest::new(config)
     })
     .unwrap();
 }
@@ -167,7 +166,7 @@ fn bad_sensitivity_configs_are_refused() {
     for (i, (text, key)) in cases.iter().enumerate() {
         let path = dir.join(format!("bad{i}.toml"));
         std::fs::write(&path, text).unwrap();
-        let message = SensitivityConfig::load(&path, &metric_names)
+        let message = SensitivityConfig::load(&path, &model_facts)
             .unwrap_err()
             .to_string();
         assert!(

@@ -7,9 +7,9 @@
 
 mod common;
 use common::{root, temp_dir};
-use ffsweep::cli::{sweep, SweepArgs};
 use ffsweep::output::charts::{group_color, PARETO_COLOR};
 use ffsweep::output::heatmap::PANEL_WIDTH;
+use ffsweep::sweep::job::{run_sweep, SweepRequest};
 use std::path::Path;
 
 fn decode(path: &Path) -> (usize, usize, Vec<[u8; 3]>) {
@@ -104,11 +104,9 @@ pareto = false
     )
     .unwrap();
     let out = dir.join("out");
-    sweep(&SweepArgs {
-        config: config.clone(),
+    run_sweep(&SweepRequest {
         out: Some(out.clone()),
-        backend: "cpu".into(),
-        ..SweepArgs::default()
+        ..SweepRequest::new(&config)
     })
     .unwrap();
     let heatmaps = out.join("heatmaps");
@@ -138,7 +136,7 @@ pareto = false
     assert!(saturated(w, &px, PANEL_WIDTH as usize) > 10_000);
 
     // The scale is centred on no change: the comparison panels and their colour ranges.
-    let loaded = ffsweep::cli::load_sweep(&config).unwrap();
+    let loaded = ffsweep::sweep::load::load_sweep(&config).unwrap();
     let h = &loaded.config.file.heatmaps[0];
     let zeros = vec![vec![Some(2.5); 3]; 3];
     let (panel, c) = ffsweep::sweep::figures::comparison_panel(
@@ -218,7 +216,7 @@ fn comparison_and_scatter_settings_are_validated() {
     for (i, (extra, key)) in cases.iter().enumerate() {
         let path = dir.join(format!("bad{i}.toml"));
         std::fs::write(&path, format!("{base}\n{extra}")).unwrap();
-        let err = match ffsweep::cli::load_sweep(&path) {
+        let err = match ffsweep::sweep::load::load_sweep(&path) {
             Err(e) => e.to_string(),
             Ok(_) => panic!("case {i} was accepted"),
         };

@@ -78,10 +78,14 @@
 //! Metrics are the columns of the runs table that are numbers or booleans (a boolean reads as
 //! 0 or 1), and `largest_peak_joint_torque_Nm`, the largest peak torque over the revolute joints.
 
-use crate::error::{locate_key, InputError, InputErrors};
+use crate::error::{locate_key, parse_toml, InputError, InputErrors};
+use crate::inputs::{check_output_name, name_from_stem, Source};
 use crate::search::restarts::Restarts;
-use crate::sim::scenario::{toml_error, ControllerKind, Scenario};
-use crate::sweep::config::{load_base, locate_in_entry, validate_dispersions, Dispersion, Spacing};
+use crate::sim::scenario::{ControllerKind, Scenario};
+use crate::sweep::config::{
+    joint_error, load_base, locate_in_entry, validate_dispersions, Axis, BaseScenario, Dispersion,
+    ModelFacts, ModelProbe, Spacing,
+};
 use crate::sweep::params::{self, Parameter};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -368,6 +372,8 @@ pub struct OptimizeConfig {
     pub text: String,
     pub base_text: String,
     pub path: PathBuf,
+    /// Where `robot.urdf` was named (for errors about the robot model).
+    pub urdf_source: Source,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Deserialize, Serialize)]
@@ -454,10 +460,9 @@ pub struct SensitivityConfig {
     pub text: String,
     pub base_text: String,
     pub path: PathBuf,
+    /// Where `robot.urdf` was named (for errors about the robot model).
+    pub urdf_source: Source,
 }
-
-/// The metric names a config may use, given the table's (from `metrics`), plus the derived one.
-type MetricNames<'a> = &'a dyn Fn(&Scenario) -> Result<Vec<String>, InputErrors>;
 
 fn read(path: &Path) -> Result<String, InputErrors> {
     std::fs::read_to_string(path).map_err(|e| {
@@ -471,7 +476,10 @@ fn read(path: &Path) -> Result<String, InputErrors> {
     })
 }
 
-/// Problems with a box [min, max] of `parameter` at entry `i` of `[[list]]`.
+/// Problems with a box [min, max] of `parameter` at entry `i` of `[[list]]`: an unknown
+/// parameter, an empty or infinite box, a log box that reaches 0, a box outside the
+/// parameter's domain, a joint the robot model (`facts`) does not have.
+#[allow(clippy::too_many_arguments)]
 fn check_box(
     text: &str,
     file: &str,
@@ -480,6 +488,7 @@ fn check_box(
     parameter: &str,
     (min, max): (f64, f64),
     spacing: Spacing,
+    facts: Option<&ModelFacts>,
 ) -> Vec<InputError> {
     let mut errors = Vec::new();
     let at = |key: &str| locate_in_entry(text, list, i, key);
@@ -490,14 +499,31 @@ fn check_box(
         key: Some(format!("{list}[{i}].{key}")),
         message,
     };
-    if params::find(parameter).is_none() {
-        errors.push(err(
+    match params::find(parameter) {
+        None => errors.push(err(
             "parameter",
             format!(
                 "unknown parameter `{parameter}`; expected one of: {}",
                 params::all_paths()
             ),
-        ));
+        )),
+        Some(p) => {
+            errors.extend(joint_error(
+                p,
+                facts,
+                file,
+                at("parameter"),
+                &format!("{list}[{i}].parameter"),
+            ));
+            for (key, x) in [("min", min), ("max", max)] {
+                if x.is_finite() && !p.domain.contains(x) {
+                    errors.push(err(
+                        key,
+                        format!("`{}` must be {}, got {x}", p.path, p.domain.describe()),
+                    ));
+                }
+            }
+        }
     }
     if !(min.is_finite() && max.is_finite() && min < max) {
         errors.push(err(
@@ -535,49 +561,91 @@ fn check_metric(
     })
 }
 
-fn known_metrics(
-    base: &Scenario,
-    metrics: MetricNames,
+/// What the study needs of the robot model of `base` (None where it cannot be read: the
+/// errors say why).
+fn probe_model(
+    base: &BaseScenario,
+    model: ModelProbe,
     errors: &mut Vec<InputError>,
-) -> Vec<String> {
-    match metrics(base) {
-        Ok(mut m) => {
-            m.push(LARGEST_TORQUE.to_string());
-            m
+) -> Option<ModelFacts> {
+    match model(&base.scenario, &base.urdf_source) {
+        Ok(mut facts) => {
+            if !facts.metrics.iter().any(|m| m == LARGEST_TORQUE) {
+                facts.metrics.push(LARGEST_TORQUE.to_string());
+            }
+            Some(facts)
         }
         Err(e) => {
             errors.extend(e.0);
-            Vec::new()
+            None
         }
     }
 }
 
-fn stem(path: &Path, fallback: &str) -> String {
-    path.file_stem()
-        .map_or(fallback.into(), |x| x.to_string_lossy().into_owned())
+/// The study's name: `name` (checked to be a plain folder name) or the file's stem.
+fn study_name(
+    text: &str,
+    file: &str,
+    path: &Path,
+    key: &str,
+    name: Option<&String>,
+    errors: &mut Vec<InputError>,
+) -> String {
+    if let Some(name) = name {
+        if let Err(message) = check_output_name(name) {
+            errors.push(error_at(text, file, key, message));
+        }
+        return name.clone();
+    }
+    name_from_stem(path, "study")
+}
+
+/// Parse a study file's structure: every unknown key, wrong type and missing key at once.
+fn parse_structure<T: serde::de::DeserializeOwned>(
+    text: &str,
+    file: &str,
+) -> Result<(T, Vec<InputError>), InputErrors> {
+    let parsed = parse_toml::<T>(text, file, None)?;
+    match parsed.value {
+        Some(v) => Ok((v, parsed.errors)),
+        None => Err(InputErrors(parsed.errors)),
+    }
 }
 
 impl OptimizeConfig {
-    pub fn load(path: &Path, metrics: MetricNames) -> Result<OptimizeConfig, InputErrors> {
+    /// Load and validate an optimisation config; `model` reads the robot model of the base
+    /// scenario.
+    pub fn load(path: &Path, model: ModelProbe) -> Result<OptimizeConfig, InputErrors> {
         let text = read(path)?;
-        Self::from_text(&text, path, metrics)
+        Self::from_text(&text, path, model)
     }
 
+    /// Validate an optimisation config's text: every problem of the file at once, each
+    /// naming the file, the line and the key.
     pub fn from_text(
         text: &str,
         path: &Path,
-        metrics: MetricNames,
+        model: ModelProbe,
     ) -> Result<OptimizeConfig, InputErrors> {
         let file_name = path.display().to_string();
-        let file: OptimizeFile =
-            toml::from_str(text).map_err(|e| toml_error(&e, text, &file_name))?;
-        let (base, base_text, mut errors) = load_base(
+        let (file, mut errors) = parse_structure::<OptimizeFile>(text, &file_name)?;
+        let Some(loaded) = load_base(
             text,
             path,
             "optimize.base",
             file.optimize.base.as_deref(),
-            file.scenario.as_ref(),
-        )?;
+            true,
+            &mut errors,
+        ) else {
+            return Err(InputErrors(errors));
+        };
+        let facts = probe_model(&loaded, model, &mut errors);
+        let BaseScenario {
+            scenario: base,
+            text: base_text,
+            urdf_source,
+            ..
+        } = loaded;
         let o = &file.optimize;
         let top = |key: &str, message: String| error_at(text, &file_name, key, message);
         let controllers = o
@@ -664,6 +732,7 @@ impl OptimizeConfig {
                 &v.parameter,
                 (v.min, v.max),
                 v.spacing,
+                facts.as_ref(),
             ));
             let at = |key: &str| locate_in_entry(text, "variables", i, key);
             let err = |key: &str, message: String| InputError {
@@ -735,13 +804,34 @@ impl OptimizeConfig {
                 ));
             }
         }
-        errors.extend(validate_dispersions(text, &file_name, &file.dispersions));
+        // A dispersion of a decision variable reaches around every value of its box.
+        let boxes: Vec<Axis> = file
+            .variables
+            .iter()
+            .map(|v| Axis {
+                parameter: v.parameter.clone(),
+                values: None,
+                min: Some(v.min),
+                max: Some(v.max),
+                count: None,
+                spacing: v.spacing,
+            })
+            .collect();
+        validate_dispersions(
+            text,
+            &file_name,
+            &file.dispersions,
+            &boxes,
+            &base,
+            facts.as_ref(),
+            &mut errors,
+        );
         let dispersion_params: Vec<&'static Parameter> = file
             .dispersions
             .iter()
             .filter_map(|d| params::find(&d.parameter))
             .collect();
-        let known = known_metrics(&base, metrics, &mut errors);
+        let known = facts.map(|f| f.metrics).unwrap_or_default();
         for (i, ob) in file.objectives.iter().enumerate() {
             let at = locate_in_entry(text, "objectives", i, "metric");
             if let Some(e) = check_metric(&known, &ob.metric, |message| InputError {
@@ -809,10 +899,17 @@ impl OptimizeConfig {
                 }
             }
         }
+        let name = study_name(
+            text,
+            &file_name,
+            path,
+            "optimize.name",
+            o.name.as_ref(),
+            &mut errors,
+        );
         if !errors.is_empty() {
             return Err(InputErrors(errors));
         }
-        let name = o.name.clone().unwrap_or_else(|| stem(path, "optimize"));
         Ok(OptimizeConfig {
             name,
             base,
@@ -823,6 +920,7 @@ impl OptimizeConfig {
             text: text.to_string(),
             base_text,
             path: path.to_path_buf(),
+            urdf_source,
             file,
         })
     }
@@ -833,26 +931,39 @@ impl OptimizeConfig {
 }
 
 impl SensitivityConfig {
-    pub fn load(path: &Path, metrics: MetricNames) -> Result<SensitivityConfig, InputErrors> {
+    /// Load and validate a sensitivity config; `model` reads the robot model of the base
+    /// scenario.
+    pub fn load(path: &Path, model: ModelProbe) -> Result<SensitivityConfig, InputErrors> {
         let text = read(path)?;
-        Self::from_text(&text, path, metrics)
+        Self::from_text(&text, path, model)
     }
 
+    /// Validate a sensitivity config's text: every problem of the file at once, each naming
+    /// the file, the line and the key.
     pub fn from_text(
         text: &str,
         path: &Path,
-        metrics: MetricNames,
+        model: ModelProbe,
     ) -> Result<SensitivityConfig, InputErrors> {
         let file_name = path.display().to_string();
-        let file: SensitivityFile =
-            toml::from_str(text).map_err(|e| toml_error(&e, text, &file_name))?;
-        let (base, base_text, mut errors) = load_base(
+        let (file, mut errors) = parse_structure::<SensitivityFile>(text, &file_name)?;
+        let Some(loaded) = load_base(
             text,
             path,
             "sensitivity.base",
             file.sensitivity.base.as_deref(),
-            file.scenario.as_ref(),
-        )?;
+            true,
+            &mut errors,
+        ) else {
+            return Err(InputErrors(errors));
+        };
+        let facts = probe_model(&loaded, model, &mut errors);
+        let BaseScenario {
+            scenario: base,
+            text: base_text,
+            urdf_source,
+            ..
+        } = loaded;
         let s = &file.sensitivity;
         let top = |key: &str, message: String| error_at(text, &file_name, key, message);
         let controllers = s
@@ -927,6 +1038,7 @@ impl SensitivityConfig {
                 &f.parameter,
                 (f.min, f.max),
                 f.spacing,
+                facts.as_ref(),
             ));
             if file.factors[..i].iter().any(|g| g.parameter == f.parameter) {
                 let at = locate_in_entry(text, "factors", i, "parameter");
@@ -948,17 +1060,24 @@ impl SensitivityConfig {
                 "expected at least one metric".into(),
             ));
         }
-        let known = known_metrics(&base, metrics, &mut errors);
+        let known = facts.map(|f| f.metrics).unwrap_or_default();
         for m in &s.metrics {
             if let Some(e) = check_metric(&known, m, |message| top("sensitivity.metrics", message))
             {
                 errors.push(e);
             }
         }
+        let name = study_name(
+            text,
+            &file_name,
+            path,
+            "sensitivity.name",
+            s.name.as_ref(),
+            &mut errors,
+        );
         if !errors.is_empty() {
             return Err(InputErrors(errors));
         }
-        let name = s.name.clone().unwrap_or_else(|| stem(path, "sensitivity"));
         Ok(SensitivityConfig {
             name,
             base,
@@ -967,6 +1086,7 @@ impl SensitivityConfig {
             text: text.to_string(),
             base_text,
             path: path.to_path_buf(),
+            urdf_source,
             file,
         })
     }

@@ -111,6 +111,7 @@ pub fn metric_value(columns: &[Column], name: &str) -> f64 {
         .map_or(f64::NAN, |c| match &c.value {
             CellValue::Float(x) => *x,
             CellValue::Int(x) => *x as f64,
+            CellValue::UInt(x) => *x as f64,
             CellValue::Bool(b) => *b as u8 as f64,
             CellValue::Text(_) => f64::NAN,
         })
@@ -205,6 +206,7 @@ pub fn row(
         value: CellValue::Int(v),
     };
     let mut row = vec![
+        int("instance_id", instance.id as i64),
         int("generation", candidate.generation as i64),
         Column {
             name: "controller".into(),
@@ -215,7 +217,11 @@ pub fn row(
         int("run", candidate.run as i64),
         int("candidate", candidate.index as i64),
         int("replicate", instance.replicate as i64),
-        int("seed", (instance.seed >> 1) as i64),
+        Column {
+            name: "seed".into(),
+            unit: "",
+            value: CellValue::UInt(instance.seed),
+        },
     ];
     for (name, v) in &instance.parameters {
         let unit = crate::sweep::params::find(name).map_or("", |p| p.unit);

@@ -1,9 +1,9 @@
 //! Design studies on the physics: `ffsweep optimize` (each controller's parameters optimised
 //! over dispersed replicates, with constraints, one generation per batch on a backend) and
 //! `ffsweep sensitivity` (Sobol indices or Morris screening of metrics over factors). They sit
-//! beside the sweep engine: they make instances, run them on the same [`Backend`]
-//! (crate::backend::Backend), read metric rows, and store them in the same chunked, resumable
-//! way; the algorithms themselves are in [`crate::search`].
+//! beside the sweep engine: they make instances, run them on the same
+//! [`Backend`](crate::backend::Backend), read metric rows, and store them in the same chunked,
+//! resumable, verified way ([`store`]); the algorithms themselves are in [`crate::search`].
 
 pub mod config;
 pub mod evaluate;
@@ -12,62 +12,91 @@ pub mod report;
 pub mod sensitivity;
 pub mod store;
 
-use crate::backend::Backend;
-use crate::error::{Error, InputError, InputErrors};
-use crate::model::{urdf, RobotModel};
+use crate::backend::gpu::BackendChoice;
+use crate::error::Error;
+use crate::inputs::load_model;
 use crate::sim::scenario::Scenario;
-use std::path::{Path, PathBuf};
+use crate::sweep::job::{default_out, make_backend};
+use crate::sweep::limits;
+use std::path::PathBuf;
 use std::sync::Arc;
 
-/// The robot model of a study's base scenario and the URDF's text (hashed into the folder's
-/// identity).
-pub fn load_model(base: &Scenario) -> Result<(Arc<RobotModel>, String), Error> {
-    let path = &base.robot.urdf;
-    let text = std::fs::read_to_string(path).map_err(|e| {
-        Error::input(
-            path.display().to_string(),
-            Some("robot.urdf"),
-            format!("cannot read the robot model: {e}"),
-        )
-    })?;
-    let model = urdf::parse(&text, &path.display().to_string()).map_err(|e| {
-        Error::Input(InputErrors(vec![InputError {
-            file: e.file.clone(),
-            line: e.line.map(|l| l as usize),
-            column: None,
-            key: None,
-            message: e.message.clone(),
-        }]))
-    })?;
-    Ok((Arc::new(model), text))
+/// Options of one `ffsweep optimize` or `ffsweep sensitivity`.
+#[derive(Clone, Debug)]
+pub struct StudyRequest {
+    pub config: PathBuf,
+    /// Results folder (default: results/NAME).
+    pub out: Option<PathBuf>,
+    /// Worker threads of the CPU backend (0: one per core).
+    pub threads: usize,
+    /// Evaluations per controller (optimize only; None: the config's `budget`).
+    pub budget: Option<u64>,
+    /// Remove what the engine wrote into the folder and start over.
+    pub restart: bool,
+    pub backend: BackendChoice,
+    pub adapter: Option<String>,
+    /// Show progress on stderr.
+    pub progress: bool,
 }
 
-/// The metric names a study may use, for the model of a scenario (the table's numeric and
-/// boolean columns); given by the caller so that the config loader needs no model.
-pub type MetricNames = dyn Fn(&Scenario) -> Result<Vec<String>, InputErrors>;
+impl StudyRequest {
+    /// A request for `config` with every option at its default (CPU backend, all cores).
+    pub fn new(config: impl Into<PathBuf>) -> StudyRequest {
+        StudyRequest {
+            config: config.into(),
+            out: None,
+            threads: 0,
+            budget: None,
+            restart: false,
+            backend: BackendChoice::Cpu,
+            adapter: None,
+            progress: false,
+        }
+    }
+}
 
-/// `ffsweep optimize`: load and validate `config`, run (or resume) it on `backend` into `out`
-/// (None: results/NAME), write its outputs; returns summary.md's text.
-pub fn run_optimize(
-    config: &Path,
-    out: Option<&Path>,
-    budget: Option<u64>,
-    restart: bool,
-    backend: &dyn Backend,
-    metrics: &MetricNames,
-) -> Result<String, Error> {
-    let config = config::OptimizeConfig::load(config, metrics)?;
-    let (model, urdf_text) = load_model(&config.base)?;
-    let out = out.map_or_else(
-        || PathBuf::from("results").join(&config.name),
-        Path::to_path_buf,
-    );
-    let store = optimize::store_for(&config, &urdf_text, &out, restart)?;
+/// What a study command did.
+#[derive(Clone, Debug)]
+pub struct StudyOutcome {
+    pub out: PathBuf,
+    /// The text of summary.md.
+    pub summary: String,
+    /// Notices for the user (a rebuilt manifest, a backend fallback, ...), also printed.
+    pub notices: Vec<String>,
+}
+
+/// The resolved base scenario of a study as TOML (what `base_scenario.toml` holds).
+pub fn resolved_base_toml(name: &str, base: &Scenario) -> String {
+    let body = crate::sweep::config::resolved_toml(base);
+    format!(
+        "# The base scenario of study `{name}` as it ran: overrides applied, every value written out.\n# Scenario hash {:016x}.\n\n{body}",
+        crate::sweep::manifest::fnv1a(&[body.as_bytes()])
+    )
+}
+
+/// `ffsweep optimize`: load and validate the config, run (or resume) it into its folder,
+/// write its outputs.
+pub fn run_optimize(req: &StudyRequest) -> Result<StudyOutcome, Error> {
+    if req.budget == Some(0) {
+        return Err(Error::input(
+            "--budget",
+            None,
+            "expected at least 1 evaluation, got 0",
+        ));
+    }
+    limits::check_threads(req.threads)?;
+    let config = config::OptimizeConfig::load(&req.config, &crate::sweep::load::model_facts)?;
+    let (model, urdf_text) = load_model(&config.base.robot.urdf, &config.urdf_source)?;
+    let model = Arc::new(model);
+    let out = default_out(req.out.as_deref(), &config.name);
+    let (backend, notice) = make_backend(req.backend, req.threads, req.adapter.as_deref())?;
+    let store = optimize::store_for(&config, &urdf_text, &out, req.restart)?;
+    let notices: Vec<String> = notice.into_iter().chain(store.notice()).collect();
     eprintln!(
         "optimize {}: {} on {}, controllers {}, {} replicates per candidate, budget {} evaluations each",
         config.name,
         config.algorithm.name(),
-        backend.name(),
+        backend.backend().name(),
         config
             .controllers()
             .iter()
@@ -75,52 +104,57 @@ pub fn run_optimize(
             .collect::<Vec<_>>()
             .join(", "),
         config.file.optimize.replicates,
-        budget.unwrap_or(config.file.optimize.budget)
+        req.budget.unwrap_or(config.file.optimize.budget)
     );
+    for n in &notices {
+        eprintln!("notice: {n}");
+    }
     let outcome = optimize::optimize(
         &config,
         &model,
-        backend,
+        backend.backend(),
         &store,
         &optimize::OptimizeOptions {
-            budget,
-            progress: true,
+            budget: req.budget,
+            progress: req.progress,
         },
     )?;
-    let text = report::write_outputs(&config, &outcome, &store)?;
-    eprintln!("wrote {}", out.display());
-    Ok(text)
+    let summary = report::write_outputs(&config, &outcome, &store)?;
+    Ok(StudyOutcome {
+        out,
+        summary,
+        notices,
+    })
 }
 
-/// `ffsweep sensitivity`: load and validate `config`, run (or resume) its design on `backend`
-/// into `out` (None: results/NAME), write its outputs; returns summary.md's text.
-pub fn run_sensitivity(
-    config: &Path,
-    out: Option<&Path>,
-    restart: bool,
-    backend: &dyn Backend,
-    metrics: &MetricNames,
-) -> Result<String, Error> {
-    let config = config::SensitivityConfig::load(config, metrics)?;
-    let (model, urdf_text) = load_model(&config.base)?;
-    let out = out.map_or_else(
-        || PathBuf::from("results").join(&config.name),
-        Path::to_path_buf,
-    );
-    let store = sensitivity::store_for(&config, &urdf_text, &out, restart)?;
+/// `ffsweep sensitivity`: load and validate the config, run (or resume) its design into its
+/// folder, write its outputs.
+pub fn run_sensitivity(req: &StudyRequest) -> Result<StudyOutcome, Error> {
+    limits::check_threads(req.threads)?;
+    let config = config::SensitivityConfig::load(&req.config, &crate::sweep::load::model_facts)?;
+    let (model, urdf_text) = load_model(&config.base.robot.urdf, &config.urdf_source)?;
+    let model = Arc::new(model);
+    let out = default_out(req.out.as_deref(), &config.name);
+    let (backend, notice) = make_backend(req.backend, req.threads, req.adapter.as_deref())?;
+    let store = sensitivity::store_for(&config, &urdf_text, &out, req.restart)?;
+    let notices: Vec<String> = notice.into_iter().chain(store.notice()).collect();
     eprintln!(
         "sensitivity {}: {} instances on {}",
         config.name,
         sensitivity::instance_count(&config),
-        backend.name()
+        backend.backend().name()
     );
+    for n in &notices {
+        eprintln!("notice: {n}");
+    }
     let options = sensitivity::SensitivityOptions {
-        out: out.clone(),
-        restart,
-        progress: true,
+        progress: req.progress,
     };
-    let stats = sensitivity::run(&config, &model, backend, &store, &options)?;
-    let text = sensitivity::write_outputs(&config, &store, &stats)?;
-    eprintln!("wrote {}", out.display());
-    Ok(text)
+    let stats = sensitivity::run(&config, &model, backend.backend(), &store, &options)?;
+    let summary = sensitivity::write_outputs(&config, &store, &stats)?;
+    Ok(StudyOutcome {
+        out,
+        summary,
+        notices,
+    })
 }

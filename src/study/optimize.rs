@@ -24,7 +24,7 @@ use super::evaluate::{
     evaluate, instances, needed_metrics, reflect, replicate_result, row, status_ok, Candidate,
     Evaluation, ReplicateResult,
 };
-use super::store::{float_column, text_column, Store};
+use super::store::{float_column, text_column, Layout, Store};
 use crate::backend::Backend;
 use crate::error::Error;
 use crate::model::RobotModel;
@@ -34,6 +34,7 @@ use crate::search::nsga2::{Nsga2, Settings};
 use crate::search::pareto::Point;
 use crate::search::restarts::{RestartCmaEs, RunRecord};
 use crate::sim::metrics::Column;
+use crate::sweep::chunk::ChunkSpec;
 use crate::sweep::instance::Instance;
 use crate::sweep::rng::derive;
 use std::sync::Arc;
@@ -164,8 +165,10 @@ pub struct OptimizeOutcome {
     /// Largest optimiser time of one generation over its simulation time.
     pub worst_overhead: f64,
     pub backend: String,
-    /// Every chunk on disk, in order.
-    pub chunks: Vec<u64>,
+    /// Every chunk on disk, in order: chunk g * C + c holds controller c's generation g, its
+    /// instance ids those of the controller's evaluations (evaluation * replicates +
+    /// replicate), so (controller, instance_id) names a row.
+    pub chunks: Vec<ChunkSpec>,
 }
 
 /// The folder's identity: the config, its base scenario and the URDF (not the budget).
@@ -177,6 +180,7 @@ pub fn store_for(
 ) -> Result<Store, Error> {
     Store::open(
         out,
+        "optimize",
         &config.name,
         &[
             b"optimize",
@@ -184,8 +188,7 @@ pub fn store_for(
             config.base_text.as_bytes(),
             urdf_text.as_bytes(),
         ],
-        0,
-        0,
+        Layout::Open,
         restart,
     )
 }
@@ -320,11 +323,26 @@ pub fn optimize(
         if asked.is_empty() {
             break;
         }
+        // What each controller's chunk of this generation must hold, and whether a verified
+        // one is on disk.
+        let replicates = o.replicates;
+        let specs: Vec<ChunkSpec> = asked
+            .iter()
+            .map(|(s, candidates)| {
+                let first = candidates.first().map_or(0, |c| c.evaluation);
+                let end = candidates.last().map_or(0, |c| c.evaluation + 1);
+                store.spec(
+                    generation * n_controllers + *s as u64,
+                    first * replicates..end * replicates,
+                )
+            })
+            .collect();
+        let kept: Vec<bool> = specs.iter().map(|spec| store.keep(spec)).collect();
         // Make the instances of every controller's candidates that are not on disk.
         let mut batch: Vec<Instance> = Vec::new();
         let mut owners: Vec<(usize, usize)> = Vec::new(); // (index into asked, candidate)
-        for (a, (s, candidates)) in asked.iter().enumerate() {
-            if store.has(generation * n_controllers + *s as u64) {
+        for (a, (_, candidates)) in asked.iter().enumerate() {
+            if kept[a] {
                 continue;
             }
             for (k, c) in candidates.iter().enumerate() {
@@ -359,16 +377,16 @@ pub fn optimize(
             out.steps_run += metrics.steps;
         }
         out.instances_run += batch.len() as u64;
-        for (a, (s, candidates)) in asked.iter().enumerate() {
-            let k = generation * n_controllers + *s as u64;
-            if store.has(k) {
-                per_asked[a] = read_chunk(store, k, candidates, config, &needed)?;
+        for (a, (_, candidates)) in asked.iter().enumerate() {
+            let spec = &specs[a];
+            if kept[a] {
+                per_asked[a] = read_chunk(store, spec, candidates, config, &needed)?;
                 out.chunks_kept += 1;
             } else {
-                store.write(k, &rows[a])?;
+                store.write(spec, &rows[a])?;
                 out.chunks_run += 1;
             }
-            out.chunks.push(k);
+            out.chunks.push(spec.clone());
         }
         out.io_seconds += t_io.elapsed().as_secs_f64();
         // Evaluate and tell.
@@ -431,12 +449,13 @@ pub fn optimize(
 /// The replicate results of stored chunk `k`, checked against the candidates asked now.
 fn read_chunk(
     store: &Store,
-    k: u64,
+    spec: &ChunkSpec,
     candidates: &[Candidate],
     config: &OptimizeConfig,
     needed: &[String],
 ) -> Result<Vec<Vec<ReplicateResult>>, Error> {
-    let df = store.read(k)?;
+    let k = spec.index;
+    let df = store.read(spec)?;
     let replicates = config.file.optimize.replicates as usize;
     let refuse = |why: String| {
         Error::Runtime(format!(

@@ -12,6 +12,7 @@ use crate::output::parquet;
 use crate::search::pareto::efficient;
 use crate::sim::metrics::{CellValue, Column};
 use crate::sim::scenario::{ControllerKind, Scenario};
+use crate::sweep::chunk::ChunkSpec;
 use std::collections::BTreeMap;
 use std::fmt::Write;
 
@@ -135,7 +136,11 @@ fn history_rows(config: &OptimizeConfig, outcome: &OptimizeOutcome) -> Vec<Vec<C
 type OptimumMetrics = (Vec<(String, f64)>, u64, u64);
 
 /// The mean over a candidate's replicates of every numeric metric column, from its chunk.
-fn optimum_metrics(store: &Store, chunk: u64, candidate: usize) -> Result<OptimumMetrics, Error> {
+fn optimum_metrics(
+    store: &Store,
+    chunk: &ChunkSpec,
+    candidate: usize,
+) -> Result<OptimumMetrics, Error> {
     let df = store.read(chunk)?;
     let index = float_column(&df, "candidate")?;
     let status = text_column(&df, "status")?;
@@ -153,7 +158,14 @@ fn optimum_metrics(store: &Store, chunk: u64, candidate: usize) -> Result<Optimu
         let name = name.to_string();
         if matches!(
             name.as_str(),
-            "generation" | "evaluation" | "run" | "candidate" | "replicate" | "seed" | "steps"
+            "instance_id"
+                | "generation"
+                | "evaluation"
+                | "run"
+                | "candidate"
+                | "replicate"
+                | "seed"
+                | "steps"
         ) || crate::sweep::params::find(&name).is_some()
         {
             continue;
@@ -184,9 +196,19 @@ fn optimum_metrics(store: &Store, chunk: u64, candidate: usize) -> Result<Optimu
     Ok((out, ok.len() as u64, rows.len() as u64))
 }
 
-/// The chunk index of a controller's generation.
-fn chunk_of(config: &OptimizeConfig, e: &Evaluation) -> u64 {
-    e.candidate.generation * config.studies.len() as u64 + e.candidate.study as u64
+/// The chunk of the controller-generation that evaluated `e`.
+fn chunk_of<'a>(
+    config: &OptimizeConfig,
+    outcome: &'a OptimizeOutcome,
+    e: &Evaluation,
+) -> Result<&'a ChunkSpec, Error> {
+    let k = e.candidate.generation * config.studies.len() as u64 + e.candidate.study as u64;
+    outcome.chunks.iter().find(|c| c.index == k).ok_or_else(|| {
+        Error::Runtime(format!(
+            "chunk {k} of evaluation {} is not among the chunks of this run",
+            e.candidate.evaluation
+        ))
+    })
 }
 
 /// A plain scenario of `scenario` with `controllers`, named `name`, as TOML.
@@ -214,17 +236,21 @@ pub fn write_outputs(
 ) -> Result<String, Error> {
     let out = &store.out;
     let mut chunks = outcome.chunks.clone();
-    chunks.sort_unstable();
+    chunks.sort_by_key(|c| c.index);
     chunks.dedup();
+    let mut outputs: Vec<String> = Vec::new();
     if !chunks.is_empty() {
         store.concat("runs.parquet", &chunks)?;
+        outputs.push("runs.parquet".into());
     }
     parquet::write_runs(&out.join("history.parquet"), &history_rows(config, outcome))
         .map_err(runtime)?;
     store.write_text("config.toml", &config.text)?;
-    if !config.base_text.is_empty() {
-        store.write_text("base_scenario.toml", &config.base_text)?;
-    }
+    store.write_text(
+        "base_scenario.toml",
+        &super::resolved_base_toml(&config.name, &config.base),
+    )?;
+    outputs.extend(["history.parquet", "config.toml", "base_scenario.toml"].map(String::from));
 
     // The optima as plain scenarios.
     let single = config.file.objectives.len() == 1;
@@ -387,6 +413,7 @@ pub fn write_outputs(
             ka.0.cmp(&kb.0).then(ka.1.total_cmp(&kb.1))
         });
         parquet::write_runs(&out.join("pareto.parquet"), &rows).map_err(runtime)?;
+        outputs.push("pareto.parquet".into());
         charts::scatter(
             &out.join("pareto.png"),
             &ScatterSpec {
@@ -408,6 +435,10 @@ pub fn write_outputs(
 
     let text = summary(config, outcome, store, &best_files, &figures)?;
     store.write_text("summary.md", &text)?;
+    outputs.extend(best_files);
+    outputs.extend(figures.iter().map(|f| f.to_string()));
+    outputs.push("summary.md".into());
+    store.record_outputs(&outputs)?;
     Ok(text)
 }
 
@@ -621,7 +652,8 @@ fn summary(
             let mut metrics: Vec<(String, Vec<f64>)> = Vec::new();
             let mut counts = Vec::new();
             for (k, (_, b)) in found.iter().enumerate() {
-                let (m, ok, all) = optimum_metrics(store, chunk_of(config, b), b.candidate.index)?;
+                let (m, ok, all) =
+                    optimum_metrics(store, chunk_of(config, outcome, b)?, b.candidate.index)?;
                 counts.push(format!("{ok} of {all}"));
                 for (name, v) in m {
                     match metrics.iter_mut().find(|(n, _)| *n == name) {

@@ -15,7 +15,7 @@
 use super::config::{Method, SensitivityConfig, LARGEST_TORQUE};
 use super::evaluate::status_ok;
 use super::report::static_unit;
-use super::store::{float_column, text_column, Store};
+use super::store::{float_column, text_column, Layout, Store};
 use crate::backend::Backend;
 use crate::error::Error;
 use crate::model::RobotModel;
@@ -26,15 +26,13 @@ use crate::search::sobol_indices::{self, Block, SaltelliDesign};
 use crate::sim::metrics::{CellValue, Column};
 use crate::sweep::instance::Instance;
 use std::fmt::Write;
-use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
 
 /// Options of one `ffsweep sensitivity` invocation.
 #[derive(Clone, Debug, Default)]
 pub struct SensitivityOptions {
-    pub out: PathBuf,
-    pub restart: bool,
+    /// Print a line per chunk on stderr.
     pub progress: bool,
 }
 
@@ -95,6 +93,7 @@ pub fn store_for(
 ) -> Result<Store, Error> {
     Store::open(
         out,
+        "sensitivity",
         &config.name,
         &[
             b"sensitivity",
@@ -102,8 +101,10 @@ pub fn store_for(
             config.base_text.as_bytes(),
             urdf_text.as_bytes(),
         ],
-        instance_count(config),
-        config.file.sensitivity.chunk_size,
+        Layout::Fixed {
+            instances: instance_count(config),
+            chunk_size: config.file.sensitivity.chunk_size,
+        },
         restart,
     )
 }
@@ -169,7 +170,8 @@ pub fn run(
         ..SensitivityStats::default()
     };
     for k in 0..chunks {
-        if store.has(k) {
+        let spec = store.fixed_spec(k);
+        if store.keep(&spec) {
             stats.chunks_kept += 1;
             continue;
         }
@@ -214,7 +216,7 @@ pub fn run(
                 row
             })
             .collect();
-        store.write(k, &rows)?;
+        store.write(&spec, &rows)?;
         stats.chunks_run += 1;
         stats.instances_run += batch.len() as u64;
         stats.steps_run += results.iter().map(|m| m.steps).sum::<u64>();
@@ -255,13 +257,14 @@ pub fn indices(config: &SensitivityConfig, store: &Store) -> Result<Vec<IndexRow
     // values[c][m][row]
     let mut values = vec![vec![vec![f64::NAN; rows]; s.metrics.len()]; n_c];
     for k in 0..chunks {
-        if !store.has(k) {
+        let spec = store.fixed_spec(k);
+        if !store.chunk_path(k).exists() {
             return Err(Error::Runtime(format!(
                 "{} is missing; run the study again to finish it",
                 store.chunk_path(k).display()
             )));
         }
-        let df = store.read(k)?;
+        let df = store.read(&spec)?;
         let ids = float_column(&df, "instance_id")?;
         let status = text_column(&df, "status")?;
         let mut columns: Vec<Vec<f64>> = Vec::new();
@@ -358,13 +361,19 @@ pub fn write_outputs(
     let s = &config.file.sensitivity;
     let runtime = |e: crate::output::OutputError| Error::Runtime(e.to_string());
     let total = instance_count(config);
-    let chunks: Vec<u64> = (0..total.div_ceil(s.chunk_size)).collect();
+    let chunks: Vec<_> = (0..total.div_ceil(s.chunk_size))
+        .map(|k| store.fixed_spec(k))
+        .collect();
     let rows = indices(config, store)?;
     store.concat("runs.parquet", &chunks)?;
     store.write_text("config.toml", &config.text)?;
-    if !config.base_text.is_empty() {
-        store.write_text("base_scenario.toml", &config.base_text)?;
-    }
+    store.write_text(
+        "base_scenario.toml",
+        &super::resolved_base_toml(&config.name, &config.base),
+    )?;
+    let mut outputs: Vec<String> = ["runs.parquet", "config.toml", "base_scenario.toml"]
+        .map(String::from)
+        .to_vec();
     let sobol = s.method == Method::Sobol;
     let names: [&str; 4] = if sobol {
         ["S1", "S1_conf", "ST", "ST_conf"]
@@ -405,6 +414,7 @@ pub fn write_outputs(
         })
         .collect();
     parquet::write_runs(&store.out.join("sensitivity.parquet"), &table).map_err(runtime)?;
+    outputs.push("sensitivity.parquet".into());
     let factors: Vec<String> = config
         .file
         .factors
@@ -483,6 +493,9 @@ pub fn write_outputs(
     }
     let text = summary(config, stats, &rows, &figures);
     store.write_text("summary.md", &text)?;
+    outputs.extend(figures);
+    outputs.push("summary.md".into());
+    store.record_outputs(&outputs)?;
     Ok(text)
 }
 

@@ -270,13 +270,14 @@ fn text_column(df: &polars::prelude::DataFrame, name: &str) -> Result<Vec<String
 }
 
 /// Draw every `[[scatter]]` of `config` from the chunk files into `dir`, one pass over the
-/// chunks; instances that did not run to the end are left out. Returns summary lines.
+/// chunks; instances that did not run to the end are left out. Returns, per plot, the file
+/// written (relative to the results folder) and its summary line.
 pub fn draw_scatters(
     config: &SweepConfig,
     chunks: &[PathBuf],
     dir: &Path,
     units: &std::collections::BTreeMap<String, String>,
-) -> Result<Vec<String>, String> {
+) -> Result<Vec<(String, String)>, String> {
     let scatters = &config.file.scatter;
     if scatters.is_empty() {
         return Ok(Vec::new());
@@ -377,14 +378,17 @@ pub fn draw_scatters(
             groups,
         };
         charts::scatter(&dir.join(&file), &spec).map_err(|e| e.to_string())?;
-        lines.push(format!(
-            "- `figures/{file}`: {}, coloured by {color}{}",
-            spec.title,
-            if s.pareto {
-                ", the Pareto-efficient instances (lower in both) ringed"
-            } else {
-                ""
-            }
+        lines.push((
+            format!("figures/{file}"),
+            format!(
+                "- `figures/{file}`: {}, coloured by {color}{}",
+                spec.title,
+                if s.pareto {
+                    ", the Pareto-efficient instances (lower in both) ringed"
+                } else {
+                    ""
+                }
+            ),
         ));
     }
     Ok(lines)
