@@ -85,6 +85,10 @@ pub struct RunMetrics {
     pub peak_base_rate: f64,
     /// Target velocity at the end [m/s].
     pub final_target_velocity: [f64; 3],
+    /// Base attitude quaternion at the end (w, x, y, z; rotates base-frame vectors into I);
+    /// NaN where it is not known (a run that did not start, a backend that does not report
+    /// it).
+    pub final_base_attitude: [f64; 4],
     /// The EE still touches the target at the end.
     pub in_contact_at_end: bool,
     /// Largest |P(t) - P(0)| over the run, relative to the largest linear momentum of any body.
@@ -94,6 +98,11 @@ pub struct RunMetrics {
     /// Largest condition number of the controller's GJM seen (sampled).
     pub max_condition_number: f64,
 }
+
+/// The column of the largest peak joint torque over the revolute joints [N m].
+pub const LARGEST_JOINT_TORQUE_COLUMN: &str = "largest_peak_joint_torque_Nm";
+/// The column of the base attitude change over the run [deg].
+pub const BASE_ATTITUDE_CHANGE_COLUMN: &str = "base_attitude_change_deg";
 
 /// A value of one table cell.
 #[derive(Clone, Debug, PartialEq)]
@@ -146,6 +155,11 @@ impl RunMetrics {
                 self.peak_joint_torque[j],
             ));
         }
+        c.push(f(
+            LARGEST_JOINT_TORQUE_COLUMN.into(),
+            "N m",
+            self.largest_joint_torque(n_revolute),
+        ));
         c.push(f("peak_slider_force_N".into(), "N", self.peak_slider_force));
         c.push(f(
             "peak_contact_force_N".into(),
@@ -185,6 +199,11 @@ impl RunMetrics {
             "deg/s",
             self.peak_base_rate,
         ));
+        c.push(f(
+            BASE_ATTITUDE_CHANGE_COLUMN.into(),
+            "deg",
+            self.base_attitude_change_deg(),
+        ));
         for (k, axis) in ["x", "y", "z"].iter().enumerate() {
             c.push(f(
                 format!("final_target_velocity_{axis}_mps"),
@@ -219,6 +238,25 @@ impl RunMetrics {
     pub fn max_joint_torque(&self) -> f64 {
         self.peak_joint_torque.iter().fold(0.0, |m, &x| m.max(x))
     }
+
+    /// Largest peak joint torque over the first `n_revolute` joints [N m] (NaN if any is).
+    pub fn largest_joint_torque(&self, n_revolute: usize) -> f64 {
+        let peaks = &self.peak_joint_torque[..n_revolute.min(MAX_REVOLUTE)];
+        if peaks.iter().any(|x| x.is_nan()) {
+            return f64::NAN;
+        }
+        peaks.iter().fold(0.0, |m, &x| m.max(x))
+    }
+
+    /// The angle of the rotation that takes the base from its initial attitude (aligned with
+    /// I) to its final one [deg], in [0, 180]: 2 atan2(|(x, y, z)|, |w|) of the final
+    /// quaternion (the sign of w picks the shorter way round). NaN where the final attitude
+    /// is not known.
+    pub fn base_attitude_change_deg(&self) -> f64 {
+        let [w, x, y, z] = self.final_base_attitude;
+        let v = (x * x + y * y + z * z).sqrt();
+        (2.0 * v.atan2(w.abs())).to_degrees()
+    }
 }
 
 impl RunMetrics {
@@ -243,6 +281,7 @@ impl RunMetrics {
             final_base_rate: [0.0; 3],
             peak_base_rate: 0.0,
             final_target_velocity: [0.0; 3],
+            final_base_attitude: [f64::NAN; 4],
             in_contact_at_end: false,
             linear_momentum_drift: 0.0,
             angular_momentum_drift: 0.0,

@@ -493,6 +493,8 @@ pub fn finish(
     let mut m = metrics.to_metrics(clock.status, &clock.failure, clock.step_index, model.dt);
     m.final_base_velocity = lin.into();
     m.final_base_rate = ang.map(crate::real::to_degrees).into();
+    let q = &state.robot.base_orientation;
+    m.final_base_attitude = [q.w, q.x, q.y, q.z];
     m.final_target_velocity = state.target.velocity.into();
     m.in_contact_at_end = contact.active;
     m

@@ -76,7 +76,8 @@
 //! ```
 //!
 //! Metrics are the columns of the runs table that are numbers or booleans (a boolean reads as
-//! 0 or 1), and `largest_peak_joint_torque_Nm`, the largest peak torque over the revolute joints.
+//! 0 or 1), `largest_peak_joint_torque_Nm` (the largest peak torque over the revolute joints)
+//! among them.
 
 use crate::error::{locate_key, parse_toml, InputError, InputErrors};
 use crate::inputs::{check_output_name, name_from_stem, Source};
@@ -89,9 +90,6 @@ use crate::sweep::config::{
 use crate::sweep::params::{self, Parameter};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
-
-/// The derived metric: the largest peak torque over the revolute joints [N m].
-pub const LARGEST_TORQUE: &str = "largest_peak_joint_torque_Nm";
 
 /// Largest evaluation budget per controller and largest number of replicates.
 pub const MAX_BUDGET: u64 = 100_000_000;
@@ -569,12 +567,7 @@ fn probe_model(
     errors: &mut Vec<InputError>,
 ) -> Option<ModelFacts> {
     match model(&base.scenario, &base.urdf_source) {
-        Ok(mut facts) => {
-            if !facts.metrics.iter().any(|m| m == LARGEST_TORQUE) {
-                facts.metrics.push(LARGEST_TORQUE.to_string());
-            }
-            Some(facts)
-        }
+        Ok(facts) => Some(facts),
         Err(e) => {
             errors.extend(e.0);
             None

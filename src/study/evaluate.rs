@@ -14,7 +14,7 @@
 //! adds 1: e.g. `first_contact_time_s` of a run without contact). A candidate is feasible when
 //! the total is 0.
 
-use super::config::{Constraint, OptimizeConfig, Relation, LARGEST_TORQUE};
+use super::config::{Constraint, OptimizeConfig, Relation};
 use crate::search::constraints::{violation, Fitness};
 use crate::sim::metrics::{CellValue, Column, RunMetrics, Status};
 use crate::sim::scenario::ControllerKind;
@@ -92,19 +92,8 @@ pub fn needed_metrics(config: &OptimizeConfig) -> Vec<String> {
     names
 }
 
-/// The value of metric `name` in a row of columns (numbers and booleans as f64), or of the
-/// derived largest peak joint torque.
+/// The value of metric `name` in a row of columns (numbers and booleans as f64).
 pub fn metric_value(columns: &[Column], name: &str) -> f64 {
-    if name == LARGEST_TORQUE {
-        return columns
-            .iter()
-            .filter(|c| c.name.starts_with("peak_torque_joint"))
-            .filter_map(|c| match c.value {
-                CellValue::Float(x) => Some(x),
-                _ => None,
-            })
-            .fold(f64::NAN, f64::max);
-    }
     columns
         .iter()
         .find(|c| c.name == name)

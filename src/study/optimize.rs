@@ -481,21 +481,7 @@ fn read_chunk(
         .collect::<Result<_, _>>()?;
     let metrics: Vec<Vec<f64>> = needed
         .iter()
-        .map(|m| {
-            if m == super::config::LARGEST_TORQUE {
-                let mut largest = vec![f64::NAN; df.height()];
-                for name in df.get_column_names() {
-                    if name.starts_with("peak_torque_joint") {
-                        for (l, v) in largest.iter_mut().zip(float_column(&df, name)?) {
-                            *l = l.max(v);
-                        }
-                    }
-                }
-                Ok(largest)
-            } else {
-                float_column(&df, m)
-            }
-        })
+        .map(|m| float_column(&df, m))
         .collect::<Result<_, Error>>()?;
     let mut out = vec![Vec::new(); candidates.len()];
     for i in 0..df.height() {

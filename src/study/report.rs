@@ -2,7 +2,7 @@
 //! instance), `best.toml` and `best_<controller>.toml` (plain scenarios of the optima),
 //! `convergence.png`, with two objectives `pareto.png` and `pareto.parquet`, and `summary.md`.
 
-use super::config::{Algorithm, OptimizeConfig, LARGEST_TORQUE};
+use super::config::{Algorithm, OptimizeConfig};
 use super::evaluate::{status_ok, Evaluation};
 use super::optimize::{ControllerOutcome, OptimizeOutcome};
 use super::store::{float_column, text_column, Store};
@@ -59,9 +59,6 @@ fn variable_value(config: &OptimizeConfig, e: &Evaluation, path: &str) -> f64 {
 
 /// The unit of metric `name` (from the schema of the runs table).
 pub fn static_unit(name: &str) -> &'static str {
-    if name == LARGEST_TORQUE {
-        return "N m";
-    }
     crate::backend::cpu::invalid(String::new())
         .columns(crate::model::MAX_REVOLUTE)
         .into_iter()
@@ -153,7 +150,6 @@ fn optimum_metrics(
         .filter(|&i| status_ok(&status[i]))
         .collect();
     let mut out = Vec::new();
-    let mut largest = vec![f64::NAN; df.height()];
     for name in df.get_column_names() {
         let name = name.to_string();
         if matches!(
@@ -177,22 +173,9 @@ fn optimum_metrics(
             continue;
         }
         let v = float_column(&df, &name)?;
-        if name.starts_with("peak_torque_joint") {
-            for (l, x) in largest.iter_mut().zip(&v) {
-                *l = l.max(*x);
-            }
-        }
         let values: Vec<f64> = ok.iter().map(|&i| v[i]).collect();
         out.push((name, crate::search::stats::mean(&values)));
     }
-    let values: Vec<f64> = ok.iter().map(|&i| largest[i]).collect();
-    out.insert(
-        0,
-        (
-            LARGEST_TORQUE.to_string(),
-            crate::search::stats::mean(&values),
-        ),
-    );
     Ok((out, ok.len() as u64, rows.len() as u64))
 }
 

@@ -12,7 +12,7 @@
 //! their base sample (all d + 2 runs of it) is left out, for Morris the effects that need them;
 //! the summary says how many.
 
-use super::config::{Method, SensitivityConfig, LARGEST_TORQUE};
+use super::config::{Method, SensitivityConfig};
 use super::evaluate::status_ok;
 use super::report::static_unit;
 use super::store::{float_column, text_column, Layout, Store};
@@ -269,19 +269,7 @@ pub fn indices(config: &SensitivityConfig, store: &Store) -> Result<Vec<IndexRow
         let status = text_column(&df, "status")?;
         let mut columns: Vec<Vec<f64>> = Vec::new();
         for m in &s.metrics {
-            if m == LARGEST_TORQUE {
-                let mut largest = vec![f64::NAN; df.height()];
-                for name in df.get_column_names() {
-                    if name.starts_with("peak_torque_joint") {
-                        for (l, v) in largest.iter_mut().zip(float_column(&df, name)?) {
-                            *l = l.max(v);
-                        }
-                    }
-                }
-                columns.push(largest);
-            } else {
-                columns.push(float_column(&df, m)?);
-            }
+            columns.push(float_column(&df, m)?);
         }
         for i in 0..df.height() {
             let id = ids[i] as u64;

@@ -14,7 +14,7 @@ use super::runner::{
 use crate::error::Error;
 use crate::output::heatmap::{self, HeatmapPanel, HeatmapSpec};
 use crate::output::parquet;
-use crate::sim::metrics::{RunMetrics, Status};
+use crate::sim::metrics::{RunMetrics, Status, LARGEST_JOINT_TORQUE_COLUMN};
 use crate::sim::scenario::ControllerKind;
 use polars::prelude::DataFrame;
 use std::collections::BTreeMap;
@@ -133,36 +133,19 @@ struct Names {
     status: String,
     failure: String,
     steps: String,
-    /// Peak torque of each revolute joint.
-    torques: Vec<String>,
-    /// The column of each of [`MAIN_LABELS`] (None: the largest peak joint torque, derived).
-    main: Vec<(Option<String>, &'static str)>,
+    /// The column of each of [`MAIN_LABELS`].
+    main: Vec<(String, &'static str)>,
 }
 
 impl Names {
     fn new(n_revolute: usize) -> Names {
-        let torques = (0..n_revolute)
-            .map(|j| {
-                let blank = crate::backend::cpu::invalid(String::new());
-                let mut probe = blank.clone();
-                probe.peak_joint_torque[j] = 1.0;
-                blank
-                    .columns(n_revolute)
-                    .into_iter()
-                    .zip(probe.columns(n_revolute))
-                    .find(|(a, b)| format!("{:?}", a.value) != format!("{:?}", b.value))
-                    .map(|(_, b)| b.name)
-                    .expect("one torque column per joint")
-            })
-            .collect();
-        let by = |set: fn(&mut RunMetrics)| Some(column_set_by(set, n_revolute));
+        let by = |set: fn(&mut RunMetrics)| column_set_by(set, n_revolute);
         Names {
             status: column_set_by(|m| m.status = Status::Ok, n_revolute),
             failure: column_set_by(|m| m.failure = "x".into(), n_revolute),
             steps: column_set_by(|m| m.steps = 1, n_revolute),
-            torques,
             main: vec![
-                (None, MAIN_LABELS[0]),
+                (LARGEST_JOINT_TORQUE_COLUMN.to_string(), MAIN_LABELS[0]),
                 (by(|m| m.peak_contact_force = 1.0), MAIN_LABELS[1]),
                 (by(|m| m.contact_time = 1.0), MAIN_LABELS[2]),
                 (by(|m| m.peak_base_rate = 1.0), MAIN_LABELS[3]),
@@ -247,19 +230,9 @@ fn observe(
         .iter()
         .map(|p| float_column(df, p))
         .collect::<Result<_, _>>()?;
-    let mut largest = vec![0.0f64; df.height()];
-    for column in &names.torques {
-        for (l, v) in largest.iter_mut().zip(float_column(df, column)?) {
-            *l = l.max(v);
-        }
-    }
     let mut metric_values: Vec<(&'static str, Vec<f64>)> = Vec::new();
     for (column, label) in &names.main {
-        let v = match column {
-            None => largest.clone(),
-            Some(c) => float_column(df, c)?,
-        };
-        metric_values.push((label, v));
+        metric_values.push((label, float_column(df, column)?));
     }
     for (name, values) in parameter_columns.iter().zip(&params) {
         let r = o
@@ -924,20 +897,18 @@ mod tests {
                 .map(|c| c.name)
                 .collect();
             let names = Names::new(n);
-            assert_eq!(names.torques.len(), n);
             let mut read = vec![&names.status, &names.failure, &names.steps];
-            read.extend(&names.torques);
-            read.extend(names.main.iter().filter_map(|(c, _)| c.as_ref()));
+            read.extend(names.main.iter().map(|(c, _)| c));
             for name in read {
                 assert!(
                     schema.contains(name),
                     "{name} is not a column of the schema"
                 );
             }
-            let mut distinct = names.torques.clone();
+            let mut distinct: Vec<&String> = names.main.iter().map(|(c, _)| c).collect();
             distinct.sort();
             distinct.dedup();
-            assert_eq!(distinct.len(), n, "one column per joint");
+            assert_eq!(distinct.len(), names.main.len(), "one column per label");
             assert_eq!(names.main.len(), MAIN_LABELS.len());
         }
     }
