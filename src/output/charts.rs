@@ -6,7 +6,7 @@
 //! drawn without panicking; non-finite points are skipped.
 
 use super::parquet::OutputError;
-use super::plots::write_png;
+use super::plots::{write_figure, Figure};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::full_palette::{GREY_400, GREY_700};
@@ -173,12 +173,24 @@ fn format_value(v: f64, span: f64) -> String {
 
 /// Draw a scatter plot at `path`.
 pub fn scatter(path: &Path, spec: &ScatterSpec) -> Result<(), OutputError> {
-    write_png(path, CHART_SIZE, |root| draw_scatter(root, spec))
+    struct F<'a>(&'a ScatterSpec);
+    impl Figure for F<'_> {
+        fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult<DB> {
+            draw_scatter(root, self.0)
+        }
+    }
+    write_figure(path, CHART_SIZE, &F(spec))
 }
 
 /// Draw a line chart at `path`.
 pub fn lines(path: &Path, spec: &LineSpec) -> Result<(), OutputError> {
-    write_png(path, CHART_SIZE, |root| draw_lines(root, spec))
+    struct F<'a>(&'a LineSpec);
+    impl Figure for F<'_> {
+        fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult<DB> {
+            draw_lines(root, self.0)
+        }
+    }
+    write_figure(path, CHART_SIZE, &F(spec))
 }
 
 /// Draw a bar chart at `path`: horizontal bars, the categories top to bottom, the panels
@@ -189,7 +201,13 @@ pub fn bars(path: &Path, spec: &BarSpec) -> Result<(), OutputError> {
         800 * spec.panels.len().max(1) as u32,
         height.clamp(450, 1400),
     );
-    write_png(path, size, |root| draw_bars(root, spec))
+    struct F<'a>(&'a BarSpec);
+    impl Figure for F<'_> {
+        fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult<DB> {
+            draw_bars(root, self.0)
+        }
+    }
+    write_figure(path, size, &F(spec))
 }
 
 /// Draw a scatter plot on `root` (exposed for tests that draw into memory).

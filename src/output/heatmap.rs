@@ -9,7 +9,7 @@
 //! cell edges [`HeatmapSpec`] wants.
 
 use super::parquet::OutputError;
-use super::plots::write_png;
+use super::plots::{write_figure, Figure};
 use plotters::coord::ranged1d::{DefaultFormatting, KeyPointHint};
 use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
@@ -92,9 +92,13 @@ pub fn heatmap(path: &Path, spec: &HeatmapSpec) -> Result<(), OutputError> {
         message,
     };
     let prepared = prepare(spec).map_err(plot_error)?;
-    write_png(path, heatmap_size(spec.panels.len()), |root| {
-        draw_heatmap(root, spec, &prepared)
-    })
+    struct F<'a>(&'a HeatmapSpec, &'a Prepared);
+    impl Figure for F<'_> {
+        fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult<DB> {
+            draw_heatmap(root, self.0, self.1)
+        }
+    }
+    write_figure(path, heatmap_size(spec.panels.len()), &F(spec, &prepared))
 }
 
 /// The colour range `spec` is drawn with (None: no cell has data), or why it cannot be drawn.

@@ -2,8 +2,9 @@
 //! contact force (Figure 5) and base angular rates. Drawn with plotters' bitmap backend and the
 //! embedded DejaVu Sans font (registered once, so no system fonts are needed). Degenerate data
 //! are drawn without panicking: an empty or constant series gets a padded axis range, and
-//! non-finite samples are skipped (the line breaks there). Each figure is written to
-//! `<name>.tmp.png` and renamed into place.
+//! non-finite samples are skipped (the line breaks there). Every figure of the engine is
+//! written twice by [`write_figure`]: a PNG and, beside it, an SVG of the same drawing (for
+//! papers), each under a temporary name and renamed into place.
 
 use super::parquet::OutputError;
 use crate::sim::trace::{Trace, TraceRow};
@@ -29,20 +30,38 @@ type DrawResult<DB> = Result<(), DrawingAreaErrorKind<<DB as DrawingBackend>::Er
 /// Figure 4): a coloured line and legend entry per joint, the label as panel title. Each panel
 /// has its own symmetric y range, from its largest finite |torque|.
 pub fn joint_torques(path: &Path, traces: &[(&str, &Trace)]) -> Result<(), OutputError> {
-    write_png(path, PANELS_SIZE, |root| draw_joint_torques(root, traces))
+    struct F<'a>(&'a [(&'a str, &'a Trace)]);
+    impl Figure for F<'_> {
+        fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult<DB> {
+            draw_joint_torques(root, self.0)
+        }
+    }
+    write_figure(path, PANELS_SIZE, &F(traces))
 }
 
 /// Contact force magnitude vs time, one line per trace on one axes with a legend (like the
 /// paper's Figure 5). The y range runs from 0 (or the smallest value, if negative) to the
 /// largest finite force.
 pub fn contact_force(path: &Path, traces: &[(&str, &Trace)]) -> Result<(), OutputError> {
-    write_png(path, SINGLE_SIZE, |root| draw_contact_force(root, traces))
+    struct F<'a>(&'a [(&'a str, &'a Trace)]);
+    impl Figure for F<'_> {
+        fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult<DB> {
+            draw_contact_force(root, self.0)
+        }
+    }
+    write_figure(path, SINGLE_SIZE, &F(traces))
 }
 
 /// Base angular rate components x, y, z in I [deg/s] vs time, one panel per trace side by
 /// side, each with its own symmetric y range.
 pub fn base_rates(path: &Path, traces: &[(&str, &Trace)]) -> Result<(), OutputError> {
-    write_png(path, PANELS_SIZE, |root| draw_base_rates(root, traces))
+    struct F<'a>(&'a [(&'a str, &'a Trace)]);
+    impl Figure for F<'_> {
+        fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult<DB> {
+            draw_base_rates(root, self.0)
+        }
+    }
+    write_figure(path, PANELS_SIZE, &F(traces))
 }
 
 /// Register the embedded DejaVu Sans as plotters' `"sans-serif"` family, once per process.
@@ -60,6 +79,62 @@ pub(crate) fn register_font() -> Result<(), String> {
 /// image format from the extension, so it must stay `.png`).
 pub(crate) fn temp_path(path: &Path) -> PathBuf {
     path.with_extension("tmp.png")
+}
+
+/// A figure that draws the same way on any plotters backend (the bitmap for PNG, SVG).
+pub(crate) trait Figure {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult<DB>;
+}
+
+/// The SVG written beside the PNG figure `png`: the same name with `.svg`.
+pub fn svg_path(png: &Path) -> PathBuf {
+    png.with_extension("svg")
+}
+
+/// The files a figure at `png` is written to (its PNG and its SVG), as names relative to the
+/// figure's folder joined to `prefix` (e.g. `heatmaps/`): for the list of a folder's outputs.
+pub fn figure_files(prefix: &str, png: &str) -> [String; 2] {
+    let svg = svg_path(Path::new(png));
+    [
+        format!("{prefix}{png}"),
+        format!("{prefix}{}", svg.display()),
+    ]
+}
+
+/// Draw `figure` at `size` as the PNG `path` and as the SVG beside it ([`svg_path`]), each
+/// under a temporary name, then renamed into place; nothing is left behind on failure.
+pub(crate) fn write_figure(
+    path: &Path,
+    size: (u32, u32),
+    figure: &impl Figure,
+) -> Result<(), OutputError> {
+    write_png(path, size, |root| figure.draw(root))?;
+    write_svg(&svg_path(path), size, |root| figure.draw(root))
+}
+
+/// Draw a figure with `draw` onto a `size` SVG document saved at a temporary name, then rename
+/// it to `path`. The temporary file is removed when any step fails.
+pub(crate) fn write_svg<F>(path: &Path, size: (u32, u32), draw: F) -> Result<(), OutputError>
+where
+    F: for<'b> FnOnce(&DrawingArea<SVGBackend<'b>, Shift>) -> DrawResult<SVGBackend<'b>>,
+{
+    let plot_error = |message: String| OutputError::Plot {
+        path: path.to_path_buf(),
+        message,
+    };
+    register_font().map_err(plot_error)?;
+    let tmp = path.with_extension("tmp.svg");
+    let result = (|| {
+        let root = SVGBackend::new(&tmp, size).into_drawing_area();
+        draw(&root).map_err(|e| plot_error(e.to_string()))?;
+        root.present().map_err(|e| plot_error(e.to_string()))?;
+        drop(root);
+        std::fs::rename(&tmp, path).map_err(|e| OutputError::io(path, e))
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
 }
 
 /// Draw a figure with `draw` onto a `size` bitmap saved at the temporary name, then rename it

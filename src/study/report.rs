@@ -419,7 +419,9 @@ pub fn write_outputs(
     let text = summary(config, outcome, store, &best_files, &figures)?;
     store.write_text("summary.md", &text)?;
     outputs.extend(best_files);
-    outputs.extend(figures.iter().map(|f| f.to_string()));
+    for f in &figures {
+        outputs.extend(crate::output::plots::figure_files("", f));
+    }
     outputs.push("summary.md".into());
     store.record_outputs(&outputs)?;
     Ok(text)

@@ -481,7 +481,9 @@ pub fn write_outputs(
     }
     let text = summary(config, stats, &rows, &figures);
     store.write_text("summary.md", &text)?;
-    outputs.extend(figures);
+    for f in &figures {
+        outputs.extend(crate::output::plots::figure_files("", f));
+    }
     outputs.push("summary.md".into());
     store.record_outputs(&outputs)?;
     Ok(text)

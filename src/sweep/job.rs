@@ -317,7 +317,7 @@ pub fn write_traces(
     let mut written = vec!["traces.parquet".to_string()];
     for (file, draw) in TRACE_PLOTS {
         draw(&out.join(file), &refs).map_err(runtime)?;
-        written.push(file.to_string());
+        written.extend(crate::output::plots::figure_files("", file));
     }
     Ok(written)
 }

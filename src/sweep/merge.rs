@@ -641,14 +641,16 @@ pub fn merge(
         };
         let file = heatmap_file(h);
         heatmap::heatmap(&heatmap_dir.join(&file), &spec).map_err(runtime)?;
-        outputs.push(format!("heatmaps/{file}"));
+        outputs.extend(crate::output::plots::figure_files("heatmaps/", &file));
         heatmap_lines.push(format!("- `heatmaps/{file}`: {}", spec.title));
     }
 
     let scatters = super::figures::draw_scatters(config, &chunks, &out.join("figures"), &units)
         .map_err(Error::Runtime)?;
     let scatter_lines: Vec<String> = scatters.iter().map(|(_, line)| line.clone()).collect();
-    outputs.extend(scatters.into_iter().map(|(file, _)| file));
+    for (file, _) in scatters {
+        outputs.extend(crate::output::plots::figure_files("", &file));
+    }
     let text = summary(
         config,
         manifest,
