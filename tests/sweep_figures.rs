@@ -26,14 +26,32 @@ fn decode(path: &Path) -> (usize, usize, Vec<[u8; 3]>) {
 }
 
 /// Pixels with x < `max_x` whose colour is saturated (far from any grey): diverging-scale
-/// colours other than its near-white centre.
+/// colours other than its near-white centre. The ring that marks the base scenario (and 4
+/// pixels around its extent) is left out.
 fn saturated(width: usize, pixels: &[[u8; 3]], max_x: usize) -> usize {
+    let ring = ffsweep::output::heatmap::MARKER_COLOR;
+    let marked: Vec<(usize, usize)> = pixels
+        .iter()
+        .enumerate()
+        .filter(|(i, p)| **p == [ring.0, ring.1, ring.2] && i % width < max_x)
+        .map(|(i, _)| (i % width, i / width))
+        .collect();
+    let near_ring = |x: usize, y: usize| {
+        let within = |a: usize, lo: usize, hi: usize| a + 4 >= lo && a <= hi + 4;
+        let (x0, x1) = marked
+            .iter()
+            .fold((usize::MAX, 0), |(a, b), p| (a.min(p.0), b.max(p.0)));
+        let (y0, y1) = marked
+            .iter()
+            .fold((usize::MAX, 0), |(a, b), p| (a.min(p.1), b.max(p.1)));
+        !marked.is_empty() && within(x, x0, x1) && within(y, y0, y1)
+    };
     pixels
         .iter()
         .enumerate()
         .filter(|(i, p)| {
             let (lo, hi) = (p.iter().min().unwrap(), p.iter().max().unwrap());
-            i % width < max_x && hi - lo > 40
+            i % width < max_x && hi - lo > 40 && !near_ring(i % width, i / width)
         })
         .count()
 }
@@ -143,6 +161,7 @@ pareto = false
         h,
         &loaded.config.controllers,
         &[zeros.clone(), zeros],
+        &[],
     );
     assert_eq!(c, 0.0);
     assert_eq!(panel.title, "prismatic - model_based");
@@ -159,8 +178,10 @@ pareto = false
         panels: vec![ffsweep::output::heatmap::HeatmapPanel {
             title: String::new(),
             values,
+            failed: Vec::new(),
         }],
         diverging: Some(centre),
+        ..Default::default()
     };
     let range =
         |values, centre| ffsweep::output::heatmap::colour_range(&spec(values, centre)).unwrap();

@@ -1,9 +1,14 @@
-//! PNG heatmaps of parameter sweeps: one panel per group (e.g. per controller) side by side,
-//! each cell a filled rectangle in data coordinates (log10 space on a log axis), coloured on
-//! ONE viridis scale shared by all panels, with a vertical colour bar on the right. Cells
-//! without data (None, NaN or infinite) are light grey, and a small legend says so when there
-//! are any. Drawn with plotters' bitmap backend and the embedded DejaVu Sans font (registered
-//! through [`plots`](super::plots)), written to `<name>.tmp.png` and renamed into place.
+//! Heatmaps of parameter sweeps: panels on a grid (e.g. one column per controller and one row
+//! per value of a third parameter, or one panel per comparison), each cell a filled rectangle
+//! in data coordinates (log10 space on a log axis), coloured on ONE scale shared by all panels
+//! (viridis, or a diverging palette centred on "no change"; linear, or log10 where asked or
+//! where the data are positive and span more than two decades, the colour bar's label saying
+//! so), with a vertical colour bar on the right. Cells without data are light grey; cells whose
+//! runs stopped early are drawn in the colour of how they stopped (diverged, singular,
+//! invalid); the legend under the colour bar names each that occurs, and the base scenario's
+//! nominal point when it is marked. Small grids get each cell's value printed in it, short
+//! axes ticks at their sampled values. Drawn with plotters and the embedded DejaVu Sans font
+//! (registered through [`plots`](super::plots)) as a PNG and an SVG beside it.
 //!
 //! [`log_edges`] and [`linear_edges`] turn the grid values of a sweep (cell centres) into the
 //! cell edges [`HeatmapSpec`] wants.
@@ -16,39 +21,99 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::full_palette::{GREY_300, GREY_700};
 use plotters::style::text_anchor::{HPos, Pos, VPos};
+use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 /// Width of one panel [px].
 pub const PANEL_WIDTH: u32 = 700;
 /// Width of the colour bar column on the right [px].
 pub const COLORBAR_WIDTH: u32 = 200;
-/// Height of the figure [px].
+/// Height of a figure of one row of panels [px].
 pub const HEIGHT: u32 = 650;
+/// Height of each further row of panels [px].
+pub const ROW_HEIGHT: u32 = 600;
 
 /// The family name plotters looks up for `"sans-serif"` text (registered by `plots`).
 const FONT: &str = "sans-serif";
 /// The colour of cells without data.
-const MISSING: RGBColor = GREY_300;
+pub const MISSING: RGBColor = GREY_300;
+/// The colour of the ring that marks the base scenario's nominal point.
+pub const MARKER_COLOR: RGBColor = RGBColor(255, 0, 255);
 /// Steps of the colour bar gradient.
 const COLORBAR_STEPS: usize = 256;
+/// Height of one legend entry under the colour bar [px].
+const LEGEND_ROW: i32 = 24;
 
-/// One panel (e.g. one controller) of a heatmap; `values[iy][ix]`, None = no data in that cell.
-/// NaN and infinite values count as None.
-#[derive(Debug, Clone, PartialEq)]
+/// How the values map to colours.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ColorScale {
+    /// Log where every value is positive and they span more than two decades, else linear.
+    #[default]
+    Auto,
+    Linear,
+    /// log10 of the values (linear, and the legend says why, where a value is not positive).
+    Log,
+}
+
+/// How the runs of a cell without a value stopped.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Failure {
+    Diverged,
+    Singular,
+    Invalid,
+}
+
+impl Failure {
+    pub const ALL: [Failure; 3] = [Failure::Diverged, Failure::Singular, Failure::Invalid];
+
+    /// The status name, as the runs table writes it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Failure::Diverged => "diverged",
+            Failure::Singular => "singular",
+            Failure::Invalid => "invalid",
+        }
+    }
+
+    /// The colour of its cells (none of them on the viridis or the diverging palette).
+    pub fn color(self) -> RGBColor {
+        match self {
+            Failure::Diverged => RGBColor(0, 0, 0),
+            Failure::Singular => RGBColor(150, 75, 0),
+            Failure::Invalid => RGBColor(255, 140, 0),
+        }
+    }
+}
+
+/// One panel (e.g. one controller) of a heatmap; `values[iy][ix]`, None = no value in that
+/// cell. NaN and infinite values count as None.
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct HeatmapPanel {
     /// Shown above the panel.
     pub title: String,
     /// `ny` rows of `nx` values; row `iy` spans `y_edges[iy]..y_edges[iy + 1]`, column `ix`
     /// spans `x_edges[ix]..x_edges[ix + 1]`.
     pub values: Vec<Vec<Option<f64>>>,
+    /// How the runs of a cell without a value stopped (`failed[iy][ix]`), or empty: none did.
+    pub failed: Vec<Vec<Option<Failure>>>,
+}
+
+/// A point marked on every panel (the base scenario's nominal point), named in the legend.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Marker {
+    pub x: f64,
+    pub y: f64,
+    pub label: String,
 }
 
 /// A figure of one or more heatmap panels on shared axes and one shared colour scale.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct HeatmapSpec {
-    /// Shown on top of the figure, e.g. "peak_contact_force_N (mean over 4 samples per cell)".
+    /// Shown on top of the figure, e.g. "Peak base angular rate [deg/s], mean over 4
+    /// replicates".
     pub title: String,
-    /// E.g. "slider.stiffness [N/m]".
+    /// E.g. "Slider stiffness E [N/m] (slider.stiffness)".
     pub x_label: String,
     pub y_label: String,
     /// `nx + 1` cell edges, strictly increasing and finite.
@@ -59,33 +124,65 @@ pub struct HeatmapSpec {
     pub x_log: bool,
     /// A log10 y axis (then all `y_edges` must be > 0).
     pub y_log: bool,
+    /// Ticks at these values (e.g. the sampled ones) instead of round numbers.
+    pub x_ticks: Option<Vec<f64>>,
+    pub y_ticks: Option<Vec<f64>>,
     /// Beside the colour bar, e.g. "peak contact force [N]".
     pub colorbar_label: String,
-    /// Drawn side by side, left to right.
+    /// Drawn left to right, top to bottom, `columns` per row.
     pub panels: Vec<HeatmapPanel>,
+    /// Panels per row (0: all in one row).
+    pub columns: usize,
     /// A diverging colour scale (blue, near-white at the centre, red) centred on this value
     /// and symmetric about it, e.g. 0 for differences and 1 for ratios: "no change" is the
     /// middle colour. None: viridis over the data's range.
     pub diverging: Option<f64>,
+    pub color_scale: ColorScale,
+    /// Print each cell's value in it.
+    pub cell_values: bool,
+    pub marker: Option<Marker>,
 }
 
-/// Size of the figure of `n_panels` panels [px]: [`PANEL_WIDTH`] per panel (at least one) plus
-/// [`COLORBAR_WIDTH`], by [`HEIGHT`].
+/// Columns and rows of the panel grid of `spec`.
+pub fn panel_grid(spec: &HeatmapSpec) -> (usize, usize) {
+    let n = spec.panels.len().max(1);
+    let columns = if spec.columns == 0 {
+        n
+    } else {
+        spec.columns.min(n)
+    };
+    (columns, n.div_ceil(columns))
+}
+
+/// Size of a figure of `n_panels` panels in one row [px]: [`PANEL_WIDTH`] per panel (at least
+/// one) plus [`COLORBAR_WIDTH`], by [`HEIGHT`].
 pub fn heatmap_size(n_panels: usize) -> (u32, u32) {
-    let n = u32::try_from(n_panels.max(1)).unwrap_or(u32::MAX);
+    grid_size(n_panels.max(1), 1)
+}
+
+/// Size of a figure of `columns` x `rows` panels [px].
+pub fn grid_size(columns: usize, rows: usize) -> (u32, u32) {
+    let c = u32::try_from(columns.max(1)).unwrap_or(u32::MAX);
+    let r = u32::try_from(rows.max(1)).unwrap_or(u32::MAX);
     (
-        PANEL_WIDTH.saturating_mul(n).saturating_add(COLORBAR_WIDTH),
-        HEIGHT,
+        PANEL_WIDTH.saturating_mul(c).saturating_add(COLORBAR_WIDTH),
+        HEIGHT.saturating_add(ROW_HEIGHT.saturating_mul(r - 1)),
     )
 }
 
-/// Draw `spec` as a PNG at `path` (see the module docs for the layout).
+/// Size of the figure of `spec` [px].
+pub fn figure_size(spec: &HeatmapSpec) -> (u32, u32) {
+    let (c, r) = panel_grid(spec);
+    grid_size(c, r)
+}
+
+/// Draw `spec` as a PNG at `path`, with an SVG beside it (see the module docs for the layout).
 ///
 /// Degenerate data are drawn without panicking: all cells without data give grey panels with
 /// a "no data" note, constant values get a padded colour range, no panels give a note. Edges
 /// that are not finite and strictly increasing, non-positive edges on a log axis, or a panel
-/// whose `values` do not have `y_edges.len() - 1` rows of `x_edges.len() - 1` values are an
-/// [`OutputError::Plot`], and nothing is written.
+/// whose `values` (or `failed`, if not empty) do not have `y_edges.len() - 1` rows of
+/// `x_edges.len() - 1` cells are an [`OutputError::Plot`], and nothing is written.
 pub fn heatmap(path: &Path, spec: &HeatmapSpec) -> Result<(), OutputError> {
     let plot_error = |message: String| OutputError::Plot {
         path: path.to_path_buf(),
@@ -98,12 +195,25 @@ pub fn heatmap(path: &Path, spec: &HeatmapSpec) -> Result<(), OutputError> {
             draw_heatmap(root, self.0, self.1)
         }
     }
-    write_figure(path, heatmap_size(spec.panels.len()), &F(spec, &prepared))
+    write_figure(path, figure_size(spec), &F(spec, &prepared))
 }
 
-/// The colour range `spec` is drawn with (None: no cell has data), or why it cannot be drawn.
+/// The colour range `spec` is drawn with, in data units (None: no cell has data), or why it
+/// cannot be drawn.
 pub fn colour_range(spec: &HeatmapSpec) -> Result<Option<(f64, f64)>, String> {
-    prepare(spec).map(|p| p.scale)
+    prepare(spec).map(|p| p.scale.map(|s| (p.unmap(s.0), p.unmap(s.1))))
+}
+
+/// Whether `spec` is drawn on a log colour scale, and the colour bar's label as drawn.
+pub fn colour_scale(spec: &HeatmapSpec) -> Result<(bool, String), String> {
+    prepare(spec).map(|p| (p.log, p.colorbar_label))
+}
+
+/// The colour a cell of value `v` gets in `spec` (None: `v` is not finite, or no cell has
+/// data), for tests and legends.
+pub fn cell_colour(spec: &HeatmapSpec, v: f64) -> Result<Option<RGBColor>, String> {
+    let p = prepare(spec)?;
+    Ok(v.is_finite().then(|| p.color_of(v)).flatten())
 }
 
 /// Cell edges for grid values `values` (cell centres, increasing, all > 0) on a log axis:
@@ -206,8 +316,15 @@ struct Axis {
 
 impl Axis {
     /// The axis of `edges` (`name` for messages), checked: at least two, finite, strictly
-    /// increasing, and > 0 on a log axis.
-    fn new(name: &str, edges: &[f64], log: bool, target_ticks: usize) -> Result<Axis, String> {
+    /// increasing, and > 0 on a log axis. Ticks at `at` (those inside the edges) where given,
+    /// else at round values.
+    fn new(
+        name: &str,
+        edges: &[f64],
+        log: bool,
+        target_ticks: usize,
+        at: Option<&[f64]>,
+    ) -> Result<Axis, String> {
         if edges.len() < 2 {
             return Err(format!(
                 "{name}: need at least 2 cell edges, got {}",
@@ -237,12 +354,25 @@ impl Axis {
                 edges[edges.len() - 1]
             ));
         }
-        let (ticks, labels) = if log {
-            log_ticks(lo, hi, target_ticks)
-        } else {
-            let ticks = linear_ticks(lo, hi, target_ticks);
-            let labels = format_ticks(&ticks);
-            (ticks.iter().map(|t| t.0).collect(), labels)
+        let given: Option<Vec<f64>> = at.map(|values| {
+            values
+                .iter()
+                .copied()
+                .filter(|v| v.is_finite() && (!log || *v > 0.0))
+                .filter(|v| (lo..=hi).contains(&map(*v)))
+                .collect()
+        });
+        let (ticks, labels) = match given.filter(|g| !g.is_empty()) {
+            Some(values) => {
+                let labels = values.iter().map(|&v| compact(v)).collect();
+                (values.iter().map(|&v| map(v)).collect(), labels)
+            }
+            None if log => log_ticks(lo, hi, target_ticks),
+            None => {
+                let ticks = linear_ticks(lo, hi, target_ticks);
+                let labels = format_ticks(&ticks);
+                (ticks.iter().map(|t| t.0).collect(), labels)
+            }
         };
         Ok(Axis {
             log,
@@ -289,15 +419,54 @@ impl Axis {
 struct Prepared {
     x: Axis,
     y: Axis,
-    /// The shared colour range; None when no cell has data.
+    /// The shared colour range in colour coordinates (log10 of the values on a log scale);
+    /// None when no cell has data.
     scale: Option<(f64, f64)>,
-    /// Colour bar ticks (values) and labels.
+    /// A log10 colour scale.
+    log: bool,
+    /// Colour bar ticks (colour coordinates) and labels.
     scale_ticks: Vec<f64>,
     scale_labels: Vec<String>,
-    /// Whether any cell has no data.
+    /// The colour bar's label as drawn (the scale said).
+    colorbar_label: String,
+    /// Whether any cell has neither a value nor a failure.
     any_missing: bool,
-    /// The diverging scale's centre, if any.
+    /// The failures some cell shows, in order.
+    failures: Vec<Failure>,
+    /// The diverging scale's centre, in colour coordinates, if any.
     diverging: Option<f64>,
+    /// Panel grid: columns, rows.
+    columns: usize,
+    rows: usize,
+}
+
+impl Prepared {
+    /// `v` in colour coordinates.
+    fn map(&self, v: f64) -> f64 {
+        if self.log {
+            v.log10()
+        } else {
+            v
+        }
+    }
+
+    fn unmap(&self, t: f64) -> f64 {
+        if self.log {
+            10f64.powf(t)
+        } else {
+            t
+        }
+    }
+
+    /// The colour of value `v` (None: no colour range, or not drawable on a log scale).
+    fn color_of(&self, v: f64) -> Option<RGBColor> {
+        let t = self.map(v);
+        if !t.is_finite() {
+            return None;
+        }
+        self.scale
+            .map(|scale| color_at(t, scale, self.diverging.is_some()))
+    }
 }
 
 /// The value of a cell if it has a finite one.
@@ -307,28 +476,41 @@ fn finite(v: Option<f64>) -> Option<f64> {
 
 /// Check `spec` and work out its axes and colour scale.
 fn prepare(spec: &HeatmapSpec) -> Result<Prepared, String> {
-    let x = Axis::new("x_edges", &spec.x_edges, spec.x_log, 6)?;
-    let y = Axis::new("y_edges", &spec.y_edges, spec.y_log, 6)?;
+    let x = Axis::new(
+        "x_edges",
+        &spec.x_edges,
+        spec.x_log,
+        6,
+        spec.x_ticks.as_deref(),
+    )?;
+    let y = Axis::new(
+        "y_edges",
+        &spec.y_edges,
+        spec.y_log,
+        6,
+        spec.y_ticks.as_deref(),
+    )?;
     let (nx, ny) = (spec.x_edges.len() - 1, spec.y_edges.len() - 1);
     for panel in &spec.panels {
-        if panel.values.len() != ny {
-            return Err(format!(
-                "panel {:?}: {} rows of values for {ny} y cells",
-                panel.title,
-                panel.values.len()
-            ));
-        }
-        if let Some((iy, row)) = panel
-            .values
-            .iter()
-            .enumerate()
-            .find(|(_, row)| row.len() != nx)
-        {
-            return Err(format!(
-                "panel {:?}: row {iy} has {} values for {nx} x cells",
-                panel.title,
-                row.len()
-            ));
+        let check = |what: &str, rows: Vec<usize>| -> Result<(), String> {
+            if rows.len() != ny {
+                return Err(format!(
+                    "panel {:?}: {} rows of {what} for {ny} y cells",
+                    panel.title,
+                    rows.len()
+                ));
+            }
+            if let Some((iy, n)) = rows.iter().enumerate().find(|(_, n)| **n != nx) {
+                return Err(format!(
+                    "panel {:?}: row {iy} of {what} has {n} cells for {nx} x cells",
+                    panel.title
+                ));
+            }
+            Ok(())
+        };
+        check("values", panel.values.iter().map(Vec::len).collect())?;
+        if !panel.failed.is_empty() {
+            check("failures", panel.failed.iter().map(Vec::len).collect())?;
         }
     }
     let cells = || {
@@ -336,18 +518,55 @@ fn prepare(spec: &HeatmapSpec) -> Result<Prepared, String> {
             .iter()
             .flat_map(|p| p.values.iter().flatten().copied())
     };
-    let any_missing = cells().any(|v| finite(v).is_none());
-    let bounds = cells()
-        .filter_map(finite)
-        .fold(None, |acc: Option<(f64, f64)>, v| match acc {
+    let failure_at = |p: &HeatmapPanel, iy: usize, ix: usize| -> Option<Failure> {
+        p.failed.get(iy).and_then(|r| r.get(ix)).copied().flatten()
+    };
+    let mut any_missing = false;
+    let mut failures = Vec::new();
+    for p in &spec.panels {
+        for (iy, row) in p.values.iter().enumerate() {
+            for (ix, v) in row.iter().enumerate() {
+                if finite(*v).is_some() {
+                    continue;
+                }
+                match failure_at(p, iy, ix) {
+                    Some(f) if !failures.contains(&f) => failures.push(f),
+                    Some(_) => {}
+                    None => any_missing = true,
+                }
+            }
+        }
+    }
+    failures.sort();
+    let bounds = |values: &mut dyn Iterator<Item = f64>| {
+        values.fold(None, |acc: Option<(f64, f64)>, v| match acc {
             None => Some((v, v)),
             Some((lo, hi)) => Some((lo.min(v), hi.max(v))),
-        });
-    let scale = match spec.diverging {
-        None => bounds.map(padded_scale),
-        Some(c) => bounds.map(|(lo, hi)| centred_scale(c, (lo, hi))),
+        })
     };
+    let data = bounds(&mut cells().filter_map(finite));
+    let positive = data.is_some_and(|(lo, _)| lo > 0.0) && spec.diverging.is_none_or(|c| c > 0.0);
+    let wide = data.is_some_and(|(lo, hi)| hi / lo > 100.0);
+    let (log, note) = match spec.color_scale {
+        ColorScale::Linear => (false, None),
+        ColorScale::Auto => (positive && wide, None),
+        ColorScale::Log if positive || data.is_none() => (data.is_some(), None),
+        ColorScale::Log => (
+            false,
+            Some("linear scale: not every value is positive".to_string()),
+        ),
+    };
+    let map = |v: f64| if log { v.log10() } else { v };
+    let centre = spec.diverging.map(map);
+    let scale = data.map(|(lo, hi)| {
+        let range = (map(lo), map(hi));
+        match centre {
+            None => padded_scale(range),
+            Some(c) => centred_scale(c, range),
+        }
+    });
     let (scale_ticks, scale_labels) = match scale {
+        Some((lo, hi)) if log => log_ticks(lo, hi, 7),
         Some((lo, hi)) => {
             let ticks = linear_ticks(lo, hi, 7);
             let labels = format_ticks(&ticks);
@@ -355,14 +574,25 @@ fn prepare(spec: &HeatmapSpec) -> Result<Prepared, String> {
         }
         None => (Vec::new(), Vec::new()),
     };
+    let colorbar_label = match (&note, log) {
+        (Some(n), _) => format!("{} ({n})", spec.colorbar_label),
+        (None, true) => format!("{}, log scale", spec.colorbar_label),
+        (None, false) => spec.colorbar_label.clone(),
+    };
+    let (columns, rows) = panel_grid(spec);
     Ok(Prepared {
         x,
         y,
         scale,
+        log,
         scale_ticks,
         scale_labels,
+        colorbar_label,
         any_missing,
-        diverging: spec.diverging,
+        failures,
+        diverging: centre,
+        columns,
+        rows,
     })
 }
 
@@ -436,12 +666,13 @@ fn scale_fraction(v: f64, (lo, hi): (f64, f64)) -> f64 {
     }
 }
 
-/// The colour of `v` on the colour range `scale`: viridis, or the diverging palette.
-fn color_of(v: f64, scale: (f64, f64), diverging: bool) -> RGBColor {
+/// The colour of `t` (in colour coordinates) on the colour range `scale`: viridis, or the
+/// diverging palette.
+fn color_at(t: f64, scale: (f64, f64), diverging: bool) -> RGBColor {
     if diverging {
-        diverging_color(scale_fraction(v, scale))
+        diverging_color(scale_fraction(t, scale))
     } else {
-        ViridisRGB::get_color(scale_fraction(v, scale))
+        ViridisRGB::get_color(scale_fraction(t, scale))
     }
 }
 
@@ -591,24 +822,106 @@ fn centered(size: u32, color: &RGBColor) -> TextStyle<'static> {
         .pos(Pos::new(HPos::Center, VPos::Center))
 }
 
-/// Draw the whole figure on `root` (sized by [`heatmap_size`]).
+/// `v` in few characters: four significant digits at most, trailing zeros dropped, e-notation
+/// for large and small magnitudes (`0.005`, `40`, `1e8`, `2.5e-4`).
+pub fn compact(v: f64) -> String {
+    let r: f64 = format!("{v:.3e}").parse().unwrap_or(v);
+    let a = r.abs();
+    if r != 0.0 && !(1e-3..1e5).contains(&a) {
+        format!("{r:e}")
+    } else {
+        format!("{}", r + 0.0)
+    }
+}
+
+/// A cell value as printed in its cell: three significant digits, scientific notation for
+/// very large or small magnitudes.
+pub fn format_cell_value(v: f64) -> String {
+    let a = v.abs();
+    if v == 0.0 {
+        "0".into()
+    } else if !(1e-3..1e5).contains(&a) {
+        trim_mantissa(&format!("{v:.2e}"))
+    } else {
+        let decimals = (2 - a.log10().floor() as i32).clamp(0, 5) as usize;
+        format!("{v:.decimals$}")
+    }
+}
+
+/// Black or white, whichever reads better on `background`.
+fn text_color_on(background: RGBColor) -> RGBColor {
+    let RGBColor(r, g, b) = background;
+    let luminance = 0.299 * r as f64 + 0.587 * g as f64 + 0.114 * b as f64;
+    if luminance > 140.0 {
+        BLACK
+    } else {
+        WHITE
+    }
+}
+
+/// The lines and font size [px] of a figure title that fits in `max_width` px: one line at
+/// 26 px down to 18 px, else two lines broken at the comma nearest the middle, down to 14 px.
+fn fit_title<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    max_width: u32,
+) -> (Vec<String>, u32) {
+    let width = |text: &str, size: u32| {
+        root.estimate_text_size(text, &TextStyle::from((FONT, size).into_font()))
+            .map_or(0, |(w, _)| w)
+    };
+    if title.is_empty() {
+        return (Vec::new(), 26);
+    }
+    for size in [26, 24, 22, 20, 18] {
+        if width(title, size) <= max_width {
+            return (vec![title.to_string()], size);
+        }
+    }
+    let middle = title.len() / 2;
+    let split = title
+        .match_indices(", ")
+        .map(|(i, _)| i)
+        .min_by_key(|i| i.abs_diff(middle));
+    let lines = match split {
+        Some(i) => vec![title[..i + 1].to_string(), title[i + 2..].to_string()],
+        None => vec![title.to_string()],
+    };
+    for size in [22, 20, 18, 16] {
+        if lines.iter().all(|l| width(l, size) <= max_width) {
+            return (lines, size);
+        }
+    }
+    (lines, 14)
+}
+
+/// Draw the whole figure on `root` (sized by [`figure_size`]).
 fn draw_heatmap<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     spec: &HeatmapSpec,
     prepared: &Prepared,
 ) -> DrawResult<DB> {
     root.fill(&WHITE)?;
-    let title = if spec.title.is_empty() {
-        " "
-    } else {
-        &spec.title
-    };
-    let body = root.margin(8, 0, 0, 0).titled(title, (FONT, 26))?;
+    let (width, _) = root.dim_in_pixel();
+    let (lines, size) = fit_title(root, &spec.title, width.saturating_sub(20));
+    let line_height = (size as f64 * 1.25).ceil() as i32;
+    for (k, line) in lines.iter().enumerate() {
+        root.draw(&Text::new(
+            line.as_str(),
+            (
+                width as i32 / 2,
+                8 + line_height * k as i32 + line_height / 2,
+            ),
+            centered(size, &BLACK),
+        ))?;
+    }
+    let top = 8 + line_height * lines.len().max(1) as i32 + 4;
+    let body = root.margin(top as u32, 0, 0, 0);
     let (w, _) = body.dim_in_pixel();
     let (panels_area, bar_area) = body.split_horizontally(w.saturating_sub(COLORBAR_WIDTH));
 
     // The pixel rows of the plotting areas, to line the colour bar up with them.
-    let mut plot_rows = None;
+    let mut plot_rows: Option<std::ops::Range<i32>> = None;
     if spec.panels.is_empty() {
         let (pw, ph) = panels_area.dim_in_pixel();
         panels_area.draw(&Text::new(
@@ -617,9 +930,13 @@ fn draw_heatmap<DB: DrawingBackend>(
             centered(28, &GREY_700),
         ))?;
     }
-    let areas = panels_area.split_evenly((1, spec.panels.len().max(1)));
+    let areas = panels_area.split_evenly((prepared.rows, prepared.columns));
     for (area, panel) in areas.iter().zip(&spec.panels) {
-        plot_rows = Some(draw_panel(area, spec, panel, prepared)?);
+        let rows = draw_panel(area, spec, panel, prepared)?;
+        plot_rows = Some(match plot_rows {
+            None => rows,
+            Some(r) => r.start.min(rows.start)..r.end.max(rows.end),
+        });
     }
     draw_colorbar(&bar_area, spec, prepared, plot_rows)
 }
@@ -659,14 +976,25 @@ fn draw_panel<DB: DrawingBackend>(
 
     let xe: Vec<f64> = spec.x_edges.iter().map(|v| x.map(*v)).collect();
     let ye: Vec<f64> = spec.y_edges.iter().map(|v| y.map(*v)).collect();
+    let failed = |iy: usize, ix: usize| {
+        panel
+            .failed
+            .get(iy)
+            .and_then(|r| r.get(ix))
+            .copied()
+            .flatten()
+    };
+    let colour = |iy: usize, ix: usize, v: Option<f64>| match finite(v) {
+        Some(v) => prepared.color_of(v).unwrap_or(MISSING),
+        None => failed(iy, ix).map_or(MISSING, Failure::color),
+    };
     let cells = panel.values.iter().enumerate().flat_map(|(iy, row)| {
         let (xe, ye) = (&xe, &ye);
         row.iter().enumerate().map(move |(ix, v)| {
-            let color = match (finite(*v), prepared.scale) {
-                (Some(v), Some(scale)) => color_of(v, scale, prepared.diverging.is_some()),
-                _ => MISSING,
-            };
-            Rectangle::new([(xe[ix], ye[iy]), (xe[ix + 1], ye[iy + 1])], color.filled())
+            Rectangle::new(
+                [(xe[ix], ye[iy]), (xe[ix + 1], ye[iy + 1])],
+                colour(iy, ix, *v).filled(),
+            )
         })
     });
     chart.draw_series(cells)?;
@@ -675,8 +1003,64 @@ fn draw_panel<DB: DrawingBackend>(
         BLACK.stroke_width(1),
     )))?;
 
+    if spec.cell_values {
+        // At the sampled value where the ticks give one per cell (grid axes), else mid-cell.
+        let centres = |edges: &[f64], ticks: &Option<Vec<f64>>, axis: &Axis| -> Vec<f64> {
+            match ticks {
+                Some(t) if t.len() + 1 == edges.len() => t.iter().map(|v| axis.map(*v)).collect(),
+                _ => edges.windows(2).map(|w| (w[0] + w[1]) / 2.0).collect(),
+            }
+        };
+        let (cx, cy) = (
+            centres(&xe, &spec.x_ticks, x),
+            centres(&ye, &spec.y_ticks, y),
+        );
+        for (iy, row) in panel.values.iter().enumerate() {
+            for (ix, v) in row.iter().enumerate() {
+                let Some(v) = finite(*v) else { continue };
+                let (x0, y0) = chart.backend_coord(&(xe[ix], ye[iy]));
+                let (x1, y1) = chart.backend_coord(&(xe[ix + 1], ye[iy + 1]));
+                let (px, py) = chart.backend_coord(&(cx[ix], cy[iy]));
+                let (cw, ch) = ((x1 - x0).abs(), (y1 - y0).abs());
+                let text = format_cell_value(v);
+                let size = (ch as f64 * 0.4)
+                    .min(cw as f64 * 0.9 / (0.6 * text.chars().count() as f64))
+                    .min(18.0);
+                if size < 8.0 {
+                    continue;
+                }
+                let style = (FONT, size as u32)
+                    .into_font()
+                    .color(&text_color_on(colour(iy, ix, Some(v))))
+                    .pos(Pos::new(HPos::Center, VPos::Center));
+                area.draw(&Text::new(
+                    text,
+                    (px - area.get_base_pixel().0, py - area.get_base_pixel().1),
+                    style,
+                ))?;
+            }
+        }
+    }
+
+    if let Some(m) = &spec.marker {
+        let (mx, my) = (x.map(m.x), y.map(m.y));
+        if mx.is_finite()
+            && my.is_finite()
+            && (x.lo..=x.hi).contains(&mx)
+            && (y.lo..=y.hi).contains(&my)
+        {
+            chart.draw_series([
+                Circle::new((mx, my), 11, BLACK.stroke_width(1)),
+                Circle::new((mx, my), 9, MARKER_COLOR.stroke_width(4)),
+                Circle::new((mx, my), 6, BLACK.stroke_width(1)),
+            ])?;
+        }
+    }
+
     let plotting = chart.plotting_area();
-    if !panel.values.iter().flatten().any(|v| finite(*v).is_some()) {
+    let any_value = panel.values.iter().flatten().any(|v| finite(*v).is_some());
+    let any_failed = panel.failed.iter().flatten().any(Option::is_some);
+    if !any_value && !any_failed {
         let (pw, ph) = plotting.dim_in_pixel();
         plotting.strip_coord_spec().draw(&Text::new(
             "no data",
@@ -687,8 +1071,23 @@ fn draw_panel<DB: DrawingBackend>(
     Ok(plotting.get_pixel_range().1)
 }
 
+/// The legend entries under the colour bar: what each colour outside the scale means.
+fn legend_entries(spec: &HeatmapSpec, prepared: &Prepared) -> Vec<(RGBColor, String, bool)> {
+    let mut entries = Vec::new();
+    if prepared.any_missing {
+        entries.push((MISSING, "no data".to_string(), false));
+    }
+    for f in &prepared.failures {
+        entries.push((f.color(), f.name().to_string(), false));
+    }
+    if let Some(m) = &spec.marker {
+        entries.push((MARKER_COLOR, m.label.clone(), true));
+    }
+    entries
+}
+
 /// Draw the colour bar on `area`, its gradient spanning the absolute pixel rows `rows` (those
-/// of the panels), with ticks, the label and, if any cell has no data, the grey legend.
+/// of the panels) less the room of the legend, with ticks, the label and the legend.
 fn draw_colorbar<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     spec: &HeatmapSpec,
@@ -698,8 +1097,12 @@ fn draw_colorbar<DB: DrawingBackend>(
     let (w, h) = area.dim_in_pixel();
     let top0 = area.get_base_pixel().1;
     let rows = rows.unwrap_or(top0 + 60..top0 + h as i32 - 75);
+    let entries = legend_entries(spec, prepared);
+    let legend_height = LEGEND_ROW * entries.len() as i32 + 20;
     let top = (rows.start - top0).max(0);
-    let bottom = (top0 + h as i32 - rows.end).max(0);
+    let below = (top0 + h as i32 - rows.end).max(0);
+    // Raise the bar's bottom where the legend needs more room than there is below it.
+    let bottom = below.max(legend_height).min(h as i32 - top - 40);
     let label_strip = 50;
     let (lo, hi) = prepared.scale.unwrap_or((0.0, 1.0));
     let key_points = prepared.scale_ticks.clone();
@@ -732,7 +1135,7 @@ fn draw_colorbar<DB: DrawingBackend>(
             let step = (hi - lo) / COLORBAR_STEPS as f64;
             chart.draw_series((0..COLORBAR_STEPS).map(|i| {
                 let y0 = lo + step * i as f64;
-                let color = color_of(y0 + step / 2.0, scale, prepared.diverging.is_some());
+                let color = color_at(y0 + step / 2.0, scale, prepared.diverging.is_some());
                 Rectangle::new([(0.0, y0), (1.0, y0 + step)], color.filled())
             }))?;
         }
@@ -755,24 +1158,31 @@ fn draw_colorbar<DB: DrawingBackend>(
         .color(&BLACK)
         .pos(Pos::new(HPos::Center, VPos::Center));
     area.draw(&Text::new(
-        spec.colorbar_label.as_str(),
+        prepared.colorbar_label.as_str(),
         (w as i32 - label_strip / 2, middle),
         label_style,
     ))?;
 
-    if prepared.any_missing {
-        let y = h as i32 - bottom + 35;
-        area.draw(&Rectangle::new(
-            [(15, y - 9), (33, y + 9)],
-            MISSING.filled(),
-        ))?;
-        area.draw(&Rectangle::new(
-            [(15, y - 9), (33, y + 9)],
-            BLACK.stroke_width(1),
-        ))?;
+    let left = (15, 33);
+    for (k, (color, text, ring)) in entries.iter().enumerate() {
+        let y = h as i32 - bottom + 20 + LEGEND_ROW * k as i32;
+        if *ring {
+            let c = ((left.0 + left.1) / 2, y);
+            area.draw(&Circle::new(c, 9, MARKER_COLOR.stroke_width(4)))?;
+            area.draw(&Circle::new(c, 11, BLACK.stroke_width(1)))?;
+        } else {
+            area.draw(&Rectangle::new(
+                [(left.0, y - 9), (left.1, y + 9)],
+                color.filled(),
+            ))?;
+            area.draw(&Rectangle::new(
+                [(left.0, y - 9), (left.1, y + 9)],
+                BLACK.stroke_width(1),
+            ))?;
+        }
         area.draw(&Text::new(
-            "grey: no data",
-            (40, y),
+            text.as_str(),
+            (left.1 + 7, y),
             (FONT, 16)
                 .into_font()
                 .color(&BLACK)
@@ -811,6 +1221,8 @@ mod tests {
             colorbar_label: "peak contact force [N]".into(),
             panels,
             diverging: None,
+            color_scale: ColorScale::Linear,
+            ..HeatmapSpec::default()
         }
     }
 
@@ -838,7 +1250,7 @@ mod tests {
     fn render(spec: &HeatmapSpec) -> usize {
         register_font().unwrap();
         let prepared = prepare(spec).unwrap();
-        let (w, h) = heatmap_size(spec.panels.len());
+        let (w, h) = figure_size(spec);
         let mut buffer = vec![0u8; (w * h * 3) as usize];
         {
             let root = BitMapBackend::with_buffer(&mut buffer, (w, h)).into_drawing_area();
@@ -870,10 +1282,12 @@ mod tests {
                 HeatmapPanel {
                     title: "model_based".into(),
                     values: field(32, 32, 0.0, true),
+                    ..HeatmapPanel::default()
                 },
                 HeatmapPanel {
                     title: "prismatic".into(),
                     values: field(32, 32, 1.0, false),
+                    ..HeatmapPanel::default()
                 },
             ],
         );
@@ -902,6 +1316,7 @@ mod tests {
         let panel = |title: &str, values: Vec<Vec<Option<f64>>>| HeatmapPanel {
             title: title.into(),
             values,
+            ..HeatmapPanel::default()
         };
         let cases = [
             (
@@ -998,6 +1413,7 @@ mod tests {
             vec![HeatmapPanel {
                 title: "a".into(),
                 values: vec![vec![Some(1.0); 3]; 2],
+                ..HeatmapPanel::default()
             }],
         );
         let mut cases = Vec::new();
@@ -1079,7 +1495,7 @@ mod tests {
     }
 
     fn prepare_axis_ok(edges: &[f64], log: bool) -> bool {
-        Axis::new("x", edges, log, 6).is_ok()
+        Axis::new("x", edges, log, 6, None).is_ok()
     }
 
     #[test]
@@ -1120,13 +1536,13 @@ mod tests {
         assert_eq!(scale_fraction(5.0, (0.0, 10.0)), 0.5);
         assert_eq!(scale_fraction(-5.0, (0.0, 10.0)), 0.0);
         assert_eq!(scale_fraction(f64::MAX, (-f64::MAX, f64::MAX)), 1.0);
-        assert_eq!(color_of(0.0, (0.0, 1.0), false), RGBColor(68, 1, 84));
-        assert_eq!(color_of(1.0, (0.0, 1.0), false), RGBColor(254, 232, 37));
+        assert_eq!(color_at(0.0, (0.0, 1.0), false), RGBColor(68, 1, 84));
+        assert_eq!(color_at(1.0, (0.0, 1.0), false), RGBColor(254, 232, 37));
         // The diverging scale: symmetric about its centre, near-white there.
         assert_eq!(centred_scale(0.0, (-1.0, 3.0)), (-3.0, 3.0));
         assert_eq!(centred_scale(1.0, (1.0, 1.0)), (0.9, 1.1));
         assert_eq!(centred_scale(0.0, (0.0, 0.0)), (-1.0, 1.0));
-        assert_eq!(color_of(0.0, (-3.0, 3.0), true), RGBColor(247, 247, 247));
+        assert_eq!(color_at(0.0, (-3.0, 3.0), true), RGBColor(247, 247, 247));
         assert_eq!(diverging_color(0.0), RGBColor(5, 48, 97));
         assert_eq!(diverging_color(1.0), RGBColor(103, 0, 31));
     }

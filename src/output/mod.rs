@@ -4,6 +4,7 @@
 
 pub mod charts;
 pub mod heatmap;
+pub mod labels;
 pub mod parquet;
 pub mod plots;
 

@@ -35,6 +35,10 @@
 //! metric = "peak_contact_force_N"
 //! aggregate = "mean"           # mean | max | p95
 //! bins = 16                    # cells per axis where the sampling is not a grid
+//! facet = "approach.speed"     # optional: a row of panels per value (or bin) of a third one
+//! slice = { "target.mass" = 500.0 }   # optional: only the rows where grid axes take these values
+//! scale = "auto"               # auto | linear | log (auto: log past two decades)
+//! cell_values = true           # print the values (default: up to 12 x 12 cells per panel)
 //! compare = "difference"       # optional: one panel, the second controller minus the first
 //! controllers = ["model_based", "prismatic"]   # (or "ratio"); see `figures`
 //!
@@ -72,6 +76,12 @@ pub const MAX_HEATMAP_BINS: usize = 1000;
 pub const MAX_HEATMAP_CELLS: u64 = 1_000_000;
 /// Bins per axis of a heatmap that names none (where the sampling is not a grid).
 pub const DEFAULT_BINS: usize = 16;
+/// Panels of a facet that is not a grid axis and names no `facet_bins`.
+pub const DEFAULT_FACET_BINS: usize = 4;
+/// Largest number of panels of one heatmap.
+pub const MAX_HEATMAP_PANELS: usize = 64;
+/// Largest number of cells per panel with their values printed by default (and per axis).
+pub const CELL_VALUES_UP_TO: usize = 12;
 /// Largest number of instance-steps of one sweep (about 12 days at 1e8 instance-steps/s).
 pub const MAX_TOTAL_STEPS: f64 = 1e14;
 /// Largest number of entries of the Latin hypercube's permutations (design points x axes;
@@ -204,6 +214,82 @@ pub struct HeatmapConfig {
     pub compare: Option<super::figures::Compare>,
     /// The two controllers compared (default: the sweep's first two).
     pub controllers: Option<Vec<ControllerKind>>,
+    /// One row of panels (or, for a comparison, one panel) per value of this parameter (a
+    /// grid axis) or per bin of its range (otherwise), all on one colour scale.
+    pub facet: Option<String>,
+    /// Panels of a facet that is not a grid axis: equal bins of its range (default
+    /// [`DEFAULT_FACET_BINS`]).
+    pub facet_bins: Option<usize>,
+    /// Only the instances where these grid axes take these values, e.g.
+    /// `slice = { "approach.speed" = 5.0e-3 }` (a dotted key without quotes works too).
+    pub slice: Option<toml::Table>,
+    /// The colour scale: `auto` (default: log where every value is positive and they span
+    /// more than two decades), `linear` or `log`.
+    #[serde(default)]
+    pub scale: crate::output::heatmap::ColorScale,
+    /// Print each cell's value in it (default: where a panel has at most
+    /// [`CELL_VALUES_UP_TO`] cells per axis).
+    pub cell_values: Option<bool>,
+}
+
+impl HeatmapConfig {
+    /// The `slice` entries as (dotted parameter path, value), in order; the keys of nested
+    /// tables are joined with dots. Err names an entry that is not a number.
+    pub fn slice_entries(&self) -> Result<Vec<(String, f64)>, String> {
+        fn walk(
+            table: &toml::Table,
+            prefix: &str,
+            out: &mut Vec<(String, f64)>,
+        ) -> Result<(), String> {
+            for (k, v) in table {
+                let path = if prefix.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{prefix}.{k}")
+                };
+                match v {
+                    toml::Value::Table(t) => walk(t, &path, out)?,
+                    toml::Value::Float(x) => out.push((path, *x)),
+                    toml::Value::Integer(i) => out.push((path, *i as f64)),
+                    other => {
+                        return Err(format!(
+                            "`{path}`: expected a number, got {}",
+                            other.type_str()
+                        ))
+                    }
+                }
+            }
+            Ok(())
+        }
+        let mut out = Vec::new();
+        if let Some(t) = &self.slice {
+            walk(t, "", &mut out)?;
+        }
+        Ok(out)
+    }
+}
+
+/// The facet panels of heatmap `h` of sweep `file`: one per value of a grid axis, else its
+/// `facet_bins`; 1 without a facet.
+pub fn facet_count(file: &SweepFile, h: &HeatmapConfig) -> usize {
+    let Some(f) = &h.facet else { return 1 };
+    match file
+        .axes
+        .iter()
+        .find(|a| &a.parameter == f && file.sweep.sampling == Sampling::Grid)
+    {
+        Some(a) => a
+            .values
+            .as_ref()
+            .map_or(a.count.unwrap_or(1) as usize, Vec::len),
+        None => h.facet_bins.unwrap_or(DEFAULT_FACET_BINS),
+    }
+    .max(1)
+}
+
+/// Whether two parameter values are the same grid value (to 1e-9 relative).
+pub fn same_value(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-9 * a.abs().max(b.abs()).max(1e-300)
 }
 
 /// A validated sweep: the config, the base scenario with overrides, and where it came from.
@@ -1168,11 +1254,17 @@ impl SweepConfig {
                 }
             };
             let (cx, cy) = (cells(&h.x), cells(&h.y));
-            if cx.saturating_mul(cy) > MAX_HEATMAP_CELLS {
+            let facets = facet_count(&file, h) as u64;
+            if cx.saturating_mul(cy).saturating_mul(facets) > MAX_HEATMAP_CELLS {
+                let per = if facets > 1 {
+                    format!(" in each of {facets} facet panels")
+                } else {
+                    String::new()
+                };
                 errors.push(err_at(
                     at("x"),
                     &key("x"),
-                    format!("the heatmap has {cx} x {cy} cells; expected at most {MAX_HEATMAP_CELLS} (fewer grid values or bins)"),
+                    format!("the heatmap has {cx} x {cy} cells{per}; expected at most {MAX_HEATMAP_CELLS} in all (fewer grid values or bins)"),
                 ));
             }
             errors.extend(super::figures::validate_compare(
@@ -1180,6 +1272,121 @@ impl SweepConfig {
                 &controllers,
                 &|k: &str, m: String| err_at(at(k), &key(k), m),
             ));
+            // A facet, a slice: parameters of the sweep other than x and y.
+            let grid_axis = |p: &str| {
+                file.axes
+                    .iter()
+                    .find(|a| a.parameter == p && s.sampling == Sampling::Grid)
+            };
+            let mut facet_panels = 1;
+            if let Some(f) = &h.facet {
+                if !swept.contains(&f.as_str()) && !dispersed.contains(&f.as_str()) {
+                    errors.push(err_at(
+                        at("facet"),
+                        &key("facet"),
+                        format!(
+                            "`{f}` is not an axis or dispersion of this sweep; expected one of: {}",
+                            swept
+                                .iter()
+                                .chain(&dispersed)
+                                .copied()
+                                .collect::<Vec<_>>()
+                                .join(", ")
+                        ),
+                    ));
+                } else if f == &h.x || f == &h.y {
+                    errors.push(err_at(
+                        at("facet"),
+                        &key("facet"),
+                        format!("`{f}` is already the heatmap's x or y; a facet needs a third parameter"),
+                    ));
+                }
+                if grid_axis(f).is_some() && h.facet_bins.is_some() {
+                    errors.push(err_at(
+                        at("facet_bins"),
+                        &key("facet_bins"),
+                        format!("`{f}` is a grid axis: its facet has one panel per value; remove `facet_bins`"),
+                    ));
+                }
+                facet_panels = facet_count(&file, h);
+            } else if h.facet_bins.is_some() {
+                errors.push(err_at(
+                    at("facet_bins"),
+                    &key("facet_bins"),
+                    "`facet_bins` sets the panels of a facet: add `facet`".into(),
+                ));
+            }
+            if h.facet_bins == Some(0) {
+                errors.push(err_at(
+                    at("facet_bins"),
+                    &key("facet_bins"),
+                    "expected at least 1 bin".into(),
+                ));
+            }
+            let panels = facet_panels.saturating_mul(if h.compare.is_some() {
+                1
+            } else {
+                controllers.len()
+            });
+            if panels > MAX_HEATMAP_PANELS {
+                errors.push(err_at(
+                    at("facet"),
+                    &key("facet"),
+                    format!("the heatmap would have {panels} panels; expected at most {MAX_HEATMAP_PANELS} (a facet with fewer values or bins)"),
+                ));
+            }
+            match h.slice_entries() {
+                Err(message) => errors.push(err_at(at("slice"), &key("slice"), message)),
+                Ok(entries) => {
+                    for (p, v) in entries {
+                        let key_p = format!("slice.{p}");
+                        if [&h.x, &h.y].contains(&&p) || h.facet.as_ref() == Some(&p) {
+                            errors.push(err_at(
+                                at("slice"),
+                                &key(&key_p),
+                                format!("`{p}` is already the heatmap's x, y or facet; a slice fixes another parameter"),
+                            ));
+                            continue;
+                        }
+                        match grid_axis(&p) {
+                            Some(a) => {
+                                let values = a.grid_values();
+                                if !values.iter().any(|&g| same_value(g, v)) {
+                                    errors.push(err_at(
+                                        at("slice"),
+                                        &key(&key_p),
+                                        format!(
+                                            "{v} is not a value of axis `{p}`; expected one of: {}",
+                                            values
+                                                .iter()
+                                                .map(|g| format!("{g}"))
+                                                .collect::<Vec<_>>()
+                                                .join(", ")
+                                        ),
+                                    ));
+                                }
+                            }
+                            None if swept.contains(&p.as_str())
+                                || dispersed.contains(&p.as_str()) =>
+                            {
+                                errors.push(err_at(
+                                    at("slice"),
+                                    &key(&key_p),
+                                    format!("`{p}` is not an axis of a grid sweep (it is sampled, or dispersed): its values do not repeat, so a slice would be empty; use `facet` to split by it"),
+                                ));
+                            }
+                            None => errors.push(err_at(
+                                at("slice"),
+                                &key(&key_p),
+                                format!(
+                                    "`{p}` is not an axis of this sweep; expected one of: {}",
+                                    swept.join(", ")
+                                ),
+                            )),
+                        }
+                    }
+                }
+            }
             let file = super::merge::heatmap_file(h);
             if heatmap_files.contains(&file) {
                 errors.push(err_at(

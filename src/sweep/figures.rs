@@ -29,7 +29,7 @@
 use super::config::{HeatmapConfig, SweepConfig};
 use crate::error::InputError;
 use crate::output::charts::{self, ScatterGroup, ScatterSpec};
-use crate::output::heatmap::HeatmapPanel;
+use crate::output::heatmap::{Failure, HeatmapPanel};
 use crate::output::parquet;
 use crate::sim::metrics::Status;
 use crate::sim::scenario::ControllerKind;
@@ -115,12 +115,15 @@ pub fn validate_compare(
     errors
 }
 
-/// The comparison panel of heatmap `h` from the per-controller cell values, and the centre of
-/// its diverging scale (0 or 1).
+/// The comparison panel of heatmap `h` from the per-controller cell values (and how the runs
+/// of cells without a value stopped, per controller, or an empty slice: none did), and the
+/// centre of its diverging scale (0 or 1). A cell without a comparison shows the failure of a
+/// side that has no value.
 pub fn comparison_panel(
     h: &HeatmapConfig,
     controllers: &[ControllerKind],
     values: &[Vec<Vec<Option<f64>>>],
+    failed: &[Vec<Vec<Option<Failure>>>],
 ) -> (HeatmapPanel, f64) {
     let (a, b) = compared(h, controllers).expect("validated comparison");
     let compare = h.compare.expect("a comparison");
@@ -143,6 +146,25 @@ pub fn comparison_panel(
             values: (0..ny)
                 .map(|iy| (0..nx).map(|ix| cell(iy, ix)).collect())
                 .collect(),
+            failed: if failed.is_empty() {
+                Vec::new()
+            } else {
+                let side = |k: usize, iy: usize, ix: usize| {
+                    failed
+                        .get(k)
+                        .and_then(|g| g.get(iy))
+                        .and_then(|r| r.get(ix))
+                        .copied()
+                        .flatten()
+                };
+                (0..ny)
+                    .map(|iy| {
+                        (0..nx)
+                            .map(|ix| side(a, iy, ix).or(side(b, iy, ix)))
+                            .collect()
+                    })
+                    .collect()
+            },
         },
         centre,
     )

@@ -97,6 +97,7 @@ pub fn memory_estimate(config: &SweepConfig, traced: &[u64], threads: usize) -> 
         };
         let n = cells(&h.x)
             .saturating_mul(cells(&h.y))
+            .saturating_mul(super::config::facet_count(file, h) as u64)
             .saturating_mul(config.controllers.len() as u64);
         bytes = bytes.saturating_add(n.saturating_mul(PER_CELL));
     }

@@ -4,7 +4,8 @@
 //! controller (4096) and estimated from a uniform reservoir beyond.
 
 use super::chunk::{self, ChunkProblem};
-use super::config::{Aggregate, HeatmapConfig, Sampling, Spacing, SweepConfig};
+use super::config::{HeatmapConfig, Sampling, SweepConfig};
+use super::heatmaps::HeatmapBuilder;
 use super::manifest::Manifest;
 use super::params;
 use super::rng::Rng;
@@ -12,7 +13,7 @@ use super::runner::{
     RunStats, CONTROLLER, INSTANCE_ID, TIMING_BACKEND_KEY, TIMING_SECONDS_KEY, TIMING_STEPS_KEY,
 };
 use crate::error::Error;
-use crate::output::heatmap::{self, HeatmapPanel, HeatmapSpec};
+use crate::output::heatmap;
 use crate::output::parquet;
 use crate::sim::metrics::{RunMetrics, Status, LARGEST_JOINT_TORQUE_COLUMN};
 use crate::sim::scenario::ControllerKind;
@@ -66,41 +67,6 @@ impl Reservoir {
 
     pub fn is_exact(&self) -> bool {
         self.seen as usize <= self.cap
-    }
-}
-
-/// Statistics of one heatmap cell.
-#[derive(Clone, Debug)]
-struct Cell {
-    count: u64,
-    sum: f64,
-    max: f64,
-    sample: Reservoir,
-}
-
-impl Cell {
-    fn new() -> Self {
-        Cell {
-            count: 0,
-            sum: 0.0,
-            max: f64::NEG_INFINITY,
-            sample: Reservoir::new(512),
-        }
-    }
-
-    fn push(&mut self, x: f64) {
-        self.count += 1;
-        self.sum += x;
-        self.max = self.max.max(x);
-        self.sample.push(x);
-    }
-
-    fn value(&self, aggregate: Aggregate) -> Option<f64> {
-        (self.count > 0).then(|| match aggregate {
-            Aggregate::Mean => self.sum / self.count as f64,
-            Aggregate::Max => self.max,
-            Aggregate::P95 => self.sample.quantile(0.95),
-        })
     }
 }
 
@@ -300,98 +266,6 @@ fn observe(
     Ok(())
 }
 
-/// Cell edges and log flag of a heatmap axis, and how a value maps to a cell.
-struct Binning {
-    edges: Vec<f64>,
-    log: bool,
-    /// Grid values (cells are the grid points) or None (equal bins between the edges).
-    grid: Option<Vec<f64>>,
-}
-
-impl Binning {
-    fn cells(&self) -> usize {
-        self.edges.len() - 1
-    }
-
-    fn index(&self, v: f64) -> Option<usize> {
-        if !v.is_finite() {
-            return None;
-        }
-        if let Some(g) = &self.grid {
-            return g
-                .iter()
-                .position(|&x| (x - v).abs() <= 1e-9 * x.abs().max(1e-300));
-        }
-        let (lo, hi) = (self.edges[0], *self.edges.last().unwrap());
-        let (t, a, b) = if self.log {
-            (v.ln(), lo.ln(), hi.ln())
-        } else {
-            (v, lo, hi)
-        };
-        if t < a || t > b {
-            return None;
-        }
-        Some(
-            (((t - a) / (b - a)) * self.cells() as f64)
-                .floor()
-                .min(self.cells() as f64 - 1.0) as usize,
-        )
-    }
-}
-
-fn binning(config: &SweepConfig, parameter: &str, bins: usize, observed: (f64, f64)) -> Binning {
-    let axis = config.file.axes.iter().find(|a| a.parameter == parameter);
-    let log = axis.is_some_and(|a| a.spacing == Spacing::Log);
-    if let (Some(a), Sampling::Grid) = (axis, config.file.sweep.sampling) {
-        let mut values = a.grid_values();
-        values.sort_by(f64::total_cmp);
-        values.dedup();
-        let edges = if log {
-            heatmap::log_edges(&values)
-        } else {
-            heatmap::linear_edges(&values)
-        };
-        return Binning {
-            edges,
-            log,
-            grid: Some(values),
-        };
-    }
-    let (mut lo, mut hi) = axis.map_or(observed, |a| a.range());
-    if !lo.is_finite() || !hi.is_finite() {
-        // No finite value was seen (every instance invalid, say): an arbitrary unit range.
-        (lo, hi) = (0.0, 1.0);
-    }
-    if lo >= hi {
-        let pad = if lo == 0.0 { 0.5 } else { lo.abs() * 0.5 };
-        lo -= pad;
-        hi += pad;
-    }
-    let log = log && lo > 0.0;
-    let edges = (0..=bins)
-        .map(|i| {
-            let u = i as f64 / bins as f64;
-            if log {
-                (lo.ln() + u * (hi.ln() - lo.ln())).exp()
-            } else {
-                lo + u * (hi - lo)
-            }
-        })
-        .collect();
-    Binning {
-        edges,
-        log,
-        grid: None,
-    }
-}
-
-fn label(parameter: &str) -> String {
-    match params::find(parameter) {
-        Some(p) if !p.unit.is_empty() => format!("{parameter} [{}]", p.unit),
-        _ => parameter.to_string(),
-    }
-}
-
 /// The file name of heatmap `h`.
 pub fn heatmap_file(h: &HeatmapConfig) -> String {
     let compare = match h.compare {
@@ -399,8 +273,23 @@ pub fn heatmap_file(h: &HeatmapConfig) -> String {
         Some(super::figures::Compare::Difference) => "__difference",
         Some(super::figures::Compare::Ratio) => "__ratio",
     };
+    let facet = h
+        .facet
+        .as_ref()
+        .map_or(String::new(), |f| format!("__by_{f}"));
+    let slice: String = h
+        .slice_entries()
+        .unwrap_or_default()
+        .iter()
+        .map(|(p, v)| format!("__at_{p}={v}"))
+        .collect();
+    let scale = match h.scale {
+        crate::output::heatmap::ColorScale::Auto => "",
+        crate::output::heatmap::ColorScale::Linear => "__linear",
+        crate::output::heatmap::ColorScale::Log => "__log",
+    };
     format!(
-        "{}__{}_vs_{}__{}{compare}.png",
+        "{}__{}_vs_{}__{}{facet}{slice}{compare}{scale}.png",
         h.metric,
         h.y,
         h.x,
@@ -519,46 +408,20 @@ pub fn merge(
     let mut outputs = vec!["runs.parquet".to_string()];
 
     // Heatmaps: a second pass over the chunks.
-    let controllers: Vec<ControllerKind> = config.controllers.clone();
-    let mut maps = Vec::new();
-    for h in &config.file.heatmaps {
-        let bins = h.bins.unwrap_or(super::config::DEFAULT_BINS);
-        let bx = binning(
-            config,
-            &h.x,
-            bins,
-            overview.ranges.get(&h.x).copied().unwrap_or((0.0, 1.0)),
-        );
-        let by = binning(
-            config,
-            &h.y,
-            bins,
-            overview.ranges.get(&h.y).copied().unwrap_or((0.0, 1.0)),
-        );
-        let cells = vec![vec![vec![Cell::new(); bx.cells()]; by.cells()]; controllers.len()];
-        maps.push((h, bx, by, cells));
-    }
+    let mut maps: Vec<HeatmapBuilder> = config
+        .file
+        .heatmaps
+        .iter()
+        .map(|h| HeatmapBuilder::new(config, h, &overview.ranges))
+        .collect();
     if !maps.is_empty() {
         for (k, path) in chunks.iter().enumerate() {
             let (df, _) = chunk::read_chunk(path, &manifest.chunk_spec(k as u64))
                 .map_err(|p| refuse(path, p))?;
             let controller = text_column(&df, CONTROLLER)?;
             let status = text_column(&df, &names.status)?;
-            for (h, bx, by, cells) in &mut maps {
-                let xs = float_column(&df, &h.x)?;
-                let ys = float_column(&df, &h.y)?;
-                let ms = float_column(&df, &h.metric)?;
-                for i in 0..df.height() {
-                    if !good(&status[i]) || !ms[i].is_finite() {
-                        continue;
-                    }
-                    let Some(c) = controllers.iter().position(|k| k.name() == controller[i]) else {
-                        continue;
-                    };
-                    if let (Some(ix), Some(iy)) = (bx.index(xs[i]), by.index(ys[i])) {
-                        cells[c][iy][ix].push(ms[i]);
-                    }
-                }
+            for map in &mut maps {
+                map.observe(&df, &status, &controller, &float_column)?;
             }
         }
     }
@@ -568,77 +431,8 @@ pub fn merge(
             .map_err(|e| Error::Runtime(format!("{}: {e}", heatmap_dir.display())))?;
     }
     let mut heatmap_lines = Vec::new();
-    for (h, bx, by, cells) in &maps {
-        let per_cell: u64 = cells
-            .iter()
-            .flatten()
-            .flatten()
-            .map(|c| c.count)
-            .max()
-            .unwrap_or(0);
-        let binned = bx.grid.is_none() || by.grid.is_none();
-        let mut title = format!("{} of {} per cell", h.aggregate.name(), h.metric);
-        if binned {
-            let _ = write!(
-                title,
-                ", binned onto a {} x {} grid",
-                bx.cells(),
-                by.cells()
-            );
-        }
-        if per_cell > 1 {
-            let _ = write!(title, " (up to {per_cell} instances per cell)");
-        }
-        let unit = units.get(&h.metric).cloned().unwrap_or_default();
-        let values: Vec<Vec<Vec<Option<f64>>>> = cells
-            .iter()
-            .map(|grid| {
-                grid.iter()
-                    .map(|row| row.iter().map(|c| c.value(h.aggregate)).collect())
-                    .collect()
-            })
-            .collect();
-        let (panels, diverging) = match h.compare {
-            None => (
-                controllers
-                    .iter()
-                    .zip(values)
-                    .map(|(k, values)| HeatmapPanel {
-                        title: k.name().to_string(),
-                        values,
-                    })
-                    .collect(),
-                None,
-            ),
-            Some(c) => {
-                let (panel, centre) = super::figures::comparison_panel(h, &controllers, &values);
-                title = format!("{c:?} of the {title}").to_lowercase();
-                (vec![panel], Some(centre))
-            }
-        };
-        let metric_label = if unit.is_empty() {
-            h.metric.clone()
-        } else {
-            format!("{} [{unit}]", h.metric)
-        };
-        let spec = HeatmapSpec {
-            title,
-            x_label: label(&h.x),
-            y_label: label(&h.y),
-            x_edges: bx.edges.clone(),
-            y_edges: by.edges.clone(),
-            x_log: bx.log,
-            y_log: by.log,
-            colorbar_label: match h.compare {
-                None => metric_label,
-                Some(super::figures::Compare::Difference) => {
-                    format!("difference of {metric_label}")
-                }
-                Some(super::figures::Compare::Ratio) => format!("ratio of {}", h.metric),
-            },
-            panels,
-            diverging,
-        };
+    for (map, h) in maps.iter().zip(&config.file.heatmaps) {
+        let spec = map.spec(&units);
         let file = heatmap_file(h);
         heatmap::heatmap(&heatmap_dir.join(&file), &spec).map_err(runtime)?;
         outputs.extend(crate::output::plots::figure_files("heatmaps/", &file));

@@ -6,6 +6,7 @@ pub mod chunk;
 pub mod config;
 pub mod design;
 pub mod figures;
+pub mod heatmaps;
 pub mod instance;
 pub mod job;
 pub mod limits;

@@ -1,0 +1,156 @@
+//! Human names of the runs table's metric columns and of the sweepable parameters, for the
+//! titles and axes of figures ("Peak base angular rate [deg/s]" rather than
+//! `peak_base_rate_degps`). A name that is not known falls back to the column name or path
+//! itself, so a new metric is never drawn without a label; a test checks that every column of
+//! the one schema and every registered parameter has a name of its own.
+
+/// The human name of metric column `column` (without its unit), e.g. "Peak base angular rate"
+/// for `peak_base_rate_degps`; None for a name that is not a metric of the runs table.
+pub fn metric_name(column: &str) -> Option<String> {
+    let axis = |prefix: &str, suffix: &str| {
+        column
+            .strip_prefix(prefix)?
+            .strip_suffix(suffix)
+            .filter(|a| ["x", "y", "z"].contains(a))
+            .map(str::to_string)
+    };
+    if let Some(j) = column
+        .strip_prefix("peak_torque_joint")
+        .and_then(|r| r.strip_suffix("_Nm"))
+        .filter(|j| !j.is_empty() && j.bytes().all(|b| b.is_ascii_digit()))
+    {
+        return Some(format!("Peak torque of joint {j}"));
+    }
+    if let Some(a) = axis("final_base_velocity_", "_mps") {
+        return Some(format!("Final base velocity, {a} in I"));
+    }
+    if let Some(a) = axis("final_base_rate_", "_degps") {
+        return Some(format!("Final base angular rate, {a} in I"));
+    }
+    if let Some(a) = axis("final_target_velocity_", "_mps") {
+        return Some(format!("Final target velocity, {a} in I"));
+    }
+    let name = match column {
+        "status" => "Status",
+        "failure" => "Why the run stopped",
+        "steps" => "Integration steps",
+        "simulated_time_s" => "Simulated time",
+        "largest_peak_joint_torque_Nm" => "Largest peak joint torque",
+        "peak_slider_force_N" => "Peak slider force",
+        "peak_contact_force_N" => "Peak contact force",
+        "contact_time_s" => "Contact time",
+        "contact_episodes" => "Contact episodes",
+        "first_contact_time_s" => "First contact time",
+        "max_penetration_m" => "Largest penetration",
+        "slider_min_m" => "Smallest slider position",
+        "slider_max_m" => "Largest slider position",
+        "peak_base_rate_degps" => "Peak base angular rate",
+        "base_attitude_change_deg" => "Base attitude change",
+        "in_contact_at_end" => "In contact at the end",
+        "linear_momentum_drift" => "Linear momentum drift (relative)",
+        "angular_momentum_drift" => "Angular momentum drift (relative)",
+        "max_condition_number" => "Largest GJM condition number",
+        _ => return None,
+    };
+    Some(name.to_string())
+}
+
+/// The human name of the sweepable parameter at `path` (without its unit), e.g. "Slider
+/// stiffness E" for `slider.stiffness`; None for a path that is not a parameter.
+pub fn parameter_name(path: &str) -> Option<String> {
+    let component = |prefix: &str| {
+        path.strip_prefix(prefix)
+            .filter(|a| ["x", "y", "z"].contains(a))
+            .map(str::to_string)
+    };
+    if let Some(k) = path
+        .strip_prefix("robot.joint_angle.")
+        .filter(|k| !k.is_empty() && k.bytes().all(|b| b.is_ascii_digit()))
+    {
+        return Some(format!("Initial angle of joint {k}"));
+    }
+    if let Some(a) = component("target.velocity.") {
+        return Some(format!("Target velocity, {a} in I"));
+    }
+    if let Some(a) = component("target.angular_velocity.") {
+        return Some(format!("Target angular velocity, {a} in I"));
+    }
+    if let Some(a) = component("target.lateral_offset.").filter(|a| a != "z") {
+        return Some(format!("Lateral offset of the target along {a}_A"));
+    }
+    let name = match path {
+        "slider.stiffness" => "Slider stiffness E",
+        "slider.damping" => "Slider damping D",
+        "slider.mass" => "Slider mass Md",
+        "model_based.mass_scale" => "Model-based Md factor",
+        "model_based.damping_scale" => "Model-based D factor",
+        "model_based.stiffness_scale" => "Model-based E factor",
+        "model_based.nullspace_damping" => "Null-space damping K_n",
+        "tracking.joint_gain" => "Joint-rate gain G_thetad",
+        "tracking.pose_gain" => "Pose gain G_ee",
+        "approach.speed" => "Approach speed",
+        "approach.gap" => "Initial gap",
+        "approach.overshoot" => "Overshoot into the target",
+        "approach.hold_time" => "Hold time",
+        "target.mass" => "Target mass",
+        "target.radius" => "Target radius",
+        "contact.stiffness" => "Contact stiffness",
+        "contact.damping" => "Contact damping",
+        "contact.friction" => "Friction coefficient",
+        "integrator.dt" => "Time step",
+        "control.period" => "Control period",
+        _ => return None,
+    };
+    Some(name.to_string())
+}
+
+/// `name [unit]`, or `name` where the unit is empty.
+pub fn with_unit(name: &str, unit: &str) -> String {
+    if unit.is_empty() {
+        name.to_string()
+    } else {
+        format!("{name} [{unit}]")
+    }
+}
+
+/// The label of a figure axis or colour bar for metric column or parameter `name` with
+/// `unit`: its human name, the unit, and the name as the config and the table spell it, e.g.
+/// "Slider stiffness E [N/m] (slider.stiffness)". A name without a human one is shown as it is.
+pub fn axis_label(name: &str, unit: &str) -> String {
+    match metric_name(name).or_else(|| parameter_name(name)) {
+        Some(human) => format!("{} ({name})", with_unit(&human, unit)),
+        None => with_unit(name, unit),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_column_and_parameter_has_a_human_name() {
+        for n in [6, 7, 9] {
+            for c in crate::sim::metrics::RunMetrics::empty(0.0).columns(n) {
+                assert!(metric_name(&c.name).is_some(), "column {}", c.name);
+            }
+        }
+        for p in crate::sweep::params::PARAMETERS {
+            assert!(parameter_name(p.path).is_some(), "parameter {}", p.path);
+        }
+        assert_eq!(
+            metric_name("peak_base_rate_degps").unwrap(),
+            "Peak base angular rate"
+        );
+        assert_eq!(
+            metric_name("peak_torque_joint12_Nm").unwrap(),
+            "Peak torque of joint 12"
+        );
+        assert_eq!(metric_name("peak_torque_jointx_Nm"), None);
+        assert_eq!(metric_name("final_base_rate_w_degps"), None);
+        assert_eq!(
+            axis_label("slider.stiffness", "N/m"),
+            "Slider stiffness E [N/m] (slider.stiffness)"
+        );
+        assert_eq!(axis_label("something_else", ""), "something_else");
+    }
+}
