@@ -75,6 +75,32 @@ pub fn parameter_name(path: &str) -> Option<String> {
     if let Some(a) = component("target.angular_velocity.") {
         return Some(format!("Target angular velocity, {a} in I"));
     }
+    if let Some(a) = component("robot.base.inertia.") {
+        return Some(format!("Base principal moment of inertia about {a}"));
+    }
+    if let Some(a) = component("robot.base.inertia_tilt.") {
+        return Some(format!("Tilt of the base's principal axes about {a}"));
+    }
+    if let Some(a) = component("robot.mount.") {
+        return Some(format!("Offset of joint 1's mount, {a} in the base frame"));
+    }
+    if let Some((k, what)) = path
+        .strip_prefix("robot.link")
+        .and_then(|r| r.split_once('.'))
+        .filter(|(k, _)| !k.is_empty() && k.bytes().all(|b| b.is_ascii_digit()))
+    {
+        let name = match what {
+            "mass" => format!("Mass of link {k}"),
+            "inertia_scale" => format!("Inertia factor of link {k}"),
+            _ => {
+                let a = what
+                    .strip_prefix("com.")
+                    .filter(|a| ["x", "y", "z"].contains(a))?;
+                format!("Centre-of-mass offset of link {k}, {a} in its frame")
+            }
+        };
+        return Some(name);
+    }
     if let Some(a) = component("target.lateral_offset.").filter(|a| a != "z") {
         return Some(format!("Lateral offset of the target along {a}_A"));
     }
@@ -97,6 +123,8 @@ pub fn parameter_name(path: &str) -> Option<String> {
         "contact.stiffness" => "Contact stiffness",
         "contact.damping" => "Contact damping",
         "contact.friction" => "Friction coefficient",
+        "robot.base.mass" => "Base mass",
+        "robot.arm.mass_scale" => "Arm mass factor",
         "integrator.dt" => "Time step",
         "control.period" => "Control period",
         _ => return None,
@@ -152,5 +180,11 @@ mod tests {
             "Slider stiffness E [N/m] (slider.stiffness)"
         );
         assert_eq!(axis_label("something_else", ""), "something_else");
+        assert_eq!(
+            parameter_name("robot.link3.com.y").unwrap(),
+            "Centre-of-mass offset of link 3, y in its frame"
+        );
+        assert_eq!(parameter_name("robot.link3.com.w"), None);
+        assert_eq!(parameter_name("robot.linkx.mass"), None);
     }
 }

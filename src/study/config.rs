@@ -634,11 +634,15 @@ impl OptimizeConfig {
         };
         let facts = probe_model(&loaded, model, &mut errors);
         let BaseScenario {
-            scenario: base,
+            scenario: mut base,
             text: base_text,
             urdf_source,
             ..
         } = loaded;
+        // The URDF's mass properties where the scenario leaves them open (as a sweep does).
+        if let Some(m) = facts.as_ref().and_then(|f| f.model.as_ref()) {
+            crate::sim::robot::fill_from_model(&mut base.robot, m);
+        }
         let o = &file.optimize;
         let top = |key: &str, message: String| error_at(text, &file_name, key, message);
         let controllers = o
@@ -952,11 +956,15 @@ impl SensitivityConfig {
         };
         let facts = probe_model(&loaded, model, &mut errors);
         let BaseScenario {
-            scenario: base,
+            scenario: mut base,
             text: base_text,
             urdf_source,
             ..
         } = loaded;
+        // The URDF's mass properties where the scenario leaves them open (as a sweep does).
+        if let Some(m) = facts.as_ref().and_then(|f| f.model.as_ref()) {
+            crate::sim::robot::fill_from_model(&mut base.robot, m);
+        }
         let s = &file.sensitivity;
         let top = |key: &str, message: String| error_at(text, &file_name, key, message);
         let controllers = s

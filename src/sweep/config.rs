@@ -503,6 +503,8 @@ pub struct ModelFacts {
     pub n_revolute: usize,
     /// The metric columns a heatmap may name.
     pub metrics: Vec<String>,
+    /// The model itself, whose mass properties fill those the base scenario leaves open.
+    pub model: Option<std::sync::Arc<crate::model::RobotModel>>,
 }
 
 /// How a sweep config learns about its robot model: called with the base scenario and where
@@ -918,7 +920,7 @@ impl SweepConfig {
         };
 
         let Some(BaseScenario {
-            scenario: base,
+            scenario: mut base,
             text: base_text,
             urdf_source,
             ..
@@ -1029,6 +1031,11 @@ impl SweepConfig {
                 None
             }
         };
+        // The URDF's mass properties where the scenario leaves them open, so that they are
+        // nominal values like any other (relative dispersions, the resolved scenario).
+        if let Some(m) = facts.as_ref().and_then(|f| f.model.as_ref()) {
+            crate::sim::robot::fill_from_model(&mut base.robot, m);
+        }
         // A joint angle's joint against the model.
         let check_parameter =
             |p: &params::Parameter, errors: &mut Vec<InputError>, at: Option<usize>, key: &str| {
