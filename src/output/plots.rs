@@ -1,6 +1,8 @@
 //! PNG figures of trace histories, after the paper's figures: revolute joint torques (Figure 4),
 //! contact force (Figure 5) and base angular rates. Drawn with plotters' bitmap backend and the
-//! embedded DejaVu Sans font (registered once, so no system fonts are needed). Degenerate data
+//! embedded DejaVu Sans font (registered once, so no system fonts are needed). Panels of the
+//! same quantity share their axes, the intervals in contact (penetration > 0) are shaded, and
+//! legends stand in a strip beside the axes so that they cover no curve. Degenerate data
 //! are drawn without panicking: an empty or constant series gets a padded axis range, and
 //! non-finite samples are skipped (the line breaks there). Every figure of the engine is
 //! written twice by [`write_figure`]: a PNG and, beside it, an SVG of the same drawing (for
@@ -27,8 +29,10 @@ type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoor
 type DrawResult<DB> = Result<(), DrawingAreaErrorKind<<DB as DrawingBackend>::ErrorType>>;
 
 /// Revolute joint torques vs time, one panel per trace side by side (like the paper's
-/// Figure 4): a coloured line and legend entry per joint, the label as panel title. Each panel
-/// has its own symmetric y range, from its largest finite |torque|.
+/// Figure 4): a coloured line and legend entry per joint, the label as panel title. All panels
+/// share one time axis and one symmetric y range (from the largest finite |torque| of all
+/// traces), so controllers compare at a glance; each trace's contact intervals are shaded and
+/// the legend stands beside the axes, never over a curve.
 pub fn joint_torques(path: &Path, traces: &[(&str, &Trace)]) -> Result<(), OutputError> {
     struct F<'a>(&'a [(&'a str, &'a Trace)]);
     impl Figure for F<'_> {
@@ -41,7 +45,7 @@ pub fn joint_torques(path: &Path, traces: &[(&str, &Trace)]) -> Result<(), Outpu
 
 /// Contact force magnitude vs time, one line per trace on one axes with a legend (like the
 /// paper's Figure 5). The y range runs from 0 (or the smallest value, if negative) to the
-/// largest finite force.
+/// largest finite force; each trace's contact intervals are shaded in its colour.
 pub fn contact_force(path: &Path, traces: &[(&str, &Trace)]) -> Result<(), OutputError> {
     struct F<'a>(&'a [(&'a str, &'a Trace)]);
     impl Figure for F<'_> {
@@ -53,7 +57,7 @@ pub fn contact_force(path: &Path, traces: &[(&str, &Trace)]) -> Result<(), Outpu
 }
 
 /// Base angular rate components x, y, z in I [deg/s] vs time, one panel per trace side by
-/// side, each with its own symmetric y range.
+/// side, on one time axis and one symmetric y range, contact intervals shaded.
 pub fn base_rates(path: &Path, traces: &[(&str, &Trace)]) -> Result<(), OutputError> {
     struct F<'a>(&'a [(&'a str, &'a Trace)]);
     impl Figure for F<'_> {
@@ -162,44 +166,104 @@ where
     result
 }
 
+/// Where one panel's data went: the plotting area in pixels and the value ranges it shows
+/// (for the tests, which check scales, legends and shading on the decoded drawing).
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct PanelGeometry {
+    /// Pixel columns and rows of the plotting area (inside the axes).
+    pub pixels: (std::ops::Range<i32>, std::ops::Range<i32>),
+    /// Time range [s].
+    pub x: (f64, f64),
+    /// Value range of the y axis.
+    pub y: (f64, f64),
+}
+
+type GeometryResult<DB> =
+    Result<Vec<PanelGeometry>, DrawingAreaErrorKind<<DB as DrawingBackend>::ErrorType>>;
+
+/// Shade of the contact intervals on the panels of one trace.
+fn contact_shade() -> RGBAColor {
+    BLACK.mix(0.1)
+}
+
+/// The time axis shared by the panels of `traces`: their first to last finite sample time.
+fn shared_time_range(traces: &[(&str, &Trace)]) -> (f64, f64) {
+    nonnegative_range(
+        finite_bounds(
+            traces
+                .iter()
+                .flat_map(|(_, t)| t.rows.iter().map(|r: &TraceRow| r.time)),
+        ),
+        0.0,
+    )
+}
+
 fn draw_joint_torques<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     traces: &[(&str, &Trace)],
 ) -> DrawResult<DB> {
+    joint_torques_panels(root, traces, true).map(|_| ())
+}
+
+/// The joint torque panels; every panel has the same axes (one symmetric y range from the
+/// largest finite |torque| of all traces, one time range), the contact intervals shaded and
+/// the legend (drawn where `legend`) in a strip to the right of the axes.
+fn joint_torques_panels<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    traces: &[(&str, &Trace)],
+    legend: bool,
+) -> GeometryResult<DB> {
     root.fill(&WHITE)?;
     let panels = split_panels(root, traces.len())?;
+    let joints = |t: &Trace| t.n_revolute.min(crate::model::MAX_REVOLUTE);
+    let y = symmetric_range(traces.iter().flat_map(|(_, t)| {
+        let n = joints(t);
+        t.rows
+            .iter()
+            .flat_map(move |r| r.joint_torque[..n].iter().copied())
+    }));
+    let x = shared_time_range(traces);
+    let mut geometry = Vec::new();
     for (panel, (label, trace)) in panels.iter().zip(traces) {
-        let n = trace.n_revolute.min(crate::model::MAX_REVOLUTE);
-        let y = symmetric_range(
-            trace
-                .rows
-                .iter()
-                .flat_map(|r| r.joint_torque[..n].iter().copied()),
-        );
-        let mut chart = panel_chart(panel, label, time_range(trace), y, "torque [N m]")?;
-        for k in 0..n {
-            let color = Palette99::pick(k).to_rgba();
+        let n = joints(trace);
+        let entries: Vec<LegendEntry> = (0..n)
+            .map(|k| LegendEntry::line(format!("joint{}", k + 1), Palette99::pick(k).to_rgba()))
+            .chain(std::iter::once(LegendEntry::shade(
+                "contact",
+                contact_shade(),
+            )))
+            .collect();
+        let (axes, strip) = split_legend(panel, &entries);
+        let mut chart = panel_chart(&axes, label, x, y, "torque [N m]")?;
+        shade_contact(&mut chart, trace, y, contact_shade())?;
+        for (k, entry) in entries.iter().take(n).enumerate() {
             let points = trace.rows.iter().map(|r| (r.time, r.joint_torque[k]));
-            draw_line(&mut chart, points, color, &format!("joint{}", k + 1))?;
+            draw_line(&mut chart, points, entry.color)?;
         }
-        draw_legend(&mut chart, n > 0)?;
+        if legend {
+            draw_legend(&strip, &entries)?;
+        }
+        geometry.push(panel_geometry(&chart, x, y));
     }
-    Ok(())
+    Ok(geometry)
 }
 
 fn draw_contact_force<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     traces: &[(&str, &Trace)],
 ) -> DrawResult<DB> {
+    contact_force_panel(root, traces, true).map(|_| ())
+}
+
+/// The contact force figure: one line per trace, each trace's contact intervals shaded in
+/// its own colour, the legend (drawn where `legend`) to the right of the axes.
+fn contact_force_panel<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    traces: &[(&str, &Trace)],
+    legend: bool,
+) -> GeometryResult<DB> {
     root.fill(&WHITE)?;
-    let x = nonnegative_range(
-        finite_bounds(
-            traces
-                .iter()
-                .flat_map(|(_, t)| t.rows.iter().map(|r| r.time)),
-        ),
-        0.0,
-    );
+    let x = shared_time_range(traces);
     let y = nonnegative_range(
         finite_bounds(
             traces
@@ -209,30 +273,218 @@ fn draw_contact_force<DB: DrawingBackend>(
         ),
         0.05,
     );
-    let mut chart = panel_chart(root, "contact force", x, y, "contact force [N]")?;
-    for (k, (label, trace)) in traces.iter().enumerate() {
-        let color = Palette99::pick(k).to_rgba();
-        let points = trace.rows.iter().map(|r| (r.time, r.contact_force));
-        draw_line(&mut chart, points, color, label)?;
+    let mut entries: Vec<LegendEntry> = traces
+        .iter()
+        .enumerate()
+        .map(|(k, (label, _))| LegendEntry::line(label.to_string(), Palette99::pick(k).to_rgba()))
+        .collect();
+    if !traces.is_empty() {
+        entries.push(LegendEntry::shade("shaded: in contact", contact_shade()));
     }
-    draw_legend(&mut chart, !traces.is_empty())
+    let (axes, strip) = split_legend(root, &entries);
+    let mut chart = panel_chart(&axes, "contact force", x, y, "contact force [N]")?;
+    for (entry, (_, trace)) in entries.iter().zip(traces) {
+        shade_contact(&mut chart, trace, y, entry.color.mix(0.12))?;
+    }
+    for (entry, (_, trace)) in entries.iter().zip(traces) {
+        let points = trace.rows.iter().map(|r| (r.time, r.contact_force));
+        draw_line(&mut chart, points, entry.color)?;
+    }
+    if legend {
+        draw_legend(&strip, &entries)?;
+    }
+    Ok(vec![panel_geometry(&chart, x, y)])
 }
 
 fn draw_base_rates<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     traces: &[(&str, &Trace)],
 ) -> DrawResult<DB> {
+    base_rates_panels(root, traces, true).map(|_| ())
+}
+
+/// The base rate panels: the same axes on every panel (one symmetric y range over all traces,
+/// one time range), the contact intervals shaded, the legend (where `legend`) beside the axes.
+fn base_rates_panels<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    traces: &[(&str, &Trace)],
+    legend: bool,
+) -> GeometryResult<DB> {
     root.fill(&WHITE)?;
     let panels = split_panels(root, traces.len())?;
     let colors = [RED.to_rgba(), GREEN_700.to_rgba(), BLUE.to_rgba()];
+    let entries: Vec<LegendEntry> = ["x", "y", "z"]
+        .iter()
+        .zip(colors)
+        .map(|(axis, c)| LegendEntry::line(format!("ω_{axis}"), c))
+        .chain(std::iter::once(LegendEntry::shade(
+            "contact",
+            contact_shade(),
+        )))
+        .collect();
+    let y = symmetric_range(
+        traces
+            .iter()
+            .flat_map(|(_, t)| t.rows.iter().flat_map(|r| r.base_rate_deg_s)),
+    );
+    let x = shared_time_range(traces);
+    let mut geometry = Vec::new();
     for (panel, (label, trace)) in panels.iter().zip(traces) {
-        let y = symmetric_range(trace.rows.iter().flat_map(|r| r.base_rate_deg_s));
-        let mut chart = panel_chart(panel, label, time_range(trace), y, "base rate [deg/s]")?;
-        for (k, axis) in ["x", "y", "z"].iter().enumerate() {
+        let (axes, strip) = split_legend(panel, &entries);
+        let mut chart = panel_chart(&axes, label, x, y, "base rate [deg/s]")?;
+        shade_contact(&mut chart, trace, y, contact_shade())?;
+        for (k, color) in colors.iter().enumerate() {
             let points = trace.rows.iter().map(|r| (r.time, r.base_rate_deg_s[k]));
-            draw_line(&mut chart, points, colors[k], &format!("ω_{axis}"))?;
+            draw_line(&mut chart, points, *color)?;
         }
-        draw_legend(&mut chart, true)?;
+        if legend {
+            draw_legend(&strip, &entries)?;
+        }
+        geometry.push(panel_geometry(&chart, x, y));
+    }
+    Ok(geometry)
+}
+
+fn panel_geometry<DB: DrawingBackend>(
+    chart: &Chart<'_, DB>,
+    x: (f64, f64),
+    y: (f64, f64),
+) -> PanelGeometry {
+    PanelGeometry {
+        pixels: chart.plotting_area().get_pixel_range(),
+        x,
+        y,
+    }
+}
+
+/// The time intervals during which `trace` is in contact (penetration > 0), each from midway
+/// before its first in-contact sample to midway after its last one (clamped to the trace), so
+/// that a contact seen at a single sample still shows.
+pub(crate) fn contact_intervals(trace: &Trace) -> Vec<(f64, f64)> {
+    let rows = &trace.rows;
+    let touching = |i: usize| rows[i].penetration > 0.0 && rows[i].time.is_finite();
+    let time_or = |i: usize, fallback: f64| {
+        let t = rows[i].time;
+        if t.is_finite() {
+            t
+        } else {
+            fallback
+        }
+    };
+    let mut intervals = Vec::new();
+    let mut i = 0;
+    while i < rows.len() {
+        if !touching(i) {
+            i += 1;
+            continue;
+        }
+        let first = i;
+        while i + 1 < rows.len() && touching(i + 1) {
+            i += 1;
+        }
+        let (t0, t1) = (rows[first].time, rows[i].time);
+        let start = if first > 0 {
+            0.5 * (time_or(first - 1, t0) + t0)
+        } else {
+            t0
+        };
+        let end = if i + 1 < rows.len() {
+            0.5 * (t1 + time_or(i + 1, t1))
+        } else {
+            t1
+        };
+        intervals.push((start, end));
+        i += 1;
+    }
+    intervals
+}
+
+/// Shade `trace`'s contact intervals over the full height `y` of `chart` in `color`.
+fn shade_contact<DB: DrawingBackend>(
+    chart: &mut Chart<'_, DB>,
+    trace: &Trace,
+    y: (f64, f64),
+    color: RGBAColor,
+) -> DrawResult<DB> {
+    chart.draw_series(
+        contact_intervals(trace)
+            .into_iter()
+            .map(|(a, b)| Rectangle::new([(a, y.0), (b, y.1)], color.filled())),
+    )?;
+    Ok(())
+}
+
+/// One entry of a legend: a line sample or a shaded square, and its text.
+struct LegendEntry {
+    label: String,
+    color: RGBAColor,
+    shaded: bool,
+}
+
+impl LegendEntry {
+    fn line(label: String, color: RGBAColor) -> Self {
+        Self {
+            label,
+            color,
+            shaded: false,
+        }
+    }
+    fn shade(label: &str, color: RGBAColor) -> Self {
+        Self {
+            label: label.to_string(),
+            color,
+            shaded: true,
+        }
+    }
+}
+
+/// Font size of legend text [px].
+const LEGEND_FONT: u32 = 18;
+
+/// Split `area` into the axes (left) and a strip to their right wide enough for the legend
+/// `entries` (at most a third of the area), so that no legend covers a curve.
+fn split_legend<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    entries: &[LegendEntry],
+) -> (DrawingArea<DB, Shift>, DrawingArea<DB, Shift>) {
+    let longest = entries
+        .iter()
+        .map(|e| e.label.chars().count())
+        .max()
+        .unwrap_or(0) as u32;
+    // About 0.6 em per character, the 25 px sample and margins.
+    let width = if entries.is_empty() {
+        0
+    } else {
+        longest * LEGEND_FONT * 6 / 10 + 50
+    };
+    let total = area.dim_in_pixel().0;
+    area.split_horizontally(total - width.min(total / 3))
+}
+
+/// The legend `entries` in `strip`, one per row from the top of the axes.
+fn draw_legend<DB: DrawingBackend>(
+    strip: &DrawingArea<DB, Shift>,
+    entries: &[LegendEntry],
+) -> DrawResult<DB> {
+    let row = LEGEND_FONT as i32 + 8;
+    // Level with the top of the axes, below the panel title.
+    let top = 75;
+    for (i, e) in entries.iter().enumerate() {
+        let y = top + i as i32 * row;
+        if e.shaded {
+            strip.draw(&Rectangle::new([(0, y - 8), (25, y + 8)], e.color.filled()))?;
+        } else {
+            strip.draw(&PathElement::new(
+                vec![(0, y), (25, y)],
+                e.color.stroke_width(2),
+            ))?;
+        }
+        strip.draw(&Text::new(
+            e.label.clone(),
+            (31, y - LEGEND_FONT as i32 / 2),
+            (FONT, LEGEND_FONT).into_font().color(&BLACK),
+        ))?;
     }
     Ok(())
 }
@@ -285,19 +537,13 @@ fn panel_chart<'a, DB: DrawingBackend>(
 }
 
 /// Draw one series as a line (a marker where the finite samples of a run all coincide, e.g. a
-/// lone sample), breaking it at
-/// non-finite samples, with a legend entry `label`.
+/// lone sample), breaking it at non-finite samples.
 fn draw_line<DB: DrawingBackend>(
     chart: &mut Chart<'_, DB>,
     points: impl Iterator<Item = (f64, f64)>,
     color: RGBAColor,
-    label: &str,
 ) -> DrawResult<DB> {
     let style = color.stroke_width(2);
-    chart
-        .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())?
-        .label(label)
-        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 25, y)], style));
     for segment in finite_segments(points) {
         if segment.iter().all(|p| *p == segment[0]) {
             chart.draw_series(std::iter::once(Circle::new(segment[0], 3, style.filled())))?;
@@ -306,22 +552,6 @@ fn draw_line<DB: DrawingBackend>(
         }
     }
     Ok(())
-}
-
-fn draw_legend<'a, DB: DrawingBackend + 'a>(
-    chart: &mut Chart<'a, DB>,
-    any: bool,
-) -> DrawResult<DB> {
-    if !any {
-        return Ok(());
-    }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .label_font((FONT, 18))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK.mix(0.4))
-        .draw()
 }
 
 /// The runs of consecutive finite points.
@@ -397,14 +627,6 @@ fn nonnegative_range(bounds: Option<(f64, f64)>, margin: f64) -> (f64, f64) {
     }
 }
 
-/// The time axis of one trace: its first to last finite sample time.
-fn time_range(trace: &Trace) -> (f64, f64) {
-    nonnegative_range(
-        finite_bounds(trace.rows.iter().map(|r: &TraceRow| r.time)),
-        0.0,
-    )
-}
-
 /// A tick label for `v` on an axis spanning `range`: as many decimals as a tenth of the span
 /// needs, scientific notation for very large or very small spans, and never "-0".
 fn tick_label(v: f64, range: (f64, f64)) -> String {
@@ -443,6 +665,7 @@ mod tests {
                 let mut r = TraceRow {
                     time: t,
                     contact_force: if (1.0..1.5).contains(&t) { 20.0 } else { 0.0 },
+                    penetration: if (1.0..1.5).contains(&t) { 1e-3 } else { -1e-3 },
                     base_rate_deg_s: [t.sin(), 0.5 * t.cos(), -0.2 * t],
                     ..TraceRow::default()
                 };
@@ -582,6 +805,144 @@ mod tests {
             assert!(c > 1, "only {c} colours");
         }
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// Draw `figure` into a memory buffer (with or without its legends): the RGB pixels, the
+    /// width and each panel's geometry.
+    fn render(
+        figure: Figure,
+        traces: &[(&str, &Trace)],
+        legend: bool,
+    ) -> (Vec<u8>, u32, Vec<PanelGeometry>) {
+        register_font().unwrap();
+        let (w, h) = match figure {
+            Figure::Contact => SINGLE_SIZE,
+            _ => PANELS_SIZE,
+        };
+        let mut buffer = vec![0u8; (w * h * 3) as usize];
+        let geometry = {
+            let root = BitMapBackend::with_buffer(&mut buffer, (w, h)).into_drawing_area();
+            let g = match figure {
+                Figure::Torques => joint_torques_panels(&root, traces, legend),
+                Figure::Contact => contact_force_panel(&root, traces, legend),
+                Figure::Rates => base_rates_panels(&root, traces, legend),
+            }
+            .unwrap();
+            root.present().unwrap();
+            g
+        };
+        (buffer, w, geometry)
+    }
+
+    fn pixel(buffer: &[u8], w: u32, x: i32, y: i32) -> [u8; 3] {
+        let i = 3 * (y as usize * w as usize + x as usize);
+        [buffer[i], buffer[i + 1], buffer[i + 2]]
+    }
+
+    /// A trace like [`synthetic`] with every torque and rate scaled by `factor`.
+    fn scaled(n: usize, factor: f64) -> Trace {
+        let mut t = synthetic(7, n);
+        for r in &mut t.rows {
+            r.joint_torque.iter_mut().for_each(|v| *v *= factor);
+            r.base_rate_deg_s.iter_mut().for_each(|v| *v *= factor);
+        }
+        t
+    }
+
+    #[test]
+    fn controller_panels_share_one_y_scale_and_time_axis() {
+        let small = scaled(60, 1.0);
+        let large = scaled(40, 10.0);
+        let traces = [("model_based", &small), ("prismatic", &large)];
+        for figure in [Figure::Torques, Figure::Rates] {
+            let (_, _, g) = render(figure, &traces, true);
+            assert_eq!(g.len(), 2);
+            assert_eq!(g[0].y, g[1].y, "one y scale across the panels");
+            assert_eq!(g[0].x, g[1].x, "one time axis across the panels");
+            let largest = traces
+                .iter()
+                .flat_map(|(_, t)| t.rows.iter())
+                .flat_map(|r| match figure {
+                    Figure::Torques => r.joint_torque[..7].to_vec(),
+                    _ => r.base_rate_deg_s.to_vec(),
+                })
+                .fold(0.0f64, |m, v| m.max(v.abs()));
+            assert_eq!(g[0].y, (-1.05 * largest, 1.05 * largest));
+            // The longer trace's last sample sets the shared time axis.
+            assert_eq!(g[0].x, (0.0, 59.0 * 0.05));
+        }
+    }
+
+    #[test]
+    fn legends_do_not_cover_curves() {
+        // Curves that fill the whole plotting area, top right corner included.
+        let a = scaled(60, 1.0);
+        let b = scaled(60, -1.0);
+        let traces = [("model_based", &a), ("prismatic", &b)];
+        for figure in [Figure::Torques, Figure::Contact, Figure::Rates] {
+            let (with, w, g) = render(figure, &traces, true);
+            let (without, _, g2) = render(figure, &traces, false);
+            assert_eq!(g, g2);
+            assert_ne!(with, without, "the legend is drawn");
+            for p in &g {
+                for y in p.pixels.1.clone() {
+                    for x in p.pixels.0.clone() {
+                        assert_eq!(
+                            pixel(&with, w, x, y),
+                            pixel(&without, w, x, y),
+                            "legend pixel inside the axes at ({x}, {y})"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_contact_interval_is_shaded() {
+        let t = synthetic(7, 60);
+        // Samples every 0.05 s; penetration > 0 at t = 1.0 ..= 1.45.
+        let intervals = contact_intervals(&t);
+        assert_eq!(intervals.len(), 1);
+        let (a, b) = intervals[0];
+        assert!(
+            (a - 0.975).abs() < 1e-12 && (b - 1.475).abs() < 1e-12,
+            "{a} {b}"
+        );
+        let traces = [("model_based", &t)];
+        for figure in [Figure::Torques, Figure::Contact, Figure::Rates] {
+            let (buffer, w, g) = render(figure, &traces, true);
+            let p = &g[0];
+            let column = |time: f64| {
+                let (px, x) = (&p.pixels.0, p.x);
+                let f = (time - x.0) / (x.1 - x.0);
+                px.start + (f * (px.end - px.start) as f64).round() as i32
+            };
+            let white_fraction = |x: i32| {
+                let rows = p.pixels.1.clone();
+                let n = rows.len();
+                rows.filter(|&y| pixel(&buffer, w, x, y) == [255, 255, 255])
+                    .count() as f64
+                    / n as f64
+            };
+            let inside = white_fraction(column(1.2));
+            let outside = white_fraction(column(0.5));
+            assert!(inside < 0.02, "{inside} of the contact column is white");
+            assert!(outside > 0.8, "only {outside} of a free column is white");
+        }
+        // Contact at the first and at a single sample.
+        let mut edge = synthetic(1, 5);
+        for (r, p) in edge.rows.iter_mut().zip([1.0, -1.0, -1.0, 1.0, -1.0]) {
+            r.penetration = p;
+        }
+        let t = |i: usize| edge.rows[i].time;
+        assert_eq!(
+            contact_intervals(&edge),
+            vec![
+                (t(0), 0.5 * (t(0) + t(1))),
+                (0.5 * (t(2) + t(3)), 0.5 * (t(3) + t(4)))
+            ]
+        );
     }
 
     #[test]
