@@ -305,3 +305,57 @@ fn a_plain_scenario_file_sweeps_its_controllers_once_each() {
     let (_, paper) = common::paper();
     assert_eq!(instances[0].scenario, paper);
 }
+
+#[test]
+fn geometric_explicit_values_get_log_spacing_with_a_warning_unless_spacing_is_written() {
+    let axis = |values: &str, spacing: &str| {
+        format!(
+            "[sweep]\ncontrollers = [\"prismatic\"]\n[[axes]]\nparameter = \"slider.stiffness\"\nvalues = {values}\n{spacing}\n[[axes]]\nparameter = \"approach.speed\"\nvalues = [1.0e-3, 2.0e-3]\n"
+        )
+    };
+    use ffsweep::sweep::config::Spacing;
+    use ffsweep::sweep::heatmaps::binning;
+    // Powers of ten, a 1-3-10 series, the 1-2-5 series: log, said once.
+    for values in [
+        "[1.0, 10.0, 100.0, 1000.0]",
+        "[3000.0, 10.0, 30.0, 100.0, 300.0, 1000.0]",
+        "[1.0, 2.0, 5.0, 10.0, 20.0, 50.0, 100.0]",
+    ] {
+        let c = config(&axis(values, ""));
+        assert_eq!(c.file.axes[0].spacing, Spacing::Log, "{values}");
+        assert_eq!(c.file.axes[1].spacing, Spacing::Linear);
+        assert_eq!(c.warnings.len(), 1, "{:?}", c.warnings);
+        assert!(
+            c.warnings[0].contains("axis `slider.stiffness` (axes[0]) are geometric"),
+            "{}",
+            c.warnings[0]
+        );
+        // Heatmap cells are log-spaced: each value sits at the geometric centre of its cell.
+        let b = binning(&c, "slider.stiffness", 16, (0.0, 1.0));
+        assert!(b.log);
+        let grid = b.grid.clone().unwrap();
+        for (k, v) in grid.iter().enumerate() {
+            let centre = (b.edges[k] * b.edges[k + 1]).sqrt();
+            if k > 0 && k + 1 < grid.len() {
+                assert!((centre / v - 1.0).abs() < 0.3, "{v} in {:?}", b.edges);
+            }
+        }
+        // Written out, linear stays linear and nothing is said.
+        let c = config(&axis(values, "spacing = \"linear\""));
+        assert_eq!(c.file.axes[0].spacing, Spacing::Linear);
+        assert!(c.warnings.is_empty(), "{:?}", c.warnings);
+        assert!(!binning(&c, "slider.stiffness", 16, (0.0, 1.0)).log);
+    }
+    // Evenly spaced, too short, under a decade, or not positive: linear, nothing said.
+    for values in [
+        "[10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 80.0, 90.0, 100.0]",
+        "[1.0, 100.0]",
+        "[1.0, 2.0, 4.0]",
+        "[0.0, 10.0, 100.0]",
+        "[1.0, 10.0, 11.0, 1000.0]",
+    ] {
+        let c = config(&axis(values, ""));
+        assert_eq!(c.file.axes[0].spacing, Spacing::Linear, "{values}");
+        assert!(c.warnings.is_empty(), "{values}: {:?}", c.warnings);
+    }
+}

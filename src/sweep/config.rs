@@ -313,6 +313,42 @@ pub struct SweepConfig {
     pub warnings: Vec<String>,
 }
 
+/// Values at least this far apart (largest / smallest) may be taken as geometric.
+pub const GEOMETRIC_MIN_SPAN: f64 = 10.0;
+/// How far a ratio of consecutive values may stray from their common ratio (a factor) for
+/// the values to count as geometric: the 1-2-5 series passes, 1, 2, 3, ... does not.
+pub const GEOMETRIC_TOLERANCE: f64 = 1.25;
+
+/// The common ratio of `values` (in any order) where they are geometric: at least three
+/// distinct positive finite values spanning a factor of [`GEOMETRIC_MIN_SPAN`] or more, each
+/// consecutive ratio within a factor [`GEOMETRIC_TOLERANCE`] of the common one (the span's
+/// (n-1)-th root). None otherwise.
+pub fn geometric_ratio(values: &[f64]) -> Option<f64> {
+    let mut v: Vec<f64> = values.to_vec();
+    if v.iter().any(|x| !(x.is_finite() && *x > 0.0)) {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    v.dedup();
+    let (lo, hi) = (*v.first()?, *v.last()?);
+    if v.len() < 3 || hi / lo < GEOMETRIC_MIN_SPAN {
+        return None;
+    }
+    let common = (hi / lo).powf(1.0 / (v.len() - 1) as f64);
+    v.windows(2)
+        .all(|w| {
+            let r = w[1] / w[0] / common;
+            (1.0 / GEOMETRIC_TOLERANCE..=GEOMETRIC_TOLERANCE).contains(&r)
+        })
+        .then_some(common)
+}
+
+/// A ratio as a message shows it: three significant digits.
+fn compact_ratio(r: f64) -> String {
+    let digits = (2 - r.log10().floor() as i32).max(0) as usize;
+    format!("{r:.digits$}")
+}
+
 /// `errors` without those about an entry (`axes[1]`, ...) that already has one of the first
 /// `structural` errors (a dropped key makes misleading follow-on errors).
 fn drop_follow_on(errors: Vec<InputError>, structural: usize) -> Vec<InputError> {
@@ -890,7 +926,7 @@ impl SweepConfig {
             key: Some(key.to_string()),
             message,
         };
-        let file: SweepFile = if !plain_scenario {
+        let mut file: SweepFile = if !plain_scenario {
             let parsed = parse_toml::<SweepFile>(text, &file_name, None)?;
             errors.extend(parsed.errors);
             parse_errors = errors.len();
@@ -1497,6 +1533,25 @@ impl SweepConfig {
             return Err(InputErrors(drop_follow_on(errors, parse_errors)));
         }
         let mut warnings = Vec::new();
+        // Explicit values that are geometric, with no spacing written: a log axis (heatmap
+        // cells, the summary), said once so that `spacing = "linear"` can undo it.
+        let axis_entries = root.get("axes").and_then(toml::Value::as_array);
+        let mut geometric = Vec::new();
+        for (i, a) in file.axes.iter().enumerate() {
+            let written = axis_entries
+                .and_then(|v| v.get(i))
+                .and_then(toml::Value::as_table)
+                .is_some_and(|t| t.contains_key("spacing"));
+            let ratio = a.values.as_deref().and_then(geometric_ratio);
+            if let (Some(r), false) = (ratio, written) {
+                geometric.push(i);
+                warnings.push(format!(
+                    "the values of axis `{}` (axes[{i}]) are geometric (about x{} apart), so it is taken as spacing = \"log\" (log-spaced heatmap cells); write spacing = \"linear\" to keep it linear",
+                    a.parameter,
+                    compact_ratio(r)
+                ));
+            }
+        }
         for p in swept.iter().chain(dispersed.iter()) {
             let (inert, why) = params::inert_under(p);
             let blind: Vec<&str> = controllers
@@ -1510,6 +1565,9 @@ impl SweepConfig {
                     blind.join(" and ")
                 ));
             }
+        }
+        for i in geometric {
+            file.axes[i].spacing = Spacing::Log;
         }
         // A plain scenario swept gets its own folder name, apart from `ffsweep run`'s outputs.
         let name = s.name.clone().unwrap_or_else(|| {
