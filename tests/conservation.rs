@@ -1,4 +1,4 @@
-//! Momentum conservation (SPEC section 3): no external force acts, so the total linear and
+//! Momentum conservation: no external force acts, so the total linear and
 //! angular momentum of robot + target is conserved by the physics. The contact exchange cancels
 //! exactly; the semi-implicit Euler step in generalized coordinates conserves the rest to first
 //! order in dt. So the drift must be small (below 1e-5 of the largest body momentum at

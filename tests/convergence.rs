@@ -1,6 +1,6 @@
-//! Convergence in dt (SPEC section 7): halving dt changes the paper case's headline metrics by
+//! Convergence in dt: halving dt changes the paper case's headline metrics by
 //! less than 1 %. Quantities that are physically near zero are judged against a floor of 1e-4 of
-//! the largest value of their family, as in SPEC section 9.
+//! the largest value of their family, as in the precision budget of the GPU backend.
 
 mod common;
 use common::*;

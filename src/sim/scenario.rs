@@ -1,6 +1,7 @@
-//! One scenario: everything that defines a run, as written in a TOML file. Every field has the
-//! default of SPEC.md, so an empty file is the paper's case; unknown keys are errors. Angles are
-//! in degrees here (the engine converts), everything else SI.
+//! One scenario: everything that defines a run, as written in a TOML file. Every field has a
+//! default (the paper's value where the paper gives one), so an empty file is the paper's case;
+//! unknown keys are errors. Angles are in degrees here (the engine converts), everything else
+//! SI.
 
 use crate::error::{locate_key, InputError, InputErrors};
 use serde::{Deserialize, Serialize};

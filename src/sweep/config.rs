@@ -5,7 +5,7 @@
 //! ```toml
 //! [sweep]
 //! name = "impedance_map"
-//! base = "paper.toml"          # a scenario file, relative to this one (default: SPEC defaults)
+//! base = "paper.toml"          # a scenario file, relative to this one (default: every default)
 //! controllers = ["prismatic"]  # the controller axis: each runs on identical instances
 //! sampling = "grid"            # grid | random | lhs | sobol
 //! samples = 1000               # design points of random, lhs and sobol
