@@ -1,6 +1,6 @@
 //! The command line: parses the arguments (clap), calls the library functions that do the
-//! work ([`crate::run`], [`crate::sweep::job`], [`crate::sweep::slurm`]) and prints what they
-//! return. Errors map to exit codes: 2 for bad input, 1 for anything else.
+//! work ([`crate::run`], [`crate::sweep::job`], [`crate::sweep::slurm`], [`crate::study`]) and
+//! prints what they return. Errors map to exit codes: 2 for bad input, 1 for anything else.
 
 use crate::backend::gpu::BackendChoice;
 use crate::error::Error;
@@ -92,6 +92,52 @@ enum Command {
         /// Run only shard K of N (e.g. 2/8) into the shared results folder; merge with `ffsweep merge`.
         #[arg(long)]
         shard: Option<String>,
+    },
+    /// Optimise each controller's parameters (CMA-ES with restarts, or NSGA-II for two
+    /// objectives), one generation per batch; resumable.
+    Optimize {
+        /// Optimisation config (TOML), e.g. sweeps/optimize_paper.toml.
+        config: PathBuf,
+        /// Backend.
+        #[arg(long, value_enum, default_value_t = BackendArg::Cpu)]
+        backend: BackendArg,
+        /// GPU adapter whose name contains this text.
+        #[arg(long)]
+        adapter: Option<String>,
+        /// Worker threads of the CPU backend (0: one per core).
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
+        /// Output folder (default: results/NAME).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Candidate evaluations per controller (default: the config's `budget`); a larger one
+        /// continues an earlier run.
+        #[arg(long)]
+        budget: Option<u64>,
+        /// Remove the files ffsweep wrote into the output folder and start over.
+        #[arg(long)]
+        restart: bool,
+    },
+    /// Global sensitivity of metrics to factors: Sobol indices (Saltelli design) or Morris
+    /// screening, with bootstrap intervals; resumable.
+    Sensitivity {
+        /// Sensitivity config (TOML), e.g. sweeps/sensitivity.toml.
+        config: PathBuf,
+        /// Backend.
+        #[arg(long, value_enum, default_value_t = BackendArg::Cpu)]
+        backend: BackendArg,
+        /// GPU adapter whose name contains this text.
+        #[arg(long)]
+        adapter: Option<String>,
+        /// Worker threads of the CPU backend (0: one per core).
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
+        /// Output folder (default: results/NAME).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Remove the files ffsweep wrote into the output folder and start over.
+        #[arg(long)]
+        restart: bool,
     },
     /// Merge the chunk files of a (sharded) sweep: runs.parquet, heatmaps, summary.md.
     Merge {
@@ -278,6 +324,49 @@ fn dispatch(command: Command) -> Result<ExitCode, Error> {
                     );
                 }
             }
+            eprintln!("wrote {}", done.out.display());
+        }
+        Command::Optimize {
+            config,
+            backend,
+            adapter,
+            threads,
+            out,
+            budget,
+            restart,
+        } => {
+            let done = crate::study::run_optimize(&crate::study::StudyRequest {
+                config,
+                out,
+                threads,
+                budget,
+                restart,
+                backend: backend.into(),
+                adapter,
+                progress: true,
+            })?;
+            print!("{}", done.summary);
+            eprintln!("wrote {}", done.out.display());
+        }
+        Command::Sensitivity {
+            config,
+            backend,
+            adapter,
+            threads,
+            out,
+            restart,
+        } => {
+            let done = crate::study::run_sensitivity(&crate::study::StudyRequest {
+                config,
+                out,
+                threads,
+                budget: None,
+                restart,
+                backend: backend.into(),
+                adapter,
+                progress: true,
+            })?;
+            print!("{}", done.summary);
             eprintln!("wrote {}", done.out.display());
         }
         Command::Merge { dir } => {

@@ -17,5 +17,7 @@ pub mod model;
 pub mod output;
 pub mod real;
 pub mod run;
+pub mod search;
 pub mod sim;
+pub mod study;
 pub mod sweep;

@@ -386,6 +386,31 @@ pub fn read_chunk_and_metadata(
     Ok((df, p, metadata))
 }
 
+/// Whether the chunk file at `path` is foreign: made by another engine version or for another
+/// config than the one with hash `config_hash`, or carrying no provenance (read from its
+/// metadata alone). None where it is of this config, or cannot be read (a damaged file is not
+/// foreign: it is run again).
+pub fn foreign_problem(path: &Path, config_hash: &str) -> Option<ChunkProblem> {
+    let metadata = parquet::read_metadata(path).ok()?;
+    let Some(p) = Provenance::from_metadata(&metadata) else {
+        return Some(ChunkProblem::OtherSweep(
+            "the file carries no provenance of this engine".into(),
+        ));
+    };
+    if p.engine_version != ENGINE_VERSION {
+        return Some(ChunkProblem::OtherSweep(format!(
+            "made by engine version {}, this is {ENGINE_VERSION}",
+            p.engine_version
+        )));
+    }
+    (p.config_hash != config_hash).then(|| {
+        ChunkProblem::OtherSweep(format!(
+            "made by a config with hash {}, this one's is {config_hash}",
+            p.config_hash
+        ))
+    })
+}
+
 /// [`read_chunk`] without keeping the table.
 pub fn verify_chunk(path: &Path, spec: &ChunkSpec) -> Result<Provenance, ChunkProblem> {
     read_chunk(path, spec).map(|(_, p)| p)

@@ -5,7 +5,7 @@
 //! ```toml
 //! [sweep]
 //! name = "impedance_map"
-//! base = "paper.toml"          # a scenario file, relative to this one (default: SPEC defaults)
+//! base = "paper.toml"          # a scenario file, relative to this one (default: every default)
 //! controllers = ["prismatic"]  # the controller axis: each runs on identical instances
 //! sampling = "grid"            # grid | random | lhs | sobol
 //! samples = 1000               # design points of random, lhs and sobol
@@ -35,7 +35,23 @@
 //! metric = "peak_contact_force_N"
 //! aggregate = "mean"           # mean | max | p95
 //! bins = 16                    # cells per axis where the sampling is not a grid
+//! facet = "approach.speed"     # optional: a row of panels per value (or bin) of a third one
+//! slice = { "target.mass" = 500.0 }   # optional: only the rows where grid axes take these values
+//! scale = "auto"               # auto | linear | log (auto: log past two decades)
+//! cell_values = true           # print the values (default: up to 12 x 12 cells per panel)
+//! compare = "difference"       # optional: one panel, the second controller minus the first
+//! controllers = ["model_based", "prismatic"]   # (or "ratio"); see `figures`
+//!
+//! [[scatter]]                  # one metric against another over every instance
+//! x = "peak_torque_joint2_Nm"
+//! y = "peak_base_rate_degps"
+//! color = "controller"         # or a parameter or metric
+//! pareto = true                # ring the Pareto-efficient instances
 //! ```
+//!
+//! The base scenario and its overrides ([`load_base`]) and the dispersions
+//! ([`validate_dispersions`]) are checked by functions of their own, which the design-study
+//! configs (`crate::study::config`) share.
 
 use super::params;
 use super::sobol;
@@ -60,6 +76,12 @@ pub const MAX_HEATMAP_BINS: usize = 1000;
 pub const MAX_HEATMAP_CELLS: u64 = 1_000_000;
 /// Bins per axis of a heatmap that names none (where the sampling is not a grid).
 pub const DEFAULT_BINS: usize = 16;
+/// Panels of a facet that is not a grid axis and names no `facet_bins`.
+pub const DEFAULT_FACET_BINS: usize = 4;
+/// Largest number of panels of one heatmap.
+pub const MAX_HEATMAP_PANELS: usize = 64;
+/// Largest number of cells per panel with their values printed by default (and per axis).
+pub const CELL_VALUES_UP_TO: usize = 12;
 /// Largest number of instance-steps of one sweep (about 12 days at 1e8 instance-steps/s).
 pub const MAX_TOTAL_STEPS: f64 = 1e14;
 /// Largest number of entries of the Latin hypercube's permutations (design points x axes;
@@ -121,6 +143,8 @@ pub struct SweepFile {
     pub dispersions: Vec<Dispersion>,
     #[serde(default)]
     pub heatmaps: Vec<HeatmapConfig>,
+    #[serde(default)]
+    pub scatter: Vec<super::figures::ScatterConfig>,
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize)]
@@ -186,6 +210,86 @@ pub struct HeatmapConfig {
     #[serde(default)]
     pub aggregate: Aggregate,
     pub bins: Option<usize>,
+    /// Compare two controllers per cell instead of drawing each (see [`super::figures`]).
+    pub compare: Option<super::figures::Compare>,
+    /// The two controllers compared (default: the sweep's first two).
+    pub controllers: Option<Vec<ControllerKind>>,
+    /// One row of panels (or, for a comparison, one panel) per value of this parameter (a
+    /// grid axis) or per bin of its range (otherwise), all on one colour scale.
+    pub facet: Option<String>,
+    /// Panels of a facet that is not a grid axis: equal bins of its range (default
+    /// [`DEFAULT_FACET_BINS`]).
+    pub facet_bins: Option<usize>,
+    /// Only the instances where these grid axes take these values, e.g.
+    /// `slice = { "approach.speed" = 5.0e-3 }` (a dotted key without quotes works too).
+    pub slice: Option<toml::Table>,
+    /// The colour scale: `auto` (default: log where every value is positive and they span
+    /// more than two decades), `linear` or `log`.
+    #[serde(default)]
+    pub scale: crate::output::heatmap::ColorScale,
+    /// Print each cell's value in it (default: where a panel has at most
+    /// [`CELL_VALUES_UP_TO`] cells per axis).
+    pub cell_values: Option<bool>,
+}
+
+impl HeatmapConfig {
+    /// The `slice` entries as (dotted parameter path, value), in order; the keys of nested
+    /// tables are joined with dots. Err names an entry that is not a number.
+    pub fn slice_entries(&self) -> Result<Vec<(String, f64)>, String> {
+        fn walk(
+            table: &toml::Table,
+            prefix: &str,
+            out: &mut Vec<(String, f64)>,
+        ) -> Result<(), String> {
+            for (k, v) in table {
+                let path = if prefix.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{prefix}.{k}")
+                };
+                match v {
+                    toml::Value::Table(t) => walk(t, &path, out)?,
+                    toml::Value::Float(x) => out.push((path, *x)),
+                    toml::Value::Integer(i) => out.push((path, *i as f64)),
+                    other => {
+                        return Err(format!(
+                            "`{path}`: expected a number, got {}",
+                            other.type_str()
+                        ))
+                    }
+                }
+            }
+            Ok(())
+        }
+        let mut out = Vec::new();
+        if let Some(t) = &self.slice {
+            walk(t, "", &mut out)?;
+        }
+        Ok(out)
+    }
+}
+
+/// The facet panels of heatmap `h` of sweep `file`: one per value of a grid axis, else its
+/// `facet_bins`; 1 without a facet.
+pub fn facet_count(file: &SweepFile, h: &HeatmapConfig) -> usize {
+    let Some(f) = &h.facet else { return 1 };
+    match file
+        .axes
+        .iter()
+        .find(|a| &a.parameter == f && file.sweep.sampling == Sampling::Grid)
+    {
+        Some(a) => a
+            .values
+            .as_ref()
+            .map_or(a.count.unwrap_or(1) as usize, Vec::len),
+        None => h.facet_bins.unwrap_or(DEFAULT_FACET_BINS),
+    }
+    .max(1)
+}
+
+/// Whether two parameter values are the same grid value (to 1e-9 relative).
+pub fn same_value(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-9 * a.abs().max(b.abs()).max(1e-300)
 }
 
 /// A validated sweep: the config, the base scenario with overrides, and where it came from.
@@ -207,6 +311,42 @@ pub struct SweepConfig {
     /// What is legal but probably not meant (a swept parameter that a controller of the
     /// sweep cannot feel), to tell the user once.
     pub warnings: Vec<String>,
+}
+
+/// Values at least this far apart (largest / smallest) may be taken as geometric.
+pub const GEOMETRIC_MIN_SPAN: f64 = 10.0;
+/// How far a ratio of consecutive values may stray from their common ratio (a factor) for
+/// the values to count as geometric: the 1-2-5 series passes, 1, 2, 3, ... does not.
+pub const GEOMETRIC_TOLERANCE: f64 = 1.25;
+
+/// The common ratio of `values` (in any order) where they are geometric: at least three
+/// distinct positive finite values spanning a factor of [`GEOMETRIC_MIN_SPAN`] or more, each
+/// consecutive ratio within a factor [`GEOMETRIC_TOLERANCE`] of the common one (the span's
+/// (n-1)-th root). None otherwise.
+pub fn geometric_ratio(values: &[f64]) -> Option<f64> {
+    let mut v: Vec<f64> = values.to_vec();
+    if v.iter().any(|x| !(x.is_finite() && *x > 0.0)) {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    v.dedup();
+    let (lo, hi) = (*v.first()?, *v.last()?);
+    if v.len() < 3 || hi / lo < GEOMETRIC_MIN_SPAN {
+        return None;
+    }
+    let common = (hi / lo).powf(1.0 / (v.len() - 1) as f64);
+    v.windows(2)
+        .all(|w| {
+            let r = w[1] / w[0] / common;
+            (1.0 / GEOMETRIC_TOLERANCE..=GEOMETRIC_TOLERANCE).contains(&r)
+        })
+        .then_some(common)
+}
+
+/// A ratio as a message shows it: three significant digits.
+fn compact_ratio(r: f64) -> String {
+    let digits = (2 - r.log10().floor() as i32).max(0) as usize;
+    format!("{r:.digits$}")
 }
 
 /// `errors` without those about an entry (`axes[1]`, ...) that already has one of the first
@@ -378,7 +518,7 @@ fn array_entry_line(text: &str, name: &str, index: usize) -> Option<usize> {
 }
 
 /// Line of `key` inside the `index`-th `[[name]]` entry (or the entry's header).
-fn locate_in_entry(text: &str, name: &str, index: usize, key: &str) -> Option<usize> {
+pub fn locate_in_entry(text: &str, name: &str, index: usize, key: &str) -> Option<usize> {
     let start = array_entry_line(text, name, index)?;
     for (i, line) in text.lines().enumerate().skip(start) {
         let l = line.trim();
@@ -407,6 +547,347 @@ pub struct ModelFacts {
 /// its `robot.urdf` was named.
 pub type ModelProbe<'a> = &'a dyn Fn(&Scenario, &Source) -> Result<ModelFacts, InputErrors>;
 
+/// The base scenario of a config, as [`load_base`] read it.
+#[derive(Clone, Debug)]
+pub struct BaseScenario {
+    /// The base scenario with the overrides applied, its paths resolved.
+    pub scenario: Scenario,
+    /// The base file's text (empty where the config names none: the defaults).
+    pub text: String,
+    /// The base file as errors name it (the config's name where there is none).
+    pub file: String,
+    /// Where `robot.urdf` was named.
+    pub urdf_source: Source,
+}
+
+/// The base scenario of a sweep-like config at `path` with text `text`: the scenario file
+/// `base_file` (relative to the config; None: the defaults) given by key `base_key` (e.g.
+/// `sweep.base`), with the config's `[scenario]` overrides merged in where `with_overrides`.
+/// The base file and the overrides are each checked against the scenario's keys in their own
+/// file, so an error names the file and line where it is written; every problem found is
+/// pushed to `errors`. None where no scenario could be made (an unreadable base, a syntax
+/// error, a value of the wrong type): the caller reports `errors`.
+pub fn load_base(
+    text: &str,
+    path: &Path,
+    base_key: &str,
+    base_file: Option<&Path>,
+    with_overrides: bool,
+    errors: &mut Vec<InputError>,
+) -> Option<BaseScenario> {
+    let file_name = path.display().to_string();
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let err_at = |line: Option<usize>, key: &str, message: String| InputError {
+        file: file_name.clone(),
+        line,
+        column: line.map(|_| 1),
+        key: Some(key.to_string()),
+        message,
+    };
+    // The base scenario and the overrides, each checked against the scenario's keys in
+    // its own file, so an error names the file and line where it is written.
+    let (base_table, base_text, base_name) = match base_file {
+        Some(b) => {
+            let base_path = dir.join(b);
+            let base_name = base_path.display().to_string();
+            let t = match std::fs::read_to_string(&base_path) {
+                Ok(t) => t,
+                Err(e) => {
+                    let line = locate_key(text, base_key).map(|(l, _)| l);
+                    let mut all = std::mem::take(errors);
+                    all.push(err_at(
+                        line,
+                        base_key,
+                        format!("cannot read the base scenario {base_name}: {e}"),
+                    ));
+                    *errors = all;
+                    return None;
+                }
+            };
+            let parsed = match parse_toml::<Scenario>(&t, &base_name, None) {
+                Ok(p) => p,
+                Err(e) => {
+                    errors.extend(e.0);
+                    return None;
+                }
+            };
+            errors.extend(parsed.errors);
+            (parsed.table, t, base_name)
+        }
+        None => (toml::Table::new(), String::new(), file_name.clone()),
+    };
+    let mut table = base_table.clone();
+    let mut overrides = toml::Table::new();
+    if with_overrides {
+        let parsed = match parse_toml::<Scenario>(text, &file_name, Some("scenario")) {
+            Ok(p) => p,
+            Err(e) => {
+                errors.extend(e.0);
+                return None;
+            }
+        };
+        errors.extend(parsed.errors);
+        overrides = parsed.table;
+        merge(&mut table, &overrides);
+    }
+    let mut base: Scenario = match Scenario::deserialize(toml::Value::Table(table)) {
+        Ok(s) => s,
+        Err(e) => {
+            errors.push(InputError {
+                file: file_name.clone(),
+                line: None,
+                column: None,
+                key: Some("scenario".into()),
+                message: format!(
+                    "{} (in the [scenario] overrides or the base scenario {base_name})",
+                    e.message().trim()
+                ),
+            });
+            return None;
+        }
+    };
+    for mut e in base.validate("", &file_name) {
+        let key = e.key.clone().unwrap_or_default();
+        let in_overrides = locate_key(text, &format!("scenario.{key}"));
+        match in_overrides.filter(|_| with_overrides && text.contains("[scenario")) {
+            Some((line, column)) => {
+                e.line = Some(line);
+                e.column = Some(column);
+                e.key = Some(format!("scenario.{key}"));
+            }
+            None => {
+                e.file = base_name.clone();
+                let (line, column) = locate_key(&base_text, &key).unzip();
+                e.line = line;
+                e.column = column;
+            }
+        }
+        errors.push(e);
+    }
+    let base_dir = match base_file {
+        Some(b) => dir
+            .join(b)
+            .parent()
+            .map(Path::to_path_buf)
+            .unwrap_or_default(),
+        None => dir.to_path_buf(),
+    };
+    // Where robot.urdf was named: the overrides, the base scenario, or nowhere (the
+    // built-in arm).
+    let urdf_source = if names_urdf(&overrides) {
+        Source {
+            file: file_name.clone(),
+            line: locate_key(text, "scenario.robot.urdf").map(|(l, _)| l),
+            key: "scenario.robot.urdf".into(),
+        }
+    } else {
+        Source {
+            file: base_name.clone(),
+            line: locate_key(&base_text, "robot.urdf").map(|(l, _)| l),
+            key: "robot.urdf".into(),
+        }
+    };
+    if names_urdf(&overrides) {
+        // A path in the overrides is relative to the sweep file.
+        base.resolve_paths(dir);
+    } else {
+        resolve_urdf(&mut base, &base_dir, names_urdf(&base_table));
+    }
+    Some(BaseScenario {
+        scenario: base,
+        text: base_text,
+        file: base_name,
+        urdf_source,
+    })
+}
+
+/// The error of a parameter that names a joint the robot model does not have (None where the
+/// model is unknown or has it).
+pub fn joint_error(
+    p: &params::Parameter,
+    facts: Option<&ModelFacts>,
+    file: &str,
+    at: Option<usize>,
+    key: &str,
+) -> Option<InputError> {
+    let (k, f) = (params::joint_index(p.path)?, facts?);
+    (k > f.n_revolute).then(|| InputError {
+        file: file.to_string(),
+        line: at,
+        column: at.map(|_| 1),
+        key: Some(key.to_string()),
+        message: format!(
+            "`{}` names joint {k}, but the robot model has {} revolute joints",
+            p.path, f.n_revolute
+        ),
+    })
+}
+
+/// Check the `[[dispersions]]` entries of the config `text` (named `file_name`): known
+/// parameters, each dispersed once, finite spreads and bounds, and the values a dispersion can
+/// give (around the base scenario's value, or over the range of `axes` where one sweeps the
+/// same parameter) inside the parameter's domain; a joint angle against the model in `facts`.
+/// Pushes every problem to `errors`; returns the dispersed parameters.
+pub fn validate_dispersions<'a>(
+    text: &str,
+    file_name: &str,
+    dispersions: &'a [Dispersion],
+    axes: &[Axis],
+    base: &Scenario,
+    facts: Option<&ModelFacts>,
+    errors: &mut Vec<InputError>,
+) -> Vec<&'a str> {
+    let err_at = |line: Option<usize>, key: &str, message: String| InputError {
+        file: file_name.to_string(),
+        line,
+        column: line.map(|_| 1),
+        key: Some(key.to_string()),
+        message,
+    };
+    let mut dispersed: Vec<&'a str> = Vec::new();
+    for (i, d) in dispersions.iter().enumerate() {
+        let at = |key: &str| locate_in_entry(text, "dispersions", i, key);
+        let key = |k: &str| format!("dispersions[{i}].{k}");
+        let parameter = params::find(&d.parameter);
+        match parameter {
+            None => errors.push(err_at(
+                at("parameter"),
+                &key("parameter"),
+                format!(
+                    "unknown parameter `{}`; expected one of: {}",
+                    d.parameter,
+                    params::all_paths()
+                ),
+            )),
+            Some(p) => errors.extend(joint_error(
+                p,
+                facts,
+                file_name,
+                at("parameter"),
+                &key("parameter"),
+            )),
+        }
+        if dispersed.contains(&d.parameter.as_str()) {
+            errors.push(err_at(
+                at("parameter"),
+                &key("parameter"),
+                format!("parameter `{}` has two dispersions", d.parameter),
+            ));
+        }
+        dispersed.push(&d.parameter);
+        let mut finite = true;
+        for (k, v) in [
+            ("mean", Some(d.mean)),
+            ("std", d.std),
+            ("min", d.min),
+            ("max", d.max),
+        ] {
+            if let Some(x) = v.filter(|x| !x.is_finite()) {
+                finite = false;
+                errors.push(err_at(
+                    at(k),
+                    &key(k),
+                    format!("expected a finite number, got {x}"),
+                ));
+            }
+        }
+        match d.distribution {
+            Distribution::Normal => match d.std {
+                Some(sd) if sd.is_finite() && sd >= 0.0 => {}
+                Some(sd) if sd.is_finite() => errors.push(err_at(
+                    at("std"),
+                    &key("std"),
+                    format!("expected a spread std >= 0, got {sd}"),
+                )),
+                Some(_) => {}
+                None => errors.push(err_at(
+                    at("distribution"),
+                    &key("std"),
+                    "a normal dispersion needs `std`".into(),
+                )),
+            },
+            Distribution::Uniform => match (d.min, d.max) {
+                (Some(lo), Some(hi)) if lo.is_finite() && hi.is_finite() && lo <= hi => {}
+                (Some(lo), Some(hi)) if lo.is_finite() && hi.is_finite() => errors.push(err_at(
+                    at("max"),
+                    &key("max"),
+                    format!("expected min <= max (a non-negative spread), got {lo} and {hi}"),
+                )),
+                (Some(_), Some(_)) => {}
+                _ => errors.push(err_at(
+                    at("distribution"),
+                    &key("min"),
+                    "a uniform dispersion needs `min` and `max`".into(),
+                )),
+            },
+        }
+        if let Some([lo, hi]) = d.bounds {
+            if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+                finite = false;
+                errors.push(err_at(
+                    at("bounds"),
+                    &key("bounds"),
+                    format!("expected finite bounds [low, high] with low < high, got [{lo}, {hi}]"),
+                ));
+            }
+        }
+        // The values the dispersion can give, against the parameter's domain.
+        if let (Some(p), true) = (parameter, finite) {
+            let nominal = match axes.iter().find(|a| a.parameter == d.parameter) {
+                Some(a) => a.range(),
+                None => {
+                    let v = (p.get)(base);
+                    (v, v)
+                }
+            };
+            if !nominal.0.is_finite() || !nominal.1.is_finite() {
+                errors.push(err_at(
+                    at("parameter"),
+                    &key("parameter"),
+                    format!("`{}` has no value in the base scenario to disperse around: set it in the scenario", p.path),
+                ));
+            } else if let Some((lo, hi)) = dispersion_reach(d, nominal) {
+                if !p.domain.contains(lo) || !p.domain.contains(hi) {
+                    let (k, how) = if d.bounds.is_some() {
+                        ("bounds", "its bounds are".to_string())
+                    } else {
+                        (
+                            if d.distribution == Distribution::Normal {
+                                "std"
+                            } else {
+                                "min"
+                            },
+                            format!(
+                                "it can reach [{lo:e}, {hi:e}]{}",
+                                if d.distribution == Distribution::Normal {
+                                    " (mean +- 6 std)"
+                                } else {
+                                    ""
+                                }
+                            ),
+                        )
+                    };
+                    errors.push(err_at(
+                        at(k),
+                        &key(k),
+                        format!(
+                            "`{}` must be {}, but {how}{}; give `bounds` inside that range",
+                            p.path,
+                            p.domain.describe(),
+                            if d.bounds.is_some() {
+                                format!(" [{lo:e}, {hi:e}]")
+                            } else {
+                                String::new()
+                            }
+                        ),
+                    ));
+                }
+            }
+        }
+    }
+    dispersed
+}
+
 impl SweepConfig {
     /// Load and validate a sweep file; `model` reads the robot model of the base scenario.
     pub fn load(path: &Path, model: ModelProbe) -> Result<SweepConfig, InputErrors> {
@@ -432,7 +913,6 @@ impl SweepConfig {
         model: ModelProbe,
     ) -> Result<SweepConfig, InputErrors> {
         let file_name = path.display().to_string();
-        let dir = path.parent().unwrap_or(Path::new("."));
         let root: toml::Table =
             toml::from_str(text).map_err(|e| toml_error(&e, text, &file_name))?;
         let plain_scenario = !root.contains_key("sweep");
@@ -446,7 +926,7 @@ impl SweepConfig {
             key: Some(key.to_string()),
             message,
         };
-        let file: SweepFile = if !plain_scenario {
+        let mut file: SweepFile = if !plain_scenario {
             let parsed = parse_toml::<SweepFile>(text, &file_name, None)?;
             errors.extend(parsed.errors);
             parse_errors = errors.len();
@@ -471,102 +951,26 @@ impl SweepConfig {
                 axes: Vec::new(),
                 dispersions: Vec::new(),
                 heatmaps: Vec::new(),
+                scatter: Vec::new(),
             }
         };
 
-        // The base scenario and the overrides, each checked against the scenario's keys in
-        // its own file, so an error names the file and line where it is written.
-        let (base_table, base_text, base_name) = match &file.sweep.base {
-            Some(b) => {
-                let base_path = dir.join(b);
-                let base_name = base_path.display().to_string();
-                let t = std::fs::read_to_string(&base_path).map_err(|e| {
-                    let line = locate_key(text, "sweep.base").map(|(l, _)| l);
-                    let mut all = errors.clone();
-                    all.push(err_at(
-                        line,
-                        "sweep.base",
-                        format!("cannot read the base scenario {base_name}: {e}"),
-                    ));
-                    InputErrors(all)
-                })?;
-                let parsed = parse_toml::<Scenario>(&t, &base_name, None)?;
-                errors.extend(parsed.errors);
-                (parsed.table, t, base_name)
-            }
-            None => (toml::Table::new(), String::new(), file_name.clone()),
+        let Some(BaseScenario {
+            scenario: mut base,
+            text: base_text,
+            urdf_source,
+            ..
+        }) = load_base(
+            text,
+            path,
+            "sweep.base",
+            file.sweep.base.as_deref(),
+            !plain_scenario,
+            &mut errors,
+        )
+        else {
+            return Err(InputErrors(errors));
         };
-        let mut table = base_table.clone();
-        let mut overrides = toml::Table::new();
-        if !plain_scenario {
-            let parsed = parse_toml::<Scenario>(text, &file_name, Some("scenario"))?;
-            errors.extend(parsed.errors);
-            overrides = parsed.table;
-            merge(&mut table, &overrides);
-        }
-        let mut base: Scenario = match Scenario::deserialize(toml::Value::Table(table)) {
-            Ok(s) => s,
-            Err(e) => {
-                errors.push(InputError {
-                    file: file_name.clone(),
-                    line: None,
-                    column: None,
-                    key: Some("scenario".into()),
-                    message: format!(
-                        "{} (in the [scenario] overrides or the base scenario {base_name})",
-                        e.message().trim()
-                    ),
-                });
-                return Err(InputErrors(errors));
-            }
-        };
-        for mut e in base.validate("", &file_name) {
-            let key = e.key.clone().unwrap_or_default();
-            let in_overrides = locate_key(text, &format!("scenario.{key}"));
-            match in_overrides.filter(|_| !plain_scenario && text.contains("[scenario")) {
-                Some((line, column)) => {
-                    e.line = Some(line);
-                    e.column = Some(column);
-                    e.key = Some(format!("scenario.{key}"));
-                }
-                None => {
-                    e.file = base_name.clone();
-                    let (line, column) = locate_key(&base_text, &key).unzip();
-                    e.line = line;
-                    e.column = column;
-                }
-            }
-            errors.push(e);
-        }
-        let base_dir = match &file.sweep.base {
-            Some(b) => dir
-                .join(b)
-                .parent()
-                .map(Path::to_path_buf)
-                .unwrap_or_default(),
-            None => dir.to_path_buf(),
-        };
-        // Where robot.urdf was named: the overrides, the base scenario, or nowhere (the
-        // built-in arm).
-        let urdf_source = if names_urdf(&overrides) {
-            Source {
-                file: file_name.clone(),
-                line: locate_key(text, "scenario.robot.urdf").map(|(l, _)| l),
-                key: "scenario.robot.urdf".into(),
-            }
-        } else {
-            Source {
-                file: base_name.clone(),
-                line: locate_key(&base_text, "robot.urdf").map(|(l, _)| l),
-                key: "robot.urdf".into(),
-            }
-        };
-        if names_urdf(&overrides) {
-            // A path in the overrides is relative to the sweep file.
-            base.resolve_paths(dir);
-        } else {
-            resolve_urdf(&mut base, &base_dir, names_urdf(&base_table));
-        }
 
         let s = &file.sweep;
         let line = |key: &str| locate_key(text, key).map(|(l, _)| l);
@@ -668,21 +1072,10 @@ impl SweepConfig {
         if let Some(m) = facts.as_ref().and_then(|f| f.model.as_ref()) {
             crate::sim::robot::fill_from_model(&mut base.robot, m);
         }
-        // A parameter's domain, and a joint angle's joint against the model.
+        // A joint angle's joint against the model.
         let check_parameter =
             |p: &params::Parameter, errors: &mut Vec<InputError>, at: Option<usize>, key: &str| {
-                if let (Some(k), Some(f)) = (params::joint_index(p.path), &facts) {
-                    if k > f.n_revolute {
-                        errors.push(err_at(
-                            at,
-                            key,
-                            format!(
-                                "`{}` names joint {k}, but the robot model has {} revolute joints",
-                                p.path, f.n_revolute
-                            ),
-                        ));
-                    }
-                }
+                errors.extend(joint_error(p, facts.as_ref(), &file_name, at, key));
             };
         let mut swept: Vec<&str> = Vec::new();
         for (i, a) in file.axes.iter().enumerate() {
@@ -824,147 +1217,15 @@ impl SweepConfig {
                 }
             }
         }
-        let mut dispersed: Vec<&str> = Vec::new();
-        for (i, d) in file.dispersions.iter().enumerate() {
-            let at = |key: &str| locate_in_entry(text, "dispersions", i, key);
-            let key = |k: &str| format!("dispersions[{i}].{k}");
-            let parameter = params::find(&d.parameter);
-            match parameter {
-                None => errors.push(err_at(
-                    at("parameter"),
-                    &key("parameter"),
-                    format!(
-                        "unknown parameter `{}`; expected one of: {}",
-                        d.parameter,
-                        params::all_paths()
-                    ),
-                )),
-                Some(p) => check_parameter(p, &mut errors, at("parameter"), &key("parameter")),
-            }
-            if dispersed.contains(&d.parameter.as_str()) {
-                errors.push(err_at(
-                    at("parameter"),
-                    &key("parameter"),
-                    format!("parameter `{}` has two dispersions", d.parameter),
-                ));
-            }
-            dispersed.push(&d.parameter);
-            let mut finite = true;
-            for (k, v) in [
-                ("mean", Some(d.mean)),
-                ("std", d.std),
-                ("min", d.min),
-                ("max", d.max),
-            ] {
-                if let Some(x) = v.filter(|x| !x.is_finite()) {
-                    finite = false;
-                    errors.push(err_at(
-                        at(k),
-                        &key(k),
-                        format!("expected a finite number, got {x}"),
-                    ));
-                }
-            }
-            match d.distribution {
-                Distribution::Normal => match d.std {
-                    Some(sd) if sd.is_finite() && sd >= 0.0 => {}
-                    Some(sd) if sd.is_finite() => errors.push(err_at(
-                        at("std"),
-                        &key("std"),
-                        format!("expected a spread std >= 0, got {sd}"),
-                    )),
-                    Some(_) => {}
-                    None => errors.push(err_at(
-                        at("distribution"),
-                        &key("std"),
-                        "a normal dispersion needs `std`".into(),
-                    )),
-                },
-                Distribution::Uniform => match (d.min, d.max) {
-                    (Some(lo), Some(hi)) if lo.is_finite() && hi.is_finite() && lo <= hi => {}
-                    (Some(lo), Some(hi)) if lo.is_finite() && hi.is_finite() => {
-                        errors.push(err_at(
-                            at("max"),
-                            &key("max"),
-                            format!(
-                                "expected min <= max (a non-negative spread), got {lo} and {hi}"
-                            ),
-                        ))
-                    }
-                    (Some(_), Some(_)) => {}
-                    _ => errors.push(err_at(
-                        at("distribution"),
-                        &key("min"),
-                        "a uniform dispersion needs `min` and `max`".into(),
-                    )),
-                },
-            }
-            if let Some([lo, hi]) = d.bounds {
-                if !(lo.is_finite() && hi.is_finite() && lo < hi) {
-                    finite = false;
-                    errors.push(err_at(
-                        at("bounds"),
-                        &key("bounds"),
-                        format!(
-                            "expected finite bounds [low, high] with low < high, got [{lo}, {hi}]"
-                        ),
-                    ));
-                }
-            }
-            // The values the dispersion can give, against the parameter's domain.
-            if let (Some(p), true) = (parameter, finite) {
-                let nominal = match file.axes.iter().find(|a| a.parameter == d.parameter) {
-                    Some(a) => a.range(),
-                    None => {
-                        let v = (p.get)(&base);
-                        (v, v)
-                    }
-                };
-                if !nominal.0.is_finite() || !nominal.1.is_finite() {
-                    errors.push(err_at(
-                        at("parameter"),
-                        &key("parameter"),
-                        format!("`{}` has no value in the base scenario to disperse around: set it in the scenario", p.path),
-                    ));
-                } else if let Some((lo, hi)) = dispersion_reach(d, nominal) {
-                    if !p.domain.contains(lo) || !p.domain.contains(hi) {
-                        let (k, how) = if d.bounds.is_some() {
-                            ("bounds", "its bounds are".to_string())
-                        } else {
-                            (
-                                if d.distribution == Distribution::Normal {
-                                    "std"
-                                } else {
-                                    "min"
-                                },
-                                format!(
-                                    "it can reach [{lo:e}, {hi:e}]{}",
-                                    if d.distribution == Distribution::Normal {
-                                        " (mean +- 6 std)"
-                                    } else {
-                                        ""
-                                    }
-                                ),
-                            )
-                        };
-                        errors.push(err_at(
-                            at(k),
-                            &key(k),
-                            format!(
-                                "`{}` must be {}, but {how}{}; give `bounds` inside that range",
-                                p.path,
-                                p.domain.describe(),
-                                if d.bounds.is_some() {
-                                    format!(" [{lo:e}, {hi:e}]")
-                                } else {
-                                    String::new()
-                                }
-                            ),
-                        ));
-                    }
-                }
-            }
-        }
+        let dispersed = validate_dispersions(
+            text,
+            &file_name,
+            &file.dispersions,
+            &file.axes,
+            &base,
+            facts.as_ref(),
+            &mut errors,
+        );
         let metric_names = facts
             .as_ref()
             .map(|f| f.metrics.clone())
@@ -1036,14 +1297,140 @@ impl SweepConfig {
                 }
             };
             let (cx, cy) = (cells(&h.x), cells(&h.y));
-            if cx.saturating_mul(cy) > MAX_HEATMAP_CELLS {
+            let facets = facet_count(&file, h) as u64;
+            if cx.saturating_mul(cy).saturating_mul(facets) > MAX_HEATMAP_CELLS {
+                let per = if facets > 1 {
+                    format!(" in each of {facets} facet panels")
+                } else {
+                    String::new()
+                };
                 errors.push(err_at(
                     at("x"),
                     &key("x"),
-                    format!("the heatmap has {cx} x {cy} cells; expected at most {MAX_HEATMAP_CELLS} (fewer grid values or bins)"),
+                    format!("the heatmap has {cx} x {cy} cells{per}; expected at most {MAX_HEATMAP_CELLS} in all (fewer grid values or bins)"),
                 ));
             }
-            let file = format!("{}|{}|{}|{}", h.metric, h.x, h.y, h.aggregate.name());
+            errors.extend(super::figures::validate_compare(
+                h,
+                &controllers,
+                &|k: &str, m: String| err_at(at(k), &key(k), m),
+            ));
+            // A facet, a slice: parameters of the sweep other than x and y.
+            let grid_axis = |p: &str| {
+                file.axes
+                    .iter()
+                    .find(|a| a.parameter == p && s.sampling == Sampling::Grid)
+            };
+            let mut facet_panels = 1;
+            if let Some(f) = &h.facet {
+                if !swept.contains(&f.as_str()) && !dispersed.contains(&f.as_str()) {
+                    errors.push(err_at(
+                        at("facet"),
+                        &key("facet"),
+                        format!(
+                            "`{f}` is not an axis or dispersion of this sweep; expected one of: {}",
+                            swept
+                                .iter()
+                                .chain(&dispersed)
+                                .copied()
+                                .collect::<Vec<_>>()
+                                .join(", ")
+                        ),
+                    ));
+                } else if f == &h.x || f == &h.y {
+                    errors.push(err_at(
+                        at("facet"),
+                        &key("facet"),
+                        format!("`{f}` is already the heatmap's x or y; a facet needs a third parameter"),
+                    ));
+                }
+                if grid_axis(f).is_some() && h.facet_bins.is_some() {
+                    errors.push(err_at(
+                        at("facet_bins"),
+                        &key("facet_bins"),
+                        format!("`{f}` is a grid axis: its facet has one panel per value; remove `facet_bins`"),
+                    ));
+                }
+                facet_panels = facet_count(&file, h);
+            } else if h.facet_bins.is_some() {
+                errors.push(err_at(
+                    at("facet_bins"),
+                    &key("facet_bins"),
+                    "`facet_bins` sets the panels of a facet: add `facet`".into(),
+                ));
+            }
+            if h.facet_bins == Some(0) {
+                errors.push(err_at(
+                    at("facet_bins"),
+                    &key("facet_bins"),
+                    "expected at least 1 bin".into(),
+                ));
+            }
+            let panels = facet_panels.saturating_mul(if h.compare.is_some() {
+                1
+            } else {
+                controllers.len()
+            });
+            if panels > MAX_HEATMAP_PANELS {
+                errors.push(err_at(
+                    at("facet"),
+                    &key("facet"),
+                    format!("the heatmap would have {panels} panels; expected at most {MAX_HEATMAP_PANELS} (a facet with fewer values or bins)"),
+                ));
+            }
+            match h.slice_entries() {
+                Err(message) => errors.push(err_at(at("slice"), &key("slice"), message)),
+                Ok(entries) => {
+                    for (p, v) in entries {
+                        let key_p = format!("slice.{p}");
+                        if [&h.x, &h.y].contains(&&p) || h.facet.as_ref() == Some(&p) {
+                            errors.push(err_at(
+                                at("slice"),
+                                &key(&key_p),
+                                format!("`{p}` is already the heatmap's x, y or facet; a slice fixes another parameter"),
+                            ));
+                            continue;
+                        }
+                        match grid_axis(&p) {
+                            Some(a) => {
+                                let values = a.grid_values();
+                                if !values.iter().any(|&g| same_value(g, v)) {
+                                    errors.push(err_at(
+                                        at("slice"),
+                                        &key(&key_p),
+                                        format!(
+                                            "{v} is not a value of axis `{p}`; expected one of: {}",
+                                            values
+                                                .iter()
+                                                .map(|g| format!("{g}"))
+                                                .collect::<Vec<_>>()
+                                                .join(", ")
+                                        ),
+                                    ));
+                                }
+                            }
+                            None if swept.contains(&p.as_str())
+                                || dispersed.contains(&p.as_str()) =>
+                            {
+                                errors.push(err_at(
+                                    at("slice"),
+                                    &key(&key_p),
+                                    format!("`{p}` is not an axis of a grid sweep (it is sampled, or dispersed): its values do not repeat, so a slice would be empty; use `facet` to split by it"),
+                                ));
+                            }
+                            None => errors.push(err_at(
+                                at("slice"),
+                                &key(&key_p),
+                                format!(
+                                    "`{p}` is not an axis of this sweep; expected one of: {}",
+                                    swept.join(", ")
+                                ),
+                            )),
+                        }
+                    }
+                }
+            }
+            let file = super::merge::heatmap_file(h);
             if heatmap_files.contains(&file) {
                 errors.push(err_at(
                     at("metric"),
@@ -1052,6 +1439,34 @@ impl SweepConfig {
                 ));
             }
             heatmap_files.push(file);
+        }
+        let scatter_columns: Vec<String> = if metric_names.is_empty() {
+            Vec::new()
+        } else {
+            metric_names
+                .iter()
+                .cloned()
+                .chain(swept.iter().chain(&dispersed).map(|s| s.to_string()))
+                .collect()
+        };
+        let mut scatter_files: Vec<String> = Vec::new();
+        for (i, sc) in file.scatter.iter().enumerate() {
+            let at = |key: &str| locate_in_entry(text, "scatter", i, key);
+            let key = |k: &str| format!("scatter[{i}].{k}");
+            errors.extend(super::figures::validate_scatter(
+                sc,
+                &scatter_columns,
+                &|k: &str, m: String| err_at(at(k), &key(k), m),
+            ));
+            let file = super::figures::scatter_file(sc);
+            if scatter_files.contains(&file) {
+                errors.push(err_at(
+                    at("x"),
+                    &key("x"),
+                    "the same scatter plot is listed twice".into(),
+                ));
+            }
+            scatter_files.push(file);
         }
         if s.sampling == Sampling::Lhs
             && s.samples
@@ -1118,6 +1533,25 @@ impl SweepConfig {
             return Err(InputErrors(drop_follow_on(errors, parse_errors)));
         }
         let mut warnings = Vec::new();
+        // Explicit values that are geometric, with no spacing written: a log axis (heatmap
+        // cells, the summary), said once so that `spacing = "linear"` can undo it.
+        let axis_entries = root.get("axes").and_then(toml::Value::as_array);
+        let mut geometric = Vec::new();
+        for (i, a) in file.axes.iter().enumerate() {
+            let written = axis_entries
+                .and_then(|v| v.get(i))
+                .and_then(toml::Value::as_table)
+                .is_some_and(|t| t.contains_key("spacing"));
+            let ratio = a.values.as_deref().and_then(geometric_ratio);
+            if let (Some(r), false) = (ratio, written) {
+                geometric.push(i);
+                warnings.push(format!(
+                    "the values of axis `{}` (axes[{i}]) are geometric (about x{} apart), so it is taken as spacing = \"log\" (log-spaced heatmap cells); write spacing = \"linear\" to keep it linear",
+                    a.parameter,
+                    compact_ratio(r)
+                ));
+            }
+        }
         for p in swept.iter().chain(dispersed.iter()) {
             let (inert, why) = params::inert_under(p);
             let blind: Vec<&str> = controllers
@@ -1131,6 +1565,9 @@ impl SweepConfig {
                     blind.join(" and ")
                 ));
             }
+        }
+        for i in geometric {
+            file.axes[i].spacing = Spacing::Log;
         }
         // A plain scenario swept gets its own folder name, apart from `ffsweep run`'s outputs.
         let name = s.name.clone().unwrap_or_else(|| {

@@ -38,6 +38,9 @@ pub enum LockPurpose {
     Shard(u64, u64),
     /// `ffsweep merge`: beside finished shards, one merge at a time.
     Merge,
+    /// A design study (`ffsweep optimize`, `ffsweep sensitivity`: the command's name): alone
+    /// in the folder.
+    Study(&'static str),
 }
 
 impl LockPurpose {
@@ -46,6 +49,7 @@ impl LockPurpose {
             LockPurpose::Sweep => "ffsweep sweep".into(),
             LockPurpose::Shard(k, n) => format!("ffsweep sweep --shard {k}/{n}"),
             LockPurpose::Merge => "ffsweep merge".into(),
+            LockPurpose::Study(command) => format!("ffsweep {command}"),
         }
     }
 }
@@ -176,7 +180,7 @@ pub fn lock_folder(out: &Path, purpose: LockPurpose) -> Result<FolderLock, Error
         )),
     };
     match purpose {
-        LockPurpose::Sweep => {
+        LockPurpose::Sweep | LockPurpose::Study(_) => {
             try_lock(&folder, true).map_err(failed)?;
             write_holder(&mut folder, purpose);
             Ok(FolderLock {

@@ -182,6 +182,28 @@ pub struct Prepared {
 /// in the folder proves to be of this sweep; a chunk of another sweep refuses the folder.
 /// Damaged chunks are left for the run to find and redo.
 pub fn prepare_folder(out: &Path, manifest: &Manifest, restart: bool) -> Result<Prepared, Error> {
+    prepare_folder_with(out, manifest, restart, &|k, path| {
+        if k >= manifest.chunks {
+            Some(ChunkProblem::OtherSweep(format!(
+                "this sweep has {} chunks",
+                manifest.chunks
+            )))
+        } else {
+            chunk::verify_chunk(path, &manifest.chunk_spec(k)).err()
+        }
+    })
+}
+
+/// [`prepare_folder`] where what a chunk file must hold is known only to the caller:
+/// `problem(k, path)` says what is wrong with chunk file `k` at `path` (None: nothing), and a
+/// missing manifest is rebuilt only where no chunk file is foreign
+/// ([`ChunkProblem::is_foreign`]).
+pub fn prepare_folder_with(
+    out: &Path,
+    manifest: &Manifest,
+    restart: bool,
+    problem: &dyn Fn(u64, &Path) -> Option<ChunkProblem>,
+) -> Result<Prepared, Error> {
     let cannot = |e: std::io::Error| {
         Error::input(
             out.display().to_string(),
@@ -219,15 +241,7 @@ pub fn prepare_folder(out: &Path, manifest: &Manifest, restart: bool) -> Result<
         if !present.is_empty() {
             for &k in &present {
                 let path = chunk::chunk_path(out, k);
-                let problem = if k >= manifest.chunks {
-                    Some(ChunkProblem::OtherSweep(format!(
-                        "this sweep has {} chunks",
-                        manifest.chunks
-                    )))
-                } else {
-                    chunk::verify_chunk(&path, &manifest.chunk_spec(k)).err()
-                };
-                if let Some(p) = problem.filter(ChunkProblem::is_foreign) {
+                if let Some(p) = problem(k, &path).filter(ChunkProblem::is_foreign) {
                     return Err(Error::input(
                         out.display().to_string(),
                         None,
@@ -320,7 +334,7 @@ pub fn remove_written_files(out: &Path) -> usize {
             }
         }
     }
-    for dir in ["chunks", "heatmaps", "shards"] {
+    for dir in ["chunks", "heatmaps", "figures", "shards"] {
         // Only removes a folder that is empty.
         let _ = std::fs::remove_dir(out.join(dir));
     }

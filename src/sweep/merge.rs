@@ -4,7 +4,8 @@
 //! controller (4096) and estimated from a uniform reservoir beyond.
 
 use super::chunk::{self, ChunkProblem};
-use super::config::{Aggregate, HeatmapConfig, Sampling, Spacing, SweepConfig};
+use super::config::{HeatmapConfig, Sampling, SweepConfig};
+use super::heatmaps::HeatmapBuilder;
 use super::manifest::Manifest;
 use super::params;
 use super::rng::Rng;
@@ -12,9 +13,9 @@ use super::runner::{
     RunStats, CONTROLLER, INSTANCE_ID, TIMING_BACKEND_KEY, TIMING_SECONDS_KEY, TIMING_STEPS_KEY,
 };
 use crate::error::Error;
-use crate::output::heatmap::{self, HeatmapPanel, HeatmapSpec};
+use crate::output::heatmap;
 use crate::output::parquet;
-use crate::sim::metrics::{RunMetrics, Status};
+use crate::sim::metrics::{RunMetrics, Status, LARGEST_JOINT_TORQUE_COLUMN};
 use crate::sim::scenario::ControllerKind;
 use polars::prelude::DataFrame;
 use std::collections::BTreeMap;
@@ -69,41 +70,6 @@ impl Reservoir {
     }
 }
 
-/// Statistics of one heatmap cell.
-#[derive(Clone, Debug)]
-struct Cell {
-    count: u64,
-    sum: f64,
-    max: f64,
-    sample: Reservoir,
-}
-
-impl Cell {
-    fn new() -> Self {
-        Cell {
-            count: 0,
-            sum: 0.0,
-            max: f64::NEG_INFINITY,
-            sample: Reservoir::new(512),
-        }
-    }
-
-    fn push(&mut self, x: f64) {
-        self.count += 1;
-        self.sum += x;
-        self.max = self.max.max(x);
-        self.sample.push(x);
-    }
-
-    fn value(&self, aggregate: Aggregate) -> Option<f64> {
-        (self.count > 0).then(|| match aggregate {
-            Aggregate::Mean => self.sum / self.count as f64,
-            Aggregate::Max => self.max,
-            Aggregate::P95 => self.sample.quantile(0.95),
-        })
-    }
-}
-
 /// The name of the metric column that `set` changes on a blank row of the one schema
 /// ([`RunMetrics::columns`]), so the merge never spells a column name again.
 fn column_set_by(set: fn(&mut RunMetrics), n_revolute: usize) -> String {
@@ -133,36 +99,19 @@ struct Names {
     status: String,
     failure: String,
     steps: String,
-    /// Peak torque of each revolute joint.
-    torques: Vec<String>,
-    /// The column of each of [`MAIN_LABELS`] (None: the largest peak joint torque, derived).
-    main: Vec<(Option<String>, &'static str)>,
+    /// The column of each of [`MAIN_LABELS`].
+    main: Vec<(String, &'static str)>,
 }
 
 impl Names {
     fn new(n_revolute: usize) -> Names {
-        let torques = (0..n_revolute)
-            .map(|j| {
-                let blank = crate::backend::cpu::invalid(String::new());
-                let mut probe = blank.clone();
-                probe.peak_joint_torque[j] = 1.0;
-                blank
-                    .columns(n_revolute)
-                    .into_iter()
-                    .zip(probe.columns(n_revolute))
-                    .find(|(a, b)| format!("{:?}", a.value) != format!("{:?}", b.value))
-                    .map(|(_, b)| b.name)
-                    .expect("one torque column per joint")
-            })
-            .collect();
-        let by = |set: fn(&mut RunMetrics)| Some(column_set_by(set, n_revolute));
+        let by = |set: fn(&mut RunMetrics)| column_set_by(set, n_revolute);
         Names {
             status: column_set_by(|m| m.status = Status::Ok, n_revolute),
             failure: column_set_by(|m| m.failure = "x".into(), n_revolute),
             steps: column_set_by(|m| m.steps = 1, n_revolute),
-            torques,
             main: vec![
-                (None, MAIN_LABELS[0]),
+                (LARGEST_JOINT_TORQUE_COLUMN.to_string(), MAIN_LABELS[0]),
                 (by(|m| m.peak_contact_force = 1.0), MAIN_LABELS[1]),
                 (by(|m| m.contact_time = 1.0), MAIN_LABELS[2]),
                 (by(|m| m.peak_base_rate = 1.0), MAIN_LABELS[3]),
@@ -247,19 +196,9 @@ fn observe(
         .iter()
         .map(|p| float_column(df, p))
         .collect::<Result<_, _>>()?;
-    let mut largest = vec![0.0f64; df.height()];
-    for column in &names.torques {
-        for (l, v) in largest.iter_mut().zip(float_column(df, column)?) {
-            *l = l.max(v);
-        }
-    }
     let mut metric_values: Vec<(&'static str, Vec<f64>)> = Vec::new();
     for (column, label) in &names.main {
-        let v = match column {
-            None => largest.clone(),
-            Some(c) => float_column(df, c)?,
-        };
-        metric_values.push((label, v));
+        metric_values.push((label, float_column(df, column)?));
     }
     for (name, values) in parameter_columns.iter().zip(&params) {
         let r = o
@@ -327,102 +266,30 @@ fn observe(
     Ok(())
 }
 
-/// Cell edges and log flag of a heatmap axis, and how a value maps to a cell.
-struct Binning {
-    edges: Vec<f64>,
-    log: bool,
-    /// Grid values (cells are the grid points) or None (equal bins between the edges).
-    grid: Option<Vec<f64>>,
-}
-
-impl Binning {
-    fn cells(&self) -> usize {
-        self.edges.len() - 1
-    }
-
-    fn index(&self, v: f64) -> Option<usize> {
-        if !v.is_finite() {
-            return None;
-        }
-        if let Some(g) = &self.grid {
-            return g
-                .iter()
-                .position(|&x| (x - v).abs() <= 1e-9 * x.abs().max(1e-300));
-        }
-        let (lo, hi) = (self.edges[0], *self.edges.last().unwrap());
-        let (t, a, b) = if self.log {
-            (v.ln(), lo.ln(), hi.ln())
-        } else {
-            (v, lo, hi)
-        };
-        if t < a || t > b {
-            return None;
-        }
-        Some(
-            (((t - a) / (b - a)) * self.cells() as f64)
-                .floor()
-                .min(self.cells() as f64 - 1.0) as usize,
-        )
-    }
-}
-
-fn binning(config: &SweepConfig, parameter: &str, bins: usize, observed: (f64, f64)) -> Binning {
-    let axis = config.file.axes.iter().find(|a| a.parameter == parameter);
-    let log = axis.is_some_and(|a| a.spacing == Spacing::Log);
-    if let (Some(a), Sampling::Grid) = (axis, config.file.sweep.sampling) {
-        let mut values = a.grid_values();
-        values.sort_by(f64::total_cmp);
-        values.dedup();
-        let edges = if log {
-            heatmap::log_edges(&values)
-        } else {
-            heatmap::linear_edges(&values)
-        };
-        return Binning {
-            edges,
-            log,
-            grid: Some(values),
-        };
-    }
-    let (mut lo, mut hi) = axis.map_or(observed, |a| a.range());
-    if !lo.is_finite() || !hi.is_finite() {
-        // No finite value was seen (every instance invalid, say): an arbitrary unit range.
-        (lo, hi) = (0.0, 1.0);
-    }
-    if lo >= hi {
-        let pad = if lo == 0.0 { 0.5 } else { lo.abs() * 0.5 };
-        lo -= pad;
-        hi += pad;
-    }
-    let log = log && lo > 0.0;
-    let edges = (0..=bins)
-        .map(|i| {
-            let u = i as f64 / bins as f64;
-            if log {
-                (lo.ln() + u * (hi.ln() - lo.ln())).exp()
-            } else {
-                lo + u * (hi - lo)
-            }
-        })
-        .collect();
-    Binning {
-        edges,
-        log,
-        grid: None,
-    }
-}
-
-fn label(parameter: &str) -> String {
-    match params::find(parameter) {
-        Some(p) if !p.unit.is_empty() => format!("{parameter} [{}]", p.unit),
-        _ => parameter.to_string(),
-    }
-}
-
 /// The file name of heatmap `h`.
 pub fn heatmap_file(h: &HeatmapConfig) -> String {
+    let compare = match h.compare {
+        None => "",
+        Some(super::figures::Compare::Difference) => "__difference",
+        Some(super::figures::Compare::Ratio) => "__ratio",
+    };
+    let facet = h
+        .facet
+        .as_ref()
+        .map_or(String::new(), |f| format!("__by_{f}"));
+    let slice: String = h
+        .slice_entries()
+        .unwrap_or_default()
+        .iter()
+        .map(|(p, v)| format!("__at_{p}={v}"))
+        .collect();
+    let scale = match h.scale {
+        crate::output::heatmap::ColorScale::Auto => "",
+        crate::output::heatmap::ColorScale::Linear => "__linear",
+        crate::output::heatmap::ColorScale::Log => "__log",
+    };
     format!(
-        "{}__{}_vs_{}__{}.png",
+        "{}__{}_vs_{}__{}{facet}{slice}{compare}{scale}.png",
         h.metric,
         h.y,
         h.x,
@@ -541,46 +408,20 @@ pub fn merge(
     let mut outputs = vec!["runs.parquet".to_string()];
 
     // Heatmaps: a second pass over the chunks.
-    let controllers: Vec<ControllerKind> = config.controllers.clone();
-    let mut maps = Vec::new();
-    for h in &config.file.heatmaps {
-        let bins = h.bins.unwrap_or(super::config::DEFAULT_BINS);
-        let bx = binning(
-            config,
-            &h.x,
-            bins,
-            overview.ranges.get(&h.x).copied().unwrap_or((0.0, 1.0)),
-        );
-        let by = binning(
-            config,
-            &h.y,
-            bins,
-            overview.ranges.get(&h.y).copied().unwrap_or((0.0, 1.0)),
-        );
-        let cells = vec![vec![vec![Cell::new(); bx.cells()]; by.cells()]; controllers.len()];
-        maps.push((h, bx, by, cells));
-    }
+    let mut maps: Vec<HeatmapBuilder> = config
+        .file
+        .heatmaps
+        .iter()
+        .map(|h| HeatmapBuilder::new(config, h, &overview.ranges))
+        .collect();
     if !maps.is_empty() {
         for (k, path) in chunks.iter().enumerate() {
             let (df, _) = chunk::read_chunk(path, &manifest.chunk_spec(k as u64))
                 .map_err(|p| refuse(path, p))?;
             let controller = text_column(&df, CONTROLLER)?;
             let status = text_column(&df, &names.status)?;
-            for (h, bx, by, cells) in &mut maps {
-                let xs = float_column(&df, &h.x)?;
-                let ys = float_column(&df, &h.y)?;
-                let ms = float_column(&df, &h.metric)?;
-                for i in 0..df.height() {
-                    if !good(&status[i]) || !ms[i].is_finite() {
-                        continue;
-                    }
-                    let Some(c) = controllers.iter().position(|k| k.name() == controller[i]) else {
-                        continue;
-                    };
-                    if let (Some(ix), Some(iy)) = (bx.index(xs[i]), by.index(ys[i])) {
-                        cells[c][iy][ix].push(ms[i]);
-                    }
-                }
+            for map in &mut maps {
+                map.observe(&df, &status, &controller, &float_column)?;
             }
         }
     }
@@ -590,60 +431,29 @@ pub fn merge(
             .map_err(|e| Error::Runtime(format!("{}: {e}", heatmap_dir.display())))?;
     }
     let mut heatmap_lines = Vec::new();
-    for (h, bx, by, cells) in &maps {
-        let per_cell: u64 = cells
-            .iter()
-            .flatten()
-            .flatten()
-            .map(|c| c.count)
-            .max()
-            .unwrap_or(0);
-        let binned = bx.grid.is_none() || by.grid.is_none();
-        let mut title = format!("{} of {} per cell", h.aggregate.name(), h.metric);
-        if binned {
-            let _ = write!(
-                title,
-                ", binned onto a {} x {} grid",
-                bx.cells(),
-                by.cells()
-            );
-        }
-        if per_cell > 1 {
-            let _ = write!(title, " (up to {per_cell} instances per cell)");
-        }
-        let unit = units.get(&h.metric).cloned().unwrap_or_default();
-        let spec = HeatmapSpec {
-            title,
-            x_label: label(&h.x),
-            y_label: label(&h.y),
-            x_edges: bx.edges.clone(),
-            y_edges: by.edges.clone(),
-            x_log: bx.log,
-            y_log: by.log,
-            colorbar_label: if unit.is_empty() {
-                h.metric.clone()
-            } else {
-                format!("{} [{unit}]", h.metric)
-            },
-            panels: controllers
-                .iter()
-                .zip(cells)
-                .map(|(k, grid)| HeatmapPanel {
-                    title: k.name().to_string(),
-                    values: grid
-                        .iter()
-                        .map(|row| row.iter().map(|c| c.value(h.aggregate)).collect())
-                        .collect(),
-                })
-                .collect(),
-        };
+    for (map, h) in maps.iter().zip(&config.file.heatmaps) {
+        let spec = map.spec(&units);
         let file = heatmap_file(h);
         heatmap::heatmap(&heatmap_dir.join(&file), &spec).map_err(runtime)?;
-        outputs.push(format!("heatmaps/{file}"));
+        outputs.extend(crate::output::plots::figure_files("heatmaps/", &file));
         heatmap_lines.push(format!("- `heatmaps/{file}`: {}", spec.title));
     }
 
-    let text = summary(config, manifest, &overview, stats, &compute, &heatmap_lines);
+    let scatters = super::figures::draw_scatters(config, &chunks, &out.join("figures"), &units)
+        .map_err(Error::Runtime)?;
+    let scatter_lines: Vec<String> = scatters.iter().map(|(_, line)| line.clone()).collect();
+    for (file, _) in scatters {
+        outputs.extend(crate::output::plots::figure_files("", &file));
+    }
+    let text = summary(
+        config,
+        manifest,
+        &overview,
+        stats,
+        &compute,
+        &heatmap_lines,
+        &scatter_lines,
+    );
     parquet::write_atomically(&out.join("summary.md"), text.as_bytes()).map_err(runtime)?;
     outputs.push("summary.md".into());
     Ok(Merged {
@@ -659,6 +469,7 @@ fn summary(
     stats: Option<&RunStats>,
     compute: &ComputeRecord,
     heatmaps: &[String],
+    scatters: &[String],
 ) -> String {
     let f = &config.file;
     let mut s = String::new();
@@ -856,6 +667,16 @@ fn summary(
             "\nCells aggregate the instances with status ok or stroke_limit; grey cells have none."
         );
     }
+    if !scatters.is_empty() {
+        let _ = writeln!(s, "\n## Scatter plots\n");
+        for line in scatters {
+            let _ = writeln!(s, "{line}");
+        }
+        let _ = writeln!(
+            s,
+            "\nPoints are the instances with status ok or stroke_limit."
+        );
+    }
     s
 }
 
@@ -872,20 +693,18 @@ mod tests {
                 .map(|c| c.name)
                 .collect();
             let names = Names::new(n);
-            assert_eq!(names.torques.len(), n);
             let mut read = vec![&names.status, &names.failure, &names.steps];
-            read.extend(&names.torques);
-            read.extend(names.main.iter().filter_map(|(c, _)| c.as_ref()));
+            read.extend(names.main.iter().map(|(c, _)| c));
             for name in read {
                 assert!(
                     schema.contains(name),
                     "{name} is not a column of the schema"
                 );
             }
-            let mut distinct = names.torques.clone();
+            let mut distinct: Vec<&String> = names.main.iter().map(|(c, _)| c).collect();
             distinct.sort();
             distinct.dedup();
-            assert_eq!(distinct.len(), n, "one column per joint");
+            assert_eq!(distinct.len(), names.main.len(), "one column per label");
             assert_eq!(names.main.len(), MAIN_LABELS.len());
         }
     }

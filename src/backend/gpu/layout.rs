@@ -639,6 +639,8 @@ pub fn unpack(m: &GpuMetrics, packed: &Packed) -> RunMetrics {
         final_base_rate: f3(&m.final_base_rate),
         peak_base_rate: m.peak_base_rate as f64,
         final_target_velocity: f3(&m.final_target_velocity),
+        // The kernel does not report the final attitude yet.
+        final_base_attitude: [f64::NAN; 4],
         in_contact_at_end: m.end_flags & END_IN_CONTACT != 0,
         linear_momentum_drift: drift(m.linear_drift, m.largest_linear),
         angular_momentum_drift: drift(m.angular_drift, m.largest_angular),

@@ -76,7 +76,7 @@ may stop at a different check.
 - The implicit solve goes by blocks (base Cholesky, then the Schur complement of the joints): \
 the CPU's system in another order of operations.
 - Failure messages carry f32 values.
-- Capture, the impedance schedule, sensor and actuator models and a slider setpoint are not in the kernel yet: an instance that uses any of them runs on the CPU (with a note); slider_force_rms_contact_N is not accumulated by the kernel (NaN).";
+- Capture, the impedance schedule, sensor and actuator models and a slider setpoint are not in the kernel yet: an instance that uses any of them runs on the CPU (with a note); slider_force_rms_contact_N and base_attitude_change_deg are not reported by the kernel yet (NaN).";
 
 /// Errors of the GPU backend.
 #[derive(Debug, thiserror::Error)]
