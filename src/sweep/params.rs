@@ -641,11 +641,13 @@ mod tests {
     #[test]
     fn every_parameter_round_trips_through_its_setter() {
         for p in all() {
-            let mut s = Scenario::default();
-            s.schedule = vec![
-                crate::sim::scenario::Phase::new(crate::sim::scenario::Trigger::Time);
-                crate::sim::scenario::MAX_PHASES
-            ];
+            let mut s = Scenario {
+                schedule: vec![
+                    crate::sim::scenario::Phase::new(crate::sim::scenario::Trigger::Time);
+                    crate::sim::scenario::MAX_PHASES
+                ],
+                ..Scenario::default()
+            };
             // Whole control periods for the delay.
             let v = if p.path == "actuators.delay_periods" {
                 3.0

@@ -379,6 +379,9 @@ pub fn command(case: &Case) -> (Command, f64) {
     };
     let params = &case.sim.model.control;
     let pinv = DampedPseudoInverse::new(&j.gjm, model.n_revolute, params.dls_damping);
+    let sim = &case.sim;
+    let gains =
+        ffsweep::control::schedule::gains_at(&sim.model.schedule, &sim.state.schedule, sim.time());
     let input = ControlInput {
         model,
         data: &d,
@@ -387,6 +390,7 @@ pub fn command(case: &Case) -> (Command, f64) {
         jacobians: &j,
         reduction: &red,
         pinv: &pinv,
+        gains: &gains,
     };
     // A fresh memory: no previous J_D, as at the first control update.
     let mut memory = ControllerMemory::default();
