@@ -49,6 +49,10 @@ const PLANS: &[(&str, Plan)] = &[
         "ffsweep check sweeps/approach_vs_mass.toml --instances 101",
         Plan::Skip("101 instances on the GPU backend; tests/gpu_equivalence.rs compares backends"),
     ),
+    (
+        "ffsweep check sweeps/approach_vs_mass.toml --dump-shader kernel.wgsl",
+        Plan::Skip("writes the generated kernel; tests/cli.rs checks that it validates"),
+    ),
     ("ffsweep devices", Plan::Run(&[], 0)),
     (
         "ffsweep sweep sweeps/monte_carlo.toml --shard 3/8 --out /shared/results/monte_carlo",

@@ -30,8 +30,23 @@ pub fn metric_name(column: &str) -> Option<String> {
     if let Some(a) = axis("final_target_velocity_", "_mps") {
         return Some(format!("Final target velocity, {a} in I"));
     }
+    if let Some(k) = column
+        .strip_prefix("phase")
+        .and_then(|r| r.strip_suffix("_time_s"))
+        .filter(|k| !k.is_empty() && k.bytes().all(|b| b.is_ascii_digit()))
+    {
+        return Some(format!("When schedule phase {k} fired"));
+    }
     let name = match column {
         "status" => "Status",
+        "captured" => "Captured",
+        "capture_time_s" => "Capture time",
+        "separation_speed_mps" => "Separation speed (rebound)",
+        "peak_grasp_force_N" => "Peak grasp force",
+        "peak_base_rate_after_capture_degps" => "Peak base angular rate after capture",
+        "final_relative_speed_mps" => "Final EE-target relative speed",
+        "saturation_time_s" => "Time at an actuator limit",
+        "slider_force_rms_contact_N" => "RMS slider force in contact",
         "failure" => "Why the run stopped",
         "steps" => "Integration steps",
         "simulated_time_s" => "Simulated time",
@@ -101,6 +116,33 @@ pub fn parameter_name(path: &str) -> Option<String> {
         };
         return Some(name);
     }
+    if let Some((k, what)) = path
+        .strip_prefix("schedule[")
+        .and_then(|r| r.split_once("]."))
+        .filter(|(k, _)| !k.is_empty() && k.bytes().all(|b| b.is_ascii_digit()))
+    {
+        let what = match what {
+            "at" => "trigger time",
+            "gap" => "trigger gap",
+            "delay" => "delay after capture",
+            "ramp" => "ramp duration",
+            "setpoint" => "slider setpoint lambda0",
+            "stiffness" => "slider stiffness E",
+            "damping" => "slider damping D",
+            "mass" => "slider virtual mass Md",
+            "mass_scale" => "model-based Md factor",
+            "damping_scale" => "model-based D factor",
+            "stiffness_scale" => "model-based E factor",
+            _ => return None,
+        };
+        return Some(format!("Phase {k} {what}"));
+    }
+    if let Some(a) = component("sensors.force_bias.") {
+        return Some(format!("Force sensor bias, {a} in I"));
+    }
+    if let Some(a) = component("sensors.torque_bias.") {
+        return Some(format!("Torque sensor bias, {a} in I"));
+    }
     if let Some(a) = component("target.lateral_offset.").filter(|a| a != "z") {
         return Some(format!("Lateral offset of the target along {a}_A"));
     }
@@ -108,6 +150,25 @@ pub fn parameter_name(path: &str) -> Option<String> {
         "slider.stiffness" => "Slider stiffness E",
         "slider.damping" => "Slider damping D",
         "slider.mass" => "Slider mass Md",
+        "slider.setpoint" => "Slider setpoint lambda0",
+        "capture.closing_time" => "Gripper closing time",
+        "capture.grasp_stiffness" => "Grasp stiffness",
+        "capture.grasp_damping" => "Grasp damping",
+        "sensors.joint_noise_deg" => "Encoder noise",
+        "sensors.joint_resolution_deg" => "Encoder resolution",
+        "sensors.slider_noise" => "Slider position noise",
+        "sensors.slider_resolution" => "Slider position resolution",
+        "sensors.joint_rate_noise_deg_s" => "Joint rate noise",
+        "sensors.slider_rate_noise" => "Slider rate noise",
+        "sensors.rate_cutoff_hz" => "Rate filter cut-off",
+        "sensors.force_noise" => "Force sensor noise",
+        "sensors.torque_noise" => "Torque sensor noise",
+        "sensors.force_cutoff_hz" => "Force sensor filter cut-off",
+        "sensors.attitude_noise_deg" => "Base attitude noise",
+        "sensors.rate_noise_deg_s" => "Base rate noise",
+        "actuators.torque_limit" => "Joint torque limit",
+        "actuators.slider_force_limit" => "Slider force limit",
+        "actuators.delay_periods" => "Computation delay (control periods)",
         "model_based.mass_scale" => "Model-based Md factor",
         "model_based.damping_scale" => "Model-based D factor",
         "model_based.stiffness_scale" => "Model-based E factor",
@@ -162,7 +223,7 @@ mod tests {
                 assert!(metric_name(&c.name).is_some(), "column {}", c.name);
             }
         }
-        for p in crate::sweep::params::PARAMETERS {
+        for p in crate::sweep::params::all() {
             assert!(parameter_name(p.path).is_some(), "parameter {}", p.path);
         }
         assert_eq!(

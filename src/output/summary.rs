@@ -199,5 +199,69 @@ pub fn run_summary(
         }
         let _ = writeln!(s);
     }
+
+    // Capture, the schedule and the actuators, where a run has any of them.
+    let scheduled = runs
+        .iter()
+        .any(|r| r.metrics.phase_time.iter().any(|t| !t.is_nan()));
+    let capturing = runs
+        .iter()
+        .any(|r| r.metrics.captured || !r.metrics.final_relative_speed.is_nan());
+    let saturating = runs.iter().any(|r| r.metrics.saturation_time > 0.0);
+    if scheduled || capturing || saturating {
+        let _ = writeln!(s, "\n## Capture, schedule and actuators\n");
+        let _ = write!(s, "| Quantity |");
+        for n in &names {
+            let _ = write!(s, " {n} |");
+        }
+        let _ = writeln!(s);
+        let _ = writeln!(s, "|---|{}", "---:|".repeat(names.len()));
+        let mut rows: Vec<(String, Box<dyn Fn(&RunMetrics) -> String>)> = vec![
+            ("captured".into(), Box::new(|m| m.captured.to_string())),
+            (
+                "capture time [s]".into(),
+                Box::new(|m| format!("{:.3}", m.capture_time)),
+            ),
+            (
+                "separation speed [m/s]".into(),
+                Box::new(|m| format!("{:.3e}", m.separation_speed)),
+            ),
+            (
+                "peak grasp force [N]".into(),
+                Box::new(|m| format!("{:.4}", m.peak_grasp_force)),
+            ),
+            (
+                "peak base rate after capture [deg/s]".into(),
+                Box::new(|m| format!("{:.3e}", m.peak_base_rate_after_capture)),
+            ),
+            (
+                "EE-target relative speed at the end [m/s]".into(),
+                Box::new(|m| format!("{:.3e}", m.final_relative_speed)),
+            ),
+            (
+                "time at an actuator limit [s]".into(),
+                Box::new(|m| format!("{:.3}", m.saturation_time)),
+            ),
+            (
+                "RMS slider force in contact [N]".into(),
+                Box::new(|m| format!("{:.4}", m.slider_force_rms_contact)),
+            ),
+        ];
+        for k in 0..crate::sim::scenario::MAX_PHASES {
+            if runs.iter().any(|r| !r.metrics.phase_time[k].is_nan()) {
+                rows.push((
+                    format!("schedule phase {} fired at [s]", k + 1),
+                    Box::new(move |m| format!("{:.3}", m.phase_time[k])),
+                ));
+            }
+        }
+        for (label, f) in rows {
+            let _ = write!(s, "| {label} |");
+            for r in runs {
+                let _ = write!(s, " {} |", f(r.metrics));
+            }
+            let _ = writeln!(s);
+        }
+    }
     s
 }

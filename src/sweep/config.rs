@@ -723,6 +723,28 @@ pub fn joint_error(
     })
 }
 
+/// The error for a `schedule[K].*` parameter where the base scenario has no phase K.
+pub fn phase_error(
+    p: &params::Parameter,
+    base: &Scenario,
+    file: &str,
+    at: Option<usize>,
+    key: &str,
+) -> Option<InputError> {
+    let k = params::phase_index(p.path)?;
+    (k >= base.schedule.len()).then(|| InputError {
+        file: file.to_string(),
+        line: at,
+        column: at.map(|_| 1),
+        key: Some(key.to_string()),
+        message: format!(
+            "`{}` names phase {k} of the schedule (counted from 0), but the base scenario has {} phases",
+            p.path,
+            base.schedule.len()
+        ),
+    })
+}
+
 /// Check the `[[dispersions]]` entries of the config `text` (named `file_name`): known
 /// parameters, each dispersed once, finite spreads and bounds, and the values a dispersion can
 /// give (around the base scenario's value, or over the range of `axes` where one sweeps the
@@ -759,13 +781,22 @@ pub fn validate_dispersions<'a>(
                     params::all_paths()
                 ),
             )),
-            Some(p) => errors.extend(joint_error(
-                p,
-                facts,
-                file_name,
-                at("parameter"),
-                &key("parameter"),
-            )),
+            Some(p) => {
+                errors.extend(joint_error(
+                    p,
+                    facts,
+                    file_name,
+                    at("parameter"),
+                    &key("parameter"),
+                ));
+                errors.extend(phase_error(
+                    p,
+                    base,
+                    file_name,
+                    at("parameter"),
+                    &key("parameter"),
+                ));
+            }
         }
         if dispersed.contains(&d.parameter.as_str()) {
             errors.push(err_at(
@@ -1076,6 +1107,7 @@ impl SweepConfig {
         let check_parameter =
             |p: &params::Parameter, errors: &mut Vec<InputError>, at: Option<usize>, key: &str| {
                 errors.extend(joint_error(p, facts.as_ref(), &file_name, at, key));
+                errors.extend(phase_error(p, &base, &file_name, at, key));
             };
         let mut swept: Vec<&str> = Vec::new();
         for (i, a) in file.axes.iter().enumerate() {
