@@ -25,6 +25,11 @@ enum Plan {
 /// Every `ffsweep` command of README, as [`readme_commands`] normalises it.
 const PLANS: &[(&str, Plan)] = &[
     ("ffsweep run sweeps/paper.toml", Plan::Run(&[], 0)),
+    ("ffsweep run sweeps/capture_paper.toml", Plan::Run(&[], 0)),
+    (
+        "ffsweep sweep sweeps/capture_map.toml",
+        Plan::Run(&["--limit", "2"], 0),
+    ),
     (
         "ffsweep sweep sweeps/impedance_map.toml",
         Plan::Run(&["--limit", "4"], 0),
@@ -169,7 +174,7 @@ fn readme_commands_are_listed_and_the_listed_ones_run_as_written() {
         ran += 1;
         let _ = std::fs::remove_dir_all(&dir);
     }
-    assert_eq!(ran, 5);
+    assert_eq!(ran, 7);
 }
 
 #[test]
