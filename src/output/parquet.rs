@@ -1074,6 +1074,7 @@ mod tests {
             })
             .collect();
         Trace {
+            events: Vec::new(),
             every: 1,
             n_revolute,
             rows,

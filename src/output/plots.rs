@@ -236,6 +236,7 @@ fn joint_torques_panels<DB: DrawingBackend>(
         let (axes, strip) = split_legend(panel, &entries);
         let mut chart = panel_chart(&axes, label, x, y, "torque [N m]")?;
         shade_contact(&mut chart, trace, y, contact_shade())?;
+        mark_events(&mut chart, trace, y)?;
         for (k, entry) in entries.iter().take(n).enumerate() {
             let points = trace.rows.iter().map(|r| (r.time, r.joint_torque[k]));
             draw_line(&mut chart, points, entry.color)?;
@@ -333,6 +334,7 @@ fn base_rates_panels<DB: DrawingBackend>(
         let (axes, strip) = split_legend(panel, &entries);
         let mut chart = panel_chart(&axes, label, x, y, "base rate [deg/s]")?;
         shade_contact(&mut chart, trace, y, contact_shade())?;
+        mark_events(&mut chart, trace, y)?;
         for (k, color) in colors.iter().enumerate() {
             let points = trace.rows.iter().map(|r| (r.time, r.base_rate_deg_s[k]));
             draw_line(&mut chart, points, *color)?;
@@ -411,6 +413,30 @@ fn shade_contact<DB: DrawingBackend>(
             .into_iter()
             .map(|(a, b)| Rectangle::new([(a, y.0), (b, y.1)], color.filled())),
     )?;
+    Ok(())
+}
+
+/// Mark `trace`'s events (the capture, the schedule's phases) as thin vertical lines over the
+/// height `y` of `chart`, each named at its top.
+fn mark_events<DB: DrawingBackend>(
+    chart: &mut Chart<'_, DB>,
+    trace: &Trace,
+    y: (f64, f64),
+) -> DrawResult<DB> {
+    let color = RGBColor(90, 90, 90);
+    for (k, (t, what)) in trace.events.iter().enumerate() {
+        // Names staggered down the panel, so that events close in time stay readable.
+        let down = 0.04 + 0.04 * (k % 3) as f64;
+        chart.draw_series(std::iter::once(PathElement::new(
+            vec![(*t, y.0), (*t, y.1)],
+            color.stroke_width(1),
+        )))?;
+        chart.draw_series(std::iter::once(Text::new(
+            what.clone(),
+            (*t, y.1 - down * (y.1 - y.0)),
+            ("sans-serif", 11).into_font().color(&color),
+        )))?;
+    }
     Ok(())
 }
 
@@ -676,6 +702,7 @@ mod tests {
             })
             .collect();
         Trace {
+            events: Vec::new(),
             every: 1,
             n_revolute,
             rows,
@@ -752,12 +779,14 @@ mod tests {
     fn degenerate_traces_do_not_panic() {
         let dir = test_dir("degenerate");
         let zeros = Trace {
+            events: Vec::new(),
             every: 1,
             n_revolute: 7,
             rows: vec![TraceRow::default(); 10],
         };
         let single = synthetic(7, 1);
         let empty = Trace {
+            events: Vec::new(),
             every: 1,
             n_revolute: 7,
             rows: Vec::new(),
@@ -776,6 +805,7 @@ mod tests {
             r.time = f64::NAN;
         }
         let constant_time = Trace {
+            events: Vec::new(),
             every: 1,
             n_revolute: 2,
             rows: vec![
@@ -832,6 +862,41 @@ mod tests {
             g
         };
         (buffer, w, geometry)
+    }
+
+    #[test]
+    fn the_schedule_and_capture_events_are_marked() {
+        let mut t = synthetic(7, 60);
+        t.events = vec![(0.5, "phase 1".into()), (2.0, "capture".into())];
+        let plain = synthetic(7, 60);
+        for figure in [Figure::Torques, Figure::Rates] {
+            let (marked, w, g) = render(figure, &[("prismatic", &t)], true);
+            let (unmarked, _, _) = render(figure, &[("prismatic", &plain)], true);
+            let p = &g[0];
+            let column = |time: f64| {
+                let (px, x) = (&p.pixels.0, p.x);
+                let f = (time - x.0) / (x.1 - x.0);
+                px.start + (f * (px.end - px.start) as f64).round() as i32
+            };
+            let grey = |buffer: &[u8], x: i32| {
+                let rows = p.pixels.1.clone();
+                let n = rows.len();
+                rows.filter(|&y| pixel(buffer, w, x, y) == [90, 90, 90])
+                    .count() as f64
+                    / n as f64
+            };
+            for time in [0.5, 2.0] {
+                let x = column(time);
+                let on = (x - 1..=x + 1)
+                    .map(|x| grey(&marked, x))
+                    .fold(0.0, f64::max);
+                assert!(on > 0.5, "{time} s: {on} of the column is the event's grey");
+                let off = (x - 1..=x + 1)
+                    .map(|x| grey(&unmarked, x))
+                    .fold(0.0, f64::max);
+                assert!(off < 0.05, "{time} s without the event: {off}");
+            }
+        }
     }
 
     fn pixel(buffer: &[u8], w: u32, x: i32, y: i32) -> [u8; 3] {

@@ -216,7 +216,8 @@ pub fn run_summary(
         }
         let _ = writeln!(s);
         let _ = writeln!(s, "|---|{}", "---:|".repeat(names.len()));
-        let mut rows: Vec<(String, Box<dyn Fn(&RunMetrics) -> String>)> = vec![
+        type Cell = Box<dyn Fn(&RunMetrics) -> String>;
+        let mut rows: Vec<(String, Cell)> = vec![
             ("captured".into(), Box::new(|m| m.captured.to_string())),
             (
                 "capture time [s]".into(),

@@ -530,7 +530,11 @@ impl Simulation {
                 t.record(self, &record);
             }
         }
-        self.finish()
+        let metrics = self.finish();
+        if let Some(t) = trace {
+            t.events = trace::events(&metrics);
+        }
+        metrics
     }
 
     /// Final metrics at the current state (after the last step, or where the run stopped).

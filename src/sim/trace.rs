@@ -47,6 +47,25 @@ pub struct Trace {
     pub every: u64,
     pub n_revolute: usize,
     pub rows: Vec<TraceRow>,
+    /// The run's events: (time [s], what), e.g. the capture and the schedule's phases, for the
+    /// plots.
+    pub events: Vec<(f64, String)>,
+}
+
+/// The events of a run: when each phase of the impedance schedule fired and the capture.
+pub fn events(m: &crate::sim::metrics::RunMetrics) -> Vec<(f64, String)> {
+    let mut events: Vec<(f64, String)> = m
+        .phase_time
+        .iter()
+        .enumerate()
+        .filter(|(_, t)| t.is_finite())
+        .map(|(k, t)| (*t, format!("phase {}", k + 1)))
+        .collect();
+    if m.captured {
+        events.push((m.capture_time, "capture".into()));
+    }
+    events.sort_by(|a, b| a.0.total_cmp(&b.0));
+    events
 }
 
 impl Trace {
@@ -56,6 +75,7 @@ impl Trace {
             every: ((1.0 / (rate * dt)).round() as u64).max(1),
             n_revolute,
             rows: Vec::new(),
+            events: Vec::new(),
         }
     }
 
