@@ -322,7 +322,8 @@ pub fn step<S: Real>(
         // What the controllers see: the true state, or the sensors' measurement of it with
         // its own kinematics, mass matrix and bias.
         let mut wrench = true_wrench;
-        let mut seen = *robot;
+        // The measured state, where the sensors are on (the true one is read in place).
+        let mut measured_state: Option<crate::dynamics::RobotState<S>> = None;
         if sensing.any() {
             let m = sensors::measure(
                 &model.sensors,
@@ -335,17 +336,17 @@ pub fn step<S: Real>(
                 &mut |channel| lanes.normal(channel),
             );
             let on = model.sensors.on.gt(S::splat(0.5));
-            seen = m.state;
+            let seen = measured_state.insert(m.state);
             for c in 0..6 {
                 wrench[c] = S::select(on, m.wrench[c], true_wrench[c]);
             }
             let md = &mut scratch.measured;
-            kinematics::forward_kinematics(mech, md, &seen);
-            kinematics::velocities(mech, md, &seen);
+            kinematics::forward_kinematics(mech, md, seen);
+            kinematics::velocities(mech, md, seen);
             crba(mech, md);
             reduce_base(mech, md, &mut scratch.measured_reduction);
             rnea::bias_forces(mech, md, &seen.velocity);
-            let point = control_point(mech, md, &seen);
+            let point = control_point(mech, md, seen);
             scratch
                 .measured_jacobians
                 .compute(mech, md, &scratch.measured_reduction, &point);
@@ -369,7 +370,7 @@ pub fn step<S: Real>(
         let input = ControlInput {
             model: mech,
             data: cdata,
-            state: &seen,
+            state: measured_state.as_ref().unwrap_or(robot),
             sensors: sensed,
             jacobians: cjacobians,
             reduction: creduction,
@@ -386,7 +387,7 @@ pub fn step<S: Real>(
         );
         // Measured rates: the noise of `noisy` rates enters explicitly (the true part stays
         // implicit); `difference` rates are explicit altogether.
-        if sensing.any() {
+        if let Some(seen) = measured_state.as_ref() {
             let half = S::splat(0.5);
             let noisy = model.sensors.noisy_rates.gt(half);
             let difference = model.sensors.difference_rates.gt(half);
