@@ -1,8 +1,9 @@
 // ffsweep GPU kernel, common part: the buffer structs and bindings, small helpers and the
 // spatial algebra. The host (src/backend/gpu/shader.rs) prepends the size constants of the
 // model and concatenates the stage files in the order of the CPU step:
-//   reference, kinematics, crba, rnea, momentum, contact, jacobian, trajectory, model_based,
-//   prismatic, condition, solve, integrate, metrics, trace, noise, step, main.
+//   reference, kinematics, crba, rnea, momentum, contact, capture, schedule, jacobian,
+//   trajectory, model_based, prismatic, condition, solve, integrate, metrics, trace, noise, step,
+//   main.
 // Each stage is a function of explicit inputs returning its outputs (structs in, structs out);
 // the only module-level variables are the buffer bindings below.
 //
@@ -39,6 +40,18 @@ const FLAG_FINALIZED: u32 = 2u;
 // A control update happened before (model_based's G is zero at the first, as on the CPU).
 const FLAG_HAS_PREVIOUS_GJM: u32 = 4u;
 const FLAG_WAS_IN_CONTACT: u32 = 8u;
+// The contact was held (normal force positive) at the last step; the target is captured.
+const FLAG_WAS_HELD: u32 = 16u;
+const FLAG_CAPTURED: u32 = 32u;
+
+// Instance.capture_flags bits.
+const CAPTURE_ENABLED: u32 = 1u;
+const CAPTURE_GRASP: u32 = 2u;
+
+// Instance.phase_kind: a phase's trigger (0: no such phase).
+const TRIGGER_TIME: u32 = 1u;
+const TRIGGER_GAP: u32 = 2u;
+const TRIGGER_CAPTURE: u32 = 3u;
 
 // GpuMetrics.end_flags bits.
 const END_IN_CONTACT: u32 = 1u;
@@ -150,6 +163,24 @@ struct Instance {
     // Steps between trace samples (0: no trace), and the first sample's slot in the traces buffer.
     trace_every: u32,
     trace_offset: u32,
+    // Capture (capture.wgsl): CAPTURE_* bits; the closing time in steps; the grasp's k_g [N/m]
+    // and c_g [N s/m].
+    capture_flags: u32,
+    close_steps: u32,
+    grasp_stiffness: f32,
+    grasp_damping: f32,
+    // The impedance schedule (schedule.wgsl): 1 where there is one; per phase its trigger
+    // (TRIGGER_*), the trigger's step (time: the first step at or past it; capture: the steps
+    // after the capture), its gap [m], its ramp [s], the parameters it names (bit g: gain g)
+    // and their new values (phase k, gain g at k * N_GAINS + g); each gain's initial value.
+    schedule_active: u32,
+    phase_kind: array<u32, MAX_PHASES>,
+    phase_step: array<u32, MAX_PHASES>,
+    phase_gap: array<f32, MAX_PHASES>,
+    phase_ramp: array<f32, MAX_PHASES>,
+    phase_named: array<u32, MAX_PHASES>,
+    phase_values: array<f32, N_PHASE_VALUES>,
+    gain_initial: array<f32, N_GAINS>,
 }
 
 // The evolving state of one instance between dispatches. Host twin: GpuState.
@@ -170,6 +201,21 @@ struct State {
     flags: u32,
     // Trace samples written so far.
     trace_count: u32,
+    // Capture: the step the current hold began; the grasped target point minus the target
+    // centre at the capture (in I), and the target's rotation since (unit quaternion w, x, y, z).
+    // The change Delta of the contact's d at the capture (so that p_P - c_e is computed from
+    // differences of small displacements).
+    held_since: u32,
+    grasp_lever: array<f32, 3>,
+    grasp_delta: array<f32, 3>,
+    target_turn: array<f32, 4>,
+    // The schedule: the next phase that may fire; each gain's ramp (from, to, first step,
+    // duration [s]; 0: a step).
+    phase_next: u32,
+    ramp_from: array<f32, N_GAINS>,
+    ramp_to: array<f32, N_GAINS>,
+    ramp_start: array<u32, N_GAINS>,
+    ramp_duration: array<f32, N_GAINS>,
 }
 
 // The metrics of one instance, accumulated on the device; read back at the end.
@@ -209,6 +255,16 @@ struct Metrics {
     largest_angular: f32,
     linear_drift: f32,
     angular_drift: f32,
+    // Capture: its step (NO_STEP: none); the largest separation speed at a break of the held
+    // contact [m/s], the peak base rate after capture [deg/s] and the final relative speed of
+    // EE and target [m/s] (NEG_HUGE: none); the peak grasp force [N].
+    capture_step: u32,
+    separation_speed: f32,
+    peak_base_rate_after_capture: f32,
+    final_relative_speed: f32,
+    peak_grasp_force: f32,
+    // The step each phase of the schedule fired (NO_STEP: not).
+    phase_step: array<u32, MAX_PHASES>,
 }
 
 // One sample of a trace: the state after a step and what the step applied. Host twin:

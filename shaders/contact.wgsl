@@ -16,6 +16,14 @@ struct Contact {
     point_from_ee: vec3<f32>,
     // Contact point minus the target centre.
     point_from_target: vec3<f32>,
+    // Target centre minus EE point; the unit normal from the EE toward the target; the normal
+    // force [N]; the relative velocity v_t - v_e of the centres [m/s] (with or without contact).
+    d: vec3<f32>,
+    // Delta = dc_t - dc_e, the change of d since t = 0 (full precision at small values).
+    delta: vec3<f32>,
+    normal: vec3<f32>,
+    normal_force: f32,
+    relative_velocity: vec3<f32>,
 }
 
 // What the contact reads of the instance and the model.
@@ -41,7 +49,8 @@ fn target_angular_velocity(s: ptr<function, State>) -> vec3<f32> {
 
 // The contact at kinematics `k` (reference `r`) and the target of state `s`.
 fn contact(k: Kinematics, r: Reference, s: ptr<function, State>, p: ContactParams) -> Contact {
-    var out = Contact(false, NEG_HUGE, vec3<f32>(0.0), vec3<f32>(0.0), vec3<f32>(0.0));
+    var out = Contact(false, NEG_HUGE, vec3<f32>(0.0), vec3<f32>(0.0), vec3<f32>(0.0),
+                      vec3<f32>(0.0), vec3<f32>(0.0), vec3<f32>(0.0), 0.0, vec3<f32>(0.0));
     if (!p.enabled) {
         return out;
     }
@@ -61,10 +70,14 @@ fn contact(k: Kinematics, r: Reference, s: ptr<function, State>, p: ContactParam
     let change = (2.0 * dot(p.sep.xyz, delta) + dot(delta, delta)) / (distance + p.sep.w);
     let penetration = p.props.w - change;
     out.penetration = penetration;
+    let normal = d / distance;
+    out.d = d;
+    out.delta = delta;
+    out.normal = normal;
+    out.relative_velocity = v_t - v_e;
     if (!(penetration > 0.0)) {
         return out;
     }
-    let normal = d / distance;
     let law = p.law;
     let approach_rate = -dot(v_t - v_e, normal);
     let fn_ = max(0.0, law.x * penetration * sqrt(penetration) * (1.0 + law.y * approach_rate));
@@ -79,6 +92,7 @@ fn contact(k: Kinematics, r: Reference, s: ptr<function, State>, p: ContactParam
         force -= tangential * (law.z * fn_ / max(length(tangential), law.w));
     }
     out.in_contact = true;
+    out.normal_force = fn_;
     out.force_on_target = force;
     out.point_from_ee = from_ee;
     out.point_from_target = from_target;

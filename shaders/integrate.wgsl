@@ -81,7 +81,7 @@ fn integrate(s: ptr<function, State>, accel: array<f32, NV>, rot0: mat3x3<f32>, 
         (*s).vel_lo[6u + SLIDER] = 0.0;
     }
     // Target: a free rigid sphere (isotropic inertia: no gyroscopic term). Its attitude is not
-    // integrated: nothing depends on it.
+    // integrated here: only a grasp depends on it (capture.wgsl, turn_target).
     if (t.enabled) {
         if (c.in_contact) {
             add_cont3(s, C_TARGET_VEL, c.force_on_target * (dt / t.mass));

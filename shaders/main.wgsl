@@ -43,7 +43,11 @@ fn main(@builtin(global_invocation_id) global_id: vec3<u32>) {
             if (!stopped) {
                 observe_momentum(&mt, momentum(k, target_body(p.target_body, &s)), s.step == 0u);
             }
-            finalize(&mt, &s, k, contact(k, r, &s, p.contact), p.contact.enabled);
+            let c_end = contact(k, r, &s, p.contact);
+            finalize(&mt, &s, k, c_end, p.contact.enabled);
+            if (p.contact.enabled && p.capture.enabled) {
+                mt.final_relative_speed = length(c_end.relative_velocity);
+            }
             s.flags |= FLAG_FINALIZED;
             break;
         }

@@ -12,6 +12,8 @@ struct ModelBasedParams {
     // K_n, lambda_dls.
     nullspace_damping: f32,
     dls_damping: f32,
+    // The schedule's factors on Md^-1, D and E (1 without one).
+    factors: vec3<f32>,
 }
 
 fn revolute_rates(s: ptr<function, State>) -> Row {
@@ -45,9 +47,11 @@ fn model_based(k: Kinematics, r: Reference, mm: MassMatrix, bias: array<f32, NV>
     let virt = trajectory_at(r, pose.trajectory, (*s).step);
     let e_lin = r.error_ee + virt.offset_change - d_ee;
     let e_ang = orientation_error(k, r, pose.ee_rot0);
-    let a_lin = virt.acceleration + p.inv_mass[0] * (p.stiffness[0] * e_lin
-        + p.damping[0] * (virt.velocity - jd.xd.lin) + wrench.lin);
-    let a_ang = p.inv_mass[1] * (p.stiffness[1] * e_ang + p.damping[1] * (-jd.xd.ang) + wrench.ang);
+    let f = p.factors;
+    let a_lin = virt.acceleration + p.inv_mass[0] * ((p.stiffness[0] * e_lin) * f.z
+        + (p.damping[0] * (virt.velocity - jd.xd.lin)) * f.y + wrench.lin) * f.x;
+    let a_ang = p.inv_mass[1] * ((p.stiffness[1] * e_ang) * f.z + (p.damping[1] * (-jd.xd.ang)) * f.y
+        + wrench.ang) * f.x;
 
     // G = Jdot_D thetad (the CPU: a backward difference over one control period, zero at the
     // first update), analytically (jacobian.wgsl, gjm_rate_times).

@@ -14,6 +14,9 @@ struct PrismaticParams {
     sensor_ratio: f32,
     has_sensor: bool,
     feedforward: bool,
+    // The setpoint lambda0 [m] and its rate [m/s] (the schedule's; 0 without one).
+    setpoint: f32,
+    setpoint_rate: f32,
 }
 
 // The command at state `s` (kinematics `k`, reference `r`, J_W `jw` at W, desired pose `pose`),
@@ -33,11 +36,12 @@ fn prismatic(k: Kinematics, r: Reference, jw: Gjm, axial: f32, s: ptr<function, 
         out.force[j] = p.gains.x * thetad_cmd[j];
         out.damping[j] = p.gains.x;
     }
+    let position_only = -p.gains.z * (lambda - p.setpoint) + p.gains.w * p.setpoint_rate;
     if (!p.has_sensor) {
-        out.force[SLIDER] = -p.gains.z * lambda;
+        out.force[SLIDER] = position_only;
         out.damping[SLIDER] = p.gains.w;
     } else {
-        out.force[SLIDER] = p.sensor_ratio * (-p.gains.z * lambda + axial) - axial;
+        out.force[SLIDER] = p.sensor_ratio * (position_only + axial) - axial;
         out.damping[SLIDER] = p.sensor_ratio * p.gains.w;
     }
     return out;

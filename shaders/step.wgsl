@@ -26,6 +26,11 @@ struct StepParams {
     pose: Pose,
     model_based: ModelBasedParams,
     prismatic: PrismaticParams,
+    // The instance's index (the schedule reads its phases there), its capture, and whether it
+    // has a schedule.
+    instance: u32,
+    capture: CaptureParams,
+    schedule: bool,
 }
 
 // The step constants of instance `i` with robot model `m`.
@@ -40,15 +45,17 @@ fn step_params(i: u32, m: u32) -> StepParams {
                      (*ins).target_props.z, enabled),
         Pose((*ins).ee_rot0, models[m].ee.xyz, TrajectoryParams((*ins).traj_dk, (*ins).timing.y, (*ins).timing.z)),
         ModelBasedParams((*ins).mb_inv_mass, (*ins).mb_damping, (*ins).mb_stiffness, (*ins).control.x,
-                         (*ins).control.y),
+                         (*ins).control.y, vec3<f32>(1.0)),
         PrismaticParams((*ins).prismatic, (*ins).control.y, (*ins).sensor_ratio, (*ins).has_sensor != 0u,
-                        (*ins).feedforward != 0u));
+                        (*ins).feedforward != 0u, 0.0, 0.0),
+        i, capture_params(i), (*ins).schedule_active != 0u);
 }
 
 // One step with constants `p` from state `*s`, whose kinematics against reference `r` are `k`;
 // the metrics accumulate into `*mt`. No loops but the condition check's.
-fn step_once(p: StepParams, r: Reference, k: Kinematics, s: ptr<function, State>,
+fn step_once(p_in: StepParams, r: Reference, k: Kinematics, s: ptr<function, State>,
              mt: ptr<function, Metrics>) -> StepRecord {
+    var p = p_in;
     let dt = p.dt;
     let step = (*s).step;
     let controller = p.controller;
@@ -70,6 +77,22 @@ fn step_once(p: StepParams, r: Reference, k: Kinematics, s: ptr<function, State>
         genf = ee_wrench_forces(k, force_at_point(contact_on_ee, r.ee_pos + d_ee + c.point_from_ee));
     }
 
+    // Capture: the hold, the capture, and the grasp's spring-damper (internal: equal and
+    // opposite at the EE point and the grasped target point).
+    var force_on_ee = contact_on_ee;
+    var grasp = Grasp(false, vec3<f32>(0.0), vec3<f32>(0.0));
+    if (p.capture.enabled) {
+        capture_update(p.capture, s, mt, c, step);
+        grasp = grasp_force(p.capture, s, c);
+        if (grasp.on) {
+            let g = ee_wrench_forces(k, force_at_point(grasp.force, r.ee_pos + d_ee));
+            for (var j = 0u; j < NV; j++) { // @unroll
+                genf[j] += g[j];
+            }
+            force_on_ee += grasp.force;
+        }
+    }
+
     // Slider end stops, beyond the stroke limits only.
     let lambda = (*s).q_hi[SLIDER];
     let lambda_rate = (*s).vel_hi[6u + SLIDER];
@@ -84,6 +107,21 @@ fn step_once(p: StepParams, r: Reference, k: Kinematics, s: ptr<function, State>
         if (beyond != 0.0) {
             genf[6u + SLIDER] += -stops.z * beyond - stops.w * lambda_rate;
         }
+    }
+
+    // The schedule: phases due at this step's start, and the gains in force.
+    if (p.schedule) {
+        schedule_advance(p.instance, s, mt, step, -c.penetration, dt);
+        let gains = gains_at(s, step, dt);
+        let initial = &instances[p.instance].gain_initial;
+        p.prismatic.setpoint = gains.value[GAIN_SETPOINT];
+        p.prismatic.setpoint_rate = gains.setpoint_rate;
+        p.prismatic.gains.z = gains.value[GAIN_STIFFNESS];
+        p.prismatic.gains.w = gains.value[GAIN_DAMPING];
+        p.prismatic.sensor_ratio *= (*initial)[GAIN_MASS] / gains.value[GAIN_MASS];
+        p.model_based.factors = vec3<f32>((*initial)[GAIN_MASS_SCALE] / gains.value[GAIN_MASS_SCALE],
+                                          gains.value[GAIN_DAMPING_SCALE] / (*initial)[GAIN_DAMPING_SCALE],
+                                          gains.value[GAIN_STIFFNESS_SCALE] / (*initial)[GAIN_STIFFNESS_SCALE]);
     }
 
     // The base block and its coupling (for the Jacobians and the solve).
@@ -103,14 +141,14 @@ fn step_once(p: StepParams, r: Reference, k: Kinematics, s: ptr<function, State>
         jd = generalized_jacobian(k, r, cpl, point, s);
     }
     if (control_due) {
-        let wrench = Force(contact_on_ee, cross(c.point_from_ee, contact_on_ee));
+        let wrench = Force(force_on_ee, cross(c.point_from_ee, contact_on_ee));
         var cmd = passive();
         if (controller == CONTROLLER_MODEL_BASED) {
             cmd = model_based(k, r, mm, bias, cpl, jd, wrench, s, p.pose, p.model_based,
                               ((*s).flags & FLAG_HAS_PREVIOUS_GJM) != 0u);
             (*s).flags |= FLAG_HAS_PREVIOUS_GJM;
         } else if (controller == CONTROLLER_PRISMATIC) {
-            cmd = prismatic(k, r, jd, dot(contact_on_ee, k.sub[SLIDER].lin), s, p.pose, p.prismatic);
+            cmd = prismatic(k, r, jd, dot(force_on_ee, k.sub[SLIDER].lin), s, p.pose, p.prismatic);
         }
         for (var j = 0u; j < N_JOINTS; j++) { // @unroll
             (*s).cmd_explicit[j] = cmd.force[j];
@@ -131,7 +169,13 @@ fn step_once(p: StepParams, r: Reference, k: Kinematics, s: ptr<function, State>
         stop(s, mt, STATUS_DIVERGED, FAIL_NOT_PD, 0.0, 0u);
         return rec;
     }
+    if (grasp.on) {
+        grasp_pull(s, grasp, p.target_body, dt);
+    }
     integrate(s, sol.accel, k.rot0, c, p.target_body, dt, locked);
+    if (grasp.on) {
+        turn_target(s, dt);
+    }
     rec.applied = applied_forces(s);
     rec.contact_force = length(c.force_on_target);
 
@@ -140,6 +184,13 @@ fn step_once(p: StepParams, r: Reference, k: Kinematics, s: ptr<function, State>
     let omega = vec3<f32>((*s).vel_hi[3], (*s).vel_hi[4], (*s).vel_hi[5]);
     observe_step(mt, step, rec.applied, c, lambda_new, length(omega) * RAD_TO_DEG,
                  ((*s).flags & FLAG_WAS_IN_CONTACT) != 0u);
+    if (p.capture.enabled) {
+        (*mt).peak_grasp_force = max((*mt).peak_grasp_force, length(grasp.force));
+        if (((*s).flags & FLAG_CAPTURED) != 0u) {
+            (*mt).peak_base_rate_after_capture = max((*mt).peak_base_rate_after_capture,
+                                                     length(omega) * RAD_TO_DEG);
+        }
+    }
     if (c.in_contact) {
         (*s).flags |= FLAG_WAS_IN_CONTACT;
     } else {

@@ -10,6 +10,7 @@ mod common;
 
 use ffsweep::backend::cpu::CpuBackend;
 use ffsweep::backend::gpu::{self, check, GpuBackend};
+use ffsweep::backend::Backend;
 use ffsweep::sim::metrics::Status;
 use ffsweep::sim::scenario::{ControllerKind, Scenario};
 use ffsweep::sweep::instance::Instance;
@@ -697,4 +698,113 @@ fn instances_with_dispersed_robots_from_the_scenario_match_the_cpu_within_the_bu
         "{} instances with dispersed robots: the smallest change from the shared model {least_change:.2e}, the largest GPU-CPU difference {most_off:.2e} (largest relative difference of the peak joint torques, final base velocity and rate, peak contact force)",
         instances.len()
     );
+}
+
+/// The capture sequence of sweeps/capture_paper.toml (retracted and stiff, extend, soften at
+/// a gap trigger, capture with grasp after the closing time, rigidise after capture) shortened
+/// to a 4 times faster approach, for both controllers, with and without the grasp, and one
+/// whose closing time is longer than the contact can hold.
+fn capture_instances() -> (std::sync::Arc<ffsweep::model::RobotModel>, Vec<Instance>) {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut s = Scenario::load(&root.join("sweeps/capture_paper.toml")).expect("capture_paper");
+    let model = std::sync::Arc::new(ffsweep::model::urdf::load(&s.robot.urdf).expect("URDF loads"));
+    s.approach.speed *= 4.0;
+    s.approach.hold_time = 2.0;
+    s.schedule[0].at = Some(0.25);
+    s.schedule[0].ramp = 1.0;
+    let mut out = Vec::new();
+    let mut id = 0;
+    for controller in [ControllerKind::ModelBased, ControllerKind::Prismatic] {
+        let mut no_grasp = s.clone();
+        no_grasp.capture.grasp = false;
+        let mut too_long = s.clone();
+        too_long.capture.closing_time = 10.0;
+        for sc in [s.clone(), no_grasp, too_long] {
+            out.push(instance(id, sc, controller));
+            id += 1;
+        }
+    }
+    (model, out)
+}
+
+#[test]
+fn capture_and_schedule_instances_match_the_cpu() {
+    let Some(gpu) = gpu() else { return };
+    let (model, instances) = capture_instances();
+    let gpu_rows = gpu
+        .run_checked(&model, &instances)
+        .expect("the kernel takes capture and schedules");
+    let cpu_rows = CpuBackend::new(0).run(&model, &instances);
+    let report = check::compare(&instances, &gpu_rows, &cpu_rows, model.n_revolute);
+    assert_report(&report);
+    assert_eq!(report.compared, instances.len());
+    let dt = instances[0].scenario.integrator.dt;
+    let mut captured = 0;
+    for ((inst, g), c) in instances.iter().zip(&gpu_rows).zip(&cpu_rows) {
+        let id = inst.id;
+        // A row of the f32 kernel, not of a CPU fallback.
+        assert_ne!(
+            g.peak_contact_force, c.peak_contact_force,
+            "instance {id}: a GPU row"
+        );
+        assert_eq!(g.captured, c.captured, "instance {id}: captured");
+        captured += c.captured as usize;
+        let close = |a: f64, b: f64, what: &str| {
+            assert_eq!(a.is_nan(), b.is_nan(), "instance {id}: {what} {a} vs {b}");
+            if !a.is_nan() {
+                assert!(
+                    (a - b).abs() <= 5.0 * dt,
+                    "instance {id}: {what} {a} vs {b}"
+                );
+            }
+        };
+        close(g.capture_time, c.capture_time, "capture time");
+        for k in 0..g.phase_time.len() {
+            close(
+                g.phase_time[k],
+                c.phase_time[k],
+                &format!("phase {} time", k + 1),
+            );
+        }
+        let rel = |a: f64, b: f64, floor: f64, budget: f64, what: &str| {
+            assert_eq!(a.is_nan(), b.is_nan(), "instance {id}: {what} {a} vs {b}");
+            if !a.is_nan() {
+                let d = check::relative_difference(a, b, floor);
+                eprintln!("instance {id}: {what} gpu {a:.6e} cpu {b:.6e} rel {d:.2e}");
+                assert!(d <= budget, "instance {id}: {what} {a} vs {b}");
+            }
+        };
+        rel(
+            g.peak_grasp_force,
+            c.peak_grasp_force,
+            1e-3,
+            0.01,
+            "peak grasp force",
+        );
+        rel(
+            g.peak_base_rate_after_capture,
+            c.peak_base_rate_after_capture,
+            1e-4 * c.peak_base_rate,
+            0.02,
+            "peak base rate after capture",
+        );
+        rel(
+            g.separation_speed,
+            c.separation_speed,
+            1e-5,
+            0.02,
+            "separation speed",
+        );
+        rel(
+            g.final_relative_speed,
+            c.final_relative_speed,
+            1e-5,
+            0.02,
+            "final relative speed",
+        );
+        rel(g.slider_min, c.slider_min, 1e-5, 0.01, "slider min");
+    }
+    // The sequence captures in the cases with a closing time the contact can hold, and not in
+    // the others: the comparison covers both outcomes.
+    assert_eq!(captured, 4, "captured instances");
 }

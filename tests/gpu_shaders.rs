@@ -253,7 +253,19 @@ fn host_structs_match_their_wgsl_twins() {
                 feedforward,
                 has_sensor,
                 trace_every,
-                trace_offset
+                trace_offset,
+                capture_flags,
+                close_steps,
+                grasp_stiffness,
+                grasp_damping,
+                schedule_active,
+                phase_kind,
+                phase_step,
+                phase_gap,
+                phase_ramp,
+                phase_named,
+                phase_values,
+                gain_initial
             ]
         );
         check_twin!(
@@ -272,7 +284,16 @@ fn host_structs_match_their_wgsl_twins() {
                 cmd_damping,
                 step,
                 flags,
-                trace_count
+                trace_count,
+                held_since,
+                grasp_lever,
+                grasp_delta,
+                target_turn,
+                phase_next,
+                ramp_from,
+                ramp_to,
+                ramp_start,
+                ramp_duration
             ]
         );
         check_twin!(
@@ -307,7 +328,13 @@ fn host_structs_match_their_wgsl_twins() {
                 largest_linear,
                 largest_angular,
                 linear_drift,
-                angular_drift
+                angular_drift,
+                capture_step,
+                separation_speed,
+                peak_base_rate_after_capture,
+                final_relative_speed,
+                peak_grasp_force,
+                phase_step
             ]
         );
         check_twin!(
@@ -391,6 +418,14 @@ fn shared_constants_agree() {
     assert_eq!(c("FAULT_SHORT_COUNT"), layout::FAULT_SHORT_COUNT);
     assert_eq!(c("FAULT_LOOP_CAP"), layout::FAULT_LOOP_CAP);
     assert_eq!(c("NO_STEP"), layout::NO_STEP);
+    assert_eq!(c("FLAG_CAPTURED"), layout::FLAG_CAPTURED);
+    assert_eq!(c("CAPTURE_ENABLED"), layout::CAPTURE_ENABLED);
+    assert_eq!(c("CAPTURE_GRASP"), layout::CAPTURE_GRASP);
+    assert_eq!(c("TRIGGER_TIME"), layout::TRIGGER_TIME);
+    assert_eq!(c("TRIGGER_GAP"), layout::TRIGGER_GAP);
+    assert_eq!(c("TRIGGER_CAPTURE"), layout::TRIGGER_CAPTURE);
+    assert_eq!(c("MAX_PHASES") as usize, ffsweep::sim::scenario::MAX_PHASES);
+    assert_eq!(c("N_GAINS") as usize, ffsweep::control::schedule::N_GAINS);
     assert_eq!(c("C_BASE_POS") as usize, layout::C_BASE_POS);
     assert_eq!(c("C_BASE_QUAT") as usize, layout::C_BASE_QUAT);
     assert_eq!(c("C_TARGET_POS") as usize, layout::C_TARGET_POS);
@@ -495,11 +530,13 @@ fn the_memory_per_invocation_is_within_its_goal() {
         eprintln!("{n} revolute joints: {r}");
         assert_eq!(r.private_bytes, 0, "no var<private> state");
     }
-    // The shipped arm (7 revolute joints): 7,062 bytes (the kernel with all its state in
-    // module-level private variables held 14,847 by this measure). A change that holds more
-    // must say so here.
+    // The shipped arm (7 revolute joints): 7,062 bytes before capture and the schedule, 8,587
+    // with them (the capture and schedule state and metrics, about 190 bytes, are copied along
+    // main and step_once, and the contact carries its normal and relative velocity); the
+    // kernel with all its state in module-level private variables held 14,847 by this
+    // measure. A change that holds more must say so here.
     let shipped = memory::kernel_memory(7).unwrap();
-    assert!(shipped.total() <= 7_100, "{shipped}");
+    assert!(shipped.total() <= 8_600, "{shipped}");
 }
 
 #[test]

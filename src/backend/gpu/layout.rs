@@ -14,10 +14,12 @@
 //! This file and [`Simulation::new`] are where the GPU backend reads the CPU path's internals
 //! (the resolved instance, its model and initial state, the trace rows).
 
+use crate::control::schedule::{ScheduleParams, N_GAINS};
 use crate::dynamics::{kinematics, Data};
 use crate::model::{JointKind, RobotModel, MAX_DOF, MAX_JOINTS, MAX_REVOLUTE};
 use crate::sim::metrics::{RunMetrics, Status};
 use crate::sim::scenario::ControllerKind;
+use crate::sim::scenario::MAX_PHASES;
 use crate::sim::trace::{Trace, TraceRow};
 use crate::sim::Simulation;
 use bytemuck::{Pod, Zeroable};
@@ -181,6 +183,23 @@ pub struct GpuInstance {
     pub has_sensor: u32,
     pub trace_every: u32,
     pub trace_offset: u32,
+    /// Capture: `CAPTURE_*` bits, the closing time [steps], k_g [N/m], c_g [N s/m].
+    pub capture_flags: u32,
+    pub close_steps: u32,
+    pub grasp_stiffness: f32,
+    pub grasp_damping: f32,
+    /// The impedance schedule: 1 where there is one; per phase its trigger (`TRIGGER_*`), its
+    /// step (time: the first step at or past it; capture: steps after the capture), gap [m],
+    /// ramp [s], the gains it names (bit g) and their values (phase k, gain g at
+    /// k * N_GAINS + g); each gain's initial value.
+    pub schedule_active: u32,
+    pub phase_kind: [u32; MAX_PHASES],
+    pub phase_step: [u32; MAX_PHASES],
+    pub phase_gap: [f32; MAX_PHASES],
+    pub phase_ramp: [f32; MAX_PHASES],
+    pub phase_named: [u32; MAX_PHASES],
+    pub phase_values: [f32; MAX_PHASES * N_GAINS],
+    pub gain_initial: [f32; N_GAINS],
     pub _pad: u32,
 }
 
@@ -199,6 +218,19 @@ pub struct GpuState {
     pub step: u32,
     pub flags: u32,
     pub trace_count: u32,
+    /// Capture: the step the current hold began; the grasped point minus the target centre at
+    /// the capture (in I) and the target's rotation since (w, x, y, z).
+    pub held_since: u32,
+    pub grasp_lever: [f32; 3],
+    /// The contact's Delta (change of target centre minus EE point since t = 0) at capture.
+    pub grasp_delta: [f32; 3],
+    pub target_turn: [f32; 4],
+    /// The schedule: the next phase that may fire; each gain's ramp.
+    pub phase_next: u32,
+    pub ramp_from: [f32; N_GAINS],
+    pub ramp_to: [f32; N_GAINS],
+    pub ramp_start: [u32; N_GAINS],
+    pub ramp_duration: [f32; N_GAINS],
 }
 
 /// WGSL twin: `Metrics`: one instance's metrics as accumulated on the device.
@@ -232,6 +264,15 @@ pub struct GpuMetrics {
     pub largest_angular: f32,
     pub linear_drift: f32,
     pub angular_drift: f32,
+    /// Capture: its step (`NO_STEP`: none); separation speed [m/s], peak base rate after
+    /// capture [deg/s], final relative speed [m/s] (`NEG_HUGE`: none); peak grasp force [N].
+    pub capture_step: u32,
+    pub separation_speed: f32,
+    pub peak_base_rate_after_capture: f32,
+    pub final_relative_speed: f32,
+    pub peak_grasp_force: f32,
+    /// The step each phase fired (`NO_STEP`: not).
+    pub phase_step: [u32; MAX_PHASES],
 }
 
 /// WGSL twin: `TraceSample`: the state after a traced step.
@@ -263,6 +304,14 @@ pub const FAIL_JOINT_RATE: u32 = 3;
 pub const FAIL_SINGULAR: u32 = 4;
 pub const FAIL_NOT_PD: u32 = 5;
 pub const FLAG_STOPPED: u32 = 1;
+pub const FLAG_CAPTURED: u32 = 32;
+pub const CAPTURE_ENABLED: u32 = 1;
+pub const CAPTURE_GRASP: u32 = 2;
+pub const TRIGGER_TIME: u32 = 1;
+pub const TRIGGER_GAP: u32 = 2;
+pub const TRIGGER_CAPTURE: u32 = 3;
+/// The "none" of a float metric the kernel takes a maximum of.
+pub const NEG_HUGE: f32 = -3.0e38;
 pub const END_IN_CONTACT: u32 = 1;
 pub const END_FINALIZED: u32 = 2;
 pub const FAULT_SHORT_COUNT: u32 = 1;
@@ -331,19 +380,13 @@ fn diagonal_blocks(m: &Matrix6<f64>, name: &str) -> Result<[Mat3A; 2], PackError
 /// (`sim.robot`, which carries the scenario's mass properties and mount). With `trace_rate` [Hz] the kernel also records its trace.
 pub fn pack(sim: &Simulation, trace_rate: Option<f64>) -> Result<Packed, PackError> {
     let model = &*sim.robot;
-    // Capture, the impedance schedule, sensors and actuators run on the CPU for now.
+    // Sensors and actuator models run on the CPU for now.
     let m = &sim.model;
     let extra = [
-        (m.capture.enabled > 0.5, "capture"),
-        (m.schedule.active > 0.5, "an impedance schedule"),
         (m.sensors.on > 0.5, "sensor models"),
         (
             m.actuators.limited > 0.5 || m.actuators.delay > 0.0,
-            "actuator models",
-        ),
-        (
-            sim.state.robot.joint_positions[model.slider()] != 0.0,
-            "a slider setpoint",
+            "actuator models (torque or force limits, a computation delay)",
         ),
     ];
     if let Some((_, what)) = extra.iter().find(|(on, _)| *on) {
@@ -369,12 +412,14 @@ pub fn pack(sim: &Simulation, trace_rate: Option<f64>) -> Result<Packed, PackErr
             "the GPU kernel expects revolute joints then one prismatic stage".into(),
         ));
     }
-    let state = &sim.state.robot;
     let nj = model.n_joints();
     let slider = model.slider();
-    if state.joint_positions[slider] != 0.0 {
-        return Err(PackError("the slider must start at lambda = 0".into()));
-    }
+    // The slider starts at the setpoint in force at t = 0; the kernel's initial pose (the
+    // trajectory's and the target's origin) is that of the nominal stage, lambda = 0.
+    let lambda0 = sim.state.robot.joint_positions[slider];
+    let mut nominal = sim.state.robot;
+    nominal.joint_positions[slider] = 0.0;
+    let state = &nominal;
     let q = &state.base_orientation;
     if (q.w, q.x, q.y, q.z) != (1.0, 0.0, 0.0, 0.0) || state.base_position != Vector3::zeros() {
         return Err(PackError(
@@ -494,9 +539,20 @@ pub fn pack(sim: &Simulation, trace_rate: Option<f64>) -> Result<Packed, PackErr
     instance.control_every = clock.control_every.max(1) as u32;
     instance.condition_every = clock.condition_every.max(1) as u32;
 
+    pack_capture(sim, &mut instance)?;
+
     let mut gpu_state = GpuState::zeroed();
     for k in 0..model.nv() {
         gpu_state.vel_hi[k] = state.velocity[k] as f32;
+    }
+    // The slider's lambda(0) (value = hi - lo).
+    gpu_state.q_hi[slider] = lambda0 as f32;
+    gpu_state.q_lo[slider] = -lo(lambda0);
+    gpu_state.target_turn = [1.0, 0.0, 0.0, 0.0];
+    let sched = &sim.model.schedule;
+    for g in 0..N_GAINS {
+        gpu_state.ramp_from[g] = sched.initial[g] as f32;
+        gpu_state.ramp_to[g] = sched.initial[g] as f32;
     }
     // Joint displacements from the initial angles start at zero (q_hi = q_lo = 0); the base sits
     // at the origin with identity attitude (cont = 0, the quaternion stored as w - 1).
@@ -508,6 +564,13 @@ pub fn pack(sim: &Simulation, trace_rate: Option<f64>) -> Result<Packed, PackErr
     }
     let mut metrics = GpuMetrics::zeroed();
     metrics.first_contact_step = NO_STEP;
+    metrics.slider_min = lambda0 as f32;
+    metrics.slider_max = lambda0 as f32;
+    metrics.capture_step = NO_STEP;
+    metrics.phase_step = [NO_STEP; MAX_PHASES];
+    metrics.separation_speed = NEG_HUGE;
+    metrics.peak_base_rate_after_capture = NEG_HUGE;
+    metrics.final_relative_speed = NEG_HUGE;
     let trace = trace_rate.map(|rate| {
         let mut t = Trace::new(rate, dt, nr);
         t.record_initial(sim);
@@ -530,6 +593,69 @@ pub fn pack(sim: &Simulation, trace_rate: Option<f64>) -> Result<Packed, PackErr
         target0,
         trace,
     })
+}
+
+/// The first step index n >= 0 with n dt >= t (as the CPU's clock computes n dt).
+fn first_step_at(t: f64, dt: f64) -> Result<u32, PackError> {
+    let steps = t / dt;
+    if steps.is_nan() || steps >= (1u64 << 24) as f64 {
+        return Err(PackError(format!(
+            "a schedule or capture time of {t} s is too far for the GPU kernel"
+        )));
+    }
+    let mut n = (t / dt).ceil().max(0.0) as u64;
+    while n > 0 && (n - 1) as f64 * dt >= t {
+        n -= 1;
+    }
+    while (n as f64 * dt) < t {
+        n += 1;
+    }
+    Ok(n as u32)
+}
+
+/// The capture and schedule constants of the instance (the CPU's [`crate::sim::capture`] and
+/// [`crate::control::schedule`] parameters; times as step counts).
+fn pack_capture(sim: &Simulation, instance: &mut GpuInstance) -> Result<(), PackError> {
+    let dt = sim.model.dt;
+    let cap = &sim.model.capture;
+    if cap.enabled > 0.5 {
+        instance.capture_flags = CAPTURE_ENABLED;
+        if cap.grasp > 0.5 {
+            instance.capture_flags |= CAPTURE_GRASP;
+        }
+        // The CPU's hold test: t - t_hold >= T_close (1 - 1e-9).
+        instance.close_steps = first_step_at(cap.closing_time * (1.0 - 1e-9), dt)?;
+        instance.grasp_stiffness = cap.stiffness as f32;
+        instance.grasp_damping = cap.damping as f32;
+    }
+    let sched: &ScheduleParams = &sim.model.schedule;
+    if sched.active > 0.5 {
+        instance.schedule_active = 1;
+        for k in 0..MAX_PHASES {
+            if sched.on_time[k] > 0.5 {
+                instance.phase_kind[k] = TRIGGER_TIME;
+                instance.phase_step[k] = first_step_at(sched.at[k], dt)?;
+            } else if sched.on_gap[k] > 0.5 {
+                instance.phase_kind[k] = TRIGGER_GAP;
+                instance.phase_gap[k] = sched.gap[k] as f32;
+            } else if sched.on_capture[k] > 0.5 {
+                instance.phase_kind[k] = TRIGGER_CAPTURE;
+                instance.phase_step[k] = first_step_at(sched.delay[k], dt)?;
+            }
+            instance.phase_ramp[k] = sched.ramp[k] as f32;
+            for g in 0..N_GAINS {
+                let v = sched.values[k][g];
+                if !v.is_nan() {
+                    instance.phase_named[k] |= 1 << g;
+                    instance.phase_values[k * N_GAINS + g] = v as f32;
+                }
+            }
+        }
+    }
+    for g in 0..N_GAINS {
+        instance.gain_initial[g] = sched.initial[g] as f32;
+    }
+    Ok(())
 }
 
 /// Whether the kernel finished this instance properly (finalized, no fault, steps consistent
@@ -588,6 +714,14 @@ pub fn unpack(m: &GpuMetrics, packed: &Packed) -> RunMetrics {
     for (p, x) in peak_joint_torque.iter_mut().zip(&m.peak_joint_torque) {
         *p = *x as f64;
     }
+    let at_step = |step: u32| {
+        if step == NO_STEP {
+            f64::NAN
+        } else {
+            step as f64 * dt
+        }
+    };
+    let or_nan = |x: f32| if x <= NEG_HUGE { f64::NAN } else { x as f64 };
     let drift = |d: f32, largest: f32| {
         if largest > 0.0 {
             d as f64
@@ -645,16 +779,15 @@ pub fn unpack(m: &GpuMetrics, packed: &Packed) -> RunMetrics {
         linear_momentum_drift: drift(m.linear_drift, m.largest_linear),
         angular_momentum_drift: drift(m.angular_drift, m.largest_angular),
         max_condition_number: f(m.max_condition_number),
-        // The kernel takes no capture, schedule or actuator limits (such instances run on the
-        // CPU), so these hold their values for a run without them.
-        captured: false,
-        capture_time: f64::NAN,
-        separation_speed: f64::NAN,
-        peak_grasp_force: 0.0,
-        peak_base_rate_after_capture: f64::NAN,
-        final_relative_speed: f64::NAN,
+        captured: m.capture_step != NO_STEP,
+        capture_time: at_step(m.capture_step),
+        separation_speed: or_nan(m.separation_speed),
+        peak_grasp_force: m.peak_grasp_force as f64,
+        peak_base_rate_after_capture: or_nan(m.peak_base_rate_after_capture),
+        final_relative_speed: or_nan(m.final_relative_speed),
+        // The kernel takes no actuator limits (such instances run on the CPU).
         saturation_time: 0.0,
-        phase_time: [f64::NAN; crate::sim::scenario::MAX_PHASES],
+        phase_time: m.phase_step.map(at_step),
         // Not accumulated by the kernel yet.
         slider_force_rms_contact: f64::NAN,
     }

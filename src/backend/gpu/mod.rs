@@ -68,15 +68,17 @@ agree to first order in the period (in f32 that difference would drown in the ro
 bodies and the target summed each step): measured on the paper's cases they read up to 2e-6 \
 (linear) and 1e-5 (angular) where the CPU's are 2e-7 and 3e-6, so a figure below about 1e-5 is \
 rounding, not drift.
-- The target's attitude is not integrated (nothing depends on it: the sphere is isotropic and \
-friction uses its angular velocity only).
+- The target's attitude is integrated only after a capture with grasp, as its rotation since \
+the capture (the grasped point follows it); nothing else depends on it (the sphere is isotropic \
+and friction uses its angular velocity only).
 - max_condition_number and the singular status come from an f32 one-sided Jacobi SVD of the GJM \
 (8 sweeps) instead of f64 eigenvalues of J J^T; an instance within a few percent of the bound \
 may stop at a different check.
 - The implicit solve goes by blocks (base Cholesky, then the Schur complement of the joints): \
 the CPU's system in another order of operations.
 - Failure messages carry f32 values.
-- Capture, the impedance schedule, sensor and actuator models and a slider setpoint are not in the kernel yet: an instance that uses any of them runs on the CPU (with a note); slider_force_rms_contact_N and base_attitude_change_deg are not reported by the kernel yet (NaN).";
+- Capture (hold, capture, grasp spring-damper), the impedance schedule and the slider setpoint are in the kernel, with the schedule's and the capture's times as step counts: a `time` trigger fires at the first step at or past its time (as on the CPU), a `capture` trigger's delay and the closing time are rounded up to whole steps (the CPU compares times, so the two may differ by a step).
+- Sensor models and actuator models (torque and force limits, a computation delay) are not in the kernel yet: an instance that uses any of them runs on the CPU (with a note); saturation_time_s is 0 on the kernel's rows; slider_force_rms_contact_N and base_attitude_change_deg are not reported by the kernel yet (NaN).";
 
 /// Errors of the GPU backend.
 #[derive(Debug, thiserror::Error)]

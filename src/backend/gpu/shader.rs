@@ -23,11 +23,13 @@
 //! --dump-shader FILE` writes it, and the shader tests write the kernel of every joint count
 //! under `target/generated-shaders/`.
 
+use crate::control::schedule::N_GAINS;
 use crate::model::{MAX_DOF, MAX_JOINTS, MAX_REVOLUTE, MIN_REVOLUTE};
+use crate::sim::scenario::MAX_PHASES;
 use std::collections::HashMap;
 
 /// The stage files in the order they are concatenated (the order of the CPU step).
-pub const STAGES: [(&str, &str); 20] = [
+pub const STAGES: [(&str, &str); 22] = [
     ("common.wgsl", include_str!("../../../shaders/common.wgsl")),
     ("df.wgsl", include_str!("../../../shaders/df.wgsl")),
     (
@@ -47,6 +49,14 @@ pub const STAGES: [(&str, &str); 20] = [
     (
         "contact.wgsl",
         include_str!("../../../shaders/contact.wgsl"),
+    ),
+    (
+        "capture.wgsl",
+        include_str!("../../../shaders/capture.wgsl"),
+    ),
+    (
+        "schedule.wgsl",
+        include_str!("../../../shaders/schedule.wgsl"),
     ),
     (
         "jacobian.wgsl",
@@ -139,6 +149,9 @@ impl KernelShape {
             ("SLIDER", self.n_revolute as i64),
             ("N_TRI_V", tri(self.nv())),
             ("N_TRI_J", tri(self.n_joints())),
+            ("MAX_PHASES", MAX_PHASES as i64),
+            ("N_GAINS", N_GAINS as i64),
+            ("N_PHASE_VALUES", (MAX_PHASES * N_GAINS) as i64),
         ]
     }
 }
