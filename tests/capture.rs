@@ -22,7 +22,7 @@ use ffsweep::backend::cpu::CpuBackend;
 use ffsweep::backend::Backend;
 use ffsweep::dynamics::{kinematics, Data};
 use ffsweep::sim::metrics::{RunMetrics, Status};
-use ffsweep::sim::scenario::{ControllerKind, Phase, Scenario, Trigger, VelocityMode};
+use ffsweep::sim::scenario::{ControllerKind, Phase, Trigger, VelocityMode};
 use ffsweep::sim::trace::Trace;
 use ffsweep::sim::Simulation;
 use ffsweep::sweep::instance::Instance;

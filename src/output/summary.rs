@@ -216,7 +216,7 @@ pub fn run_summary(
         }
         let _ = writeln!(s);
         let _ = writeln!(s, "|---|{}", "---:|".repeat(names.len()));
-        let mut rows: Vec<(String, Box<dyn Fn(&RunMetrics) -> String>)> = vec![
+        let mut rows: Vec<MetricRow> = vec![
             ("captured".into(), Box::new(|m| m.captured.to_string())),
             (
                 "capture time [s]".into(),
@@ -265,3 +265,6 @@ pub fn run_summary(
     }
     s
 }
+
+/// One row of a summary table: its label and how each run's cell is written.
+type MetricRow = (String, Box<dyn Fn(&RunMetrics) -> String>);
