@@ -43,8 +43,10 @@ pub struct StepLanes<S: Real> {
     pub control_due: S::Mask,
     /// Lanes whose GJM condition check is due.
     pub condition_due: S::Mask,
-    /// Per lane: the noise key (instance seed, control update index) of this step.
-    pub noise_keys: [(u64, u64); MAX_LANES],
+    /// Per lane: the instance's noise seed, the step index and the steps per control update
+    /// (the noise key is the seed and the control update's index; divided only where noise is
+    /// drawn).
+    pub noise_clocks: [(u64, u64, u64); MAX_LANES],
 }
 
 /// Most lanes of a group.
@@ -54,23 +56,24 @@ impl<S: Real> StepLanes<S> {
     /// From one clock per lane (time = step index x dt, as `f64` computes it).
     #[inline(always)]
     pub fn from_clocks(clocks: &[Clock], dt: S) -> Self {
-        let mut noise_keys = [(0, 0); MAX_LANES];
-        for (key, c) in noise_keys.iter_mut().zip(clocks) {
-            *key = (c.noise_seed, c.step_index / c.control_every.max(1));
+        let mut noise_clocks = [(0, 0, 1); MAX_LANES];
+        for (key, c) in noise_clocks.iter_mut().zip(clocks) {
+            *key = (c.noise_seed, c.step_index, c.control_every);
         }
         StepLanes {
             active: S::Mask::from_fn(|i| !clocks[i].finished()),
             time: S::from_fn(|i| clocks[i].step_index as f64 * dt.lane(i)),
             control_due: S::Mask::from_fn(|i| clocks[i].control_due()),
             condition_due: S::Mask::from_fn(|i| clocks[i].condition_due()),
-            noise_keys,
+            noise_clocks,
         }
     }
 
     /// Each lane's standard normal of noise channel `channel` at this step's control update.
     pub fn normal(&self, channel: u32) -> S {
         S::from_fn(|i| {
-            let (seed, update) = self.noise_keys[i];
+            let (seed, step, every) = self.noise_clocks[i];
+            let update = step / every.max(1);
             NoiseStream::new(seed, channel, update).normal()
         })
     }
@@ -176,6 +179,74 @@ pub fn observe_momentum<S: Real>(
         largest_angular.sqrt(),
         bodies,
     );
+}
+
+/// The joints' implicit system (S + dt C) a_q = r_q - X^T r_b of one step, everything but the
+/// command: the actuator limits solve it again with some joints' commands held.
+struct JointSystem<'a, S: Real> {
+    /// Generalised forces of contact, grasp and end stops [N, N m], base first.
+    tau: &'a [S; MAX_DOF],
+    /// Bias forces b [N, N m], base first.
+    bias: &'a [S; MAX_DOF],
+    /// Generalised velocity v at the step's start, base first.
+    velocity: &'a [S; MAX_DOF],
+    reduction: &'a crate::dynamics::reduction::BaseReduction<S>,
+    /// r_b = tau_b - b_b.
+    base_rhs: &'a [S; 6],
+    /// Step [s].
+    dt: S,
+    nj: usize,
+    slider: usize,
+    /// Lanes whose slider is locked (controller model_based).
+    locked: S::Mask,
+}
+
+impl<S: Real> JointSystem<'_, S> {
+    /// The joint accelerations under the command (`explicit`, `damping`), and the lanes where
+    /// S + dt C is positive definite; `system` keeps its Cholesky factor. Inlined: the step
+    /// calls it from one place, and the lanes' step loses a tenth of its speed when it is not.
+    #[inline(always)]
+    fn solve(
+        &self,
+        explicit: &[S; MAX_JOINTS],
+        damping: &[S; MAX_JOINTS],
+        system: &mut [[S; MAX_JOINTS]; MAX_JOINTS],
+    ) -> ([S; MAX_JOINTS], S::Mask) {
+        let (tau, bias, v, red, r_base) = (
+            self.tau,
+            self.bias,
+            self.velocity,
+            self.reduction,
+            self.base_rhs,
+        );
+        let (dt, nj, slider, locked) = (self.dt, self.nj, self.slider, self.locked);
+        let zero = S::zero();
+        let mut a_joint = [zero; MAX_JOINTS];
+        for j in 0..nj {
+            let c = damping[j];
+            let mut r = tau[6 + j] - bias[6 + j];
+            r += explicit[j] - c * v[6 + j];
+            for k in 0..6 {
+                r -= red.coupling[k][j] * r_base[k];
+            }
+            a_joint[j] = r;
+            system[j][..=j].copy_from_slice(&red.schur[j][..=j]);
+            system[j][j] += dt * c;
+        }
+        if locked.any() {
+            for k in 0..slider {
+                system[slider][k] = S::select(locked, zero, system[slider][k]);
+            }
+            for k in slider + 1..nj {
+                system[k][slider] = S::select(locked, zero, system[k][slider]);
+            }
+            system[slider][slider] = S::select(locked, S::one(), system[slider][slider]);
+            a_joint[slider] = S::select(locked, zero, a_joint[slider]);
+        }
+        let positive_definite = linalg::cholesky(system, nj);
+        linalg::cholesky_solve(system, nj, &mut a_joint);
+        (a_joint, positive_definite)
+    }
 }
 
 /// Advance every lane of `lanes` by one step of its `dt`.
@@ -439,68 +510,55 @@ pub fn step<S: Real>(
     for k in 0..6 {
         r_base[k] = tau[k] - data.bias[k];
     }
-    let solve = |explicit: &[S; MAX_JOINTS],
-                 damping: &[S; MAX_JOINTS],
-                 system: &mut [[S; MAX_JOINTS]; MAX_JOINTS]| {
-        let mut a_joint = [zero; MAX_JOINTS];
-        for j in 0..nj {
-            let c = damping[j];
-            let mut r = tau[6 + j] - data.bias[6 + j];
-            r += explicit[j] - c * v[6 + j];
-            for k in 0..6 {
-                r -= red.coupling[k][j] * r_base[k];
-            }
-            a_joint[j] = r;
-            system[j][..=j].copy_from_slice(&red.schur[j][..=j]);
-            system[j][j] += dt * c;
-        }
-        if locked.any() {
-            for k in 0..slider {
-                system[slider][k] = S::select(locked, zero, system[slider][k]);
-            }
-            for k in slider + 1..nj {
-                system[k][slider] = S::select(locked, zero, system[k][slider]);
-            }
-            system[slider][slider] = S::select(locked, S::one(), system[slider][slider]);
-            a_joint[slider] = S::select(locked, zero, a_joint[slider]);
-        }
-        let positive_definite = linalg::cholesky(system, nj);
-        linalg::cholesky_solve(system, nj, &mut a_joint);
-        (a_joint, positive_definite)
+    let joints = JointSystem {
+        tau: &tau,
+        bias: &data.bias,
+        velocity: &v,
+        reduction: red,
+        base_rhs: &r_base,
+        dt,
+        nj,
+        slider,
+        locked,
     };
-    let (mut a_joint, mut positive_definite) = solve(&explicit, &damping, &mut scratch.system);
     // Actuator limits: a joint whose torque in the implicit form passes its limit is held at
-    // the limit with its implicit term dropped, and the system solved again, until none does.
+    // the limit with its implicit term dropped, and the system solved again, until none does
+    // (at most one round per joint). One call site, so that the solve stays inlined in the
+    // step: without limits it runs once, as before the limits existed.
+    let limited = model.actuators.limited.gt(S::splat(0.5)).any();
+    let limit = &model.actuators.limit;
+    let mut clamped = [no; MAX_JOINTS];
+    let mut rounds = 0;
+    let (a_joint, positive_definite) = loop {
+        let (a_joint, positive_definite) = joints.solve(&explicit, &damping, &mut scratch.system);
+        if !limited || rounds == nj {
+            break (a_joint, positive_definite);
+        }
+        rounds += 1;
+        let mut newly = no;
+        for j in 0..nj {
+            let applied = explicit[j] - damping[j] * (v[6 + j] + dt * a_joint[j]);
+            let over = applied
+                .abs()
+                .gt(limit[j])
+                .and(clamped[j].not())
+                .and(locked.not().or(S::Mask::splat(j != slider)));
+            if !over.any() {
+                continue;
+            }
+            let held = S::select(applied.lt(zero), -limit[j], limit[j]);
+            explicit[j] = S::select(over, held, explicit[j]);
+            damping[j] = S::select(over, zero, damping[j]);
+            clamped[j] = clamped[j].or(over);
+            newly = newly.or(over);
+        }
+        if !newly.any() {
+            break (a_joint, positive_definite);
+        }
+    };
     let mut saturated = no;
-    if model.actuators.limited.gt(S::splat(0.5)).any() {
-        let limit = &model.actuators.limit;
-        let mut clamped = [no; MAX_JOINTS];
-        for _ in 0..nj {
-            let mut newly = no;
-            for j in 0..nj {
-                let applied = explicit[j] - damping[j] * (v[6 + j] + dt * a_joint[j]);
-                let over = applied
-                    .abs()
-                    .gt(limit[j])
-                    .and(clamped[j].not())
-                    .and(locked.not().or(S::Mask::splat(j != slider)));
-                if !over.any() {
-                    continue;
-                }
-                let held = S::select(applied.lt(zero), -limit[j], limit[j]);
-                explicit[j] = S::select(over, held, explicit[j]);
-                damping[j] = S::select(over, zero, damping[j]);
-                clamped[j] = clamped[j].or(over);
-                newly = newly.or(over);
-            }
-            if !newly.any() {
-                break;
-            }
-            (a_joint, positive_definite) = solve(&explicit, &damping, &mut scratch.system);
-        }
-        for c in clamped.iter().take(nj) {
-            saturated = saturated.or(*c);
-        }
+    for c in clamped.iter().take(nj) {
+        saturated = saturated.or(*c);
     }
     let positive_definite = positive_definite.and(red.base_positive_definite);
     let not_positive_definite = proceed.and(positive_definite.not());
