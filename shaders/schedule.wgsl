@@ -76,3 +76,24 @@ fn gains_at(s: ptr<function, State>, step: u32, dt: f32) -> Gains {
     }
     return out;
 }
+
+// Set the step constants `*p` of a step with a schedule, at step `step` and gap `gap` [m] at the
+// step's start: the phases due fire (schedule_advance), and the gains then in force replace the
+// controllers' (the prismatic setpoint, its rate, E and D, the sensor ratio m_s / Md; the
+// model-based factors on Md^-1, D and E, relative to their initial values).
+fn schedule_params(p: ptr<function, StepParams>, s: ptr<function, State>, mt: ptr<function, Metrics>,
+                   step: u32, gap: f32) {
+    let dt = (*p).dt;
+    let i = (*p).instance;
+    schedule_advance(i, s, mt, step, gap, dt);
+    let gains = gains_at(s, step, dt);
+    let initial = &instances[i].gain_initial;
+    (*p).prismatic.setpoint = gains.value[GAIN_SETPOINT];
+    (*p).prismatic.setpoint_rate = gains.setpoint_rate;
+    (*p).prismatic.gains.z = gains.value[GAIN_STIFFNESS];
+    (*p).prismatic.gains.w = gains.value[GAIN_DAMPING];
+    (*p).prismatic.sensor_ratio *= (*initial)[GAIN_MASS] / gains.value[GAIN_MASS];
+    (*p).model_based.factors = vec3<f32>((*initial)[GAIN_MASS_SCALE] / gains.value[GAIN_MASS_SCALE],
+                                         gains.value[GAIN_DAMPING_SCALE] / (*initial)[GAIN_DAMPING_SCALE],
+                                         gains.value[GAIN_STIFFNESS_SCALE] / (*initial)[GAIN_STIFFNESS_SCALE]);
+}

@@ -301,3 +301,81 @@ fn test_noise(@builtin(global_invocation_id) id: vec3<u32>) {
     put(&o, z.x);
     put(&o, z.y);
 }
+
+// The capture stage at the case's contact (capture.wgsl): the hold and capture update, then the
+// grasp, the grasp's pull on the target over one step and the target's turn over one step.
+// Out: held (1/0), flags, held_since, capture_step, grasp_lever, grasp_delta, separation speed;
+// grasp on (1/0), force, lever; target velocity and angular velocity after the pull (hi, lo
+// each); target_turn after the turn.
+@compute @workgroup_size(1)
+fn test_capture(@builtin(global_invocation_id) id: vec3<u32>) {
+    let c = id.x;
+    let t = load_case(c);
+    var s = t.s;
+    var mt = metrics[c];
+    let ct = contact(t.k, t.r, &s, t.p.contact);
+    capture_update(t.p.capture, &s, &mt, ct, s.step);
+    let g = grasp_force(t.p.capture, &s, ct);
+    var o = c * TEST_STRIDE;
+    put(&o, select(0.0, 1.0, ct.in_contact && ct.normal_force > 0.0));
+    put_u32(&o, s.flags);
+    put_u32(&o, s.held_since);
+    put_u32(&o, mt.capture_step);
+    for (var k = 0u; k < 3u; k++) { // @unroll
+        put(&o, s.grasp_lever[k]);
+    }
+    for (var k = 0u; k < 3u; k++) { // @unroll
+        put(&o, s.grasp_delta[k]);
+    }
+    put(&o, mt.separation_speed);
+    put(&o, select(0.0, 1.0, g.on));
+    put3(&o, g.force);
+    put3(&o, g.lever);
+    grasp_pull(&s, g, t.p.target_body, t.p.dt);
+    for (var k = 0u; k < 6u; k++) { // @unroll
+        put(&o, s.cont_hi[C_TARGET_VEL + k]);
+        put(&o, s.cont_lo[C_TARGET_VEL + k]);
+    }
+    turn_target(&s, t.p.dt);
+    for (var k = 0u; k < 4u; k++) { // @unroll
+        put(&o, s.target_turn[k]);
+    }
+}
+
+// The schedule stage (schedule.wgsl) at the gap of test_in (f32 bits, 8 words per case): the
+// phases due at the case's step, the gains then in force and the controllers' parameters they
+// set (schedule_params). Out: phase_next, the step each phase fired, each gain's ramp (from,
+// to, start, duration), each gain's value, the setpoint rate; the prismatic setpoint and its
+// rate, E, D, the sensor ratio; the model-based factors on Md^-1, D, E.
+@compute @workgroup_size(1)
+fn test_schedule(@builtin(global_invocation_id) id: vec3<u32>) {
+    let c = id.x;
+    let t = load_case(c);
+    var s = t.s;
+    var mt = metrics[c];
+    let gap = bitcast<f32>(test_in[c * 8u]);
+    var p = t.p;
+    schedule_params(&p, &s, &mt, s.step, gap);
+    let gains = gains_at(&s, s.step, t.p.dt);
+    var o = c * TEST_STRIDE;
+    put_u32(&o, s.phase_next);
+    for (var k = 0u; k < MAX_PHASES; k++) { // @unroll
+        put_u32(&o, mt.phase_step[k]);
+    }
+    for (var g = 0u; g < N_GAINS; g++) { // @unroll
+        put(&o, s.ramp_from[g]);
+        put(&o, s.ramp_to[g]);
+        put_u32(&o, s.ramp_start[g]);
+        put(&o, s.ramp_duration[g]);
+    }
+    for (var g = 0u; g < N_GAINS; g++) { // @unroll
+        put(&o, gains.value[g]);
+    }
+    put(&o, gains.setpoint_rate);
+    put(&o, p.prismatic.setpoint);
+    put(&o, p.prismatic.setpoint_rate);
+    put(&o, p.prismatic.gains.z);
+    put(&o, p.prismatic.gains.w);
+    put(&o, p.prismatic.sensor_ratio);
+    put3(&o, p.model_based.factors);
+}

@@ -111,17 +111,7 @@ fn step_once(p_in: StepParams, r: Reference, k: Kinematics, s: ptr<function, Sta
 
     // The schedule: phases due at this step's start, and the gains in force.
     if (p.schedule) {
-        schedule_advance(p.instance, s, mt, step, -c.penetration, dt);
-        let gains = gains_at(s, step, dt);
-        let initial = &instances[p.instance].gain_initial;
-        p.prismatic.setpoint = gains.value[GAIN_SETPOINT];
-        p.prismatic.setpoint_rate = gains.setpoint_rate;
-        p.prismatic.gains.z = gains.value[GAIN_STIFFNESS];
-        p.prismatic.gains.w = gains.value[GAIN_DAMPING];
-        p.prismatic.sensor_ratio *= (*initial)[GAIN_MASS] / gains.value[GAIN_MASS];
-        p.model_based.factors = vec3<f32>((*initial)[GAIN_MASS_SCALE] / gains.value[GAIN_MASS_SCALE],
-                                          gains.value[GAIN_DAMPING_SCALE] / (*initial)[GAIN_DAMPING_SCALE],
-                                          gains.value[GAIN_STIFFNESS_SCALE] / (*initial)[GAIN_STIFFNESS_SCALE]);
+        schedule_params(&p, s, mt, step, -c.penetration);
     }
 
     // The base block and its coupling (for the Jacobians and the solve).

@@ -961,3 +961,780 @@ fn noise_streams_are_bit_identical_on_cpu_and_gpu() {
     );
     assert!(worst_normal < 1e-5);
 }
+
+// ---------------------------------------------------------------------------------------------
+// The capture and schedule stages (shaders/capture.wgsl, shaders/schedule.wgsl) against their
+// CPU twins (src/sim/capture.rs, src/control/schedule.rs).
+
+/// GpuState.flags bits the capture keeps (shaders/common.wgsl).
+const FLAG_WAS_HELD: u32 = 16;
+const FLAG_CAPTURED: u32 = ffsweep::backend::gpu::layout::FLAG_CAPTURED;
+const NO_STEP: u32 = ffsweep::backend::gpu::layout::NO_STEP;
+const NEG_HUGE: f64 = ffsweep::backend::gpu::layout::NEG_HUGE as f64;
+
+/// A random capture state on both sides of case `case`: the hold (running for one step less
+/// than, exactly or one step more than the closing time, or a random time; or not held, with a
+/// stale start the kernel must replace), and in about one case in three an earlier capture with
+/// the grasped point stretched by up to 0.2 mm per axis from the EE centre and the target turned
+/// by up to 0.3 rad since. Returns the residual D0 + Delta_cap + lever_cap of the f32 lever and
+/// Delta the kernel holds (the CPU holds the lever alone).
+fn random_capture_state(case: &mut Case, rng: &mut Rng) -> nalgebra::Vector3<f64> {
+    use ffsweep::dynamics::spatial::Quat;
+    use nalgebra::Vector3;
+    let step = case.packed.state.step;
+    let dt = case.sim.dt();
+    let close = case.packed.instance.close_steps;
+    let d = stages::data(case);
+    let ee = stages::ee_point(case, &d);
+    let g = &mut case.packed.state;
+    let cs = &mut case.sim.state.capture;
+    if rng.next() < 0.6 {
+        let pick = rng.next();
+        let elapsed = if pick < 0.25 {
+            close.saturating_sub(1)
+        } else if pick < 0.5 {
+            close
+        } else if pick < 0.65 {
+            close + 1
+        } else {
+            rng.range(0.0, 2.0 * close as f64 + 2.0) as u32
+        }
+        .min(step);
+        g.flags |= FLAG_WAS_HELD;
+        g.held_since = step - elapsed;
+        cs.was_held = 1.0;
+        cs.held_since = (step - elapsed) as f64 * dt;
+    } else {
+        g.held_since = rng.range(0.0, step as f64) as u32;
+    }
+    // The target's turn (since the capture where there was one): a random axis, up to 0.3 rad.
+    let axis = Vector3::new(rng.range(-1.0, 1.0), rng.range(-1.0, 1.0), 0.5).normalize();
+    let angle = rng.range(0.0, 0.3);
+    let q = [
+        (0.5 * angle).cos() as f32,
+        (axis.x * (0.5 * angle).sin()) as f32,
+        (axis.y * (0.5 * angle).sin()) as f32,
+        (axis.z * (0.5 * angle).sin()) as f32,
+    ];
+    g.target_turn = q;
+    case.sim.state.target.orientation = Quat {
+        w: q[0] as f64,
+        x: q[1] as f64,
+        y: q[2] as f64,
+        z: q[3] as f64,
+    }
+    .normalized();
+    let mut residual = Vector3::zeros();
+    if rng.next() < 0.35 {
+        let cap = step - rng.range(0.0, step.min(5000) as f64) as u32;
+        g.flags |= FLAG_CAPTURED;
+        case.packed.metrics.capture_step = cap;
+        let t0 = Vector3::from(case.packed.target0);
+        let delta_now = (case.sim.state.target.position - t0) - (ee - case.ee0);
+        let d0 = t0 - case.ee0;
+        for k in 0..3 {
+            let delta_cap = (delta_now[k] - rng.range(-2e-4, 2e-4)) as f32;
+            let lever_cap = (-(d0[k] + delta_cap as f64)) as f32;
+            g.grasp_delta[k] = delta_cap;
+            g.grasp_lever[k] = lever_cap;
+            residual[k] = d0[k] + delta_cap as f64 + lever_cap as f64;
+            cs.point[k] = lever_cap as f64;
+        }
+        cs.captured = 1.0;
+        cs.time = cap as f64 * dt;
+    }
+    residual
+}
+
+#[test]
+fn stage_capture_matches_the_cpu() {
+    let Some(gpu) = gpu() else { return };
+    let model = model_of(7);
+    let paper = scenario_of(7);
+    let mut rng = Rng(0xca97);
+    let dt = paper.integrator.dt;
+    let mut cases = Vec::new();
+    let mut residuals = Vec::new();
+    for k in 0..CASES {
+        let mut s = paper.clone();
+        s.capture.enabled = true;
+        s.capture.grasp = k % 4 != 3;
+        // Closing times on the step grid and between steps.
+        s.capture.closing_time = if k % 2 == 0 {
+            rng.range(1.0, 3000.0).floor() * dt
+        } else {
+            rng.range(0.01, 0.3)
+        };
+        s.capture.grasp_stiffness = rng.range(2e3, 3e4);
+        s.capture.grasp_damping = rng.range(50.0, 400.0);
+        let kind = [
+            ControllerKind::ModelBased,
+            ControllerKind::Prismatic,
+            ControllerKind::Passive,
+        ][k % 3];
+        let mut case = stages::random_case(&model, &s, &mut rng, kind, k % 3 != 2);
+        residuals.push(random_capture_state(&mut case, &mut rng));
+        cases.push(case);
+    }
+    let out = run(gpu, 7, "test_capture", &cases, &[]);
+    let mut report = Report::default();
+    let nbf = 9.0;
+    let (mut edges, mut captured_now, mut broke, mut grasped, mut held_edge) = (0, 0, 0, 0, 0);
+    for (k, (case, words)) in cases.iter().zip(&out).enumerate() {
+        let d = stages::data(case);
+        let l = length(&d, 9);
+        let cpu = stages::capture_step(case);
+        let (tol_gap, _) = contact_tolerances(case, &d);
+        let c = stages::contact(case);
+        let step = case.packed.state.step;
+        let sim_dt = case.sim.dt();
+        let mut o = Out { words, at: 0 };
+        let held = o.f() != 0.0;
+        let flags = o.u();
+        let held_since = o.u();
+        let capture_step = o.u();
+        let lever = o.v(3);
+        let delta = o.v(3);
+        let separation = o.f();
+        let on = o.f() != 0.0;
+        let force = o.v(3);
+        let grasp_lever = o.v(3);
+        let pulled: Vec<f64> = (0..6)
+            .map(|_| {
+                let hi = o.f();
+                let lo = o.f();
+                hi - lo
+            })
+            .collect();
+        let turned = o.v(4);
+        if held != cpu.held {
+            // Only at the contact's edge (the contact stage's gap tolerance).
+            assert!(
+                c.penetration.abs() <= tol_gap,
+                "case {k}: held on one side only, penetration {:.3e}",
+                c.penetration
+            );
+            edges += 1;
+            continue;
+        }
+        // The hold and the capture: the same decisions, the same steps.
+        assert_eq!(
+            flags & FLAG_WAS_HELD != 0,
+            cpu.state.was_held > 0.5,
+            "case {k}: held"
+        );
+        assert_eq!(
+            flags & FLAG_CAPTURED != 0,
+            cpu.state.captured > 0.5,
+            "case {k}: captured (step {step}, held since {held_since}, closing {} steps)",
+            case.packed.instance.close_steps
+        );
+        if cpu.held {
+            assert_eq!(held_since as f64 * sim_dt, cpu.state.held_since, "case {k}");
+            let elapsed = step - held_since;
+            let close = case.packed.instance.close_steps;
+            if elapsed + 1 == close || elapsed == close {
+                held_edge += 1;
+            }
+        }
+        if cpu.state.captured > 0.5 {
+            assert_eq!(capture_step as f64 * sim_dt, cpu.state.time, "case {k}");
+        } else {
+            assert_eq!(capture_step, NO_STEP, "case {k}");
+        }
+        let target0 = nalgebra::Vector3::from(case.packed.target0);
+        let moved = (cpu.ee - case.ee0).norm() + (cpu.target - target0).norm();
+        // Delta = dc_t - dc_e and d = D0 + Delta: the contact stage's f32 differences of
+        // displacements (and, for d, the f32 rounding of D0), plus the sums' own rounding.
+        let delta_cpu = (cpu.target - target0) - (cpu.ee - case.ee0);
+        let tol_delta = gamma(6.0 * nbf + 20.0) * moved + df(l) + gamma(2.0) * delta_cpu.norm();
+        if cpu.events.captured_now {
+            captured_now += 1;
+            let lever_cpu = cpu.ee - cpu.target;
+            for i in 0..3 {
+                report.check(
+                    "lever at capture",
+                    k,
+                    &format!("{i}"),
+                    lever[i],
+                    lever_cpu[i],
+                    tol_gap + tol_delta + gamma(2.0) * lever_cpu.norm(),
+                );
+                report.check(
+                    "Delta at capture",
+                    k,
+                    &format!("{i}"),
+                    delta[i],
+                    delta_cpu[i],
+                    tol_delta,
+                );
+            }
+        }
+        // The relative normal speed at a break: the EE's point velocity (the kinematics' twist
+        // at the EE point, 6 nb + 20 roundings of the velocities' scale) against the target's
+        // (exact inputs), along the f32 normal.
+        let tw = d.twist[8];
+        let target = &case.sim.state.target;
+        let v_scale = tw.lin.norm()
+            + tw.ang.norm() * (1.0 + l)
+            + target.velocity.norm()
+            + target.angular_velocity.norm();
+        let tol_v = gamma(6.0 * nbf + 30.0) * v_scale;
+        if cpu.events.broke {
+            broke += 1;
+            report.check(
+                "separation speed",
+                k,
+                "",
+                separation,
+                cpu.events.normal_speed,
+                tol_v,
+            );
+        } else {
+            assert_eq!(
+                separation, NEG_HUGE,
+                "case {k}: no break, no separation speed"
+            );
+        }
+        assert_eq!(on, cpu.on, "case {k}: grasp on one side only");
+        let params = &case.sim.model.capture;
+        let (kg, cg) = (params.stiffness, params.damping);
+        let lever_cpu = cpu.point - cpu.target;
+        let mut tol_force = f64::MIN_POSITIVE;
+        let mut tol_lever = f64::MIN_POSITIVE;
+        if on {
+            grasped += 1;
+            // The grasp: the stretch (Delta - Delta_cap) + (R - I) lever_cap. The GPU's lever
+            // and Delta at capture are f32 roundings that the CPU's single lever does not have:
+            // their residual D0 + Delta_cap + lever_cap is known exactly. Then Delta's error, the
+            // turn's (a quaternion product, 12 roundings of |lever|, the f32 quaternion's norm
+            // 1 +- 2u) and the sums'. The relative velocity: the EE's point velocity, and
+            // w_t x lever with the lever's error. F = k_g stretch + c_g v_rel.
+            let captured_before = !cpu.events.captured_now;
+            let g = &case.packed.state;
+            let delta_cap = nalgebra::Vector3::new(
+                g.grasp_delta[0] as f64,
+                g.grasp_delta[1] as f64,
+                g.grasp_delta[2] as f64,
+            );
+            let residual = if captured_before {
+                residuals[k].norm()
+            } else {
+                // Captured at this step: the lever and Delta the kernel just stored.
+                tol_gap + tol_delta
+            };
+            let stretch = lever_cpu + cpu.target - cpu.ee;
+            tol_lever = residual + gamma(14.0) * lever_cpu.norm();
+            let tol_stretch = residual
+                + tol_delta
+                + gamma(14.0) * lever_cpu.norm()
+                + gamma(3.0) * (delta_cpu.norm() + delta_cap.norm() + 2.0 * lever_cpu.norm());
+            let w = target.angular_velocity;
+            let v_rel = target.velocity + w.cross(&lever_cpu) - tw.lin - tw.ang.cross(&cpu.ee);
+            let tol_vrel = tol_v + w.norm() * (tol_lever + gamma(4.0) * lever_cpu.norm());
+            tol_force = kg * tol_stretch
+                + cg * tol_vrel
+                + gamma(3.0) * (kg * stretch.norm() + cg * v_rel.norm());
+            for i in 0..3 {
+                report.check(
+                    "grasp force",
+                    k,
+                    &format!("{i}"),
+                    force[i],
+                    cpu.force[i],
+                    tol_force,
+                );
+                report.check(
+                    "grasp lever",
+                    k,
+                    &format!("{i}"),
+                    grasp_lever[i],
+                    lever_cpu[i],
+                    tol_lever,
+                );
+            }
+        }
+        // The pull over one step, -F dt / m and lever x -F dt / I, into the compensated
+        // velocities (their value hi - lo keeps the sum to about u^2).
+        let body = &case.sim.model.target;
+        let f_norm = cpu.force.norm();
+        let tol_dv = (tol_force + gamma(4.0) * f_norm) * sim_dt / body.mass
+            + U * U * cpu.velocity.norm()
+            + 1e-30;
+        let tol_dw = (lever_cpu.norm() * tol_force
+            + tol_lever * f_norm
+            + gamma(6.0) * lever_cpu.norm() * f_norm)
+            * sim_dt
+            / body.inertia
+            + U * U * cpu.angular_velocity.norm()
+            + 1e-30;
+        for i in 0..3 {
+            report.check(
+                "target velocity after pull",
+                k,
+                &format!("{i}"),
+                pulled[i],
+                cpu.velocity[i],
+                tol_dv,
+            );
+            report.check(
+                "target rate after pull",
+                k,
+                &format!("{i}"),
+                pulled[3 + i],
+                cpu.angular_velocity[i],
+                tol_dw,
+            );
+        }
+        // The turn over one step from the kernel's turn before it (reset at a capture), at the
+        // angular velocity after the pull (the kernel reads its hi part: u |w| more): the
+        // rotation's half-angle terms and the product and normalisation, about 30 roundings.
+        let q0 = if cpu.events.captured_now {
+            [1.0, 0.0, 0.0, 0.0]
+        } else {
+            case.packed.state.target_turn.map(|x| x as f64)
+        };
+        let q_ref = ffsweep::dynamics::spatial::Quat {
+            w: q0[0],
+            x: q0[1],
+            y: q0[2],
+            z: q0[3],
+        };
+        let q_cpu = stages::turn(&q_ref, &cpu.angular_velocity, sim_dt);
+        let tol_q = gamma(30.0) + (tol_dw + U * cpu.angular_velocity.norm()) * sim_dt;
+        for (i, x) in [q_cpu.w, q_cpu.x, q_cpu.y, q_cpu.z].into_iter().enumerate() {
+            report.check("target turn", k, &format!("{i}"), turned[i], x, tol_q);
+        }
+    }
+    eprintln!(
+        "capture: {captured_now} captured at the step, {held_edge} held within a step of the closing time, {broke} breaks, {grasped} grasps, {edges} at the contact's edge (skipped)"
+    );
+    assert!(captured_now >= 8 && held_edge >= 8 && broke >= 8 && grasped >= 20);
+    assert!(edges <= 3);
+    report.finish("capture");
+}
+
+/// The f32 `n` ulps above `x` (below for n < 0), for x != 0.
+fn ulps_above(x: f32, n: i32) -> f32 {
+    let step = if x > 0.0 { n } else { -n };
+    f32::from_bits((x.to_bits() as i32 + step) as u32)
+}
+
+/// How a schedule case places each phase's trigger against its step: `Some(o)` where it is due
+/// from step + o (time and capture triggers) or its gap threshold is o ulps from the gap.
+struct ScheduleSetup {
+    gap: f32,
+    /// Per phase: the trigger kind (1 time, 2 gap, 3 capture) and its offset.
+    phases: Vec<(u32, i64)>,
+}
+
+/// A random schedule of 1 to 4 phases around a random step (time triggers due one step
+/// before, at, one step after or far from it, on and off the step grid; gap thresholds 1 ulp
+/// under, at, over the gap or far from it; capture triggers likewise after a capture, or with no
+/// capture), and a random schedule state on both sides: some phases already fired, each gain
+/// in a ramp at its start, middle, last step, end or past it, or at rest.
+fn schedule_case(
+    model: &Arc<RobotModel>,
+    paper: &Scenario,
+    rng: &mut Rng,
+    k: usize,
+) -> (Case, ScheduleSetup) {
+    use ffsweep::sim::scenario::{Phase, Trigger};
+    let dt = paper.integrator.dt;
+    let step = rng.range(4000.0, 150_000.0) as u32;
+    let mut s = paper.clone();
+    s.capture.enabled = true;
+    let kind = [
+        ControllerKind::ModelBased,
+        ControllerKind::Prismatic,
+        ControllerKind::Passive,
+    ][k % 3];
+    if kind == ControllerKind::Prismatic && rng.next() < 0.5 {
+        s.slider.force_sensor = true;
+        s.slider.mass = Some(rng.range(2.0, 8.0));
+    }
+    let captured = rng.next() < 0.6;
+    let cap = step - rng.range(0.0, 3000.0) as u32;
+    let offset = |rng: &mut Rng| {
+        let pick = rng.next();
+        if pick < 0.25 {
+            -1
+        } else if pick < 0.5 {
+            0
+        } else if pick < 0.75 {
+            1
+        } else {
+            rng.range(-3000.0, 3000.0) as i64
+        }
+    };
+    let gap = rng.f32_range(-1e-3, 3e-3);
+    let n_phases = 1 + (rng.next() * 4.0) as usize;
+    let mut phases = Vec::new();
+    for _ in 0..n_phases {
+        let pick = rng.next();
+        let o = offset(rng);
+        let mut p;
+        if pick < 0.4 {
+            p = Phase::new(Trigger::Time);
+            let n = (step as i64 + o).max(0) as f64;
+            // On the step grid, or half a step after it (due one step later).
+            let off_grid = rng.next() < 0.3;
+            p.at = Some(if off_grid {
+                (n - 0.5).max(0.0) * dt
+            } else {
+                n * dt
+            });
+            phases.push((1, o));
+        } else if pick < 0.7 {
+            p = Phase::new(Trigger::Gap);
+            // Due at the gap's value and one ulp under it (o = -1, 0), not one ulp over it.
+            let threshold = if o.abs() <= 1 {
+                ulps_above(gap, -o as i32)
+            } else {
+                gap - o as f32 * 1e-7
+            };
+            p.gap = Some(threshold as f64);
+            phases.push((2, o));
+        } else {
+            p = Phase::new(Trigger::Capture);
+            let n = ((step - cap) as i64 + o).max(0);
+            p.delay = n as f64 * dt;
+            phases.push((3, o));
+        }
+        p.ramp = if rng.next() < 0.3 {
+            0.0
+        } else {
+            rng.range(0.001, 0.5)
+        };
+        let mut named = false;
+        while !named {
+            if rng.next() < 0.5 {
+                p.setpoint = Some(rng.range(-0.03, 0.03));
+                named = true;
+            }
+            if rng.next() < 0.5 {
+                p.stiffness = Some(rng.range(5.0, 500.0));
+                named = true;
+            }
+            if rng.next() < 0.4 {
+                p.damping = Some(rng.range(50.0, 1500.0));
+                named = true;
+            }
+            if s.slider.force_sensor && rng.next() < 0.5 {
+                p.mass = Some(rng.range(1.0, 10.0));
+                named = true;
+            }
+            if rng.next() < 0.4 {
+                p.mass_scale = Some(rng.range(0.3, 3.0));
+                named = true;
+            }
+            if rng.next() < 0.4 {
+                p.damping_scale = Some(rng.range(0.3, 3.0));
+                named = true;
+            }
+            if rng.next() < 0.4 {
+                p.stiffness_scale = Some(rng.range(0.3, 3.0));
+                named = true;
+            }
+        }
+        s.schedule.push(p);
+    }
+    let mut case = stages::random_case(model, &s, rng, kind, k % 3 != 2);
+    // The step of the case, on both sides.
+    case.packed.state.step = step;
+    case.sim.clock.step_index = step as u64;
+    // The capture trigger's delay in whole steps on the kernel (DEVIATIONS): the CPU's delay is
+    // put half a step under it, so that its comparison of times decides as the kernel's of steps.
+    let sched = &mut case.sim.model.schedule;
+    for j in 0..n_phases {
+        if sched.on_capture[j] > 0.5 && sched.delay[j] > 0.0 {
+            sched.delay[j] -= 0.5 * dt;
+        }
+    }
+    if captured {
+        case.packed.state.flags |= FLAG_CAPTURED;
+        case.packed.metrics.capture_step = cap;
+        case.sim.state.capture.captured = 1.0;
+        case.sim.state.capture.time = cap as f64 * dt;
+    }
+    // The schedule's state.
+    let next = if rng.next() < 0.5 {
+        0
+    } else {
+        (rng.next() * (n_phases + 1) as f64) as usize
+    };
+    let g = &mut case.packed.state;
+    let st = &mut case.sim.state.schedule;
+    g.phase_next = next as u32;
+    st.next = next as f64;
+    for j in 0..next {
+        let fired = step - rng.range(0.0, 4000.0) as u32;
+        case.packed.metrics.phase_step[j] = fired;
+        st.fired_at[j] = fired as f64 * dt;
+    }
+    let ranges = [
+        (-0.03, 0.03),
+        (5.0, 500.0),
+        (50.0, 1500.0),
+        (1.0, 10.0),
+        (0.3, 3.0),
+        (0.3, 3.0),
+        (0.3, 3.0),
+    ];
+    for (gi, (lo, hi)) in ranges.into_iter().enumerate() {
+        if rng.next() < 0.3 {
+            continue;
+        }
+        let from = rng.f32_range(lo, hi);
+        let to = rng.f32_range(lo, hi);
+        let (duration, start) = if rng.next() < 0.15 {
+            (0.0f32, step - rng.range(0.0, 4000.0) as u32)
+        } else {
+            let m = rng.range(10.0, 5000.0) as u32;
+            let d = (m as f64 * dt) as f32;
+            let pick = rng.next();
+            let elapsed = if pick < 0.2 {
+                0
+            } else if pick < 0.4 {
+                m / 2
+            } else if pick < 0.55 {
+                m - 1
+            } else if pick < 0.7 {
+                m
+            } else if pick < 0.8 {
+                m + 1
+            } else {
+                rng.range(0.0, 2.0 * m as f64) as u32
+            };
+            (d, step - elapsed.min(step))
+        };
+        g.ramp_from[gi] = from;
+        g.ramp_to[gi] = to;
+        g.ramp_start[gi] = start;
+        g.ramp_duration[gi] = duration;
+        st.from[gi] = from as f64;
+        st.to[gi] = to as f64;
+        st.start[gi] = start as f64 * dt;
+        st.duration[gi] = duration as f64;
+    }
+    (case, ScheduleSetup { gap, phases })
+}
+
+#[test]
+fn stage_schedule_matches_the_cpu() {
+    use ffsweep::control::schedule::{
+        DAMPING_SCALE, MASS, MASS_SCALE, N_GAINS, SETPOINT, STIFFNESS_SCALE,
+    };
+    let Some(gpu) = gpu() else { return };
+    let model = model_of(7);
+    let paper = scenario_of(7);
+    let mut rng = Rng(0x5c4e);
+    let built: Vec<(Case, ScheduleSetup)> = (0..CASES)
+        .map(|k| schedule_case(&model, &paper, &mut rng, k))
+        .collect();
+    let input: Vec<u32> = built
+        .iter()
+        .flat_map(|(_, s)| [s.gap.to_bits(), 0, 0, 0, 0, 0, 0, 0])
+        .collect();
+    let (cases, setups): (Vec<Case>, Vec<ScheduleSetup>) = built.into_iter().unzip();
+    let out = run(gpu, 7, "test_schedule", &cases, &input);
+    let mut report = Report::default();
+    // fired[kind][0: fired now, 1: armed and not due]
+    let mut fired = [[0usize; 2]; 4];
+    let mut edge_fired = 0;
+    let mut edge_waiting = 0;
+    let (mut at_start, mut mid, mut at_end) = (0, 0, 0);
+    for (k, ((case, setup), words)) in cases.iter().zip(&setups).zip(&out).enumerate() {
+        let dt = case.sim.dt();
+        let (st, gains) = stages::schedule_step(case, setup.gap as f64);
+        let before = &case.sim.state.schedule;
+        let t = case.sim.time();
+        let mut o = Out { words, at: 0 };
+        assert_eq!(o.u(), st.next as u32, "case {k}: the next phase");
+        for j in 0..4 {
+            let s = o.u();
+            if st.fired_at[j].is_nan() {
+                assert_eq!(s, NO_STEP, "case {k}: phase {j} fired on the GPU only");
+            } else {
+                assert_eq!(s as f64 * dt, st.fired_at[j], "case {k}: phase {j}'s step");
+            }
+        }
+        // Which phases this step fired or kept waiting (armed: the first not fired).
+        for (j, (kind, off)) in setup.phases.iter().enumerate() {
+            let now = before.fired_at[j].is_nan() && st.fired_at[j] == t;
+            let armed_waiting = j == st.next as usize;
+            if now {
+                fired[*kind as usize][0] += 1;
+                edge_fired += (*off == 0) as usize;
+            } else if armed_waiting {
+                fired[*kind as usize][1] += 1;
+                edge_waiting += (*off == 1) as usize;
+            }
+        }
+        // Each gain: value = from + (to - from) s(u), u = (step - start) dt / d, its rate
+        // (to - from) s'(u) / d. u carries 4 roundings (the step count is exact; dt and d are
+        // f32 roundings; a product and a quotient), s(u) = u^3 (10 - 15 u + 6 u^2) 7 roundings
+        // of terms up to 31 (|s'| <= 1.875 times u's error), the value 2 more of |from| +
+        // |span|: |span| (7 * 31 + 1.875 * 4) u + gamma(2) (|from| + |span|) = gamma(226) |span|
+        // + gamma(2) (|from| + |span|). s'(u) = 30 u^2 (1 - 2 u + u^2): 6 roundings of terms up
+        // to 120 and |s''| <= 5.8 times u's error, then the product and the quotient:
+        // |span| / d (6 * 120 + 5.8 * 4 + 2) u. A ramp restarted at this step starts from the
+        // old ramp's value (its own tolerance, twice: from and span) towards the phase's new
+        // value (an f32 rounding); where phases restart it twice at one step, the second starts
+        // from the first's new value (a step: its f32 rounding too). A ramp's from and to are
+        // f32 roundings of the CPU's (the initial values, the phases' values).
+        let mut tol_value = [0.0f64; N_GAINS];
+        for gi in 0..N_GAINS {
+            let from = o.f();
+            let to = o.f();
+            let start = o.u();
+            let duration = o.f();
+            let restarted = st.start[gi] == t;
+            let e_from = if restarted {
+                let span = before.to[gi] - before.from[gi];
+                let sched = &case.sim.model.schedule;
+                let largest_new = (0..4)
+                    .map(|j| sched.values[j][gi])
+                    .filter(|v| !v.is_nan())
+                    .fold(0.0f64, |m, v| m.max(v.abs()));
+                gamma(226.0) * span.abs()
+                    + gamma(2.0) * (before.from[gi].abs() + span.abs())
+                    + U * largest_new
+            } else {
+                0.0
+            };
+            assert_eq!(
+                start as f64 * dt,
+                st.start[gi],
+                "case {k}: gain {gi}'s start"
+            );
+            report.check(
+                "ramp duration",
+                k,
+                &format!("gain {gi}"),
+                duration,
+                st.duration[gi],
+                U * st.duration[gi] + f64::MIN_POSITIVE,
+            );
+            report.check(
+                "ramp from",
+                k,
+                &format!("gain {gi}"),
+                from,
+                st.from[gi],
+                e_from + U * st.from[gi].abs() + f64::MIN_POSITIVE,
+            );
+            report.check(
+                "ramp to",
+                k,
+                &format!("gain {gi}"),
+                to,
+                st.to[gi],
+                U * st.to[gi].abs() + f64::MIN_POSITIVE,
+            );
+            let span = (st.to[gi] - st.from[gi]).abs();
+            tol_value[gi] = gamma(226.0) * span
+                + gamma(2.0) * (st.from[gi].abs() + span)
+                + 2.0 * (e_from + U * st.from[gi].abs())
+                + U * st.to[gi].abs()
+                + f64::MIN_POSITIVE;
+            if st.duration[gi] > 0.0 {
+                let u = (t - st.start[gi]) / st.duration[gi];
+                if u <= 1e-12 {
+                    at_start += 1;
+                } else if u < 1.0 - 1e-9 {
+                    mid += 1;
+                } else {
+                    at_end += 1;
+                }
+            }
+        }
+        let values = o.v(N_GAINS);
+        for gi in 0..N_GAINS {
+            report.check(
+                "gain value",
+                k,
+                &format!("gain {gi}"),
+                values[gi],
+                gains.value[gi],
+                tol_value[gi],
+            );
+        }
+        let d0 = st.duration[SETPOINT];
+        let tol_rate = if d0 > 0.0 {
+            let span = (st.to[SETPOINT] - st.from[SETPOINT]).abs();
+            span / d0 * (6.0 * 120.0 + 5.8 * 4.0 + 2.0) * U * 1.01
+                + 1.875 * (tol_value[SETPOINT] - gamma(226.0) * span) / d0
+        } else {
+            f64::MIN_POSITIVE
+        };
+        report.check("setpoint rate", k, "", o.f(), gains.setpoint_rate, tol_rate);
+        // The controllers' parameters from the gains (prismatic.rs, model_based.rs): the
+        // setpoint, its rate, E and D as they are; the sensor ratio m_s / Md times Md0 / Md and
+        // the model-based factors Md0_s / Md_s, D_s / D0_s, E_s / E0_s (a quotient and a
+        // product more, and the gain's error relative to it).
+        let setpoint = o.f();
+        let rate = o.f();
+        let e = o.f();
+        let dd = o.f();
+        report.check(
+            "prismatic setpoint",
+            k,
+            "",
+            setpoint,
+            gains.value[SETPOINT],
+            tol_value[SETPOINT],
+        );
+        report.check(
+            "prismatic setpoint rate",
+            k,
+            "",
+            rate,
+            gains.setpoint_rate,
+            tol_rate,
+        );
+        report.check("prismatic E", k, "", e, gains.value[1], tol_value[1]);
+        report.check("prismatic D", k, "", dd, gains.value[2], tol_value[2]);
+        let control = &case.sim.model.control;
+        let sensor = o.f();
+        if case.packed.instance.has_sensor != 0 {
+            let cpu = control.sensor_ratio * (control.initial_virtual_mass / gains.value[MASS]);
+            report.check(
+                "sensor ratio",
+                k,
+                "",
+                sensor,
+                cpu,
+                cpu.abs() * (gamma(4.0) + tol_value[MASS] / gains.value[MASS].abs()),
+            );
+        } else {
+            assert_eq!(sensor, 0.0, "case {k}: no sensor");
+        }
+        let initial = &control.initial_scales;
+        let factors = [
+            (initial[0] / gains.value[MASS_SCALE], MASS_SCALE),
+            (gains.value[DAMPING_SCALE] / initial[1], DAMPING_SCALE),
+            (gains.value[STIFFNESS_SCALE] / initial[2], STIFFNESS_SCALE),
+        ];
+        for (i, (cpu, gi)) in factors.into_iter().enumerate() {
+            report.check(
+                "model-based factor",
+                k,
+                &format!("{i}"),
+                o.f(),
+                cpu,
+                cpu.abs() * (gamma(3.0) + tol_value[gi] / gains.value[gi].abs()),
+            );
+        }
+    }
+    eprintln!(
+        "schedule: fired now / armed and waiting: time {:?}, gap {:?}, capture {:?}; {edge_fired} fired at their threshold, {edge_waiting} waiting one step or ulp short of it; ramps at their start {at_start}, inside {mid}, at or past their end {at_end}",
+        fired[1], fired[2], fired[3]
+    );
+    for kind in 1..4 {
+        assert!(fired[kind][0] >= 8 && fired[kind][1] >= 5, "{fired:?}");
+    }
+    assert!(edge_fired >= 8 && edge_waiting >= 5);
+    assert!(at_start >= 20 && mid >= 20 && at_end >= 20);
+    report.finish("schedule");
+}

@@ -489,3 +489,102 @@ pub fn rows(m: &Matrix3<f64>) -> [f64; 9] {
         m[(2, 2)],
     ]
 }
+
+/// What the CPU's capture stage does at the case's state and step (src/sim/capture.rs, as the
+/// integrator calls it): the hold and capture update, then the grasp, and the target after the
+/// grasp's pull and one step's turn.
+pub struct CaptureStep {
+    /// The contact was held (active with a positive normal force).
+    pub held: bool,
+    pub events: ffsweep::sim::capture::CaptureEvents<f64>,
+    pub state: ffsweep::sim::capture::CaptureState,
+    /// The grasp's force on the EE [N], the grasped point [m], whether it acts.
+    pub force: Vector3<f64>,
+    pub point: Vector3<f64>,
+    pub on: bool,
+    /// The EE centre [m] and the target centre [m].
+    pub ee: Vector3<f64>,
+    pub target: Vector3<f64>,
+    /// The target's velocity and angular velocity after the grasp's pull over one step
+    /// (the integrator's target update without the contact's push).
+    pub velocity: Vector3<f64>,
+    pub angular_velocity: Vector3<f64>,
+}
+
+pub fn capture_step(case: &Case) -> CaptureStep {
+    use ffsweep::sim::capture;
+    let sim = &case.sim;
+    let d = data(case);
+    let mech = &sim.model.mech;
+    let ee = kinematics::ee_point(mech, &d);
+    let ee_velocity = d.twist[mech.n_joints].point_velocity(&ee);
+    let c = sim.contact();
+    let target = &sim.state.target;
+    let relative = target.velocity - ee_velocity;
+    let mut state = sim.state.capture.clone();
+    let params = &sim.model.capture;
+    let events = capture::update(
+        params,
+        &mut state,
+        sim.time(),
+        &c,
+        &ee,
+        target,
+        &relative,
+        true,
+    );
+    let (force, point, on) = capture::grasp_force(params, &state, &ee, &ee_velocity, target);
+    // The integrator's pull: -F on the target at the grasped point.
+    let body = &sim.model.target;
+    let dt = sim.dt();
+    let (mut velocity, mut angular_velocity) = (target.velocity, target.angular_velocity);
+    if on {
+        let pull = -force;
+        velocity += pull * (dt / body.mass);
+        angular_velocity += (point - target.position).cross(&pull) * (dt / body.inertia);
+    }
+    CaptureStep {
+        held: c.active && c.normal_force > 0.0,
+        events,
+        state,
+        force,
+        point,
+        on,
+        ee,
+        target: target.position,
+        velocity,
+        angular_velocity,
+    }
+}
+
+/// The target's rotation over one step at angular velocity `w` from `q` (the integrator's
+/// q <- exp(w dt) q, normalised).
+pub fn turn(q: &Quat, w: &Vector3<f64>, dt: f64) -> Quat {
+    Quat::from_scaled_axis(&(w * dt)).mul(q).normalized()
+}
+
+/// The CPU's schedule stage at the case's step with gap `gap` [m] (src/control/schedule.rs, as
+/// the integrator calls it): the state after the phases due fire, and the gains then in force.
+pub fn schedule_step(
+    case: &Case,
+    gap: f64,
+) -> (
+    ffsweep::control::schedule::ScheduleState,
+    ffsweep::control::schedule::Gains<f64>,
+) {
+    use ffsweep::control::schedule;
+    let sim = &case.sim;
+    let mut state = sim.state.schedule.clone();
+    let t = sim.time();
+    schedule::advance(
+        &sim.model.schedule,
+        &mut state,
+        t,
+        gap,
+        sim.state.capture.captured > 0.5,
+        sim.state.capture.time,
+        true,
+    );
+    let gains = schedule::gains_at(&sim.model.schedule, &state, t);
+    (state, gains)
+}
