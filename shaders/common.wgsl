@@ -237,6 +237,10 @@ struct Metrics {
     failure_value: f32,
     peak_joint_torque: array<f32, MAX_REVOLUTE>,
     peak_slider_force: f32,
+    // Sum of the slider force squared over the steps in contact [N^2], a compensated pair
+    // (value hi - lo; metrics.wgsl, observe_slider_force).
+    slider_force_sq_hi: f32,
+    slider_force_sq_lo: f32,
     peak_contact_force: f32,
     max_penetration: f32,
     slider_min: f32,

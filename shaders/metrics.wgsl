@@ -38,6 +38,18 @@ fn observe_step(mt: ptr<function, Metrics>, step: u32, applied: array<f32, N_JOI
     (*mt).slider_max = max((*mt).slider_max, lambda);
     (*mt).peak_base_rate = max((*mt).peak_base_rate, base_rate_deg);
     (*mt).steps += 1u;
+    observe_slider_force(mt, applied[SLIDER], c.in_contact);
+}
+
+// Add the slider force `u` [N] of a step in contact to the sum of its squares (the RMS over the
+// contact, slider_force_rms_contact_N, is sqrt(sum / contact steps)); compensated, as a sum over
+// up to millions of steps.
+fn observe_slider_force(mt: ptr<function, Metrics>, u: f32, in_contact: bool) {
+    if (in_contact) {
+        let sum = kahan((*mt).slider_force_sq_hi, (*mt).slider_force_sq_lo, u * u);
+        (*mt).slider_force_sq_hi = sum.x;
+        (*mt).slider_force_sq_lo = sum.y;
+    }
 }
 
 // Final values at state `s` (kinematics `k`, contact `c`).

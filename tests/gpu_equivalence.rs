@@ -1,7 +1,8 @@
 //! GPU f32 against CPU f64 on the same instances, within the precision budget of SPEC section 9:
-//! peak joint torques, peak slider force, peak contact force and contact time within 1 %, final
-//! base rates and velocities within 2 %, each with the absolute floor 1e-4 of the largest value
-//! of its family over the instances compared; the same status on both.
+//! peak joint torques, peak slider force, peak contact force, contact time and the RMS of the
+//! slider force over the contact within 1 %, final base rates and velocities and the base
+//! attitude change within 2 %, each with the absolute floor 1e-4 of the largest value of its
+//! family over the instances compared; the same status on both.
 //!
 //! Runs on lavapipe in CI (adapter "llvmpipe"), unchanged on a real GPU. Without any adapter the
 //! tests say loudly that they were skipped, except under CI=true, where that is a failure.
@@ -245,6 +246,28 @@ fn random_and_special_instances_match_the_cpu_within_the_budget() {
     assert!(count(Status::Diverged) >= 2);
     assert!(count(Status::StrokeLimit) >= 1);
     assert!(count(Status::Singular) >= 1);
+    // The RMS of the slider force over the contact and the base attitude change are the
+    // kernel's own on every row that ran (NaN only where the CPU's is: no contact), so the
+    // budget above judged them on every such instance.
+    let mut with_rms = 0;
+    for (g, c) in gpu_rows.iter().zip(&cpu_rows).filter(ran_pair) {
+        assert_eq!(
+            g.slider_force_rms_contact.is_nan(),
+            c.slider_force_rms_contact.is_nan()
+        );
+        with_rms += c.slider_force_rms_contact.is_finite() as usize;
+        assert!(g.base_attitude_change_deg().is_finite() && g.base_attitude_change_deg() > 0.0);
+    }
+    assert!(with_rms >= 40, "{with_rms} rows with an RMS slider force");
+}
+
+fn ran_pair(
+    pair: &(
+        &ffsweep::sim::metrics::RunMetrics,
+        &ffsweep::sim::metrics::RunMetrics,
+    ),
+) -> bool {
+    matches!(pair.1.status, Status::Ok | Status::StrokeLimit)
 }
 
 #[test]

@@ -315,6 +315,8 @@ fn host_structs_match_their_wgsl_twins() {
                 failure_value,
                 peak_joint_torque,
                 peak_slider_force,
+                slider_force_sq_hi,
+                slider_force_sq_lo,
                 peak_contact_force,
                 max_penetration,
                 slider_min,
@@ -532,7 +534,9 @@ fn the_memory_per_invocation_is_within_its_goal() {
     }
     // The shipped arm (7 revolute joints): 7,062 bytes before capture and the schedule, 8,587
     // with them (the capture and schedule state and metrics, about 190 bytes, are copied along
-    // main and step_once, and the contact carries its normal and relative velocity); the
+    // main and step_once, and the contact carries its normal and relative velocity); 8,595 with
+    // the compensated sum of the slider force squared over the contact (8 bytes of metrics; the
+    // final base attitude is read from the final state, not copied into the metrics); the
     // kernel with all its state in module-level private variables held 14,847 by this
     // measure. A change that holds more must say so here.
     let shipped = memory::kernel_memory(7).unwrap();

@@ -2,7 +2,9 @@
 //! against the precision budget of SPEC section 9.
 //!
 //! Budget: peak joint torques, peak slider force, peak contact force and contact time within 1 %;
-//! final base rates and velocities within 2 %. Each comparison is |gpu - cpu| / max(|cpu|, floor)
+//! final base rates and velocities within 2 %; the RMS of the slider force over the contact
+//! within 1 % (a slider force, as its peak) and the base attitude change within 2 % (the
+//! integral of the base rate). Each comparison is |gpu - cpu| / max(|cpu|, floor)
 //! with the floor 1e-4 of the largest |cpu| value of that family over the compared instances
 //! (all joints' peak torques together, all base-rate components together, all base-velocity
 //! components together). Statuses must agree; metrics are compared on the instances that ran to
@@ -124,6 +126,14 @@ fn families() -> Vec<(&'static str, Option<f64>, Extract)> {
         ),
         ("final base velocity", Some(0.02), |m, _| {
             xyz(&m.final_base_velocity)
+        }),
+        // A slider force over the contact, as the peak: the slider force's 1 %.
+        ("slider force RMS over contact", Some(0.01), |m, _| {
+            one(m.slider_force_rms_contact)
+        }),
+        // The base's rotation over the run, the integral of its rate: the base rates' 2 %.
+        ("base attitude change", Some(0.02), |m, _| {
+            one(m.base_attitude_change_deg())
         }),
         ("peak base rate", None, |m, _| one(m.peak_base_rate)),
         ("final target velocity", None, |m, _| {

@@ -103,23 +103,24 @@ impl GpuBackend {
                 )
             });
             let packed: Vec<&Packed> = group.iter().map(|(_, p)| p).collect();
-            let (metrics, samples) = self.execute(n_revolute, &packed)?;
-            for (((slot, p), m), s) in group.iter().zip(&metrics).zip(&samples) {
+            let (metrics, states, samples) = self.execute(n_revolute, &packed)?;
+            for ((((slot, p), m), st), s) in group.iter().zip(&metrics).zip(&states).zip(&samples) {
                 layout::check_metrics(m, p)
                     .map_err(|e| GpuError::Run(format!("instance {slot} of the chunk: {e}")))?;
-                rows[*slot] = Some((layout::unpack(m, p), layout::unpack_trace(s, p)));
+                rows[*slot] = Some((layout::unpack(m, st, p), layout::unpack_trace(s, p)));
             }
         }
         Ok(rows.into_iter().map(|r| r.unwrap()).collect())
     }
 
-    /// Run packed instances of one joint count to their end on the device; their metrics and
-    /// trace samples, in order.
+    /// Run packed instances of one joint count to their end on the device; their metrics, final
+    /// states and trace samples, in order.
+    #[allow(clippy::type_complexity)]
     fn execute(
         &self,
         n_revolute: usize,
         packed: &[&Packed],
-    ) -> Result<(Vec<GpuMetrics>, Vec<Vec<GpuTraceSample>>), GpuError> {
+    ) -> Result<(Vec<GpuMetrics>, Vec<GpuState>, Vec<Vec<GpuTraceSample>>), GpuError> {
         let n = packed.len();
         let pipeline = self.pipeline(n_revolute)?;
         let (models, model_index) = unique_models(packed);
@@ -202,6 +203,9 @@ impl GpuBackend {
             &b.readback,
             n * std::mem::size_of::<GpuMetrics>(),
         )?;
+        // The final states: the rows' final base attitude, the trace samples' counts.
+        let states: Vec<GpuState> =
+            self.read_back(&b.states, &b.readback, n * std::mem::size_of::<GpuState>())?;
         let mut samples = vec![Vec::new(); n];
         if trace_slots > 0 {
             let all: Vec<GpuTraceSample> = self.read_back(
@@ -209,8 +213,6 @@ impl GpuBackend {
                 &b.readback,
                 trace_slots * std::mem::size_of::<GpuTraceSample>(),
             )?;
-            let states: Vec<GpuState> =
-                self.read_back(&b.states, &b.readback, n * std::mem::size_of::<GpuState>())?;
             for (k, (inst, st)) in instances.iter().zip(&states).enumerate() {
                 let first = inst.trace_offset as usize;
                 let count = st.trace_count as usize;
@@ -223,7 +225,7 @@ impl GpuBackend {
                 samples[k] = all[first..first + count].to_vec();
             }
         }
-        Ok((out, samples))
+        Ok((out, states, samples))
     }
 
     /// Copy `size` bytes of `src` through the mappable `staging` buffer to the host.

@@ -250,6 +250,10 @@ pub struct GpuMetrics {
     pub failure_value: f32,
     pub peak_joint_torque: [f32; MAX_REVOLUTE],
     pub peak_slider_force: f32,
+    /// The sum of the slider force squared over the steps in contact [N^2], a compensated
+    /// pair (value hi - lo).
+    pub slider_force_sq_hi: f32,
+    pub slider_force_sq_lo: f32,
     pub peak_contact_force: f32,
     pub max_penetration: f32,
     pub slider_min: f32,
@@ -702,11 +706,11 @@ fn f3(x: &[f32; 3]) -> [f64; 3] {
     [x[0] as f64, x[1] as f64, x[2] as f64]
 }
 
-/// The row of an instance from its device metrics (the CPU's definitions; see
+/// The row of an instance from its device metrics and final state (the CPU's definitions; see
 /// [`super::DEVIATIONS`] for what differs). Every field is named here, so that a metric added
 /// to [`RunMetrics`] must be given its GPU value (or NaN where the kernel does not compute it)
 /// before this compiles.
-pub fn unpack(m: &GpuMetrics, packed: &Packed) -> RunMetrics {
+pub fn unpack(m: &GpuMetrics, state: &GpuState, packed: &Packed) -> RunMetrics {
     let dt = packed.dt;
     let t = m.failure_step as f64 * dt;
     let value = m.failure_value as f64;
@@ -773,8 +777,7 @@ pub fn unpack(m: &GpuMetrics, packed: &Packed) -> RunMetrics {
         final_base_rate: f3(&m.final_base_rate),
         peak_base_rate: m.peak_base_rate as f64,
         final_target_velocity: f3(&m.final_target_velocity),
-        // The kernel does not report the final attitude yet.
-        final_base_attitude: [f64::NAN; 4],
+        final_base_attitude: final_base_attitude(m, state),
         in_contact_at_end: m.end_flags & END_IN_CONTACT != 0,
         linear_momentum_drift: drift(m.linear_drift, m.largest_linear),
         angular_momentum_drift: drift(m.angular_drift, m.largest_angular),
@@ -788,9 +791,31 @@ pub fn unpack(m: &GpuMetrics, packed: &Packed) -> RunMetrics {
         // The kernel takes no actuator limits (such instances run on the CPU).
         saturation_time: 0.0,
         phase_time: m.phase_step.map(at_step),
-        // Not accumulated by the kernel yet.
-        slider_force_rms_contact: f64::NAN,
+        slider_force_rms_contact: slider_force_rms(m),
     }
+}
+
+/// The base attitude (w, x, y, z) of the final state `s` of a finished run (NaN where the run
+/// did not finish), from its compensated pairs (w - 1, x, y, z) and normalised as the CPU's is
+/// after every step.
+fn final_base_attitude(m: &GpuMetrics, s: &GpuState) -> [f64; 4] {
+    if m.end_flags & END_FINALIZED == 0 {
+        return [f64::NAN; 4];
+    }
+    let c = |k: usize| s.cont_hi[C_BASE_QUAT + k] as f64 - s.cont_lo[C_BASE_QUAT + k] as f64;
+    let q = [1.0 + c(0), c(1), c(2), c(3)];
+    let n = q.iter().map(|x| x * x).sum::<f64>().sqrt();
+    q.map(|x| x / n)
+}
+
+/// The RMS of the slider force over the steps in contact [N] (NaN: no contact), as the CPU's
+/// sqrt(sum of u^2 dt / contact time) with the dt cancelled.
+fn slider_force_rms(m: &GpuMetrics) -> f64 {
+    if m.contact_steps == 0 {
+        return f64::NAN;
+    }
+    let sum = m.slider_force_sq_hi as f64 - m.slider_force_sq_lo as f64;
+    (sum / m.contact_steps as f64).sqrt()
 }
 
 /// The trace of a traced instance: its initial row (from the host) and the rows of the kernel's

@@ -78,7 +78,7 @@ may stop at a different check.
 the CPU's system in another order of operations.
 - Failure messages carry f32 values.
 - Capture (hold, capture, grasp spring-damper), the impedance schedule and the slider setpoint are in the kernel, with the schedule's and the capture's times as step counts: a `time` trigger fires at the first step at or past its time (as on the CPU), a `capture` trigger's delay and the closing time are rounded up to whole steps (the CPU compares times, so the two may differ by a step).
-- Sensor models and actuator models (torque and force limits, a computation delay) are not in the kernel yet: an instance that uses any of them runs on the CPU (with a note); saturation_time_s is 0 on the kernel's rows; slider_force_rms_contact_N and base_attitude_change_deg are not reported by the kernel yet (NaN).";
+- Sensor models and actuator models (torque and force limits, a computation delay) are not in the kernel yet: an instance that uses any of them runs on the CPU (with a note); saturation_time_s is 0 on the kernel's rows.";
 
 /// Errors of the GPU backend.
 #[derive(Debug, thiserror::Error)]
