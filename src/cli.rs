@@ -207,6 +207,10 @@ enum Command {
         /// Measure the GPU backend only (for batches too large for one CPU thread).
         #[arg(long)]
         gpu_only: bool,
+        /// Instances of each capture option's line (default: 32, at most --instances; with
+        /// --gpu-only, --instances).
+        #[arg(long)]
+        option_instances: Option<usize>,
     },
     /// Run the same instances on the GPU and CPU backends and compare every metric with the
     /// precision budget (exit 1 where it is exceeded).
@@ -437,7 +441,19 @@ fn dispatch(command: Command) -> Result<ExitCode, Error> {
             instances,
             adapter,
             gpu_only,
-        } => bench(scenario, steps, instances, adapter.as_deref(), gpu_only)?,
+            option_instances,
+        } => {
+            let sizes = BenchSizes {
+                steps,
+                instances,
+                option_instances: option_instances.unwrap_or(if gpu_only {
+                    instances
+                } else {
+                    instances.min(32)
+                }),
+            };
+            bench(scenario, sizes, adapter.as_deref(), gpu_only)?
+        }
         Command::Check {
             config,
             dump_shader: Some(file),
@@ -503,14 +519,19 @@ fn devices_kernel() {
 /// `ffsweep bench`: microseconds per step on one thread per controller, then instance-steps
 /// per second of the CPU backend on 1 thread and on all threads, and of the GPU backend (also
 /// with a robot model per instance), over the same instances (printed as each is measured);
-/// with `gpu_only` the machine, the operation counts and the GPU alone.
+/// with `gpu_only` the machine, the operation counts and the GPU alone; then the capture
+/// options' costs.
 fn bench(
     path: Option<PathBuf>,
-    steps: u64,
-    instances: usize,
+    sizes: BenchSizes,
     adapter: Option<&str>,
     gpu_only: bool,
 ) -> Result<(), Error> {
+    let BenchSizes {
+        steps,
+        instances,
+        option_instances,
+    } = sizes;
     use crate::backend::cpu::CpuBackend;
     use crate::backend::gpu::{self, bench};
     let loaded = crate::inputs::load(path.as_deref())?;
@@ -585,9 +606,10 @@ fn bench(
     if !gpu_only {
         one_lanes = Some(bench_cpu(&loaded, &batch, batch_flops, &machine, &scalar));
     }
-    match gpu::GpuBackend::new(adapter) {
+    let gpu = gpu::GpuBackend::new(adapter);
+    match &gpu {
         Ok(g) => {
-            let line = &bench::bench(&loaded.model, &batch, Some(&g), None)[0];
+            let line = &bench::bench(&loaded.model, &batch, Some(g), None)[0];
             match one_lanes {
                 Some(r) => println!(
                     "  {line} ({:.2} x one CPU thread)",
@@ -595,7 +617,7 @@ fn bench(
                 ),
                 None => println!("  {line}"),
             }
-            let models = bench::bench_models(&loaded.model, &batch, &g);
+            let models = bench::bench_models(&loaded.model, &batch, g);
             for l in &models {
                 println!("  {l}");
             }
@@ -606,9 +628,35 @@ fn bench(
         }
         Err(e) => println!("  GPU backend not measured: {e}"),
     }
-    let Some(one_lanes) = one_lanes else {
-        return Ok(());
-    };
+    if let Some(one_lanes) = one_lanes {
+        bench_mixed(&loaded, instances, &scalar, one_lanes);
+    }
+    bench_options(
+        &loaded,
+        &batch[0].scenario,
+        option_instances,
+        gpu.as_ref().ok(),
+        gpu_only,
+    )
+}
+
+/// How much `ffsweep bench` runs: steps per controller of the step timing, instances of the
+/// batch (and the mixed batch) and of each capture option's line.
+struct BenchSizes {
+    steps: u64,
+    instances: usize,
+    option_instances: usize,
+}
+
+/// The mixed batch of `ffsweep bench` on the scalar path and the lanes, one thread each.
+fn bench_mixed(
+    loaded: &crate::inputs::Loaded,
+    instances: usize,
+    scalar: &crate::backend::cpu::CpuBackend,
+    one_lanes: f64,
+) {
+    use crate::backend::cpu::CpuBackend;
+    use crate::backend::gpu::bench;
     let mixed = crate::bench::mixed_instances(&loaded.scenario, instances);
     println!(
         "mixed lengths, {} instances of {} to {} steps, one in eight stopped at its first step:",
@@ -617,7 +665,7 @@ fn bench(
         mixed.iter().map(|i| i.scenario.steps()).max().unwrap_or(0),
     );
     let lanes = CpuBackend::new(1);
-    let scalar_mixed = bench::bench(&loaded.model, &mixed, None, Some(&scalar))[0].clone();
+    let scalar_mixed = bench::bench(&loaded.model, &mixed, None, Some(scalar))[0].clone();
     let lanes_mixed = bench::bench(&loaded.model, &mixed, None, Some(&lanes))[0].clone();
     println!("  {scalar_mixed}");
     println!(
@@ -625,6 +673,82 @@ fn bench(
         lanes_mixed.instance_steps_per_second() / scalar_mixed.instance_steps_per_second(),
         lanes_mixed.instance_steps_per_second() / one_lanes
     );
+}
+
+/// The capture options' lines of `ffsweep bench`: `n` instances of the batch's case `base`
+/// with each option on alone and all together ([`crate::bench::option_variants`]), on the
+/// scalar path and the lanes on one thread (not with `gpu_only`) and on the GPU, each line's
+/// rate against the all-off line of the same backend in this run.
+fn bench_options(
+    loaded: &crate::inputs::Loaded,
+    base: &crate::sim::scenario::Scenario,
+    n: usize,
+    gpu: Option<&crate::backend::gpu::GpuBackend>,
+    gpu_only: bool,
+) -> Result<(), Error> {
+    use crate::backend::cpu::CpuBackend;
+    use crate::backend::gpu::bench::{self, OptionBackend};
+    let variants = crate::bench::option_variants(&loaded.model, base)
+        .map_err(|e| Error::Runtime(format!("{}: {}", e.key, e.message)))?;
+    println!(
+        "capture options, each on alone and all together, {n} instances of {} steps (the same case, both controllers):",
+        base.steps()
+    );
+    println!(
+        "  capture closing in {} s with the grasp; schedule of 3 phases; encoder, slider and F/T noise, F/T bias, differences and low-passes at 100 Hz; torque limit {:.3} N m on every joint, delay 1 control period",
+        variants[1].scenario.capture.closing_time,
+        variants[4]
+            .scenario
+            .actuators
+            .torque_limit
+            .unwrap_or(f64::NAN)
+    );
+    let (scalar, lanes) = (CpuBackend::scalar(1), CpuBackend::new(1));
+    let mut backends = Vec::new();
+    if !gpu_only {
+        backends.push(OptionBackend::Cpu(&scalar));
+        backends.push(OptionBackend::Cpu(&lanes));
+    }
+    if let Some(g) = gpu {
+        backends.push(OptionBackend::Gpu(g));
+    }
+    for on in backends {
+        let name = match &on {
+            OptionBackend::Cpu(c) => crate::backend::Backend::name(*c),
+            OptionBackend::Gpu(g) => crate::backend::Backend::name(*g),
+        };
+        println!("  on {name}:");
+        let lines = bench::bench_options(&loaded.model, &variants, n, on);
+        let all_off = match &lines[0].result {
+            Ok((line, _)) => Some(line.instance_steps_per_second()),
+            Err(_) => None,
+        };
+        for l in &lines {
+            match &l.result {
+                Ok((line, check)) => {
+                    let rate = line.instance_steps_per_second();
+                    let mut notes = vec![format!("{:.2} s", line.seconds)];
+                    if !check.is_empty() {
+                        notes.push(check.clone());
+                    }
+                    if line.fallback_chunks > 0 {
+                        notes.push(format!(
+                            "{} chunk(s) fell back to the CPU",
+                            line.fallback_chunks
+                        ));
+                    }
+                    let ratio =
+                        all_off.map_or(String::new(), |r| format!("{:6.3} x all off", rate / r));
+                    println!(
+                        "    {:34} {rate:>10.0} instance-steps/s {ratio} ({})",
+                        l.label,
+                        notes.join(", ")
+                    );
+                }
+                Err(why) => println!("    {:34} runs on the CPU instead: {why}", l.label),
+            }
+        }
+    }
     Ok(())
 }
 

@@ -57,14 +57,11 @@ impl fmt::Display for BenchLine {
     }
 }
 
-/// `n` copies of `scenario` shortened to `duration` seconds (the approach in three quarters of
-/// it, so that contact happens, then the hold), alternating the controllers model_based and
+/// `n` copies of `scenario` shortened to `duration` seconds ([`crate::bench::shortened`]),
+/// alternating the controllers model_based and
 /// prismatic.
 pub fn paper_instances(scenario: &Scenario, n: usize, duration: f64) -> Vec<Instance> {
-    let mut s = scenario.clone();
-    let travel = s.approach.gap + s.approach.overshoot;
-    s.approach.speed = travel / (0.75 * duration);
-    s.approach.hold_time = 0.25 * duration;
+    let s = crate::bench::shortened(scenario, duration);
     (0..n)
         .map(|i| {
             let kind = if i % 2 == 0 {
@@ -79,10 +76,32 @@ pub fn paper_instances(scenario: &Scenario, n: usize, duration: f64) -> Vec<Inst
         .collect()
 }
 
-fn time(backend: &dyn Backend, model: &Arc<RobotModel>, instances: &[Instance]) -> (u64, f64) {
+/// Why the GPU kernel would not take one of `instances` (the first refused, by
+/// [`super::layout::pack`]'s answer), if it takes them all: a refused instance runs on the CPU
+/// inside a GPU run, so its time is not the GPU's.
+pub fn refusal(model: &Arc<RobotModel>, instances: &[Instance]) -> Option<String> {
+    instances.iter().find_map(|i| {
+        let sim = crate::sim::Simulation::with_seed(model, &i.scenario, i.controller, i.seed);
+        match sim {
+            Ok(sim) => super::layout::pack(&sim, None).err().map(|e| e.0),
+            Err(e) => Some(format!("{}: {}", e.key, e.message)),
+        }
+    })
+}
+
+/// Run `instances` on `backend`: their rows and the seconds it took.
+pub fn timed_rows(
+    backend: &dyn Backend,
+    model: &Arc<RobotModel>,
+    instances: &[Instance],
+) -> (Vec<crate::sim::metrics::RunMetrics>, f64) {
     let start = Instant::now();
     let rows = backend.run(model, instances);
-    let seconds = start.elapsed().as_secs_f64();
+    (rows, start.elapsed().as_secs_f64())
+}
+
+fn time(backend: &dyn Backend, model: &Arc<RobotModel>, instances: &[Instance]) -> (u64, f64) {
+    let (rows, seconds) = timed_rows(backend, model, instances);
     (rows.iter().map(|r| r.steps).sum(), seconds)
 }
 
@@ -184,4 +203,66 @@ pub fn bench(
         });
     }
     lines
+}
+
+/// Where `ffsweep bench` times the capture options.
+pub enum OptionBackend<'a> {
+    Cpu(&'a CpuBackend),
+    Gpu(&'a GpuBackend),
+}
+
+/// One option's line of `ffsweep bench`.
+#[derive(Clone, Debug)]
+pub struct OptionLine {
+    /// The variant's label ("all off", an option's name, "all together").
+    pub label: &'static str,
+    /// The timed run and its check ([`crate::bench::OptionVariant::check`]), or why the
+    /// backend does not take the variant's instances (they would run on the CPU).
+    pub result: Result<(BenchLine, String), String>,
+}
+
+/// Time `n` instances of each of `variants` ([`crate::bench::option_variants`], alternating
+/// the controllers) on `on`, one run each, in order. On the GPU, a variant some of whose
+/// instances the kernel refuses ([`refusal`]) is not run: its line says why.
+pub fn bench_options(
+    model: &Arc<RobotModel>,
+    variants: &[crate::bench::OptionVariant],
+    n: usize,
+    on: OptionBackend,
+) -> Vec<OptionLine> {
+    variants
+        .iter()
+        .map(|v| {
+            let instances = crate::bench::alternating_instances(&v.scenario, n);
+            let (backend, before): (&dyn Backend, usize) = match on {
+                OptionBackend::Cpu(c) => (c, 0),
+                OptionBackend::Gpu(g) => {
+                    if let Some(why) = refusal(model, &instances) {
+                        return OptionLine {
+                            label: v.label(),
+                            result: Err(why),
+                        };
+                    }
+                    (g, g.fallback_chunks())
+                }
+            };
+            let (rows, seconds) = timed_rows(backend, model, &instances);
+            let fallback_chunks = match on {
+                OptionBackend::Cpu(_) => 0,
+                OptionBackend::Gpu(g) => g.fallback_chunks() - before,
+            };
+            let line = BenchLine {
+                backend: backend.name(),
+                instances: instances.len(),
+                instance_steps: rows.iter().map(|r| r.steps).sum(),
+                seconds,
+                fallback_chunks,
+                setup_seconds: 0.0,
+            };
+            OptionLine {
+                label: v.label(),
+                result: Ok((line, v.check(&rows))),
+            }
+        })
+        .collect()
 }
