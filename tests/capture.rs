@@ -377,3 +377,81 @@ fn sweeping_a_phase_the_base_scenario_lacks_is_refused_with_the_line_and_key() {
         "{stderr}"
     );
 }
+
+/// Run `ffsweep COMMAND CONFIG --out DIR` on `config` (text, written to `dir`/`name`); its exit
+/// code and standard error.
+fn refused_config(
+    dir: &std::path::Path,
+    name: &str,
+    command: &str,
+    config: &str,
+) -> (Option<i32>, String) {
+    let path = dir.join(name);
+    std::fs::write(&path, config).unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_ffsweep"))
+        .args([command, path.to_str().unwrap(), "--out"])
+        .arg(dir.join("out"))
+        .output()
+        .unwrap();
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn optimizing_a_phase_the_base_scenario_lacks_is_refused_with_the_line_and_key() {
+    let dir = temp_dir("capture-missing-phase-optimize");
+    let base = root().join("sweeps/capture_paper.toml");
+    let (code, stderr) = refused_config(
+        &dir,
+        "optimize.toml",
+        "optimize",
+        &format!(
+            "[optimize]\nbase = {base:?}\ncontrollers = [\"prismatic\"]\nbudget = 8\n\n[[variables]]\nparameter = \"schedule[3].stiffness\"\nmin = 10.0\nmax = 100.0\n\n[[objectives]]\nmetric = \"peak_base_rate_degps\"\n"
+        ),
+    );
+    assert_eq!(code, Some(2), "{stderr}");
+    assert!(
+        stderr.contains("optimize.toml:7:1: key `variables[0].parameter`")
+            && stderr.contains("`schedule[3].stiffness` names phase 3 of the schedule")
+            && stderr.contains("the base scenario has 3 phases"),
+        "{stderr}"
+    );
+    // A phase the base has is accepted by the same check (the file fails on nothing else).
+    let path = dir.join("fine.toml");
+    std::fs::write(
+        &path,
+        format!(
+            "[optimize]\nbase = {base:?}\ncontrollers = [\"prismatic\"]\nbudget = 8\n\n[[variables]]\nparameter = \"schedule[2].stiffness\"\nmin = 10.0\nmax = 100.0\n\n[[objectives]]\nmetric = \"peak_base_rate_degps\"\n"
+        ),
+    )
+    .unwrap();
+    let config =
+        ffsweep::study::config::OptimizeConfig::load(&path, &ffsweep::sweep::load::model_facts);
+    assert!(config.is_ok(), "{:?}", config.err());
+}
+
+#[test]
+fn a_sensitivity_factor_on_a_phase_the_base_scenario_lacks_is_refused_with_the_line_and_key() {
+    let dir = temp_dir("capture-missing-phase-sensitivity");
+    let base = root().join("sweeps/capture_paper.toml");
+    let config = |k: usize| {
+        format!(
+            "[sensitivity]\nbase = {base:?}\ncontrollers = [\"prismatic\"]\nmethod = \"morris\"\nsamples = 4\nmetrics = [\"peak_base_rate_degps\"]\n\n[[factors]]\nparameter = \"approach.speed\"\nmin = 2.0e-4\nmax = 8.0e-4\n\n[[factors]]\nparameter = \"schedule[{k}].delay\"\nmin = 0.0\nmax = 1.0\n"
+        )
+    };
+    let (code, stderr) = refused_config(&dir, "sensitivity.toml", "sensitivity", &config(3));
+    assert_eq!(code, Some(2), "{stderr}");
+    assert!(
+        stderr.contains("sensitivity.toml:14:1: key `factors[1].parameter`")
+            && stderr.contains("`schedule[3].delay` names phase 3 of the schedule")
+            && stderr.contains("the base scenario has 3 phases"),
+        "{stderr}"
+    );
+    let path = dir.join("fine.toml");
+    std::fs::write(&path, config(2)).unwrap();
+    let loaded =
+        ffsweep::study::config::SensitivityConfig::load(&path, &ffsweep::sweep::load::model_facts);
+    assert!(loaded.is_ok(), "{:?}", loaded.err());
+}

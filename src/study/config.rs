@@ -84,8 +84,8 @@ use crate::inputs::{check_output_name, name_from_stem, Source};
 use crate::search::restarts::Restarts;
 use crate::sim::scenario::{ControllerKind, Scenario};
 use crate::sweep::config::{
-    joint_error, load_base, locate_in_entry, validate_dispersions, Axis, BaseScenario, Dispersion,
-    ModelFacts, ModelProbe, Spacing,
+    joint_error, load_base, locate_in_entry, phase_error, validate_dispersions, Axis, BaseScenario,
+    Dispersion, ModelFacts, ModelProbe, Spacing,
 };
 use crate::sweep::params::{self, Parameter};
 use serde::{Deserialize, Serialize};
@@ -476,7 +476,8 @@ fn read(path: &Path) -> Result<String, InputErrors> {
 
 /// Problems with a box [min, max] of `parameter` at entry `i` of `[[list]]`: an unknown
 /// parameter, an empty or infinite box, a log box that reaches 0, a box outside the
-/// parameter's domain, a joint the robot model (`facts`) does not have.
+/// parameter's domain, a joint the robot model (`facts`) does not have, a phase of the schedule
+/// the base scenario lacks.
 #[allow(clippy::too_many_arguments)]
 fn check_box(
     text: &str,
@@ -487,6 +488,7 @@ fn check_box(
     (min, max): (f64, f64),
     spacing: Spacing,
     facts: Option<&ModelFacts>,
+    base: &Scenario,
 ) -> Vec<InputError> {
     let mut errors = Vec::new();
     let at = |key: &str| locate_in_entry(text, list, i, key);
@@ -506,13 +508,9 @@ fn check_box(
             ),
         )),
         Some(p) => {
-            errors.extend(joint_error(
-                p,
-                facts,
-                file,
-                at("parameter"),
-                &format!("{list}[{i}].parameter"),
-            ));
+            let key = format!("{list}[{i}].parameter");
+            errors.extend(joint_error(p, facts, file, at("parameter"), &key));
+            errors.extend(phase_error(p, base, file, at("parameter"), &key));
             for (key, x) in [("min", min), ("max", max)] {
                 if x.is_finite() && !p.domain.contains(x) {
                     errors.push(err(
@@ -730,6 +728,7 @@ impl OptimizeConfig {
                 (v.min, v.max),
                 v.spacing,
                 facts.as_ref(),
+                &base,
             ));
             let at = |key: &str| locate_in_entry(text, "variables", i, key);
             let err = |key: &str, message: String| InputError {
@@ -1040,6 +1039,7 @@ impl SensitivityConfig {
                 (f.min, f.max),
                 f.spacing,
                 facts.as_ref(),
+                &base,
             ));
             if file.factors[..i].iter().any(|g| g.parameter == f.parameter) {
                 let at = locate_in_entry(text, "factors", i, "parameter");
