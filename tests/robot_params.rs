@@ -277,3 +277,50 @@ fn a_dispersion_that_breaks_the_triangle_inequality_marks_exactly_those_instance
     assert!(rows.iter().any(|r| r.status == Status::Invalid));
     assert!(rows.iter().any(|r| r.status == Status::Ok));
 }
+
+#[test]
+fn a_twelve_joint_arm_sweeps_its_last_links_and_angles() {
+    let n = ffsweep::model::MAX_REVOLUTE;
+    let dir = temp_dir("robot-params-twelve-joints");
+    std::fs::write(dir.join("arm12.urdf"), arm_urdf(n)).unwrap();
+    let angles: Vec<String> = arm_angles(n).iter().map(|a| format!("{a:?}")).collect();
+    std::fs::write(
+        dir.join("base.toml"),
+        format!(
+            "[robot]\nurdf = \"arm12.urdf\"\njoint_angles_deg = [{}]\n\n[approach]\ngap = 0.0005\nspeed = 0.05\nhold_time = 0.02\n",
+            angles.join(", ")
+        ),
+    )
+    .unwrap();
+    let config = dir.join("sweep.toml");
+    std::fs::write(
+        &config,
+        "[sweep]\nbase = \"base.toml\"\ncontrollers = [\"prismatic\"]\n\n[[axes]]\nparameter = \"robot.link11.mass\"\nvalues = [0.2, 0.9]\n\n[[axes]]\nparameter = \"robot.joint_angle.12\"\nvalues = [5.0, 25.0]\n",
+    )
+    .unwrap();
+    let loaded = ffsweep::sweep::load::load_sweep(&config).unwrap();
+    assert_eq!(loaded.model.n_revolute, n);
+    let design = ffsweep::sweep::design::Design::new(&loaded.config);
+    let instances: Vec<Instance> = (0..design.len()).map(|id| design.instance(id)).collect();
+    assert_eq!(instances.len(), 4);
+    let rows = CpuBackend::new(2).run(&loaded.model, &instances);
+    let mut seen = Vec::new();
+    for (inst, row) in instances.iter().zip(&rows) {
+        assert_eq!(row.status, Status::Ok, "{}", row.failure);
+        let own = instance_model(&loaded.model, &inst.scenario).unwrap();
+        let mass = own.bodies[10].mass;
+        let angle = inst.scenario.robot.joint_angles_deg[11];
+        assert!([0.2, 0.9].contains(&mass), "link 11's mass {mass}");
+        assert!([5.0, 25.0].contains(&angle), "joint 12's angle {angle}");
+        // Only link 11 changed: every other body keeps the URDF's mass.
+        for (k, b) in own.bodies.iter().enumerate().filter(|(k, _)| *k != 10) {
+            assert_eq!(b.mass, loaded.model.bodies[k].mass, "body {}", k + 1);
+        }
+        seen.push((mass, angle));
+    }
+    seen.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    assert_eq!(seen, [(0.2, 5.0), (0.2, 25.0), (0.9, 5.0), (0.9, 25.0)]);
+    // Both parameters reach the physics: each changes the run.
+    assert_ne!(rows[0].final_base_velocity, rows[1].final_base_velocity);
+    assert_ne!(rows[0].final_base_velocity, rows[2].final_base_velocity);
+}

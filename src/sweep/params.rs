@@ -484,6 +484,9 @@ pub static PARAMETERS: &[Parameter] = &[
     joint_angle!("robot.joint_angle.7", 6),
     joint_angle!("robot.joint_angle.8", 7),
     joint_angle!("robot.joint_angle.9", 8),
+    joint_angle!("robot.joint_angle.10", 9),
+    joint_angle!("robot.joint_angle.11", 10),
+    joint_angle!("robot.joint_angle.12", 11),
     Parameter {
         path: "robot.base.mass",
         unit: "kg",
@@ -561,6 +564,21 @@ pub static PARAMETERS: &[Parameter] = &[
     link_com!("9", "robot.link9.com.x", 0),
     link_com!("9", "robot.link9.com.y", 1),
     link_com!("9", "robot.link9.com.z", 2),
+    link_mass!("10", "robot.link10.mass"),
+    link_inertia_scale!("10", "robot.link10.inertia_scale"),
+    link_com!("10", "robot.link10.com.x", 0),
+    link_com!("10", "robot.link10.com.y", 1),
+    link_com!("10", "robot.link10.com.z", 2),
+    link_mass!("11", "robot.link11.mass"),
+    link_inertia_scale!("11", "robot.link11.inertia_scale"),
+    link_com!("11", "robot.link11.com.x", 0),
+    link_com!("11", "robot.link11.com.y", 1),
+    link_com!("11", "robot.link11.com.z", 2),
+    link_mass!("12", "robot.link12.mass"),
+    link_inertia_scale!("12", "robot.link12.inertia_scale"),
+    link_com!("12", "robot.link12.com.x", 0),
+    link_com!("12", "robot.link12.com.y", 1),
+    link_com!("12", "robot.link12.com.z", 2),
 ];
 
 /// The parameter at `path`.
@@ -668,5 +686,35 @@ mod tests {
         }
         let mut seen = std::collections::HashSet::new();
         assert!(all().all(|p| seen.insert(p.path)), "paths are unique");
+    }
+
+    #[test]
+    fn every_joint_the_model_supports_is_addressable_and_no_other() {
+        use crate::model::MAX_REVOLUTE;
+        let per_link = ["mass", "inertia_scale", "com.x", "com.y", "com.z"];
+        for k in 1..=MAX_REVOLUTE {
+            let angle = format!("robot.joint_angle.{k}");
+            let p = find(&angle).unwrap_or_else(|| panic!("no parameter {angle}"));
+            assert_eq!(joint_index(p.path), Some(k));
+            // The angle lands at the joint's place in the list (1-based label, 0-based index).
+            let mut s = Scenario::default();
+            (p.set)(&mut s, 4.5);
+            assert_eq!(s.robot.joint_angles_deg[k - 1], 4.5, "{angle}");
+            for field in per_link {
+                let path = format!("robot.link{k}.{field}");
+                let p = find(&path).unwrap_or_else(|| panic!("no parameter {path}"));
+                assert_eq!(joint_index(p.path), Some(k));
+                let mut s = Scenario::default();
+                (p.set)(&mut s, 0.25);
+                assert!(s.robot.links.contains_key(&k.to_string()), "{path}");
+            }
+        }
+        let past = MAX_REVOLUTE + 1;
+        assert!(find(&format!("robot.joint_angle.{past}")).is_none());
+        assert!(find(&format!("robot.link{past}.mass")).is_none());
+        assert!(find("robot.joint_angle.0").is_none() && find("robot.link0.mass").is_none());
+        // Every joint-indexed parameter is one of these.
+        let indexed = all().filter(|p| joint_index(p.path).is_some()).count();
+        assert_eq!(indexed, MAX_REVOLUTE * (1 + per_link.len()));
     }
 }
