@@ -84,7 +84,7 @@ use crate::inputs::{check_output_name, name_from_stem, Source};
 use crate::search::restarts::Restarts;
 use crate::sim::scenario::{ControllerKind, Scenario};
 use crate::sweep::config::{
-    joint_error, load_base, locate_in_entry, phase_error, validate_dispersions, Axis, BaseScenario,
+    known_parameter, load_base, locate_in_entry, validate_dispersions, Axis, BaseScenario,
     Dispersion, ModelFacts, ModelProbe, Spacing,
 };
 use crate::sweep::params::{self, Parameter};
@@ -499,25 +499,22 @@ fn check_box(
         key: Some(format!("{list}[{i}].{key}")),
         message,
     };
-    match params::find(parameter) {
-        None => errors.push(err(
-            "parameter",
-            format!(
-                "unknown parameter `{parameter}`; expected one of: {}",
-                params::all_paths()
-            ),
-        )),
-        Some(p) => {
-            let key = format!("{list}[{i}].parameter");
-            errors.extend(joint_error(p, facts, file, at("parameter"), &key));
-            errors.extend(phase_error(p, base, file, at("parameter"), &key));
-            for (key, x) in [("min", min), ("max", max)] {
-                if x.is_finite() && !p.domain.contains(x) {
-                    errors.push(err(
-                        key,
-                        format!("`{}` must be {}, got {x}", p.path, p.domain.describe()),
-                    ));
-                }
+    let key = format!("{list}[{i}].parameter");
+    if let Some(p) = known_parameter(
+        parameter,
+        facts,
+        base,
+        file,
+        at("parameter"),
+        &key,
+        &mut errors,
+    ) {
+        for (key, x) in [("min", min), ("max", max)] {
+            if x.is_finite() && !p.domain.contains(x) {
+                errors.push(err(
+                    key,
+                    format!("`{}` must be {}, got {x}", p.path, p.domain.describe()),
+                ));
             }
         }
     }
@@ -603,6 +600,77 @@ fn parse_structure<T: serde::de::DeserializeOwned>(
     }
 }
 
+/// What the optimisation and sensitivity loaders share first: the file's structure, its base
+/// scenario with the overrides (key `base_key`, the file given by `base_file`) and the URDF's
+/// mass properties where the scenario leaves them open, as a sweep has it, and the robot
+/// model's facts.
+struct StudyBase<F> {
+    file: F,
+    /// Every problem found so far.
+    errors: Vec<InputError>,
+    facts: Option<ModelFacts>,
+    base: Scenario,
+    base_text: String,
+    urdf_source: Source,
+}
+
+fn load_study_base<F: serde::de::DeserializeOwned>(
+    text: &str,
+    path: &Path,
+    base_key: &str,
+    base_file: fn(&F) -> Option<&Path>,
+    model: ModelProbe,
+) -> Result<StudyBase<F>, InputErrors> {
+    let file_name = path.display().to_string();
+    let (file, mut errors) = parse_structure::<F>(text, &file_name)?;
+    let Some(loaded) = load_base(text, path, base_key, base_file(&file), true, &mut errors) else {
+        return Err(InputErrors(errors));
+    };
+    let facts = probe_model(&loaded, model, &mut errors);
+    let BaseScenario {
+        scenario: mut base,
+        text: base_text,
+        urdf_source,
+        ..
+    } = loaded;
+    // The URDF's mass properties where the scenario leaves them open (as a sweep does).
+    if let Some(m) = facts.as_ref().and_then(|f| f.model.as_ref()) {
+        crate::sim::robot::fill_from_model(&mut base.robot, m);
+    }
+    Ok(StudyBase {
+        file,
+        errors,
+        facts,
+        base,
+        base_text,
+        urdf_source,
+    })
+}
+
+/// The controllers a study runs: `given` (key `key`), else the base scenario's; at least one,
+/// each once.
+fn study_controllers(
+    given: Option<&Vec<ControllerKind>>,
+    base: &Scenario,
+    key: &str,
+    top: &dyn Fn(&str, String) -> InputError,
+    errors: &mut Vec<InputError>,
+) -> Vec<ControllerKind> {
+    let controllers = given
+        .cloned()
+        .unwrap_or_else(|| base.run.controllers.clone());
+    if controllers.is_empty() {
+        errors.push(top(key, "expected at least one controller".into()));
+    }
+    let mut unique = controllers.clone();
+    unique.sort();
+    unique.dedup();
+    if unique.len() != controllers.len() {
+        errors.push(top(key, "each controller may be named once".into()));
+    }
+    controllers
+}
+
 impl OptimizeConfig {
     /// Load and validate an optimisation config; `model` reads the robot model of the base
     /// scenario.
@@ -619,49 +687,29 @@ impl OptimizeConfig {
         model: ModelProbe,
     ) -> Result<OptimizeConfig, InputErrors> {
         let file_name = path.display().to_string();
-        let (file, mut errors) = parse_structure::<OptimizeFile>(text, &file_name)?;
-        let Some(loaded) = load_base(
+        let StudyBase {
+            file,
+            mut errors,
+            facts,
+            base,
+            base_text,
+            urdf_source,
+        } = load_study_base::<OptimizeFile>(
             text,
             path,
             "optimize.base",
-            file.optimize.base.as_deref(),
-            true,
-            &mut errors,
-        ) else {
-            return Err(InputErrors(errors));
-        };
-        let facts = probe_model(&loaded, model, &mut errors);
-        let BaseScenario {
-            scenario: mut base,
-            text: base_text,
-            urdf_source,
-            ..
-        } = loaded;
-        // The URDF's mass properties where the scenario leaves them open (as a sweep does).
-        if let Some(m) = facts.as_ref().and_then(|f| f.model.as_ref()) {
-            crate::sim::robot::fill_from_model(&mut base.robot, m);
-        }
+            |f| f.optimize.base.as_deref(),
+            model,
+        )?;
         let o = &file.optimize;
         let top = |key: &str, message: String| error_at(text, &file_name, key, message);
-        let controllers = o
-            .controllers
-            .clone()
-            .unwrap_or_else(|| base.run.controllers.clone());
-        if controllers.is_empty() {
-            errors.push(top(
-                "optimize.controllers",
-                "expected at least one controller".into(),
-            ));
-        }
-        let mut unique = controllers.clone();
-        unique.sort();
-        unique.dedup();
-        if unique.len() != controllers.len() {
-            errors.push(top(
-                "optimize.controllers",
-                "each controller may be named once".into(),
-            ));
-        }
+        let controllers = study_controllers(
+            o.controllers.as_ref(),
+            &base,
+            "optimize.controllers",
+            &top,
+            &mut errors,
+        );
         if o.replicates == 0 || o.replicates > MAX_BUDGET {
             errors.push(top(
                 "optimize.replicates",
@@ -942,49 +990,29 @@ impl SensitivityConfig {
         model: ModelProbe,
     ) -> Result<SensitivityConfig, InputErrors> {
         let file_name = path.display().to_string();
-        let (file, mut errors) = parse_structure::<SensitivityFile>(text, &file_name)?;
-        let Some(loaded) = load_base(
+        let StudyBase {
+            file,
+            mut errors,
+            facts,
+            base,
+            base_text,
+            urdf_source,
+        } = load_study_base::<SensitivityFile>(
             text,
             path,
             "sensitivity.base",
-            file.sensitivity.base.as_deref(),
-            true,
-            &mut errors,
-        ) else {
-            return Err(InputErrors(errors));
-        };
-        let facts = probe_model(&loaded, model, &mut errors);
-        let BaseScenario {
-            scenario: mut base,
-            text: base_text,
-            urdf_source,
-            ..
-        } = loaded;
-        // The URDF's mass properties where the scenario leaves them open (as a sweep does).
-        if let Some(m) = facts.as_ref().and_then(|f| f.model.as_ref()) {
-            crate::sim::robot::fill_from_model(&mut base.robot, m);
-        }
+            |f| f.sensitivity.base.as_deref(),
+            model,
+        )?;
         let s = &file.sensitivity;
         let top = |key: &str, message: String| error_at(text, &file_name, key, message);
-        let controllers = s
-            .controllers
-            .clone()
-            .unwrap_or_else(|| base.run.controllers.clone());
-        if controllers.is_empty() {
-            errors.push(top(
-                "sensitivity.controllers",
-                "expected at least one controller".into(),
-            ));
-        }
-        let mut unique = controllers.clone();
-        unique.sort();
-        unique.dedup();
-        if unique.len() != controllers.len() {
-            errors.push(top(
-                "sensitivity.controllers",
-                "each controller may be named once".into(),
-            ));
-        }
+        let controllers = study_controllers(
+            s.controllers.as_ref(),
+            &base,
+            "sensitivity.controllers",
+            &top,
+            &mut errors,
+        );
         if s.samples == 0 || s.samples > crate::sweep::config::MAX_SAMPLES {
             errors.push(top(
                 "sensitivity.samples",

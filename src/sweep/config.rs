@@ -701,6 +701,36 @@ pub fn load_base(
     })
 }
 
+/// The registry's parameter `name`, given at line `at` under key `key` of `file`: None with an
+/// error where the registry does not know it; errors where it names a joint the robot model
+/// (`facts`) lacks or a phase of the schedule the base scenario lacks.
+pub fn known_parameter(
+    name: &str,
+    facts: Option<&ModelFacts>,
+    base: &Scenario,
+    file: &str,
+    at: Option<usize>,
+    key: &str,
+    errors: &mut Vec<InputError>,
+) -> Option<&'static params::Parameter> {
+    let Some(p) = params::find(name) else {
+        errors.push(InputError {
+            file: file.to_string(),
+            line: at,
+            column: at.map(|_| 1),
+            key: Some(key.to_string()),
+            message: format!(
+                "unknown parameter `{name}`; expected one of: {}",
+                params::all_paths()
+            ),
+        });
+        return None;
+    };
+    errors.extend(joint_error(p, facts, file, at, key));
+    errors.extend(phase_error(p, base, file, at, key));
+    Some(p)
+}
+
 /// The error of a parameter that names a joint the robot model does not have (None where the
 /// model is unknown or has it).
 pub fn joint_error(
@@ -770,34 +800,15 @@ pub fn validate_dispersions<'a>(
     for (i, d) in dispersions.iter().enumerate() {
         let at = |key: &str| locate_in_entry(text, "dispersions", i, key);
         let key = |k: &str| format!("dispersions[{i}].{k}");
-        let parameter = params::find(&d.parameter);
-        match parameter {
-            None => errors.push(err_at(
-                at("parameter"),
-                &key("parameter"),
-                format!(
-                    "unknown parameter `{}`; expected one of: {}",
-                    d.parameter,
-                    params::all_paths()
-                ),
-            )),
-            Some(p) => {
-                errors.extend(joint_error(
-                    p,
-                    facts,
-                    file_name,
-                    at("parameter"),
-                    &key("parameter"),
-                ));
-                errors.extend(phase_error(
-                    p,
-                    base,
-                    file_name,
-                    at("parameter"),
-                    &key("parameter"),
-                ));
-            }
-        }
+        let parameter = known_parameter(
+            &d.parameter,
+            facts,
+            base,
+            file_name,
+            at("parameter"),
+            &key("parameter"),
+            errors,
+        );
         if dispersed.contains(&d.parameter.as_str()) {
             errors.push(err_at(
                 at("parameter"),
@@ -1103,29 +1114,19 @@ impl SweepConfig {
         if let Some(m) = facts.as_ref().and_then(|f| f.model.as_ref()) {
             crate::sim::robot::fill_from_model(&mut base.robot, m);
         }
-        // A joint angle's joint against the model.
-        let check_parameter =
-            |p: &params::Parameter, errors: &mut Vec<InputError>, at: Option<usize>, key: &str| {
-                errors.extend(joint_error(p, facts.as_ref(), &file_name, at, key));
-                errors.extend(phase_error(p, &base, &file_name, at, key));
-            };
         let mut swept: Vec<&str> = Vec::new();
         for (i, a) in file.axes.iter().enumerate() {
             let at = |key: &str| locate_in_entry(text, "axes", i, key);
             let key = |k: &str| format!("axes[{i}].{k}");
-            let parameter = params::find(&a.parameter);
-            match parameter {
-                None => errors.push(err_at(
-                    at("parameter"),
-                    &key("parameter"),
-                    format!(
-                        "unknown parameter `{}`; expected one of: {}",
-                        a.parameter,
-                        params::all_paths()
-                    ),
-                )),
-                Some(p) => check_parameter(p, &mut errors, at("parameter"), &key("parameter")),
-            }
+            let parameter = known_parameter(
+                &a.parameter,
+                facts.as_ref(),
+                &base,
+                &file_name,
+                at("parameter"),
+                &key("parameter"),
+                &mut errors,
+            );
             if swept.contains(&a.parameter.as_str()) {
                 errors.push(err_at(
                     at("parameter"),
