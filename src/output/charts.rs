@@ -7,6 +7,7 @@
 
 use super::parquet::OutputError;
 use super::plots::{write_figure, Figure};
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::full_palette::{GREY_400, GREY_700};
@@ -20,6 +21,8 @@ pub const CHART_SIZE: (u32, u32) = (1100, 750);
 pub const PARETO_COLOR: RGBColor = RGBColor(230, 0, 126);
 
 type DrawResult<DB> = Result<(), DrawingAreaErrorKind<<DB as DrawingBackend>::ErrorType>>;
+/// A chart on linear axes (log axes plot log10 of the data).
+type AxesChart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
 /// The colour of group `k` (a qualitative palette that leaves out black).
 pub fn group_color(k: usize) -> RGBColor {
@@ -210,6 +213,39 @@ pub fn bars(path: &Path, spec: &BarSpec) -> Result<(), OutputError> {
     write_figure(path, size, &F(spec))
 }
 
+/// A titled chart on `area` over the ranges `(xr, yr)`, its mesh drawn with the axes' labels
+/// in data units (log axes too) and descriptions `(x_label, y_label)`: the frame the scatter
+/// and line charts share.
+fn axes_chart<'a, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    title: &str,
+    (xr, yr): (&Range, &Range),
+    (x_label, y_label): (&str, &str),
+) -> Result<AxesChart<'a, DB>, DrawingAreaErrorKind<DB::ErrorType>> {
+    let title = if title.is_empty() { " " } else { title };
+    let mut chart = ChartBuilder::on(area)
+        .caption(title, (FONT, 24))
+        .margin(15)
+        .margin_right(30)
+        .x_label_area_size(60)
+        .y_label_area_size(95)
+        .build_cartesian_2d(xr.lo..xr.hi, yr.lo..yr.hi)?;
+    let xl = |v: &f64| xr.label(*v);
+    let yl = |v: &f64| yr.label(*v);
+    chart
+        .configure_mesh()
+        .x_label_formatter(&xl)
+        .y_label_formatter(&yl)
+        .x_desc(x_label)
+        .y_desc(y_label)
+        .label_style((FONT, 16))
+        .axis_desc_style((FONT, 20))
+        .light_line_style(WHITE.mix(0.0))
+        .bold_line_style(BLACK.mix(0.08))
+        .draw()?;
+    Ok(chart)
+}
+
 /// Draw a scatter plot on `root` (exposed for tests that draw into memory).
 pub fn draw_scatter<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
@@ -229,31 +265,12 @@ pub fn draw_scatter<DB: DrawingBackend>(
     } else {
         (root.clone(), None)
     };
-    let title = if spec.title.is_empty() {
-        " "
-    } else {
-        &spec.title
-    };
-    let mut chart = ChartBuilder::on(&plot_area)
-        .caption(title, (FONT, 24))
-        .margin(15)
-        .margin_right(30)
-        .x_label_area_size(60)
-        .y_label_area_size(95)
-        .build_cartesian_2d(xr.lo..xr.hi, yr.lo..yr.hi)?;
-    let xl = |v: &f64| xr.label(*v);
-    let yl = |v: &f64| yr.label(*v);
-    chart
-        .configure_mesh()
-        .x_label_formatter(&xl)
-        .y_label_formatter(&yl)
-        .x_desc(spec.x_label.as_str())
-        .y_desc(spec.y_label.as_str())
-        .label_style((FONT, 16))
-        .axis_desc_style((FONT, 20))
-        .light_line_style(WHITE.mix(0.0))
-        .bold_line_style(BLACK.mix(0.08))
-        .draw()?;
+    let mut chart = axes_chart(
+        &plot_area,
+        &spec.title,
+        (&xr, &yr),
+        (&spec.x_label, &spec.y_label),
+    )?;
     let mapped = |g: &ScatterGroup, i: usize| -> Option<(f64, f64)> {
         let (x, y) = g.points[i];
         Some((xr.map(x)?, yr.map(y)?))
@@ -387,31 +404,12 @@ fn draw_lines<DB: DrawingBackend>(
     };
     let xr = Range::of(all().map(|p| p.0), false, 0.02);
     let yr = Range::of(all().map(|p| p.1), spec.y_log, 0.05);
-    let title = if spec.title.is_empty() {
-        " "
-    } else {
-        &spec.title
-    };
-    let mut chart = ChartBuilder::on(root)
-        .caption(title, (FONT, 24))
-        .margin(15)
-        .margin_right(30)
-        .x_label_area_size(60)
-        .y_label_area_size(95)
-        .build_cartesian_2d(xr.lo..xr.hi, yr.lo..yr.hi)?;
-    let xl = |v: &f64| xr.label(*v);
-    let yl = |v: &f64| yr.label(*v);
-    chart
-        .configure_mesh()
-        .x_label_formatter(&xl)
-        .y_label_formatter(&yl)
-        .x_desc(spec.x_label.as_str())
-        .y_desc(spec.y_label.as_str())
-        .label_style((FONT, 16))
-        .axis_desc_style((FONT, 20))
-        .light_line_style(WHITE.mix(0.0))
-        .bold_line_style(BLACK.mix(0.08))
-        .draw()?;
+    let mut chart = axes_chart(
+        root,
+        &spec.title,
+        (&xr, &yr),
+        (&spec.x_label, &spec.y_label),
+    )?;
     for (k, s) in spec.series.iter().enumerate() {
         let color = group_color(k);
         let map = |&(x, y): &(f64, f64)| Some((xr.map(x)?, yr.map(y)?));
