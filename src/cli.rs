@@ -20,6 +20,24 @@ struct Cli {
     command: Command,
 }
 
+// Where a sweep, an optimisation or a sensitivity study runs and writes. (A plain comment:
+// clap would make a doc comment here the `about` of each subcommand that flattens it.)
+#[derive(clap::Args)]
+struct RunnerArgs {
+    /// Backend.
+    #[arg(long, value_enum, default_value_t = BackendArg::Cpu)]
+    backend: BackendArg,
+    /// GPU adapter whose name contains this text.
+    #[arg(long)]
+    adapter: Option<String>,
+    /// Worker threads of the CPU backend (0: one per core).
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+    /// Output folder (default: results/NAME).
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
 /// `--backend`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 enum BackendArg {
@@ -67,18 +85,8 @@ enum Command {
     Sweep {
         /// Sweep config (TOML), e.g. sweeps/impedance_map.toml.
         config: PathBuf,
-        /// Backend.
-        #[arg(long, value_enum, default_value_t = BackendArg::Cpu)]
-        backend: BackendArg,
-        /// GPU adapter whose name contains this text.
-        #[arg(long)]
-        adapter: Option<String>,
-        /// Worker threads of the CPU backend (0: one per core).
-        #[arg(long, default_value_t = 0)]
-        threads: usize,
-        /// Output folder (default: results/NAME).
-        #[arg(long)]
-        out: Option<PathBuf>,
+        #[command(flatten)]
+        runner: RunnerArgs,
         /// Run only the first N instances.
         #[arg(long)]
         limit: Option<u64>,
@@ -98,18 +106,8 @@ enum Command {
     Optimize {
         /// Optimisation config (TOML), e.g. sweeps/optimize_paper.toml.
         config: PathBuf,
-        /// Backend.
-        #[arg(long, value_enum, default_value_t = BackendArg::Cpu)]
-        backend: BackendArg,
-        /// GPU adapter whose name contains this text.
-        #[arg(long)]
-        adapter: Option<String>,
-        /// Worker threads of the CPU backend (0: one per core).
-        #[arg(long, default_value_t = 0)]
-        threads: usize,
-        /// Output folder (default: results/NAME).
-        #[arg(long)]
-        out: Option<PathBuf>,
+        #[command(flatten)]
+        runner: RunnerArgs,
         /// Candidate evaluations per controller (default: the config's `budget`); a larger one
         /// continues an earlier run.
         #[arg(long)]
@@ -123,18 +121,8 @@ enum Command {
     Sensitivity {
         /// Sensitivity config (TOML), e.g. sweeps/sensitivity.toml.
         config: PathBuf,
-        /// Backend.
-        #[arg(long, value_enum, default_value_t = BackendArg::Cpu)]
-        backend: BackendArg,
-        /// GPU adapter whose name contains this text.
-        #[arg(long)]
-        adapter: Option<String>,
-        /// Worker threads of the CPU backend (0: one per core).
-        #[arg(long, default_value_t = 0)]
-        threads: usize,
-        /// Output folder (default: results/NAME).
-        #[arg(long)]
-        out: Option<PathBuf>,
+        #[command(flatten)]
+        runner: RunnerArgs,
         /// Remove the files ffsweep wrote into the output folder and start over.
         #[arg(long)]
         restart: bool,
@@ -287,10 +275,13 @@ fn dispatch(command: Command) -> Result<ExitCode, Error> {
         Command::Show { config } => print!("{}", crate::run::show(&config)?),
         Command::Sweep {
             config,
-            backend,
-            adapter,
-            threads,
-            out,
+            runner:
+                RunnerArgs {
+                    backend,
+                    adapter,
+                    threads,
+                    out,
+                },
             limit,
             restart,
             trace,
@@ -332,10 +323,13 @@ fn dispatch(command: Command) -> Result<ExitCode, Error> {
         }
         Command::Optimize {
             config,
-            backend,
-            adapter,
-            threads,
-            out,
+            runner:
+                RunnerArgs {
+                    backend,
+                    adapter,
+                    threads,
+                    out,
+                },
             budget,
             restart,
         } => {
@@ -354,10 +348,13 @@ fn dispatch(command: Command) -> Result<ExitCode, Error> {
         }
         Command::Sensitivity {
             config,
-            backend,
-            adapter,
-            threads,
-            out,
+            runner:
+                RunnerArgs {
+                    backend,
+                    adapter,
+                    threads,
+                    out,
+                },
             restart,
         } => {
             let done = crate::study::run_sensitivity(&crate::study::StudyRequest {
