@@ -3,6 +3,7 @@
 // without a break for the closing time, the target is captured. With the grasp option the
 // closed gripper then holds the target point that coincided with the EE point at capture: a
 // spring-damper between the two (explicit), equal and opposite.
+// @if capture
 
 // What the capture reads of the instance.
 struct CaptureParams {
@@ -111,3 +112,4 @@ fn turn_target(s: ptr<function, State>, dt: f32) {
     r = r / length(r);
     (*s).target_turn = array<f32, 4>(r.x, r.y, r.z, r.w);
 }
+// @endif

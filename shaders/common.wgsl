@@ -48,6 +48,14 @@ const FLAG_CAPTURED: u32 = 32u;
 const CAPTURE_ENABLED: u32 = 1u;
 const CAPTURE_GRASP: u32 = 2u;
 
+// Instance.sensor_flags bits: sensors on, `noisy` rates, `difference` rates, the rates'
+// low-pass filters (a < 1), the F/T sensor's low-pass filters.
+const SENSOR_ON: u32 = 1u;
+const SENSOR_NOISY_RATES: u32 = 2u;
+const SENSOR_DIFFERENCE_RATES: u32 = 4u;
+const SENSOR_RATE_FILTER: u32 = 8u;
+const SENSOR_FORCE_FILTER: u32 = 16u;
+
 // Instance.phase_kind: a phase's trigger (0: no such phase).
 const TRIGGER_TIME: u32 = 1u;
 const TRIGGER_GAP: u32 = 2u;
@@ -181,6 +189,38 @@ struct Instance {
     phase_named: array<u32, MAX_PHASES>,
     phase_values: array<f32, N_PHASE_VALUES>,
     gain_initial: array<f32, N_GAINS>,
+    // Actuators (actuators.wgsl): 1 where some joint has a limit; the computation delay
+    // [control periods]; each joint's force limit [N m, N] (3e38: none), the slider last.
+    limited: u32,
+    delay_periods: u32,
+    force_limit: array<f32, MAX_JOINTS>,
+    // Sensors (sensors.wgsl): the instance's noise seed (lo, hi words); SENSOR_* bits; noise of
+    // the revolute encoders [rad] and their resolution [rad] (hi, lo); the same for the slider [m];
+    // `noisy` rate noise of the revolute joints [rad/s] and the slider [m/s]; the rates'
+    // low-pass coefficient; the control period [s]; F/T noise [N], [N m], bias (force, torque
+    // in I) and low-pass coefficient; navigation noise (attitude [rad], rate [rad/s]); each
+    // joint's initial angle (hi, lo: the encoders quantise the angle, not its change).
+    noise_seed_lo: u32,
+    noise_seed_hi: u32,
+    sensor_flags: u32,
+    joint_noise: f32,
+    joint_resolution: f32,
+    joint_resolution_lo: f32,
+    slider_noise: f32,
+    slider_resolution: f32,
+    slider_resolution_lo: f32,
+    joint_rate_noise: f32,
+    slider_rate_noise: f32,
+    rate_filter: f32,
+    control_period: f32,
+    force_noise: f32,
+    torque_noise: f32,
+    force_bias: array<f32, 6>,
+    force_filter: f32,
+    attitude_noise: f32,
+    base_rate_noise: f32,
+    q0_hi: array<f32, MAX_JOINTS>,
+    q0_lo: array<f32, MAX_JOINTS>,
 }
 
 // The evolving state of one instance between dispatches. Host twin: GpuState.
@@ -201,6 +241,10 @@ struct State {
     flags: u32,
     // Trace samples written so far.
     trace_count: u32,
+    // The fields of each optional feature follow, in this order, each group present only in
+    // the kernels of that feature (the host writes and reads the groups of the kernel's
+    // features: src/backend/gpu/layout.rs, StateGroups).
+    // @if capture
     // Capture: the step the current hold began; the grasped target point minus the target
     // centre at the capture (in I), and the target's rotation since (unit quaternion w, x, y, z).
     // The change Delta of the contact's d at the capture (so that p_P - c_e is computed from
@@ -209,6 +253,8 @@ struct State {
     grasp_lever: array<f32, 3>,
     grasp_delta: array<f32, 3>,
     target_turn: array<f32, 4>,
+    // @endif
+    // @if schedule
     // The schedule: the next phase that may fire; each gain's ramp (from, to, first step,
     // duration [s]; 0: a step).
     phase_next: u32,
@@ -216,6 +262,23 @@ struct State {
     ramp_to: array<f32, N_GAINS>,
     ramp_start: array<u32, N_GAINS>,
     ramp_duration: array<f32, N_GAINS>,
+    // @endif
+    // @if actuators
+    // The computation delay: the commands of the last MAX_DELAY + 1 control updates, the
+    // newest first (command k of joint j at k * MAX_JOINTS + j).
+    delay_explicit: array<f32, N_DELAY_SLOTS>,
+    delay_damping: array<f32, N_DELAY_SLOTS>,
+    // @endif
+    // @if sensors
+    // The sensors' memory: the measured joint positions at the last update (changes from the
+    // initial angles, as (hi, lo) pairs), the low-passed difference rates, the low-passed wrench, and
+    // whether an update happened.
+    sensed_previous_hi: array<f32, MAX_JOINTS>,
+    sensed_previous_lo: array<f32, MAX_JOINTS>,
+    sensed_rates: array<f32, MAX_JOINTS>,
+    sensed_wrench: array<f32, 6>,
+    sensed_started: u32,
+    // @endif
 }
 
 // The metrics of one instance, accumulated on the device; read back at the end.
@@ -255,6 +318,10 @@ struct Metrics {
     largest_angular: f32,
     linear_drift: f32,
     angular_drift: f32,
+    // The metrics of each optional feature follow, each group present only in the kernels of
+    // that feature (as in State; the host keeps the initial values of the groups a kernel
+    // leaves out).
+    // @if capture
     // Capture: its step (NO_STEP: none); the largest separation speed at a break of the held
     // contact [m/s], the peak base rate after capture [deg/s] and the final relative speed of
     // EE and target [m/s] (NEG_HUGE: none); the peak grasp force [N].
@@ -263,8 +330,16 @@ struct Metrics {
     peak_base_rate_after_capture: f32,
     final_relative_speed: f32,
     peak_grasp_force: f32,
+    // @endif
+    // @if schedule
     // The step each phase of the schedule fired (NO_STEP: not).
     phase_step: array<u32, MAX_PHASES>,
+    // @endif
+    // @if actuators
+    // Actuators: steps in which some joint was held at its torque or force limit
+    // (saturation_time_s = saturation_steps dt).
+    saturation_steps: u32,
+    // @endif
 }
 
 // One sample of a trace: the state after a step and what the step applied. Host twin:

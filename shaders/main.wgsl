@@ -45,9 +45,11 @@ fn main(@builtin(global_invocation_id) global_id: vec3<u32>) {
             }
             let c_end = contact(k, r, &s, p.contact);
             finalize(&mt, &s, k, c_end, p.contact.enabled);
+            // @if capture
             if (p.contact.enabled && p.capture.enabled) {
                 mt.final_relative_speed = length(c_end.relative_velocity);
             }
+            // @endif
             s.flags |= FLAG_FINALIZED;
             break;
         }

@@ -2,6 +2,7 @@
 // Phases trigger in the order listed, each once, at a step, at a gap between EE and target, or
 // some steps after the capture, and move some of the controllers' impedance parameters (the
 // gains, indexed as GAIN_*) to new values over a ramp along the quintic s(u).
+// @if schedule
 
 const GAIN_SETPOINT: u32 = 0u;
 const GAIN_STIFFNESS: u32 = 1u;
@@ -43,10 +44,12 @@ fn schedule_advance(i: u32, s: ptr<function, State>, mt: ptr<function, Metrics>,
     let captured = ((*s).flags & FLAG_CAPTURED) != 0u;
     for (var k = 0u; k < MAX_PHASES; k++) { // @unroll
         let kind = (*ins).phase_kind[k];
-        let due = (kind == TRIGGER_TIME && step >= (*ins).phase_step[k])
-            || (kind == TRIGGER_GAP && gap <= (*ins).phase_gap[k])
-            || (kind == TRIGGER_CAPTURE && captured
-                && step - (*mt).capture_step >= (*ins).phase_step[k]);
+        var due = (kind == TRIGGER_TIME && step >= (*ins).phase_step[k])
+            || (kind == TRIGGER_GAP && gap <= (*ins).phase_gap[k]);
+        // @if capture
+        due = due || (kind == TRIGGER_CAPTURE && captured
+                      && step - (*mt).capture_step >= (*ins).phase_step[k]);
+        // @endif
         if ((*s).phase_next == k && due) {
             let named = (*ins).phase_named[k];
             for (var g = 0u; g < N_GAINS; g++) { // @unroll
@@ -76,3 +79,4 @@ fn gains_at(s: ptr<function, State>, step: u32, dt: f32) -> Gains {
     }
     return out;
 }
+// @endif

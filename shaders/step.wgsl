@@ -26,11 +26,21 @@ struct StepParams {
     pose: Pose,
     model_based: ModelBasedParams,
     prismatic: PrismaticParams,
-    // The instance's index (the schedule reads its phases there), its capture, and whether it
-    // has a schedule.
+    // The instance's index (the schedule, the sensors and the actuators read it there), and
+    // the optional features' settings (in the kernels of those features only).
     instance: u32,
+    // @if capture
     capture: CaptureParams,
+    // @endif
+    // @if schedule
     schedule: bool,
+    // @endif
+    // @if sensors
+    sensing: bool,
+    // @endif
+    // @if actuators
+    actuators: ActuatorParams,
+    // @endif
 }
 
 // The step constants of instance `i` with robot model `m`.
@@ -48,7 +58,20 @@ fn step_params(i: u32, m: u32) -> StepParams {
                          (*ins).control.y, vec3<f32>(1.0)),
         PrismaticParams((*ins).prismatic, (*ins).control.y, (*ins).sensor_ratio, (*ins).has_sensor != 0u,
                         (*ins).feedforward != 0u, 0.0, 0.0),
-        i, capture_params(i), (*ins).schedule_active != 0u);
+        i
+        // @if capture
+        , capture_params(i)
+        // @endif
+        // @if schedule
+        , (*ins).schedule_active != 0u
+        // @endif
+        // @if sensors
+        , ((*ins).sensor_flags & SENSOR_ON) != 0u
+        // @endif
+        // @if actuators
+        , actuator_params(i)
+        // @endif
+        );
 }
 
 // One step with constants `p` from state `*s`, whose kinematics against reference `r` are `k`;
@@ -80,6 +103,7 @@ fn step_once(p_in: StepParams, r: Reference, k: Kinematics, s: ptr<function, Sta
     // Capture: the hold, the capture, and the grasp's spring-damper (internal: equal and
     // opposite at the EE point and the grasped target point).
     var force_on_ee = contact_on_ee;
+    // @if capture
     var grasp = Grasp(false, vec3<f32>(0.0), vec3<f32>(0.0));
     if (p.capture.enabled) {
         capture_update(p.capture, s, mt, c, step);
@@ -92,6 +116,7 @@ fn step_once(p_in: StepParams, r: Reference, k: Kinematics, s: ptr<function, Sta
             force_on_ee += grasp.force;
         }
     }
+    // @endif
 
     // Slider end stops, beyond the stroke limits only.
     let lambda = (*s).q_hi[SLIDER];
@@ -109,6 +134,7 @@ fn step_once(p_in: StepParams, r: Reference, k: Kinematics, s: ptr<function, Sta
         }
     }
 
+    // @if schedule
     // The schedule: phases due at this step's start, and the gains in force.
     if (p.schedule) {
         schedule_advance(p.instance, s, mt, step, -c.penetration, dt);
@@ -123,6 +149,7 @@ fn step_once(p_in: StepParams, r: Reference, k: Kinematics, s: ptr<function, Sta
                                           gains.value[GAIN_DAMPING_SCALE] / (*initial)[GAIN_DAMPING_SCALE],
                                           gains.value[GAIN_STIFFNESS_SCALE] / (*initial)[GAIN_STIFFNESS_SCALE]);
     }
+    // @endif
 
     // The base block and its coupling (for the Jacobians and the solve).
     let cpl = base_coupling(mm);
@@ -143,6 +170,32 @@ fn step_once(p_in: StepParams, r: Reference, k: Kinematics, s: ptr<function, Sta
     if (control_due) {
         let wrench = Force(force_on_ee, cross(c.point_from_ee, contact_on_ee));
         var cmd = passive();
+        // @if sensors
+        if (p.sensing && !passive_controller) {
+            // What the controllers see: the sensors' measurement of the state and the wrench,
+            // with its own kinematics, mass matrix, bias and Jacobian (the condition check
+            // above keeps the true one).
+            var sm = *s;
+            let sensed = sense(p.instance, s, &sm, wrench, step / p.control_every);
+            let km = kinematics(chain(instances[p.instance].model), r, &sm);
+            let mm_m = crba(km);
+            let bias_m = bias_forces(km, &sm);
+            let cpl_m = base_coupling(mm_m);
+            var point_m = ee_change(km, cp.ee.xyz);
+            if (controller == CONTROLLER_PRISMATIC) {
+                point_m = point_m - (r.stroke.hi + stroke_change(km));
+            }
+            let jd_m = generalized_jacobian(km, r, cpl_m, point_m, &sm);
+            if (controller == CONTROLLER_MODEL_BASED) {
+                cmd = model_based(km, r, mm_m, bias_m, cpl_m, jd_m, sensed, &sm, p.pose, p.model_based,
+                                  ((*s).flags & FLAG_HAS_PREVIOUS_GJM) != 0u);
+                (*s).flags |= FLAG_HAS_PREVIOUS_GJM;
+            } else {
+                cmd = prismatic(km, r, jd_m, dot(sensed.lin, km.sub[SLIDER].lin), &sm, p.pose, p.prismatic);
+            }
+            cmd = measured_rates(p.instance, cmd, s, &sm);
+        } else {
+        // @endif
         if (controller == CONTROLLER_MODEL_BASED) {
             cmd = model_based(k, r, mm, bias, cpl, jd, wrench, s, p.pose, p.model_based,
                               ((*s).flags & FLAG_HAS_PREVIOUS_GJM) != 0u);
@@ -150,6 +203,15 @@ fn step_once(p_in: StepParams, r: Reference, k: Kinematics, s: ptr<function, Sta
         } else if (controller == CONTROLLER_PRISMATIC) {
             cmd = prismatic(k, r, jd, dot(force_on_ee, k.sub[SLIDER].lin), s, p.pose, p.prismatic);
         }
+        // @if sensors
+        }
+        // @endif
+        // @if actuators
+        // The computation delay (the passive controller computes nothing).
+        if (p.actuators.delay > 0u && !passive_controller) {
+            cmd = delay_push(s, cmd, p.actuators.delay);
+        }
+        // @endif
         for (var j = 0u; j < N_JOINTS; j++) { // @unroll
             (*s).cmd_explicit[j] = cmd.force[j];
             (*s).cmd_damping[j] = cmd.damping[j];
@@ -164,19 +226,50 @@ fn step_once(p_in: StepParams, r: Reference, k: Kinematics, s: ptr<function, Sta
         }
     }
 
+    // @if !actuators
     let sol = implicit_solve(mm, bias, genf, s, cpl, dt, locked);
+    // @endif
+    // @if actuators
+    // Limits: the joints held at their limit change the held command for this step only.
+    var sol: Solve;
+    var saturated = false;
+    let held_explicit = (*s).cmd_explicit;
+    let held_damping = (*s).cmd_damping;
+    if (p.actuators.limited) {
+        let ls = limited_solve(p.instance, mm, bias, genf, s, cpl, dt, locked);
+        sol = ls.sol;
+        saturated = ls.saturated;
+    } else {
+        sol = implicit_solve(mm, bias, genf, s, cpl, dt, locked);
+    }
+    // @endif
     if (!sol.ok) {
+        // @if actuators
+        (*s).cmd_explicit = held_explicit;
+        (*s).cmd_damping = held_damping;
+        // @endif
         stop(s, mt, STATUS_DIVERGED, FAIL_NOT_PD, 0.0, 0u);
         return rec;
     }
+    // @if capture
     if (grasp.on) {
         grasp_pull(s, grasp, p.target_body, dt);
     }
+    // @endif
     integrate(s, sol.accel, k.rot0, c, p.target_body, dt, locked);
+    // @if capture
     if (grasp.on) {
         turn_target(s, dt);
     }
+    // @endif
     rec.applied = applied_forces(s);
+    // @if actuators
+    (*s).cmd_explicit = held_explicit;
+    (*s).cmd_damping = held_damping;
+    if (saturated) {
+        (*mt).saturation_steps += 1u;
+    }
+    // @endif
     rec.contact_force = length(c.force_on_target);
 
     let lambda_new = (*s).q_hi[SLIDER];
@@ -184,6 +277,7 @@ fn step_once(p_in: StepParams, r: Reference, k: Kinematics, s: ptr<function, Sta
     let omega = vec3<f32>((*s).vel_hi[3], (*s).vel_hi[4], (*s).vel_hi[5]);
     observe_step(mt, step, rec.applied, c, lambda_new, length(omega) * RAD_TO_DEG,
                  ((*s).flags & FLAG_WAS_IN_CONTACT) != 0u);
+    // @if capture
     if (p.capture.enabled) {
         (*mt).peak_grasp_force = max((*mt).peak_grasp_force, length(grasp.force));
         if (((*s).flags & FLAG_CAPTURED) != 0u) {
@@ -191,6 +285,7 @@ fn step_once(p_in: StepParams, r: Reference, k: Kinematics, s: ptr<function, Sta
                                                      length(omega) * RAD_TO_DEG);
         }
     }
+    // @endif
     if (c.in_contact) {
         (*s).flags |= FLAG_WAS_IN_CONTACT;
     } else {

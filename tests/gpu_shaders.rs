@@ -8,7 +8,7 @@ use ffsweep::backend::gpu::{budget, layout, memory, shader};
 use ffsweep::model::{MAX_DOF, MAX_JOINTS, MAX_REVOLUTE, MIN_REVOLUTE};
 use naga::proc::Layouter;
 use naga::valid::{Capabilities, ModuleInfo, ValidationFlags, Validator};
-use shader::KernelShape;
+use shader::{Features, KernelShape};
 use std::mem::{offset_of, size_of};
 
 fn shape(n: usize) -> KernelShape {
@@ -122,14 +122,115 @@ fn the_generator_expands_loops_for_the_model() {
     assert!(max.len() > six.len() * 5 / 4);
     assert!(!six.contains("@unroll") && !six.contains("@tri("));
     for n in [6, 7, MAX_REVOLUTE] {
-        let s = kernel(n);
-        let loops =
-            s.matches("for (").count() + s.matches("loop {").count() + s.matches("while ").count();
-        assert_eq!(
-            loops, 3,
-            "a new loop in the kernel must be counted in budget.rs"
-        );
+        for features in Features::combinations() {
+            let s =
+                shader::kernel_source(KernelShape::with_features(n, features).unwrap()).unwrap();
+            let loops = s.matches("for (").count()
+                + s.matches("loop {").count()
+                + s.matches("while ").count();
+            // The step loop, the condition check's sweeps, the canary loop; with actuators the
+            // limits' passes (budget::actuator_iterations_per_step).
+            let counted = 3 + features.contains(Features::ACTUATORS) as usize;
+            assert_eq!(
+                loops, counted,
+                "{features}: a new loop in the kernel must be counted in budget.rs"
+            );
+        }
     }
+}
+
+#[test]
+fn every_feature_variant_validates_and_its_buffers_match_the_host_groups() {
+    // The kernel of each combination of optional features: it validates, it has no code of
+    // the features it leaves out, and its State and Metrics are the host twins' field groups of
+    // its features, in order (the host writes and reads them so: layout::FieldGroups).
+    let state_groups = layout::state_groups();
+    let metrics_groups = layout::metrics_groups();
+    for n in [MIN_REVOLUTE, 7, MAX_REVOLUTE] {
+        let (full, _) = validate(&kernel(n));
+        for features in Features::combinations() {
+            let shape = KernelShape::with_features(n, features).unwrap();
+            let source = shader::kernel_source(shape).unwrap();
+            let (module, _) = validate(&source);
+            for (name, feature, marker) in [
+                ("capture", Features::CAPTURE, "fn capture_update("),
+                ("schedule", Features::SCHEDULE, "fn schedule_advance("),
+                ("sensors", Features::SENSORS, "fn sense("),
+                ("actuators", Features::ACTUATORS, "fn limited_solve("),
+            ] {
+                assert_eq!(
+                    source.contains(marker),
+                    features.contains(feature),
+                    "{features}: the code of {name}"
+                );
+            }
+            let mut layouter = Layouter::default();
+            layouter.update(module.to_ctx()).unwrap();
+            for (name, groups) in [("State", &state_groups), ("Metrics", &metrics_groups)] {
+                let (handle, ty) = module
+                    .types
+                    .iter()
+                    .find(|(_, t)| t.name.as_deref() == Some(name))
+                    .unwrap();
+                let lay = layouter[handle];
+                assert_eq!(
+                    lay.alignment.round_up(lay.size) as usize,
+                    groups.size_for(features),
+                    "{features}: stride of {name}"
+                );
+                // Every member sits where the packed groups put it.
+                let naga::TypeInner::Struct { members, .. } = &ty.inner else {
+                    panic!("{name} is a struct")
+                };
+                let (_, full_ty) = full
+                    .types
+                    .iter()
+                    .find(|(_, t)| t.name.as_deref() == Some(name))
+                    .unwrap();
+                let naga::TypeInner::Struct {
+                    members: all_members,
+                    ..
+                } = &full_ty.inner
+                else {
+                    unreachable!()
+                };
+                for m in members {
+                    let full_offset = all_members
+                        .iter()
+                        .find(|a| a.name == m.name)
+                        .unwrap()
+                        .offset as usize;
+                    // The packed offset: the bytes of the kept groups before the member.
+                    let mut packed = 0;
+                    let mut found = None;
+                    for (f, r) in &groups.groups {
+                        if !features.contains(*f) {
+                            continue;
+                        }
+                        if r.contains(&full_offset) {
+                            found = Some(packed + full_offset - r.start);
+                        }
+                        packed += r.len();
+                    }
+                    assert_eq!(
+                        found,
+                        Some(m.offset as usize),
+                        "{features}: {name}.{}",
+                        m.name.as_deref().unwrap_or("?")
+                    );
+                }
+            }
+        }
+    }
+    // The full kernel's State and Metrics are the whole host structs.
+    assert_eq!(
+        state_groups.size_for(Features::ALL),
+        size_of::<layout::GpuState>()
+    );
+    assert_eq!(
+        metrics_groups.size_for(Features::ALL),
+        size_of::<layout::GpuMetrics>()
+    );
 }
 
 /// (name, offset) of the WGSL struct's members, and its size.
@@ -265,7 +366,31 @@ fn host_structs_match_their_wgsl_twins() {
                 phase_ramp,
                 phase_named,
                 phase_values,
-                gain_initial
+                gain_initial,
+                limited,
+                delay_periods,
+                force_limit,
+                noise_seed_lo,
+                noise_seed_hi,
+                sensor_flags,
+                joint_noise,
+                joint_resolution,
+                joint_resolution_lo,
+                slider_noise,
+                slider_resolution,
+                slider_resolution_lo,
+                joint_rate_noise,
+                slider_rate_noise,
+                rate_filter,
+                control_period,
+                force_noise,
+                torque_noise,
+                force_bias,
+                force_filter,
+                attitude_noise,
+                base_rate_noise,
+                q0_hi,
+                q0_lo
             ]
         );
         check_twin!(
@@ -293,7 +418,14 @@ fn host_structs_match_their_wgsl_twins() {
                 ramp_from,
                 ramp_to,
                 ramp_start,
-                ramp_duration
+                ramp_duration,
+                delay_explicit,
+                delay_damping,
+                sensed_previous_hi,
+                sensed_previous_lo,
+                sensed_rates,
+                sensed_wrench,
+                sensed_started
             ]
         );
         check_twin!(
@@ -334,7 +466,8 @@ fn host_structs_match_their_wgsl_twins() {
                 peak_base_rate_after_capture,
                 final_relative_speed,
                 peak_grasp_force,
-                phase_step
+                phase_step,
+                saturation_steps
             ]
         );
         check_twin!(
@@ -424,6 +557,24 @@ fn shared_constants_agree() {
     assert_eq!(c("TRIGGER_TIME"), layout::TRIGGER_TIME);
     assert_eq!(c("TRIGGER_GAP"), layout::TRIGGER_GAP);
     assert_eq!(c("TRIGGER_CAPTURE"), layout::TRIGGER_CAPTURE);
+    assert_eq!(c("SENSOR_ON"), layout::SENSOR_ON);
+    assert_eq!(c("SENSOR_NOISY_RATES"), layout::SENSOR_NOISY_RATES);
+    assert_eq!(
+        c("SENSOR_DIFFERENCE_RATES"),
+        layout::SENSOR_DIFFERENCE_RATES
+    );
+    assert_eq!(c("SENSOR_RATE_FILTER"), layout::SENSOR_RATE_FILTER);
+    assert_eq!(c("SENSOR_FORCE_FILTER"), layout::SENSOR_FORCE_FILTER);
+    assert_eq!(c("MAX_DELAY") as usize, ffsweep::sim::scenario::MAX_DELAY);
+    assert_eq!(c("N_DELAY_SLOTS") as usize, layout::N_DELAY_SLOTS);
+    {
+        use ffsweep::sim::sensors::channel;
+        assert_eq!(c("CHANNEL_POSITION"), channel::POSITION);
+        assert_eq!(c("CHANNEL_RATE"), channel::RATE);
+        assert_eq!(c("CHANNEL_WRENCH"), channel::WRENCH);
+        assert_eq!(c("CHANNEL_ATTITUDE"), channel::ATTITUDE);
+        assert_eq!(c("CHANNEL_BASE_RATE"), channel::BASE_RATE);
+    }
     assert_eq!(c("MAX_PHASES") as usize, ffsweep::sim::scenario::MAX_PHASES);
     assert_eq!(c("N_GAINS") as usize, ffsweep::control::schedule::N_GAINS);
     assert_eq!(c("C_BASE_POS") as usize, layout::C_BASE_POS);
@@ -530,13 +681,34 @@ fn the_memory_per_invocation_is_within_its_goal() {
         eprintln!("{n} revolute joints: {r}");
         assert_eq!(r.private_bytes, 0, "no var<private> state");
     }
-    // The shipped arm (7 revolute joints): 7,062 bytes before capture and the schedule, 8,587
-    // with them (the capture and schedule state and metrics, about 190 bytes, are copied along
-    // main and step_once, and the contact carries its normal and relative velocity); the
-    // kernel with all its state in module-level private variables held 14,847 by this
-    // measure. A change that holds more must say so here.
+    // The shipped arm (7 revolute joints), the kernel of the plain push (no optional feature,
+    // what the paper's case runs): 7,062 bytes before capture and the schedule; 8,587 when the
+    // one kernel carried them for every batch (their state and metrics, about 190 bytes, are
+    // copied along main and step_once); 8,310 since the kernel leaves out the code and state of
+    // the features a batch does not use (the contact still carries its normal and relative
+    // velocity, which capture added outside its blocks); the kernel with all its state in
+    // module-level private variables held 14,847 by this measure. A change that holds more
+    // must say so here.
     let shipped = memory::kernel_memory(7).unwrap();
-    assert!(shipped.total() <= 8_600, "{shipped}");
+    assert!(shipped.total() <= 8_320, "{shipped}");
+    // Each optional feature's kernel, for the record (the sensors' kernel keeps a second
+    // kinematics, mass matrix and Jacobian of the measured state).
+    let mut totals = Vec::new();
+    for features in Features::combinations() {
+        let r = memory::kernel_memory_with(7, features).unwrap();
+        eprintln!("7 revolute joints, features {features}: {r}");
+        totals.push((features, r.total()));
+    }
+    let of = |f: Features| totals.iter().find(|(g, _)| *g == f).unwrap().1;
+    // Leaving a feature out never costs memory.
+    for &(f, t) in &totals {
+        for &(g, u) in &totals {
+            if g.contains(f) {
+                assert!(u >= t, "{g} ({u}) holds less than its part {f} ({t})");
+            }
+        }
+    }
+    assert_eq!(of(Features::NONE), shipped.total());
 }
 
 #[test]

@@ -38,20 +38,38 @@ pub const ITERATIONS_PER_STEP: u64 = 2;
 /// Upper bound of the loop iterations of one dispatch of `steps` steps, with condition checks
 /// every `condition_every` steps (the smallest of the instances).
 pub fn iterations_per_dispatch(steps: u32, condition_every: u64) -> u64 {
+    iterations_per_dispatch_with(steps, condition_every, 0)
+}
+
+/// Loop iterations per step that the kernel of a batch with actuator limits adds: the passes of
+/// the limits' re-solve (shaders/actuators.wgsl, at most one per joint), and one for the loop's
+/// exit.
+pub fn actuator_iterations_per_step(n_joints: usize) -> u64 {
+    n_joints as u64 + 1
+}
+
+/// [`iterations_per_dispatch`] for a kernel whose step makes `extra_per_step` more loop
+/// iterations.
+pub fn iterations_per_dispatch_with(steps: u32, condition_every: u64, extra_per_step: u64) -> u64 {
     let steps = steps as u64;
     let checks = steps / condition_every.max(1) + 1;
     // `steps` passes of the step loop, one more pass that finishes or breaks, the checks, the
     // canary loop (2).
-    steps * ITERATIONS_PER_STEP + 1 + checks * CONDITION_CHECK_ITERATIONS + 2
+    steps * (ITERATIONS_PER_STEP + extra_per_step) + 1 + checks * CONDITION_CHECK_ITERATIONS + 2
 }
 
 /// The largest number of steps per dispatch whose count stays within `budget` iterations.
 pub fn steps_within(budget: u64, condition_every: u64) -> u32 {
+    steps_within_with(budget, condition_every, 0)
+}
+
+/// [`steps_within`] for a kernel whose step makes `extra_per_step` more loop iterations.
+pub fn steps_within_with(budget: u64, condition_every: u64, extra_per_step: u64) -> u32 {
     let mut lo = 1u32;
     let mut hi = u32::MAX / 2;
     while lo < hi {
         let mid = lo + (hi - lo).div_ceil(2);
-        if iterations_per_dispatch(mid, condition_every) <= budget {
+        if iterations_per_dispatch_with(mid, condition_every, extra_per_step) <= budget {
             lo = mid;
         } else {
             hi = mid - 1;
@@ -63,9 +81,16 @@ pub fn steps_within(budget: u64, condition_every: u64) -> u32 {
 /// Steps per dispatch for lavapipe: within the margin times the cap, and at most
 /// LAVAPIPE_MAX_STEPS_PER_DISPATCH.
 pub fn lavapipe_steps_per_dispatch(condition_every: u64) -> u32 {
-    steps_within(
+    lavapipe_steps_per_dispatch_with(condition_every, 0)
+}
+
+/// [`lavapipe_steps_per_dispatch`] for a kernel whose step makes `extra_per_step` more loop
+/// iterations.
+pub fn lavapipe_steps_per_dispatch_with(condition_every: u64, extra_per_step: u64) -> u32 {
+    steps_within_with(
         (LAVAPIPE_LOOP_CAP as f64 * LAVAPIPE_MARGIN) as u64,
         condition_every,
+        extra_per_step,
     )
     .min(LAVAPIPE_MAX_STEPS_PER_DISPATCH)
 }

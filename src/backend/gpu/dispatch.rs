@@ -4,7 +4,8 @@
 use super::layout::{
     self, GpuInstance, GpuMetrics, GpuModel, GpuParams, GpuState, GpuTraceSample, Packed,
 };
-use super::{GpuBackend, GpuError, Slot};
+use super::shader::{Features, KernelShape};
+use super::{budget, GpuBackend, GpuError, Slot};
 use crate::sim::metrics::RunMetrics;
 use crate::sim::trace::Trace;
 use std::collections::HashMap;
@@ -103,7 +104,14 @@ impl GpuBackend {
                 )
             });
             let packed: Vec<&Packed> = group.iter().map(|(_, p)| p).collect();
-            let (metrics, samples) = self.execute(n_revolute, &packed)?;
+            // One kernel per joint count, with the optional features of any of its instances
+            // (an instance that does not use a feature of its kernel is unchanged by it).
+            let features = packed
+                .iter()
+                .fold(Features::NONE, |f, p| f.union(p.features));
+            let shape = KernelShape::with_features(n_revolute, features)
+                .map_err(|e| GpuError::Shader(e.0))?;
+            let (metrics, samples) = self.execute(shape, &packed)?;
             for (((slot, p), m), s) in group.iter().zip(&metrics).zip(&samples) {
                 layout::check_metrics(m, p)
                     .map_err(|e| GpuError::Run(format!("instance {slot} of the chunk: {e}")))?;
@@ -117,11 +125,14 @@ impl GpuBackend {
     /// trace samples, in order.
     fn execute(
         &self,
-        n_revolute: usize,
+        shape: KernelShape,
         packed: &[&Packed],
     ) -> Result<(Vec<GpuMetrics>, Vec<Vec<GpuTraceSample>>), GpuError> {
         let n = packed.len();
-        let pipeline = self.pipeline(n_revolute)?;
+        let features = shape.features;
+        let pipeline = self.pipeline_for(shape)?;
+        let state_groups = layout::state_groups();
+        let metrics_groups = layout::metrics_groups();
         let (models, model_index) = unique_models(packed);
         let mut instances: Vec<GpuInstance> = Vec::with_capacity(n);
         let mut trace_slots = 0usize;
@@ -146,6 +157,8 @@ impl GpuBackend {
         }
         let states: Vec<GpuState> = packed.iter().map(|p| p.state).collect();
         let metrics: Vec<GpuMetrics> = packed.iter().map(|p| p.metrics).collect();
+        let state_bytes = state_groups.pack(&states, features);
+        let metrics_bytes = metrics_groups.pack(&metrics, features);
         let mut guard = self.buffers.lock().unwrap();
         let b = self.ensure_buffers(
             &mut guard,
@@ -158,14 +171,19 @@ impl GpuBackend {
         let q = &self.queue;
         q.write_buffer(&b.models, 0, bytemuck::cast_slice(&models));
         q.write_buffer(&b.instances, 0, bytemuck::cast_slice(&instances));
-        q.write_buffer(&b.states, 0, bytemuck::cast_slice(&states));
-        q.write_buffer(&b.metrics, 0, bytemuck::cast_slice(&metrics));
+        q.write_buffer(&b.states, 0, &state_bytes);
+        q.write_buffer(&b.metrics, 0, &metrics_bytes);
         let condition_every = packed
             .iter()
             .map(|p| p.instance.condition_every as u64)
             .min()
             .unwrap_or(1);
-        let steps = self.steps_for(condition_every, n).max(1);
+        let extra = if features.contains(Features::ACTUATORS) {
+            budget::actuator_iterations_per_step(shape.n_joints())
+        } else {
+            0
+        };
+        let steps = self.steps_for(condition_every, n, extra).max(1);
         q.write_buffer(
             &b.params,
             0,
@@ -197,11 +215,14 @@ impl GpuBackend {
             self.wait()?;
             done += batch;
         }
-        let out: Vec<GpuMetrics> = self.read_back(
+        let out_bytes: Vec<u8> = self.read_back(
             &b.metrics,
             &b.readback,
-            n * std::mem::size_of::<GpuMetrics>(),
+            n * metrics_groups.size_for(features),
         )?;
+        // The groups of features the kernel does not have keep their initial values.
+        let mut out = metrics;
+        metrics_groups.unpack_into(&out_bytes, &mut out, features);
         let mut samples = vec![Vec::new(); n];
         if trace_slots > 0 {
             let all: Vec<GpuTraceSample> = self.read_back(
@@ -209,8 +230,10 @@ impl GpuBackend {
                 &b.readback,
                 trace_slots * std::mem::size_of::<GpuTraceSample>(),
             )?;
-            let states: Vec<GpuState> =
-                self.read_back(&b.states, &b.readback, n * std::mem::size_of::<GpuState>())?;
+            let state_bytes: Vec<u8> =
+                self.read_back(&b.states, &b.readback, n * state_groups.size_for(features))?;
+            let mut states = states;
+            state_groups.unpack_into(&state_bytes, &mut states, features);
             for (k, (inst, st)) in instances.iter().zip(&states).enumerate() {
                 let first = inst.trace_offset as usize;
                 let count = st.trace_count as usize;

@@ -14,12 +14,14 @@
 //! This file and [`Simulation::new`] are where the GPU backend reads the CPU path's internals
 //! (the resolved instance, its model and initial state, the trace rows).
 
+use super::shader::Features;
 use crate::control::schedule::{ScheduleParams, N_GAINS};
 use crate::dynamics::{kinematics, Data};
 use crate::model::{JointKind, RobotModel, MAX_DOF, MAX_JOINTS, MAX_REVOLUTE};
 use crate::sim::metrics::{RunMetrics, Status};
 use crate::sim::scenario::ControllerKind;
-use crate::sim::scenario::MAX_PHASES;
+use crate::sim::scenario::{MAX_DELAY, MAX_PHASES};
+use crate::sim::sensors::SensorParams;
 use crate::sim::trace::{Trace, TraceRow};
 use crate::sim::Simulation;
 use bytemuck::{Pod, Zeroable};
@@ -200,8 +202,40 @@ pub struct GpuInstance {
     pub phase_named: [u32; MAX_PHASES],
     pub phase_values: [f32; MAX_PHASES * N_GAINS],
     pub gain_initial: [f32; N_GAINS],
-    pub _pad: u32,
+    /// Actuators: 1 where some joint has a limit; the computation delay [control periods];
+    /// each joint's force limit [N m, N] (`NO_LIMIT`: none), the slider last.
+    pub limited: u32,
+    pub delay_periods: u32,
+    pub force_limit: [f32; MAX_JOINTS],
+    /// Sensors (the CPU's [`SensorParams`]): the noise seed's words, `SENSOR_*` bits, the
+    /// encoders' noise [rad] and resolution [rad] (hi, lo), the same for the slider [m], the
+    /// `noisy` rates' noise [rad/s, m/s], the rates' low-pass coefficient, the control period
+    /// [s], F/T noise [N, N m], bias and low-pass coefficient, navigation noise [rad, rad/s],
+    /// and each joint's initial angle (hi, lo) [rad] (the encoders round the angle).
+    pub noise_seed_lo: u32,
+    pub noise_seed_hi: u32,
+    pub sensor_flags: u32,
+    pub joint_noise: f32,
+    pub joint_resolution: f32,
+    pub joint_resolution_lo: f32,
+    pub slider_noise: f32,
+    pub slider_resolution: f32,
+    pub slider_resolution_lo: f32,
+    pub joint_rate_noise: f32,
+    pub slider_rate_noise: f32,
+    pub rate_filter: f32,
+    pub control_period: f32,
+    pub force_noise: f32,
+    pub torque_noise: f32,
+    pub force_bias: [f32; 6],
+    pub force_filter: f32,
+    pub attitude_noise: f32,
+    pub base_rate_noise: f32,
+    pub q0_hi: [f32; MAX_JOINTS],
+    pub q0_lo: [f32; MAX_JOINTS],
 }
+
+const _: () = assert!(std::mem::size_of::<GpuInstance>() % 16 == 0);
 
 /// WGSL twin: `State`: the evolving state of one instance ((hi, lo) Kahan pairs).
 #[repr(C)]
@@ -231,6 +265,138 @@ pub struct GpuState {
     pub ramp_to: [f32; N_GAINS],
     pub ramp_start: [u32; N_GAINS],
     pub ramp_duration: [f32; N_GAINS],
+    /// Actuators: the commands of the last MAX_DELAY + 1 control updates, newest first
+    /// (command k of joint j at k * MAX_JOINTS + j).
+    pub delay_explicit: [f32; N_DELAY_SLOTS],
+    pub delay_damping: [f32; N_DELAY_SLOTS],
+    /// Sensors: the measured joint changes at the last update (hi, lo), the low-passed
+    /// difference rates, the low-passed wrench, 1 after the first update.
+    pub sensed_previous_hi: [f32; MAX_JOINTS],
+    pub sensed_previous_lo: [f32; MAX_JOINTS],
+    pub sensed_rates: [f32; MAX_JOINTS],
+    pub sensed_wrench: [f32; 6],
+    pub sensed_started: u32,
+}
+
+/// Slots of the delay line of the state.
+pub const N_DELAY_SLOTS: usize = (MAX_DELAY + 1) * MAX_JOINTS;
+
+/// The byte ranges of a buffer struct's groups of fields: the core, then one per optional
+/// feature, in the struct's order. The kernel of a set of features declares the core and the
+/// groups of those features only (shaders/common.wgsl, `// @if` blocks), so the host writes and
+/// reads those groups.
+pub struct FieldGroups {
+    pub groups: Vec<(Features, std::ops::Range<usize>)>,
+    pub size: usize,
+}
+
+impl FieldGroups {
+    /// The size in bytes of the struct in the kernel of `features`.
+    pub fn size_for(&self, features: Features) -> usize {
+        self.ranges(features).map(|r| r.len()).sum()
+    }
+
+    fn ranges(&self, features: Features) -> impl Iterator<Item = std::ops::Range<usize>> + '_ {
+        self.groups
+            .iter()
+            .filter(move |(f, _)| features.contains(*f))
+            .map(|(_, r)| r.clone())
+    }
+
+    /// The bytes of `items` as the kernel of `features` lays them out.
+    pub fn pack<T: Pod>(&self, items: &[T], features: Features) -> Vec<u8> {
+        let mut out = Vec::with_capacity(items.len() * self.size_for(features));
+        for item in items {
+            let bytes = bytemuck::bytes_of(item);
+            for r in self.ranges(features) {
+                out.extend_from_slice(&bytes[r]);
+            }
+        }
+        out
+    }
+
+    /// `items` with the groups of `features` taken from `bytes` (laid out by the kernel of
+    /// `features`); the other groups keep their values.
+    pub fn unpack_into<T: Pod>(&self, bytes: &[u8], items: &mut [T], features: Features) {
+        let stride = self.size_for(features);
+        for (k, item) in items.iter_mut().enumerate() {
+            let src = &bytes[k * stride..(k + 1) * stride];
+            let dst = bytemuck::bytes_of_mut(item);
+            let mut at = 0;
+            for r in self.ranges(features) {
+                let n = r.len();
+                dst[r].copy_from_slice(&src[at..at + n]);
+                at += n;
+            }
+        }
+    }
+}
+
+macro_rules! field_groups {
+    ($t:ty, [$(($feature:expr, $first:ident, $end:expr)),*]) => {{
+        let mut groups = Vec::new();
+        $(
+            groups.push(($feature, std::mem::offset_of!($t, $first)..$end));
+        )*
+        FieldGroups { groups, size: std::mem::size_of::<$t>() }
+    }};
+}
+
+/// [`GpuState`]'s groups (shaders/common.wgsl, State).
+pub fn state_groups() -> FieldGroups {
+    use std::mem::offset_of;
+    field_groups!(
+        GpuState,
+        [
+            (Features::NONE, vel_hi, offset_of!(GpuState, held_since)),
+            (
+                Features::CAPTURE,
+                held_since,
+                offset_of!(GpuState, phase_next)
+            ),
+            (
+                Features::SCHEDULE,
+                phase_next,
+                offset_of!(GpuState, delay_explicit)
+            ),
+            (
+                Features::ACTUATORS,
+                delay_explicit,
+                offset_of!(GpuState, sensed_previous_hi)
+            ),
+            (
+                Features::SENSORS,
+                sensed_previous_hi,
+                std::mem::size_of::<GpuState>()
+            )
+        ]
+    )
+}
+
+/// [`GpuMetrics`]'s groups (shaders/common.wgsl, Metrics).
+pub fn metrics_groups() -> FieldGroups {
+    use std::mem::offset_of;
+    field_groups!(
+        GpuMetrics,
+        [
+            (Features::NONE, status, offset_of!(GpuMetrics, capture_step)),
+            (
+                Features::CAPTURE,
+                capture_step,
+                offset_of!(GpuMetrics, phase_step)
+            ),
+            (
+                Features::SCHEDULE,
+                phase_step,
+                offset_of!(GpuMetrics, saturation_steps)
+            ),
+            (
+                Features::ACTUATORS,
+                saturation_steps,
+                std::mem::size_of::<GpuMetrics>()
+            )
+        ]
+    )
 }
 
 /// WGSL twin: `Metrics`: one instance's metrics as accumulated on the device.
@@ -273,6 +439,8 @@ pub struct GpuMetrics {
     pub peak_grasp_force: f32,
     /// The step each phase fired (`NO_STEP`: not).
     pub phase_step: [u32; MAX_PHASES],
+    /// Actuators: steps with some joint held at its limit (saturation_time_s = steps dt).
+    pub saturation_steps: u32,
 }
 
 /// WGSL twin: `TraceSample`: the state after a traced step.
@@ -307,6 +475,11 @@ pub const FLAG_STOPPED: u32 = 1;
 pub const FLAG_CAPTURED: u32 = 32;
 pub const CAPTURE_ENABLED: u32 = 1;
 pub const CAPTURE_GRASP: u32 = 2;
+pub const SENSOR_ON: u32 = 1;
+pub const SENSOR_NOISY_RATES: u32 = 2;
+pub const SENSOR_DIFFERENCE_RATES: u32 = 4;
+pub const SENSOR_RATE_FILTER: u32 = 8;
+pub const SENSOR_FORCE_FILTER: u32 = 16;
 pub const TRIGGER_TIME: u32 = 1;
 pub const TRIGGER_GAP: u32 = 2;
 pub const TRIGGER_CAPTURE: u32 = 3;
@@ -333,6 +506,8 @@ pub struct PackError(pub String);
 /// samples into the CPU's row and trace.
 #[derive(Clone, Debug)]
 pub struct Packed {
+    /// The optional features the instance uses (its kernel must have them).
+    pub features: Features,
     pub instance: GpuInstance,
     pub state: GpuState,
     pub metrics: GpuMetrics,
@@ -380,20 +555,6 @@ fn diagonal_blocks(m: &Matrix6<f64>, name: &str) -> Result<[Mat3A; 2], PackError
 /// (`sim.robot`, which carries the scenario's mass properties and mount). With `trace_rate` [Hz] the kernel also records its trace.
 pub fn pack(sim: &Simulation, trace_rate: Option<f64>) -> Result<Packed, PackError> {
     let model = &*sim.robot;
-    // Sensors and actuator models run on the CPU for now.
-    let m = &sim.model;
-    let extra = [
-        (m.sensors.on > 0.5, "sensor models"),
-        (
-            m.actuators.limited > 0.5 || m.actuators.delay > 0.0,
-            "actuator models (torque or force limits, a computation delay)",
-        ),
-    ];
-    if let Some((_, what)) = extra.iter().find(|(on, _)| *on) {
-        return Err(PackError(format!(
-            "it uses {what}, which the GPU kernel does not take yet"
-        )));
-    }
     let nr = model.n_revolute;
     if crate::backend::gpu::shader::KernelShape::new(nr).is_err()
         || model.slider() + 1 != model.n_joints()
@@ -540,6 +701,7 @@ pub fn pack(sim: &Simulation, trace_rate: Option<f64>) -> Result<Packed, PackErr
     instance.condition_every = clock.condition_every.max(1) as u32;
 
     pack_capture(sim, &mut instance)?;
+    pack_sensors_and_actuators(sim, &state.joint_positions, &mut instance);
 
     let mut gpu_state = GpuState::zeroed();
     for k in 0..model.nv() {
@@ -579,7 +741,9 @@ pub fn pack(sim: &Simulation, trace_rate: Option<f64>) -> Result<Packed, PackErr
     });
     let mut q0 = [0.0; MAX_JOINTS];
     q0[..nj].copy_from_slice(&state.joint_positions[..nj]);
+    let features = features_of(sim);
     Ok(Packed {
+        features,
         instance,
         state: gpu_state,
         metrics,
@@ -656,6 +820,76 @@ fn pack_capture(sim: &Simulation, instance: &mut GpuInstance) -> Result<(), Pack
         instance.gain_initial[g] = sched.initial[g] as f32;
     }
     Ok(())
+}
+
+/// The optional kernel features an instance uses.
+pub fn features_of(sim: &Simulation) -> Features {
+    let m = &sim.model;
+    let mut f = Features::NONE;
+    if m.capture.enabled > 0.5 {
+        f = f.union(Features::CAPTURE);
+    }
+    if m.schedule.active > 0.5 {
+        f = f.union(Features::SCHEDULE);
+    }
+    if m.sensors.on > 0.5 {
+        f = f.union(Features::SENSORS);
+    }
+    if m.actuators.limited > 0.5 || m.actuators.delay > 0.0 {
+        f = f.union(Features::ACTUATORS);
+    }
+    f
+}
+
+/// A force limit that is no limit (the CPU's infinity).
+pub const NO_LIMIT: f32 = f32::MAX;
+
+/// The sensor and actuator constants of the instance (the CPU's [`SensorParams`] and
+/// [`crate::sim::actuators::ActuatorParams`]); `q0` its initial joint positions (the nominal
+/// stage, lambda = 0).
+fn pack_sensors_and_actuators(
+    sim: &Simulation,
+    q0: &[f64; MAX_JOINTS],
+    instance: &mut GpuInstance,
+) {
+    let a = &sim.model.actuators;
+    instance.limited = (a.limited > 0.5) as u32;
+    instance.delay_periods = a.delay as u32;
+    for (l, x) in instance.force_limit.iter_mut().zip(&a.limit) {
+        *l = if x.is_finite() { *x as f32 } else { NO_LIMIT };
+    }
+    let p: &SensorParams = &sim.model.sensors;
+    let seed = sim.clock.noise_seed;
+    instance.noise_seed_lo = seed as u32;
+    instance.noise_seed_hi = (seed >> 32) as u32;
+    let bit = |on: bool, b: u32| if on { b } else { 0 };
+    instance.sensor_flags = bit(p.on > 0.5, SENSOR_ON)
+        | bit(p.noisy_rates > 0.5, SENSOR_NOISY_RATES)
+        | bit(p.difference_rates > 0.5, SENSOR_DIFFERENCE_RATES)
+        | bit(p.rate_filter != 1.0, SENSOR_RATE_FILTER)
+        | bit(p.force_filter < 1.0, SENSOR_FORCE_FILTER);
+    instance.joint_noise = p.joint_noise as f32;
+    instance.joint_resolution = p.joint_resolution as f32;
+    instance.joint_resolution_lo = lo(p.joint_resolution);
+    instance.slider_noise = p.slider_noise as f32;
+    instance.slider_resolution = p.slider_resolution as f32;
+    instance.slider_resolution_lo = lo(p.slider_resolution);
+    instance.joint_rate_noise = p.joint_rate_noise as f32;
+    instance.slider_rate_noise = p.slider_rate_noise as f32;
+    instance.rate_filter = p.rate_filter as f32;
+    instance.control_period = p.period as f32;
+    instance.force_noise = p.force_noise as f32;
+    instance.torque_noise = p.torque_noise as f32;
+    for (b, x) in instance.force_bias.iter_mut().zip(&p.bias) {
+        *b = *x as f32;
+    }
+    instance.force_filter = p.force_filter as f32;
+    instance.attitude_noise = p.attitude_noise as f32;
+    instance.base_rate_noise = p.rate_noise as f32;
+    for j in 0..MAX_JOINTS {
+        instance.q0_hi[j] = q0[j] as f32;
+        instance.q0_lo[j] = lo(q0[j]);
+    }
 }
 
 /// Whether the kernel finished this instance properly (finalized, no fault, steps consistent
@@ -785,8 +1019,8 @@ pub fn unpack(m: &GpuMetrics, packed: &Packed) -> RunMetrics {
         peak_grasp_force: m.peak_grasp_force as f64,
         peak_base_rate_after_capture: or_nan(m.peak_base_rate_after_capture),
         final_relative_speed: or_nan(m.final_relative_speed),
-        // The kernel takes no actuator limits (such instances run on the CPU).
-        saturation_time: 0.0,
+        // Only the kernels with actuators count it (0 elsewhere, as on the CPU without limits).
+        saturation_time: m.saturation_steps as f64 * dt,
         phase_time: m.phase_step.map(at_step),
         // Not accumulated by the kernel yet.
         slider_force_rms_contact: f64::NAN,

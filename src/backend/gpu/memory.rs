@@ -370,9 +370,18 @@ pub fn analyze(source: &str, entry: &str) -> Result<MemoryReport, String> {
     })
 }
 
-/// The memory of the simulation kernel for models of `n_revolute` revolute joints.
+/// The memory of the simulation kernel of the plain push (no optional feature) for models of
+/// `n_revolute` revolute joints.
 pub fn kernel_memory(n_revolute: usize) -> Result<MemoryReport, String> {
-    let shape = super::shader::KernelShape::new(n_revolute).map_err(|e| e.0)?;
+    kernel_memory_with(n_revolute, super::shader::Features::NONE)
+}
+
+/// The memory of the simulation kernel with the optional features `features`.
+pub fn kernel_memory_with(
+    n_revolute: usize,
+    features: super::shader::Features,
+) -> Result<MemoryReport, String> {
+    let shape = super::shader::KernelShape::with_features(n_revolute, features).map_err(|e| e.0)?;
     let source = super::shader::kernel_source(shape).map_err(|e| e.0)?;
     analyze(&source, super::shader::ENTRY_POINT)
 }
@@ -546,10 +555,13 @@ fn block_flops(
     n
 }
 
-/// The floating-point operations of the kernel's stage functions for `n_revolute` revolute
-/// joints (see [`function_flops`]; the condition check's sweeps counted JACOBI_SWEEPS times).
+/// The floating-point operations of the stage functions of the plain push's kernel for
+/// `n_revolute` revolute joints (see [`function_flops`]; the condition check's sweeps counted
+/// JACOBI_SWEEPS times).
 pub fn kernel_flops(n_revolute: usize) -> Result<Vec<(String, u64)>, String> {
-    let shape = super::shader::KernelShape::new(n_revolute).map_err(|e| e.0)?;
+    let shape =
+        super::shader::KernelShape::with_features(n_revolute, super::shader::Features::NONE)
+            .map_err(|e| e.0)?;
     let source = super::shader::kernel_source(shape).map_err(|e| e.0)?;
     function_flops(&source, super::budget::CONDITION_CHECK_ITERATIONS)
 }

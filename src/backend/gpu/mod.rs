@@ -78,7 +78,9 @@ may stop at a different check.
 the CPU's system in another order of operations.
 - Failure messages carry f32 values.
 - Capture (hold, capture, grasp spring-damper), the impedance schedule and the slider setpoint are in the kernel, with the schedule's and the capture's times as step counts: a `time` trigger fires at the first step at or past its time (as on the CPU), a `capture` trigger's delay and the closing time are rounded up to whole steps (the CPU compares times, so the two may differ by a step).
-- Sensor models and actuator models (torque and force limits, a computation delay) are not in the kernel yet: an instance that uses any of them runs on the CPU (with a note); saturation_time_s is 0 on the kernel's rows; slider_force_rms_contact_N and base_attitude_change_deg are not reported by the kernel yet (NaN).";
+- Sensor models and actuator models (torque and force limits, a computation delay) are in the kernel, with the same noise streams as the CPU (Philox4x32-10, bit for bit) and Box-Muller in f32. Encoder and slider quantisation rounds the angle in double-f32 (the threshold where the f64 path puts it to about 1e-14 rad), but the true states of the two paths differ by f32 rounding, so a sample lying that close to a threshold may round to the neighbouring step on one path. Under sensor models, controller model_based's Jdot_D thetad is still the analytic derivative along the measured motion, where the CPU differentiates J_D of consecutive measurements: with encoder noise the CPU's term carries the noise's difference over one control period and the GPU's does not.
+- The kernel is generated per joint count and per set of optional features (capture, schedule, sensors, actuators): a batch runs the kernel of the features its instances use, so a batch with every option off runs the kernel of the plain push.
+- slider_force_rms_contact_N and base_attitude_change_deg are not reported by the kernel yet (NaN).";
 
 /// Errors of the GPU backend.
 #[derive(Debug, thiserror::Error)]
@@ -119,8 +121,8 @@ pub struct GpuBackend {
     queue: wgpu::Queue,
     layout: wgpu::BindGroupLayout,
     pipeline_layout: wgpu::PipelineLayout,
-    /// The kernel per joint count (n_revolute), built once.
-    pipelines: Mutex<HashMap<usize, wgpu::ComputePipeline>>,
+    /// The kernel per shape (joint count and optional features), built once.
+    pipelines: Mutex<HashMap<KernelShape, wgpu::ComputePipeline>>,
     buffers: Mutex<Option<dispatch::Buffers>>,
     errors: Arc<Mutex<Vec<String>>>,
     lost: Arc<AtomicBool>,
@@ -253,14 +255,21 @@ impl GpuBackend {
         })
     }
 
-    /// The kernel for models of `n_revolute` revolute joints, generated ([`shader`]) and built
-    /// on first use, then reused.
+    /// The kernel of the plain push (no optional feature) for models of `n_revolute` revolute
+    /// joints (see [`GpuBackend::pipeline_for`]).
     pub fn pipeline(&self, n_revolute: usize) -> Result<wgpu::ComputePipeline, GpuError> {
+        let shape = KernelShape::with_features(n_revolute, shader::Features::NONE)
+            .map_err(|e| GpuError::Shader(e.0))?;
+        self.pipeline_for(shape)
+    }
+
+    /// The kernel of `shape` (joint count and optional features), generated ([`shader`]) and
+    /// built on first use, then reused.
+    pub fn pipeline_for(&self, shape: KernelShape) -> Result<wgpu::ComputePipeline, GpuError> {
         let mut pipelines = self.pipelines.lock().unwrap();
-        if let Some(p) = pipelines.get(&n_revolute) {
+        if let Some(p) = pipelines.get(&shape) {
             return Ok(p.clone());
         }
-        let shape = KernelShape::new(n_revolute).map_err(|e| GpuError::Shader(e.0))?;
         let source = shader::kernel_source(shape).map_err(|e| GpuError::Shader(e.0))?;
         let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
         let module = self
@@ -288,7 +297,7 @@ impl GpuBackend {
         }
         self.take_errors()?;
         self.warm_up(&pipeline)?;
-        pipelines.insert(n_revolute, pipeline.clone());
+        pipelines.insert(shape, pipeline.clone());
         Ok(pipeline)
     }
 
@@ -337,19 +346,22 @@ impl GpuBackend {
     /// Steps per dispatch with condition checks every `condition_every` steps: within half of
     /// lavapipe's loop cap and at most 1000 there, 1000 on a real GPU.
     pub fn steps_per_dispatch(&self, condition_every: u64) -> u32 {
-        self.steps_for(condition_every, 1)
+        self.steps_for(condition_every, 1, 0)
     }
 
     /// Steps per dispatch for a chunk of `instances`: on lavapipe, which runs the invocations on
     /// the CPU cores, also short enough that a dispatch of a large chunk stays within about
     /// LAVAPIPE_INSTANCE_STEPS_PER_DISPATCH instance-steps (at least 100 steps).
-    pub fn steps_for(&self, condition_every: u64, instances: usize) -> u32 {
+    /// `extra_per_step`: loop iterations a step of the kernel makes besides those of
+    /// [`budget::ITERATIONS_PER_STEP`] (the actuator limits' passes).
+    pub fn steps_for(&self, condition_every: u64, instances: usize, extra_per_step: u64) -> u32 {
         match self.overrides.steps_per_dispatch.load(Ordering::SeqCst) {
             0 if self.is_lavapipe() => {
                 let by_work = (budget::LAVAPIPE_INSTANCE_STEPS_PER_DISPATCH
                     / instances.max(1) as u64)
                     .clamp(100, u32::MAX as u64) as u32;
-                budget::lavapipe_steps_per_dispatch(condition_every).min(by_work)
+                budget::lavapipe_steps_per_dispatch_with(condition_every, extra_per_step)
+                    .min(by_work)
             }
             0 => budget::REAL_GPU_STEPS_PER_DISPATCH,
             n => n,

@@ -25,11 +25,11 @@
 
 use crate::control::schedule::N_GAINS;
 use crate::model::{MAX_DOF, MAX_JOINTS, MAX_REVOLUTE, MIN_REVOLUTE};
-use crate::sim::scenario::MAX_PHASES;
+use crate::sim::scenario::{MAX_DELAY, MAX_PHASES};
 use std::collections::HashMap;
 
 /// The stage files in the order they are concatenated (the order of the CPU step).
-pub const STAGES: [(&str, &str); 22] = [
+pub const STAGES: [(&str, &str); 24] = [
     ("common.wgsl", include_str!("../../../shaders/common.wgsl")),
     ("df.wgsl", include_str!("../../../shaders/df.wgsl")),
     (
@@ -89,6 +89,14 @@ pub const STAGES: [(&str, &str); 22] = [
     ),
     ("trace.wgsl", include_str!("../../../shaders/trace.wgsl")),
     ("noise.wgsl", include_str!("../../../shaders/noise.wgsl")),
+    (
+        "sensors.wgsl",
+        include_str!("../../../shaders/sensors.wgsl"),
+    ),
+    (
+        "actuators.wgsl",
+        include_str!("../../../shaders/actuators.wgsl"),
+    ),
     ("step.wgsl", include_str!("../../../shaders/step.wgsl")),
     ("main.wgsl", include_str!("../../../shaders/main.wgsl")),
 ];
@@ -105,21 +113,91 @@ pub const PROBES: (&str, &str) = ("probe.wgsl", include_str!("../../../shaders/p
 /// The simulation kernel's entry point.
 pub const ENTRY_POINT: &str = "main";
 
-/// The joint count a kernel is generated for: `n_revolute` revolute joints and the slider.
+/// The optional features a kernel is generated with: the code and the state of a feature no
+/// instance of a batch uses are left out (template lines between `// @if NAME` and
+/// `// @endif`, see [`expand`]), so that a batch with every option off runs the kernel of the
+/// plain push.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct Features(pub u8);
+
+impl Features {
+    /// No optional feature.
+    pub const NONE: Features = Features(0);
+    /// Capture: the hold, the capture and the grasp (shaders/capture.wgsl).
+    pub const CAPTURE: Features = Features(1);
+    /// The impedance schedule and the slider setpoint (shaders/schedule.wgsl).
+    pub const SCHEDULE: Features = Features(2);
+    /// Sensor models (shaders/sensors.wgsl).
+    pub const SENSORS: Features = Features(4);
+    /// Actuator models: torque and force limits, a computation delay (shaders/actuators.wgsl).
+    pub const ACTUATORS: Features = Features(8);
+    /// Every feature.
+    pub const ALL: Features = Features(15);
+    /// The names of the template conditions, with their feature.
+    pub const NAMES: [(&'static str, Features); 4] = [
+        ("capture", Features::CAPTURE),
+        ("schedule", Features::SCHEDULE),
+        ("sensors", Features::SENSORS),
+        ("actuators", Features::ACTUATORS),
+    ];
+
+    pub fn contains(self, other: Features) -> bool {
+        self.0 & other.0 == other.0
+    }
+
+    pub fn union(self, other: Features) -> Features {
+        Features(self.0 | other.0)
+    }
+
+    /// Every combination of the features (for the tests that validate each variant).
+    pub fn combinations() -> impl Iterator<Item = Features> {
+        (0..=Features::ALL.0).map(Features)
+    }
+}
+
+impl std::fmt::Display for Features {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let names: Vec<&str> = Features::NAMES
+            .iter()
+            .filter(|(_, x)| self.contains(*x))
+            .map(|(n, _)| *n)
+            .collect();
+        if names.is_empty() {
+            f.write_str("none")
+        } else {
+            f.write_str(&names.join("+"))
+        }
+    }
+}
+
+/// The kernel a batch runs: `n_revolute` revolute joints and the slider, and the optional
+/// features of its instances.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct KernelShape {
     pub n_revolute: usize,
+    pub features: Features,
 }
 
 impl KernelShape {
-    /// A shape within the supported range (MIN_REVOLUTE..=MAX_REVOLUTE).
+    /// A shape within the supported range (MIN_REVOLUTE..=MAX_REVOLUTE), with every feature.
     pub fn new(n_revolute: usize) -> Result<KernelShape, ShaderError> {
+        Self::with_features(n_revolute, Features::ALL)
+    }
+
+    /// A shape within the supported range with the optional features `features` only.
+    pub fn with_features(
+        n_revolute: usize,
+        features: Features,
+    ) -> Result<KernelShape, ShaderError> {
         if !(MIN_REVOLUTE..=MAX_REVOLUTE).contains(&n_revolute) {
             return Err(ShaderError(format!(
                 "the GPU kernel supports {MIN_REVOLUTE} to {MAX_REVOLUTE} revolute joints, not {n_revolute}"
             )));
         }
-        Ok(KernelShape { n_revolute })
+        Ok(KernelShape {
+            n_revolute,
+            features,
+        })
     }
 
     pub fn n_joints(&self) -> usize {
@@ -152,6 +230,8 @@ impl KernelShape {
             ("MAX_PHASES", MAX_PHASES as i64),
             ("N_GAINS", N_GAINS as i64),
             ("N_PHASE_VALUES", (MAX_PHASES * N_GAINS) as i64),
+            ("MAX_DELAY", MAX_DELAY as i64),
+            ("N_DELAY_SLOTS", ((MAX_DELAY + 1) * MAX_JOINTS) as i64),
         ]
     }
 }
@@ -168,11 +248,12 @@ impl std::fmt::Display for ShaderError {
 
 fn header(shape: &KernelShape) -> String {
     let mut s = format!(
-        "// ffsweep GPU kernel for a model of {} revolute joints and one prismatic stage.\n\
+        "// ffsweep GPU kernel for a model of {} revolute joints and one prismatic stage; optional\n\
+         // features: {}.\n\
          // GENERATED by src/backend/gpu/shader.rs from the templates of shaders/; do not edit.\n\n\
          // Model maxima, equal to crate::model::{{MAX_REVOLUTE, MAX_JOINTS, MAX_DOF}}: the sizes of\n\
          // the buffer structs (their host twins in src/backend/gpu/layout.rs are sized by them).\n",
-        shape.n_revolute
+        shape.n_revolute, shape.features
     );
     let comments = [
         ("N_REVOLUTE", "// This model: revolute joints 0..N_REVOLUTE, then the slider (joint SLIDER);\n// bodies: 0 the base, j + 1 moved by joint j; NV generalized velocities; N_TRI_*: sizes of\n// packed lower triangles (NV x NV, N_JOINTS x N_JOINTS).\n"),
@@ -233,14 +314,55 @@ pub fn test_source_from(shape: KernelShape, files: &Templates) -> Result<String,
 // ---------------------------------------------------------------------------------------------
 // Template expansion.
 
-/// Expand the `@unroll` loops and `@tri` indices of one template for `shape`.
+/// Keep the template lines of the features of `features`: a line `// @if NAME` (or
+/// `// @if !NAME`, NAME one of [`Features::NAMES`]) opens a block that is kept only where the
+/// feature is on (off), `// @else` turns it over and `// @endif` closes it; blocks nest. The
+/// directive lines themselves are dropped.
+pub fn select_features<'a>(template: &'a str, features: Features) -> Result<Vec<&'a str>, String> {
+    let mut stack: Vec<(bool, bool)> = Vec::new(); // (this block kept, enclosing kept)
+    let mut out = Vec::new();
+    for (n, line) in template.lines().enumerate() {
+        let t = line.trim();
+        let kept = stack.last().is_none_or(|&(k, _)| k);
+        if let Some(cond) = t.strip_prefix("// @if ") {
+            let (negate, name) = match cond.trim().strip_prefix('!') {
+                Some(rest) => (true, rest.trim()),
+                None => (false, cond.trim()),
+            };
+            let feature = Features::NAMES
+                .iter()
+                .find(|(k, _)| *k == name)
+                .map(|(_, f)| *f)
+                .ok_or_else(|| format!("line {}: unknown feature `{name}`", n + 1))?;
+            let on = features.contains(feature) != negate;
+            stack.push((kept && on, kept));
+        } else if t == "// @else" {
+            let (k, outer) = stack
+                .pop()
+                .ok_or_else(|| format!("line {}: @else without @if", n + 1))?;
+            stack.push((outer && !k, outer));
+        } else if t == "// @endif" {
+            stack
+                .pop()
+                .ok_or_else(|| format!("line {}: @endif without @if", n + 1))?;
+        } else if kept {
+            out.push(line);
+        }
+    }
+    if !stack.is_empty() {
+        return Err("unclosed @if".into());
+    }
+    Ok(out)
+}
+
+/// Expand the feature blocks, `@unroll` loops and `@tri` indices of one template for `shape`.
 pub fn expand(template: &str, shape: &KernelShape) -> Result<String, String> {
     let consts: HashMap<String, i64> = shape
         .constants()
         .into_iter()
         .map(|(k, v)| (k.to_string(), v))
         .collect();
-    let lines: Vec<&str> = template.lines().collect();
+    let lines: Vec<&str> = select_features(template, shape.features)?;
     let mut out = String::with_capacity(template.len() * 4);
     expand_lines(&lines, &consts, &mut out)?;
     // `@tri` in code, not in comments.
@@ -679,6 +801,23 @@ mod tests {
         assert!(expand("for (var j = 0u; j < 3u; j++) { // @unroll\n", &shape(6)).is_err());
         assert!(KernelShape::new(MIN_REVOLUTE - 1).is_err());
         assert!(KernelShape::new(MAX_REVOLUTE + 1).is_err());
+    }
+
+    #[test]
+    fn feature_blocks_keep_the_lines_of_the_features_on() {
+        let t = "a\n// @if capture\nb\n  // @if !sensors\n  c\n  // @else\n  d\n  // @endif\n// @endif\ne\n";
+        let keep = |f: Features| select_features(t, f).unwrap().join("|");
+        assert_eq!(keep(Features::NONE), "a|e");
+        assert_eq!(keep(Features::CAPTURE), "a|b|  c|e");
+        assert_eq!(keep(Features::ALL), "a|b|  d|e");
+        assert_eq!(keep(Features::SENSORS), "a|e");
+        assert!(select_features("// @if nope\n// @endif\n", Features::ALL).is_err());
+        assert!(select_features("// @if capture\n", Features::ALL).is_err());
+        assert!(select_features("// @endif\n", Features::ALL).is_err());
+        assert_eq!(
+            Features::CAPTURE.union(Features::ACTUATORS).to_string(),
+            "capture+actuators"
+        );
     }
 
     #[test]

@@ -1,0 +1,370 @@
+//! GPU f32 against CPU f64 with the optional capture-phase models on: capture (with and without
+//! the grasp), impedance schedules (time, gap and capture triggers), sensor models (encoder and
+//! slider noise and quantisation, the three rate modes, the F/T sensor's noise, bias and
+//! low-pass, navigation noise), actuator models (torque limits that saturate, slider force
+//! limits, computation delays of 0 to 2 control periods), both controllers. The metrics of SPEC
+//! section 9 within its budgets (1 % peaks and contact time, 2 % final base rates and
+//! velocities, floors 1e-4 of each family's largest value), the same status on both, and the
+//! saturation time within the contact time's budget.
+//!
+//! Each instance is short (a 0.25 to 0.45 s approach over 7 mm, 0.15 s of hold: about 5,000
+//! steps), so that 101 of them take seconds on lavapipe.
+//!
+//! Runs on lavapipe in CI (adapter "llvmpipe"), unchanged on a real GPU. Without any adapter the
+//! tests say loudly that they were skipped, except under CI=true, where that is a failure.
+
+mod common;
+
+use ffsweep::backend::cpu::CpuBackend;
+use ffsweep::backend::gpu::{self, check, GpuBackend};
+use ffsweep::backend::Backend;
+use ffsweep::sim::metrics::{RunMetrics, Status};
+use ffsweep::sim::scenario::{ControllerKind, Phase, Scenario, Trigger, VelocityMode};
+use ffsweep::sweep::instance::Instance;
+
+fn gpu() -> Option<&'static GpuBackend> {
+    gpu::testing::backend_for_tests()
+}
+
+/// A small deterministic generator (xorshift64*), so that the instances are the same on every run.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> f64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.next()
+    }
+
+    fn log_range(&mut self, lo: f64, hi: f64) -> f64 {
+        (lo.ln() + (hi.ln() - lo.ln()) * self.next()).exp()
+    }
+
+    fn chance(&mut self, p: f64) -> bool {
+        self.next() < p
+    }
+
+    fn word(&mut self) -> u64 {
+        (self.next() * (1u64 << 53) as f64) as u64 ^ ((self.next() * 65536.0) as u64) << 48
+    }
+}
+
+/// Which options an instance uses (to check that the draw exercises every one).
+#[derive(Default, Debug)]
+struct Coverage {
+    capture: usize,
+    grasp: usize,
+    time_trigger: usize,
+    gap_trigger: usize,
+    capture_trigger: usize,
+    noisy_rates: usize,
+    difference_rates: usize,
+    ideal_rates_with_noise: usize,
+    joint_quantisation: usize,
+    slider_quantisation: usize,
+    force_noise: usize,
+    force_bias: usize,
+    force_filter: usize,
+    navigation_noise: usize,
+    torque_limit: usize,
+    slider_force_limit: usize,
+    delay: [usize; 3],
+    model_based: usize,
+    prismatic: usize,
+}
+
+/// `n` instances drawn over the options around a shortened paper case (see the module's text).
+///
+/// The magnitudes are chosen so that each option acts and the runs stay within the regime SPEC
+/// section 9 speaks of: encoder noise 1e-4 to 3e-3 deg and resolutions of 1e-4 to 1e-3 deg (a
+/// quantisation step is one ulp of an f32 angle near 1 rad times 100 to 1000, so f32 puts the
+/// rounding threshold where f64 does: the kernel rounds in double-f32); rate noise, F/T noise
+/// and biases of the order of the contact's own forces; torque limits between 0.3 and 0.9 of
+/// the joint's unsaturated peak so that they saturate. `difference` rates only with controller
+/// model_based (whose revolute torques have no implicit velocity term): with controller
+/// prismatic the revolute loop closed on differences diverges (SPEC section 11), and where it
+/// diverges is a step of a chaotic blow-up, not a metric to compare.
+fn option_instances(paper: &Scenario, n: usize, seed: u64, cov: &mut Coverage) -> Vec<Instance> {
+    let mut r = Rng(seed);
+    (0..n)
+        .map(|k| {
+            let mut s = paper.clone();
+            s.approach.gap = 0.005;
+            s.approach.overshoot = 0.002;
+            let travel = s.approach.gap + s.approach.overshoot;
+            s.approach.speed = travel / r.range(0.25, 0.45);
+            s.approach.hold_time = 0.15;
+            s.slider.stiffness = r.log_range(20.0, 400.0);
+            s.slider.damping = r.log_range(200.0, 1000.0);
+            s.target.mass = r.log_range(100.0, 2000.0);
+            if r.chance(0.5) {
+                s.control.period = Some(if r.chance(0.5) { 5e-4 } else { 1e-3 });
+            }
+            let kind = if k % 2 == 0 {
+                cov.model_based += 1;
+                ControllerKind::ModelBased
+            } else {
+                cov.prismatic += 1;
+                ControllerKind::Prismatic
+            };
+            // Capture and grasp.
+            if r.chance(0.4) {
+                s.capture.enabled = true;
+                s.capture.closing_time = r.range(0.02, 0.2);
+                cov.capture += 1;
+                if r.chance(0.5) {
+                    s.capture.grasp = true;
+                    cov.grasp += 1;
+                }
+            }
+            // Schedule.
+            if r.chance(0.4) {
+                let mut p = Phase::new(Trigger::Time);
+                p.at = Some(r.range(0.0, 0.1));
+                p.ramp = r.range(0.0, 0.1);
+                p.stiffness = Some(r.log_range(20.0, 400.0));
+                p.stiffness_scale = Some(r.range(0.5, 2.0));
+                s.schedule.push(p);
+                cov.time_trigger += 1;
+            }
+            if r.chance(0.4) {
+                let mut p = Phase::new(Trigger::Gap);
+                p.gap = Some(r.range(0.0, 0.003));
+                p.ramp = r.range(0.0, 0.05);
+                p.damping = Some(r.log_range(200.0, 1000.0));
+                p.damping_scale = Some(r.range(0.5, 2.0));
+                s.schedule.push(p);
+                cov.gap_trigger += 1;
+            }
+            if s.capture.enabled && r.chance(0.6) {
+                let mut p = Phase::new(Trigger::Capture);
+                p.delay = r.range(0.0, 0.05);
+                p.ramp = r.range(0.0, 0.05);
+                p.stiffness = Some(r.log_range(400.0, 4000.0));
+                p.stiffness_scale = Some(r.range(1.0, 2.0));
+                s.schedule.push(p);
+                cov.capture_trigger += 1;
+            }
+            // Sensors.
+            let sensors = &mut s.sensors;
+            if r.chance(0.6) {
+                sensors.joint_noise_deg = r.log_range(1e-4, 3e-3);
+                sensors.slider_noise = r.log_range(1e-7, 1e-5);
+                let mode = if kind == ControllerKind::ModelBased {
+                    r.next()
+                } else {
+                    r.range(0.0, 0.66)
+                };
+                if mode < 0.33 {
+                    sensors.velocity = VelocityMode::Ideal;
+                    cov.ideal_rates_with_noise += 1;
+                } else if mode < 0.66 {
+                    sensors.velocity = VelocityMode::Noisy;
+                    sensors.joint_rate_noise_deg_s = r.log_range(1e-3, 1e-1);
+                    sensors.slider_rate_noise = r.log_range(1e-5, 1e-3);
+                    cov.noisy_rates += 1;
+                } else {
+                    sensors.velocity = VelocityMode::Difference;
+                    sensors.rate_cutoff_hz = if r.chance(0.7) {
+                        r.range(20.0, 200.0)
+                    } else {
+                        0.0
+                    };
+                    cov.difference_rates += 1;
+                }
+                if r.chance(0.4) {
+                    sensors.joint_resolution_deg = r.log_range(1e-4, 1e-3);
+                    cov.joint_quantisation += 1;
+                }
+                if r.chance(0.4) {
+                    sensors.slider_resolution = r.log_range(1e-7, 1e-6);
+                    cov.slider_quantisation += 1;
+                }
+            }
+            if r.chance(0.4) {
+                sensors.force_noise = r.log_range(0.01, 0.5);
+                sensors.torque_noise = r.log_range(0.001, 0.05);
+                cov.force_noise += 1;
+            }
+            if r.chance(0.3) {
+                sensors.force_bias = [r.range(-0.2, 0.2), r.range(-0.2, 0.2), r.range(-0.2, 0.2)];
+                sensors.torque_bias = [r.range(-0.02, 0.02), 0.0, r.range(-0.02, 0.02)];
+                cov.force_bias += 1;
+            }
+            if r.chance(0.3) {
+                sensors.force_cutoff_hz = r.range(10.0, 200.0);
+                cov.force_filter += 1;
+            }
+            if r.chance(0.3) {
+                sensors.attitude_noise_deg = r.log_range(1e-4, 1e-2);
+                sensors.rate_noise_deg_s = r.log_range(1e-4, 1e-2);
+                cov.navigation_noise += 1;
+            }
+            // Actuators.
+            let a = &mut s.actuators;
+            if r.chance(0.4) {
+                // The paper case's unsaturated peaks (joints 1 to 7) are of the order of
+                // 1e-2 to 1 N m here; a limit of a few times 1e-2 saturates some joints.
+                a.torque_limits = (0..7).map(|_| r.log_range(0.005, 0.2)).collect();
+                cov.torque_limit += 1;
+            }
+            if r.chance(0.3) {
+                a.slider_force_limit = Some(r.log_range(0.3, 3.0));
+                cov.slider_force_limit += 1;
+            }
+            let delay = (r.next() * 3.0) as u32;
+            a.delay_periods = delay.min(2);
+            cov.delay[a.delay_periods as usize] += 1;
+            let mut i = Instance::single(s, kind);
+            i.id = k as u64;
+            i.seed = r.word();
+            i
+        })
+        .collect()
+}
+
+fn paper() -> (std::sync::Arc<ffsweep::model::RobotModel>, Scenario) {
+    common::paper()
+}
+
+/// The row's saturation time within the contact time's budget (1 %, floor 1e-4 of the largest).
+fn saturation_check(
+    instances: &[Instance],
+    gpu_rows: &[RunMetrics],
+    cpu_rows: &[RunMetrics],
+) -> f64 {
+    let compared: Vec<_> = instances
+        .iter()
+        .zip(gpu_rows.iter().zip(cpu_rows))
+        .filter(|(_, (g, c))| {
+            g.status == c.status && matches!(c.status, Status::Ok | Status::StrokeLimit)
+        })
+        .collect();
+    let largest = compared
+        .iter()
+        .map(|(_, (_, c))| c.saturation_time)
+        .fold(0.0, f64::max);
+    let mut worst: f64 = 0.0;
+    for (inst, (g, c)) in &compared {
+        let d = check::relative_difference(g.saturation_time, c.saturation_time, 1e-4 * largest);
+        worst = worst.max(d);
+        assert!(
+            d <= 0.01,
+            "instance {}: saturation time gpu {} cpu {}",
+            inst.id,
+            g.saturation_time,
+            c.saturation_time
+        );
+    }
+    worst
+}
+
+#[test]
+fn instances_with_capture_schedules_sensors_and_actuators_match_the_cpu_within_the_budget() {
+    let Some(gpu) = gpu() else { return };
+    let (model, paper) = paper();
+    let mut cov = Coverage::default();
+    let instances = option_instances(&paper, 101, 0x5eed_0009, &mut cov);
+    eprintln!("{cov:?}");
+    // Every option is exercised across the draw.
+    for (what, n) in [
+        ("capture", cov.capture),
+        ("grasp", cov.grasp),
+        ("time trigger", cov.time_trigger),
+        ("gap trigger", cov.gap_trigger),
+        ("capture trigger", cov.capture_trigger),
+        ("noisy rates", cov.noisy_rates),
+        ("difference rates", cov.difference_rates),
+        (
+            "ideal rates with position noise",
+            cov.ideal_rates_with_noise,
+        ),
+        ("joint quantisation", cov.joint_quantisation),
+        ("slider quantisation", cov.slider_quantisation),
+        ("F/T noise", cov.force_noise),
+        ("F/T bias", cov.force_bias),
+        ("F/T low-pass", cov.force_filter),
+        ("navigation noise", cov.navigation_noise),
+        ("torque limits", cov.torque_limit),
+        ("slider force limit", cov.slider_force_limit),
+        ("no delay", cov.delay[0]),
+        ("delay 1", cov.delay[1]),
+        ("delay 2", cov.delay[2]),
+        ("model_based", cov.model_based),
+        ("prismatic", cov.prismatic),
+    ] {
+        assert!(n >= 3, "the draw exercises {what} ({n} instances)");
+    }
+    let gpu_rows = gpu
+        .run_checked(&model, &instances)
+        .expect("the kernel takes every option");
+    let cpu_rows = CpuBackend::new(0).run(&model, &instances);
+    let report = check::compare(&instances, &gpu_rows, &cpu_rows, model.n_revolute);
+    eprintln!("{report}");
+    assert!(
+        report.status_mismatches.is_empty(),
+        "statuses differ: {:?}",
+        report.status_mismatches
+    );
+    assert!(report.passed(), "a metric passed its budget (table above)");
+    // Most instances run to their end (the comparison is not of stopped runs).
+    assert!(report.compared >= 90, "{} compared", report.compared);
+    let mut saturated = 0;
+    for (g, c) in gpu_rows.iter().zip(&cpu_rows) {
+        // Rows of the f32 kernel, not of a CPU fallback.
+        assert_ne!(g.peak_contact_force, c.peak_contact_force, "a GPU row");
+        saturated += (c.saturation_time > 0.0) as usize;
+    }
+    let worst = saturation_check(&instances, &gpu_rows, &cpu_rows);
+    eprintln!("saturation time: {saturated} instances saturate; worst relative difference {worst:.2e} (budget 1e-2)");
+    assert!(saturated >= 10, "{saturated} instances saturate");
+}
+
+#[test]
+fn a_saturated_joint_applies_its_limit_on_the_gpu_as_on_the_cpu() {
+    let Some(gpu) = gpu() else { return };
+    let (model, paper) = paper();
+    let mut s = paper.clone();
+    let travel = s.approach.gap + s.approach.overshoot;
+    s.approach.speed = travel / 0.5;
+    s.approach.hold_time = 0.3;
+    // The unsaturated peak of each joint, then limits at half of joints 2 and 4's peaks.
+    let free = common::run(&model, &s, ControllerKind::ModelBased);
+    let mut limits = vec![f64::INFINITY; 7];
+    for j in [1, 3] {
+        limits[j] = 0.5 * free.peak_joint_torque[j];
+    }
+    s.actuators.torque_limits = limits.clone();
+    let inst = {
+        let mut i = Instance::single(s, ControllerKind::ModelBased);
+        i.id = 1;
+        vec![i]
+    };
+    let g = &gpu.run_checked(&model, &inst).unwrap()[0];
+    let c = &CpuBackend::new(0).run(&model, &inst)[0];
+    assert_eq!(g.status, Status::Ok, "{}", g.failure);
+    assert_eq!(c.status, Status::Ok, "{}", c.failure);
+    for j in [1, 3] {
+        // The applied peak is the limit (f32 rounding of it on the GPU).
+        let tau_max = limits[j];
+        assert!(
+            (g.peak_joint_torque[j] - tau_max).abs() <= 1e-6 * tau_max,
+            "joint {}: GPU peak {} limit {tau_max}",
+            j + 1,
+            g.peak_joint_torque[j]
+        );
+        assert!((c.peak_joint_torque[j] - tau_max).abs() <= 1e-12 * tau_max);
+    }
+    assert!(c.saturation_time > 0.0 && g.saturation_time > 0.0);
+    let d = check::relative_difference(g.saturation_time, c.saturation_time, 0.0);
+    eprintln!(
+        "saturation time gpu {} s cpu {} s (relative difference {d:.2e}); unsaturated peaks {:?}",
+        g.saturation_time, c.saturation_time, free.peak_joint_torque
+    );
+    assert!(d <= 0.01);
+}
