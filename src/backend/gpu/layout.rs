@@ -235,7 +235,7 @@ pub struct GpuInstance {
     pub q0_lo: [f32; MAX_JOINTS],
 }
 
-const _: () = assert!(std::mem::size_of::<GpuInstance>() % 16 == 0);
+const _: () = assert!(std::mem::size_of::<GpuInstance>().is_multiple_of(16));
 
 /// WGSL twin: `State`: the evolving state of one instance ((hi, lo) Kahan pairs).
 #[repr(C)]

@@ -318,7 +318,7 @@ pub fn test_source_from(shape: KernelShape, files: &Templates) -> Result<String,
 /// `// @if !NAME`, NAME one of [`Features::NAMES`]) opens a block that is kept only where the
 /// feature is on (off), `// @else` turns it over and `// @endif` closes it; blocks nest. The
 /// directive lines themselves are dropped.
-pub fn select_features<'a>(template: &'a str, features: Features) -> Result<Vec<&'a str>, String> {
+pub fn select_features(template: &str, features: Features) -> Result<Vec<&str>, String> {
     let mut stack: Vec<(bool, bool)> = Vec::new(); // (this block kept, enclosing kept)
     let mut out = Vec::new();
     for (n, line) in template.lines().enumerate() {
