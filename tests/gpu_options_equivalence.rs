@@ -279,17 +279,32 @@ fn saturation_check(
     worst
 }
 
-// Not yet within the budget, so not run by default (`cargo test --release --test
-// gpu_options_equivalence -- --ignored` runs it): on this draw the statuses agree (101 ok) and
-// the peak slider and contact forces and the contact time are within 1 %, but the peak joint
-// torques of a few instances differ by up to 25 % (of a floor of 3e-3 N m: joint torques of
-// 1e-3 N m), the final base rates by up to 1.3 times their value and the final base
-// velocities by up to 6 %. The instances that differ are controller prismatic with encoder
-// quantisation (a measured position rounded to the neighbouring step where the two paths' true
-// states straddle a threshold) and controller model_based with `difference` rates; which part
-// of the difference is f32 and which a defect is not established yet.
+/// How many times the f64 path's own difference under a one-rounding change of an input the
+/// GPU's difference may reach where that exceeds the budget: the kernel rounds at every step,
+/// a perturbation changes one input once, so the GPU's difference is a sum of many such.
+const SENSITIVITY_FACTOR: f64 = 3.0;
+
+// SPEC's budget presumes instances whose metrics move by about as much as their inputs: on this
+// draw some do not. With noisy encoders quantised, rates differenced and torques saturating,
+// the f64 path itself, with the approach speed changed by one f32 rounding (1.2e-7), moves a
+// final base rate by 53 %, a final base velocity by 3 % and a 4.5 N m peak torque by 4 % (the
+// instances the GPU differs most on are the same). So each value is judged against the budget
+// or, where larger, SENSITIVITY_FACTOR times the largest change of the f64 path under three
+// one-rounding changes of its inputs; and the widened allowance must stay the exception (at most
+// a tenth of the values).
+//
+// Not yet passing, so not run by default (`cargo test --release --test gpu_options_equivalence
+// -- --ignored` runs it). On this draw 31 of 1,818 values take the widened allowance; the
+// statuses agree (101 ok) and every family is within its allowance except two: the peak torque
+// of joint 5 on instance 24 (model_based, `difference` rates at every step, torque limits;
+// 1.35e-3 against 2.10e-3 N m, 25 times its allowance, where the f64 path is not sensitive:
+// most likely the GPU's analytic Jdot_D thetad along the measured motion against the CPU's
+// backward difference of J_D, a model difference listed in the GPU's deviations, which the
+// kernel would remove by differencing J_D as the CPU does), and the final base rate on
+// instance 33 (prismatic, quantised noisy encoders, capture with grasp, a 2-period delay; 1.9
+// times its allowance).
 #[test]
-#[ignore = "not yet within the budget for some option combinations (see the comment above)"]
+#[ignore = "two values over their allowance (see the comment above)"]
 fn instances_with_capture_schedules_sensors_and_actuators_match_the_cpu_within_the_budget() {
     let Some(gpu) = gpu() else { return };
     let (model, paper) = paper();
@@ -331,12 +346,58 @@ fn instances_with_capture_schedules_sensors_and_actuators_match_the_cpu_within_t
     let cpu_rows = CpuBackend::new(0).run(&model, &instances);
     let report = check::compare(&instances, &gpu_rows, &cpu_rows, model.n_revolute);
     eprintln!("{report}");
+    // The f64 path's own sensitivity: the same instances with one input changed by one f32
+    // rounding (the approach speed, the target's mass, the slider's stiffness).
+    let eps = 1.0 + f32::EPSILON as f64;
+    let changes: [fn(&mut Scenario, f64); 3] = [
+        |s, e| s.approach.speed *= e,
+        |s, e| s.target.mass *= e,
+        |s, e| s.slider.stiffness *= e,
+    ];
+    let perturbed: Vec<Vec<RunMetrics>> = changes
+        .iter()
+        .map(|change| {
+            let changed: Vec<Instance> = instances
+                .iter()
+                .map(|i| {
+                    let mut j = i.clone();
+                    change(&mut j.scenario, eps);
+                    j
+                })
+                .collect();
+            CpuBackend::new(0).run(&model, &changed)
+        })
+        .collect();
+    let own = check::compare(&instances, &perturbed[0], &cpu_rows, model.n_revolute);
+    eprintln!(
+        "the f64 path against itself with the approach speed changed by one f32 rounding:\n{own}"
+    );
+    let sensitivity = check::compare_with_sensitivity(
+        &instances,
+        &gpu_rows,
+        &cpu_rows,
+        &perturbed,
+        model.n_revolute,
+        SENSITIVITY_FACTOR,
+    );
+    eprintln!("{sensitivity}");
     assert!(
         report.status_mismatches.is_empty(),
         "statuses differ: {:?}",
         report.status_mismatches
     );
-    assert!(report.passed(), "a metric passed its budget (table above)");
+    assert!(
+        sensitivity.passed(),
+        "a metric passed both its budget and {SENSITIVITY_FACTOR} x the f64 path's own \
+         sensitivity (table above)"
+    );
+    // The budget itself holds on most values: the widened allowance is the exception.
+    assert!(
+        sensitivity.widened * 10 <= sensitivity.judged,
+        "{} of {} values needed the widened allowance",
+        sensitivity.widened,
+        sensitivity.judged
+    );
     // Most instances run to their end (the comparison is not of stopped runs).
     assert!(report.compared >= 90, "{} compared", report.compared);
     let mut saturated = 0;

@@ -223,6 +223,108 @@ pub fn compare(
     }
 }
 
+/// The budgeted comparison of [`compare`] where the f64 path is itself sensitive: per instance
+/// and metric, the GPU's relative difference is allowed up to the larger of the budget and
+/// `factor` times the largest difference between the CPU's rows and its rows under small
+/// perturbations of the inputs (`perturbed`: the same instances with an input changed by about
+/// one f32 rounding). Noise fed back through quantisers, saturating actuators and explicit rate
+/// loops can amplify an f32-sized difference of the state past the budget on the f64 path
+/// alone; this tells that apart from a defect of the kernel.
+#[derive(Clone, Debug)]
+pub struct SensitivityCheck {
+    /// Per budgeted family: its name, the largest ratio of the GPU's difference to what is
+    /// allowed there (<= 1 passes), and where (instance id, component).
+    pub families: Vec<(String, f64, Option<(u64, String)>)>,
+    /// (instance, component) pairs where the CPU's own sensitivity, not the budget, set the
+    /// allowance.
+    pub widened: usize,
+    /// (instance, component) pairs judged.
+    pub judged: usize,
+}
+
+impl SensitivityCheck {
+    pub fn passed(&self) -> bool {
+        self.families.iter().all(|(_, r, _)| *r <= 1.0)
+    }
+}
+
+impl std::fmt::Display for SensitivityCheck {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        writeln!(
+            f,
+            "{} of {} values judged against the f64 path's own sensitivity rather than the budget",
+            self.widened, self.judged
+        )?;
+        writeln!(f, "| metric | worst difference / allowance | at |")?;
+        writeln!(f, "|---|---:|---|")?;
+        for (name, ratio, at) in &self.families {
+            let at = at
+                .as_ref()
+                .map_or(String::new(), |(id, c)| format!("{id} {c}"));
+            writeln!(f, "| {name} | {ratio:.3} | {at} |")?;
+        }
+        Ok(())
+    }
+}
+
+/// See [`SensitivityCheck`]. Instances whose status differs between any two sets of rows, or
+/// that stopped early, are left out (the status comparison is [`compare`]'s).
+pub fn compare_with_sensitivity(
+    instances: &[Instance],
+    gpu_rows: &[RunMetrics],
+    cpu_rows: &[RunMetrics],
+    perturbed: &[Vec<RunMetrics>],
+    n_revolute: usize,
+    factor: f64,
+) -> SensitivityCheck {
+    let ran = |m: &RunMetrics| matches!(m.status, Status::Ok | Status::StrokeLimit);
+    let kept: Vec<usize> = (0..instances.len())
+        .filter(|&i| {
+            ran(&cpu_rows[i])
+                && gpu_rows[i].status == cpu_rows[i].status
+                && perturbed.iter().all(|p| p[i].status == cpu_rows[i].status)
+        })
+        .collect();
+    let mut families_out = Vec::new();
+    let (mut widened, mut judged) = (0, 0);
+    for (name, budget, extract) in families() {
+        let Some(budget) = budget else { continue };
+        let largest = kept
+            .iter()
+            .flat_map(|&i| extract(&cpu_rows[i], n_revolute))
+            .map(|(_, v)| v.abs())
+            .filter(|v| v.is_finite())
+            .fold(0.0, f64::max);
+        let floor = FLOOR * largest;
+        let mut worst = 0.0;
+        let mut worst_at = None;
+        for &i in &kept {
+            let c = extract(&cpu_rows[i], n_revolute);
+            let g = extract(&gpu_rows[i], n_revolute);
+            for (k, ((label, cv), (_, gv))) in c.iter().zip(&g).enumerate() {
+                let own = perturbed
+                    .iter()
+                    .map(|p| relative_difference(extract(&p[i], n_revolute)[k].1, *cv, floor))
+                    .fold(0.0, f64::max);
+                let allowed = budget.max(factor * own);
+                judged += 1;
+                widened += (allowed > budget) as usize;
+                let ratio = relative_difference(*gv, *cv, floor) / allowed;
+                if ratio > worst || worst_at.is_none() {
+                    worst = ratio.max(worst);
+                    worst_at = Some((instances[i].id, label.clone()));
+                }
+            }
+        }
+        families_out.push((name.to_string(), worst, worst_at));
+    }
+    SensitivityCheck {
+        families: families_out,
+        widened,
+        judged,
+    }
+}
+
 /// Run `instances` on both backends and compare them.
 pub fn check(
     model: &Arc<RobotModel>,
