@@ -234,7 +234,7 @@ pub fn compare(
 pub struct SensitivityCheck {
     /// Per budgeted family: its name, the largest ratio of the GPU's difference to what is
     /// allowed there (<= 1 passes), and where (instance id, component).
-    pub families: Vec<(String, f64, Option<(u64, String)>)>,
+    pub families: Vec<FamilySensitivity>,
     /// (instance, component) pairs where the CPU's own sensitivity, not the budget, set the
     /// allowance.
     pub widened: usize,
@@ -266,6 +266,10 @@ impl std::fmt::Display for SensitivityCheck {
         Ok(())
     }
 }
+
+/// One family of a [`SensitivityCheck`]: its name, the largest ratio of the GPU's difference to
+/// its allowance, and where (instance id, component).
+pub type FamilySensitivity = (String, f64, Option<(u64, String)>);
 
 /// See [`SensitivityCheck`]. Instances whose status differs between any two sets of rows, or
 /// that stopped early, are left out (the status comparison is [`compare`]'s).
