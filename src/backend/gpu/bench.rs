@@ -223,7 +223,8 @@ pub struct OptionLine {
 
 /// Time `n` instances of each of `variants` ([`crate::bench::option_variants`], alternating
 /// the controllers) on `on`, one run each, in order. On the GPU, a variant some of whose
-/// instances the kernel refuses ([`refusal`]) is not run: its line says why.
+/// instances the kernel refuses ([`refusal`]) is not run: its line says why; the others run
+/// one instance untimed first, so that the time excludes compiling the variant's kernel.
 pub fn bench_options(
     model: &Arc<RobotModel>,
     variants: &[crate::bench::OptionVariant],
@@ -243,6 +244,9 @@ pub fn bench_options(
                             result: Err(why),
                         };
                     }
+                    // Each feature set has its own kernel: compile it before the clock starts
+                    // (one instance of the variant, untimed), as the paper case's line does.
+                    let _ = g.run(model, &instances[..1]);
                     (g, g.fallback_chunks())
                 }
             };
