@@ -41,13 +41,17 @@ fn quantised_change(hi: f32, lo: f32, q0_hi: f32, q0_lo: f32, res_hi: f32, res_l
     let q0 = vec2<f32>(q0_hi, q0_lo);
     let angle = df_add(q0, df_add(df(hi), df(-lo)));
     let res = vec2<f32>(res_hi, res_lo);
-    // The nearest multiple: a first guess in f32, corrected by the double-f32 remainder.
+    // The nearest multiple: a first guess in f32, corrected by the double-f32 remainder. The
+    // remainder is compared with half a step in double-f32 too: rounded to f32 first, a
+    // remainder within 2^-25 of a step of the threshold would read as the threshold itself.
     var k = round(angle.x / res_hi);
     let rest = df_add(angle, df_neg(df_add(two_prod(k, res_hi), df(k * res_lo))));
-    let r = rest.x + rest.y;
-    if (r > 0.5 * res_hi) {
+    let half = vec2<f32>(0.5 * res_hi, 0.5 * res_lo);
+    let above = df_add(rest, df_neg(half));
+    let below = df_add(rest, half);
+    if (above.x + above.y > 0.0) {
         k += 1.0;
-    } else if (r < -0.5 * res_hi) {
+    } else if (below.x + below.y < 0.0) {
         k -= 1.0;
     }
     let value = df_add(df_add(two_prod(k, res_hi), df(k * res_lo)), df_neg(q0));
