@@ -379,3 +379,117 @@ fn test_schedule(@builtin(global_invocation_id) id: vec3<u32>) {
     put(&o, p.prismatic.sensor_ratio);
     put3(&o, p.model_based.factors);
 }
+
+// The double-f32 quantiser of the encoders (sensors.wgsl, quantised_change): test_in holds
+// (hi, lo, q0 hi, q0 lo, resolution hi, resolution lo) as f32 bits, 8 words per case; out: the
+// quantised change's (hi, lo) pair (value hi - lo).
+@compute @workgroup_size(1)
+fn test_quantise(@builtin(global_invocation_id) id: vec3<u32>) {
+    let c = id.x;
+    let b = c * 8u;
+    let x = array<f32, 6>(bitcast<f32>(test_in[b]), bitcast<f32>(test_in[b + 1u]),
+                          bitcast<f32>(test_in[b + 2u]), bitcast<f32>(test_in[b + 3u]),
+                          bitcast<f32>(test_in[b + 4u]), bitcast<f32>(test_in[b + 5u]));
+    let q = quantised_change(x[0], x[1], x[2], x[3], x[4], x[5]);
+    var o = c * TEST_STRIDE;
+    put(&o, q.x);
+    put(&o, q.y);
+}
+
+// The sensors (sensors.wgsl, sense) of instance c at state c: test_in holds the true EE wrench
+// (6 f32 bits) and the control update's index, 8 words per case. Out: per joint the measured
+// change (hi, lo), the measured rate, and the sensors' memory after (previous hi, lo, low-passed
+// rate); the measured base attitude (w - 1, x, y, z) and base rate; the F/T wrench and its
+// memory after; the started flag after; the standard normal of channels 0..48 at the update.
+@compute @workgroup_size(1)
+fn test_sense(@builtin(global_invocation_id) id: vec3<u32>) {
+    let c = id.x;
+    let b = c * 8u;
+    var s = states[c];
+    var m = s;
+    let w = Force(vec3<f32>(bitcast<f32>(test_in[b]), bitcast<f32>(test_in[b + 1u]), bitcast<f32>(test_in[b + 2u])),
+                  vec3<f32>(bitcast<f32>(test_in[b + 3u]), bitcast<f32>(test_in[b + 4u]), bitcast<f32>(test_in[b + 5u])));
+    let f = sense(c, &s, &m, w, test_in[b + 6u]);
+    var o = c * TEST_STRIDE;
+    for (var j = 0u; j < N_JOINTS; j++) { // @unroll
+        put(&o, m.q_hi[j]);
+        put(&o, m.q_lo[j]);
+        put(&o, m.vel_hi[6u + j]);
+        put(&o, s.sensed_previous_hi[j]);
+        put(&o, s.sensed_previous_lo[j]);
+        put(&o, s.sensed_rates[j]);
+    }
+    for (var k = 0u; k < 4u; k++) { // @unroll
+        put(&o, m.cont_hi[C_BASE_QUAT + k] - m.cont_lo[C_BASE_QUAT + k]);
+    }
+    for (var k = 0u; k < 3u; k++) { // @unroll
+        put(&o, m.vel_hi[3u + k]);
+    }
+    put3(&o, f.lin);
+    put3(&o, f.ang);
+    for (var k = 0u; k < 6u; k++) { // @unroll
+        put(&o, s.sensed_wrench[k]);
+    }
+    put_u32(&o, s.sensed_started);
+    // The standard normal of every channel at this update (the draws of sense times 1 / sigma).
+    for (var ch = 0u; ch < 48u; ch++) {
+        put(&o, sensor_noise(c, ch, test_in[b + 6u], 1.0));
+    }
+}
+
+// The delay line (actuators.wgsl, delay_push) of state c: test_in holds the delay [control
+// periods] and then DELAY_TEST_PUSHES fresh commands (N_JOINTS explicit, N_JOINTS gains, f32
+// bits), DELAY_TEST_STRIDE words per case; out: the command due after each push.
+const DELAY_TEST_PUSHES: u32 = 12u;
+const DELAY_TEST_STRIDE: u32 = 1u + DELAY_TEST_PUSHES * 2u * MAX_JOINTS;
+
+@compute @workgroup_size(1)
+fn test_delay(@builtin(global_invocation_id) id: vec3<u32>) {
+    let c = id.x;
+    let b = c * DELAY_TEST_STRIDE;
+    var s = states[c];
+    let delay = test_in[b];
+    var o = c * TEST_STRIDE;
+    for (var k = 0u; k < DELAY_TEST_PUSHES; k++) {
+        var fresh = passive();
+        let at = b + 1u + k * 2u * MAX_JOINTS;
+        for (var j = 0u; j < N_JOINTS; j++) { // @unroll
+            fresh.force[j] = bitcast<f32>(test_in[at + j]);
+            fresh.damping[j] = bitcast<f32>(test_in[at + MAX_JOINTS + j]);
+        }
+        put_command(&o, delay_push(&s, fresh, delay));
+    }
+}
+
+// The implicit solve under the instance's actuator limits (actuators.wgsl, limited_solve) with
+// the command held in the state: ok, saturated (1/0), the accelerations, and the command after
+// (explicit, gains: a held joint's gain is 0 and its force at the limit).
+@compute @workgroup_size(1)
+fn test_limited_solve(@builtin(global_invocation_id) id: vec3<u32>) {
+    let c = id.x;
+    let t = load_case(c);
+    var s = t.s;
+    let mm = crba(t.k);
+    let cpl = base_coupling(mm);
+    let cp = t.p.contact;
+    let ct = contact(t.k, t.r, &s, cp);
+    var genf: array<f32, NV>;
+    if (ct.in_contact) {
+        let on_ee = -ct.force_on_target;
+        genf = ee_wrench_forces(t.k, force_at_point(on_ee, t.r.ee_pos + ee_change(t.k, cp.ee.xyz) + ct.point_from_ee));
+    }
+    let locked = t.p.controller == CONTROLLER_MODEL_BASED;
+    let ls = limited_solve(c, mm, bias_forces(t.k, &s), genf, &s, cpl, t.p.dt, locked);
+    var o = c * TEST_STRIDE;
+    put(&o, select(0.0, 1.0, ls.sol.ok));
+    put(&o, select(0.0, 1.0, ls.saturated));
+    for (var k = 0u; k < NV; k++) { // @unroll
+        put(&o, ls.sol.accel[k]);
+    }
+    for (var j = 0u; j < N_JOINTS; j++) { // @unroll
+        put(&o, s.cmd_explicit[j]);
+    }
+    for (var j = 0u; j < N_JOINTS; j++) { // @unroll
+        put(&o, s.cmd_damping[j]);
+    }
+}

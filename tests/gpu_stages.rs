@@ -900,68 +900,6 @@ fn stage_step_of_the_largest_arm_matches_the_cpu() {
     step_stage(MAX_REVOLUTE, 0x57ea);
 }
 
-#[test]
-fn noise_streams_are_bit_identical_on_cpu_and_gpu() {
-    let Some(gpu) = gpu() else { return };
-    let mut rng = Rng(0x9e37);
-    let n = 2000;
-    let triples: Vec<(u64, u32, u64)> = (0..n)
-        .map(|k| {
-            let seed = (rng.next() * u64::MAX as f64) as u64;
-            let channel = (rng.next() * 64.0) as u32;
-            let index = if k % 2 == 0 {
-                (rng.next() * 1e6) as u64
-            } else {
-                (rng.next() * u64::MAX as f64) as u64
-            };
-            (seed, channel, index)
-        })
-        .collect();
-    let input: Vec<u32> = triples
-        .iter()
-        .flat_map(|(s, c, i)| {
-            [
-                *s as u32,
-                (*s >> 32) as u32,
-                *c,
-                *i as u32,
-                (*i >> 32) as u32,
-                0,
-                0,
-                0,
-            ]
-        })
-        .collect();
-    // One case per triple (the noise entry point reads no instance).
-    let cases: Vec<_> = {
-        let one = cases(7, 1, 1).remove(0);
-        (0..n).map(|_| one.packed.clone()).collect()
-    };
-    let out = gpu.run_stage_test(7, "test_noise", &cases, &input).unwrap();
-    let mut worst_normal = 0.0f64;
-    for ((seed, channel, index), words) in triples.iter().zip(&out) {
-        let mut cpu = ffsweep::sim::noise::NoiseStream::new(*seed, *channel, *index);
-        let mut o = Out { words, at: 0 };
-        for w in 0..8 {
-            assert_eq!(
-                o.u(),
-                cpu.next_u32(),
-                "word {w} of ({seed}, {channel}, {index})"
-            );
-        }
-        let (z0, z1) = ffsweep::sim::noise::NoiseStream::new(*seed, *channel, *index).normal_pair();
-        // f32 normals from the same words: the uniforms differ by the f32 rounding (2^-24 of
-        // the word's scale) and Box-Muller's radius amplifies it near u1 = 0.
-        for (g, c) in [(o.f(), z0), (o.f(), z1)] {
-            worst_normal = worst_normal.max((g - c).abs() / (1.0 + c * c));
-        }
-    }
-    eprintln!(
-        "{n} streams: 8 words each bit-identical; worst normal difference {worst_normal:.2e}"
-    );
-    assert!(worst_normal < 1e-5);
-}
-
 // ---------------------------------------------------------------------------------------------
 // The capture and schedule stages (shaders/capture.wgsl, shaders/schedule.wgsl) against their
 // CPU twins (src/sim/capture.rs, src/control/schedule.rs).
@@ -1737,4 +1675,910 @@ fn stage_schedule_matches_the_cpu() {
     assert!(edge_fired >= 8 && edge_waiting >= 5);
     assert!(at_start >= 20 && mid >= 20 && at_end >= 20);
     report.finish("schedule");
+}
+
+// ---------------------------------------------------------------------------------------------
+// The sensor and actuator stages (shaders/noise.wgsl, shaders/sensors.wgsl,
+// shaders/actuators.wgsl) against their CPU twins (src/sim/noise.rs, src/sim/sensors.rs,
+// src/sim/actuators.rs and the limited solve of src/sim/integrator.rs).
+//
+// The f32 builtins' accuracy these tolerances take: +, -, * correctly rounded and / within
+// 2.5 ulp (WGSL's requirements); log within 2^-21 absolute on [0.5, 2] and 3 ulp elsewhere
+// (WGSL's); sqrt within 4.5 ulp (WGSL's: 1 / inverseSqrt, 2 + 2.5 ulp); sin and cos within
+// 2^-21 absolute. The last is tighter than WGSL's guarantee (2^-11 on [-pi, pi]), which would
+// allow an error of 2^-11 / |angle| in the attitude noise's sin(angle / 2) / angle; the
+// devices the kernel runs on do much better, and a device that does not fails these tests.
+
+use ffsweep::sim::noise::NoiseStream;
+use ffsweep::sim::sensors::{measure, SensorParams, SensorState};
+
+/// log's absolute error on [0.5, 2], its ulps elsewhere; sqrt's ulps; sin's and cos's absolute
+/// error (see above).
+const LOG_ABS: f64 = 4.76837158203125e-7; // 2^-21
+const LOG_ULPS: f64 = 3.0;
+const SQRT_ULPS: f64 = 4.5;
+const TRIG_ABS: f64 = 4.76837158203125e-7; // 2^-21
+
+/// The spacing of f32 numbers at |x| (the smallest normal's at 0).
+fn ulp32(x: f64) -> f64 {
+    let a = (x.abs() as f32).max(f32::MIN_POSITIVE);
+    (f32::from_bits(a.to_bits() + 1) - a) as f64
+}
+
+/// The GPU's uniform of a word ((top 24 bits + 1/2) 2^-24 in f32: exact here, the shader's +
+/// and * being correctly rounded).
+fn gpu_uniform(word: u32) -> f64 {
+    (((word >> 8) as f32 + 0.5f32) * (1.0f32 / 16_777_216.0)) as f64
+}
+
+/// Bounds on |z_gpu - z_cpu| for the normal pair of the words (w1, w2): the CPU's f64 pair
+/// from its 32-bit uniforms against the pair at the GPU's 24-bit ones (evaluated here in f64:
+/// the uniforms' own difference), plus the f32 evaluation of Box-Muller at the GPU's uniforms:
+/// log (LOG_ABS or LOG_ULPS) through -2 x (exact) and sqrt (SQRT_ULPS) into the radius, the
+/// angle's f32 product (its error computed exactly here) and cos/sin (TRIG_ABS), the final
+/// product's rounding.
+fn normal_tolerance(w1: u32, w2: u32) -> [f64; 2] {
+    use std::f64::consts::TAU;
+    let (u1g, u2g) = (gpu_uniform(w1), gpu_uniform(w2));
+    let scale = 1.0 / 4_294_967_296.0;
+    let (u1c, u2c) = ((w1 as f64 + 0.5) * scale, (w2 as f64 + 0.5) * scale);
+    let pair = |u1: f64, u2: f64| {
+        let r = (-2.0 * u1.ln()).sqrt();
+        [r * (TAU * u2).cos(), r * (TAU * u2).sin()]
+    };
+    let (zg, zc) = (pair(u1g, u2g), pair(u1c, u2c));
+    let l = u1g.ln();
+    let dlog = if u1g >= 0.5 {
+        LOG_ABS
+    } else {
+        LOG_ULPS * ulp32(l)
+    };
+    let (a, da) = (-2.0 * l, 2.0 * dlog);
+    let r = a.sqrt();
+    let dr = da / (r + (a - da).max(0.0).sqrt()) + SQRT_ULPS * ulp32(r + da.sqrt());
+    // The shader's constant 6.283185307179586 as f32 is TAU's f32.
+    let angle32 = (std::f32::consts::TAU * u2g as f32) as f64;
+    let dtrig = TRIG_ABS + (angle32 - TAU * u2g).abs();
+    let trig = [(TAU * u2g).cos().abs(), (TAU * u2g).sin().abs()];
+    [0, 1].map(|i| {
+        (zg[i] - zc[i]).abs()
+            + dr * (trig[i] + dtrig)
+            + r * dtrig
+            + 0.5 * ulp32(zg[i].abs() + dr + r * dtrig)
+            + 1e-15
+    })
+}
+
+#[test]
+fn noise_streams_are_bit_identical_on_cpu_and_gpu() {
+    let Some(gpu) = gpu() else { return };
+    let mut rng = Rng(0x9e37);
+    // Random triples, and every combination of the edges: seed and index words at 0 and
+    // 2^32 - 1 (the key schedule's and the 64-bit index's carries between words), the channels
+    // of the sensors' first and last components and the largest.
+    let mut triples: Vec<(u64, u32, u64)> = (0..2000)
+        .map(|k| {
+            let seed = (rng.next() * u64::MAX as f64) as u64;
+            let channel = (rng.next() * 64.0) as u32;
+            let index = if k % 2 == 0 {
+                (rng.next() * 1e6) as u64
+            } else {
+                (rng.next() * u64::MAX as f64) as u64
+            };
+            (seed, channel, index)
+        })
+        .collect();
+    for seed in [0, u64::MAX, 0xffff_ffff, 1 << 32, 0xffff_ffff_0000_0000] {
+        for channel in [0, 15, 47, u32::MAX] {
+            for index in [0, 0xffff_ffff, 1 << 32, u64::MAX, u64::MAX - 1] {
+                triples.push((seed, channel, index));
+            }
+        }
+    }
+    let n = triples.len();
+    let input: Vec<u32> = triples
+        .iter()
+        .flat_map(|(s, c, i)| {
+            [
+                *s as u32,
+                (*s >> 32) as u32,
+                *c,
+                *i as u32,
+                (*i >> 32) as u32,
+                0,
+                0,
+                0,
+            ]
+        })
+        .collect();
+    // One case per triple (the noise entry point reads no instance).
+    let cases: Vec<_> = {
+        let one = cases(7, 1, 1).remove(0);
+        (0..n).map(|_| one.packed.clone()).collect()
+    };
+    let out = gpu.run_stage_test(7, "test_noise", &cases, &input).unwrap();
+    let mut report = Report::default();
+    for (k, ((seed, channel, index), words)) in triples.iter().zip(&out).enumerate() {
+        let mut cpu = NoiseStream::new(*seed, *channel, *index);
+        let mut o = Out { words, at: 0 };
+        let cpu_words: Vec<u32> = (0..8).map(|_| cpu.next_u32()).collect();
+        for (w, c) in cpu_words.iter().enumerate() {
+            assert_eq!(o.u(), *c, "word {w} of ({seed}, {channel}, {index})");
+        }
+        let (z0, z1) = NoiseStream::new(*seed, *channel, *index).normal_pair();
+        let tol = normal_tolerance(cpu_words[0], cpu_words[1]);
+        let what = format!("({seed}, {channel}, {index})");
+        report.check("normal 0 (cos)", k, &what, o.f(), z0, tol[0]);
+        report.check("normal 1 (sin)", k, &what, o.f(), z1, tol[1]);
+    }
+    eprintln!("{n} streams: 8 words each bit-identical");
+    report.finish("noise");
+}
+
+/// f32's unit roundoff squared: the double-f32 pairs' relative precision.
+const U2: f64 = U * U;
+/// f64's unit roundoff.
+const U64: f64 = 1.1102230246251565e-16; // 2^-53
+
+/// The sensor parameters of an encoder with resolution `resolution` alone (no noise, ideal
+/// rates, no filters).
+fn encoder_only(resolution: f64) -> SensorParams {
+    SensorParams {
+        on: 1.0,
+        joint_noise: 0.0,
+        joint_resolution: resolution,
+        slider_noise: 0.0,
+        slider_resolution: 0.0,
+        noisy_rates: 0.0,
+        difference_rates: 0.0,
+        joint_rate_noise: 0.0,
+        slider_rate_noise: 0.0,
+        rate_filter: 1.0,
+        period: 1.0,
+        force_noise: 0.0,
+        torque_noise: 0.0,
+        bias: [0.0; 6],
+        force_filter: 1.0,
+        attitude_noise: 0.0,
+        rate_noise: 0.0,
+    }
+}
+
+/// The CPU's measurement of a revolute joint at angle `x` through an encoder of resolution
+/// `resolution` (crate::sim::sensors::measure).
+fn cpu_quantised(template: &ffsweep::dynamics::RobotState, x: f64, resolution: f64) -> f64 {
+    let mut truth = *template;
+    truth.joint_positions[0] = x;
+    let mut memory = SensorState::default();
+    let zero = nalgebra::Vector6::zeros();
+    let m = measure(
+        &encoder_only(resolution),
+        &mut memory,
+        &truth,
+        &zero,
+        1,
+        1,
+        true,
+        &mut |_| unreachable!("no noise"),
+    );
+    m.state.joint_positions[0]
+}
+
+/// The guard band of the quantiser's rounding decision at angle `x` (q0 the initial angle,
+/// `change` the state's change): the GPU's double-f32 remainder minus half a step carries the
+/// double-f32 sums' errors (the angle q0 + change, k res, their difference and the half step's:
+/// 16 roundings of 2^-48 of the terms; the resolution's own pair is within 2^-48 of it), and
+/// the CPU's x / res is rounded in f64.
+fn quantiser_band(x: f64, q0: f64, change: f64) -> f64 {
+    16.0 * U2 * (q0.abs() + change.abs() + x.abs()) + 4.0 * U64 * x.abs()
+}
+
+/// The quantised value's error where both sides take the same multiple: the double-f32 sums
+/// and the representation of q0 and res in two f32 each (2^-48 of the terms), and the CPU's
+/// f64 product and difference.
+fn quantised_tolerance(x: f64, q0: f64) -> f64 {
+    16.0 * U2 * (q0.abs() + x.abs()) + 4.0 * U64 * x.abs() + f64::MIN_POSITIVE
+}
+
+/// The distance of `x` from the nearest rounding threshold (k + 1/2) res.
+fn threshold_distance(x: f64, res: f64) -> f64 {
+    let f = x / res - (x / res).floor();
+    (f - 0.5).abs() * res
+}
+
+#[test]
+fn stage_quantise_matches_the_cpu() {
+    let Some(gpu) = gpu() else { return };
+    let n = 1200;
+    let mut rng = Rng(0x9a47);
+    let template = cases(7, 1, 1).remove(0).sim.state.robot;
+    // (q0, change as (hi, lo), res): encoders (resolutions 1e-4 to 0.1 deg, angles within
+    // +-3 rad) and slider sensors (1e-7 to 1e-4 m, positions within 0.1 m); in half the cases
+    // the angle placed at a relative distance of 1e-15 to 1e-1 of a step from a threshold.
+    let mut rows = Vec::new();
+    for k in 0..n {
+        let slider = k % 4 == 3;
+        let (q0, res) = if slider {
+            (rng.range(-0.1, 0.1), 10f64.powf(rng.range(-7.0, -4.0)))
+        } else {
+            (
+                rng.range(-3.0, 3.0),
+                10f64.powf(rng.range(-4.0, -1.0)).to_radians(),
+            )
+        };
+        let q0_hi = q0 as f32;
+        let q0_lo = (q0 - q0_hi as f64) as f32;
+        let res_hi = res as f32;
+        let res_lo = (res - res_hi as f64) as f32;
+        let reach = if slider { 0.02 } else { 0.05 };
+        let (hi, lo) = if k % 2 == 0 {
+            let hi = rng.f32_range(-reach, reach);
+            let lo = (rng.range(-0.5, 0.5) * ulp32(hi as f64)) as f32;
+            (hi, lo)
+        } else {
+            let x0 = q0 + rng.range(-reach, reach);
+            let side = if rng.next() < 0.5 { -1.0 } else { 1.0 };
+            let delta = side * 10f64.powf(rng.range(-15.0, -1.0));
+            let target = ((x0 / res).floor() + 0.5 + delta) * res;
+            let value = target - q0;
+            let hi = value as f32;
+            let lo = (hi as f64 - value) as f32;
+            (hi, lo)
+        };
+        rows.push((q0, q0_hi, q0_lo, res, res_hi, res_lo, hi, lo));
+    }
+    let input: Vec<u32> = rows
+        .iter()
+        .flat_map(|r| {
+            [
+                r.6.to_bits(),
+                r.7.to_bits(),
+                r.1.to_bits(),
+                r.2.to_bits(),
+                r.4.to_bits(),
+                r.5.to_bits(),
+                0,
+                0,
+            ]
+        })
+        .collect();
+    let cases: Vec<_> = {
+        let one = cases(7, 1, 1).remove(0);
+        (0..n).map(|_| one.packed.clone()).collect()
+    };
+    let out = gpu
+        .run_stage_test(7, "test_quantise", &cases, &input)
+        .unwrap();
+    let mut report = Report::default();
+    let (mut in_band, mut differ, mut near) = (0, 0, 0);
+    for (k, (r, words)) in rows.iter().zip(&out).enumerate() {
+        let &(q0, q0_hi, q0_lo, res, _, res_lo, hi, lo) = r;
+        // The CPU's angle: its q0 plus the state's change (the GPU's initial angle is q0 to
+        // 2^-48; that difference is in the band and the tolerance).
+        let change = hi as f64 - lo as f64;
+        let x = q0 + change;
+        let cpu = cpu_quantised(&template, x, res) - q0;
+        let mut o = Out { words, at: 0 };
+        let gpu_value = o.f() - o.f();
+        let q0_err = (q0_hi as f64 + q0_lo as f64 - q0).abs();
+        let band = quantiser_band(x, q0, change) + q0_err;
+        let tol = quantised_tolerance(x, q0) + q0_err;
+        let distance = threshold_distance(x, res);
+        if distance < 1e-3 * res {
+            near += 1;
+        }
+        let what = format!("x {x:.17e} res {res:.6e} threshold at {distance:.3e} (q0 {q0:e}, change ({hi:e}, {lo:e}), res ({:e}, {res_lo:e}), gpu ({:e}, {:e}))", r.4, f32::from_bits(words[0]), f32::from_bits(words[1]));
+        if distance <= band {
+            in_band += 1;
+            let steps = ((gpu_value - cpu) / res).round();
+            assert!(
+                steps.abs() <= 1.0,
+                "case {k} ({what}): {steps} steps apart inside the band {band:.3e}"
+            );
+            if steps != 0.0 {
+                differ += 1;
+            }
+            report.check(
+                "value (in the band)",
+                k,
+                &what,
+                gpu_value - steps * res,
+                cpu,
+                tol + U64 * res,
+            );
+        } else {
+            report.check("value", k, &what, gpu_value, cpu, tol);
+        }
+    }
+    eprintln!(
+        "quantise: {n} cases, {near} within 1e-3 steps of a threshold, {in_band} inside the guard band, {differ} of them one step apart"
+    );
+    assert!(near >= n / 4, "too few cases near a threshold: {near}");
+    report.finish("quantise");
+}
+
+/// A random sensors section: each noise off in a third of the cases, the velocity mode and the
+/// rate filter from `k` (each of the three modes with and without the low-pass), the F/T
+/// low-pass in half the cases, resolutions in half.
+fn random_sensors(rng: &mut Rng, k: usize) -> ffsweep::sim::scenario_capture::SensorsSection {
+    use ffsweep::sim::scenario_capture::{SensorsSection, VelocityMode};
+    let mut maybe = |lo: f64, hi: f64| {
+        if rng.next() < 1.0 / 3.0 {
+            0.0
+        } else {
+            rng.range(lo, hi)
+        }
+    };
+    let mut s = SensorsSection {
+        joint_noise_deg: maybe(0.005, 0.1),
+        slider_noise: maybe(1e-6, 1e-4),
+        joint_rate_noise_deg_s: maybe(0.05, 0.5),
+        slider_rate_noise: maybe(1e-4, 1e-3),
+        force_noise: maybe(0.1, 1.0),
+        torque_noise: maybe(0.01, 0.1),
+        attitude_noise_deg: maybe(1e-4, 0.05),
+        rate_noise_deg_s: maybe(1e-3, 0.01),
+        ..Default::default()
+    };
+    s.velocity = [
+        VelocityMode::Ideal,
+        VelocityMode::Noisy,
+        VelocityMode::Difference,
+    ][k % 3];
+    s.rate_cutoff_hz = if (k / 3).is_multiple_of(2) {
+        0.0
+    } else {
+        rng.range(5.0, 100.0)
+    };
+    if rng.next() < 0.5 {
+        s.joint_resolution_deg = 10f64.powf(rng.range(-4.0, -1.5));
+        s.slider_resolution = 10f64.powf(rng.range(-7.0, -5.0));
+    }
+    if rng.next() < 0.5 {
+        s.force_cutoff_hz = rng.range(5.0, 100.0);
+    }
+    for c in 0..3 {
+        s.force_bias[c] = rng.range(-1.0, 1.0);
+        s.torque_bias[c] = rng.range(-0.1, 0.1);
+    }
+    s
+}
+
+#[test]
+fn stage_sense_matches_the_cpu() {
+    use ffsweep::sim::sensors::channel;
+    let Some(gpu) = gpu() else { return };
+    let model = model_of(7);
+    let paper = scenario_of(7);
+    let mut rng = Rng(0x5e45);
+    let n = 144;
+    let mut cases = Vec::new();
+    let mut inputs = Vec::new();
+    let mut memories = Vec::new();
+    for k in 0..n {
+        let mut s = paper.clone();
+        s.sensors = random_sensors(&mut rng, k);
+        let kind = [
+            ControllerKind::Prismatic,
+            ControllerKind::ModelBased,
+            ControllerKind::Passive,
+        ][(k / 6) % 3];
+        let mut case = stages::random_case(&model, &s, &mut rng, kind, k % 2 == 0);
+        let seed = (rng.next() * u64::MAX as f64) as u64;
+        case.sim.clock.noise_seed = seed;
+        case.packed.instance.noise_seed_lo = seed as u32;
+        case.packed.instance.noise_seed_hi = (seed >> 32) as u32;
+        let nj = case.sim.robot.n_joints();
+        let period = case.sim.model.sensors.period;
+        let q0 = case.packed.q0;
+        // The state's low words, and the sensors' memory on both sides.
+        let started = rng.next() < 0.75;
+        let mut memory = SensorState {
+            started: if started { 1.0 } else { 0.0 },
+            ..Default::default()
+        };
+        let g = &mut case.packed.state;
+        g.sensed_started = started as u32;
+        for j in 0..nj {
+            let lo = (rng.range(-0.5, 0.5) * ulp32(g.q_hi[j] as f64)) as f32;
+            g.q_lo[j] = lo;
+            case.sim.state.robot.joint_positions[j] -= lo as f64;
+            let rate = case.sim.state.robot.velocity[6 + j];
+            let ph = (g.q_hi[j] as f64 - rate * period * rng.range(0.5, 1.5)) as f32;
+            let pl = (rng.range(-0.5, 0.5) * ulp32(ph as f64)) as f32;
+            g.sensed_previous_hi[j] = ph;
+            g.sensed_previous_lo[j] = pl;
+            memory.previous[j] = q0[j] + (ph as f64 - pl as f64);
+            let reach = if j == nj - 1 { 0.01 } else { 0.3 };
+            let y0 = rng.f32_range(-reach, reach);
+            g.sensed_rates[j] = y0;
+            memory.rates[j] = y0 as f64;
+        }
+        for c in 0..6 {
+            let reach = if c < 3 { 5.0 } else { 0.5 };
+            let y0 = rng.f32_range(-reach, reach);
+            g.sensed_wrench[c] = y0;
+            memory.wrench[c] = y0 as f64;
+        }
+        let update = (rng.next() * 2e5) as u32;
+        let mut words = [0u32; 8];
+        for c in 0..6 {
+            let reach = if c < 3 { 20.0 } else { 2.0 };
+            words[c] = rng.f32_range(-reach, reach).to_bits();
+        }
+        words[6] = update;
+        inputs.extend_from_slice(&words);
+        memories.push(memory);
+        cases.push(case);
+    }
+    let out = run(gpu, 7, "test_sense", &cases, &inputs);
+    let mut report = Report::default();
+    let (mut in_band, mut differ) = (0, 0);
+    let mut modes = [[0usize; 2]; 3];
+    for (k, ((case, words), memory0)) in cases.iter().zip(&out).zip(&memories).enumerate() {
+        let p = &case.sim.model.sensors;
+        let nj = case.sim.robot.n_joints();
+        let slider = case.sim.robot.n_revolute;
+        let q0 = case.packed.q0;
+        let g = &case.packed.state;
+        let input = &inputs[k * 8..k * 8 + 8];
+        let update = input[6];
+        let wrench = nalgebra::Vector6::from_fn(|c, _| f32::from_bits(input[c]) as f64);
+        let mut o = Out { words, at: 0 };
+        let joints: Vec<[f64; 6]> = (0..nj)
+            .map(|_| [o.f(), o.f(), o.f(), o.f(), o.f(), o.f()])
+            .collect();
+        let attitude = o.v(4);
+        let base_rate = o.v(3);
+        let ft = o.v(6);
+        let ft_memory = o.v(6);
+        let started_after = o.u();
+        let z = o.v(48);
+        // The GPU's normals against the CPU's of the instance's seed, channel and update.
+        let seed = case.sim.clock.noise_seed;
+        for (ch, zg) in z.iter().enumerate() {
+            let mut s = NoiseStream::new(seed, ch as u32, update as u64);
+            let (w1, w2) = (s.next_u32(), s.next_u32());
+            let zc = NoiseStream::new(seed, ch as u32, update as u64).normal();
+            report.check(
+                "noise sample",
+                k,
+                &format!("channel {ch}"),
+                *zg,
+                zc,
+                normal_tolerance(w1, w2)[0],
+            );
+        }
+        // The CPU's measurement with the GPU's normals (their own error is the noise stage's).
+        let mut memory = memory0.clone();
+        let truth = case.sim.state.robot;
+        let m = measure(
+            p,
+            &mut memory,
+            &truth,
+            &wrench,
+            nj,
+            slider,
+            true,
+            &mut |ch| z[ch as usize],
+        );
+        let started = memory0.started > 0.5;
+        let mode = if p.difference_rates > 0.5 {
+            2
+        } else if p.noisy_rates > 0.5 {
+            1
+        } else {
+            0
+        };
+        let filtered = p.rate_filter != 1.0;
+        modes[mode][filtered as usize] += 1;
+        let period = p.period;
+        let a = p.rate_filter;
+        for j in 0..nj {
+            let [m_hi, m_lo, rate, prev_hi, prev_lo, memory_rate] = joints[j];
+            let (sigma, res) = if j == slider {
+                (p.slider_noise, p.slider_resolution)
+            } else {
+                (p.joint_noise, p.joint_resolution)
+            };
+            let noise = if sigma > 0.0 {
+                z[(channel::POSITION as usize) + j] * sigma
+            } else {
+                0.0
+            };
+            let change = g.q_hi[j] as f64 - g.q_lo[j] as f64;
+            let x = truth.joint_positions[j] + noise;
+            // Positions: the noise's f32 product and the compensated sum's rounding of it,
+            // the pair's own precision, the CPU's f64 sum and the host's difference from q0.
+            let mut tol_pos = gamma(3.0) * noise.abs()
+                + 4.0 * U2 * (change.abs() + noise.abs())
+                + 4.0 * U64 * x.abs()
+                + f64::MIN_POSITIVE;
+            if res > 0.0 {
+                let band = tol_pos + quantiser_band(x, q0[j], change + noise);
+                tol_pos += quantised_tolerance(x, q0[j]);
+                if threshold_distance(x, res) <= band {
+                    // Inside the band the two may take neighbouring multiples.
+                    in_band += 1;
+                    tol_pos += res;
+                    if ((m_hi - m_lo) - (m.state.joint_positions[j] - q0[j])).abs() > 0.5 * res {
+                        differ += 1;
+                    }
+                }
+            }
+            let what = format!("joint {j}");
+            let measured = m.state.joint_positions[j] - q0[j];
+            report.check("position", k, &what, m_hi - m_lo, measured, tol_pos);
+            report.check(
+                "position memory",
+                k,
+                &what,
+                prev_hi - prev_lo,
+                memory.previous[j] - q0[j],
+                tol_pos,
+            );
+            // The difference rate: the position's error over the period, the f32 differences
+            // (hi, lo and theirs), the division (2.5 ulp) and the period's f32 rounding.
+            let ph = g.sensed_previous_hi[j] as f64;
+            let pl = g.sensed_previous_lo[j] as f64;
+            let raw = if started {
+                (m.state.joint_positions[j] - memory0.previous[j]) / period
+            } else {
+                0.0
+            };
+            let tol_raw = if started {
+                (tol_pos + 4.0 * U64 * x.abs()) / period
+                    + U * ((m_hi - ph).abs() + (m_lo - pl).abs() + (measured - change).abs())
+                        / period
+                    + 6.0 * U * raw.abs()
+            } else {
+                0.0
+            };
+            let y0 = memory0.rates[j];
+            let tol_filtered = if filtered {
+                a * tol_raw + gamma(3.0) * (y0.abs() + (a * (raw - y0)).abs())
+            } else {
+                tol_raw
+            } + f64::MIN_POSITIVE;
+            report.check(
+                "rate memory (filtered difference)",
+                k,
+                &what,
+                memory_rate,
+                memory.rates[j],
+                tol_filtered,
+            );
+            let true_rate = truth.velocity[6 + j];
+            let tol_rate = match mode {
+                2 => tol_filtered,
+                1 => {
+                    gamma(3.0) * (true_rate.abs() + (m.state.velocity[6 + j] - true_rate).abs())
+                        + f64::MIN_POSITIVE
+                }
+                _ => f64::MIN_POSITIVE,
+            };
+            let family = ["rate (ideal)", "rate (noisy)", "rate (difference)"][mode];
+            report.check(family, k, &what, rate, m.state.velocity[6 + j], tol_rate);
+        }
+        // Navigation: the attitude's small form (w - 1, x, y, z) and the base rate.
+        let qt = truth.base_orientation;
+        let v_norm = qt.x.abs() + qt.y.abs() + qt.z.abs();
+        let angle = if p.attitude_noise > 0.0 {
+            (0..3)
+                .map(|c| (z[channel::ATTITUDE as usize + c] * p.attitude_noise).powi(2))
+                .sum::<f64>()
+                .sqrt()
+        } else {
+            0.0
+        };
+        let tol_att = if p.attitude_noise > 0.0 {
+            1.1 * TRIG_ABS * (1.0 + v_norm) + gamma(2.0) * angle
+        } else {
+            0.0
+        } + gamma(20.0) * (v_norm + angle + (qt.w - 1.0).abs())
+            + f64::MIN_POSITIVE;
+        let qm = m.state.base_orientation;
+        for (c, x) in [qm.w - 1.0, qm.x, qm.y, qm.z].into_iter().enumerate() {
+            report.check("base attitude", k, &format!("{c}"), attitude[c], x, tol_att);
+        }
+        for c in 0..3 {
+            let x = m.state.velocity[3 + c];
+            let v = truth.velocity[3 + c];
+            report.check(
+                "base rate",
+                k,
+                &format!("{c}"),
+                base_rate[c],
+                x,
+                gamma(3.0) * (v.abs() + (x - v).abs()) + f64::MIN_POSITIVE,
+            );
+        }
+        // The F/T sensor: the sum of wrench, bias (rounded to f32) and noise, then the filter.
+        let alpha = p.force_filter;
+        for c in 0..6 {
+            let sigma = if c < 3 { p.force_noise } else { p.torque_noise };
+            let noise = if sigma > 0.0 {
+                z[channel::WRENCH as usize + c] * sigma
+            } else {
+                0.0
+            };
+            let raw = wrench[c] + p.bias[c] + noise;
+            let tol_raw = gamma(3.0) * (wrench[c].abs() + p.bias[c].abs() + noise.abs());
+            let y0 = memory0.wrench[c];
+            let tol = if started && alpha < 1.0 {
+                alpha * tol_raw + gamma(3.0) * (y0.abs() + (alpha * (raw - y0)).abs())
+            } else {
+                tol_raw
+            } + f64::MIN_POSITIVE;
+            let what = format!("component {c}");
+            report.check("F/T wrench", k, &what, ft[c], m.wrench[c], tol);
+            report.check("F/T memory", k, &what, ft_memory[c], memory.wrench[c], tol);
+        }
+        assert_eq!(started_after, 1, "case {k}: started after the update");
+    }
+    eprintln!(
+        "sense: {n} cases; (ideal, noisy, difference) x (no filter, filter): {modes:?}; {in_band} quantised positions inside the guard band, {differ} of them a step apart"
+    );
+    for m in modes {
+        assert!(m[0] >= 10 && m[1] >= 10, "{modes:?}");
+    }
+    report.finish("sense");
+}
+
+/// Pushes per case of test_delay (DELAY_TEST_PUSHES of stage_tests.wgsl).
+const DELAY_PUSHES: usize = 12;
+
+#[test]
+fn stage_delay_line_matches_the_cpu() {
+    use ffsweep::control::Command;
+    use ffsweep::model::MAX_JOINTS;
+    use ffsweep::sim::actuators::DelayLine;
+    use ffsweep::sim::scenario::MAX_DELAY;
+    let Some(gpu) = gpu() else { return };
+    let n = 3 * (MAX_DELAY + 1) * 4;
+    let mut rng = Rng(0xde1a);
+    let one = cases(7, 1, 1).remove(0);
+    let nj = one.sim.robot.n_joints();
+    let stride = 1 + DELAY_PUSHES * 2 * MAX_JOINTS;
+    let mut input = vec![0u32; n * stride];
+    let mut sequences = Vec::new();
+    for k in 0..n {
+        // Delays 0, 1, 2 in three cases of four, every other delay up to the largest in the
+        // fourth.
+        let delay = if k % 4 < 3 {
+            k % 4
+        } else {
+            (k / 4) % (MAX_DELAY + 1)
+        };
+        input[k * stride] = delay as u32;
+        let mut commands = Vec::new();
+        for p in 0..DELAY_PUSHES {
+            let mut c = Command::default();
+            for j in 0..nj {
+                let e = rng.f32_range(-50.0, 50.0);
+                let d = rng.f32_range(0.0, 200.0);
+                c.explicit[j] = e as f64;
+                c.damping[j] = d as f64;
+                let at = k * stride + 1 + p * 2 * MAX_JOINTS;
+                input[at + j] = e.to_bits();
+                input[at + MAX_JOINTS + j] = d.to_bits();
+            }
+            commands.push(c);
+        }
+        sequences.push((delay, commands));
+    }
+    let packed: Vec<_> = (0..n).map(|_| one.packed.clone()).collect();
+    let out = gpu
+        .run_stage_test(7, "test_delay", &packed, &input)
+        .unwrap();
+    let mut seen = [0usize; MAX_DELAY + 1];
+    for (k, ((delay, commands), words)) in sequences.iter().zip(&out).enumerate() {
+        let mut line = DelayLine::<f64>::default();
+        let mut o = Out { words, at: 0 };
+        for (p, fresh) in commands.iter().enumerate() {
+            let due = line.push(fresh, true, *delay as f64);
+            // Exact: the line moves f32 values (zero before the first is due).
+            let gpu_explicit = o.v(nj);
+            let gpu_damping = o.v(nj);
+            assert_eq!(
+                (&gpu_explicit[..], &gpu_damping[..]),
+                (&due.explicit[..nj], &due.damping[..nj]),
+                "case {k}, delay {delay}, push {p}"
+            );
+            if p < *delay {
+                assert!(due.explicit[..nj].iter().all(|x| *x == 0.0));
+            } else {
+                assert_eq!(
+                    due,
+                    commands[p - delay],
+                    "case {k}: the command {delay} pushes ago"
+                );
+            }
+        }
+        seen[*delay] += 1;
+    }
+    eprintln!(
+        "delay line: {n} sequences of {DELAY_PUSHES} pushes bit-identical, per delay {seen:?}"
+    );
+}
+
+#[test]
+fn stage_limited_solve_matches_the_cpu() {
+    let Some(gpu) = gpu() else { return };
+    let mut cases = cases(7, 150, 0x1a1e);
+    let mut rng = Rng(0x11a1);
+    let nbf = 9.0;
+    // Limits from the unlimited solve's applied forces: in case k, (k mod (n + 1)) random
+    // joints get a limit 0.2 to 0.9 times theirs, the others 1.2 to 4 times theirs or none;
+    // in one case of five one more joint's limit lies within 1e-9 of its force (in the band).
+    let mut limits = Vec::new();
+    for (k, case) in cases.iter_mut().enumerate() {
+        let nj = case.sim.robot.n_joints();
+        let dt = case.sim.dt();
+        let g = &case.packed.state;
+        let explicit: Vec<f64> = g.cmd_explicit[..nj].iter().map(|x| *x as f64).collect();
+        let damping: Vec<f64> = g.cmd_damping[..nj].iter().map(|x| *x as f64).collect();
+        let a = stages::implicit_solve(case, &explicit, &damping).expect("positive definite");
+        let v = &case.sim.state.robot.velocity;
+        let applied: Vec<f64> = (0..nj)
+            .map(|j| (explicit[j] - damping[j] * (v[6 + j] + dt * a[6 + j])).abs())
+            .collect();
+        let mut order: Vec<usize> = (0..nj).collect();
+        for i in (1..nj).rev() {
+            order.swap(i, (rng.next() * (i + 1) as f64) as usize);
+        }
+        let binding = k % (nj + 1);
+        let mut limit = vec![f64::INFINITY; nj];
+        for (r, &j) in order.iter().enumerate() {
+            limit[j] = if r < binding {
+                applied[j] * rng.range(0.2, 0.9)
+            } else if rng.next() < 0.3 {
+                f64::INFINITY
+            } else {
+                applied[j] * rng.range(1.2, 4.0)
+            };
+        }
+        if k % 5 == 4 && binding < nj {
+            let j = order[binding];
+            limit[j] = applied[j] * (1.0 + rng.range(-1e-9, 1e-9));
+        }
+        let inst = &mut case.packed.instance;
+        inst.limited = 1;
+        for j in 0..nj {
+            let l = limit[j] as f32;
+            inst.force_limit[j] = l;
+            limit[j] = l as f64;
+        }
+        limits.push(limit);
+    }
+    let out = run(gpu, 7, "test_limited_solve", &cases, &[]);
+    let mut report = Report::default();
+    let mut held_counts = vec![0usize; 10];
+    let (mut in_band, mut band_differs) = (0, 0);
+    for (k, ((case, words), limit)) in cases.iter().zip(&out).zip(&limits).enumerate() {
+        let nj = case.sim.robot.n_joints();
+        let nv = case.sim.robot.nv();
+        let dt = case.sim.dt();
+        let d = stages::data(case);
+        let v = &case.sim.state.robot.velocity;
+        let g = &case.packed.state;
+        let explicit0: Vec<f64> = g.cmd_explicit[..nj].iter().map(|x| *x as f64).collect();
+        let damping0: Vec<f64> = g.cmd_damping[..nj].iter().map(|x| *x as f64).collect();
+        let cpu =
+            stages::limited_solve(case, &explicit0, &damping0, limit).expect("positive definite");
+        let mut o = Out { words, at: 0 };
+        assert_eq!(o.f(), 1.0, "case {k}: the GPU's system positive definite");
+        let saturated = o.f() != 0.0;
+        let accel = o.v(nv);
+        let explicit = o.v(nj);
+        let damping = o.v(nj);
+        let held: Vec<bool> = (0..nj)
+            .map(|j| explicit[j] != explicit0[j] || damping[j] != damping0[j])
+            .collect();
+        // The solve's tolerance for a command (as stage_implicit_solve's), and the force's:
+        // its gain times dt times the acceleration's, plus the rounding of the force itself.
+        let tolerances = |damping: &[f64], a: &[f64]| {
+            let m = system(case, &d, damping);
+            let n = m.nrows();
+            let kappa = scaled_condition(&m);
+            let mags = scaled_magnitudes(&m, &a[..n]);
+            let tol_a: Vec<f64> = (0..nv)
+                .map(|c| {
+                    if c < n {
+                        kappa * gamma(10.0 * nbf + 100.0) * mags[c]
+                    } else {
+                        f64::MIN_POSITIVE
+                    }
+                })
+                .collect();
+            tol_a
+        };
+        let force_tolerance =
+            |j: usize, explicit: &[f64], damping: &[f64], a: &[f64], tol_a: &[f64]| {
+                damping[j] * dt * tol_a[6 + j]
+                    + gamma(4.0)
+                        * (explicit[j].abs() + damping[j] * (v[6 + j].abs() + dt * a[6 + j].abs()))
+                    + f64::MIN_POSITIVE
+            };
+        // Inside the band of some decision (a force within its tolerance of the limit), the
+        // two sides may hold different joints.
+        let locked = case.kind == ControllerKind::ModelBased;
+        let slider = case.sim.robot.n_revolute;
+        let mut near = false;
+        for (e, c, a, before) in &cpu.passes {
+            let tol_a = tolerances(c, a);
+            for j in 0..nj {
+                if before[j] || (locked && j == slider) {
+                    continue;
+                }
+                let applied = e[j] - c[j] * (v[6 + j] + dt * a[6 + j]);
+                if (applied.abs() - limit[j]).abs() <= force_tolerance(j, e, c, a, &tol_a) {
+                    near = true;
+                }
+            }
+        }
+        if near {
+            in_band += 1;
+            if held != cpu.held {
+                band_differs += 1;
+                continue;
+            }
+        }
+        assert_eq!(
+            held,
+            cpu.held,
+            "case {k}: joints held (limits {limit:?}, passes {})",
+            cpu.passes.len()
+        );
+        assert_eq!(
+            saturated,
+            cpu.held.iter().any(|h| *h),
+            "case {k}: saturated"
+        );
+        held_counts[cpu.held.iter().filter(|h| **h).count()] += 1;
+        for j in 0..nj {
+            if cpu.held[j] {
+                // Held at the limit exactly, its gain dropped.
+                assert_eq!(
+                    (explicit[j], damping[j]),
+                    (cpu.explicit[j], 0.0),
+                    "case {k} joint {j}"
+                );
+            }
+        }
+        let tol_a = tolerances(&cpu.damping, &cpu.accel);
+        for c in 0..nv {
+            report.check(
+                "accelerations",
+                k,
+                &format!("{c}"),
+                accel[c],
+                cpu.accel[c],
+                tol_a[c],
+            );
+        }
+        for j in 0..nj {
+            let gpu_applied = explicit[j] - damping[j] * (v[6 + j] + dt * accel[6 + j]);
+            let cpu_applied = cpu.explicit[j] - cpu.damping[j] * (v[6 + j] + dt * cpu.accel[6 + j]);
+            let family = if cpu.held[j] {
+                "applied (held)"
+            } else {
+                "applied (free)"
+            };
+            report.check(
+                family,
+                k,
+                &format!("joint {j}"),
+                gpu_applied,
+                cpu_applied,
+                force_tolerance(j, &cpu.explicit, &cpu.damping, &cpu.accel, &tol_a),
+            );
+        }
+    }
+    eprintln!(
+        "limited solve: {} cases; cases by joints held {held_counts:?}; {in_band} with a decision inside the band, {band_differs} of them holding other joints on the GPU",
+        cases.len()
+    );
+    assert!(held_counts[0] >= 10 && held_counts[3..].iter().sum::<usize>() >= 30);
+    report.finish("limited solve");
 }

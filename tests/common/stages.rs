@@ -588,3 +588,71 @@ pub fn schedule_step(
     let gains = schedule::gains_at(&sim.model.schedule, &state, t);
     (state, gains)
 }
+
+/// The CPU step's solve under actuator limits (src/sim/integrator.rs, the loop around
+/// `JointSystem::solve`) on the case's system, pass by pass: solve with the command, hold every
+/// joint whose implicit-form force explicit - C (v + dt a) passes its limit (not yet held, not
+/// the locked slider) at the limit with its gain dropped, solve again, until no joint passes or
+/// every joint had its pass. The solve is [`implicit_solve`] (the same system by a full
+/// Cholesky factorisation instead of the reduction onto the joints).
+/// One pass of [`limited_solve`]: the command it solved with (explicit, gains), its
+/// accelerations and the joints held before it.
+pub type LimitedPass = (Vec<f64>, Vec<f64>, Vec<f64>, Vec<bool>);
+
+pub struct LimitedSolve {
+    /// The accelerations of the last solve.
+    pub accel: Vec<f64>,
+    /// The command after (held joints at their limit, gain 0).
+    pub explicit: Vec<f64>,
+    pub damping: Vec<f64>,
+    pub held: Vec<bool>,
+    /// Per pass that checked the limits: the command it solved with, its accelerations and
+    /// the joints held before it.
+    pub passes: Vec<LimitedPass>,
+}
+
+pub fn limited_solve(
+    case: &Case,
+    explicit: &[f64],
+    damping: &[f64],
+    limit: &[f64],
+) -> Option<LimitedSolve> {
+    let nj = case.sim.robot.n_joints();
+    let slider = case.sim.robot.n_revolute;
+    let locked = case.kind == ControllerKind::ModelBased;
+    let dt = case.sim.dt();
+    let v = &case.sim.state.robot.velocity;
+    let mut explicit = explicit.to_vec();
+    let mut damping = damping.to_vec();
+    let mut held = vec![false; nj];
+    let mut passes = Vec::new();
+    let mut rounds = 0;
+    let accel = loop {
+        let a = implicit_solve(case, &explicit, &damping)?;
+        if rounds == nj {
+            break a;
+        }
+        rounds += 1;
+        passes.push((explicit.clone(), damping.clone(), a.clone(), held.clone()));
+        let mut newly = false;
+        for j in 0..nj {
+            let applied = explicit[j] - damping[j] * (v[6 + j] + dt * a[6 + j]);
+            if applied.abs() > limit[j] && !held[j] && !(locked && j == slider) {
+                explicit[j] = if applied < 0.0 { -limit[j] } else { limit[j] };
+                damping[j] = 0.0;
+                held[j] = true;
+                newly = true;
+            }
+        }
+        if !newly {
+            break a;
+        }
+    };
+    Some(LimitedSolve {
+        accel,
+        explicit,
+        damping,
+        held,
+        passes,
+    })
+}
