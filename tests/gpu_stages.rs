@@ -2582,3 +2582,76 @@ fn stage_limited_solve_matches_the_cpu() {
     assert!(held_counts[0] >= 10 && held_counts[3..].iter().sum::<usize>() >= 30);
     report.finish("limited solve");
 }
+
+/// The limited solve's mirror (tests/common/stages.rs) against the CPU step itself: at a step
+/// where control is not due the step solves with the held command under the limits, and the
+/// forces it applies are the mirror's (f64 both, the reduction against a full factorisation:
+/// agreement to 1e-9 of the forces' terms), held joints at their limit exactly.
+#[test]
+fn the_limited_solve_mirror_is_the_cpu_steps_solve() {
+    let model = model_of(7);
+    let mut paper = scenario_of(7);
+    paper.control.period = Some(10.0 * paper.integrator.dt);
+    let mut rng = Rng(0x3e11);
+    let (mut compared, mut held_total) = (0, 0);
+    for k in 0..60 {
+        let kind = [
+            ControllerKind::ModelBased,
+            ControllerKind::Prismatic,
+            ControllerKind::Passive,
+        ][k % 3];
+        let mut case = stages::random_case(&model, &paper, &mut rng, kind, k % 2 == 0);
+        assert!(case.sim.clock.control_every > 1);
+        case.sim.clock.step_index += 1;
+        let nj = case.sim.robot.n_joints();
+        let dt = case.sim.dt();
+        let g = &case.packed.state;
+        let explicit: Vec<f64> = g.cmd_explicit[..nj].iter().map(|x| *x as f64).collect();
+        let damping: Vec<f64> = g.cmd_damping[..nj].iter().map(|x| *x as f64).collect();
+        case.sim.state.controller.command.explicit[..nj].copy_from_slice(&explicit);
+        case.sim.state.controller.command.damping[..nj].copy_from_slice(&damping);
+        let free = stages::limited_solve(&case, &explicit, &damping, &vec![f64::INFINITY; nj])
+            .expect("positive definite");
+        let v = case.sim.state.robot.velocity;
+        let mut limit = vec![f64::INFINITY; nj];
+        for j in 0..nj {
+            let applied = explicit[j] - damping[j] * (v[6 + j] + dt * free.accel[6 + j]);
+            if rng.next() < (k % 4) as f64 / 3.0 {
+                limit[j] = applied.abs() * rng.range(0.2, 0.9);
+            } else if rng.next() < 0.5 {
+                limit[j] = applied.abs() * rng.range(1.2, 4.0);
+            }
+        }
+        case.sim.model.actuators.limit[..nj].copy_from_slice(&limit);
+        case.sim.model.actuators.limited = 1.0;
+        let mirror =
+            stages::limited_solve(&case, &explicit, &damping, &limit).expect("positive definite");
+        let after = stages::step(&mut case);
+        if after.stopped {
+            continue;
+        }
+        compared += 1;
+        for j in 0..nj {
+            let (e, c, a) = (mirror.explicit[j], mirror.damping[j], mirror.accel[6 + j]);
+            let applied = e - c * (v[6 + j] + dt * a);
+            let applied = if kind == ControllerKind::ModelBased && j == nj - 1 {
+                0.0
+            } else {
+                applied
+            };
+            if mirror.held[j] {
+                held_total += 1;
+                assert_eq!(after.applied[j], applied, "case {k} joint {j} held");
+            } else {
+                let scale = e.abs() + c * (v[6 + j].abs() + dt * a.abs());
+                assert!(
+                    (after.applied[j] - applied).abs() <= 1e-9 * scale + 1e-300,
+                    "case {k} joint {j}: step {} mirror {applied}",
+                    after.applied[j]
+                );
+            }
+        }
+    }
+    eprintln!("limited solve mirror: {compared} steps compared, {held_total} joints held");
+    assert!(compared >= 50 && held_total >= 50);
+}
