@@ -278,6 +278,11 @@ struct State {
     sensed_rates: array<f32, MAX_JOINTS>,
     sensed_wrench: array<f32, 6>,
     sensed_started: u32,
+    // Controller model_based on the measured state: the measured joint positions' offsets from
+    // the true ones and the attitude's noise rotation at the last control update, for G
+    // (model_based.wgsl, gjm_difference_times).
+    sensed_offset: array<f32, MAX_JOINTS>,
+    sensed_tilt: array<f32, 3>,
     // @endif
 }
 

@@ -14,6 +14,12 @@ struct ModelBasedParams {
     dls_damping: f32,
     // The schedule's factors on Md^-1, D and E (1 without one).
     factors: vec3<f32>,
+    // @if sensors
+    // On a measured state: G is `g_difference` (the CPU's backward difference of the measured
+    // J_D, gjm_difference_times) instead of the analytic rate along the measured motion.
+    differenced: bool,
+    g_difference: Force,
+    // @endif
 }
 
 fn revolute_rates(s: ptr<function, State>) -> Row {
@@ -54,10 +60,18 @@ fn model_based(k: Kinematics, r: Reference, mm: MassMatrix, bias: array<f32, NV>
         + wrench.ang) * f.x;
 
     // G = Jdot_D thetad (the CPU: a backward difference over one control period, zero at the
-    // first update), analytically (jacobian.wgsl, gjm_rate_times).
+    // first update), analytically (jacobian.wgsl, gjm_rate_times); on a measured state, the
+    // CPU's backward difference itself (gjm_difference_times).
     let u = coupling_times(c, thetad);
     var g = FORCE_ZERO;
+    // @if sensors
+    if (p.differenced) {
+        g = p.g_difference;
+    } else if (has_previous) {
+    // @endif
+    // @if !sensors
     if (has_previous) {
+    // @endif
         g = gjm_rate_times(k, r, c, thetad, u, d_ee);
     }
 
@@ -87,3 +101,60 @@ fn model_based(k: Kinematics, r: Reference, mm: MassMatrix, bias: array<f32, NV>
     }
     return out;
 }
+
+// @if sensors
+// G = Jdot_D thetad on the measured state, as the CPU takes it there: the backward difference of
+// J_D of consecutive measurements m over one control period T_c, (J_D(m_k) - J_D(m_(k-1))) / T_c,
+// times the measured revolute rates, zero at the first update (`has_previous` false). In f32 that
+// difference drowns in the rounding of J_D (along the motion J_D changes by about 1e-8 per step,
+// and a slider or encoder noise of 1e-6 changes it by about as little), so the kernel takes the
+// rate of J_D along the motion the measurements make instead: m = s + delta (the true state plus
+// the measurement's offsets: encoder and slider noise and rounding, the attitude's noise
+// rotation), so m_k - m_(k-1) = (s_k - s_(k-1)) + (delta_k - delta_(k-1)), the first part the true
+// motion over the period (its rates, as without sensors), the second the offsets' change over
+// it. Both agree with the CPU's difference to first order in the period and in the offsets. The
+// point is W (the CPU's control point: it does not move with the measured slider), and J_D's
+// rate is taken at the true state (`k`, `c`, its J_D `jd`, the EE point `d_ee`). The offsets are
+// kept in `*s` for the next update; `m` is the measurement of update `update` of instance `i`.
+fn gjm_difference_times(i: u32, update: u32, k: Kinematics, r: Reference, c: Coupling,
+                        d_ee: vec3<f32>, jd: Gjm, s: ptr<function, State>,
+                        m: ptr<function, State>, period: f32, has_previous: bool) -> Force {
+    let inverse_period = 1.0 / period;
+    // The joint rates of the measured positions' motion.
+    var rates: array<f32, N_JOINTS>;
+    for (var j = 0u; j < N_JOINTS; j++) { // @unroll
+        let offset = ((*m).q_hi[j] - (*s).q_hi[j]) - ((*m).q_lo[j] - (*s).q_lo[j]);
+        rates[j] = (*s).vel_hi[6u + j] + (offset - (*s).sensed_offset[j]) * inverse_period;
+        (*s).sensed_offset[j] = offset;
+    }
+    // The attitude's noise rotation (the base frame's; as sense draws it) and its change.
+    let att_sigma = instances[i].attitude_noise;
+    var tilt = vec3<f32>(0.0);
+    for (var q = 0u; q < 3u; q++) { // @unroll
+        tilt[q] = sensor_noise(i, CHANNEL_ATTITUDE + q, update, att_sigma);
+    }
+    let prev_tilt = vec3<f32>((*s).sensed_tilt[0], (*s).sensed_tilt[1], (*s).sensed_tilt[2]);
+    (*s).sensed_tilt = array<f32, 3>(tilt.x, tilt.y, tilt.z);
+    if (!has_previous) {
+        return FORCE_ZERO;
+    }
+    // The true kinematics with the body twists of that motion (as kinematics.wgsl builds them).
+    var km = k;
+    let v_lin = k.rot0 * vec3<f32>((*s).vel_hi[0], (*s).vel_hi[1], (*s).vel_hi[2]);
+    let v_ang = k.rot0 * (vec3<f32>((*s).vel_hi[3], (*s).vel_hi[4], (*s).vel_hi[5])
+                          + (tilt - prev_tilt) * inverse_period);
+    km.twist[0] = Motion(v_lin + cross(k.pos0, v_ang), v_ang);
+    for (var j = 0u; j < N_JOINTS; j++) { // @unroll
+        km.twist[j + 1u] = motion_add(km.twist[j], motion_scale(k.sub[j], rates[j]));
+    }
+    let thetad = revolute_rates(m);
+    let g = gjm_rate_times(km, r, c, thetad, coupling_times(c, thetad), d_ee);
+    // gjm_rate_times moves the point with the EE body; W does not move with the slider: less
+    // omega_D x (axis lambda_rate), omega_D = J_D's angular rows times thetad.
+    var omega = vec3<f32>(0.0);
+    for (var j = 0u; j < N_REVOLUTE; j++) { // @unroll
+        omega += vec3<f32>(jd.j[3][j], jd.j[4][j], jd.j[5][j]) * thetad[j];
+    }
+    return Force(g.lin - cross(omega, k.sub[SLIDER].lin * rates[SLIDER]), g.ang);
+}
+// @endif

@@ -55,7 +55,11 @@ fn step_params(i: u32, m: u32) -> StepParams {
                      (*ins).target_props.z, enabled),
         Pose((*ins).ee_rot0, models[m].ee.xyz, TrajectoryParams((*ins).traj_dk, (*ins).timing.y, (*ins).timing.z)),
         ModelBasedParams((*ins).mb_inv_mass, (*ins).mb_damping, (*ins).mb_stiffness, (*ins).control.x,
-                         (*ins).control.y, vec3<f32>(1.0)),
+                         (*ins).control.y, vec3<f32>(1.0)
+                         // @if sensors
+                         , false, FORCE_ZERO
+                         // @endif
+                         ),
         PrismaticParams((*ins).prismatic, (*ins).control.y, (*ins).sensor_ratio, (*ins).has_sensor != 0u,
                         (*ins).feedforward != 0u, 0.0, 0.0),
         i
@@ -171,14 +175,21 @@ fn step_once(p_in: StepParams, r: Reference, k: Kinematics, s: ptr<function, Sta
             let mm_m = crba(km);
             let bias_m = bias_forces(km, &sm);
             let cpl_m = base_coupling(mm_m);
-            var point_m = ee_change(km, cp.ee.xyz);
-            if (controller == CONTROLLER_PRISMATIC) {
-                point_m = point_m - (r.stroke.hi + stroke_change(km));
-            }
+            // The CPU's control point for both controllers: W, the EE point with the slider at
+            // its rest position (under model_based the true slider stays at lambda = 0, where W
+            // is the EE point, but the measured one carries the slider sensor's noise).
+            let point_m = ee_change(km, cp.ee.xyz) - (r.stroke.hi + stroke_change(km));
             let jd_m = generalized_jacobian(km, r, cpl_m, point_m, &sm);
             if (controller == CONTROLLER_MODEL_BASED) {
-                cmd = model_based(km, r, mm_m, bias_m, cpl_m, jd_m, sensed, &sm, p.pose, p.model_based,
-                                  ((*s).flags & FLAG_HAS_PREVIOUS_GJM) != 0u);
+                // G as the CPU's backward difference of the measured J_D (the true J_D `jd` is
+                // computed at every control update).
+                let has_previous = ((*s).flags & FLAG_HAS_PREVIOUS_GJM) != 0u;
+                var mb = p.model_based;
+                mb.differenced = true;
+                mb.g_difference = gjm_difference_times(p.instance, step / p.control_every, k, r, cpl, d_ee,
+                                                       jd, s, &sm, instances[p.instance].control_period,
+                                                       has_previous);
+                cmd = model_based(km, r, mm_m, bias_m, cpl_m, jd_m, sensed, &sm, p.pose, mb, has_previous);
                 (*s).flags |= FLAG_HAS_PREVIOUS_GJM;
             } else {
                 cmd = prismatic(km, r, jd_m, dot(sensed.lin, km.sub[SLIDER].lin), &sm, p.pose, p.prismatic);

@@ -276,6 +276,10 @@ pub struct GpuState {
     pub sensed_rates: [f32; MAX_JOINTS],
     pub sensed_wrench: [f32; 6],
     pub sensed_started: u32,
+    /// Controller model_based on the measured state: the measured joint positions' offsets from
+    /// the true ones and the attitude's noise rotation at the last control update, for G.
+    pub sensed_offset: [f32; MAX_JOINTS],
+    pub sensed_tilt: [f32; 3],
 }
 
 /// Slots of the delay line of the state.
