@@ -152,14 +152,17 @@ fn option_instances(paper: &Scenario, n: usize, seed: u64, cov: &mut Coverage) -
             }
             // Sensors.
             let sensors = &mut s.sensors;
-            // Controller model_based under encoder or attitude noise is left out: its
-            // Jdot_D thetad is analytic on the GPU and a backward difference of J_D over one
-            // control period on the CPU (GPU DEVIATIONS), and with noisy positions the CPU's
-            // difference carries the noise's change over the period (at control every step,
-            // 1e-4 s, it moved joint 6's peak torque by up to 66 % in this draw), which the
-            // GPU's does not: a model difference, not an f32 one. Its other sensor models
-            // (noisy or difference rates with noise-free positions, F/T noise, bias, low-pass,
-            // rate noise of the navigation) stay in the draw.
+            // Controller model_based under encoder or attitude noise is left out. Its Jdot_D
+            // thetad on a measurement now follows the CPU's backward difference of the
+            // measured J_D on the GPU too (the noise's change over a control period is in it
+            // on both paths), but with noisy quantised encoders and difference rates at every
+            // step the f64 path itself is not repeatable to the budget: drawn in, four of its
+            // values pass their allowance (up to 19 times, a final base rate), and on the worst
+            // the f64 path moves by 7e-4 deg/s under an approach speed changed by two f32
+            // roundings where the three changes of the sensitivity check move it by 2e-10
+            // (they do not happen to cross a quantisation threshold). Its other sensor models
+            // (noisy or difference rates with noise-free positions, slider noise, F/T noise,
+            // bias, low-pass, rate noise of the navigation) stay in the draw.
             let positions_noisy = kind == ControllerKind::Prismatic;
             if r.chance(0.6) {
                 sensors.joint_noise_deg = if positions_noisy {
@@ -295,16 +298,23 @@ const SENSITIVITY_FACTOR: f64 = 3.0;
 //
 // Not yet passing, so not run by default (`cargo test --release --test gpu_options_equivalence
 // -- --ignored` runs it). On this draw 31 of 1,818 values take the widened allowance; the
-// statuses agree (101 ok) and every family is within its allowance except two: the peak torque
-// of joint 5 on instance 24 (model_based, `difference` rates at every step, torque limits;
-// 1.35e-3 against 2.10e-3 N m, 25 times its allowance, where the f64 path is not sensitive:
-// most likely the GPU's analytic Jdot_D thetad along the measured motion against the CPU's
-// backward difference of J_D, a model difference listed in the GPU's deviations, which the
-// kernel would remove by differencing J_D as the CPU does), and the final base rate on
-// instance 33 (prismatic, quantised noisy encoders, capture with grasp, a 2-period delay; 1.9
-// times its allowance).
+// statuses agree (101 ok) and every value of controller model_based is within its allowance
+// (before its Jdot_D thetad followed the CPU's on measurements, five were not, instance 24's
+// joint 5 peak torque by 25 times). Three instances of controller prismatic with quantised
+// noisy encoders are not. Instance 1, joint 7's peak torque (0.116 against 0.130 N m, 11 times
+// its allowance): the runs agree until one step at 0.0996 s where the CPU's torque spikes and
+// the GPU's does not, and the f64 path with the approach speed changed by 2, 4 or 6 f32
+// roundings peaks at 0.1158 to 0.1161 N m, the GPU's value: the f64 path's own sensitivity,
+// which the three changes of the check do not sample there. Instance 33's final base rate (1.9
+// times): the two runs part by about five times every 20 ms from 5e-7 deg/s at 0.02 s, before
+// any contact, and eighteen one-rounding changes of the f64 path's inputs move that rate by up
+// to 1.4e-2 deg/s where the GPU differs by 1.1e-2: sensitivity again. Instance 65, joint 2's
+// peak torque (2.843 against 2.797 N m, 1.6 times): the jump of the torque at first contact
+// (the same step on both) is 4.6 % larger on the GPU, the runs having parted to 3e-4 in that
+// joint's rate by then, while the same eighteen changes move the f64 path's peak by 0.06 %
+// only: not explained.
 #[test]
-#[ignore = "two values over their allowance (see the comment above)"]
+#[ignore = "three values over their allowance, quantised encoders (see the comment above)"]
 fn instances_with_capture_schedules_sensors_and_actuators_match_the_cpu_within_the_budget() {
     let Some(gpu) = gpu() else { return };
     let (model, paper) = paper();

@@ -63,7 +63,12 @@ the start of every dispatch (at most 1000 steps); tracking errors and the contac
 differences of displacements; integrated coordinates and velocities are compensated sums.
 - Controller model_based's G = Jdot_D thetad is the analytic time derivative of the GJM along \
 the current motion; the CPU takes the backward difference of J_D over one control period. They \
-agree to first order in the period (in f32 that difference would drown in the rounding of J_D).
+agree to first order in the period (in f32 that difference would drown in the rounding of J_D). \
+Under sensor models the CPU differences J_D of consecutive measurements; the kernel takes the \
+rate of J_D along the motion the measurements make (the true rates plus the change over the \
+period of the encoders', slider's and attitude's offsets from the true state, so the noise's \
+difference is in it as on the CPU), at the CPU's control point, times the measured rates: equal \
+to the CPU's to first order in the period and in the offsets.
 - linear_momentum_drift and angular_momentum_drift are computed in plain f32 (the momenta of the \
 bodies and the target summed each step): measured on the paper's cases they read up to 2e-6 \
 (linear) and 1e-5 (angular) where the CPU's are 2e-7 and 3e-6, so a figure below about 1e-5 is \
@@ -78,7 +83,7 @@ may stop at a different check.
 the CPU's system in another order of operations.
 - Failure messages carry f32 values.
 - Capture (hold, capture, grasp spring-damper), the impedance schedule and the slider setpoint are in the kernel, with the schedule's and the capture's times as step counts: a `time` trigger fires at the first step at or past its time (as on the CPU), a `capture` trigger's delay and the closing time are rounded up to whole steps (the CPU compares times, so the two may differ by a step).
-- Sensor models and actuator models (torque and force limits, a computation delay) are in the kernel, with the same noise streams as the CPU (Philox4x32-10, bit for bit) and Box-Muller in f32. Encoder and slider quantisation rounds the angle in double-f32 (the threshold where the f64 path puts it to about 1e-14 rad), but the true states of the two paths differ by f32 rounding, so a sample lying that close to a threshold may round to the neighbouring step on one path. Under sensor models, controller model_based's Jdot_D thetad is still the analytic derivative along the measured motion, where the CPU differentiates J_D of consecutive measurements: with encoder noise the CPU's term carries the noise's difference over one control period and the GPU's does not.
+- Sensor models and actuator models (torque and force limits, a computation delay) are in the kernel, with the same noise streams as the CPU (Philox4x32-10, bit for bit) and Box-Muller in f32. Encoder and slider quantisation rounds the angle in double-f32 (the threshold where the f64 path puts it to about 1e-14 rad), but the true states of the two paths differ by f32 rounding, so a sample lying that close to a threshold may round to the neighbouring step on one path (a one-update jump of the command on one path only; where the loop amplifies it, as with noisy rates or difference rates at every step, the two runs part from there).
 - The kernel is generated per joint count and per set of optional features (capture, schedule, sensors, actuators): a batch runs the kernel of the features its instances use, so a batch with every option off runs the kernel of the plain push.";
 
 /// Errors of the GPU backend.
