@@ -425,7 +425,9 @@ fn host_structs_match_their_wgsl_twins() {
                 sensed_previous_lo,
                 sensed_rates,
                 sensed_wrench,
-                sensed_started
+                sensed_started,
+                sensed_offset,
+                sensed_tilt
             ]
         );
         check_twin!(
