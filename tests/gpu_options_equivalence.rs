@@ -306,7 +306,7 @@ const SENSITIVITY_FACTOR: f64 = 3.0;
 // the GPU's does not, and the f64 path with the approach speed changed by 2, 4 or 6 f32
 // roundings peaks at 0.1158 to 0.1161 N m, the GPU's value: the f64 path's own sensitivity,
 // which the three changes of the check do not sample there. Instance 33's final base rate (1.9
-// times): the two runs part by about five times every 20 ms from 5e-7 deg/s at 0.02 s, before
+// times; its joint 6 peak torque 1.06 times): the two runs part by about five times every 20 ms from 5e-7 deg/s at 0.02 s, before
 // any contact, and eighteen one-rounding changes of the f64 path's inputs move that rate by up
 // to 1.4e-2 deg/s where the GPU differs by 1.1e-2: sensitivity again. Instance 65, joint 2's
 // peak torque (2.843 against 2.797 N m, 1.6 times): the jump of the torque at first contact
