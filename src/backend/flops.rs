@@ -53,7 +53,7 @@ pub fn ops_per_step(
     let mut done = 0;
     while done < steps && !clocks[0].finished() {
         let lanes = StepLanes::from_clocks(&clocks, sim_model.dt);
-        let outcome = step(&sim_model, &mut state, &mut scratch, &mut metrics, &lanes);
+        let outcome = step::<_, true>(&sim_model, &mut state, &mut scratch, &mut metrics, &lanes);
         advance_clocks(&mut clocks, &outcome, &sim_model, &state, &lanes);
         done += 1;
     }

@@ -128,6 +128,8 @@ struct Work<'a> {
     order: Vec<usize>,
     next: AtomicUsize,
     results: Mutex<Vec<Option<RunMetrics>>>,
+    /// Whether any of these instances uses a capture-phase option (the step compiled with them).
+    options: bool,
 }
 
 impl Work<'_> {
@@ -195,7 +197,11 @@ impl<S: Real> Group<S> {
         }
     }
 
-    fn put(&mut self, lane: usize, index: usize, setup: Setup) {
+    fn put(&mut self, lane: usize, index: usize, setup: Setup, options: bool) {
+        assert!(
+            options || !setup.model.uses_options(),
+            "an instance with capture-phase options in a group compiled without them"
+        );
         self.model.set_lane(lane, &setup.model);
         self.state.set_lane(lane, &setup.state);
         self.metrics.set_lane(lane, &setup.metrics);
@@ -230,7 +236,7 @@ impl<S: Real> Group<S> {
                 }
                 let next = if self.exhausted { None } else { work.take() };
                 match next {
-                    Some((index, setup)) => self.put(lane, index, setup),
+                    Some((index, setup)) => self.put(lane, index, setup, work.options),
                     None => {
                         self.exhausted = true;
                         if self.slots[lane].is_some() {
@@ -245,17 +251,18 @@ impl<S: Real> Group<S> {
     }
 }
 
-/// Run the instances of `work` on this thread in a group of `S` lanes.
+/// Run the instances of `work` on this thread in a group of `S` lanes, on the step with the
+/// capture-phase options compiled in or out (`OPTIONS` = `work.options`).
 #[inline(always)]
-fn worker<S: Real>(work: &Work) {
+fn worker<S: Real, const OPTIONS: bool>(work: &Work) {
     let Some((index, setup)) = work.take() else {
         return;
     };
     let mut group = Group::<S>::new(&setup);
-    group.put(0, index, setup);
+    group.put(0, index, setup, OPTIONS);
     while group.refill(work) {
-        let lanes = StepLanes::from_clocks(&group.clocks, group.model.dt);
-        let outcome = step(
+        let lanes = StepLanes::from_clocks_with(&group.clocks, group.model.dt, OPTIONS);
+        let outcome = step::<S, OPTIONS>(
             &group.model,
             &mut group.state,
             &mut group.scratch,
@@ -274,14 +281,14 @@ fn worker<S: Real>(work: &Work) {
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,avx")]
-unsafe fn worker_avx512(work: &Work) {
-    worker::<Lanes8>(work)
+unsafe fn worker_avx512<const OPTIONS: bool>(work: &Work) {
+    worker::<Lanes8, OPTIONS>(work)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,avx")]
-unsafe fn worker_avx2(work: &Work) {
-    worker::<Lanes4>(work)
+unsafe fn worker_avx2<const OPTIONS: bool>(work: &Work) {
+    worker::<Lanes4, OPTIONS>(work)
 }
 
 fn worker_at(width: LaneWidth, work: &Work) {
@@ -290,15 +297,22 @@ fn worker_at(width: LaneWidth, work: &Work) {
         "{} lanes on a CPU without them",
         width.name()
     );
-    match width {
-        LaneWidth::Scalar => worker::<f64>(work),
+    match (width, work.options) {
+        (LaneWidth::Scalar, false) => worker::<f64, false>(work),
+        (LaneWidth::Scalar, true) => worker::<f64, true>(work),
         // SAFETY: `supported` checked the CPU features these entry points are compiled for.
         #[cfg(target_arch = "x86_64")]
-        LaneWidth::Avx2 => unsafe { worker_avx2(work) },
+        (LaneWidth::Avx2, false) => unsafe { worker_avx2::<false>(work) },
         #[cfg(target_arch = "x86_64")]
-        LaneWidth::Avx512 => unsafe { worker_avx512(work) },
+        (LaneWidth::Avx2, true) => unsafe { worker_avx2::<true>(work) },
+        #[cfg(target_arch = "x86_64")]
+        (LaneWidth::Avx512, false) => unsafe { worker_avx512::<false>(work) },
+        #[cfg(target_arch = "x86_64")]
+        (LaneWidth::Avx512, true) => unsafe { worker_avx512::<true>(work) },
         #[cfg(not(target_arch = "x86_64"))]
-        _ => worker::<f64>(work),
+        (_, false) => worker::<f64, false>(work),
+        #[cfg(not(target_arch = "x86_64"))]
+        (_, true) => worker::<f64, true>(work),
     }
 }
 
@@ -314,7 +328,8 @@ pub fn run(
     // Group by the chain's structure (a group shares it), and within one by controller, so that
     // a group usually computes one controller.
     let shared = structure(model);
-    let mut keyed: Vec<(Structure, u8, usize)> = Vec::with_capacity(instances.len());
+    // And apart from those with capture-phase options, which run on the step compiled with them.
+    let mut keyed: Vec<(Structure, bool, u8, usize)> = Vec::with_capacity(instances.len());
     for (index, instance) in instances.iter().enumerate() {
         if let Some(reason) = instance.invalid_reason() {
             results[index] = Some(RunMetrics::invalid(reason));
@@ -330,17 +345,23 @@ pub fn run(
         } else {
             shared
         };
-        keyed.push((own, instance.controller as u8, index));
+        let options = instance.scenario.uses_options();
+        keyed.push((own, options, instance.controller as u8, index));
     }
     keyed.sort();
     let mut start = 0;
     while start < keyed.len() {
-        let key = keyed[start].0;
-        let end = start + keyed[start..].iter().take_while(|k| k.0 == key).count();
+        let key = (keyed[start].0, keyed[start].1);
+        let end = start
+            + keyed[start..]
+                .iter()
+                .take_while(|k| (k.0, k.1) == key)
+                .count();
         let work = Work {
             instances,
             model,
-            order: keyed[start..end].iter().map(|k| k.2).collect(),
+            options: key.1,
+            order: keyed[start..end].iter().map(|k| k.3).collect(),
             next: AtomicUsize::new(0),
             results: Mutex::new(std::mem::take(&mut results)),
         };

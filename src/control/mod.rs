@@ -428,6 +428,9 @@ pub struct ControlInput<'a, S: Real = f64> {
     pub pinv: &'a DampedPseudoInverse<S>,
     /// The impedance parameters the schedule puts in force now.
     pub gains: &'a schedule::Gains<S>,
+    /// Whether `gains` may differ from the scenario's own values (false: the step compiled
+    /// without the capture-phase options, where they are the scenario's).
+    pub scheduled: bool,
 }
 
 /// The point whose GJM the controllers use: W, the EE point with the slider at its rest

@@ -71,16 +71,21 @@ pub fn command<S: Real>(
         z,
     );
     let f_int = input.sensors.ee_wrench;
-    // The schedule's scale factors relative to the scenario's (exactly 1 without a schedule).
-    let gains = input.gains;
-    let initial = &params.initial_scales;
-    let stiffness_factor = gains.value[schedule::STIFFNESS_SCALE] / initial[2];
-    let damping_factor = gains.value[schedule::DAMPING_SCALE] / initial[1];
-    let inverse_mass_factor = initial[0] / gains.value[schedule::MASS_SCALE];
-    let impedance = mat6_vec(&params.stiffness, &e) * stiffness_factor
-        + mat6_vec(&params.damping, &(xd0 - xd)) * damping_factor
-        + f_int;
-    let a_d = xdd0 + mat6_vec(&params.inverse_mass, &impedance) * inverse_mass_factor;
+    // The schedule's scale factors relative to the scenario's (exactly 1 without a schedule,
+    // where the step compiled without the options leaves them out: the same bits).
+    let stiffness = mat6_vec(&params.stiffness, &e);
+    let damping = mat6_vec(&params.damping, &(xd0 - xd));
+    let a_d = if input.scheduled {
+        let gains = input.gains;
+        let initial = &params.initial_scales;
+        let stiffness_factor = gains.value[schedule::STIFFNESS_SCALE] / initial[2];
+        let damping_factor = gains.value[schedule::DAMPING_SCALE] / initial[1];
+        let inverse_mass_factor = initial[0] / gains.value[schedule::MASS_SCALE];
+        let impedance = stiffness * stiffness_factor + damping * damping_factor + f_int;
+        xdd0 + mat6_vec(&params.inverse_mass, &impedance) * inverse_mass_factor
+    } else {
+        xdd0 + mat6_vec(&params.inverse_mass, &(stiffness + damping + f_int))
+    };
 
     // G = Jdot_D thetad by a backward difference over one control period.
     let prev = memory.previous_gjm;

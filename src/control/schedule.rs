@@ -232,6 +232,17 @@ pub fn advance<S: Real>(
     }
 }
 
+impl<S: Real> Gains<S> {
+    /// The scenario's own values, as [`gains_at`] gives them without a schedule.
+    #[inline(always)]
+    pub fn initial(params: &ScheduleParams<S>) -> Self {
+        Gains {
+            value: params.initial,
+            setpoint_rate: S::zero(),
+        }
+    }
+}
+
 /// The parameters in force at time `t`.
 #[inline(always)]
 pub fn gains_at<S: Real>(params: &ScheduleParams<S>, state: &ScheduleState<S>, t: S) -> Gains<S> {

@@ -56,9 +56,18 @@ impl<S: Real> StepLanes<S> {
     /// From one clock per lane (time = step index x dt, as `f64` computes it).
     #[inline(always)]
     pub fn from_clocks(clocks: &[Clock], dt: S) -> Self {
+        Self::from_clocks_with(clocks, dt, true)
+    }
+
+    /// As [`StepLanes::from_clocks`]; the noise clocks only with `noise` (the step compiled
+    /// without the sensor models draws none).
+    #[inline(always)]
+    pub fn from_clocks_with(clocks: &[Clock], dt: S, noise: bool) -> Self {
         let mut noise_clocks = [(0, 0, 1); MAX_LANES];
-        for (key, c) in noise_clocks.iter_mut().zip(clocks) {
-            *key = (c.noise_seed, c.step_index, c.control_every);
+        if noise {
+            for (key, c) in noise_clocks.iter_mut().zip(clocks) {
+                *key = (c.noise_seed, c.step_index, c.control_every);
+            }
         }
         StepLanes {
             active: S::Mask::from_fn(|i| !clocks[i].finished()),
@@ -250,8 +259,15 @@ impl<S: Real> JointSystem<'_, S> {
 }
 
 /// Advance every lane of `lanes` by one step of its `dt`.
+///
+/// `OPTIONS`: whether the capture-phase options (capture and grasp, the impedance schedule,
+/// sensor and actuator models) are compiled in. With `false` their code is left out of the
+/// step altogether, which keeps the plain step's instructions within the instruction cache;
+/// it must then be called only for lanes that use none of them ([`SimModel::uses_options`]),
+/// and gives those lanes the same bits as `true` (every option's code is skipped at run time
+/// where it is off).
 #[inline(always)]
-pub fn step<S: Real>(
+pub fn step<S: Real, const OPTIONS: bool>(
     model: &SimModel<S>,
     state: &mut SimState<S>,
     scratch: &mut Scratch<S>,
@@ -308,7 +324,7 @@ pub fn step<S: Real>(
     let capture_on = model.capture.enabled.gt(S::splat(0.5));
     let mut grasp = zero3();
     let mut grasp_point = ee;
-    if capture_on.any() {
+    if OPTIONS && capture_on.any() {
         let target = &state.target;
         let relative = target.velocity - ee_velocity;
         let events = capture::update(
@@ -351,7 +367,7 @@ pub fn step<S: Real>(
 
     // The schedule: phases due at this step's start, and the parameters in force.
     let sched = &model.schedule;
-    if sched.active.gt(S::splat(0.5)).any() {
+    if OPTIONS && sched.active.gt(S::splat(0.5)).any() {
         schedule::advance(
             sched,
             &mut state.schedule,
@@ -362,14 +378,22 @@ pub fn step<S: Real>(
             active,
         );
     }
-    let gains: Gains<S> = schedule::gains_at(sched, &state.schedule, t);
+    let gains: Gains<S> = if OPTIONS {
+        schedule::gains_at(sched, &state.schedule, t)
+    } else {
+        schedule::Gains::initial(sched)
+    };
 
     // Control (zero-order hold over each lane's control period).
     let passive = model.control.passive_mask();
     let control_update = lanes.control_due.and(active);
     let check = lanes.condition_due.and(active);
     let controlled = control_update.and(passive.not());
-    let sensing = model.sensors.on.gt(S::splat(0.5)).and(controlled);
+    let sensing = if OPTIONS {
+        model.sensors.on.gt(S::splat(0.5)).and(controlled)
+    } else {
+        no
+    };
     S::mark("jacobians");
     // The true GJM for the condition check, and for the controllers where they see the true
     // state; where they see a measured one, its own kinematics below.
@@ -395,7 +419,7 @@ pub fn step<S: Real>(
         let mut wrench = true_wrench;
         // The measured state, where the sensors are on (the true one is read in place).
         let mut measured_state: Option<crate::dynamics::RobotState<S>> = None;
-        if sensing.any() {
+        if OPTIONS && sensing.any() {
             let m = sensors::measure(
                 &model.sensors,
                 &mut state.sensors,
@@ -422,7 +446,7 @@ pub fn step<S: Real>(
                 .measured_jacobians
                 .compute(mech, md, &scratch.measured_reduction, &point);
         }
-        let (cdata, creduction, cjacobians) = if sensing.any() {
+        let (cdata, creduction, cjacobians) = if OPTIONS && sensing.any() {
             (
                 &scratch.measured,
                 &scratch.measured_reduction,
@@ -447,6 +471,7 @@ pub fn step<S: Real>(
             reduction: creduction,
             pinv: &pinv,
             gains: &gains,
+            scheduled: OPTIONS,
         };
         let memory = &mut state.controller;
         let mut fresh = control::command(
@@ -458,7 +483,7 @@ pub fn step<S: Real>(
         );
         // Measured rates: the noise of `noisy` rates enters explicitly (the true part stays
         // implicit); `difference` rates are explicit altogether.
-        if let Some(seen) = measured_state.as_ref() {
+        if let Some(seen) = measured_state.as_ref().filter(|_| OPTIONS) {
             let half = S::splat(0.5);
             let noisy = model.sensors.noisy_rates.gt(half);
             let difference = model.sensors.difference_rates.gt(half);
@@ -475,7 +500,7 @@ pub fn step<S: Real>(
             }
         }
         // The computation delay.
-        let due = if model.actuators.delay.gt(zero).any() {
+        let due = if OPTIONS && model.actuators.delay.gt(zero).any() {
             state.delay.push(&fresh, controlled, model.actuators.delay)
         } else {
             fresh
@@ -525,7 +550,7 @@ pub fn step<S: Real>(
     // the limit with its implicit term dropped, and the system solved again, until none does
     // (at most one round per joint). One call site, so that the solve stays inlined in the
     // step: without limits it runs once, as before the limits existed.
-    let limited = model.actuators.limited.gt(S::splat(0.5)).any();
+    let limited = OPTIONS && model.actuators.limited.gt(S::splat(0.5)).any();
     let limit = &model.actuators.limit;
     let mut clamped = [no; MAX_JOINTS];
     let mut rounds = 0;
@@ -614,7 +639,7 @@ pub fn step<S: Real>(
         &(target.angular_velocity + moment * (dt / body.inertia)),
         &target.angular_velocity,
     );
-    if capture_on.any() {
+    if OPTIONS && capture_on.any() {
         let held = state
             .capture
             .captured
@@ -664,14 +689,14 @@ pub fn step<S: Real>(
         slider_position: lambda_new,
         base_rate_deg: base_rate,
     });
-    if capture_on.any() {
+    if OPTIONS && capture_on.any() {
         metrics.observe_capture(
             norm3(&grasp),
             base_rate,
             state.capture.captured.gt(S::splat(0.5)),
         );
     }
-    if saturated.any() {
+    if OPTIONS && saturated.any() {
         metrics.observe_saturation(dt, saturated);
     }
 
@@ -793,13 +818,17 @@ impl super::Simulation {
     pub fn step(&mut self) -> StepRecord {
         let clocks = std::slice::from_mut(&mut self.clock);
         let lanes = StepLanes::from_clocks(clocks, self.model.dt);
-        let outcome = step(
+        let (model, state, scratch, metrics) = (
             &self.model,
             &mut self.state,
             &mut self.scratch,
             &mut self.metrics,
-            &lanes,
         );
+        let outcome = if model.uses_options() {
+            step::<f64, true>(model, state, scratch, metrics, &lanes)
+        } else {
+            step::<f64, false>(model, state, scratch, metrics, &lanes)
+        };
         advance_clocks(clocks, &outcome, &self.model, &self.state, &lanes);
         if !outcome.advanced {
             // A run stopped before integrating reports no applied force for that step.

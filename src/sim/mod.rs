@@ -114,6 +114,18 @@ pub struct SimModel<S: Real = f64> {
     pub actuators: actuators::ActuatorParams<S>,
 }
 
+impl SimModel {
+    /// Whether this instance uses any capture-phase option (capture, the impedance schedule,
+    /// sensor or actuator models): the step must then be the one compiled with them.
+    pub fn uses_options(&self) -> bool {
+        self.capture.enabled > 0.5
+            || self.schedule.active > 0.5
+            || self.sensors.on > 0.5
+            || self.actuators.limited > 0.5
+            || self.actuators.delay > 0.0
+    }
+}
+
 crate::impl_lanewise!(SimModel {
     lanes: [
         mech,

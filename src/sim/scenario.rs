@@ -421,6 +421,16 @@ impl Default for LimitsSection {
 }
 
 impl Scenario {
+    /// Whether any capture-phase option is set: capture, an impedance schedule, sensor models or
+    /// actuator models (each off by default). An instance without any runs on the step compiled
+    /// without them.
+    pub fn uses_options(&self) -> bool {
+        self.capture.enabled
+            || !self.schedule.is_empty()
+            || self.sensors.any()
+            || self.actuators != ActuatorsSection::default()
+    }
+
     /// Approach duration T = (gap + overshoot) / speed [s].
     pub fn approach_duration(&self) -> f64 {
         (self.approach.gap + self.approach.overshoot) / self.approach.speed

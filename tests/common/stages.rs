@@ -391,6 +391,7 @@ pub fn command(case: &Case) -> (Command, f64) {
         reduction: &red,
         pinv: &pinv,
         gains: &gains,
+        scheduled: true,
     };
     // A fresh memory: no previous J_D, as at the first control update.
     let mut memory = ControllerMemory::default();
