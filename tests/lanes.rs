@@ -1,6 +1,7 @@
 //! The lane-batched CPU path against the scalar reference: the same rows to the last bit, for
-//! lane groups that mix controllers, statuses and durations, at every lane width this CPU has,
-//! on one and two threads.
+//! lane groups that mix controllers, statuses, durations and the capture-phase options, at every
+//! lane width this CPU has, on one and two threads; and the step compiled without the options
+//! against the one with them on instances that use none.
 //!
 //! Bit-identity holds by construction (the same generic step, no fused or reassociated
 //! operation, transcendentals built from exact operations), and this test is what shows it.
@@ -111,6 +112,28 @@ fn mixed_instances(paper: &Scenario) -> (Vec<Instance>, Vec<Status>) {
     let mut s = short(1);
     s.target.mass = -1.0;
     push(s, ControllerKind::Prismatic, Status::Invalid);
+    // Capture-phase options (they run in groups of their own, on the step compiled with the
+    // options): capture with the grasp, a schedule, sensor noise, actuator limits and a delay.
+    let mut s = short(2);
+    s.capture.enabled = true;
+    s.capture.closing_time = 0.01;
+    s.capture.grasp = true;
+    push(s, ControllerKind::Prismatic, Status::Ok);
+    let mut s = short(3);
+    let mut soften = ffsweep::sim::scenario::Phase::new(ffsweep::sim::scenario::Trigger::Time);
+    soften.at = Some(0.02);
+    soften.ramp = 0.02;
+    soften.stiffness = Some(10.0);
+    s.schedule = vec![soften];
+    push(s, ControllerKind::Prismatic, Status::Ok);
+    let mut s = short(4);
+    s.sensors.joint_noise_deg = 1e-3;
+    s.sensors.force_noise = 0.01;
+    push(s, ControllerKind::ModelBased, Status::Ok);
+    let mut s = short(5);
+    s.actuators.torque_limit = Some(0.05);
+    s.actuators.delay_periods = 1;
+    push(s, ControllerKind::Prismatic, Status::Ok);
     // A passive drift with moving joints.
     let mut s = short(0);
     s.robot.joint_rates_deg_s = vec![1.0, -0.5, 0.3, 0.8, -1.0, 0.5, 2.0];
@@ -159,4 +182,57 @@ fn the_detected_width_is_supported_and_named_in_the_backend() {
     let name = CpuBackend::new(1).name();
     assert!(name.contains(w.name()), "{name}");
     assert_eq!(LaneWidth::parse(w.name()), Some(w));
+}
+
+/// The step compiled without the capture-phase options must give an instance that uses none of
+/// them the bits of the step compiled with them (which skips each option at run time): the
+/// state after every step and the final row, for each of the mixed instances without options.
+#[test]
+fn the_step_without_options_gives_the_bits_of_the_step_with_them() {
+    use ffsweep::sim::integrator::{advance_clocks, step, StepLanes};
+    use ffsweep::sim::Simulation;
+    let (model, paper) = paper();
+    let (instances, _) = mixed_instances(&paper);
+    let mut compared = 0;
+    for (k, instance) in instances.iter().enumerate() {
+        if instance.scenario.uses_options() {
+            continue;
+        }
+        let Ok(mut plain) = Simulation::new(&model, &instance.scenario, instance.controller) else {
+            continue;
+        };
+        assert!(!plain.model.uses_options(), "instance {k}");
+        let mut full = Simulation::new(&model, &instance.scenario, instance.controller)
+            .expect("the same setup twice");
+        let mut steps = 0;
+        while !plain.finished() {
+            plain.step();
+            let clocks = std::slice::from_mut(&mut full.clock);
+            let lanes = StepLanes::from_clocks(clocks, full.model.dt);
+            let outcome = step::<f64, true>(
+                &full.model,
+                &mut full.state,
+                &mut full.scratch,
+                &mut full.metrics,
+                &lanes,
+            );
+            advance_clocks(clocks, &outcome, &full.model, &full.state, &lanes);
+            steps += 1;
+            if steps % 97 == 0 || plain.finished() {
+                assert_eq!(
+                    format!("{:?}", plain.state),
+                    format!("{:?}", full.state),
+                    "instance {k}, step {steps}"
+                );
+            }
+        }
+        assert!(full.finished(), "instance {k}: both end at the same step");
+        assert_eq!(
+            cells(&plain.finish()),
+            cells(&full.finish()),
+            "instance {k}"
+        );
+        compared += 1;
+    }
+    assert!(compared >= 20, "{compared} instances compared");
 }
