@@ -9,6 +9,7 @@
 
 mod common;
 
+use common::Rng;
 use ffsweep::backend::cpu::CpuBackend;
 use ffsweep::backend::gpu::{self, check, GpuBackend};
 use ffsweep::backend::Backend;
@@ -18,30 +19,6 @@ use ffsweep::sweep::instance::Instance;
 
 fn gpu() -> Option<&'static GpuBackend> {
     gpu::testing::backend_for_tests()
-}
-
-/// A small deterministic generator (xorshift64*), so that the instances are the same on every run.
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.next()
-    }
-
-    fn log_range(&mut self, lo: f64, hi: f64) -> f64 {
-        (lo.ln() + (hi.ln() - lo.ln()) * self.next()).exp()
-    }
-
-    fn chance(&mut self, p: f64) -> bool {
-        self.next() < p
-    }
 }
 
 fn instance(id: u64, scenario: Scenario, controller: ControllerKind) -> Instance {

@@ -128,3 +128,36 @@ pub fn arm_angles(revolute: usize) -> Vec<f64> {
         })
         .collect()
 }
+
+/// A small deterministic generator (xorshift64*), so that the instances are the same on every run.
+pub struct Rng(pub u64);
+
+impl Rng {
+    pub fn next(&mut self) -> f64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.next()
+    }
+
+    pub fn log_range(&mut self, lo: f64, hi: f64) -> f64 {
+        (lo.ln() + (hi.ln() - lo.ln()) * self.next()).exp()
+    }
+
+    /// A value in [lo, hi] that f32 holds exactly.
+    pub fn f32_range(&mut self, lo: f64, hi: f64) -> f32 {
+        self.range(lo, hi) as f32
+    }
+
+    pub fn chance(&mut self, p: f64) -> bool {
+        self.next() < p
+    }
+
+    pub fn word(&mut self) -> u64 {
+        (self.next() * (1u64 << 53) as f64) as u64 ^ ((self.next() * 65536.0) as u64) << 48
+    }
+}

@@ -21,26 +21,7 @@ use ffsweep::sim::Simulation;
 use nalgebra::{Matrix3, UnitQuaternion, Vector3, Vector6};
 use std::sync::Arc;
 
-/// A small deterministic generator (xorshift64*).
-pub struct Rng(pub u64);
-
-impl Rng {
-    pub fn next(&mut self) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.next()
-    }
-
-    /// A value in [lo, hi] that f32 holds exactly.
-    pub fn f32_range(&mut self, lo: f64, hi: f64) -> f32 {
-        self.range(lo, hi) as f32
-    }
-}
+pub use crate::common::Rng;
 
 /// One random state: the CPU simulation there and its packed GPU twin.
 pub struct Case {
