@@ -240,6 +240,11 @@ pub struct SensitivityCheck {
     pub widened: usize,
     /// (instance, component) pairs judged.
     pub judged: usize,
+    /// Every (instance id, component, ratio) over its allowance, worst first.
+    pub over: Vec<(u64, String, f64)>,
+    /// Instances that ran on both paths with one status but not judged, because under some
+    /// perturbation the f64 path's status differs.
+    pub status_sensitive: Vec<u64>,
 }
 
 impl SensitivityCheck {
@@ -263,6 +268,19 @@ impl std::fmt::Display for SensitivityCheck {
                 .map_or(String::new(), |(id, c)| format!("{id} {c}"));
             writeln!(f, "| {name} | {ratio:.3} | {at} |")?;
         }
+        for (id, component, ratio) in &self.over {
+            writeln!(
+                f,
+                "over its allowance: instance {id} {component}: {ratio:.3}"
+            )?;
+        }
+        if !self.status_sensitive.is_empty() {
+            writeln!(
+                f,
+                "not judged (the f64 path's status changes under a perturbation): {:?}",
+                self.status_sensitive
+            )?;
+        }
         Ok(())
     }
 }
@@ -282,13 +300,11 @@ pub fn compare_with_sensitivity(
     factor: f64,
 ) -> SensitivityCheck {
     let ran = |m: &RunMetrics| matches!(m.status, Status::Ok | Status::StrokeLimit);
-    let kept: Vec<usize> = (0..instances.len())
-        .filter(|&i| {
-            ran(&cpu_rows[i])
-                && gpu_rows[i].status == cpu_rows[i].status
-                && perturbed.iter().all(|p| p[i].status == cpu_rows[i].status)
-        })
-        .collect();
+    let agreed = |i: &usize| ran(&cpu_rows[*i]) && gpu_rows[*i].status == cpu_rows[*i].status;
+    let (kept, sensitive): (Vec<usize>, Vec<usize>) = (0..instances.len())
+        .filter(agreed)
+        .partition(|&i| perturbed.iter().all(|p| p[i].status == cpu_rows[i].status));
+    let mut over = Vec::new();
     let mut families_out = Vec::new();
     let (mut widened, mut judged) = (0, 0);
     for (name, budget, extract) in families() {
@@ -314,6 +330,9 @@ pub fn compare_with_sensitivity(
                 judged += 1;
                 widened += (allowed > budget) as usize;
                 let ratio = relative_difference(*gv, *cv, floor) / allowed;
+                if ratio > 1.0 {
+                    over.push((instances[i].id, format!("{name} {label}"), ratio));
+                }
                 if ratio > worst || worst_at.is_none() {
                     worst = ratio.max(worst);
                     worst_at = Some((instances[i].id, label.clone()));
@@ -322,10 +341,13 @@ pub fn compare_with_sensitivity(
         }
         families_out.push((name.to_string(), worst, worst_at));
     }
+    over.sort_by(|a, b| b.2.total_cmp(&a.2));
     SensitivityCheck {
         families: families_out,
         widened,
         judged,
+        over,
+        status_sensitive: sensitive.iter().map(|&i| instances[i].id).collect(),
     }
 }
 
