@@ -33,7 +33,12 @@ pub fn crba<S: Real>(model: &Mechanism<S>, data: &mut Data<S>) {
             m[6 + j][r] = *value;
         }
     }
-    for c in 0..6 {
+    // The trip count is kept opaque: at MAX_REVOLUTE = 12 the compiler unrolled this loop,
+    // with the arrays' sizes, into about 12 KB of AVX-512 code executed every step, which
+    // pushed the lanes' step out of the instruction cache (the same operations, in the same
+    // order, as a 0.5 KB loop).
+    let base_columns = std::hint::black_box(6);
+    for c in 0..base_columns {
         let f = data.composite[0].mul_motion(&base_subspace[c]);
         let base = base_force(&data.rotation[0], &data.position[0], &f);
         for r in 0..6 {
