@@ -54,6 +54,16 @@ impl<S: Real> Command<S> {
         }
         out
     }
+
+    /// Per lane: `a` where `m` is set, else `self` as it is; in place, so that the step does
+    /// not copy the whole command (about 1.7 KB on eight lanes) to keep some lanes of it.
+    #[inline(always)]
+    pub fn set_lanes(&mut self, m: S::Mask, a: &Command<S>) {
+        for j in 0..MAX_JOINTS {
+            self.explicit[j] = S::select(m, a.explicit[j], self.explicit[j]);
+            self.damping[j] = S::select(m, a.damping[j], self.damping[j]);
+        }
+    }
 }
 
 /// What the controller measures besides the robot state.
@@ -243,8 +253,6 @@ impl<S: Real> Default for ControllerMemory<S> {
 pub struct ArmJacobians<S: Real = f64> {
     /// Full point Jacobian (6 x nv).
     pub jacobian: PointJacobian<S>,
-    /// Mbb^-1 Mb_theta.
-    pub coupling: ArmMatrix<S>,
     /// J_D over the revolute joints.
     pub gjm: ArmMatrix<S>,
 }
@@ -253,7 +261,6 @@ impl<S: Real> ArmJacobians<S> {
     pub fn new() -> Self {
         ArmJacobians {
             jacobian: [[S::zero(); MAX_DOF]; 6],
-            coupling: [[S::zero(); MAX_REVOLUTE]; 6],
             gjm: [[S::zero(); MAX_REVOLUTE]; 6],
         }
     }
@@ -269,11 +276,7 @@ impl<S: Real> ArmJacobians<S> {
         point: &Vector3<S>,
     ) {
         point_jacobian(data, model.n_joints, point, &mut self.jacobian);
-        for r in 0..6 {
-            self.coupling[r][..model.n_revolute]
-                .copy_from_slice(&reduction.coupling[r][..model.n_revolute]);
-        }
-        generalized_jacobian(model, &self.jacobian, &self.coupling, &mut self.gjm);
+        generalized_jacobian(model, &self.jacobian, &reduction.coupling, &mut self.gjm);
     }
 
     /// Condition number of the GJM (ratio of its largest to smallest singular value), from the
@@ -460,12 +463,12 @@ pub fn command<S: Real>(
     let mb = params.model_based_mask().and(update);
     if mb.any() {
         let c = model_based::command(params, trajectory, input, memory, mb);
-        out = Command::select(mb, &c, &out);
+        out.set_lanes(mb, &c);
     }
     let pr = params.prismatic_mask().and(update);
     if pr.any() {
         let c = prismatic::command(params, trajectory, input);
-        out = Command::select(pr, &c, &out);
+        out.set_lanes(pr, &c);
     }
     out
 }

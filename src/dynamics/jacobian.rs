@@ -1,7 +1,7 @@
 //! Point Jacobians and the Generalized Jacobian Matrix (GJM) of a free-floating arm.
 
 use super::Data;
-use crate::model::{Mechanism, MAX_DOF, MAX_REVOLUTE};
+use crate::model::{Mechanism, MAX_DOF, MAX_JOINTS, MAX_REVOLUTE};
 use crate::real::Real;
 use nalgebra::Vector3;
 
@@ -43,12 +43,13 @@ fn put_column<S: Real>(jac: &mut PointJacobian<S>, c: usize, lin: &Vector3<S>, a
     }
 }
 
-/// The GJM over the revolute joints: J_D = J_theta - J_b Mbb^-1 Mb_theta.
+/// The GJM over the revolute joints: J_D = J_theta - J_b Mbb^-1 Mb_theta, with `coupling`
+/// Mbb^-1 Mb_q over every joint (the base reduction's; its revolute columns are read).
 #[inline(always)]
 pub fn generalized_jacobian<S: Real>(
     model: &Mechanism<S>,
     jac: &PointJacobian<S>,
-    coupling: &ArmMatrix<S>,
+    coupling: &[[S; MAX_JOINTS]; 6],
     gjm: &mut ArmMatrix<S>,
 ) {
     let nr = model.n_revolute;

@@ -12,7 +12,7 @@ use super::metrics::{Accumulator, Status, StepValues};
 use super::noise::NoiseStream;
 use super::{capture, sensors, Clock, Scratch, SimModel, SimState};
 use crate::control::schedule::{self, Gains};
-use crate::control::{self, control_point, Command, ControlInput, DampedPseudoInverse, Sensors};
+use crate::control::{self, control_point, ControlInput, DampedPseudoInverse, Sensors};
 use crate::dynamics::reduction::reduce_base;
 use crate::dynamics::spatial::{mat_vec, norm3, select3, zero3, Force, Quat, Vec3Ops};
 use crate::dynamics::{crba::crba, kinematics, linalg, rnea, Data};
@@ -500,12 +500,10 @@ pub fn step<S: Real, const OPTIONS: bool>(
             }
         }
         // The computation delay.
-        let due = if OPTIONS && model.actuators.delay.gt(zero).any() {
-            state.delay.push(&fresh, controlled, model.actuators.delay)
-        } else {
-            fresh
-        };
-        memory.command = Command::select(controlled, &due, &memory.command);
+        if OPTIONS && model.actuators.delay.gt(zero).any() {
+            fresh = state.delay.push(&fresh, controlled, model.actuators.delay);
+        }
+        memory.command.set_lanes(controlled, &fresh);
     }
     S::mark("condition number");
     let mut condition_number = zero;
@@ -525,12 +523,12 @@ pub fn step<S: Real, const OPTIONS: bool>(
     // M onto the joints: (S + dt C) a_q = r_q - X^T r_b, a_b = Mbb^-1 r_b - X a_q. A locked
     // slider's row and column of S + dt C are those of the identity with a zero right-hand
     // side, which gives exactly the solution of the system without it.
+    // The velocity and the command are read in place, not copied: on eight lanes each is over
+    // a kilobyte, and every copy of that size is a call to memcpy.
     let data = &scratch.data;
-    let v = robot.velocity;
+    let v = &state.robot.velocity;
     let red = &scratch.reduction;
     let command = &state.controller.command;
-    let mut explicit = command.explicit;
-    let mut damping = command.damping;
     let mut r_base = [zero; 6];
     for k in 0..6 {
         r_base[k] = tau[k] - data.bias[k];
@@ -538,7 +536,7 @@ pub fn step<S: Real, const OPTIONS: bool>(
     let joints = JointSystem {
         tau: &tau,
         bias: &data.bias,
-        velocity: &v,
+        velocity: v,
         reduction: red,
         base_rhs: &r_base,
         dt,
@@ -550,15 +548,24 @@ pub fn step<S: Real, const OPTIONS: bool>(
     // the limit with its implicit term dropped, and the system solved again, until none does
     // (at most one round per joint). One call site, so that the solve stays inlined in the
     // step: without limits it runs once, as before the limits existed.
+    // The command with some joints held at their limits is a copy, made only where limits are
+    // on.
     let limited = OPTIONS && model.actuators.limited.gt(S::splat(0.5)).any();
+    let mut held = if limited { Some(*command) } else { None };
     let limit = &model.actuators.limit;
     let mut clamped = [no; MAX_JOINTS];
     let mut rounds = 0;
     let (a_joint, positive_definite) = loop {
-        let (a_joint, positive_definite) = joints.solve(&explicit, &damping, &mut scratch.system);
-        if !limited || rounds == nj {
+        let current = held.as_ref().unwrap_or(command);
+        let (a_joint, positive_definite) =
+            joints.solve(&current.explicit, &current.damping, &mut scratch.system);
+        if rounds == nj {
             break (a_joint, positive_definite);
         }
+        let Some(held) = held.as_mut() else {
+            break (a_joint, positive_definite);
+        };
+        let (explicit, damping) = (&mut held.explicit, &mut held.damping);
         rounds += 1;
         let mut newly = no;
         for j in 0..nj {
@@ -589,16 +596,8 @@ pub fn step<S: Real, const OPTIONS: bool>(
     let not_positive_definite = proceed.and(positive_definite.not());
     let proceed = proceed.and(positive_definite);
     red.solve_base(&mut r_base);
-    let n = 6 + nj;
-    let mut accel = [zero; MAX_DOF];
-    for k in 0..6 {
-        let mut a = r_base[k];
-        for j in 0..nj {
-            a -= red.coupling[k][j] * a_joint[j];
-        }
-        accel[k] = a;
-    }
-    accel[6..6 + nj].copy_from_slice(&a_joint[..nj]);
+    let command = held.as_ref().unwrap_or(command);
+    let (explicit, damping) = (&command.explicit, &command.damping);
     // Lanes that run this step but stop before integrating (singular, not positive definite)
     // keep their state and metrics as they were: saved here, put back after the updates, which
     // are unconditional (idle lanes have dt = 0 and stay as they are).
@@ -611,11 +610,20 @@ pub fn step<S: Real, const OPTIONS: bool>(
     } else {
         Vec::new()
     };
-    let mut v_new = v;
-    for i in 0..n {
-        v_new[i] = v[i] + dt * accel[i];
+    // v+ = v + dt a, in place: a_b = Mbb^-1 r_b - X a_q, then the joints' a_q.
+    let v_new = &mut state.robot.velocity;
+    for k in 0..6 {
+        let mut a = r_base[k];
+        for j in 0..nj {
+            a -= red.coupling[k][j] * a_joint[j];
+        }
+        v_new[k] += dt * a;
+    }
+    for j in 0..nj {
+        v_new[6 + j] += dt * a_joint[j];
     }
     v_new[6 + slider] = S::select(locked, zero, v_new[6 + slider]);
+    let v_new = &state.robot.velocity;
     let mut applied = [zero; MAX_JOINTS];
     for j in 0..nj {
         applied[j] = explicit[j] - damping[j] * v_new[6 + j];
@@ -661,6 +669,7 @@ pub fn step<S: Real, const OPTIONS: bool>(
 
     // Positions from the end-of-step velocity.
     let robot = &mut state.robot;
+    let v_new = &robot.velocity;
     let r = data.rotation[0];
     let base_lin = Vector3::new(v_new[0], v_new[1], v_new[2]);
     let base_ang = Vector3::new(v_new[3], v_new[4], v_new[5]);
@@ -670,9 +679,8 @@ pub fn step<S: Real, const OPTIONS: bool>(
         .mul(&Quat::from_scaled_axis(&(base_ang * dt)))
         .normalized();
     for j in 0..nj {
-        robot.joint_positions[j] += dt * v_new[6 + j];
+        robot.joint_positions[j] += dt * robot.velocity[6 + j];
     }
-    robot.velocity = v_new;
 
     S::mark("metrics and checks");
     let base_rate = to_degrees(norm3(&base_ang));
