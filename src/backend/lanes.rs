@@ -279,17 +279,49 @@ fn worker<S: Real, const OPTIONS: bool>(work: &Work) {
     }
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,avx")]
-unsafe fn worker_avx512<const OPTIONS: bool>(work: &Work) {
-    worker::<Lanes8, OPTIONS>(work)
+/// The entry points, one per (width, options) pair, each a plain function in a module of its
+/// own: the compiler gives each module its own codegen unit, so that the four large vector
+/// entry points are optimised side by side on separate cores (in one module they made one unit,
+/// about nine minutes of a clean build on one core).
+macro_rules! entry_point {
+    ($module:ident, $lanes:ty, $options:literal) => {
+        mod $module {
+            use super::*;
+            pub(super) fn run(work: &Work) {
+                worker::<$lanes, $options>(work)
+            }
+        }
+    };
+    ($module:ident, $lanes:ty, $options:literal, $features:literal) => {
+        #[cfg(target_arch = "x86_64")]
+        mod $module {
+            use super::*;
+            /// # Safety
+            /// The CPU must have the features this function is compiled for.
+            #[target_feature(enable = $features)]
+            pub(super) unsafe fn run(work: &Work) {
+                worker::<$lanes, $options>(work)
+            }
+        }
+    };
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,avx")]
-unsafe fn worker_avx2<const OPTIONS: bool>(work: &Work) {
-    worker::<Lanes4, OPTIONS>(work)
-}
+entry_point!(scalar_plain, f64, false);
+entry_point!(scalar_options, f64, true);
+entry_point!(avx2_plain, Lanes4, false, "avx2,avx");
+entry_point!(avx2_options, Lanes4, true, "avx2,avx");
+entry_point!(
+    avx512_plain,
+    Lanes8,
+    false,
+    "avx512f,avx512dq,avx512vl,avx2,avx"
+);
+entry_point!(
+    avx512_options,
+    Lanes8,
+    true,
+    "avx512f,avx512dq,avx512vl,avx2,avx"
+);
 
 fn worker_at(width: LaneWidth, work: &Work) {
     assert!(
@@ -298,21 +330,21 @@ fn worker_at(width: LaneWidth, work: &Work) {
         width.name()
     );
     match (width, work.options) {
-        (LaneWidth::Scalar, false) => worker::<f64, false>(work),
-        (LaneWidth::Scalar, true) => worker::<f64, true>(work),
+        (LaneWidth::Scalar, false) => scalar_plain::run(work),
+        (LaneWidth::Scalar, true) => scalar_options::run(work),
         // SAFETY: `supported` checked the CPU features these entry points are compiled for.
         #[cfg(target_arch = "x86_64")]
-        (LaneWidth::Avx2, false) => unsafe { worker_avx2::<false>(work) },
+        (LaneWidth::Avx2, false) => unsafe { avx2_plain::run(work) },
         #[cfg(target_arch = "x86_64")]
-        (LaneWidth::Avx2, true) => unsafe { worker_avx2::<true>(work) },
+        (LaneWidth::Avx2, true) => unsafe { avx2_options::run(work) },
         #[cfg(target_arch = "x86_64")]
-        (LaneWidth::Avx512, false) => unsafe { worker_avx512::<false>(work) },
+        (LaneWidth::Avx512, false) => unsafe { avx512_plain::run(work) },
         #[cfg(target_arch = "x86_64")]
-        (LaneWidth::Avx512, true) => unsafe { worker_avx512::<true>(work) },
+        (LaneWidth::Avx512, true) => unsafe { avx512_options::run(work) },
         #[cfg(not(target_arch = "x86_64"))]
-        (_, false) => worker::<f64, false>(work),
+        (_, false) => scalar_plain::run(work),
         #[cfg(not(target_arch = "x86_64"))]
-        (_, true) => worker::<f64, true>(work),
+        (_, true) => scalar_options::run(work),
     }
 }
 

@@ -1,23 +1,30 @@
-//! Lane vectors: W `f64` values computed together, one instance per lane. Each operation is a
-//! plain loop over the lanes that the compiler turns into SIMD instructions of the width the
-//! enclosing function is compiled for (SSE2 by default; AVX2 or AVX-512 inside the batch
-//! backend's `#[target_feature]` entry points, chosen at run time). Every operation is the IEEE
-//! operation of `f64` applied per lane, so a lane gives the bits `f64` gives.
+//! Lane vectors: W `f64` values computed together, one instance per lane. Each operation is
+//! written out lane by lane (the macro expands one expression per lane, no loop), and the
+//! compiler packs those W scalar operations into SIMD instructions of the width the enclosing
+//! function is compiled for (SSE2 by default; AVX2 or AVX-512 inside the batch backend's
+//! `#[target_feature]` entry points, chosen at run time). Every operation is the IEEE operation
+//! of `f64` applied per lane, so a lane gives the bits `f64` gives.
 //!
-//! Why plain loops rather than a SIMD crate: `wide` picks its instructions when the crate is
-//! compiled (so one binary cannot use AVX-512 where it exists and AVX2 elsewhere), `pulp` passes
-//! the instruction set as a token to every operation (no operator overloading, so the physics
-//! could not be written once over a scalar type), and `std::simd` is nightly-only. A loop over
-//! a fixed-size array inlined into a function compiled with `#[target_feature]` vectorises to
-//! exactly the instructions wanted, and stays bit-identical to the scalar reference because no
+//! Why plain per-lane code rather than a SIMD crate: `wide` picks its instructions when the
+//! crate is compiled (so one binary cannot use AVX-512 where it exists and AVX2 elsewhere),
+//! `pulp` passes the instruction set as a token to every operation (no operator overloading, so
+//! the physics could not be written once over a scalar type), and `std::simd` is nightly-only.
+//! Per-lane expressions inlined into a function compiled with `#[target_feature]` vectorise to
+//! exactly the instructions wanted, and stay bit-identical to the scalar reference because no
 //! operation is fused or reassociated.
+//!
+//! Why no loop over the lanes: the whole step is inlined into each entry point, and a loop per
+//! lane operation made tens of thousands of tiny loops in one function, which the optimiser's
+//! loop passes (rotation, full unrolling) handle in time that grows with the function's size:
+//! seven of the nine minutes of the crate's clean release build. Written out, the same
+//! instructions come out and the loop passes have nothing to do.
 
 use super::{Mask, Real};
 use std::fmt;
 use std::ops::{Add, AddAssign, Div, DivAssign, Mul, MulAssign, Neg, Sub, SubAssign};
 
 macro_rules! lanes_type {
-    ($name:ident, $mask:ident, $w:literal, $align:literal, $doc:literal) => {
+    ($name:ident, $mask:ident, $w:literal, $align:literal, [$($i:literal)+], $doc:literal) => {
         #[doc = $doc]
         #[derive(Clone, Copy, PartialEq)]
         #[repr(C, align($align))]
@@ -51,29 +58,17 @@ macro_rules! lanes_type {
         impl $name {
             #[inline(always)]
             fn map(self, f: impl Fn(f64) -> f64) -> Self {
-                let mut out = [0.0; $w];
-                for i in 0..$w {
-                    out[i] = f(self.0[i]);
-                }
-                $name(out)
+                $name([$(f(self.0[$i])),+])
             }
 
             #[inline(always)]
             fn zip(self, o: Self, f: impl Fn(f64, f64) -> f64) -> Self {
-                let mut out = [0.0; $w];
-                for i in 0..$w {
-                    out[i] = f(self.0[i], o.0[i]);
-                }
-                $name(out)
+                $name([$(f(self.0[$i], o.0[$i])),+])
             }
 
             #[inline(always)]
             fn compare(self, o: Self, f: impl Fn(f64, f64) -> bool) -> $mask {
-                let mut out = [0u64; $w];
-                for i in 0..$w {
-                    out[i] = if f(self.0[i], o.0[i]) { u64::MAX } else { 0 };
-                }
-                $mask(out)
+                $mask([$(if f(self.0[$i], o.0[$i]) { u64::MAX } else { 0 }),+])
             }
         }
 
@@ -85,51 +80,27 @@ macro_rules! lanes_type {
             }
             #[inline(always)]
             fn from_fn(mut f: impl FnMut(usize) -> bool) -> Self {
-                let mut out = [0u64; $w];
-                for i in 0..$w {
-                    out[i] = if f(i) { u64::MAX } else { 0 };
-                }
-                $mask(out)
+                $mask([$(if f($i) { u64::MAX } else { 0 }),+])
             }
             #[inline(always)]
             fn and(self, o: Self) -> Self {
-                let mut out = [0u64; $w];
-                for i in 0..$w {
-                    out[i] = self.0[i] & o.0[i];
-                }
-                $mask(out)
+                $mask([$(self.0[$i] & o.0[$i]),+])
             }
             #[inline(always)]
             fn or(self, o: Self) -> Self {
-                let mut out = [0u64; $w];
-                for i in 0..$w {
-                    out[i] = self.0[i] | o.0[i];
-                }
-                $mask(out)
+                $mask([$(self.0[$i] | o.0[$i]),+])
             }
             #[inline(always)]
             fn not(self) -> Self {
-                let mut out = [0u64; $w];
-                for i in 0..$w {
-                    out[i] = !self.0[i];
-                }
-                $mask(out)
+                $mask([$(!self.0[$i]),+])
             }
             #[inline(always)]
             fn any(self) -> bool {
-                let mut acc = 0u64;
-                for i in 0..$w {
-                    acc |= self.0[i];
-                }
-                acc != 0
+                (0u64 $(| self.0[$i])+) != 0
             }
             #[inline(always)]
             fn all(self) -> bool {
-                let mut acc = u64::MAX;
-                for i in 0..$w {
-                    acc &= self.0[i];
-                }
-                acc != 0
+                (u64::MAX $(& self.0[$i])+) != 0
             }
             #[inline(always)]
             fn lane(self, i: usize) -> bool {
@@ -204,11 +175,7 @@ macro_rules! lanes_type {
             /// Every lane is zero.
             #[inline(always)]
             fn is_zero(&self) -> bool {
-                let mut zero = true;
-                for i in 0..$w {
-                    zero &= self.0[i] == 0.0;
-                }
-                zero
+                true $(& (self.0[$i] == 0.0))+
             }
         }
         impl num_traits::One for $name {
@@ -228,11 +195,7 @@ macro_rules! lanes_type {
             }
             #[inline(always)]
             fn from_fn(mut f: impl FnMut(usize) -> f64) -> Self {
-                let mut out = [0.0; $w];
-                for i in 0..$w {
-                    out[i] = f(i);
-                }
-                $name(out)
+                $name([$(f($i)),+])
             }
             #[inline(always)]
             fn lane(self, i: usize) -> f64 {
@@ -280,37 +243,27 @@ macro_rules! lanes_type {
             }
             #[inline(always)]
             fn is_finite(self) -> $mask {
-                let mut out = [0u64; $w];
-                for i in 0..$w {
-                    // Finite: the exponent bits are not all set.
-                    let exponent = self.0[i].to_bits() & 0x7ff0_0000_0000_0000;
-                    out[i] = if exponent != 0x7ff0_0000_0000_0000 {
-                        u64::MAX
-                    } else {
-                        0
-                    };
-                }
-                $mask(out)
+                // Finite: the exponent bits are not all set.
+                const EXPONENT: u64 = 0x7ff0_0000_0000_0000;
+                $mask([$(if self.0[$i].to_bits() & EXPONENT != EXPONENT { u64::MAX } else { 0 }),+])
             }
             #[inline(always)]
             fn select(m: $mask, a: Self, b: Self) -> Self {
-                let mut out = [0.0; $w];
-                for i in 0..$w {
-                    let bits = (a.0[i].to_bits() & m.0[i]) | (b.0[i].to_bits() & !m.0[i]);
-                    out[i] = f64::from_bits(bits);
-                }
-                $name(out)
+                $name([$(f64::from_bits(
+                    (a.0[$i].to_bits() & m.0[$i]) | (b.0[$i].to_bits() & !m.0[$i]),
+                )),+])
             }
         }
     };
 }
 
-lanes_type!(Lanes2, Mask2, 2, 16, "Two `f64` lanes (one SSE2 register).");
+lanes_type!(Lanes2, Mask2, 2, 16, [0 1], "Two `f64` lanes (one SSE2 register).");
 lanes_type!(
     Lanes4,
     Mask4,
     4,
     32,
+    [0 1 2 3],
     "Four `f64` lanes (one AVX2 register)."
 );
 lanes_type!(
@@ -318,6 +271,7 @@ lanes_type!(
     Mask8,
     8,
     64,
+    [0 1 2 3 4 5 6 7],
     "Eight `f64` lanes (one AVX-512 register)."
 );
 
