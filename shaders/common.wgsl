@@ -8,7 +8,7 @@
 // the only module-level variables are the buffer bindings below.
 //
 // One invocation simulates one instance, in f32. Every struct here that lives in a buffer has a
-// host twin in src/backend/gpu/layout.rs named Gpu<Name>; a test (tests/gpu_shaders.rs) checks
+// host twin in src/backend/gpu/layout.rs named Gpu<Name>; a test (tests/suite/gpu_shaders.rs) checks
 // with naga that sizes and field offsets agree, and that the constants below equal the Rust ones.
 //
 // Conventions (as on the CPU path, src/dynamics): spatial vectors in the inertial frame I about

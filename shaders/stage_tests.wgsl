@@ -3,7 +3,7 @@
 // (one invocation) runs the stages of instance c at state c up to the stage under test, from
 // the same packed buffers as the kernel, and writes the stage's outputs as f32 from
 // test_out[c * TEST_STRIDE] (as bit patterns) in the order the host reads them
-// (tests/gpu_stages.rs).
+// (tests/suite/gpu_stages.rs).
 
 const TEST_STRIDE: u32 = 512u;
 

@@ -1,5 +1,5 @@
 """Checks that the Parquet files of a sweep's results folder read and filter with pyarrow (and
-pandas where it is installed) at default settings. Run by tests/parquet_clients.rs:
+pandas where it is installed) at default settings. Run by tests/suite/parquet_clients.rs:
 
     python3 tests/parquet_clients.py RESULTS_FOLDER ROWS
 

@@ -1,4 +1,4 @@
-"""Reference evaluation counts of CMA-ES from pycma (`pip install cma`), for tests/search_cmaes.rs.
+"""Reference evaluation counts of CMA-ES from pycma (`pip install cma`), for tests/suite/search_cmaes.rs.
 
 Runs pycma's CMA-ES with its defaults (active covariance update, default population, no
 restarts) on Sphere, Rosenbrock and a rotated ellipsoid (condition 1e6) in 2, 5 and 10

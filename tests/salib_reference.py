@@ -1,4 +1,4 @@
-"""Reference sensitivity indices from SALib 1.6 (`pip install SALib`), for tests/search_sensitivity.rs.
+"""Reference sensitivity indices from SALib 1.6 (`pip install SALib`), for tests/suite/search_sensitivity.rs.
 
 Ishigami function (a = 7, b = 0.1) on [-pi, pi]^3:
 - Sobol: SALib's Saltelli/Sobol design (`SALib.sample.sobol.sample`, N = 1024, no second-order

@@ -7,8 +7,8 @@
 //! bodies and matrix entries is unrolled by the generator (src/backend/gpu/shader.rs), so the
 //! count does not depend on the model. The driver adds one more iteration per step: Mesa lowers
 //! the early returns of `step_once` into a one-iteration loop (measured: 2 iterations per step,
-//! 8 more per condition check). tests/gpu_kernel.rs checks on lavapipe that a dispatch of the
-//! largest counted size completes and that one past the cap is caught, and tests/gpu_shaders.rs
+//! 8 more per condition check). tests/suite/gpu_kernel.rs checks on lavapipe that a dispatch of the
+//! largest counted size completes and that one past the cap is caught, and tests/suite/gpu_shaders.rs
 //! that the kernel has no other loop.
 
 /// The driver's cap (LP_MAX_TGSI_LOOP_ITERATIONS).

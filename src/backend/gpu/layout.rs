@@ -1,6 +1,6 @@
 //! Host twins of the kernel's buffer structs (shaders/common.wgsl), and their packing from a
 //! resolved [`Simulation`] and unpacking into the CPU's rows and traces. Each `Gpu*` struct names
-//! its WGSL twin; tests/gpu_shaders.rs checks with naga's layouter that sizes and field offsets
+//! its WGSL twin; tests/suite/gpu_shaders.rs checks with naga's layouter that sizes and field offsets
 //! agree.
 //!
 //! The twins use glam's types where one has the WGSL layout: [`Vec4`] for `vec4<f32>`, [`Vec3A`]
@@ -466,7 +466,7 @@ pub struct GpuTraceSample {
     pub cont_lo: [f32; 16],
 }
 
-// Constants shared with shaders/common.wgsl (tests/gpu_shaders.rs checks they agree).
+// Constants shared with shaders/common.wgsl (tests/suite/gpu_shaders.rs checks they agree).
 pub const CONTROLLER_MODEL_BASED: u32 = 0;
 pub const CONTROLLER_PRISMATIC: u32 = 1;
 pub const CONTROLLER_PASSIVE: u32 = 2;

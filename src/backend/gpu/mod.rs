@@ -35,7 +35,7 @@ pub mod layout;
 pub mod memory;
 mod select;
 pub mod shader;
-#[cfg(feature = "test-hooks")]
+#[doc(hidden)]
 pub mod testing;
 
 use super::cpu;
@@ -109,7 +109,7 @@ pub const LAVAPIPE_WORKGROUP_SIZE: u32 = 8;
 /// Soft cap of instances per chunk.
 pub const MAX_CHUNK: usize = 1 << 16;
 
-/// Settings that tests change (through the `testing` module of the `test-hooks` feature).
+/// Settings that tests change (through the hidden `testing` module).
 #[derive(Default)]
 struct Overrides {
     steps_per_dispatch: AtomicU32,
@@ -134,7 +134,6 @@ pub struct GpuBackend {
     notes: Mutex<Vec<String>>,
     overrides: Overrides,
     /// The stage-test module per joint count.
-    #[cfg(feature = "test-hooks")]
     test_modules: Mutex<HashMap<usize, wgpu::ShaderModule>>,
 }
 
@@ -254,7 +253,6 @@ impl GpuBackend {
             fallbacks: AtomicUsize::new(0),
             notes: Mutex::new(Vec::new()),
             overrides: Overrides::default(),
-            #[cfg(feature = "test-hooks")]
             test_modules: Mutex::new(HashMap::new()),
         })
     }

@@ -1,7 +1,8 @@
-//! Test hooks of the GPU backend (the `test-hooks` feature, which the test suite enables; not
-//! part of the public API of a normal build): the shared test backend, settings that tests
-//! change, the driver probes and the stage test entry points (shaders/stage_tests.wgsl), whose
-//! module can be built from the templates of another folder (`FFSWEEP_SHADER_DIR`).
+//! Test hooks of the GPU backend: the shared test backend, settings that tests change, the
+//! driver probes and the stage test entry points (shaders/stage_tests.wgsl), whose module can
+//! be built from the templates of another folder (`FFSWEEP_SHADER_DIR`). Hidden from the
+//! documentation and not part of the public API, but compiled into every build, so that the
+//! tests link the same library as the binary (a feature for them compiled it a second time).
 
 use super::layout::{GpuParams, Packed};
 use super::shader::{self, KernelShape};

@@ -1,0 +1,177 @@
+//! `ffsweep sensitivity` on the physics: a factor the controller does not read (the
+//! model-based stiffness scale under controller `prismatic`) has indices exactly zero, since
+//! every pair of runs that differ only in it gives identical outputs; factors that drive the
+//! contact have clearly non-zero ones; a rerun keeps every chunk and writes the same table;
+//! Morris screening gives the same zero; bad configs are refused.
+
+use crate::common::{cells, root, temp_dir};
+use ffsweep::output::parquet::read_table;
+use ffsweep::study::config::SensitivityConfig;
+use ffsweep::study::store::{float_column, text_column};
+use ffsweep::study::{run_sensitivity as sensitivity, StudyRequest};
+use ffsweep::sweep::load::model_facts;
+use std::path::{Path, PathBuf};
+
+fn config(dir: &Path, method: &str, samples: u64) -> PathBuf {
+    let path = dir.join(format!("{method}.toml"));
+    std::fs::write(
+        &path,
+        format!(
+            r#"
+[sensitivity]
+name = "sens"
+base = "{}"
+controllers = ["prismatic"]
+method = "{method}"
+samples = {samples}
+seed = 3
+resamples = 200
+chunk_size = 16
+metrics = ["peak_base_rate_degps", "largest_peak_joint_torque_Nm", "contact_time_s"]
+
+[scenario.approach]
+gap = 0.0005
+hold_time = 0.2
+
+[[factors]]
+parameter = "slider.damping"
+min = 50.0
+max = 2000.0
+spacing = "log"
+
+[[factors]]
+parameter = "approach.speed"
+min = 2.0e-3
+max = 8.0e-3
+
+[[factors]]
+parameter = "model_based.stiffness_scale"
+min = 0.5
+max = 2.0
+"#,
+            root().join("sweeps/paper.toml").display()
+        ),
+    )
+    .unwrap();
+    path
+}
+
+fn run(config: &Path, out: &Path) {
+    sensitivity(&StudyRequest {
+        out: Some(out.to_path_buf()),
+        ..StudyRequest::new(config)
+    })
+    .unwrap();
+}
+
+/// (factor, metric) -> the row's four values.
+fn table(out: &Path, a: &str, b: &str) -> Vec<(String, String, f64, f64)> {
+    let df = read_table(&out.join("sensitivity.parquet")).unwrap();
+    let factor = text_column(&df, "factor").unwrap();
+    let metric = text_column(&df, "metric").unwrap();
+    let x = float_column(&df, a).unwrap();
+    let y = float_column(&df, b).unwrap();
+    (0..df.height())
+        .map(|i| (factor[i].clone(), metric[i].clone(), x[i], y[i]))
+        .collect()
+}
+
+#[test]
+fn sobol_indices_of_the_physics() {
+    let dir = temp_dir("sensitivity-sobol");
+    let cfg = config(&dir, "sobol", 32);
+    let out = dir.join("out");
+    run(&cfg, &out);
+    let rows = table(&out, "S1", "ST");
+    assert_eq!(rows.len(), 3 * 3);
+    for (factor, metric, s1, st) in &rows {
+        println!("{metric} {factor}: S1 {s1:.4} ST {st:.4}");
+        if factor == "model_based.stiffness_scale" {
+            assert_eq!((*s1, *st), (0.0, 0.0), "{metric}");
+        }
+    }
+    // The approach speed drives the impact: a clearly non-zero total index on every metric.
+    for (factor, metric, _, st) in &rows {
+        if factor == "approach.speed" {
+            assert!(*st > 0.1, "{metric}: ST {st}");
+        }
+    }
+    let runs = read_table(&out.join("runs.parquet")).unwrap();
+    assert_eq!(runs.height(), 32 * 5);
+    assert!(out.join("sensitivity_peak_base_rate_degps.png").exists());
+    let summary = std::fs::read_to_string(out.join("summary.md")).unwrap();
+    assert!(
+        summary.contains("| prismatic | `approach.speed` |"),
+        "{summary}"
+    );
+    // A rerun keeps every chunk and writes the same table.
+    let before = cells(&read_table(&out.join("sensitivity.parquet")).unwrap());
+    run(&cfg, &out);
+    assert_eq!(
+        cells(&read_table(&out.join("sensitivity.parquet")).unwrap()),
+        before
+    );
+    let summary = std::fs::read_to_string(out.join("summary.md")).unwrap();
+    assert!(
+        summary.contains("chunks were already done and were kept"),
+        "{summary}"
+    );
+    // A design row's factors are those of the design (the A and B blocks of base sample 0).
+    let design = text_column(&runs, "design").unwrap();
+    assert_eq!(&design[..5], ["A", "AB1", "AB2", "AB3", "B"]);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn morris_screening_of_the_physics() {
+    let dir = temp_dir("sensitivity-morris");
+    let out = dir.join("out");
+    run(&config(&dir, "morris", 8), &out);
+    let rows = table(&out, "mu_star", "sigma");
+    for (factor, metric, mu_star, sigma) in &rows {
+        println!("{metric} {factor}: mu* {mu_star:.4e} sigma {sigma:.4e}");
+        if factor == "model_based.stiffness_scale" {
+            assert_eq!((*mu_star, *sigma), (0.0, 0.0), "{metric}");
+        } else if factor == "approach.speed" {
+            assert!(*mu_star > 0.0);
+        }
+    }
+    assert_eq!(
+        read_table(&out.join("runs.parquet")).unwrap().height(),
+        8 * 4
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn bad_sensitivity_configs_are_refused() {
+    let dir = temp_dir("sensitivity-errors");
+    let good = std::fs::read_to_string(config(&dir, "sobol", 8)).unwrap();
+    let cases = [
+        (
+            good.replace("samples = 8", "samples = 0"),
+            "sensitivity.samples",
+        ),
+        (
+            good.replace("\"contact_time_s\"]", "\"contact_tim\"]"),
+            "sensitivity.metrics",
+        ),
+        (good.replace("min = 50.0", "min = -50.0"), "factors[0].min"),
+        (
+            good.replace("method = \"sobol\"", "method = \"morris\"\nlevels = 3"),
+            "sensitivity.levels",
+        ),
+    ];
+    for (i, (text, key)) in cases.iter().enumerate() {
+        let path = dir.join(format!("bad{i}.toml"));
+        std::fs::write(&path, text).unwrap();
+        let message = SensitivityConfig::load(&path, &model_facts)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            message.contains(&format!("key `{key}`")),
+            "case {i}: {message}"
+        );
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
