@@ -6,7 +6,6 @@
 //! Bit-identity holds by construction (the same generic step, no fused or reassociated
 //! operation, transcendentals built from exact operations), and this test is what shows it.
 
-
 use crate::common::*;
 use ffsweep::backend::cpu::CpuBackend;
 use ffsweep::backend::lanes::LaneWidth;

@@ -8,7 +8,6 @@
 //!   the robot's recoil is the target's momentum over the robot's mass.
 //! - A dispersion that breaks the triangle inequality marks exactly those instances invalid.
 
-
 use crate::common::*;
 use ffsweep::backend::cpu::CpuBackend;
 use ffsweep::backend::Backend;
