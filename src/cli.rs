@@ -9,6 +9,22 @@ use clap::{Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+// Standard output written without panicking when it is closed (`ffsweep sweep ... | head`):
+// a failed write is dropped, so the command ends normally with its results written (the
+// outputs are written before anything is printed). `println!` panics on a broken pipe.
+macro_rules! out {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = write!(std::io::stdout().lock(), $($arg)*);
+    }};
+}
+macro_rules! outln {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout().lock(), $($arg)*);
+    }};
+}
+
 #[derive(Parser)]
 #[command(
     name = "ffsweep",
@@ -253,7 +269,7 @@ fn dispatch(command: Command) -> Result<ExitCode, Error> {
                 };
                 let done = crate::run::run_sweep_instances(&path, &trace, out.as_deref())?;
                 for (id, controller, status, steps) in &done.instances {
-                    println!(
+                    outln!(
                         "instance {id} ({}): {status}, {steps} steps",
                         controller.name()
                     );
@@ -262,7 +278,7 @@ fn dispatch(command: Command) -> Result<ExitCode, Error> {
                 return Ok(ExitCode::SUCCESS);
             }
             let done = crate::run::run_scenario(scenario.as_deref(), out.as_deref())?;
-            print!("{}", done.summary);
+            out!("{}", done.summary);
             for (kind, steps, seconds) in &done.timings {
                 eprintln!(
                     "{}: {steps} steps in {seconds:.2} s wall time ({:.2} us/step with traces)",
@@ -272,7 +288,7 @@ fn dispatch(command: Command) -> Result<ExitCode, Error> {
             }
             eprintln!("wrote {}", done.out.display());
         }
-        Command::Show { config } => print!("{}", crate::run::show(&config)?),
+        Command::Show { config } => out!("{}", crate::run::show(&config)?),
         Command::Sweep {
             config,
             runner:
@@ -307,7 +323,7 @@ fn dispatch(command: Command) -> Result<ExitCode, Error> {
             };
             let done = job::run_sweep(&request)?;
             match &done.merged {
-                Some(m) => print!("{}", m.summary),
+                Some(m) => out!("{}", m.summary),
                 None => {
                     let (k, n) = request.shard.unwrap_or((1, 1));
                     eprintln!(
@@ -343,7 +359,7 @@ fn dispatch(command: Command) -> Result<ExitCode, Error> {
                 adapter,
                 progress: true,
             })?;
-            print!("{}", done.summary);
+            out!("{}", done.summary);
             eprintln!("wrote {}", done.out.display());
         }
         Command::Sensitivity {
@@ -367,17 +383,17 @@ fn dispatch(command: Command) -> Result<ExitCode, Error> {
                 adapter,
                 progress: true,
             })?;
-            print!("{}", done.summary);
+            out!("{}", done.summary);
             eprintln!("wrote {}", done.out.display());
         }
         Command::Merge { dir } => {
             let merged = job::merge_folder(&dir)?;
-            print!("{}", merged.summary);
+            out!("{}", merged.summary);
             eprintln!("wrote {}", dir.display());
         }
         Command::Status { dir } => {
             let status = job::folder_status(&dir)?;
-            println!("{status}");
+            outln!("{status}");
             if !status.complete() {
                 return Ok(ExitCode::from(1));
             }
@@ -416,20 +432,20 @@ fn dispatch(command: Command) -> Result<ExitCode, Error> {
             for w in &scripts.warnings {
                 eprintln!("warning: {w}");
             }
-            println!(
+            outln!(
                 "wrote {} and {}",
                 scripts.shards_script.display(),
                 scripts.merge_script.display()
             );
             if submit {
                 let (array, merge) = slurm::submit(&scripts)?;
-                println!("submitted job array {array} ({shards} shards) and merge job {merge} (after the array succeeds)");
+                outln!("submitted job array {array} ({shards} shards) and merge job {merge} (after the array succeeds)");
             } else {
-                println!("submit them with:");
+                outln!("submit them with:");
                 for c in &scripts.commands {
-                    println!("    {c}");
+                    outln!("    {c}");
                 }
-                println!("(or run `ffsweep slurm` again with --submit)");
+                outln!("(or run `ffsweep slurm` again with --submit)");
             }
         }
         Command::Bench {
@@ -472,7 +488,7 @@ fn dispatch(command: Command) -> Result<ExitCode, Error> {
             let (header, report) =
                 crate::run::check_backends(&config, instances, adapter.as_deref(), threads)?;
             eprintln!("{header}");
-            println!("{report}");
+            outln!("{report}");
             if !report.passed() {
                 return Ok(ExitCode::from(1));
             }
@@ -480,10 +496,10 @@ fn dispatch(command: Command) -> Result<ExitCode, Error> {
         Command::Devices => {
             let adapters = crate::backend::gpu::list_adapters();
             if adapters.is_empty() {
-                println!("no GPU adapter found (the CPU backend is always available)");
+                outln!("no GPU adapter found (the CPU backend is always available)");
             }
             for a in adapters {
-                println!("{a}");
+                outln!("{a}");
             }
             devices_kernel();
         }
@@ -494,20 +510,20 @@ fn dispatch(command: Command) -> Result<ExitCode, Error> {
 /// The kernel's memory per invocation for each supported joint count, and its operations per
 /// step (the second half of `ffsweep devices`).
 fn devices_kernel() {
-    println!("kernel memory per invocation (private + function, from naga's IR; an upper bound):");
+    outln!("kernel memory per invocation (private + function, from naga's IR; an upper bound):");
     for n in crate::model::MIN_REVOLUTE..=crate::model::MAX_REVOLUTE {
         match crate::backend::gpu::memory::kernel_memory(n) {
-            Ok(r) => println!(
+            Ok(r) => outln!(
                 "  {n:2} revolute joints: {:5} bytes ({} private, {} function)",
                 r.total(),
                 r.private_bytes,
                 r.function_bytes
             ),
-            Err(e) => println!("  {n:2} revolute joints: the kernel does not generate: {e}"),
+            Err(e) => outln!("  {n:2} revolute joints: the kernel does not generate: {e}"),
         }
     }
     if let Ok([mb, pr, pa]) = crate::backend::gpu::memory::step_flops(7, 100, 1000) {
-        println!(
+        outln!(
             "floating-point operations per step, 7 revolute joints (counted from naga's IR): model_based {mb}, prismatic {pr}, passive {pa}"
         );
     }
@@ -538,7 +554,7 @@ fn bench(
         .map_or("clock unknown".to_string(), |(g, from)| {
             format!("{g:.2} GHz ({from})")
         });
-    println!(
+    outln!(
         "machine: {}, {} cores, {clock}, lanes: {} x{}",
         machine.cpu,
         machine.cores,
@@ -546,12 +562,12 @@ fn bench(
         machine.lanes.lanes()
     );
     if !gpu_only {
-        println!(
+        outln!(
             "one step of `{}`, one thread, scalar reference path:",
             loaded.file
         );
         for (kind, us) in crate::run::bench_steps(&loaded, steps)? {
-            println!("  {:12} {us:8.3} us/step", kind.name());
+            outln!("  {:12} {us:8.3} us/step", kind.name());
         }
     }
     // Batch throughput on one set of instances: `instances` copies of the case shortened to 2 s
@@ -559,10 +575,10 @@ fn bench(
     let batch = bench::paper_instances(&loaded.scenario, instances, 2.0);
     let ops = crate::bench::op_counts(&loaded.model, &batch[0].scenario)
         .map_err(|e| Error::Runtime(format!("{}: {}", e.key, e.message)))?;
-    println!("operations per step (counted exactly, averaged over the 2 s case below):");
+    outln!("operations per step (counted exactly, averaged over the 2 s case below):");
     for (kind, o) in &ops {
         let c = o.per_step;
-        println!(
+        outln!(
             "  {:12} {:6} flops (add/sub {}, mul {}, div {}, sqrt {}), {} compares/selects, {} other",
             kind.name(),
             c.flops(),
@@ -574,7 +590,7 @@ fn bench(
             c.other
         );
     }
-    println!("  flops by stage:        model_based  prismatic  passive");
+    outln!("  flops by stage:        model_based  prismatic  passive");
     for (k, (name, _)) in ops[0].1.by_stage.iter().enumerate() {
         let cell = |c: usize| {
             ops[c]
@@ -583,7 +599,7 @@ fn bench(
                 .get(k)
                 .map_or(String::new(), |(_, s)| s.flops().to_string())
         };
-        println!(
+        outln!(
             "    {name:22} {:>9} {:>10} {:>8}",
             cell(0),
             cell(1),
@@ -592,7 +608,7 @@ fn bench(
     }
     // The batch alternates model_based and prismatic.
     let batch_flops = (ops[0].1.per_step.flops() + ops[1].1.per_step.flops()) as f64 / 2.0;
-    println!(
+    outln!(
         "backends, {} instances of {} steps (the paper case shortened to 2 s, both controllers):",
         batch.len(),
         batch[0].scenario.steps()
@@ -608,22 +624,22 @@ fn bench(
         Ok(g) => {
             let line = &bench::bench(&loaded.model, &batch, Some(g), None)[0];
             match one_lanes {
-                Some(r) => println!(
+                Some(r) => outln!(
                     "  {line} ({:.2} x one CPU thread)",
                     line.instance_steps_per_second() / r
                 ),
-                None => println!("  {line}"),
+                None => outln!("  {line}"),
             }
             let models = bench::bench_models(&loaded.model, &batch, g);
             for l in &models {
-                println!("  {l}");
+                outln!("  {l}");
             }
-            println!(
+            outln!(
                 "  a model per instance: {:.3} x the instance-steps/s of one shared model",
                 models[1].instance_steps_per_second() / models[0].instance_steps_per_second()
             );
         }
-        Err(e) => println!("  GPU backend not measured: {e}"),
+        Err(e) => outln!("  GPU backend not measured: {e}"),
     }
     if let Some(one_lanes) = one_lanes {
         bench_mixed(&loaded, instances, &scalar, one_lanes);
@@ -655,7 +671,7 @@ fn bench_mixed(
     use crate::backend::cpu::CpuBackend;
     use crate::backend::gpu::bench;
     let mixed = crate::bench::mixed_instances(&loaded.scenario, instances);
-    println!(
+    outln!(
         "mixed lengths, {} instances of {} to {} steps, one in eight stopped at its first step:",
         mixed.len(),
         mixed.iter().map(|i| i.scenario.steps()).min().unwrap_or(0),
@@ -664,8 +680,8 @@ fn bench_mixed(
     let lanes = CpuBackend::new(1);
     let scalar_mixed = bench::bench(&loaded.model, &mixed, None, Some(scalar))[0].clone();
     let lanes_mixed = bench::bench(&loaded.model, &mixed, None, Some(&lanes))[0].clone();
-    println!("  {scalar_mixed}");
-    println!(
+    outln!("  {scalar_mixed}");
+    outln!(
         "  {lanes_mixed} ({:.2} x the scalar path; {:.2} x the lanes' rate on equal lengths)",
         lanes_mixed.instance_steps_per_second() / scalar_mixed.instance_steps_per_second(),
         lanes_mixed.instance_steps_per_second() / one_lanes
@@ -687,11 +703,11 @@ fn bench_options(
     use crate::backend::gpu::bench::{self, OptionBackend};
     let variants = crate::bench::option_variants(&loaded.model, base)
         .map_err(|e| Error::Runtime(format!("{}: {}", e.key, e.message)))?;
-    println!(
+    outln!(
         "capture options, each on alone and all together, {n} instances of {} steps (the same case, both controllers):",
         base.steps()
     );
-    println!(
+    outln!(
         "  capture closing in {} s with the grasp; schedule of 3 phases; encoder, slider and F/T noise, F/T bias, differences and low-passes at 100 Hz; torque limit {:.3} N m on every joint, delay 1 control period",
         variants[1].scenario.capture.closing_time,
         variants[4]
@@ -714,7 +730,7 @@ fn bench_options(
             OptionBackend::Cpu(c) => crate::backend::Backend::name(*c),
             OptionBackend::Gpu(g) => crate::backend::Backend::name(*g),
         };
-        println!("  on {name}:");
+        outln!("  on {name}:");
         let lines = bench::bench_options(&loaded.model, &variants, n, on);
         let all_off = match &lines[0].result {
             Ok((line, _)) => Some(line.instance_steps_per_second()),
@@ -736,13 +752,13 @@ fn bench_options(
                     }
                     let ratio =
                         all_off.map_or(String::new(), |r| format!("{:6.3} x all off", rate / r));
-                    println!(
+                    outln!(
                         "    {:34} {rate:>10.0} instance-steps/s {ratio} ({})",
                         l.label,
                         notes.join(", ")
                     );
                 }
-                Err(why) => println!("    {:34} runs on the CPU instead: {why}", l.label),
+                Err(why) => outln!("    {:34} runs on the CPU instead: {why}", l.label),
             }
         }
     }
@@ -764,7 +780,7 @@ fn bench_cpu(
     let cores = crate::sweep::limits::cores();
     let lines = bench::bench(&loaded.model, batch, None, Some(scalar));
     let one_rate = lines[0].instance_steps_per_second();
-    println!("  {}", lines[0]);
+    outln!("  {}", lines[0]);
     let mut widths = vec![LaneWidth::detect()];
     for w in [LaneWidth::Avx2, LaneWidth::Scalar] {
         if w.supported() && !widths.contains(&w) {
@@ -779,22 +795,22 @@ fn bench_cpu(
         if one_lanes == 0.0 {
             one_lanes = rate;
         }
-        println!("  {line} ({:.2} x the scalar path)", rate / one_rate);
+        outln!("  {line} ({:.2} x the scalar path)", rate / one_rate);
     }
     let gflops = one_lanes * batch_flops / 1e9;
     match machine.peak_gflops_per_core() {
-        Some(peak) => println!(
+        Some(peak) => outln!(
             "  the lanes on one thread: {gflops:.1} Gflop/s, {:.0} % of this core's {peak:.1} Gflop/s without FMA ({} x{} x 2 units x clock)",
             100.0 * gflops / peak,
             machine.lanes.name(),
             machine.lanes.lanes()
         ),
-        None => println!("  the lanes on one thread: {gflops:.1} Gflop/s"),
+        None => outln!("  the lanes on one thread: {gflops:.1} Gflop/s"),
     }
     if cores > 1 {
         let all = CpuBackend::new(cores);
         let line = &bench::bench(&loaded.model, batch, None, Some(&all))[0];
-        println!(
+        outln!(
             "  {line} ({:.2} x one thread)",
             line.instance_steps_per_second() / one_lanes
         );

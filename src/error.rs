@@ -80,6 +80,25 @@ impl Error {
     }
 }
 
+impl Error {
+    /// [`Error::input`] at the line of `key` in `text`, the file's text, where it is there.
+    pub fn input_in(
+        file: impl Into<String>,
+        text: &str,
+        key: &str,
+        message: impl Into<String>,
+    ) -> Self {
+        let (line, column) = locate_key(text, key).unzip();
+        Error::Input(InputErrors(vec![InputError {
+            file: file.into(),
+            line,
+            column,
+            key: Some(key.to_string()),
+            message: message.into(),
+        }]))
+    }
+}
+
 impl From<InputErrors> for Error {
     fn from(e: InputErrors) -> Self {
         Error::Input(e)
@@ -132,6 +151,10 @@ pub fn locate_key(text: &str, key: &str) -> Option<(usize, usize)> {
                 .trim_matches(|c| c == '[' || c == ']')
                 .trim()
                 .to_string();
+            if current == key {
+                // A table of its own: `[robot.links.9]` for key `robot.links.9`.
+                return Some((i + 1, 1));
+            }
             if current == table {
                 header_line = Some((i + 1, 1));
             }

@@ -25,7 +25,7 @@ pub fn instance(
     kind: ControllerKind,
 ) -> Result<Simulation, Error> {
     Simulation::new(&loaded.model, scenario, kind)
-        .map_err(|e| Error::input(&loaded.file, Some(&e.key), e.message))
+        .map_err(|e| Error::input_in(&loaded.file, &loaded.text, &e.key, e.message))
 }
 
 /// What `ffsweep run` did.

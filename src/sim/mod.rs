@@ -309,6 +309,30 @@ impl Setup {
                 ),
             });
         }
+        // A `gap` trigger deeper than the EE radius can never fire: the run stops (diverged)
+        // when the penetration passes the radius.
+        for (k, phase) in scenario.schedule.iter().enumerate() {
+            if let (scenario_capture::Trigger::Gap, Some(gap)) = (phase.trigger, phase.gap) {
+                if gap < -robot.ee_radius {
+                    return Err(SetupError {
+                        key: format!("schedule[{k}].gap"),
+                        message: format!(
+                            "a gap trigger at {gap} m can never fire: the run stops when the penetration passes the EE radius, {} m",
+                            robot.ee_radius
+                        ),
+                    });
+                }
+            }
+        }
+        let limits = scenario.actuators.torque_limits.len();
+        if limits != 0 && limits != nr {
+            return Err(SetupError {
+                key: "actuators.torque_limits".into(),
+                message: format!(
+                    "expected {nr} limits (one per revolute joint of the model), got {limits}; for one limit on every joint write torque_limit"
+                ),
+            });
+        }
         let mech = Mechanism::from_model(&robot);
         let q: Vec<f64> = angles.iter().map(|a| a.to_radians()).chain([0.0]).collect();
         let mut state = RobotState::at_rest(&q);

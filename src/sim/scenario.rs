@@ -14,6 +14,10 @@ use std::path::{Path, PathBuf};
 
 /// Largest number of integration steps of one run.
 pub const MAX_STEPS: u64 = 10_000_000_000;
+/// Fewest integration steps of a run (a time step as long as the run is surely a typo).
+pub const MIN_STEPS: u64 = 10;
+/// Longest time step [s].
+pub const MAX_DT: f64 = 0.01;
 
 /// The joint controller of an instance.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Deserialize, Serialize, PartialOrd, Ord)]
@@ -812,6 +816,27 @@ impl Scenario {
                     s.integrator.dt
                 ),
             );
+            check(
+                s.integrator.dt <= MAX_DT,
+                "integrator.dt",
+                format!(
+                    "expected a time step of at most {MAX_DT} s (the default is {:e} s: the contact, the slider and the controllers need steps well below their time constants), got {}",
+                    IntegratorSection::default().dt,
+                    s.integrator.dt
+                ),
+            );
+            if steps >= 0.5 && s.integrator.dt <= MAX_DT {
+                check(
+                    steps >= MIN_STEPS as f64,
+                    "integrator.dt",
+                    format!(
+                        "the run would take {} steps ({:.3e} s at integrator.dt = {:e} s); expected at least {MIN_STEPS} (a smaller time step)",
+                        steps.round(),
+                        s.duration(),
+                        s.integrator.dt
+                    ),
+                );
+            }
         }
         check(
             positive(s.limits.max_joint_rate),
@@ -856,6 +881,15 @@ impl Scenario {
             "capture.grasp",
             "a grasp needs capture.enabled = true".into(),
         );
+        let duration = s.duration();
+        check(
+            !c.enabled || c.closing_time.is_nan() || c.closing_time < duration,
+            "capture.closing_time",
+            format!(
+                "a closing time of {} s can never complete: the run lasts {duration:.4} s",
+                c.closing_time
+            ),
+        );
         check(
             s.schedule.len() <= MAX_PHASES,
             "schedule",
@@ -867,14 +901,24 @@ impl Scenario {
         for (k, phase) in s.schedule.iter().enumerate() {
             let key = |f: &str| format!("schedule[{k}].{f}");
             match phase.trigger {
-                Trigger::Time => check(
-                    phase.at.is_some_and(non_negative),
-                    &key("at"),
-                    format!(
-                        "a `time` trigger needs `at`, a time >= 0 in s, got {:?}",
-                        phase.at
-                    ),
-                ),
+                Trigger::Time => {
+                    check(
+                        phase.at.is_some_and(non_negative),
+                        &key("at"),
+                        format!(
+                            "a `time` trigger needs `at`, a time >= 0 in s, got {:?}",
+                            phase.at
+                        ),
+                    );
+                    check(
+                        !phase.at.is_some_and(|t| t > duration),
+                        &key("at"),
+                        format!(
+                            "a phase at {} s can never fire: the run lasts {duration:.4} s",
+                            phase.at.unwrap_or(0.0)
+                        ),
+                    );
+                }
                 Trigger::Gap => check(
                     phase.gap.is_some_and(finite),
                     &key("gap"),
@@ -893,6 +937,14 @@ impl Scenario {
                 non_negative(phase.delay),
                 &key("delay"),
                 format!("expected a delay >= 0 in s, got {}", phase.delay),
+            );
+            check(
+                phase.trigger != Trigger::Capture || phase.delay.is_nan() || phase.delay < duration,
+                &key("delay"),
+                format!(
+                    "a phase {} s after the capture can never fire: the run lasts {duration:.4} s",
+                    phase.delay
+                ),
             );
             check(
                 non_negative(phase.ramp),
@@ -1000,6 +1052,11 @@ impl Scenario {
             a.torque_limits.iter().all(|&x| positive(x)),
             "actuators.torque_limits",
             "expected positive torques in N m".into(),
+        );
+        check(
+            a.torque_limit.is_none() || a.torque_limits.is_empty(),
+            "actuators.torque_limits",
+            "give either torque_limit (one limit for every revolute joint) or torque_limits (one per joint), not both".into(),
         );
         check(
             a.torque_limits.len() <= crate::model::MAX_REVOLUTE,

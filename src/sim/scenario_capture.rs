@@ -202,7 +202,7 @@ pub struct ActuatorsSection {
     /// Torque limit of every revolute joint [N m] (absent: none).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub torque_limit: Option<f64>,
-    /// Per-joint torque limits [N m], overriding `torque_limit` joint by joint.
+    /// Per-joint torque limits [N m], one per revolute joint (instead of `torque_limit`).
     pub torque_limits: Vec<f64>,
     /// The slider's force limit [N] (absent: none).
     #[serde(skip_serializing_if = "Option::is_none")]

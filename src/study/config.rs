@@ -95,6 +95,14 @@ use std::path::{Path, PathBuf};
 pub const MAX_BUDGET: u64 = 100_000_000;
 /// Largest population.
 pub const MAX_POPULATION: usize = 1_000_000;
+/// Largest initial CMA-ES step, in units of the normalised box.
+pub const MAX_SIGMA0: f64 = 1.0;
+/// Fewest bootstrap resamples of a sensitivity analysis's confidence intervals.
+pub const MIN_RESAMPLES: usize = 10;
+/// Fewest base samples (Sobol) or trajectories (Morris): fewer give indices that are noise
+/// (one Sobol sample gave S1 = 1.87 with a half-width of 7e-15) or no spread of the effects.
+pub const MIN_SOBOL_SAMPLES: u64 = 8;
+pub const MIN_MORRIS_TRAJECTORIES: u64 = 2;
 
 /// An aggregate over the replicates of a candidate.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Deserialize, Serialize)]
@@ -119,10 +127,13 @@ impl Aggregate {
         }
     }
 
-    /// The aggregate of `values` (NaN for none).
+    /// The aggregate of `values`: NaN for none, and NaN when any value is NaN, whatever the
+    /// aggregate (a replicate without a value, e.g. `capture_time_s` of a run that did not
+    /// capture, makes its candidate's aggregate unknown, never a pass: the one NaN policy of
+    /// [`crate::study::evaluate`]).
     pub fn of(self, values: &[f64]) -> f64 {
         use crate::search::stats::{mean, quantile};
-        if values.is_empty() {
+        if values.is_empty() || values.iter().any(|x| x.is_nan()) {
             return f64::NAN;
         }
         match self {
@@ -224,12 +235,10 @@ pub struct Variable {
 }
 
 impl Variable {
-    /// The value at unit coordinate `u` in [0, 1].
+    /// The value at unit coordinate `u` in [0, 1], inside [min, max] exactly
+    /// ([`box_value`]).
     pub fn at_unit(&self, u: f64) -> f64 {
-        match self.spacing {
-            Spacing::Linear => self.min + u * (self.max - self.min),
-            Spacing::Log => (self.min.ln() + u * (self.max.ln() - self.min.ln())).exp(),
-        }
+        box_value(self.min, self.max, self.spacing, u)
     }
 
     /// The unit coordinate of `value`.
@@ -382,6 +391,15 @@ pub enum Method {
     Morris,
 }
 
+impl Method {
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Sobol => "sobol",
+            Method::Morris => "morris",
+        }
+    }
+}
+
 #[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct SensitivityFile {
@@ -439,12 +457,27 @@ pub struct Factor {
 }
 
 impl Factor {
+    /// The value at unit coordinate `u` in [0, 1], inside [min, max] exactly.
     pub fn at_unit(&self, u: f64) -> f64 {
-        match self.spacing {
-            Spacing::Linear => self.min + u * (self.max - self.min),
-            Spacing::Log => (self.min.ln() + u * (self.max.ln() - self.min.ln())).exp(),
-        }
+        box_value(self.min, self.max, self.spacing, u)
     }
+}
+
+/// The value at unit coordinate `u` in [0, 1] of the box [min, max] (linear or log): min at
+/// u = 0 and max at u = 1 exactly, and never outside the box (exp(ln 20) is
+/// 19.999999999999996: without the clamp a candidate on the box's face landed outside it).
+pub fn box_value(min: f64, max: f64, spacing: Spacing, u: f64) -> f64 {
+    if u <= 0.0 {
+        return min;
+    }
+    if u >= 1.0 {
+        return max;
+    }
+    let x = match spacing {
+        Spacing::Linear => min + u * (max - min),
+        Spacing::Log => (min.ln() + u * (max.ln() - min.ln())).exp(),
+    };
+    x.clamp(min, max)
 }
 
 /// A validated sensitivity config.
@@ -586,6 +619,55 @@ fn study_name(
         return name.clone();
     }
     name_from_stem(path, "study")
+}
+
+/// Refuse a study past the limits a sweep has: the steps of its longest instance (the
+/// parameters that set the duration and the time step at the worst corner of the `boxes` and
+/// the dispersions), its instances in all, its instance-steps in all (every instance taken at
+/// that worst corner: where an optimiser goes is not known before it runs) and the instances
+/// one batch holds in memory at once.
+#[allow(clippy::too_many_arguments)]
+fn check_study_size(
+    top: &dyn Fn(&str, String) -> InputError,
+    key: &str,
+    base: &Scenario,
+    boxes: &[Axis],
+    dispersions: &[Dispersion],
+    instances: f64,
+    batch: (f64, &str),
+    errors: &mut Vec<InputError>,
+) {
+    use crate::sim::scenario::MAX_STEPS;
+    use crate::sweep::config::{longest_steps, MAX_CHUNK_SIZE, MAX_INSTANCES, MAX_TOTAL_STEPS};
+    let longest = longest_steps(base, boxes, dispersions);
+    if longest > MAX_STEPS as f64 {
+        errors.push(top(
+            key,
+            format!("an instance of this study runs up to {longest:.3e} steps (duration / integrator.dt at the extremes of the boxes and dispersions); expected at most {MAX_STEPS:.0e} steps per instance"),
+        ));
+        return;
+    }
+    if instances > MAX_INSTANCES as f64 {
+        errors.push(top(
+            key,
+            format!("the study runs up to {instances:.3e} instances; expected at most {MAX_INSTANCES:.0e}"),
+        ));
+        return;
+    }
+    let total = longest * instances;
+    if total > MAX_TOTAL_STEPS {
+        errors.push(top(
+            key,
+            format!("the study runs up to {total:.3e} instance-steps in all ({instances:.3e} instances of up to {longest:.3e} steps); expected at most {MAX_TOTAL_STEPS:.0e}"),
+        ));
+    }
+    let (held, what) = batch;
+    if held > MAX_CHUNK_SIZE as f64 {
+        errors.push(top(
+            key,
+            format!("one batch of this study holds {held:.3e} instances in memory ({what}); expected at most {MAX_CHUNK_SIZE}"),
+        ));
+    }
 }
 
 /// Parse a study file's structure: every unknown key, wrong type and missing key at once.
@@ -746,6 +828,12 @@ impl OptimizeConfig {
                 errors.push(top(key, format!("expected a positive number, got {v}")));
             }
         }
+        if o.sigma0 > MAX_SIGMA0 {
+            errors.push(top(
+                "optimize.sigma0",
+                format!("expected at most {MAX_SIGMA0}: the step is in units of the normalised box [0, 1], and a step wider than the box only scatters candidates over it by reflection (about 0.25 is usual); got {}", o.sigma0),
+            ));
+        }
         let objectives = file.objectives.len();
         let algorithm = match (o.algorithm, objectives) {
             (Some(Algorithm::Cmaes), 2) => {
@@ -875,6 +963,31 @@ impl OptimizeConfig {
             .iter()
             .filter_map(|d| params::find(&d.parameter))
             .collect();
+        if errors.is_empty() {
+            let n = controllers.len() as f64;
+            let first_population = studies
+                .iter()
+                .map(|s| match algorithm {
+                    _ if o.population > 0 => o.population as f64,
+                    Algorithm::Cmaes => 4.0 + (3.0 * (s.variables.len() as f64).ln()).floor(),
+                    Algorithm::Nsga2 => 40.0,
+                })
+                .fold(0.0, f64::max)
+                .min(o.budget as f64);
+            check_study_size(
+                &top,
+                "optimize",
+                &base,
+                &boxes,
+                &file.dispersions,
+                o.budget as f64 * o.replicates as f64 * n,
+                (
+                    first_population * o.replicates as f64 * n,
+                    "population x replicates x controllers",
+                ),
+                &mut errors,
+            );
+        }
         let known = facts.map(|f| f.metrics).unwrap_or_default();
         for (i, ob) in file.objectives.iter().enumerate() {
             let at = locate_in_entry(text, "objectives", i, "metric");
@@ -910,9 +1023,13 @@ impl OptimizeConfig {
                     format!("expected exactly one of `at_most`, `at_least`, `equals`; got {given}"),
                 ));
             }
-            for (key, l) in [("at_most", c.at_most), ("at_least", c.at_least)] {
+            for (key, l) in [
+                ("at_most", c.at_most),
+                ("at_least", c.at_least),
+                ("equals", c.equals),
+            ] {
                 match l {
-                    Some(Limit::Bool(_)) => errors.push(err(
+                    Some(Limit::Bool(_)) if key != "equals" => errors.push(err(
                         key,
                         "a boolean limit only makes sense with `equals`".into(),
                     )),
@@ -1013,12 +1130,21 @@ impl SensitivityConfig {
             &top,
             &mut errors,
         );
-        if s.samples == 0 || s.samples > crate::sweep::config::MAX_SAMPLES {
+        let fewest = match s.method {
+            Method::Sobol => MIN_SOBOL_SAMPLES,
+            Method::Morris => MIN_MORRIS_TRAJECTORIES,
+        };
+        if s.samples < fewest || s.samples > crate::sweep::config::MAX_SAMPLES {
             errors.push(top(
                 "sensitivity.samples",
                 format!(
-                    "expected 1 to {} samples, got {}",
+                    "expected {fewest} to {} {} for {}, got {}",
                     crate::sweep::config::MAX_SAMPLES,
+                    match s.method {
+                        Method::Sobol => "base samples",
+                        Method::Morris => "trajectories",
+                    },
+                    s.method.name(),
                     s.samples
                 ),
             ));
@@ -1038,16 +1164,23 @@ impl SensitivityConfig {
                 ),
             ));
         }
-        if s.resamples > 1_000_000 {
+        if s.resamples < MIN_RESAMPLES || s.resamples > 1_000_000 {
             errors.push(top(
                 "sensitivity.resamples",
-                format!("expected at most 1000000 resamples, got {}", s.resamples),
+                format!(
+                    "expected {MIN_RESAMPLES} to 1000000 bootstrap resamples (fewer give confidence intervals of width 0 or noise), got {}",
+                    s.resamples
+                ),
             ));
         }
-        if s.chunk_size == 0 {
+        if s.chunk_size == 0 || s.chunk_size > crate::sweep::config::MAX_CHUNK_SIZE {
             errors.push(top(
                 "sensitivity.chunk_size",
-                "expected a chunk size of at least 1".into(),
+                format!(
+                    "expected a chunk size from 1 to {} instances, got {}",
+                    crate::sweep::config::MAX_CHUNK_SIZE,
+                    s.chunk_size
+                ),
             ));
         }
         if file.factors.is_empty() {
@@ -1088,6 +1221,35 @@ impl SensitivityConfig {
                 "sensitivity.metrics",
                 "expected at least one metric".into(),
             ));
+        }
+        if errors.is_empty() {
+            let boxes: Vec<Axis> = file
+                .factors
+                .iter()
+                .map(|f| Axis {
+                    parameter: f.parameter.clone(),
+                    values: None,
+                    min: Some(f.min),
+                    max: Some(f.max),
+                    count: None,
+                    spacing: f.spacing,
+                })
+                .collect();
+            let d = file.factors.len() as f64;
+            let rows = match s.method {
+                Method::Sobol => s.samples as f64 * (d + 2.0),
+                Method::Morris => s.samples as f64 * (d + 1.0),
+            };
+            check_study_size(
+                &top,
+                "sensitivity",
+                &base,
+                &boxes,
+                &[],
+                rows * controllers.len() as f64,
+                (s.chunk_size as f64, "sensitivity.chunk_size"),
+                &mut errors,
+            );
         }
         let known = facts.map(|f| f.metrics).unwrap_or_default();
         for m in &s.metrics {

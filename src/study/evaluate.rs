@@ -13,6 +13,12 @@
 //! make the candidate infeasible, and so does an objective that is not a finite number (it
 //! adds 1: e.g. `first_contact_time_s` of a run without contact). A candidate is feasible when
 //! the total is 0.
+//!
+//! NaN, one policy everywhere: a metric that is NaN on a replicate that ran (e.g.
+//! `capture_time_s` when nothing was captured) makes every aggregate over it NaN
+//! ([`Aggregate::of`](super::config::Aggregate::of)); a NaN objective makes the candidate
+//! infeasible, a NaN aggregate violates its constraint (an infinite violation), and a NaN
+//! value violates a per-replicate constraint on that replicate. A NaN never passes.
 
 use super::config::{Constraint, OptimizeConfig, Relation};
 use crate::search::constraints::{violation, Fitness};
@@ -242,14 +248,7 @@ pub fn evaluate(
         .file
         .objectives
         .iter()
-        .map(|o| {
-            let v = values_of(&o.metric);
-            if v.iter().any(|x| x.is_nan()) {
-                f64::NAN
-            } else {
-                o.aggregate.of(&v)
-            }
-        })
+        .map(|o| o.aggregate.of(&values_of(&o.metric)))
         .collect();
     let mut total = if replicates.is_empty() {
         f64::INFINITY
@@ -416,6 +415,57 @@ mod tests {
         };
         assert_eq!(constraint(&eq, &[1.0, 0.0]).2, 0.0);
         assert!(constraint(&eq, &[0.0, 0.0]).2 > 0.0);
+    }
+
+    #[test]
+    fn max_and_min_constraints_on_nan_replicates_are_violated_not_passed() {
+        // Every replicate NaN (nothing captured: capture_time_s is NaN): the aggregate is NaN
+        // and the constraint violated, for every aggregate (max and min used to fold NaN
+        // away into -inf / +inf and pass).
+        for a in [
+            Aggregate::Max,
+            Aggregate::Min,
+            Aggregate::Mean,
+            Aggregate::Median,
+            Aggregate::P95,
+        ] {
+            for (at_most, at_least) in [(Some(5.0), None), (None, Some(-5.0))] {
+                let nan = [f64::NAN, f64::NAN, f64::NAN];
+                let (v, _, x) = constraint(&c(Some(a), at_most, at_least, None), &nan);
+                assert!(v.is_nan() && x == f64::INFINITY, "{a:?}: {v} {x}");
+                // One NaN among numbers: the same.
+                let (v, _, x) = constraint(&c(Some(a), at_most, at_least, None), &[1.0, f64::NAN]);
+                assert!(v.is_nan() && x == f64::INFINITY, "{a:?}: {v} {x}");
+            }
+        }
+        // Per replicate: the NaN replicate fails the constraint.
+        let (f, _, x) = constraint(&c(None, Some(5.0), None, None), &[1.0, f64::NAN]);
+        assert!(f == 0.5 && x > 0.0);
+    }
+
+    #[test]
+    fn a_huge_step_reflected_into_a_log_box_stays_inside_it_exactly() {
+        use crate::study::config::Variable;
+        use crate::sweep::config::Spacing;
+        let v = Variable {
+            parameter: "slider.stiffness".into(),
+            min: 20.0,
+            max: 4000.0,
+            spacing: Spacing::Log,
+            controllers: None,
+            start: None,
+        };
+        // exp(ln 20) is 19.999999999999996: the faces are the bounds themselves.
+        assert_eq!(v.at_unit(0.0), 20.0);
+        assert_eq!(v.at_unit(1.0), 4000.0);
+        let mut y = 0.123_456_789_f64;
+        for k in 0..2000 {
+            // Points as a step of sigma0 = 1e300 gives, and every scale down to the box.
+            y = (y * 7919.0 + 0.618_033_988_7).fract();
+            let x = (y - 0.5) * 10f64.powi(k % 301);
+            let value = v.at_unit(reflect(x));
+            assert!((20.0..=4000.0).contains(&value), "{x}: {value}");
+        }
     }
 
     #[test]

@@ -86,8 +86,45 @@ pub fn run_optimize(req: &StudyRequest) -> Result<StudyOutcome, Error> {
     }
     limits::check_threads(req.threads)?;
     let config = config::OptimizeConfig::load(&req.config, &crate::sweep::load::model_facts)?;
+    let o = &config.file.optimize;
+    let controllers = config.studies.len() as u64;
+    let budget = req.budget.unwrap_or(o.budget);
+    let instances = budget
+        .saturating_mul(o.replicates)
+        .saturating_mul(controllers);
+    if instances > crate::sweep::config::MAX_INSTANCES {
+        return Err(Error::input(
+            "--budget",
+            None,
+            format!(
+                "{budget} evaluations x {} replicates x {controllers} controllers is {instances} instances; expected at most {:.0e}",
+                o.replicates,
+                crate::sweep::config::MAX_INSTANCES as f64
+            ),
+        ));
+    }
+    // One generation in flight, and the history: about 1 KB per evaluation.
+    let population = if o.population > 0 {
+        o.population as u64
+    } else {
+        40
+    };
+    limits::check_memory(
+        &req.config.display().to_string(),
+        limits::study_memory_estimate(
+            population.min(budget) * o.replicates * controllers,
+            budget.saturating_mul(controllers).saturating_mul(1 << 10),
+        ),
+    )?;
     let (model, urdf_text) = load_model(&config.base.robot.urdf, &config.urdf_source)?;
     let model = Arc::new(model);
+    crate::sweep::load::probe_setup(
+        &req.config,
+        &config.text,
+        &config.base,
+        &config.controllers(),
+        &model,
+    )?;
     let out = default_out(req.out.as_deref(), &config.name);
     let (backend, notice) = make_backend(req.backend, req.threads, req.adapter.as_deref())?;
     let store = optimize::store_for(&config, &urdf_text, &out, req.restart)?;
@@ -132,8 +169,25 @@ pub fn run_optimize(req: &StudyRequest) -> Result<StudyOutcome, Error> {
 pub fn run_sensitivity(req: &StudyRequest) -> Result<StudyOutcome, Error> {
     limits::check_threads(req.threads)?;
     let config = config::SensitivityConfig::load(&req.config, &crate::sweep::load::model_facts)?;
+    // One chunk in flight, and every instance's metrics kept for the indices (with the
+    // bootstrap's copies).
+    let kept_per_instance = 8 * 4 * (config.file.sensitivity.metrics.len() as u64 + 1);
+    limits::check_memory(
+        &req.config.display().to_string(),
+        limits::study_memory_estimate(
+            config.file.sensitivity.chunk_size,
+            sensitivity::instance_count(&config).saturating_mul(kept_per_instance),
+        ),
+    )?;
     let (model, urdf_text) = load_model(&config.base.robot.urdf, &config.urdf_source)?;
     let model = Arc::new(model);
+    crate::sweep::load::probe_setup(
+        &req.config,
+        &config.text,
+        &config.base,
+        &config.controllers,
+        &model,
+    )?;
     let out = default_out(req.out.as_deref(), &config.name);
     let (backend, notice) = make_backend(req.backend, req.threads, req.adapter.as_deref())?;
     let store = sensitivity::store_for(&config, &urdf_text, &out, req.restart)?;

@@ -157,7 +157,8 @@ pub struct OptimizeOutcome {
     pub instances_run: u64,
     pub steps_run: u64,
     /// Wall time of the backend's batches, of the optimisers (ask, tell, making instances and
-    /// evaluations) and of writing chunks, in this invocation [s].
+    /// evaluations; in the generations that ran a batch) and of writing chunks, in this
+    /// invocation [s].
     pub simulation_seconds: f64,
     pub optimizer_seconds: f64,
     pub io_seconds: f64,
@@ -288,6 +289,18 @@ pub fn optimize(
                 outcomes[s].stop = "the CMA-ES run ended (no restarts)".into();
                 continue;
             }
+            let batch = opt.population() as u64 * o.replicates;
+            if batch > crate::sweep::config::MAX_CHUNK_SIZE {
+                // A restart's doubled population past what one batch may hold.
+                done[s] = true;
+                outcomes[s].stop = format!(
+                    "the next population ({} candidates x {} replicates) is more than the {} instances one batch may hold",
+                    opt.population(),
+                    o.replicates,
+                    crate::sweep::config::MAX_CHUNK_SIZE
+                );
+                continue;
+            }
             if used + opt.population() as u64 > budget {
                 done[s] = true;
                 outcomes[s].stop = format!(
@@ -402,8 +415,10 @@ pub fn optimize(
             outcomes[s].evaluations.extend(evaluations);
         }
         optimizer_time += t_tell.elapsed().as_secs_f64();
-        out.optimizer_seconds += optimizer_time;
         if sim_time > 0.0 {
+            // The overhead of the generations that ran: a kept generation replays the
+            // optimiser without a simulation to compare it with.
+            out.optimizer_seconds += optimizer_time;
             out.worst_overhead = out.worst_overhead.max(optimizer_time / sim_time);
         }
         if options.progress {
@@ -435,6 +450,7 @@ pub fn optimize(
             );
         }
     }
+    refuse_strays(store, &out.chunks, budget, o.replicates)?;
     for (s, opt) in optimizers.iter().enumerate() {
         outcomes[s].runs = opt.finished_runs();
         if outcomes[s].stop.is_empty() {
@@ -444,6 +460,52 @@ pub fn optimize(
     out.controllers = outcomes;
     out.seconds = start.elapsed().as_secs_f64();
     Ok(out)
+}
+
+/// Refuse a folder whose chunks/ holds files this run did not account for, before any output
+/// is written: chunks of generations past the end of this run (a `--budget` smaller than the
+/// stored history: a study never shrinks, and its best.toml is never rewritten to a worse
+/// optimum) or files copied in.
+fn refuse_strays(
+    store: &Store,
+    used: &[ChunkSpec],
+    budget: u64,
+    replicates: u64,
+) -> Result<(), Error> {
+    let strays = store.strays(used);
+    if strays.is_empty() {
+        return Ok(());
+    }
+    let last = used.iter().map(|s| s.index).max();
+    let stored_evaluations = strays
+        .iter()
+        .filter(|p| {
+            crate::sweep::chunk::parse_chunk_file_name(
+                &p.file_name().unwrap_or_default().to_string_lossy(),
+            )
+            .is_some_and(|k| last.is_none_or(|l| k > l))
+        })
+        .filter_map(|p| crate::sweep::chunk::provenance_of(p))
+        .filter(|p| p.config_hash == store.manifest.config_hash)
+        .map(|p| p.ids.end.div_ceil(replicates.max(1)))
+        .max();
+    let names = strays
+        .iter()
+        .take(10)
+        .map(|p| p.display().to_string())
+        .collect::<Vec<_>>()
+        .join(", ");
+    let message = match stored_evaluations {
+        Some(n) if n > budget => format!(
+            "the folder holds a longer history than a budget of {budget} evaluations per controller gives (up to {n} evaluations stored; {} chunk files past this run's last, e.g. {names}): a smaller budget never shrinks a study. Give --budget {n} or more (or leave it out to use the config's), --restart to start over, or another --out",
+            strays.len()
+        ),
+        _ => format!(
+            "chunks/ holds {} files that this optimisation does not account for ({names}); refusing to write tables that would disagree with chunks/: remove them, --restart to start over, or another --out",
+            strays.len()
+        ),
+    };
+    Err(Error::input(store.out.display().to_string(), None, message))
 }
 
 /// The replicate results of stored chunk `k`, checked against the candidates asked now.

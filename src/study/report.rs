@@ -521,9 +521,16 @@ fn summary(
         let _ = writeln!(s, "- {}: {}", st.controller.name(), vars.join(", "));
     }
     let sim = outcome.simulation_seconds.max(1e-12);
-    let _ = writeln!(
+    if outcome.chunks_run == 0 {
+        let _ = writeln!(
+            s,
+            "\nThis invocation ran nothing: all {} controller-generations were already done and were kept ({:.1} s to verify and replay them).\n",
+            outcome.chunks_kept, outcome.seconds
+        );
+    } else {
+        let _ = writeln!(
         s,
-        "\nThis invocation ran {} controller-generations ({} instances, {} steps) in {:.1} s on {} ({:.2} candidate evaluations/s, {:.3e} instance-steps/s); {} were already done and were kept. Optimiser overhead (ask, tell, making instances and evaluations): {:.3} % of the simulation time in all, {:.3} % in the worst generation; writing chunks {:.2} s.\n",
+        "\nThis invocation ran {} controller-generations ({} instances, {} steps) in {:.1} s on {} ({:.2} candidate evaluations/s, {:.3e} instance-steps/s); {} were already done and were kept. Optimiser overhead (ask, tell, making instances and evaluations) in the generations that ran: {:.3} % of the simulation time in all, {:.3} % in the worst generation; writing chunks {:.2} s.\n",
         outcome.chunks_run,
         outcome.instances_run,
         outcome.steps_run,
@@ -536,6 +543,7 @@ fn summary(
         100.0 * outcome.worst_overhead,
         outcome.io_seconds
     );
+    }
 
     let _ = writeln!(s, "## By controller\n");
     let _ = writeln!(s, "| controller | evaluations | generations | feasible | stopped because | restarts |\n|---|---:|---:|---:|---|---|");

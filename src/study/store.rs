@@ -93,13 +93,24 @@ impl Store {
     }
 
     /// A notice for the user about what opening the folder found, if anything.
-    pub fn notice(&self) -> Option<String> {
-        self.prepared.rebuilt_from.map(|n| {
-            format!(
-                "{} was missing: rebuilt it from {n} chunk files that proved to be of this study",
-                manifest::MANIFEST_FILE
-            )
-        })
+    pub fn notice(&self) -> Vec<String> {
+        self.prepared
+            .rebuilt_from
+            .map(|n| {
+                format!(
+                    "{} was missing: rebuilt it from {n} chunk files that proved to be of this study",
+                    manifest::MANIFEST_FILE
+                )
+            })
+            .into_iter()
+            .chain(self.prepared.stray_notice())
+            .collect()
+    }
+
+    /// The files in chunks/ that are not among `used` (the chunks a finished run accounts
+    /// for).
+    pub fn strays(&self, used: &[ChunkSpec]) -> Vec<PathBuf> {
+        chunk::stray_files(&self.out, &|k| used.iter().any(|s| s.index == k))
     }
 
     pub fn chunk_path(&self, k: u64) -> PathBuf {

@@ -411,6 +411,11 @@ pub fn foreign_problem(path: &Path, config_hash: &str) -> Option<ChunkProblem> {
     })
 }
 
+/// The provenance a chunk file carries in its metadata (None: unreadable or none).
+pub fn provenance_of(path: &Path) -> Option<Provenance> {
+    Provenance::from_metadata(&parquet::read_metadata(path).ok()?)
+}
+
 /// [`read_chunk`] without keeping the table.
 pub fn verify_chunk(path: &Path, spec: &ChunkSpec) -> Result<Provenance, ChunkProblem> {
     read_chunk(path, spec).map(|(_, p)| p)
@@ -442,6 +447,58 @@ pub fn list_chunk_files(out: &Path) -> (Vec<u64>, Vec<PathBuf>) {
     }
     chunks.sort_unstable();
     (chunks, temps)
+}
+
+/// The files in the chunks folder of `out` that a folder of `chunks` chunks does not account
+/// for: chunk files numbered `chunks` or more, and any other file but a chunk's temporary
+/// (a reader of `chunks/` as one dataset would take them in). `accounted(k)` says whether
+/// chunk file `k` belongs (for a folder whose chunk count is not fixed); sorted by name.
+pub fn stray_files(out: &Path, accounted: &dyn Fn(u64) -> bool) -> Vec<PathBuf> {
+    let mut strays = Vec::new();
+    if let Ok(entries) = std::fs::read_dir(chunk_dir(out)) {
+        for e in entries.flatten() {
+            let name = e.file_name().to_string_lossy().into_owned();
+            let stray = match parse_chunk_file_name(&name) {
+                Some(k) => !accounted(k),
+                None => !is_chunk_temp_name(&name),
+            };
+            if stray {
+                strays.push(e.path());
+            }
+        }
+    }
+    strays.sort();
+    strays
+}
+
+/// Chunk `k` at `path` checked against what it says of itself: made by this engine for the
+/// config with hash `config_hash`, numbered `k`, and its rows, ids and checksums those of its
+/// provenance (for a folder whose chunks' instance ids are known only to the study that wrote
+/// them).
+pub fn verify_self_consistent(
+    path: &Path,
+    k: u64,
+    config_hash: &str,
+) -> Result<Provenance, ChunkProblem> {
+    if !path.exists() {
+        return Err(ChunkProblem::Missing);
+    }
+    if let Some(p) = foreign_problem(path, config_hash) {
+        return Err(p);
+    }
+    let metadata =
+        parquet::read_metadata(path).map_err(|e| ChunkProblem::Unreadable(error_text(&e)))?;
+    let p = Provenance::from_metadata(&metadata).ok_or_else(|| {
+        ChunkProblem::OtherSweep("the file carries no provenance of this engine".into())
+    })?;
+    verify_chunk(
+        path,
+        &ChunkSpec {
+            config_hash: config_hash.into(),
+            index: k,
+            ids: p.ids,
+        },
+    )
 }
 
 /// Whether `name` is the temporary name of a chunk file being written.

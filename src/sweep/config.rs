@@ -406,17 +406,18 @@ fn dispersion_reach(d: &Dispersion, nominal: (f64, f64)) -> Option<(f64, f64)> {
     Some((lo, hi))
 }
 
-/// The steps of the longest instance a sweep can make: the parameters that set the duration
-/// and the time step at their extremes over the axes and dispersions.
-fn longest_steps(base: &Scenario, file: &SweepFile) -> f64 {
+/// The steps of the longest instance a sweep (or a study) can make: the parameters that set
+/// the duration and the time step at their extremes over `axes` (a sweep's axes, a study's
+/// boxes) and `dispersions`.
+pub fn longest_steps(base: &Scenario, axes: &[Axis], dispersions: &[Dispersion]) -> f64 {
     let range = |path: &str| -> Option<(f64, f64)> {
         let p = params::find(path)?;
         let v = (p.get)(base);
-        let mut r = match file.axes.iter().find(|a| a.parameter == path) {
+        let mut r = match axes.iter().find(|a| a.parameter == path) {
             Some(a) => a.range(),
             None => (v, v),
         };
-        if let Some(d) = file.dispersions.iter().find(|d| d.parameter == path) {
+        if let Some(d) = dispersions.iter().find(|d| d.parameter == path) {
             if let Some((lo, hi)) = dispersion_reach(d, r) {
                 r = (r.0.min(lo), r.1.max(hi));
             }
@@ -1545,7 +1546,7 @@ impl SweepConfig {
         if errors.is_empty() {
             // Steps: the longest instance, from the extremes of the parameters that set the
             // duration and the step, and the total.
-            let longest = longest_steps(&base, &file);
+            let longest = longest_steps(&base, &file.axes, &file.dispersions);
             if longest > MAX_STEPS as f64 {
                 errors.push(err_at(
                     line("sweep"),

@@ -168,6 +168,7 @@ pub fn run_sweep(req: &SweepRequest) -> Result<SweepOutcome, Error> {
             super::manifest::MANIFEST_FILE
         ));
     }
+    notices.extend(prepared.stray_notice());
     write_text(&out.join("config.toml"), &config.text)?;
     write_text(
         &out.join("base_scenario.toml"),
@@ -400,7 +401,32 @@ fn reopen(out: &Path) -> Result<(LoadedSweep, Manifest, Origin, bool), Error> {
 /// write runs.parquet, the heatmaps and summary.md exactly as a single-machine run does.
 pub fn merge_folder(out: &Path) -> Result<Merged, Error> {
     let _lock = lock_folder(out, LockPurpose::Merge)?;
+    if !out.join(ORIGIN_FILE).exists() && read_manifest(out)?.is_some() {
+        return Err(Error::input(
+            out.display().to_string(),
+            None,
+            "a study's folder (optimize or sensitivity): its tables are written by the study command; run it again with this --out to rewrite them from the verified chunks (nothing runs again), and `ffsweep status` to check them".to_string(),
+        ));
+    }
     let (loaded, manifest, _, had_manifest) = reopen(out)?;
+    let strays = chunk::stray_files(out, &|k| k < manifest.chunks);
+    if !strays.is_empty() {
+        return Err(Error::input(
+            out.display().to_string(),
+            None,
+            format!(
+                "chunks/ holds {} files that this sweep's {} chunks do not account for ({}); refusing to merge: remove them (or move them out of chunks/) first",
+                strays.len(),
+                manifest.chunks,
+                strays
+                    .iter()
+                    .take(10)
+                    .map(|p| p.display().to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+        ));
+    }
     if !had_manifest {
         // Chunks are verified one by one below; the manifest is written back from the config.
         write_text(
@@ -450,9 +476,17 @@ pub struct ShardStatus {
 #[derive(Clone, Debug)]
 pub struct FolderStatus {
     pub out: PathBuf,
+    /// What made the folder: `sweep`, or `study` (an optimisation or a sensitivity analysis,
+    /// whose folder has a manifest but no origin.toml: checked against its manifest).
+    pub kind: &'static str,
     pub name: String,
     pub instances: u64,
+    /// Chunks the folder must hold (for an optimisation, whose chunks are known only as it
+    /// runs: the chunk files found).
     pub chunks: u64,
+    /// Files in chunks/ that the manifest does not account for (a chunk numbered past the
+    /// last, any other file): a reader of chunks/ as one dataset would take them in.
+    pub strays: Vec<PathBuf>,
     /// Chunks whose files verified.
     pub done: u64,
     /// Chunks with no file.
@@ -465,22 +499,33 @@ pub struct FolderStatus {
 }
 
 impl FolderStatus {
-    /// Whether every chunk is done.
+    /// Whether every chunk is done and nothing else is in chunks/.
     pub fn complete(&self) -> bool {
-        self.done == self.chunks
+        self.done == self.chunks && self.strays.is_empty()
     }
 }
 
 impl std::fmt::Display for FolderStatus {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        writeln!(
-            f,
-            "{}: sweep `{}`, {} instances in {} chunks",
-            self.out.display(),
-            self.name,
-            self.instances,
-            self.chunks
-        )?;
+        if self.instances == 0 && self.kind == "study" {
+            writeln!(
+                f,
+                "{}: study `{}` (an optimisation), {} chunk files, each checked against its own provenance and the manifest's config hash",
+                self.out.display(),
+                self.name,
+                self.chunks
+            )?;
+        } else {
+            writeln!(
+                f,
+                "{}: {} `{}`, {} instances in {} chunks",
+                self.out.display(),
+                self.kind,
+                self.name,
+                self.instances,
+                self.chunks
+            )?;
+        }
         let untouched = self.done == 0 && self.unusable.is_empty() && self.shards.is_empty();
         if !self.had_manifest && untouched {
             writeln!(
@@ -530,6 +575,21 @@ impl std::fmt::Display for FolderStatus {
                 chunk::chunk_file_name(*k)
             )?;
         }
+        if !self.strays.is_empty() {
+            let shown: Vec<String> = self
+                .strays
+                .iter()
+                .take(20)
+                .map(|p| p.display().to_string())
+                .collect();
+            writeln!(
+                f,
+                "{} files in chunks/ are not accounted for by the manifest (remove them before reading chunks/ as one dataset; merge refuses them): {}{}",
+                self.strays.len(),
+                shown.join(", "),
+                if self.strays.len() > 20 { ", ..." } else { "" }
+            )?;
+        }
         if !self.missing.is_empty() {
             let shown: Vec<String> = self
                 .missing
@@ -561,6 +621,11 @@ impl std::fmt::Display for FolderStatus {
 /// `ffsweep status DIR`: which shards and chunks are done, missing or unusable (each chunk
 /// file verified against the config).
 pub fn folder_status(out: &Path) -> Result<FolderStatus, Error> {
+    if !out.join(ORIGIN_FILE).exists() {
+        if let Some(manifest) = read_manifest(out)? {
+            return Ok(study_status(out, &manifest));
+        }
+    }
     let (loaded, manifest, _, had_manifest) = reopen(out)?;
     let mut done = 0;
     let mut missing = Vec::new();
@@ -591,6 +656,8 @@ pub fn folder_status(out: &Path) -> Result<FolderStatus, Error> {
         .collect();
     Ok(FolderStatus {
         out: out.to_path_buf(),
+        kind: "sweep",
+        strays: chunk::stray_files(out, &|k| k < manifest.chunks),
         name: loaded.config.name.clone(),
         instances: manifest.instances,
         chunks: manifest.chunks,
@@ -601,4 +668,48 @@ pub fn folder_status(out: &Path) -> Result<FolderStatus, Error> {
         had_manifest,
         merged: out.join("runs.parquet").exists(),
     })
+}
+
+/// The status of a study's folder (an optimisation or a sensitivity analysis), from its
+/// manifest alone: a sensitivity analysis's chunks are checked as a sweep's are (their count
+/// and instance ids are fixed); an optimisation's, whose instance ids are known only as it
+/// runs, each against its own provenance and the manifest's config hash.
+fn study_status(out: &Path, manifest: &Manifest) -> FolderStatus {
+    let open = manifest.chunks == 0;
+    let (present, _) = chunk::list_chunk_files(out);
+    let indices: Vec<u64> = if open {
+        present.clone()
+    } else {
+        (0..manifest.chunks).collect()
+    };
+    let mut done = 0;
+    let mut missing = Vec::new();
+    let mut unusable = Vec::new();
+    for &k in &indices {
+        let path = chunk::chunk_path(out, k);
+        let checked = if open {
+            chunk::verify_self_consistent(&path, k, &manifest.config_hash).map(|_| ())
+        } else {
+            chunk::verify_chunk(&path, &manifest.chunk_spec(k)).map(|_| ())
+        };
+        match checked {
+            Ok(()) => done += 1,
+            Err(ChunkProblem::Missing) => missing.push(k),
+            Err(p) => unusable.push((k, p)),
+        }
+    }
+    FolderStatus {
+        out: out.to_path_buf(),
+        kind: "study",
+        name: manifest.name.clone(),
+        instances: manifest.instances,
+        chunks: indices.len() as u64,
+        strays: chunk::stray_files(out, &|k| open || k < manifest.chunks),
+        done,
+        missing,
+        unusable,
+        shards: Vec::new(),
+        had_manifest: true,
+        merged: out.join("runs.parquet").exists(),
+    }
 }

@@ -123,6 +123,16 @@ pub fn memory_estimate(config: &SweepConfig, traced: &[u64], threads: usize) -> 
     bytes
 }
 
+/// A rough upper estimate of the memory a study needs [bytes]: the process, one batch of
+/// `batch` instances in flight (as a sweep's chunk: rows, table, encoding) and `kept` bytes the
+/// study holds for the whole run (an optimisation's history, a sensitivity design's outputs).
+pub fn study_memory_estimate(batch: u64, kept: u64) -> u64 {
+    const BASE: u64 = 150 << 20;
+    const PER_INSTANCE: u64 = 8 << 10;
+    BASE.saturating_add(batch.saturating_mul(PER_INSTANCE))
+        .saturating_add(kept)
+}
+
 /// Refuse a run whose memory estimate is more than the machine allows.
 pub fn check_memory(file: &str, estimate: u64) -> Result<(), Error> {
     if let Some((limit, what)) = memory_limit() {

@@ -37,13 +37,51 @@ pub fn model_facts(scenario: &Scenario, asked: &Source) -> Result<ModelFacts, In
     })
 }
 
+/// Refuse a base scenario that no instance could start from: set up under each of
+/// `controllers` on `model` (the checks that need the model: joint counts, torque limits per
+/// joint, link keys, triggers that cannot fire), a problem is an input error of `file`, at its
+/// line where the key is among the overrides (`[scenario.*]` of `text`).
+pub fn probe_setup(
+    file: &Path,
+    text: &str,
+    base: &Scenario,
+    controllers: &[crate::sim::scenario::ControllerKind],
+    model: &Arc<RobotModel>,
+) -> Result<(), Error> {
+    for &kind in controllers {
+        if let Err(e) = crate::sim::Simulation::new(model, base, kind) {
+            let key = format!("scenario.{}", e.key);
+            return Err(
+                if crate::error::locate_key(text, &key).is_some() || e.key.is_empty() {
+                    Error::input_in(file.display().to_string(), text, &key, e.message)
+                } else {
+                    Error::input(
+                        file.display().to_string(),
+                        Some(&e.key),
+                        format!("in the base scenario: {}", e.message),
+                    )
+                },
+            );
+        }
+    }
+    Ok(())
+}
+
 /// Load and validate a sweep config and its robot model.
 pub fn load_sweep(path: &Path) -> Result<LoadedSweep, Error> {
     let config = SweepConfig::load(path, &model_facts)?;
     let (model, urdf_text) = load_model(&config.base.robot.urdf, &config.urdf_source)?;
+    let model = Arc::new(model);
+    probe_setup(
+        path,
+        &config.text,
+        &config.base,
+        &config.controllers,
+        &model,
+    )?;
     Ok(LoadedSweep {
         config,
-        model: Arc::new(model),
+        model,
         urdf_text,
     })
 }

@@ -174,6 +174,34 @@ pub struct Prepared {
     pub rebuilt_from: Option<usize>,
     /// Files removed by `--restart`.
     pub removed: usize,
+    /// Files in chunks/ that the manifest does not account for ([`chunk::stray_files`]):
+    /// left alone, reported.
+    pub strays: Vec<PathBuf>,
+}
+
+impl Prepared {
+    /// A notice about the stray files in chunks/, if there are any.
+    pub fn stray_notice(&self) -> Option<String> {
+        stray_notice(&self.strays)
+    }
+}
+
+/// A notice naming files in chunks/ that the manifest does not account for (None: none).
+pub fn stray_notice(strays: &[PathBuf]) -> Option<String> {
+    if strays.is_empty() {
+        return None;
+    }
+    let shown: Vec<String> = strays
+        .iter()
+        .take(10)
+        .map(|p| p.display().to_string())
+        .collect();
+    Some(format!(
+        "{} files in chunks/ are not of this run's chunks and were left alone (remove them before reading chunks/ as one dataset): {}{}",
+        strays.len(),
+        shown.join(", "),
+        if strays.len() > 10 { ", ..." } else { "" }
+    ))
 }
 
 /// Check (or create) the manifest of `out` for a run of `manifest`: a folder made by another
@@ -182,7 +210,7 @@ pub struct Prepared {
 /// in the folder proves to be of this sweep; a chunk of another sweep refuses the folder.
 /// Damaged chunks are left for the run to find and redo.
 pub fn prepare_folder(out: &Path, manifest: &Manifest, restart: bool) -> Result<Prepared, Error> {
-    prepare_folder_with(out, manifest, restart, &|k, path| {
+    let mut prepared = prepare_folder_with(out, manifest, restart, &|k, path| {
         if k >= manifest.chunks {
             Some(ChunkProblem::OtherSweep(format!(
                 "this sweep has {} chunks",
@@ -191,7 +219,9 @@ pub fn prepare_folder(out: &Path, manifest: &Manifest, restart: bool) -> Result<
         } else {
             chunk::verify_chunk(path, &manifest.chunk_spec(k)).err()
         }
-    })
+    })?;
+    prepared.strays = chunk::stray_files(out, &|k| k < manifest.chunks);
+    Ok(prepared)
 }
 
 /// [`prepare_folder`] where what a chunk file must hold is known only to the caller:

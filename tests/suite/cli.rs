@@ -211,3 +211,96 @@ fn check_dump_shader_writes_the_kernel_for_the_sweeps_arm() {
     .validate(&module)
     .expect("the dumped kernel validates");
 }
+
+#[test]
+fn scenario_inputs_that_cannot_run_as_written_are_refused_with_their_line() {
+    let dir = temp_dir("unintended");
+    let file = dir.join("bad.toml");
+    let urdf = format!(
+        "[robot]\nurdf = {:?}\n",
+        root().join("sweeps/paper_arm.urdf").display().to_string()
+    );
+    // (text after the [robot] table, key, line of the key)
+    let cases = [
+        ("[robot.links.9]\nmass = 2.0\n", "robot.links.9", 3),
+        (
+            "[actuators]\ntorque_limits = [1.0, 1.0, 1.0]\n",
+            "actuators.torque_limits",
+            4,
+        ),
+        (
+            "[actuators]\ntorque_limit = 1.0\ntorque_limits = [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]\n",
+            "actuators.torque_limits",
+            5,
+        ),
+        (
+            "[[schedule]]\ntrigger = \"time\"\nat = 1e9\nstiffness = 10.0\n",
+            "schedule[0].at",
+            5,
+        ),
+        (
+            "[[schedule]]\ntrigger = \"gap\"\ngap = -5.0\nstiffness = 10.0\n",
+            "schedule[0].gap",
+            5,
+        ),
+        (
+            "[capture]\nenabled = true\nclosing_time = 1e300\n",
+            "capture.closing_time",
+            5,
+        ),
+        ("[integrator]\ndt = 0.5\n", "integrator.dt", 4),
+    ];
+    for (i, (rest, key, line)) in cases.iter().enumerate() {
+        std::fs::write(&file, format!("{urdf}{rest}")).unwrap();
+        let out = ffsweep()
+            .args(["run", file.to_str().unwrap(), "--out"])
+            .arg(dir.join("out"))
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "case {i}: {stderr}");
+        assert!(
+            stderr.contains(&format!("{}:{line}:", file.display()))
+                && stderr.contains(&format!("key `{key}`")),
+            "case {i}: {stderr}"
+        );
+        assert!(!stderr.contains("panicked"), "case {i}: {stderr}");
+    }
+    // joint_angles_deg of the wrong length: named with its line.
+    std::fs::write(&file, format!("{urdf}joint_angles_deg = [1.0, 2.0, 3.0]\n")).unwrap();
+    let out = ffsweep()
+        .args(["run", file.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains(&format!("{}:3:", file.display()))
+            && stderr.contains("robot.joint_angles_deg"),
+        "{stderr}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_closed_stdout_ends_the_command_quietly_with_its_results_written() {
+    let dir = temp_dir("closed-stdout");
+    let out_dir = dir.join("out");
+    let mut child = ffsweep()
+        .args(["run", "--out"])
+        .arg(&out_dir)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Close the reading end before the command prints its summary.
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    for f in ["runs.parquet", "summary.md", "traces.parquet"] {
+        assert!(out_dir.join(f).exists(), "{f}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

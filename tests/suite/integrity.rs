@@ -425,3 +425,41 @@ fn a_full_disk_is_named_and_a_resume_in_a_roomier_folder_completes_the_table() {
     let _ = std::fs::remove_file(&config);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_stray_chunk_outside_the_manifest_is_reported_by_status_and_resume_and_refused_by_merge() {
+    let config = write_config("strays", &config_text(1, 4, 0.1));
+    let out = std::env::temp_dir().join(format!("ffsweep-strays-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    ok(sweep_into(&config, &out));
+    // 12 instances in 3 chunks; a copy numbered 9, and another file.
+    std::fs::copy(chunk(&out, 0), chunk(&out, 9)).unwrap();
+    std::fs::write(out.join("chunks").join("notes.parquet"), b"x").unwrap();
+    let o = ffsweep(&["status", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(
+        text.contains("chunk-000009.parquet") && text.contains("notes.parquet"),
+        "{text}"
+    );
+    let o = ok(sweep_into(&config, &out));
+    assert!(
+        stderr(&o).contains("chunk-000009.parquet"),
+        "{}",
+        stderr(&o)
+    );
+    let o = ffsweep(&["merge", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("chunk-000009.parquet"),
+        "{}",
+        stderr(&o)
+    );
+    // Removed, the folder is whole again.
+    std::fs::remove_file(chunk(&out, 9)).unwrap();
+    std::fs::remove_file(out.join("chunks").join("notes.parquet")).unwrap();
+    ok(ffsweep(&["status", out.to_str().unwrap()]));
+    ok(ffsweep(&["merge", out.to_str().unwrap()]));
+    std::fs::remove_file(&config).unwrap();
+    std::fs::remove_dir_all(&out).unwrap();
+}

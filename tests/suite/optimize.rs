@@ -549,6 +549,31 @@ fn bad_optimisation_configs_are_refused_with_file_line_and_key() {
             "optimize.algorithm",
         ),
         (good.replace("seed = 1", "seed = 1\nbudjet = 3"), "optimize.budjet"),
+        // Accepted before and surely unintended, or past what a sweep allows:
+        (
+            good.replace("equals = true", "equals = nan"),
+            "constraints[1].equals",
+        ),
+        (good.replace("seed = 1", "seed = 1\nsigma0 = 1e300"), "optimize.sigma0"),
+        (
+            good.replace(
+                "parameter = \"slider.damping\"\nmin = 50.0\nmax = 2000.0",
+                "parameter = \"integrator.dt\"\nmin = 1.0e-12\nmax = 1.0e-4",
+            ),
+            "optimize",
+        ),
+        (
+            good.replace(
+                "parameter = \"slider.damping\"\nmin = 50.0\nmax = 2000.0",
+                "parameter = \"approach.hold_time\"\nmin = 1.0\nmax = 1.0e12",
+            ),
+            "optimize",
+        ),
+        (
+            good.replace("replicates = 2", "replicates = 100\npopulation = 1000000")
+                .replace("budget = 60", "budget = 1000000"),
+            "optimize",
+        ),
     ];
     for (i, (text, key)) in cases.iter().enumerate() {
         let path = write(&dir, &format!("bad{i}.toml"), text);

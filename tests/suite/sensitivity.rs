@@ -161,6 +161,26 @@ fn bad_sensitivity_configs_are_refused() {
             good.replace("method = \"sobol\"", "method = \"morris\"\nlevels = 3"),
             "sensitivity.levels",
         ),
+        // Accepted before and meaningless, or past what a sweep allows:
+        (
+            good.replace("resamples = 200", "resamples = 0"),
+            "sensitivity.resamples",
+        ),
+        (
+            good.replace("samples = 8", "samples = 1"),
+            "sensitivity.samples",
+        ),
+        (
+            good.replace("chunk_size = 16", "chunk_size = 1000000000000000000"),
+            "sensitivity.chunk_size",
+        ),
+        (
+            good.replace("samples = 8", "samples = 10000000").replace(
+                "parameter = \"approach.speed\"\nmin = 2.0e-3\nmax = 8.0e-3",
+                "parameter = \"integrator.dt\"\nmin = 1.0e-8\nmax = 1.0e-4",
+            ),
+            "sensitivity",
+        ),
     ];
     for (i, (text, key)) in cases.iter().enumerate() {
         let path = dir.join(format!("bad{i}.toml"));

@@ -353,3 +353,115 @@ fn damaged_optimisation_chunks_are_run_again_and_the_history_is_unchanged() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_smaller_budget_on_a_finished_study_is_refused_and_its_history_and_optimum_kept() {
+    let dir = temp_dir("study-budget");
+    let config = optimize_config(&dir);
+    let out = dir.join("out");
+    ok(run("optimize", &config, &out));
+    let before: Vec<Vec<u8>> = ["history.parquet", "runs.parquet", "summary.md"]
+        .iter()
+        .map(|f| std::fs::read(out.join(f)).unwrap())
+        .collect();
+    let best = std::fs::read_dir(&out)
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.to_string_lossy().contains("best"))
+        .map(|p| (p.clone(), std::fs::read(&p).unwrap()))
+        .collect::<Vec<_>>();
+    let o = ffsweep(&[
+        "optimize",
+        config.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--budget",
+        "6",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--budget 12"), "{}", stderr(&o));
+    for (f, bytes) in ["history.parquet", "runs.parquet", "summary.md"]
+        .iter()
+        .zip(&before)
+    {
+        assert_eq!(&std::fs::read(out.join(f)).unwrap(), bytes, "{f}");
+    }
+    for (p, bytes) in &best {
+        assert_eq!(&std::fs::read(p).unwrap(), bytes, "{}", p.display());
+    }
+    // A rerun of the same budget keeps every chunk and says it ran nothing (no overhead
+    // figure over a simulation that did not run).
+    ok(run("optimize", &config, &out));
+    let summary = std::fs::read_to_string(out.join("summary.md")).unwrap();
+    assert!(summary.contains("This invocation ran nothing"), "{summary}");
+    assert!(!summary.contains("Optimiser overhead"), "{summary}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn stray_chunks_in_study_folders_are_reported_by_status_and_refused_by_optimize() {
+    let dir = temp_dir("study-strays");
+    // Sensitivity (8 chunks): a chunk copied past the last is reported by status (exit 1)
+    // and named on resume; status works on the study's folder.
+    let sens = dir.join("sens");
+    ok(run("sensitivity", &sensitivity_config(&dir, 3), &sens));
+    let o = ffsweep(&["status", sens.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(
+        text.contains("study `sens`") && text.contains("8 done, 0 missing"),
+        "{text}"
+    );
+    std::fs::copy(chunk(&sens, 0), chunk(&sens, 9)).unwrap();
+    let o = ffsweep(&["status", sens.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("chunk-000009.parquet"),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+    let o = ok(run("sensitivity", &sensitivity_config(&dir, 3), &sens));
+    assert!(
+        stderr(&o).contains("chunk-000009.parquet"),
+        "{}",
+        stderr(&o)
+    );
+    // merge on a study's folder says what to do instead.
+    let o = ffsweep(&["merge", sens.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("a study's folder"), "{}", stderr(&o));
+    // A damaged chunk of a study: status names it.
+    flip_bit(&chunk(&sens, 2));
+    let o = ffsweep(&["status", sens.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("chunk 2"),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+
+    // Optimisation: status checks its chunks; a stray chunk refuses the rerun before any
+    // table is written.
+    let config = optimize_config(&dir);
+    let out = dir.join("opt");
+    ok(run("optimize", &config, &out));
+    let o = ffsweep(&["status", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("4 done"),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+    std::fs::copy(chunk(&out, 1), chunk(&out, 9)).unwrap();
+    let history = std::fs::read(out.join("history.parquet")).unwrap();
+    let o = run("optimize", &config, &out);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("chunk-000009.parquet"),
+        "{}",
+        stderr(&o)
+    );
+    assert_eq!(std::fs::read(out.join("history.parquet")).unwrap(), history);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
