@@ -326,7 +326,7 @@ pub fn parse_toml<T: serde::de::DeserializeOwned>(
                     }
                 }
                 let (line, column) = e.span().map(|s| line_column(text, s.start)).unzip();
-                let message = e.message().trim().to_string();
+                let message = with_suggestion(e.message().trim());
                 let key = (!path.is_empty()).then(|| dotted(&path));
                 let removable = match sub {
                     None => !path.is_empty(),
@@ -356,6 +356,58 @@ pub fn parse_toml<T: serde::de::DeserializeOwned>(
     })
 }
 
+/// The edit distance (insertions, deletions, substitutions, transpositions of neighbours)
+/// between `a` and `b`.
+pub fn edit_distance(a: &str, b: &str) -> usize {
+    let (a, b): (Vec<char>, Vec<char>) = (a.chars().collect(), b.chars().collect());
+    let mut d = vec![vec![0usize; b.len() + 1]; a.len() + 1];
+    for (i, row) in d.iter_mut().enumerate() {
+        row[0] = i;
+    }
+    for j in 0..=b.len() {
+        d[0][j] = j;
+    }
+    for i in 1..=a.len() {
+        for j in 1..=b.len() {
+            let cost = usize::from(a[i - 1] != b[j - 1]);
+            let mut best = (d[i - 1][j] + 1).min(d[i][j - 1] + 1).min(d[i - 1][j - 1] + cost);
+            if i > 1 && j > 1 && a[i - 1] == b[j - 2] && a[i - 2] == b[j - 1] {
+                best = best.min(d[i - 2][j - 2] + 1);
+            }
+            d[i][j] = best;
+        }
+    }
+    d[a.len()][b.len()]
+}
+
+/// The candidate closest to `word` by [`edit_distance`], if it is close enough to be what was
+/// meant (at most a third of the word's length, and at least 1 edit, away; ties: the first).
+pub fn did_you_mean<'a>(word: &str, candidates: impl IntoIterator<Item = &'a str>) -> Option<&'a str> {
+    let limit = (word.chars().count() / 3).max(1);
+    candidates
+        .into_iter()
+        .map(|c| (edit_distance(word, c), c))
+        .filter(|&(d, _)| d <= limit)
+        .min_by_key(|&(d, _)| d)
+        .map(|(_, c)| c)
+}
+
+/// A serde message `unknown field `x`, expected one of `a`, `b`` (or `expected `a``) with the
+/// closest expected name offered: `...; did you mean `a`?`.
+fn with_suggestion(message: &str) -> String {
+    let Some(rest) = message.strip_prefix("unknown field `") else {
+        return message.to_string();
+    };
+    let Some((word, expected)) = rest.split_once('`') else {
+        return message.to_string();
+    };
+    let names: Vec<&str> = expected.split('`').skip(1).step_by(2).collect();
+    match did_you_mean(word, names) {
+        Some(m) => format!("{message}; did you mean `{m}`?"),
+        None => message.to_string(),
+    }
+}
+
 /// A TOML syntax or type error as an [`InputErrors`] with line, column and the key.
 pub fn toml_error(e: &toml::de::Error, text: &str, file: &str) -> InputErrors {
     let (line, column) = e.span().map(|s| line_column(text, s.start)).unzip();
@@ -365,7 +417,7 @@ pub fn toml_error(e: &toml::de::Error, text: &str, file: &str) -> InputErrors {
         line,
         column,
         key,
-        message: e.message().trim().to_string(),
+        message: with_suggestion(e.message().trim()),
     }])
 }
 

@@ -88,7 +88,15 @@ pub fn run_summary(
             } else {
                 excluded.push((j + 1).to_string());
             }
-            let _ = write!(s, " {} |", percent_change(a, b));
+            // A value below the floor: a ratio to a noise-level value (it printed +21818 %
+            // for joint 5 of the paper case) says nothing; the same joints are left out of the
+            // average.
+            let change = if a.min(b) < 0.01 * largest {
+                "–".to_string()
+            } else {
+                percent_change(a, b)
+            };
+            let _ = write!(s, " {change} |");
         }
         let _ = writeln!(s);
     }
@@ -98,7 +106,7 @@ pub fn run_summary(
             "Average".to_string()
         } else {
             format!(
-                "Average (without joints {}: below 1 % of the largest peak)",
+                "Average (without joints {}: below 1 % of the largest peak, their change shown as –)",
                 excluded.join(", ")
             )
         };

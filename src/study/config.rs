@@ -430,6 +430,64 @@ pub struct SensitivitySection {
     #[serde(default = "default_chunk")]
     pub chunk_size: u64,
     pub metrics: Vec<String>,
+    /// What the indices are computed on: the metric itself, its ranks, or its logarithm.
+    #[serde(default)]
+    pub transform: Transform,
+}
+
+/// A transform of a sensitivity analysis's output before its indices are computed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Transform {
+    /// The metric as it is.
+    #[default]
+    None,
+    /// Its ranks over the runs (1 for the smallest; ties share their mean rank): the indices
+    /// of a heavy-tailed metric, robust to its few largest values.
+    Rank,
+    /// Its natural logarithm (a value <= 0 is left out, as a run that stopped early).
+    Log,
+}
+
+impl Transform {
+    pub fn name(self) -> &'static str {
+        match self {
+            Transform::None => "none",
+            Transform::Rank => "rank",
+            Transform::Log => "log",
+        }
+    }
+
+    /// `values` transformed (NaN stays NaN and is left out of the ranks).
+    pub fn apply(self, values: &[f64]) -> Vec<f64> {
+        match self {
+            Transform::None => values.to_vec(),
+            Transform::Log => values
+                .iter()
+                .map(|&x| if x > 0.0 { x.ln() } else { f64::NAN })
+                .collect(),
+            Transform::Rank => {
+                let mut order: Vec<usize> = (0..values.len())
+                    .filter(|&i| !values[i].is_nan())
+                    .collect();
+                order.sort_by(|&a, &b| values[a].total_cmp(&values[b]));
+                let mut ranks = vec![f64::NAN; values.len()];
+                let mut i = 0;
+                while i < order.len() {
+                    let mut j = i;
+                    while j + 1 < order.len() && values[order[j + 1]] == values[order[i]] {
+                        j += 1;
+                    }
+                    let mean_rank = (i + j) as f64 / 2.0 + 1.0;
+                    for &k in &order[i..=j] {
+                        ranks[k] = mean_rank;
+                    }
+                    i = j + 1;
+                }
+                ranks
+            }
+        }
+    }
 }
 
 fn default_levels() -> u32 {

@@ -439,8 +439,22 @@ pub fn optimize(
                     ),
                 })
                 .collect();
+            // The ETA from the pace of the generations run so far in this invocation, over
+            // the evaluations left in the budgets (an upper bound: CMA-ES without restarts
+            // may stop earlier).
+            let left: u64 = outcomes
+                .iter()
+                .zip(&done)
+                .filter(|(_, &stopped)| !stopped)
+                .map(|(c, _)| budget.saturating_sub(c.evaluations.len() as u64))
+                .sum();
+            let eta = crate::sweep::runner::eta_text(
+                start.elapsed().as_secs_f64(),
+                (out.instances_run / o.replicates.max(1)) as f64,
+                if out.instances_run == 0 { 0.0 } else { left as f64 },
+            );
             eprintln!(
-                "generation {generation}{}: {}",
+                "generation {generation}{}: {}; {eta} (at most {left} evaluations left)",
                 if sim_time > 0.0 {
                     format!(" ({:.1} s)", sim_time)
                 } else {

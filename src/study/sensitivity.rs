@@ -169,9 +169,15 @@ pub fn run(
         backend: backend.name(),
         ..SensitivityStats::default()
     };
+    // The chunks to run, for the ETA: those not verified on disk.
+    let kept: Vec<bool> = (0..chunks)
+        .map(|k| store.has(&store.fixed_spec(k)))
+        .collect();
+    let to_run = kept.iter().filter(|&&k| !k).count() as u64;
+    let run_start = Instant::now();
     for k in 0..chunks {
         let spec = store.fixed_spec(k);
-        if store.keep(&spec) {
+        if kept[k as usize] || store.keep(&spec) {
             stats.chunks_kept += 1;
             continue;
         }
@@ -222,10 +228,15 @@ pub fn run(
         stats.steps_run += results.iter().map(|m| m.steps).sum::<u64>();
         if options.progress {
             eprintln!(
-                "chunk {} of {chunks}: {} instances ({:.1} s so far)",
+                "chunk {} of {chunks}: {} instances, {}/{to_run} chunks of this run done, {}",
                 k + 1,
                 batch.len(),
-                start.elapsed().as_secs_f64()
+                stats.chunks_run,
+                crate::sweep::runner::eta_text(
+                    run_start.elapsed().as_secs_f64(),
+                    stats.chunks_run as f64,
+                    to_run.saturating_sub(stats.chunks_run) as f64
+                )
             );
         }
     }
@@ -248,6 +259,15 @@ pub struct IndexRow {
 
 /// The indices of every controller, metric and factor from the stored chunks.
 pub fn indices(config: &SensitivityConfig, store: &Store) -> Result<Vec<IndexRow>, Error> {
+    indices_and_outputs(config, store).map(|(rows, _)| rows)
+}
+
+/// [`indices`], and the outputs they were computed on: `outputs[c][m]`, one value per design
+/// row (transformed; NaN where the run stopped early).
+fn indices_and_outputs(
+    config: &SensitivityConfig,
+    store: &Store,
+) -> Result<(Vec<IndexRow>, Vec<Vec<Vec<f64>>>), Error> {
     let s = &config.file.sensitivity;
     let design = Design::new(config);
     let rows = design.rows() as usize;
@@ -280,6 +300,11 @@ pub fn indices(config: &SensitivityConfig, store: &Store) -> Result<Vec<IndexRow
             for (m, col) in columns.iter().enumerate() {
                 values[c][m][r] = col[i];
             }
+        }
+    }
+    for per_metric in &mut values {
+        for y in per_metric.iter_mut() {
+            *y = s.transform.apply(y);
         }
     }
     let mut out = Vec::new();
@@ -337,7 +362,86 @@ pub fn indices(config: &SensitivityConfig, store: &Store) -> Result<Vec<IndexRow
             }
         }
     }
-    Ok(out)
+    Ok((out, values))
+}
+
+/// Indices whose bootstrap intervals exceed them, at least this large, are flagged.
+const FLAGGED_INDEX: f64 = 0.05;
+/// Excess kurtosis past which an output counts as heavy-tailed (a normal has 0, a Student t of
+/// 5 degrees of freedom 6).
+const HEAVY_TAIL_KURTOSIS: f64 = 6.0;
+
+/// Warnings on indices that mean little: per controller and metric, where the output is
+/// heavy-tailed (its excess kurtosis past [`HEAVY_TAIL_KURTOSIS`]: a few runs decide the
+/// variance, and the indices with it) and where a bootstrap interval is wider than an index
+/// of at least [`FLAGGED_INDEX`]; each says which statistic tripped it.
+pub fn warnings(
+    config: &SensitivityConfig,
+    rows: &[IndexRow],
+    outputs: &[Vec<Vec<f64>>],
+) -> Vec<String> {
+    let s = &config.file.sensitivity;
+    let sobol = s.method == Method::Sobol;
+    let mut out = Vec::new();
+    for (c, controller) in config.controllers.iter().enumerate() {
+        for (m, metric) in s.metrics.iter().enumerate() {
+            let y: Vec<f64> = outputs[c][m]
+                .iter()
+                .copied()
+                .filter(|x| x.is_finite())
+                .collect();
+            if let Some(k) = excess_kurtosis(&y) {
+                if k > HEAVY_TAIL_KURTOSIS {
+                    let p99 = crate::search::stats::quantile(&y, 0.99);
+                    let max = y.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                    out.push(format!(
+                        "{}: `{metric}`{} is heavy-tailed (excess kurtosis {k:.1} > {HEAVY_TAIL_KURTOSIS}; max {max:.4e}, p99 {p99:.4e}): a few runs decide its variance and the indices with it; consider transform = \"rank\"",
+                        controller.name(),
+                        if s.transform == super::config::Transform::None { String::new() } else { format!(" ({})", s.transform.name()) }
+                    ));
+                }
+            }
+            let wide: Vec<String> = rows
+                .iter()
+                .filter(|r| r.controller == controller.name() && &r.metric == metric)
+                .filter_map(|r| {
+                    let v = r.values;
+                    let pairs = if sobol {
+                        vec![("S1", v[0], v[1]), ("ST", v[2], v[3])]
+                    } else {
+                        vec![("mu*", v[2], v[3])]
+                    };
+                    let tripped: Vec<String> = pairs
+                        .into_iter()
+                        .filter(|(_, x, h)| x.abs() >= FLAGGED_INDEX && *h > x.abs())
+                        .map(|(n, x, h)| format!("{n} {x:.3} +- {h:.3}"))
+                        .collect();
+                    (!tripped.is_empty())
+                        .then(|| format!("`{}` {}", r.factor, tripped.join(", ")))
+                })
+                .collect();
+            if !wide.is_empty() {
+                out.push(format!(
+                    "{}: `{metric}`: bootstrap intervals wider than the indices ({}): more samples are needed to tell these from 0",
+                    controller.name(),
+                    wide.join("; ")
+                ));
+            }
+        }
+    }
+    out
+}
+
+/// The sample excess kurtosis of `y` (None for fewer than 4 values or no spread).
+fn excess_kurtosis(y: &[f64]) -> Option<f64> {
+    let n = y.len() as f64;
+    if y.len() < 4 {
+        return None;
+    }
+    let mean = y.iter().sum::<f64>() / n;
+    let m2 = y.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n;
+    let m4 = y.iter().map(|x| (x - mean).powi(4)).sum::<f64>() / n;
+    (m2 > 0.0).then(|| m4 / (m2 * m2) - 3.0)
 }
 
 /// Write runs.parquet, sensitivity.parquet, the bar charts and summary.md; returns the summary.
@@ -352,7 +456,11 @@ pub fn write_outputs(
     let chunks: Vec<_> = (0..total.div_ceil(s.chunk_size))
         .map(|k| store.fixed_spec(k))
         .collect();
-    let rows = indices(config, store)?;
+    let (rows, outputs) = indices_and_outputs(config, store)?;
+    let warnings = warnings(config, &rows, &outputs);
+    for w in &warnings {
+        eprintln!("warning: {w}");
+    }
     store.concat("runs.parquet", &chunks)?;
     store.write_text("config.toml", &config.text)?;
     store.write_text(
@@ -479,7 +587,7 @@ pub fn write_outputs(
         .map_err(runtime)?;
         figures.push(file);
     }
-    let text = summary(config, stats, &rows, &figures);
+    let text = summary(config, stats, &rows, &warnings, &figures);
     store.write_text("summary.md", &text)?;
     for f in &figures {
         outputs.extend(crate::output::plots::figure_files("", f));
@@ -493,6 +601,7 @@ fn summary(
     config: &SensitivityConfig,
     stats: &SensitivityStats,
     rows: &[IndexRow],
+    warnings: &[String],
     figures: &[String],
 ) -> String {
     let s = &config.file.sensitivity;
@@ -522,6 +631,17 @@ fn summary(
             t,
             "- method: Morris screening ({} trajectories x ({d} + 1) = {runs} runs per controller, {} levels); effects per unit range of a factor (Delta in unit-cube units, as SALib 1.6); {} bootstrap resamples of mu*, {} % intervals",
             s.samples, s.levels, s.resamples, 100.0 * s.confidence
+        );
+    }
+    if s.transform != super::config::Transform::None {
+        let _ = writeln!(
+            t,
+            "- output transform: {} (the indices are of the {} of each metric)",
+            s.transform.name(),
+            match s.transform {
+                super::config::Transform::Rank => "ranks",
+                _ => "natural logarithm",
+            }
         );
     }
     let _ = writeln!(
@@ -577,7 +697,6 @@ fn summary(
             "| controller | factor | mu* | +- | mu | sigma |\n|---|---|---:|---:|---:|---:|"
         };
         let _ = writeln!(t, "{header}");
-        let mut notes = Vec::new();
         for r in rows.iter().filter(|r| &r.metric == metric) {
             let v = r.values;
             let cells = if sobol {
@@ -598,24 +717,57 @@ fn summary(
                     r.controller, r.factor, cells[0], cells[1], cells[2], cells[3]
                 )
             };
-            if r.dropped > 0 {
-                let note = format!(
-                    "{}: {} {} left out (instances that stopped early)",
-                    r.controller,
-                    r.dropped,
-                    if sobol {
-                        "base samples"
-                    } else {
-                        "effects of some factors"
-                    }
-                );
-                if !notes.contains(&note) {
-                    notes.push(note);
-                }
+        }
+        let _ = writeln!(t);
+    }
+    // What was left out, once per controller (the same runs stopped early for every metric;
+    // a metric that is NaN on a run adds its own).
+    let mut notes: Vec<String> = Vec::new();
+    for controller in config.controllers.iter().map(|c| c.name()) {
+        let mut parts: Vec<String> = Vec::new();
+        for metric in &s.metrics {
+            let of: Vec<&IndexRow> = rows
+                .iter()
+                .filter(|r| r.controller == controller && &r.metric == metric && r.dropped > 0)
+                .collect();
+            let part = if sobol {
+                of.first().map(|r| {
+                    format!("{} of {} base samples", r.dropped, r.dropped + r.used)
+                })
+            } else if of.is_empty() {
+                None
+            } else {
+                Some(
+                    of.iter()
+                        .map(|r| format!("`{}` {} of {} effects", r.factor, r.dropped, r.dropped + r.used))
+                        .collect::<Vec<_>>()
+                        .join(", "),
+                )
+            };
+            if let Some(p) = part {
+                let entry = format!("{p} (`{metric}`)");
+                parts.push(entry);
             }
         }
-        for n in notes {
-            let _ = writeln!(t, "\n{n}");
+        if parts.is_empty() {
+            continue;
+        }
+        // One line when every metric lost the same.
+        let bare: Vec<String> = parts
+            .iter()
+            .map(|p| p.rsplit_once(" (`").map_or(p.clone(), |(a, _)| a.to_string()))
+            .collect();
+        let line = if bare.iter().all(|b| b == &bare[0]) && parts.len() == s.metrics.len() {
+            format!("{controller}: {} left out, for every metric (instances that stopped early)", bare[0])
+        } else {
+            format!("{controller}: left out (instances that stopped early, or a metric without a value): {}", parts.join("; "))
+        };
+        notes.push(line);
+    }
+    if !notes.is_empty() || !warnings.is_empty() {
+        let _ = writeln!(t, "## Warnings\n");
+        for n in notes.iter().chain(warnings) {
+            let _ = writeln!(t, "- {n}");
         }
         let _ = writeln!(t);
     }

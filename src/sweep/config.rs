@@ -720,10 +720,23 @@ pub fn known_parameter(
             line: at,
             column: at.map(|_| 1),
             key: Some(key.to_string()),
-            message: format!(
-                "unknown parameter `{name}`; expected one of: {}",
-                params::all_paths()
-            ),
+            message: match crate::error::did_you_mean(name, params::all().map(|p| p.path)) {
+                Some(m) => {
+                    let family = m.split('.').next().unwrap_or(m);
+                    let kin: Vec<&str> = params::all()
+                        .map(|p| p.path)
+                        .filter(|p| p.split('.').next() == Some(family))
+                        .collect();
+                    format!(
+                        "unknown parameter `{name}`; did you mean `{m}`? (the `{family}` parameters: {})",
+                        kin.join(", ")
+                    )
+                }
+                None => format!(
+                    "unknown parameter `{name}`; expected one of: {}",
+                    params::all_paths()
+                ),
+            },
         });
         return None;
     };

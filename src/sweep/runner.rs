@@ -117,6 +117,30 @@ pub fn schema(design: &Design, n_revolute: usize) -> Vec<(String, &'static str)>
 }
 
 /// Progress of a run on stderr: an indicatif bar on a terminal, plain lines otherwise.
+/// A duration for a progress line: `42 s`, `3 min 12 s`, `1 h 02 min`.
+pub fn duration_text(secs: f64) -> String {
+    if !secs.is_finite() {
+        return "?".into();
+    }
+    let s = secs.max(0.0).round() as u64;
+    match s {
+        0..60 => format!("{s} s"),
+        60..3600 => format!("{} min {:02} s", s / 60, s % 60),
+        _ => format!("{} h {:02} min", s / 3600, (s % 3600) / 60),
+    }
+}
+
+/// `elapsed X, ETA Y` for a progress line: `done` of `done + left` units of work took
+/// `elapsed` seconds, and the rest goes at the same pace (`?` before the first unit).
+pub fn eta_text(elapsed: f64, done: f64, left: f64) -> String {
+    let eta = if done > 0.0 {
+        duration_text(elapsed / done * left)
+    } else {
+        "?".into()
+    };
+    format!("elapsed {}, ETA {eta}", duration_text(elapsed))
+}
+
 struct Progress {
     bar: Option<indicatif::ProgressBar>,
     lines: bool,
@@ -177,13 +201,9 @@ impl Progress {
             .is_none_or(|t| t.elapsed() >= Duration::from_secs(10));
         if self.lines && (due || self.chunks_done == self.chunks) {
             let left = self.total.saturating_sub(self.done);
-            let eta = if self.done > 0 {
-                format!("{:.0} s", secs / self.done as f64 * left as f64)
-            } else {
-                "?".into()
-            };
+            let eta = eta_text(secs, self.done as f64, left as f64);
             eprintln!(
-                "progress: {}/{} instances ({:.0} %), chunk {}/{}, {rate:.3e} instance-steps/s, ETA {eta}, {} failed (diverged, singular or invalid)",
+                "progress: {}/{} instances ({:.0} %), chunk {}/{}, {rate:.3e} instance-steps/s, {eta}, {} failed (diverged, singular or invalid)",
                 self.done,
                 self.total,
                 100.0 * self.done as f64 / self.total.max(1) as f64,

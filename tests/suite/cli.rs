@@ -40,6 +40,15 @@ fn run_writes_summary_tables_and_plots() {
     );
     let summary = std::fs::read_to_string(out.join("summary.md")).unwrap();
     assert_eq!(summary, stdout, "the printed summary is the written one");
+    // Joints 5 to 7 of the paper case carry under 1 % of the largest peak under both
+    // controllers: no relative change of two noise-level values (it printed +21818 %).
+    for joint in 5..=7 {
+        let row = summary
+            .lines()
+            .find(|l| l.starts_with(&format!("| {joint} |")))
+            .unwrap();
+        assert!(!row.contains('%') && row.ends_with("– |"), "{row}");
+    }
     let runs = ffsweep::output::parquet::read_table(&out.join("runs.parquet")).unwrap();
     assert_eq!(runs.height(), 2);
     let status_column = runs.column("status").unwrap().str().unwrap().clone();

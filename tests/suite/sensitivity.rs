@@ -195,3 +195,104 @@ fn bad_sensitivity_configs_are_refused() {
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn ranks_tie_and_heavy_tails_and_wide_intervals_are_flagged_naming_the_statistic() {
+    use ffsweep::study::config::Transform;
+    use ffsweep::study::sensitivity::{warnings, IndexRow};
+    // Ranks: ties share their mean rank, NaN stays out.
+    let r = Transform::Rank.apply(&[3.0, f64::NAN, 1.0, 3.0, 2.0]);
+    assert_eq!(r[0], 3.5);
+    assert!(r[1].is_nan());
+    assert_eq!((r[2], r[3], r[4]), (1.0, 3.5, 2.0));
+    let l = Transform::Log.apply(&[1.0, 0.0, -1.0]);
+    assert!(l[0] == 0.0 && l[1].is_nan() && l[2].is_nan());
+
+    let dir = temp_dir("sensitivity-warnings");
+    let config = SensitivityConfig::load(&config(&dir, "sobol", 8), &model_facts).unwrap();
+    // One controller, three metrics: the first heavy-tailed (one run 100x the others), the
+    // second ordinary, the third with an index of 0.2 +- 0.3.
+    let n = 40;
+    let heavy: Vec<f64> = (0..n)
+        .map(|i| if i == 7 { 100.0 } else { 1.0 + 0.01 * i as f64 })
+        .collect();
+    let plain: Vec<f64> = (0..n).map(|i| i as f64).collect();
+    let outputs = vec![vec![heavy, plain.clone(), plain]];
+    let row = |metric: &str, values: [f64; 4]| IndexRow {
+        controller: "prismatic".into(),
+        metric: metric.into(),
+        factor: "slider.damping".into(),
+        values,
+        used: 8,
+        dropped: 0,
+    };
+    let rows = vec![
+        row("peak_base_rate_degps", [0.5, 0.1, 0.6, 0.1]),
+        row("largest_peak_joint_torque_Nm", [0.5, 0.1, 0.6, 0.1]),
+        row("contact_time_s", [0.2, 0.3, 0.6, 0.1]),
+    ];
+    let w = warnings(&config, &rows, &outputs);
+    assert_eq!(w.len(), 2, "{w:?}");
+    assert!(
+        w[0].contains("`peak_base_rate_degps` is heavy-tailed") && w[0].contains("excess kurtosis"),
+        "{w:?}"
+    );
+    assert!(
+        w[1].contains("`contact_time_s`") && w[1].contains("S1 0.200 +- 0.300"),
+        "{w:?}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn morris_names_the_factors_whose_effects_were_left_out_once() {
+    let dir = temp_dir("sensitivity-morris-left-out");
+    let path = dir.join("morris.toml");
+    // E up to 1e8 at dt = 5e-3 diverges under `prismatic`: some effects are left out.
+    std::fs::write(
+        &path,
+        format!(
+            r#"
+[sensitivity]
+name = "left_out"
+base = "{}"
+controllers = ["prismatic"]
+method = "morris"
+samples = 6
+seed = 5
+resamples = 50
+chunk_size = 32
+metrics = ["peak_base_rate_degps", "contact_time_s", "peak_contact_force_N"]
+
+[scenario.integrator]
+dt = 5.0e-3
+
+[scenario.approach]
+gap = 0.0005
+speed = 5.0e-3
+hold_time = 0.5
+
+[[factors]]
+parameter = "slider.stiffness"
+min = 10.0
+max = 1.0e8
+spacing = "log"
+
+[[factors]]
+parameter = "slider.damping"
+min = 50.0
+max = 2000.0
+spacing = "log"
+"#,
+            root().join("sweeps/paper.toml").display()
+        ),
+    )
+    .unwrap();
+    let out = dir.join("out");
+    run(&path, &out);
+    let summary = std::fs::read_to_string(out.join("summary.md")).unwrap();
+    let lines: Vec<&str> = summary.lines().filter(|l| l.contains("left out")).collect();
+    assert_eq!(lines.len(), 1, "{summary}");
+    assert!(lines[0].contains("`slider.stiffness`"), "{}", lines[0]);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
