@@ -467,9 +467,8 @@ impl Transform {
                 .map(|&x| if x > 0.0 { x.ln() } else { f64::NAN })
                 .collect(),
             Transform::Rank => {
-                let mut order: Vec<usize> = (0..values.len())
-                    .filter(|&i| !values[i].is_nan())
-                    .collect();
+                let mut order: Vec<usize> =
+                    (0..values.len()).filter(|&i| !values[i].is_nan()).collect();
                 order.sort_by(|&a, &b| values[a].total_cmp(&values[b]));
                 let mut ranks = vec![f64::NAN; values.len()];
                 let mut i = 0;

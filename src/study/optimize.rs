@@ -451,7 +451,11 @@ pub fn optimize(
             let eta = crate::sweep::runner::eta_text(
                 start.elapsed().as_secs_f64(),
                 (out.instances_run / o.replicates.max(1)) as f64,
-                if out.instances_run == 0 { 0.0 } else { left as f64 },
+                if out.instances_run == 0 {
+                    0.0
+                } else {
+                    left as f64
+                },
             );
             eprintln!(
                 "generation {generation}{}: {}; {eta} (at most {left} evaluations left)",

@@ -708,6 +708,11 @@ fn summary(
             );
         }
     }
+    s.push_str(&captures_section(
+        &store.out.join("runs.parquet"),
+        &config.controllers(),
+        &config.base,
+    ));
     let _ = writeln!(s, "\n## Files\n");
     let _ = writeln!(s, "- `history.parquet`: every evaluation (controller, generation, variables, objectives, constraint values and margins, violation, feasibility)");
     let _ = writeln!(
@@ -730,4 +735,53 @@ fn summary(
         );
     }
     Ok(s)
+}
+
+/// A study's captures per controller, from its runs table at `runs` (every replicate or design
+/// run): how many captured the target, of how many, and the median capture time. Empty where
+/// capture is off in the base scenario and no run captured, or the table cannot be read.
+pub fn captures_section(
+    runs: &std::path::Path,
+    controllers: &[crate::sim::scenario::ControllerKind],
+    base: &crate::sim::scenario::Scenario,
+) -> String {
+    let Ok(df) = parquet::read_table(runs) else {
+        return String::new();
+    };
+    let (Ok(controller), Ok(captured), Ok(time)) = (
+        super::store::text_column(&df, "controller"),
+        super::store::float_column(&df, "captured"),
+        super::store::float_column(&df, "capture_time_s"),
+    ) else {
+        return String::new();
+    };
+    if !base.capture.enabled && !captured.iter().any(|&c| c == 1.0) {
+        return String::new();
+    }
+    let mut t = String::from("\n## Captures\n\n| controller | captured | of runs | share | median capture time [s] |\n|---|---:|---:|---:|---:|\n");
+    for c in controllers {
+        let rows: Vec<usize> = (0..df.height())
+            .filter(|&i| controller[i] == c.name())
+            .collect();
+        let hits: Vec<f64> = rows
+            .iter()
+            .filter(|&&i| captured[i] == 1.0)
+            .map(|&i| time[i])
+            .filter(|t| t.is_finite())
+            .collect();
+        let n = rows.iter().filter(|&&i| captured[i] == 1.0).count();
+        let median = if hits.is_empty() {
+            "–".to_string()
+        } else {
+            format!("{:.3}", crate::search::stats::quantile(&hits, 0.5))
+        };
+        let _ = writeln!(
+            t,
+            "| {} | {n} | {} | {:.1} % | {median} |",
+            c.name(),
+            rows.len(),
+            100.0 * n as f64 / rows.len().max(1) as f64
+        );
+    }
+    t
 }

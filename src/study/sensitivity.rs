@@ -416,8 +416,7 @@ pub fn warnings(
                         .filter(|(_, x, h)| x.abs() >= FLAGGED_INDEX && *h > x.abs())
                         .map(|(n, x, h)| format!("{n} {x:.3} +- {h:.3}"))
                         .collect();
-                    (!tripped.is_empty())
-                        .then(|| format!("`{}` {}", r.factor, tripped.join(", ")))
+                    (!tripped.is_empty()).then(|| format!("`{}` {}", r.factor, tripped.join(", ")))
                 })
                 .collect();
             if !wide.is_empty() {
@@ -587,7 +586,12 @@ pub fn write_outputs(
         .map_err(runtime)?;
         figures.push(file);
     }
-    let text = summary(config, stats, &rows, &warnings, &figures);
+    let captures = super::report::captures_section(
+        &store.out.join("runs.parquet"),
+        &config.controllers,
+        &config.base,
+    );
+    let text = summary(config, stats, &rows, &warnings, &captures, &figures);
     store.write_text("summary.md", &text)?;
     for f in &figures {
         outputs.extend(crate::output::plots::figure_files("", f));
@@ -602,6 +606,7 @@ fn summary(
     stats: &SensitivityStats,
     rows: &[IndexRow],
     warnings: &[String],
+    captures: &str,
     figures: &[String],
 ) -> String {
     let s = &config.file.sensitivity;
@@ -731,15 +736,21 @@ fn summary(
                 .filter(|r| r.controller == controller && &r.metric == metric && r.dropped > 0)
                 .collect();
             let part = if sobol {
-                of.first().map(|r| {
-                    format!("{} of {} base samples", r.dropped, r.dropped + r.used)
-                })
+                of.first()
+                    .map(|r| format!("{} of {} base samples", r.dropped, r.dropped + r.used))
             } else if of.is_empty() {
                 None
             } else {
                 Some(
                     of.iter()
-                        .map(|r| format!("`{}` {} of {} effects", r.factor, r.dropped, r.dropped + r.used))
+                        .map(|r| {
+                            format!(
+                                "`{}` {} of {} effects",
+                                r.factor,
+                                r.dropped,
+                                r.dropped + r.used
+                            )
+                        })
                         .collect::<Vec<_>>()
                         .join(", "),
                 )
@@ -755,10 +766,16 @@ fn summary(
         // One line when every metric lost the same.
         let bare: Vec<String> = parts
             .iter()
-            .map(|p| p.rsplit_once(" (`").map_or(p.clone(), |(a, _)| a.to_string()))
+            .map(|p| {
+                p.rsplit_once(" (`")
+                    .map_or(p.clone(), |(a, _)| a.to_string())
+            })
             .collect();
         let line = if bare.iter().all(|b| b == &bare[0]) && parts.len() == s.metrics.len() {
-            format!("{controller}: {} left out, for every metric (instances that stopped early)", bare[0])
+            format!(
+                "{controller}: {} left out, for every metric (instances that stopped early)",
+                bare[0]
+            )
         } else {
             format!("{controller}: left out (instances that stopped early, or a metric without a value): {}", parts.join("; "))
         };
@@ -770,6 +787,9 @@ fn summary(
             let _ = writeln!(t, "- {n}");
         }
         let _ = writeln!(t);
+    }
+    if !captures.is_empty() {
+        let _ = writeln!(t, "{}", captures.trim_start());
     }
     let _ = writeln!(t, "## Files\n");
     let _ = writeln!(

@@ -97,6 +97,32 @@ impl<'a> Design<'a> {
         &self.columns
     }
 
+    /// The design values of the axes that are also dispersed, for instance `instance`: one
+    /// column `PATH_nominal` each (name, unit, value), after the parameter columns, so that rows
+    /// group by design point (the parameter's own column holds the dispersed value). Empty
+    /// where no axis is dispersed: the table is as it was.
+    pub fn nominal_columns(&self, instance: &Instance) -> Vec<(String, &'static str, f64)> {
+        let dispersed: Vec<usize> = (0..self.axis_params.len())
+            .filter(|&a| {
+                self.dispersion_params
+                    .iter()
+                    .any(|d| d.path == self.axis_params[a].path)
+            })
+            .collect();
+        if dispersed.is_empty() {
+            return Vec::new();
+        }
+        let point = instance.sample / self.config.file.sweep.replicates.max(1);
+        let values = self.axis_values(point);
+        dispersed
+            .into_iter()
+            .map(|a| {
+                let p = self.axis_params[a];
+                (format!("{}_nominal", p.path), p.unit, values[a])
+            })
+            .collect()
+    }
+
     /// Unit coordinates (or grid values) of design point `point` on each axis.
     fn axis_values(&self, point: u64) -> Vec<f64> {
         let file = &self.config.file;

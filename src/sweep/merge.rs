@@ -65,6 +65,11 @@ impl Reservoir {
         v[lo] + (v[hi] - v[lo]) * (pos - lo as f64)
     }
 
+    /// Whether no value was pushed.
+    pub fn is_empty(&self) -> bool {
+        self.seen == 0
+    }
+
     pub fn is_exact(&self) -> bool {
         self.seen as usize <= self.cap
     }
@@ -161,6 +166,8 @@ struct Overview {
     worst: BTreeMap<&'static str, Extreme>,
     medians: BTreeMap<(String, &'static str), Reservoir>,
     ranges: BTreeMap<String, (f64, f64)>,
+    /// Per controller: runs that captured the target, runs in all, and their capture times.
+    captures: BTreeMap<String, (u64, u64, Reservoir)>,
 }
 
 fn good(status: &str) -> bool {
@@ -210,7 +217,23 @@ fn observe(
             r.1 = r.1.max(v);
         }
     }
+    // Captures, where the rows say (a sweep with capture on somewhere).
+    let captured = float_column(df, CAPTURED).ok();
+    let capture_time = float_column(df, CAPTURE_TIME).ok();
     for i in 0..df.height() {
+        if let (Some(c), Some(t)) = (&captured, &capture_time) {
+            let entry = o
+                .captures
+                .entry(controllers[i].clone())
+                .or_insert_with(|| (0, 0, Reservoir::new(4096)));
+            entry.1 += 1;
+            if c[i] == 1.0 {
+                entry.0 += 1;
+                if t[i].is_finite() {
+                    entry.2.push(t[i]);
+                }
+            }
+        }
         o.rows += 1;
         o.steps += steps[i] as u64;
         *o.status
@@ -264,6 +287,23 @@ fn observe(
         }
     }
     Ok(())
+}
+
+/// The captured flag and the capture time columns.
+const CAPTURED: &str = "captured";
+const CAPTURE_TIME: &str = "capture_time_s";
+
+/// Whether any instance of the sweep can capture: capture on in the base scenario, or swept or
+/// dispersed.
+fn capture_on(config: &SweepConfig) -> bool {
+    config.base.capture.enabled
+        || config
+            .file
+            .axes
+            .iter()
+            .map(|a| &a.parameter)
+            .chain(config.file.dispersions.iter().map(|d| &d.parameter))
+            .any(|p| p.starts_with("capture."))
 }
 
 /// The file name of heatmap `h`.
@@ -368,6 +408,7 @@ pub fn merge(
         worst: BTreeMap::new(),
         medians: BTreeMap::new(),
         ranges: BTreeMap::new(),
+        captures: BTreeMap::new(),
     };
     let runtime = |e: crate::output::OutputError| Error::Runtime(e.to_string());
     let refuse = |path: &Path, problem: ChunkProblem| {
@@ -602,6 +643,29 @@ fn summary(
         "\n{} rows, {} integration steps in all.\n",
         o.rows, o.steps
     );
+    if capture_on(config) && !o.captures.is_empty() {
+        let _ = writeln!(s, "## Captures\n");
+        let _ = writeln!(
+            s,
+            "| controller | captured | of runs | share | median capture time [s] |\n|---|---:|---:|---:|---:|"
+        );
+        for c in &config.controllers {
+            if let Some((n, of, times)) = o.captures.get(c.name()) {
+                let median = if times.is_empty() {
+                    "–".to_string()
+                } else {
+                    format!("{:.3}", times.quantile(0.5))
+                };
+                let _ = writeln!(
+                    s,
+                    "| {} | {n} | {of} | {:.1} % | {median} |",
+                    c.name(),
+                    100.0 * *n as f64 / (*of).max(1) as f64
+                );
+            }
+        }
+        let _ = writeln!(s);
+    }
     if !o.bad.is_empty() {
         let _ = writeln!(s, "First instances that did not finish normally:\n");
         let _ = writeln!(

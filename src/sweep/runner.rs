@@ -103,6 +103,13 @@ pub fn row(
             value: CellValue::Float(*v),
         });
     }
+    for (name, unit, v) in design.nominal_columns(instance) {
+        row.push(Column {
+            name,
+            unit,
+            value: CellValue::Float(v),
+        });
+    }
     row.extend(metrics.columns(n_revolute));
     row
 }
@@ -116,7 +123,6 @@ pub fn schema(design: &Design, n_revolute: usize) -> Vec<(String, &'static str)>
         .collect()
 }
 
-/// Progress of a run on stderr: an indicatif bar on a terminal, plain lines otherwise.
 /// A duration for a progress line: `42 s`, `3 min 12 s`, `1 h 02 min`.
 pub fn duration_text(secs: f64) -> String {
     if !secs.is_finite() {
@@ -141,6 +147,7 @@ pub fn eta_text(elapsed: f64, done: f64, left: f64) -> String {
     format!("elapsed {}, ETA {eta}", duration_text(elapsed))
 }
 
+/// Progress of a run on stderr: an indicatif bar on a terminal, plain lines otherwise.
 struct Progress {
     bar: Option<indicatif::ProgressBar>,
     lines: bool,

@@ -454,3 +454,42 @@ fn a_sensitivity_factor_on_a_phase_the_base_scenario_lacks_is_refused_with_the_l
         ffsweep::study::config::SensitivityConfig::load(&path, &ffsweep::sweep::load::model_facts);
     assert!(loaded.is_ok(), "{:?}", loaded.err());
 }
+
+#[test]
+fn a_sweep_summary_counts_the_captures_per_controller() {
+    let dir = temp_dir("capture-summary");
+    let base = root().join("sweeps/capture_paper.toml");
+    let config = dir.join("captures.toml");
+    std::fs::write(
+        &config,
+        format!(
+            "[sweep]\nbase = {base:?}\ncontrollers = [\"model_based\", \"prismatic\"]\n\n[[axes]]\nparameter = \"slider.stiffness\"\nvalues = [40.0, 400.0]\n"
+        ),
+    )
+    .unwrap();
+    let out = dir.join("out");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_ffsweep"))
+        .args(["sweep", config.to_str().unwrap(), "--threads", "2", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let summary = std::fs::read_to_string(out.join("summary.md")).unwrap();
+    let section = summary
+        .split("## Captures")
+        .nth(1)
+        .unwrap_or_else(|| panic!("{summary}"));
+    let runs = ffsweep::output::parquet::read_table(&out.join("runs.parquet")).unwrap();
+    let captured = ffsweep::study::store::float_column(&runs, "captured").unwrap();
+    let controller = ffsweep::study::store::text_column(&runs, "controller").unwrap();
+    for c in ["model_based", "prismatic"] {
+        let n = (0..runs.height())
+            .filter(|&i| controller[i] == c && captured[i] == 1.0)
+            .count();
+        assert!(
+            section.contains(&format!("| {c} | {n} | 2 |")),
+            "{c}: {n} captured; {section}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -359,3 +359,46 @@ fn geometric_explicit_values_get_log_spacing_with_a_warning_unless_spacing_is_wr
         assert!(c.warnings.is_empty(), "{values}: {:?}", c.warnings);
     }
 }
+
+#[test]
+fn a_dispersed_axis_keeps_its_design_value_in_a_nominal_column() {
+    let c = config(
+        r#"
+[sweep]
+controllers = ["prismatic"]
+replicates = 3
+[[axes]]
+parameter = "target.mass"
+values = [100.0, 1000.0]
+[[dispersions]]
+parameter = "target.mass"
+distribution = "normal"
+std = 0.1
+relative = true
+"#,
+    );
+    let design = Design::new(&c);
+    let blank = ffsweep::backend::cpu::invalid(String::new());
+    for i in all(&design) {
+        let row = ffsweep::sweep::runner::row(&i, &blank, &design, 7);
+        let get = |name: &str| {
+            row.iter()
+                .find(|c| c.name == name)
+                .map(|c| match c.value {
+                    ffsweep::sim::metrics::CellValue::Float(x) => x,
+                    _ => f64::NAN,
+                })
+                .unwrap_or_else(|| panic!("no column {name}"))
+        };
+        let nominal = get("target.mass_nominal");
+        let dispersed = get("target.mass");
+        assert_eq!(nominal, [100.0, 1000.0][(i.sample / 3) as usize]);
+        assert!(dispersed != nominal && (dispersed / nominal - 1.0).abs() < 0.6);
+    }
+    // Without a dispersion of an axis, no such column: the table is as it was.
+    let plain = config(
+        "[sweep]\ncontrollers = [\"prismatic\"]\n[[axes]]\nparameter = \"target.mass\"\nvalues = [100.0]\n",
+    );
+    let d = Design::new(&plain);
+    assert!(d.nominal_columns(&d.instance(0)).is_empty());
+}
