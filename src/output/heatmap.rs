@@ -141,6 +141,8 @@ pub struct HeatmapSpec {
     /// Print each cell's value in it.
     pub cell_values: bool,
     pub marker: Option<Marker>,
+    /// The colour scale's range, fixed (e.g. 0 to 1 for a share), instead of the data's.
+    pub value_range: Option<(f64, f64)>,
 }
 
 /// Columns and rows of the panel grid of `spec`.
@@ -558,13 +560,16 @@ fn prepare(spec: &HeatmapSpec) -> Result<Prepared, String> {
     };
     let map = |v: f64| if log { v.log10() } else { v };
     let centre = spec.diverging.map(map);
-    let scale = data.map(|(lo, hi)| {
-        let range = (map(lo), map(hi));
-        match centre {
-            None => padded_scale(range),
-            Some(c) => centred_scale(c, range),
-        }
-    });
+    let scale = match spec.value_range {
+        Some((lo, hi)) if data.is_some() && !log && lo < hi => Some((lo, hi)),
+        _ => data.map(|(lo, hi)| {
+            let range = (map(lo), map(hi));
+            match centre {
+                None => padded_scale(range),
+                Some(c) => centred_scale(c, range),
+            }
+        }),
+    };
     let (scale_ticks, scale_labels) = match scale {
         Some((lo, hi)) if log => log_ticks(lo, hi, 7),
         Some((lo, hi)) => {

@@ -119,6 +119,9 @@ pub enum Aggregate {
     Mean,
     Max,
     P95,
+    /// The share of a cell's runs (those that stopped early included) where the metric, a
+    /// boolean or a number, is true or not 0: e.g. the captured fraction.
+    Share,
 }
 
 impl Aggregate {
@@ -127,6 +130,77 @@ impl Aggregate {
             Aggregate::Mean => "mean",
             Aggregate::Max => "max",
             Aggregate::P95 => "p95",
+            Aggregate::Share => "share",
+        }
+    }
+}
+
+/// A heatmap's condition on its rows (`where`): a boolean column (`captured`, `not captured`)
+/// or a comparison of a column with a number (`peak_contact_force_N < 5`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Condition {
+    pub column: String,
+    /// `<`, `<=`, `>`, `>=`, `==`, `!=`; a bare column is `!= 0`, `not column` is `== 0`.
+    pub op: &'static str,
+    pub value: f64,
+}
+
+impl Condition {
+    /// Parse `where` (Err says what is expected).
+    pub fn parse(text: &str) -> Result<Condition, String> {
+        let t = text.trim();
+        for op in ["<=", ">=", "==", "!=", "<", ">"] {
+            if let Some((c, v)) = t.split_once(op) {
+                let value: f64 = v.trim().parse().map_err(|_| {
+                    format!(
+                        "expected a number after `{op}` in `{t}`, got `{}`",
+                        v.trim()
+                    )
+                })?;
+                if !value.is_finite() {
+                    return Err(format!("expected a finite number after `{op}` in `{t}`"));
+                }
+                return Ok(Condition {
+                    column: c.trim().to_string(),
+                    op,
+                    value,
+                });
+            }
+        }
+        let (column, op) = match t.strip_prefix("not ") {
+            Some(c) => (c.trim(), "=="),
+            None => (t, "!="),
+        };
+        if column.is_empty() || column.contains(char::is_whitespace) {
+            return Err(format!(
+                "expected a column (e.g. `captured`), `not COLUMN` or `COLUMN < NUMBER` (<, <=, >, >=, ==, !=), got `{t}`"
+            ));
+        }
+        Ok(Condition {
+            column: column.to_string(),
+            op,
+            value: 0.0,
+        })
+    }
+
+    /// Whether a row whose column holds `x` meets it (NaN never does).
+    pub fn holds(&self, x: f64) -> bool {
+        match self.op {
+            "<" => x < self.value,
+            "<=" => x <= self.value,
+            ">" => x > self.value,
+            ">=" => x >= self.value,
+            "==" => x == self.value,
+            _ => !x.is_nan() && x != self.value,
+        }
+    }
+
+    /// In words, for a title: `captured`, `not captured`, `peak_contact_force_N < 5`.
+    pub fn describe(&self) -> String {
+        match (self.op, self.value) {
+            ("!=", v) if v == 0.0 => self.column.clone(),
+            ("==", v) if v == 0.0 => format!("not {}", self.column),
+            (op, v) => format!("{} {op} {v}", self.column),
         }
     }
 }
@@ -230,6 +304,18 @@ pub struct HeatmapConfig {
     /// Print each cell's value in it (default: where a panel has at most
     /// [`CELL_VALUES_UP_TO`] cells per axis).
     pub cell_values: Option<bool>,
+    /// Only the rows that meet this condition ([`Condition`]), e.g. `where = "captured"`.
+    #[serde(rename = "where")]
+    pub condition: Option<String>,
+}
+
+impl HeatmapConfig {
+    /// The parsed `where` (validated with the config).
+    pub fn condition(&self) -> Option<Condition> {
+        self.condition
+            .as_deref()
+            .and_then(|t| Condition::parse(t).ok())
+    }
 }
 
 impl HeatmapConfig {
@@ -1315,6 +1401,31 @@ impl SweepConfig {
                         metric_names.join(", ")
                     ),
                 ));
+            }
+            if let Some(w) = &h.condition {
+                match Condition::parse(w) {
+                    Err(message) => errors.push(err_at(at("where"), &key("where"), message)),
+                    Ok(c) => {
+                        let known = metric_names.contains(&c.column)
+                            || swept.contains(&c.column.as_str())
+                            || dispersed.contains(&c.column.as_str());
+                        if !metric_names.is_empty() && !known {
+                            let m = crate::error::did_you_mean(
+                                &c.column,
+                                metric_names.iter().map(String::as_str),
+                            );
+                            errors.push(err_at(
+                                at("where"),
+                                &key("where"),
+                                format!(
+                                    "unknown column `{}` in the condition{}; expected a metric, an axis or a dispersed parameter",
+                                    c.column,
+                                    m.map_or(String::new(), |m| format!(" (did you mean `{m}`?)"))
+                                ),
+                            ));
+                        }
+                    }
+                }
             }
             match h.bins {
                 Some(0) => errors.push(err_at(

@@ -27,6 +27,8 @@ use std::fmt::Write;
 #[derive(Clone, Debug)]
 pub struct Cell {
     count: u64,
+    /// Runs that went to their end with the metric true (not 0).
+    hits: u64,
     sum: f64,
     max: f64,
     sample: Reservoir,
@@ -37,6 +39,7 @@ impl Cell {
     fn new() -> Self {
         Cell {
             count: 0,
+            hits: 0,
             sum: 0.0,
             max: f64::NEG_INFINITY,
             sample: Reservoir::new(512),
@@ -46,6 +49,7 @@ impl Cell {
 
     fn push(&mut self, x: f64) {
         self.count += 1;
+        self.hits += u64::from(x != 0.0);
         self.sum += x;
         self.max = self.max.max(x);
         self.sample.push(x);
@@ -61,6 +65,9 @@ impl Cell {
             Aggregate::Mean => self.sum / self.count as f64,
             Aggregate::Max => self.max,
             Aggregate::P95 => self.sample.quantile(0.95),
+            Aggregate::Share => {
+                self.hits as f64 / (self.count + self.failed.iter().sum::<u64>()) as f64
+            }
         })
     }
 
@@ -196,6 +203,41 @@ fn value_text(p: &str, v: f64) -> String {
     }
 }
 
+/// The overrides a sweep applies to its base scenario (`[scenario.*]`), flattened into
+/// `key = value` with units, e.g. `approach.speed = 0.05 m/s, target.mass = 500 kg` (empty:
+/// none).
+pub fn scenario_overrides(config: &SweepConfig) -> String {
+    fn walk(table: &toml::Table, prefix: &str, out: &mut Vec<String>) {
+        for (k, v) in table {
+            let path = if prefix.is_empty() {
+                k.clone()
+            } else {
+                format!("{prefix}.{k}")
+            };
+            match v {
+                toml::Value::Table(t) => walk(t, &path, out),
+                toml::Value::Float(x) => out.push(format!("{path} = {}", value_text(&path, *x))),
+                toml::Value::Integer(x) => {
+                    out.push(format!("{path} = {}", value_text(&path, *x as f64)))
+                }
+                toml::Value::Array(_) => out.push(format!("{path} = [...]")),
+                other => out.push(format!("{path} = {other}")),
+            }
+        }
+    }
+    let mut out = Vec::new();
+    if let Some(t) = &config.file.scenario {
+        walk(t, "", &mut out);
+    }
+    const SHOWN: usize = 4;
+    if out.len() > SHOWN {
+        let more = out.len() - SHOWN;
+        out.truncate(SHOWN);
+        out.push(format!("{more} more (base_scenario.toml)"));
+    }
+    out.join(", ")
+}
+
 /// Reads a column of a chunk as f64.
 pub type FloatColumn = dyn Fn(&DataFrame, &str) -> Result<Vec<f64>, Error>;
 
@@ -268,8 +310,15 @@ impl<'a> HeatmapBuilder<'a> {
             .iter()
             .map(|(p, v)| Ok((column(df, p)?, *v)))
             .collect::<Result<_, Error>>()?;
+        let condition = match self.h.condition() {
+            Some(c) => Some((column(df, &c.column)?, c)),
+            None => None,
+        };
         for i in 0..df.height() {
             if slices.iter().any(|(col, v)| !same_value(col[i], *v)) {
+                continue;
+            }
+            if condition.as_ref().is_some_and(|(col, c)| !c.holds(col[i])) {
                 continue;
             }
             let Some(c) = self
@@ -416,6 +465,13 @@ impl<'a> HeatmapBuilder<'a> {
         for (p, v) in &self.slice {
             let _ = write!(notes, ", at {p} = {}", value_text(p, *v));
         }
+        if let Some(c) = h.condition() {
+            let _ = write!(notes, ", where {}", c.describe());
+        }
+        let overrides = scenario_overrides(config);
+        if !overrides.is_empty() {
+            let _ = write!(notes, "; scenario: {overrides}");
+        }
         let unit = units.get(&h.metric).cloned().unwrap_or_default();
         let human = labels::metric_name(&h.metric).unwrap_or_else(|| h.metric.clone());
         let metric_label = with_unit(&human, &unit);
@@ -435,6 +491,10 @@ impl<'a> HeatmapBuilder<'a> {
                     human.to_lowercase()
                 ),
                 format!("ratio of {}", human.to_lowercase()),
+            ),
+            _ if h.aggregate == Aggregate::Share => (
+                format!("Share of runs: {}, {what}{notes}", human.to_lowercase()),
+                format!("share of runs: {}", human.to_lowercase()),
             ),
             _ => (
                 format!("{metric_label}, {what}{notes}"),
@@ -475,9 +535,13 @@ impl<'a> HeatmapBuilder<'a> {
             // A ratio's natural scale is logarithmic (twice and half are as far from 1).
             color_scale: match (h.scale, h.compare) {
                 (ColorScale::Auto, Some(super::figures::Compare::Ratio)) => ColorScale::Log,
+                (ColorScale::Auto, None) if h.aggregate == Aggregate::Share => ColorScale::Linear,
                 (s, _) => s,
             },
             cell_values: h.cell_values.unwrap_or(small),
+            // A share's scale is the whole of 0 to 1, whatever the cells hold.
+            value_range: (h.aggregate == Aggregate::Share && h.compare.is_none())
+                .then_some((0.0, 1.0)),
             marker,
         }
     }

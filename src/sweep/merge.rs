@@ -328,8 +328,17 @@ pub fn heatmap_file(h: &HeatmapConfig) -> String {
         crate::output::heatmap::ColorScale::Linear => "__linear",
         crate::output::heatmap::ColorScale::Log => "__log",
     };
+    let condition = h.condition().map_or(String::new(), |c| {
+        format!("__where_{}", c.describe())
+            .replace("<=", "le")
+            .replace(">=", "ge")
+            .replace("==", "eq")
+            .replace("!=", "ne")
+            .replace('<', "lt")
+            .replace('>', "gt")
+    });
     format!(
-        "{}__{}_vs_{}__{}{facet}{slice}{compare}{scale}.png",
+        "{}__{}_vs_{}__{}{facet}{slice}{condition}{compare}{scale}.png",
         h.metric,
         h.y,
         h.x,

@@ -493,3 +493,63 @@ fn a_sweep_summary_counts_the_captures_per_controller() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_heatmap_of_the_captured_share_and_one_conditioned_on_capture() {
+    use ffsweep::sweep::config::Condition;
+    let c = Condition::parse("captured").unwrap();
+    assert!(c.holds(1.0) && !c.holds(0.0) && !c.holds(f64::NAN));
+    let c = Condition::parse("not captured").unwrap();
+    assert!(c.holds(0.0) && !c.holds(1.0));
+    let c = Condition::parse("peak_contact_force_N <= 5").unwrap();
+    assert!(c.holds(5.0) && !c.holds(5.1) && c.describe() == "peak_contact_force_N <= 5");
+    assert!(Condition::parse("captured or not").is_err());
+    assert!(Condition::parse("x < five").is_err());
+
+    let dir = temp_dir("capture-heatmap-where");
+    let base = root().join("sweeps/capture_paper.toml");
+    let text = |condition: &str| {
+        format!(
+            "[sweep]\nbase = {base:?}\ncontrollers = [\"model_based\", \"prismatic\"]\n\n[scenario.target]\nmass = 500.0\n\n[[axes]]\nparameter = \"slider.stiffness\"\nvalues = [40.0, 400.0]\n\n[[axes]]\nparameter = \"slider.damping\"\nvalues = [100.0, 400.0]\n\n[[heatmaps]]\nx = \"slider.stiffness\"\ny = \"slider.damping\"\nmetric = \"captured\"\naggregate = \"share\"\n\n[[heatmaps]]\nx = \"slider.stiffness\"\ny = \"slider.damping\"\nmetric = \"peak_base_rate_degps\"\nwhere = {condition:?}\n"
+        )
+    };
+    // A condition on a column that does not exist: refused with its line.
+    let bad = dir.join("bad.toml");
+    std::fs::write(&bad, text("captred")).unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_ffsweep"))
+        .args(["sweep", bad.to_str().unwrap(), "--out"])
+        .arg(dir.join("bad"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("key `heatmaps[1].where`") && stderr.contains("did you mean `captured`"),
+        "{stderr}"
+    );
+    let config = dir.join("where.toml");
+    std::fs::write(&config, text("captured")).unwrap();
+    let out = dir.join("out");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_ffsweep"))
+        .args(["sweep", config.to_str().unwrap(), "--threads", "2", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let summary = std::fs::read_to_string(out.join("summary.md")).unwrap();
+    assert!(
+        summary.contains("Share of runs: captured") && summary.contains("where captured"),
+        "{summary}"
+    );
+    assert!(
+        summary.contains("scenario: target.mass = 500 kg"),
+        "{summary}"
+    );
+    for f in [
+        "captured__slider.damping_vs_slider.stiffness__share.png",
+        "peak_base_rate_degps__slider.damping_vs_slider.stiffness__mean__where_captured.png",
+    ] {
+        assert!(out.join("heatmaps").join(f).exists(), "{f}: {summary}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
