@@ -291,13 +291,6 @@ pub fn write_outputs(
     // Figures.
     let objective = &config.file.objectives[0];
     let unit = static_unit(&objective.metric);
-    let with_unit = |label: String, unit: &str| {
-        if unit.is_empty() {
-            label
-        } else {
-            format!("{label} [{unit}]")
-        }
-    };
     let mut figures = Vec::new();
     if single {
         let series = outcome
@@ -329,13 +322,15 @@ pub fn write_outputs(
             &out.join("convergence.png"),
             &LineSpec {
                 title: format!(
-                    "{}: {} of {}, feasible evaluations",
+                    "{}: {} {}, feasible evaluations",
                     config.name,
                     objective.aggregate.name(),
-                    objective.metric
+                    crate::output::labels::metric_name(&objective.metric)
+                        .unwrap_or_else(|| objective.metric.clone())
+                        .to_lowercase()
                 ),
                 x_label: "evaluations".into(),
-                y_label: with_unit(objective.column(), unit),
+                y_label: objective_label(objective, unit),
                 y_log: false,
                 series,
             },
@@ -404,8 +399,8 @@ pub fn write_outputs(
                     "{}: feasible evaluations and their Pareto front",
                     config.name
                 ),
-                x_label: with_unit(objective.column(), unit),
-                y_label: with_unit(second.column(), static_unit(&second.metric)),
+                x_label: objective_label(objective, unit),
+                y_label: objective_label(second, static_unit(&second.metric)),
                 x_log: false,
                 y_log: false,
                 value_label: None,
@@ -784,4 +779,17 @@ pub fn captures_section(
         );
     }
     t
+}
+
+/// A figure axis for an objective in words, its unit and its column, e.g. "max peak base
+/// angular rate [deg/s] (max_peak_base_rate_degps)".
+fn objective_label(objective: &super::config::Objective, unit: &str) -> String {
+    let human = crate::output::labels::metric_name(&objective.metric)
+        .unwrap_or_else(|| objective.metric.clone())
+        .to_lowercase();
+    format!(
+        "{} ({})",
+        crate::output::labels::with_unit(&format!("{} {human}", objective.aggregate.name()), unit),
+        objective.column()
+    )
 }

@@ -352,12 +352,14 @@ pub fn draw_scatters(
             }
         }
     }
-    let label = |name: &str| match units.get(name).filter(|u| !u.is_empty()) {
-        Some(u) => format!("{name} [{u}]"),
-        None => match super::params::find(name) {
-            Some(p) if !p.unit.is_empty() => format!("{name} [{}]", p.unit),
-            _ => name.to_string(),
-        },
+    // In words with the unit and the column, e.g. "Peak base angular rate [deg/s]
+    // (peak_base_rate_degps)".
+    let label = |name: &str| {
+        let unit = match units.get(name).filter(|u| !u.is_empty()) {
+            Some(u) => u.as_str(),
+            None => super::params::find(name).map_or("", |p| p.unit),
+        };
+        crate::output::labels::axis_label(name, unit)
     };
     let mut lines = Vec::new();
     for (s, gs) in scatters.iter().zip(groups) {
@@ -391,7 +393,18 @@ pub fn draw_scatters(
         let file = scatter_file(s);
         let color = s.color.clone().unwrap_or_else(|| "controller".into());
         let spec = ScatterSpec {
-            title: format!("{} against {} ({total} instances)", s.y, s.x),
+            title: {
+                let human = |n: &str| {
+                    crate::output::labels::metric_name(n)
+                        .or_else(|| crate::output::labels::parameter_name(n))
+                        .unwrap_or_else(|| n.to_string())
+                };
+                format!(
+                    "{} against {} ({total} instances)",
+                    human(&s.y),
+                    human(&s.x).to_lowercase()
+                )
+            },
             x_label: label(&s.x),
             y_label: label(&s.y),
             x_log: s.x_log,

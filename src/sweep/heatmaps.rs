@@ -229,6 +229,18 @@ pub fn scenario_overrides(config: &SweepConfig) -> String {
     if let Some(t) = &config.file.scenario {
         walk(t, "", &mut out);
     }
+    // An axis or a dispersion sets its parameter per instance, whatever the override says.
+    let varied: Vec<&str> = config
+        .file
+        .axes
+        .iter()
+        .map(|a| a.parameter.as_str())
+        .chain(config.file.dispersions.iter().map(|d| d.parameter.as_str()))
+        .collect();
+    out.retain(|o| {
+        let key = o.split(" = ").next().unwrap_or("");
+        !varied.contains(&key)
+    });
     const SHOWN: usize = 4;
     if out.len() > SHOWN {
         let more = out.len() - SHOWN;

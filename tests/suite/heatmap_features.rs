@@ -273,8 +273,14 @@ facet = "approach.speed"
     let (w, h, px) = decode(&faceted);
     assert_eq!((w as u32, h as u32), grid_size(2, 2));
     let texts = svg_texts(&faceted);
+    // The title, with the scenario's overrides after it.
+    assert!(
+        texts.iter().any(|x| x.starts_with(
+            "Peak slider force [N], mean over 2 replicates; scenario: approach.gap = 5e-4 m"
+        )),
+        "{texts:?}"
+    );
     for t in [
-        "Peak slider force [N], mean over 2 replicates",
         "model_based, approach.speed = 0.003 m/s",
         "prismatic, approach.speed = 0.006 m/s",
         "diverged",
@@ -504,9 +510,8 @@ facet_bins = 2
         assert!(texts.iter().any(|x| x == t), "no text {t:?} in {texts:?}");
     }
     assert!(
-        texts.iter().any(
-            |t| t.starts_with("Peak contact force [N], mean over up to ")
-                && t.ends_with("runs per cell, binned onto a 4 x 4 grid")
+        texts.join(" ").contains(
+            "Peak contact force [N], mean over up to 2 runs per cell, binned onto a 4 x 4 grid"
         ),
         "{texts:?}"
     );
