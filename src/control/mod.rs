@@ -417,6 +417,70 @@ pub fn rotation_log<S: Real>(r: &Matrix3<S>) -> Vector3<S> {
     axial * k
 }
 
+/// The controllers' Cartesian reference at one instant: x0 [m], R0, xd0 (the twist of the
+/// reference frame at x0: linear [m/s], angular [rad/s]) and xdd0, in I.
+#[derive(Clone, Copy, Debug)]
+pub struct Desired<S: Real = f64> {
+    pub position: Vector3<S>,
+    pub orientation: Matrix3<S>,
+    pub velocity: Vector6<S>,
+    pub acceleration: Vector6<S>,
+}
+
+/// The reference at time `t`: the virtual trajectory (section 4 of SPEC), or, in the lanes
+/// where the schedule holds it in the base frame (`frame`, only with `options`), the base-fixed
+/// frame x0 = p_b + R_b r, R0 = R_b Q of the base pose in `data` (the pose the caller's
+/// kinematics saw), moving with the base's twist, xdd0 = 0.
+#[inline(always)]
+pub fn desired<S: Real>(
+    trajectory: &Trajectory<S>,
+    frame: &schedule::ScheduleState<S>,
+    data: &Data<S>,
+    t: S,
+    options: bool,
+) -> Desired<S> {
+    let p = trajectory.at(t);
+    let z = S::zero();
+    let mut d = Desired {
+        position: p.position,
+        orientation: trajectory.orientation,
+        velocity: Vector6::new(p.velocity.x, p.velocity.y, p.velocity.z, z, z, z),
+        acceleration: Vector6::new(
+            p.acceleration.x,
+            p.acceleration.y,
+            p.acceleration.z,
+            z,
+            z,
+            z,
+        ),
+    };
+    if !options {
+        return d;
+    }
+    let on = frame.base_frame.gt(S::splat(0.5));
+    if !on.any() {
+        return d;
+    }
+    use crate::dynamics::spatial::{mat_mat, mat_vec};
+    let rb = &data.rotation[0];
+    let x0 = data.position[0] + mat_vec(rb, &frame.anchor);
+    let r0 = mat_mat(rb, &frame.anchor_rotation);
+    let base = data.twist[0];
+    let v = base.point_velocity(&x0);
+    let twist = Vector6::new(v.x, v.y, v.z, base.ang.x, base.ang.y, base.ang.z);
+    for c in 0..3 {
+        d.position[c] = S::select(on, x0[c], d.position[c]);
+        for r in 0..3 {
+            d.orientation[(r, c)] = S::select(on, r0[(r, c)], d.orientation[(r, c)]);
+        }
+    }
+    for c in 0..6 {
+        d.velocity[c] = S::select(on, twist[c], d.velocity[c]);
+        d.acceleration[c] = S::select(on, z, d.acceleration[c]);
+    }
+    d
+}
+
 /// Everything a controller reads in one control update.
 pub struct ControlInput<'a, S: Real = f64> {
     pub model: &'a Mechanism<S>,
@@ -431,6 +495,8 @@ pub struct ControlInput<'a, S: Real = f64> {
     pub pinv: &'a DampedPseudoInverse<S>,
     /// The impedance parameters the schedule puts in force now.
     pub gains: &'a schedule::Gains<S>,
+    /// The Cartesian reference in force now ([`desired`]).
+    pub desired: &'a Desired<S>,
     /// Whether `gains` may differ from the scenario's own values (false: the step compiled
     /// without the capture-phase options, where they are the scenario's).
     pub scheduled: bool,
@@ -454,7 +520,6 @@ pub fn control_point<S: Real>(
 #[inline(always)]
 pub fn command<S: Real>(
     params: &ControlParams<S>,
-    trajectory: &Trajectory<S>,
     input: &ControlInput<S>,
     memory: &mut ControllerMemory<S>,
     update: S::Mask,
@@ -462,12 +527,12 @@ pub fn command<S: Real>(
     let mut out = passive::command();
     let mb = params.model_based_mask().and(update);
     if mb.any() {
-        let c = model_based::command(params, trajectory, input, memory, mb);
+        let c = model_based::command(params, input, memory, mb);
         out.set_lanes(mb, &c);
     }
     let pr = params.prismatic_mask().and(update);
     if pr.any() {
-        let c = prismatic::command(params, trajectory, input);
+        let c = prismatic::command(params, input);
         out.set_lanes(pr, &c);
     }
     out

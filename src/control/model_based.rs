@@ -10,19 +10,17 @@
 
 use super::{
     pose_error, schedule, times, transpose_times, Command, ControlInput, ControlParams,
-    ControllerMemory, Trajectory,
+    ControllerMemory,
 };
 use crate::dynamics::kinematics::ee_point;
 use crate::dynamics::spatial::{mat6_vec, select6, zero6};
 use crate::model::MAX_REVOLUTE;
 use crate::real::Real;
-use nalgebra::Vector6;
 
 /// The command, and (in the lanes of `update`) J_D remembered for the next update's G.
 #[inline(always)]
 pub fn command<S: Real>(
     params: &ControlParams<S>,
-    trajectory: &Trajectory<S>,
     input: &ControlInput<S>,
     memory: &mut ControllerMemory<S>,
     update: S::Mask,
@@ -46,30 +44,16 @@ pub fn command<S: Real>(
         }
         xd[r] = s;
     }
-    let target = trajectory.at(input.sensors.time);
+    let desired = input.desired;
     let x = ee_point(model, data);
     let e = pose_error(
-        &target.position,
-        &trajectory.orientation,
+        &desired.position,
+        &desired.orientation,
         &x,
         &data.rotation[model.n_joints],
     );
-    let xd0 = Vector6::new(
-        target.velocity.x,
-        target.velocity.y,
-        target.velocity.z,
-        z,
-        z,
-        z,
-    );
-    let xdd0 = Vector6::new(
-        target.acceleration.x,
-        target.acceleration.y,
-        target.acceleration.z,
-        z,
-        z,
-        z,
-    );
+    let xd0 = desired.velocity;
+    let xdd0 = desired.acceleration;
     let f_int = input.sensors.ee_wrench;
     // The schedule's scale factors relative to the scenario's (exactly 1 without a schedule,
     // where the step compiled without the options leaves them out: the same bits).

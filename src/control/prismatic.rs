@@ -10,19 +10,12 @@
 //! With the axial-force-sensor option, a virtual mass Md != m_s:
 //!   u = (m_s / Md) (-E (lambda - lambda0) - D (lambdad - lambdad0) + F_ax) - F_ax.
 
-use super::{
-    control_point, pose_error, schedule, Command, ControlInput, ControlParams, Trajectory,
-};
+use super::{control_point, pose_error, schedule, Command, ControlInput, ControlParams};
 use crate::dynamics::spatial::select6;
 use crate::real::Real;
-use nalgebra::Vector6;
 
 #[inline(always)]
-pub fn command<S: Real>(
-    params: &ControlParams<S>,
-    trajectory: &Trajectory<S>,
-    input: &ControlInput<S>,
-) -> Command<S> {
+pub fn command<S: Real>(params: &ControlParams<S>, input: &ControlInput<S>) -> Command<S> {
     let model = input.model;
     let data = input.data;
     let state = input.state;
@@ -30,26 +23,17 @@ pub fn command<S: Real>(
     let slider = model.slider();
     let jw = &input.jacobians.gjm;
 
-    let target = trajectory.at(input.sensors.time);
+    let desired = input.desired;
     let lambda = state.joint_positions[slider];
     let w = control_point(model, data, state);
     let e_w = pose_error(
-        &target.position,
-        &trajectory.orientation,
+        &desired.position,
+        &desired.orientation,
         &w,
         &data.rotation[model.n_joints],
     );
     let tracking = e_w * params.pose_gain;
-    let z = S::zero();
-    let feedforward = tracking
-        + Vector6::new(
-            target.velocity.x,
-            target.velocity.y,
-            target.velocity.z,
-            z,
-            z,
-            z,
-        );
+    let feedforward = tracking + desired.velocity;
     let ff = params.velocity_feedforward.gt(S::splat(0.5));
     let desired_twist = select6(ff, &feedforward, &tracking);
     let thetad_cmd = input.pinv.apply(jw, nr, &desired_twist);

@@ -4,8 +4,10 @@
 //! with the quintic rest-to-rest profile. The schedule resolves the parameters for the current
 //! time and events ([`gains_at`]); the controllers keep their equations and read the result.
 
+use crate::dynamics::spatial::{mat_mat, mat_t_vec};
 use crate::real::{Mask, Real};
-use crate::sim::scenario::{Scenario, Trigger, MAX_PHASES};
+use crate::sim::scenario::{ReferenceFrame, Scenario, Trigger, MAX_PHASES};
+use nalgebra::{Matrix3, Vector3};
 
 /// The scheduled parameters, in this order (also [`crate::sim::scenario::Phase::values`]).
 pub const N_GAINS: usize = 7;
@@ -40,12 +42,32 @@ pub struct ScheduleParams<S: Real = f64> {
     pub ramp: [S; MAX_PHASES],
     /// Per phase: the new value of each parameter (NaN: not named).
     pub values: [[S; N_GAINS]; MAX_PHASES],
+    /// Per phase: 1 where it sets the setpoint to the slider's position at the trigger.
+    pub hold: [S; MAX_PHASES],
+    /// Per phase: 1 where it freezes the reference in the base frame, 1 in `to_inertial`
+    /// where it returns it to the virtual trajectory in I (neither: the frame stays).
+    pub to_base: [S; MAX_PHASES],
+    pub to_inertial: [S; MAX_PHASES],
     /// Each parameter's value before any phase.
     pub initial: [S; N_GAINS],
 }
 
 crate::impl_lanewise!(ScheduleParams {
-    lanes: [active, on_time, on_gap, on_capture, at, gap, delay, ramp, values, initial],
+    lanes: [
+        active,
+        on_time,
+        on_gap,
+        on_capture,
+        at,
+        gap,
+        delay,
+        ramp,
+        values,
+        hold,
+        to_base,
+        to_inertial,
+        initial
+    ],
 });
 
 /// Where the schedule stands: the next phase to arm, when each fired, and each parameter's
@@ -61,11 +83,37 @@ pub struct ScheduleState<S: Real = f64> {
     pub to: [S; N_GAINS],
     pub start: [S; N_GAINS],
     pub duration: [S; N_GAINS],
+    /// 1 while the Cartesian reference is held in the base frame.
+    pub base_frame: S,
+    /// The reference in the base frame, taken at the trigger: r = R_b^T (x0 - p_b) [m] and
+    /// Q = R_b^T R0.
+    pub anchor: Vector3<S>,
+    pub anchor_rotation: Matrix3<S>,
 }
 
 crate::impl_lanewise!(ScheduleState {
-    lanes: [next, fired_at, from, to, start, duration],
+    lanes: [
+        next,
+        fired_at,
+        from,
+        to,
+        start,
+        duration,
+        base_frame,
+        anchor,
+        anchor_rotation
+    ],
 });
+
+/// What a phase that freezes the reference in the base frame reads at its trigger: the
+/// reference then in force (x0 [m], R0) and the base's pose (p_b [m], R_b), in I.
+#[derive(Clone, Copy, Debug)]
+pub struct FrameAtTrigger<S: Real> {
+    pub position: Vector3<S>,
+    pub orientation: Matrix3<S>,
+    pub base_position: Vector3<S>,
+    pub base_rotation: Matrix3<S>,
+}
 
 /// The impedance parameters in force at one instant.
 #[derive(Clone, Copy, Debug)]
@@ -95,6 +143,9 @@ impl ScheduleParams<f64> {
             delay: [0.0; MAX_PHASES],
             ramp: [0.0; MAX_PHASES],
             values: [[nan; N_GAINS]; MAX_PHASES],
+            hold: [0.0; MAX_PHASES],
+            to_base: [0.0; MAX_PHASES],
+            to_inertial: [0.0; MAX_PHASES],
             initial: [
                 scenario.slider.setpoint,
                 scenario.slider.stiffness,
@@ -118,6 +169,17 @@ impl ScheduleParams<f64> {
             for (g, v) in phase.values().into_iter().enumerate() {
                 p.values[k][g] = v.unwrap_or(nan);
             }
+            p.hold[k] = if phase.holds_setpoint() { 1.0 } else { 0.0 };
+            p.to_base[k] = if phase.reference == Some(ReferenceFrame::Base) {
+                1.0
+            } else {
+                0.0
+            };
+            p.to_inertial[k] = if phase.reference == Some(ReferenceFrame::Inertial) {
+                1.0
+            } else {
+                0.0
+            };
         }
         p
     }
@@ -149,6 +211,9 @@ impl ScheduleState<f64> {
             to: params.initial,
             start: [0.0; N_GAINS],
             duration: [0.0; N_GAINS],
+            base_frame: 0.0,
+            anchor: Vector3::zeros(),
+            anchor_rotation: Matrix3::identity(),
         }
     }
 }
@@ -185,7 +250,10 @@ fn value_at<S: Real>(state: &ScheduleState<S>, g: usize, t: S) -> (S, S) {
 }
 
 /// Fire the phases due at time `t` (the gap `gap` [m] and the capture state read at the start
-/// of the step), in order, each once, in the lanes of `lanes`.
+/// of the step), in order, each once, in the lanes of `lanes`. A phase that holds the setpoint
+/// reads the slider position `lambda` [m]; one that freezes the reference in the base frame,
+/// `frame` (the reference and the base pose at the step's start).
+#[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub fn advance<S: Real>(
     params: &ScheduleParams<S>,
@@ -194,6 +262,8 @@ pub fn advance<S: Real>(
     gap: S,
     captured: S::Mask,
     capture_time: S,
+    lambda: S,
+    frame: &FrameAtTrigger<S>,
     lanes: S::Mask,
 ) {
     let half = S::splat(0.5);
@@ -216,7 +286,11 @@ pub fn advance<S: Real>(
             continue;
         }
         for g in 0..N_GAINS {
-            let new = params.values[k][g];
+            let new = if g == SETPOINT {
+                S::select(params.hold[k].gt(half), lambda, params.values[k][g])
+            } else {
+                params.values[k][g]
+            };
             let named = fire.and(new.eq_mask(new));
             if !named.any() {
                 continue;
@@ -227,6 +301,23 @@ pub fn advance<S: Real>(
             state.start[g] = S::select(named, t, state.start[g]);
             state.duration[g] = S::select(named, params.ramp[k], state.duration[g]);
         }
+        let freeze = fire.and(params.to_base[k].gt(half));
+        if freeze.any() {
+            // r = R_b^T (x0 - p_b), Q = R_b^T R0.
+            let rb = &frame.base_rotation;
+            let r = mat_t_vec(rb, &(frame.position - frame.base_position));
+            let q = mat_mat(&rb.transpose(), &frame.orientation);
+            for c in 0..3 {
+                state.anchor[c] = S::select(freeze, r[c], state.anchor[c]);
+                for rr in 0..3 {
+                    state.anchor_rotation[(rr, c)] =
+                        S::select(freeze, q[(rr, c)], state.anchor_rotation[(rr, c)]);
+                }
+            }
+            state.base_frame = S::select(freeze, S::one(), state.base_frame);
+        }
+        let release = fire.and(params.to_inertial[k].gt(half));
+        state.base_frame = S::select(release, S::zero(), state.base_frame);
         state.fired_at[k] = S::select(fire, t, state.fired_at[k]);
         state.next = S::select(fire, S::splat((k + 1) as f64), state.next);
     }
@@ -268,6 +359,53 @@ mod tests {
     use super::*;
     use crate::sim::scenario::Phase;
 
+    fn at_rest() -> FrameAtTrigger<f64> {
+        FrameAtTrigger {
+            position: Vector3::zeros(),
+            orientation: Matrix3::identity(),
+            base_position: Vector3::zeros(),
+            base_rotation: Matrix3::identity(),
+        }
+    }
+
+    #[test]
+    fn a_held_setpoint_and_a_base_frame_are_taken_at_the_trigger() {
+        let mut s = Scenario::default();
+        let mut hold = Phase::new(Trigger::Time);
+        hold.at = Some(1.0);
+        hold.setpoint = Some(crate::sim::scenario::Setpoint::Hold);
+        hold.reference = Some(ReferenceFrame::Base);
+        let mut back = Phase::new(Trigger::Time);
+        back.at = Some(2.0);
+        back.reference = Some(ReferenceFrame::Inertial);
+        s.schedule = vec![hold, back];
+        let p = ScheduleParams::new(&s, 4.0);
+        let mut st = ScheduleState::new(&p);
+        let rb = nalgebra::Rotation3::from_euler_angles(0.1, -0.2, 0.3).into_inner();
+        let frame = FrameAtTrigger {
+            position: Vector3::new(1.0, 2.0, 3.0),
+            orientation: Matrix3::identity(),
+            base_position: Vector3::new(0.1, 0.0, -0.1),
+            base_rotation: rb,
+        };
+        advance(&p, &mut st, 1.0, 1.0, false, f64::NAN, 0.0123, &frame, true);
+        assert_eq!(gains_at(&p, &st, 1.0).value[SETPOINT], 0.0123);
+        assert_eq!(st.base_frame, 1.0);
+        let back_in_i = frame.base_position + rb * st.anchor;
+        assert!((back_in_i - frame.position).norm() < 1e-14);
+        assert!((rb * st.anchor_rotation - frame.orientation).norm() < 1e-14);
+        advance(&p, &mut st, 2.0, 1.0, false, f64::NAN, 0.0, &frame, true);
+        assert_eq!(
+            st.base_frame, 0.0,
+            "an inertial phase releases the base frame"
+        );
+        assert_eq!(
+            gains_at(&p, &st, 2.0).value[SETPOINT],
+            0.0123,
+            "the hold stays"
+        );
+    }
+
     #[test]
     fn phases_fire_in_order_and_ramp_along_the_quintic() {
         let mut s = Scenario::default();
@@ -277,16 +415,26 @@ mod tests {
         soften.ramp = 1.0;
         let mut later = Phase::new(Trigger::Time);
         later.at = Some(0.0);
-        later.setpoint = Some(0.01);
+        later.setpoint = Some(crate::sim::scenario::Setpoint::Value(0.01));
         s.schedule = vec![soften, later];
         let p = ScheduleParams::new(&s, 4.0);
         let mut st = ScheduleState::new(&p);
         let no = false;
         // The time phase is due from t = 0 but waits for the gap phase before it.
-        advance(&p, &mut st, 0.5, 0.004, no, f64::NAN, true);
+        advance(&p, &mut st, 0.5, 0.004, no, f64::NAN, 0.0, &at_rest(), true);
         assert_eq!(st.next, 0.0);
         assert_eq!(gains_at(&p, &st, 0.5).value[STIFFNESS], 40.0);
-        advance(&p, &mut st, 1.0, 0.0019, no, f64::NAN, true);
+        advance(
+            &p,
+            &mut st,
+            1.0,
+            0.0019,
+            no,
+            f64::NAN,
+            0.0,
+            &at_rest(),
+            true,
+        );
         assert_eq!(st.next, 2.0, "both fired at t = 1");
         assert_eq!(&st.fired_at[..2], &[1.0, 1.0]);
         assert!(st.fired_at[2].is_nan());
@@ -309,7 +457,7 @@ mod tests {
         s.slider.setpoint = -0.02;
         let mut start = Phase::new(Trigger::Time);
         start.at = Some(0.0);
-        start.setpoint = Some(-0.025);
+        start.setpoint = Some(crate::sim::scenario::Setpoint::Value(-0.025));
         s.schedule = vec![start];
         assert_eq!(ScheduleParams::new(&s, 4.0).initial_setpoint(), -0.025);
         s.schedule[0].ramp = 0.1;

@@ -368,6 +368,14 @@ pub fn step<S: Real, const OPTIONS: bool>(
     // The schedule: phases due at this step's start, and the parameters in force.
     let sched = &model.schedule;
     if OPTIONS && sched.active.gt(S::splat(0.5)).any() {
+        // What a phase may freeze: the reference now and the base's pose (the true state).
+        let now = control::desired(&model.trajectory, &state.schedule, data, t, OPTIONS);
+        let frame = schedule::FrameAtTrigger {
+            position: now.position,
+            orientation: now.orientation,
+            base_position: data.position[0],
+            base_rotation: data.rotation[0],
+        };
         schedule::advance(
             sched,
             &mut state.schedule,
@@ -375,6 +383,8 @@ pub fn step<S: Real, const OPTIONS: bool>(
             -contact.penetration,
             state.capture.captured.gt(S::splat(0.5)),
             state.capture.time,
+            lambda,
+            &frame,
             active,
         );
     }
@@ -462,6 +472,8 @@ pub fn step<S: Real, const OPTIONS: bool>(
             slider_axial_force: force.dot3(&cdata.joint_axis[slider]),
         };
         let pinv = DampedPseudoInverse::new(&cjacobians.gjm, nr, model.control.dls_damping);
+        // The reference, with the base pose the controllers see.
+        let desired = control::desired(&model.trajectory, &state.schedule, cdata, t, OPTIONS);
         let input = ControlInput {
             model: mech,
             data: cdata,
@@ -471,16 +483,11 @@ pub fn step<S: Real, const OPTIONS: bool>(
             reduction: creduction,
             pinv: &pinv,
             gains: &gains,
+            desired: &desired,
             scheduled: OPTIONS,
         };
         let memory = &mut state.controller;
-        let mut fresh = control::command(
-            &model.control,
-            &model.trajectory,
-            &input,
-            memory,
-            controlled,
-        );
+        let mut fresh = control::command(&model.control, &input, memory, controlled);
         // Measured rates: the noise of `noisy` rates enters explicitly (the true part stays
         // implicit); `difference` rates are explicit altogether.
         if let Some(seen) = measured_state.as_ref().filter(|_| OPTIONS) {

@@ -348,7 +348,7 @@ impl Setup {
                 TargetState {
                     position: centre,
                     orientation: Quat::identity(),
-                    velocity: Vector3::from(t.velocity),
+                    velocity: t.initial_velocity(frame),
                     angular_velocity: Vector3::from(t.angular_velocity_deg_s).map(f64::to_radians),
                 },
             )

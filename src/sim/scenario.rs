@@ -4,8 +4,8 @@
 //! SI.
 
 pub use super::scenario_capture::{
-    ActuatorsSection, CaptureSection, Phase, SensorsSection, Trigger, VelocityMode, MAX_DELAY,
-    MAX_PHASES,
+    ActuatorsSection, CaptureSection, Phase, ReferenceFrame, SensorsSection, Setpoint, Trigger,
+    VelocityMode, MAX_DELAY, MAX_PHASES,
 };
 use crate::error::{locate_key, InputError, InputErrors};
 use serde::{Deserialize, Serialize};
@@ -220,6 +220,38 @@ pub struct TargetSection {
     pub angular_velocity_deg_s: [f64; 3],
     /// Offset of the target centre from the approach line along x_A and y_A [m].
     pub lateral_offset: [f64; 2],
+    /// Initial velocity in frame A instead of `velocity`: the closing speed along -z_A,
+    /// towards the robot [m/s], and the lateral components along x_A and y_A [m/s]. Where any
+    /// of the three is given, the absent ones are 0 and `velocity` must be left at zero.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub closing_speed: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lateral_speed_x: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lateral_speed_y: Option<f64>,
+}
+
+impl TargetSection {
+    /// Whether the initial velocity is given in frame A.
+    pub fn velocity_in_frame_a(&self) -> bool {
+        self.closing_speed.is_some()
+            || self.lateral_speed_x.is_some()
+            || self.lateral_speed_y.is_some()
+    }
+
+    /// The initial velocity in I [m/s], with `frame` the matrix of frame A (columns x_A, y_A,
+    /// z_A in I): `velocity` as given, or x_A vx + y_A vy - z_A v_closing.
+    pub fn initial_velocity(&self, frame: &nalgebra::Matrix3<f64>) -> nalgebra::Vector3<f64> {
+        if !self.velocity_in_frame_a() {
+            return nalgebra::Vector3::from(self.velocity);
+        }
+        let a = nalgebra::Vector3::new(
+            self.lateral_speed_x.unwrap_or(0.0),
+            self.lateral_speed_y.unwrap_or(0.0),
+            -self.closing_speed.unwrap_or(0.0),
+        );
+        frame * a
+    }
 }
 
 impl Default for TargetSection {
@@ -231,6 +263,9 @@ impl Default for TargetSection {
             velocity: [0.0; 3],
             angular_velocity_deg_s: [0.0; 3],
             lateral_offset: [0.0; 2],
+            closing_speed: None,
+            lateral_speed_x: None,
+            lateral_speed_y: None,
         }
     }
 }
@@ -532,6 +567,18 @@ impl Scenario {
                 &s.target.angular_velocity_deg_s[..],
             ),
             ("target.lateral_offset", &s.target.lateral_offset[..]),
+            (
+                "target.closing_speed",
+                &s.target.closing_speed.into_iter().collect::<Vec<_>>()[..],
+            ),
+            (
+                "target.lateral_speed_x",
+                &s.target.lateral_speed_x.into_iter().collect::<Vec<_>>()[..],
+            ),
+            (
+                "target.lateral_speed_y",
+                &s.target.lateral_speed_y.into_iter().collect::<Vec<_>>()[..],
+            ),
         ] {
             check(
                 finite(values),
@@ -539,6 +586,13 @@ impl Scenario {
                 "expected finite numbers (no nan or inf)".into(),
             );
         }
+        check(
+            !s.target.velocity_in_frame_a() || s.target.velocity == [0.0; 3],
+            "target.velocity",
+            "give the target's initial velocity either in I (target.velocity) or in frame A \
+             (target.closing_speed, lateral_speed_x, lateral_speed_y), not both"
+                .into(),
+        );
         for (i, c) in s.run.controllers.iter().enumerate() {
             check(
                 !s.run.controllers[..i].contains(c),
@@ -899,11 +953,30 @@ impl Scenario {
                 &key("ramp"),
                 format!("expected a ramp duration >= 0 in s, got {}", phase.ramp),
             );
-            if let Some(x) = phase.setpoint {
+            if let Some(Setpoint::Value(x)) = phase.setpoint {
                 check(
                     finite(x),
                     &key("setpoint"),
-                    format!("expected a finite setpoint in m, got {x}"),
+                    format!("expected a finite setpoint in m or \"hold\", got {x}"),
+                );
+            }
+            if let Some(name) = &phase.name {
+                let valid = !name.is_empty()
+                    && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
+                    && !name.chars().all(|c| c.is_ascii_digit());
+                check(
+                    valid,
+                    &key("name"),
+                    format!(
+                        "expected a name of letters, digits and `_`, not all digits, got `{name}`"
+                    ),
+                );
+                check(
+                    !s.schedule[..k]
+                        .iter()
+                        .any(|p| p.name.as_ref() == Some(name)),
+                    &key("name"),
+                    format!("phase name `{name}` is used by an earlier phase"),
                 );
             }
             for (name, value) in [

@@ -50,12 +50,83 @@ pub enum Trigger {
     Capture,
 }
 
+/// The frame the controllers' Cartesian reference is held in from a phase on.
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum ReferenceFrame {
+    /// The virtual trajectory in I (section 4 of SPEC).
+    Inertial,
+    /// Frozen in the base frame at the trigger, moving with the base from then on.
+    Base,
+}
+
+/// A phase's new slider setpoint: a value [m], or `"hold"` (the slider's position at the
+/// trigger).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Setpoint {
+    /// lambda0 [m].
+    Value(f64),
+    /// lambda0 = lambda at the trigger.
+    Hold,
+}
+
+impl Setpoint {
+    /// The value [m], None for `hold`.
+    pub fn value(self) -> Option<f64> {
+        match self {
+            Setpoint::Value(v) => Some(v),
+            Setpoint::Hold => None,
+        }
+    }
+}
+
+impl Serialize for Setpoint {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            Setpoint::Value(v) => s.serialize_f64(*v),
+            Setpoint::Hold => s.serialize_str("hold"),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for Setpoint {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Visitor;
+        impl serde::de::Visitor<'_> for Visitor {
+            type Value = Setpoint;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a slider setpoint in m or \"hold\"")
+            }
+            fn visit_f64<E: serde::de::Error>(self, v: f64) -> Result<Setpoint, E> {
+                Ok(Setpoint::Value(v))
+            }
+            fn visit_i64<E: serde::de::Error>(self, v: i64) -> Result<Setpoint, E> {
+                Ok(Setpoint::Value(v as f64))
+            }
+            fn visit_u64<E: serde::de::Error>(self, v: u64) -> Result<Setpoint, E> {
+                Ok(Setpoint::Value(v as f64))
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<Setpoint, E> {
+                if v == "hold" {
+                    Ok(Setpoint::Hold)
+                } else {
+                    Err(E::invalid_value(serde::de::Unexpected::Str(v), &self))
+                }
+            }
+        }
+        d.deserialize_any(Visitor)
+    }
+}
+
 /// One phase of the impedance schedule: a trigger and new values, reached over `ramp` seconds
 /// along the quintic rest-to-rest profile (a step for ramp = 0). Values it does not name keep
 /// theirs.
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Phase {
+    /// A name, by which sweep and study keys may address the phase (`schedule[NAME].ramp`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
     pub trigger: Trigger,
     /// Time of a `time` trigger [s].
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -69,9 +140,13 @@ pub struct Phase {
     /// Duration of the change [s].
     #[serde(default)]
     pub ramp: f64,
-    /// Controller `prismatic`: the slider's setpoint lambda0 [m].
+    /// The frame of every controller's Cartesian reference from this phase on (absent: the
+    /// one in force stays; inertial before any phase sets `base`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub setpoint: Option<f64>,
+    pub reference: Option<ReferenceFrame>,
+    /// Controller `prismatic`: the slider's setpoint lambda0 [m], or `"hold"`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub setpoint: Option<Setpoint>,
     /// Controller `prismatic`: the slider's E [N/m].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub stiffness: Option<f64>,
@@ -94,11 +169,13 @@ impl Phase {
     /// A phase of `trigger` that changes nothing (yet).
     pub fn new(trigger: Trigger) -> Phase {
         Phase {
+            name: None,
             trigger,
             at: None,
             gap: None,
             delay: 0.0,
             ramp: 0.0,
+            reference: None,
             setpoint: None,
             stiffness: None,
             damping: None,
@@ -109,10 +186,11 @@ impl Phase {
         }
     }
 
-    /// The values it names, in the order of [`crate::control::schedule::Gain`].
+    /// The values it names, in the order of [`crate::control::schedule::Gain`] (a held
+    /// setpoint has none: it is read at the trigger).
     pub fn values(&self) -> [Option<f64>; 7] {
         [
-            self.setpoint,
+            self.setpoint.and_then(Setpoint::value),
             self.stiffness,
             self.damping,
             self.mass,
@@ -120,6 +198,11 @@ impl Phase {
             self.damping_scale,
             self.stiffness_scale,
         ]
+    }
+
+    /// Whether the phase holds the slider where it is at the trigger.
+    pub fn holds_setpoint(&self) -> bool {
+        self.setpoint == Some(Setpoint::Hold)
     }
 }
 

@@ -372,17 +372,18 @@ pub fn command(case: &Case) -> (Command, f64) {
         reduction: &red,
         pinv: &pinv,
         gains: &gains,
+        desired: &ffsweep::control::desired(
+            &sim.model.trajectory,
+            &sim.state.schedule,
+            &d,
+            sim.time(),
+            true,
+        ),
         scheduled: true,
     };
     // A fresh memory: no previous J_D, as at the first control update.
     let mut memory = ControllerMemory::default();
-    let cmd = control::command(
-        params,
-        &case.sim.model.trajectory,
-        &input,
-        &mut memory,
-        true,
-    );
+    let cmd = control::command(params, &input, &mut memory, true);
     (cmd, j.condition_number(model.n_revolute))
 }
 
@@ -558,6 +559,14 @@ pub fn schedule_step(
     let sim = &case.sim;
     let mut state = sim.state.schedule.clone();
     let t = sim.time();
+    let d = data(case);
+    let now = ffsweep::control::desired(&sim.model.trajectory, &state, &d, t, true);
+    let frame = schedule::FrameAtTrigger {
+        position: now.position,
+        orientation: now.orientation,
+        base_position: d.position[0],
+        base_rotation: d.rotation[0],
+    };
     schedule::advance(
         &sim.model.schedule,
         &mut state,
@@ -565,6 +574,8 @@ pub fn schedule_step(
         gap,
         sim.state.capture.captured > 0.5,
         sim.state.capture.time,
+        sim.state.robot.joint_positions[sim.model.mech.slider()],
+        &frame,
         true,
     );
     let gains = schedule::gains_at(&sim.model.schedule, &state, t);
