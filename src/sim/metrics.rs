@@ -108,6 +108,10 @@ pub struct RunMetrics {
     pub peak_grasp_force: f64,
     /// Peak norm of the base angular rate after the capture [deg/s] (NaN: not captured).
     pub peak_base_rate_after_capture: f64,
+    /// Peak norm of the base angular rate from the first contact on, that step included
+    /// [deg/s]: the disturbance the contact and the capture cause, apart from the arm's own
+    /// approach (NaN: no contact).
+    pub peak_base_rate_from_contact: f64,
     /// |v_t - v_e| of the sphere centres at the end [m/s] (NaN: no target, or capture off).
     pub final_relative_speed: f64,
     /// Time with an actuator held at its limit [s].
@@ -268,6 +272,11 @@ impl RunMetrics {
             self.peak_base_rate_after_capture,
         ));
         c.push(f(
+            "peak_base_rate_from_contact_degps".into(),
+            "deg/s",
+            self.peak_base_rate_from_contact,
+        ));
+        c.push(f(
             "final_relative_speed_mps".into(),
             "m/s",
             self.final_relative_speed,
@@ -341,6 +350,7 @@ impl RunMetrics {
             separation_speed: f64::NAN,
             peak_grasp_force: 0.0,
             peak_base_rate_after_capture: f64::NAN,
+            peak_base_rate_from_contact: f64::NAN,
             final_relative_speed: f64::NAN,
             saturation_time: 0.0,
             slider_force_rms_contact: f64::NAN,
@@ -400,6 +410,8 @@ pub struct Accumulator<S: Real = f64> {
     pub peak_grasp_force: S,
     /// Peak base rate after capture [deg/s] (NaN: not captured yet).
     pub peak_base_rate_after_capture: S,
+    /// Peak base rate from the first contact on [deg/s] (NaN: no contact yet).
+    pub peak_base_rate_from_contact: S,
     /// Time with an actuator at its limit [s].
     pub saturation_time: S,
     /// Sum of the slider force squared over the steps in contact, times dt [N^2 s].
@@ -429,6 +441,7 @@ crate::impl_lanewise!(Accumulator {
         separation_speed,
         peak_grasp_force,
         peak_base_rate_after_capture,
+        peak_base_rate_from_contact,
         saturation_time,
         slider_force_squared,
     ],
@@ -458,6 +471,7 @@ impl Accumulator<f64> {
             separation_speed: f64::NAN,
             peak_grasp_force: 0.0,
             peak_base_rate_after_capture: f64::NAN,
+            peak_base_rate_from_contact: f64::NAN,
             saturation_time: 0.0,
             slider_force_squared: 0.0,
         }
@@ -486,6 +500,7 @@ impl Accumulator<f64> {
         m.separation_speed = self.separation_speed;
         m.peak_grasp_force = self.peak_grasp_force;
         m.peak_base_rate_after_capture = self.peak_base_rate_after_capture;
+        m.peak_base_rate_from_contact = self.peak_base_rate_from_contact;
         m.saturation_time = self.saturation_time;
         m.slider_force_rms_contact = if self.contact_time > 0.0 {
             (self.slider_force_squared / self.contact_time).sqrt()
@@ -592,6 +607,20 @@ impl<S: Real> Accumulator<S> {
         self.slider_min = v.slider_position.min(self.slider_min);
         self.slider_max = v.slider_position.max(self.slider_max);
         self.peak_base_rate = v.base_rate_deg.max(self.peak_base_rate);
+        let contacted = self.first_contact_time.eq_mask(self.first_contact_time);
+        let none_yet = self
+            .peak_base_rate_from_contact
+            .eq_mask(self.peak_base_rate_from_contact)
+            .not();
+        self.peak_base_rate_from_contact = S::select(
+            contacted,
+            S::select(
+                none_yet,
+                v.base_rate_deg,
+                v.base_rate_deg.max(self.peak_base_rate_from_contact),
+            ),
+            self.peak_base_rate_from_contact,
+        );
         let u2 = v.slider_force * v.slider_force * v.dt;
         self.slider_force_squared = S::select(
             touching,
