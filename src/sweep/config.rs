@@ -1014,6 +1014,13 @@ impl SweepConfig {
             return Err(InputErrors(errors));
         };
 
+        // Phases named by name are addressed by their index from here on.
+        for a in &mut file.axes {
+            params::name_phases(&mut a.parameter, &base);
+        }
+        for d in &mut file.dispersions {
+            params::name_phases(&mut d.parameter, &base);
+        }
         let s = &file.sweep;
         let line = |key: &str| locate_key(text, key).map(|(l, _)| l);
         if let Some(name) = &s.name {
@@ -1259,6 +1266,26 @@ impl SweepConfig {
             facts.as_ref(),
             &mut errors,
         );
+        let varied: Vec<(&str, &str, usize)> = file
+            .axes
+            .iter()
+            .enumerate()
+            .map(|(i, a)| ("axes", a.parameter.as_str(), i))
+            .chain(
+                file.dispersions
+                    .iter()
+                    .enumerate()
+                    .map(|(i, d)| ("dispersions", d.parameter.as_str(), i)),
+            )
+            .collect();
+        if let Some(k) = params::mixed_velocity_forms(varied.iter().map(|v| v.1), &base) {
+            let (table, _, i) = varied[k];
+            errors.push(err_at(
+                locate_in_entry(text, table, i, "parameter"),
+                &format!("{table}[{i}].parameter"),
+                params::MIXED_VELOCITY.into(),
+            ));
+        }
         let metric_names = facts
             .as_ref()
             .map(|f| f.metrics.clone())

@@ -203,13 +203,24 @@ macro_rules! phase {
             phase_value!($k, concat!("schedule[", $k, "].gap"), "m", Finite, gap),
             phase_duration!($k, concat!("schedule[", $k, "].delay"), delay),
             phase_duration!($k, concat!("schedule[", $k, "].ramp"), ramp),
-            phase_value!(
-                $k,
-                concat!("schedule[", $k, "].setpoint"),
-                "m",
-                Finite,
-                setpoint
-            ),
+            // A held setpoint has no value (NaN); setting one replaces the hold.
+            Parameter {
+                path: concat!("schedule[", $k, "].setpoint"),
+                unit: "m",
+                domain: Domain::Finite,
+                get: |s| {
+                    s.schedule
+                        .get($k)
+                        .and_then(|p| p.setpoint)
+                        .and_then(crate::sim::scenario::Setpoint::value)
+                        .unwrap_or(f64::NAN)
+                },
+                set: |s, v| {
+                    if let Some(p) = s.schedule.get_mut($k) {
+                        p.setpoint = Some(crate::sim::scenario::Setpoint::Value(v));
+                    }
+                },
+            },
             phase_value!(
                 $k,
                 concat!("schedule[", $k, "].stiffness"),
@@ -330,6 +341,28 @@ pub static PARAMETERS: &[Parameter] = &[
         Finite,
         target.lateral_offset[0]
     ),
+    // The initial velocity in frame A (absent: 0 where another of the three is given).
+    Parameter {
+        path: "target.closing_speed",
+        unit: "m/s",
+        domain: Domain::Finite,
+        get: |s| s.target.closing_speed.unwrap_or(0.0),
+        set: |s, v| s.target.closing_speed = Some(v),
+    },
+    Parameter {
+        path: "target.lateral_speed_x",
+        unit: "m/s",
+        domain: Domain::Finite,
+        get: |s| s.target.lateral_speed_x.unwrap_or(0.0),
+        set: |s, v| s.target.lateral_speed_x = Some(v),
+    },
+    Parameter {
+        path: "target.lateral_speed_y",
+        unit: "m/s",
+        domain: Domain::Finite,
+        get: |s| s.target.lateral_speed_y.unwrap_or(0.0),
+        set: |s, v| s.target.lateral_speed_y = Some(v),
+    },
     component!(
         "target.lateral_offset.y",
         "m",
@@ -593,6 +626,65 @@ pub fn all() -> impl Iterator<Item = &'static Parameter> {
         .chain(SCHEDULE_PARAMETERS.iter().flatten())
 }
 
+/// `path` with a phase named by its name (`schedule[soften].stiffness`) written by its index
+/// in `base`'s schedule (`schedule[1].stiffness`); any other path as it is. None where no
+/// phase of `base` has that name.
+pub fn resolve_phase_name(path: &str, base: &Scenario) -> Option<String> {
+    let Some(rest) = path.strip_prefix("schedule[") else {
+        return Some(path.to_string());
+    };
+    let Some((inside, tail)) = rest.split_once(']') else {
+        return Some(path.to_string());
+    };
+    if inside.parse::<usize>().is_ok() {
+        return Some(path.to_string());
+    }
+    let k = base
+        .schedule
+        .iter()
+        .position(|p| p.name.as_deref() == Some(inside))?;
+    Some(format!("schedule[{k}]{tail}"))
+}
+
+/// Rewrite `path` in place where it names a phase of `base` by its name
+/// ([`resolve_phase_name`]); an unknown name is left for the registry to refuse.
+pub fn name_phases(path: &mut String, base: &Scenario) {
+    if let Some(p) = resolve_phase_name(path, base) {
+        *path = p;
+    }
+}
+
+/// Whether `path` sets the target's initial velocity in frame A.
+pub fn is_frame_a_velocity(path: &str) -> bool {
+    matches!(
+        path,
+        "target.closing_speed" | "target.lateral_speed_x" | "target.lateral_speed_y"
+    )
+}
+
+/// The index of the first of `paths` that would give the target's initial velocity in the
+/// other form than `base` or an earlier path does (in I and in frame A at once), if any.
+pub fn mixed_velocity_forms<'a>(
+    paths: impl IntoIterator<Item = &'a str>,
+    base: &Scenario,
+) -> Option<usize> {
+    let mut frame_a = base.target.velocity_in_frame_a();
+    let mut inertial = base.target.velocity != [0.0; 3];
+    for (i, p) in paths.into_iter().enumerate() {
+        frame_a |= is_frame_a_velocity(p);
+        inertial |= p.starts_with("target.velocity.");
+        if frame_a && inertial && (is_frame_a_velocity(p) || p.starts_with("target.velocity.")) {
+            return Some(i);
+        }
+    }
+    None
+}
+
+/// The error message of [`mixed_velocity_forms`].
+pub const MIXED_VELOCITY: &str = "the target's initial velocity is given both in I \
+    (target.velocity) and in frame A (target.closing_speed, lateral_speed_x, lateral_speed_y): \
+    sweep one form only";
+
 /// The phase index of a `schedule[K].*` parameter.
 pub fn phase_index(path: &str) -> Option<usize> {
     let rest = path.strip_prefix("schedule[")?;
@@ -655,6 +747,23 @@ pub fn all_paths() -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_phase_named_by_name_is_addressed_by_its_index() {
+        let mut s = Scenario::default();
+        let mut p = crate::sim::scenario::Phase::new(crate::sim::scenario::Trigger::Time);
+        s.schedule = vec![p.clone()];
+        p.name = Some("soften".into());
+        s.schedule.push(p);
+        let r = |path: &str| resolve_phase_name(path, &s);
+        assert_eq!(
+            r("schedule[soften].stiffness").as_deref(),
+            Some("schedule[1].stiffness")
+        );
+        assert_eq!(r("schedule[0].ramp").as_deref(), Some("schedule[0].ramp"));
+        assert_eq!(r("slider.damping").as_deref(), Some("slider.damping"));
+        assert_eq!(r("schedule[stiff].ramp"), None);
+    }
 
     #[test]
     fn every_parameter_round_trips_through_its_setter() {

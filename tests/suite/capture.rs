@@ -14,14 +14,17 @@
 //!   crash; a torque limit holds every joint at or under it, for a reported time;
 //! - a gap trigger fires when the gap first reaches its value; a retracted setpoint delays the
 //!   first contact;
-//! - the lane backend gives the scalar reference's rows to the bit with all of it on.
+//! - the lane backend gives the scalar reference's rows to the bit with all of it on (a held
+//!   setpoint and the base-frame reference in some lanes of a group, not in others).
 
 use crate::common::*;
 use ffsweep::backend::cpu::CpuBackend;
 use ffsweep::backend::Backend;
 use ffsweep::dynamics::{kinematics, Data};
 use ffsweep::sim::metrics::{RunMetrics, Status};
-use ffsweep::sim::scenario::{ControllerKind, Phase, Trigger, VelocityMode};
+use ffsweep::sim::scenario::{
+    ControllerKind, Phase, ReferenceFrame, Setpoint, Trigger, VelocityMode,
+};
 use ffsweep::sim::trace::Trace;
 use ffsweep::sim::Simulation;
 use ffsweep::sweep::instance::Instance;
@@ -48,7 +51,7 @@ fn a_schedule_that_names_the_values_in_force_changes_nothing() {
         p.ramp = 0.5;
         p.stiffness = Some(s.slider.stiffness);
         p.damping = Some(s.slider.damping);
-        p.setpoint = Some(0.0);
+        p.setpoint = Some(ffsweep::sim::scenario::Setpoint::Value(0.0));
         p.damping_scale = Some(s.model_based.damping_scale);
         p.stiffness_scale = Some(s.model_based.stiffness_scale);
         s.schedule = vec![p];
@@ -337,6 +340,13 @@ fn the_lane_backend_matches_the_scalar_reference_with_capture_noise_and_limits()
             };
             let mut scenario = s.clone();
             scenario.target.mass *= 1.0 + 0.1 * k as f64;
+            if k >= 2 {
+                // Lanes that hold the setpoint and the reference in the base frame beside
+                // lanes that do not, on a target drifting in.
+                scenario.schedule[0].setpoint = Some(Setpoint::Hold);
+                scenario.schedule[1].reference = Some(ReferenceFrame::Base);
+                scenario.target.closing_speed = Some(5e-4 * k as f64);
+            }
             let mut instance = Instance::single(scenario, controller);
             instance.id = k;
             instance.seed = 1000 + k;

@@ -8,6 +8,7 @@
 pub mod common;
 
 mod capture;
+mod capture_frames;
 mod cli;
 mod configs;
 mod conservation;
