@@ -60,6 +60,11 @@ const SENSOR_FORCE_FILTER: u32 = 16u;
 const TRIGGER_TIME: u32 = 1u;
 const TRIGGER_GAP: u32 = 2u;
 const TRIGGER_CAPTURE: u32 = 3u;
+// Instance.phase_named: a phase that sets the setpoint to the slider's position at the trigger.
+const PHASE_HOLD_SETPOINT: u32 = 256u;
+// ... one that holds the controllers' reference in the base frame, one that returns it to I.
+const PHASE_TO_BASE: u32 = 512u;
+const PHASE_TO_INERTIAL: u32 = 1024u;
 
 // GpuMetrics.end_flags bits.
 const END_IN_CONTACT: u32 = 1u;
@@ -262,6 +267,20 @@ struct State {
     ramp_to: array<f32, N_GAINS>,
     ramp_start: array<u32, N_GAINS>,
     ramp_duration: array<f32, N_GAINS>,
+    // The reference held in the base frame (frame.wgsl): 1 when held; at its trigger, x0 - x
+    // of the EE point and of W, the EE point's displacement from its initial position and the
+    // stroke vector (df: hi, lo), the base position and attitude (w - 1, x, y, z; df), and
+    // x0 - p_b.
+    frame_on: u32,
+    frame_error_ee: array<f32, 3>,
+    frame_error_w: array<f32, 3>,
+    frame_ee_hi: array<f32, 3>,
+    frame_ee_lo: array<f32, 3>,
+    frame_stroke_hi: array<f32, 3>,
+    frame_stroke_lo: array<f32, 3>,
+    frame_base_hi: array<f32, 7>,
+    frame_base_lo: array<f32, 7>,
+    frame_lever: array<f32, 3>,
     // @endif
     // @if actuators
     // The computation delay: the commands of the last MAX_DELAY + 1 control updates, the
@@ -315,6 +334,8 @@ struct Metrics {
     slider_max: f32,
     // [deg/s]
     peak_base_rate: f32,
+    // From the first contact on, that step included [deg/s] (NEG_HUGE: no contact).
+    peak_base_rate_from_contact: f32,
     max_condition_number: f32,
     final_base_velocity: array<f32, 3>,
     // [deg/s]

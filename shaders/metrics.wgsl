@@ -37,6 +37,9 @@ fn observe_step(mt: ptr<function, Metrics>, step: u32, applied: array<f32, N_JOI
     (*mt).slider_min = min((*mt).slider_min, lambda);
     (*mt).slider_max = max((*mt).slider_max, lambda);
     (*mt).peak_base_rate = max((*mt).peak_base_rate, base_rate_deg);
+    if ((*mt).first_contact_step != NO_STEP) {
+        (*mt).peak_base_rate_from_contact = max((*mt).peak_base_rate_from_contact, base_rate_deg);
+    }
     (*mt).steps += 1u;
     observe_slider_force(mt, applied[SLIDER], c.in_contact);
 }

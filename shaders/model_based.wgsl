@@ -51,12 +51,33 @@ fn model_based(k: Kinematics, r: Reference, mm: MassMatrix, bias: array<f32, NV>
     let thetad = revolute_rates(s);
     let d_ee = ee_change(k, pose.ee);
     let virt = trajectory_at(r, pose.trajectory, (*s).step);
+    // @if !schedule
     let e_lin = r.error_ee + virt.offset_change - d_ee;
     let e_ang = orientation_error(k, r, pose.ee_rot0);
+    let rate_lin = virt.velocity - jd.xd.lin;
+    let rate_ang = -jd.xd.ang;
+    let accel = virt.acceleration;
+    // @endif
+    // @if schedule
+    var e_lin = r.error_ee + virt.offset_change - d_ee;
+    var e_ang = orientation_error(k, r, pose.ee_rot0);
+    var rate_lin = virt.velocity - jd.xd.lin;
+    var rate_ang = -jd.xd.ang;
+    var accel = virt.acceleration;
+    if ((*s).frame_on != 0u) {
+        // The reference held in the base frame (frame.wgsl): xd0 its twist, xdd0 = 0.
+        let fd = frame_desired(k, r, s, pose.ee, attitude_error(k, r, pose.ee_rot0));
+        e_lin = fd.error_ee;
+        e_ang = log_of_near_identity(fd.attitude);
+        rate_lin = fd.velocity - jd.xd.lin;
+        rate_ang = fd.rate - jd.xd.ang;
+        accel = vec3<f32>(0.0);
+    }
+    // @endif
     let f = p.factors;
-    let a_lin = virt.acceleration + p.inv_mass[0] * ((p.stiffness[0] * e_lin) * f.z
-        + (p.damping[0] * (virt.velocity - jd.xd.lin)) * f.y + wrench.lin) * f.x;
-    let a_ang = p.inv_mass[1] * ((p.stiffness[1] * e_ang) * f.z + (p.damping[1] * (-jd.xd.ang)) * f.y
+    let a_lin = accel + p.inv_mass[0] * ((p.stiffness[0] * e_lin) * f.z
+        + (p.damping[0] * rate_lin) * f.y + wrench.lin) * f.x;
+    let a_ang = p.inv_mass[1] * ((p.stiffness[1] * e_ang) * f.z + (p.damping[1] * rate_ang) * f.y
         + wrench.ang) * f.x;
 
     // G = Jdot_D thetad (the CPU: a backward difference over one control period, zero at the

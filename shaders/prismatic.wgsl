@@ -25,10 +25,31 @@ fn prismatic(k: Kinematics, r: Reference, jw: Gjm, axial: f32, s: ptr<function, 
              p: PrismaticParams) -> Command {
     let virt = trajectory_at(r, pose.trajectory, (*s).step);
     let lambda = (*s).q_hi[SLIDER];
+    // @if !schedule
     let e_w = r.error_w + virt.offset_change - (ee_change(k, pose.ee) - stroke_change(k));
-    var desired = Force(e_w * p.gains.y, orientation_error(k, r, pose.ee_rot0) * p.gains.y);
+    let e_ang = orientation_error(k, r, pose.ee_rot0);
+    let velocity = virt.velocity;
+    // @endif
+    // @if schedule
+    var e_w = r.error_w + virt.offset_change - (ee_change(k, pose.ee) - stroke_change(k));
+    var e_ang = orientation_error(k, r, pose.ee_rot0);
+    var velocity = virt.velocity;
+    var rate = vec3<f32>(0.0);
+    if ((*s).frame_on != 0u) {
+        // The reference held in the base frame (frame.wgsl), with its twist as feed-forward.
+        let fd = frame_desired(k, r, s, pose.ee, attitude_error(k, r, pose.ee_rot0));
+        e_w = fd.error_w;
+        e_ang = log_of_near_identity(fd.attitude);
+        velocity = fd.velocity;
+        rate = fd.rate;
+    }
+    // @endif
+    var desired = Force(e_w * p.gains.y, e_ang * p.gains.y);
     if (p.feedforward) {
-        desired.lin += virt.velocity;
+        desired.lin += velocity;
+        // @if schedule
+        desired.ang += rate;
+        // @endif
     }
     let thetad_cmd = dls_apply(dls(jw, p.dls_damping), jw, desired);
     var out: Command;

@@ -39,7 +39,7 @@ fn gain_at(s: ptr<function, State>, g: u32, step: u32, dt: f32) -> vec2<f32> {
 // Fire the phases of instance `i` due at step `step` (the gap `gap` [m] at the step's start),
 // in order, each once (schedule::advance).
 fn schedule_advance(i: u32, s: ptr<function, State>, mt: ptr<function, Metrics>, step: u32,
-                    gap: f32, dt: f32) {
+                    gap: f32, dt: f32, kin: Kinematics, r: Reference, pose: Pose) {
     let ins = &instances[i];
     let captured = ((*s).flags & FLAG_CAPTURED) != 0u;
     for (var k = 0u; k < MAX_PHASES; k++) { // @unroll
@@ -57,9 +57,19 @@ fn schedule_advance(i: u32, s: ptr<function, State>, mt: ptr<function, Metrics>,
                     let now = gain_at(s, g, step, dt).x;
                     (*s).ramp_from[g] = now;
                     (*s).ramp_to[g] = (*ins).phase_values[k * N_GAINS + g];
+                    if (g == GAIN_SETPOINT && (named & PHASE_HOLD_SETPOINT) != 0u) {
+                        // `setpoint = "hold"`: the slider's position at the trigger.
+                        (*s).ramp_to[g] = (*s).q_hi[SLIDER];
+                    }
                     (*s).ramp_start[g] = step;
                     (*s).ramp_duration[g] = (*ins).phase_ramp[k];
                 }
+            }
+            if ((named & PHASE_TO_BASE) != 0u) {
+                frame_freeze(kin, r, s, pose);
+            }
+            if ((named & PHASE_TO_INERTIAL) != 0u) {
+                (*s).frame_on = 0u;
             }
             (*mt).phase_step[k] = step;
             (*s).phase_next = k + 1u;
@@ -85,10 +95,10 @@ fn gains_at(s: ptr<function, State>, step: u32, dt: f32) -> Gains {
 // controllers' (the prismatic setpoint, its rate, E and D, the sensor ratio m_s / Md; the
 // model-based factors on Md^-1, D and E, relative to their initial values).
 fn schedule_params(p: ptr<function, StepParams>, s: ptr<function, State>, mt: ptr<function, Metrics>,
-                   step: u32, gap: f32) {
+                   step: u32, gap: f32, k: Kinematics, r: Reference) {
     let dt = (*p).dt;
     let i = (*p).instance;
-    schedule_advance(i, s, mt, step, gap, dt);
+    schedule_advance(i, s, mt, step, gap, dt, k, r, (*p).pose);
     let gains = gains_at(s, step, dt);
     let initial = &instances[i].gain_initial;
     (*p).prismatic.setpoint = gains.value[GAIN_SETPOINT];

@@ -355,7 +355,7 @@ fn test_schedule(@builtin(global_invocation_id) id: vec3<u32>) {
     var mt = metrics[c];
     let gap = bitcast<f32>(test_in[c * 8u]);
     var p = t.p;
-    schedule_params(&p, &s, &mt, s.step, gap);
+    schedule_params(&p, &s, &mt, s.step, gap, t.k, t.r);
     let gains = gains_at(&s, s.step, t.p.dt);
     var o = c * TEST_STRIDE;
     put_u32(&o, s.phase_next);

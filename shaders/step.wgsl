@@ -141,7 +141,7 @@ fn step_once(p_in: StepParams, r: Reference, k: Kinematics, s: ptr<function, Sta
     // @if schedule
     // The schedule: phases due at this step's start, and the gains in force.
     if (p.schedule) {
-        schedule_params(&p, s, mt, step, -c.penetration);
+        schedule_params(&p, s, mt, step, -c.penetration, k, r);
     }
     // @endif
 

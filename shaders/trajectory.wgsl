@@ -55,10 +55,19 @@ fn trajectory_at(r: Reference, p: TrajectoryParams, step: u32) -> TrajectoryPoin
     return TrajectoryPoint(p.dk * change, p.dk * ds, p.dk * dds);
 }
 
-// log(R0 R^T) of the EE body against its initial rotation R0 (`ee_rot0`), from R = R_ref + dR:
+// R0 R^T - I of the EE body against its initial rotation R0 (`ee_rot0`), from R = R_ref + dR:
 // R0 R^T - I = (R0 R_ref^T - I) + R0 dR^T, both small (the first from the df reference).
+fn attitude_error(k: Kinematics, r: Reference, ee_rot0: mat3x3<f32>) -> mat3x3<f32> {
+    return r.attitude + ee_rot0 * transpose(k.ee_drot);
+}
+
+// log(R0 R^T) of the EE body against its initial rotation R0 (`ee_rot0`).
 fn orientation_error(k: Kinematics, r: Reference, ee_rot0: mat3x3<f32>) -> vec3<f32> {
-    let m = r.attitude + ee_rot0 * transpose(k.ee_drot);
+    return log_of_near_identity(attitude_error(k, r, ee_rot0));
+}
+
+// The rotation vector of the rotation I + m (m = R - I, small entries kept exact).
+fn log_of_near_identity(m: mat3x3<f32>) -> vec3<f32> {
     // m[c][r] is row r, column c; m = R0 R^T - I.
     let axial = 0.5 * vec3<f32>(m[1][2] - m[2][1], m[2][0] - m[0][2], m[0][1] - m[1][0]);
     let sin_angle = length(axial);

@@ -789,6 +789,13 @@ fn capture_and_schedule_instances_match_the_cpu() {
             "peak base rate after capture",
         );
         rel(
+            g.peak_base_rate_from_contact,
+            c.peak_base_rate_from_contact,
+            1e-4 * c.peak_base_rate,
+            0.02,
+            "peak base rate from contact",
+        );
+        rel(
             g.separation_speed,
             c.separation_speed,
             1e-5,
@@ -807,4 +814,90 @@ fn capture_and_schedule_instances_match_the_cpu() {
     // The sequence captures in the cases with a closing time the contact can hold, and not in
     // the others: the comparison covers both outcomes.
     assert_eq!(captured, 4, "captured instances");
+}
+
+/// The capture sequence of [`capture_instances`] on a target drifting in, given in frame A
+/// (closing at 4 and 10 mm/s, drifting sideways at 0.5 and -1 mm/s), the gap phase holding the
+/// slider where it is (`setpoint = "hold"`), the post-capture phase holding the reference in
+/// the base frame (`reference = "base"`), for both controllers, over a 3 s hold.
+fn drifting_instances() -> (std::sync::Arc<ffsweep::model::RobotModel>, Vec<Instance>) {
+    use ffsweep::sim::scenario::{ReferenceFrame, Setpoint};
+    let (model, plain) = capture_instances();
+    let mut s = plain[0].scenario.clone();
+    s.capture.grasp = true;
+    s.capture.closing_time = 0.5;
+    s.approach.hold_time = 3.0;
+    s.schedule[1].setpoint = Some(Setpoint::Hold);
+    s.schedule[2].reference = Some(ReferenceFrame::Base);
+    let mut out = Vec::new();
+    let mut id = 0;
+    for controller in [ControllerKind::ModelBased, ControllerKind::Prismatic] {
+        for (closing, lateral) in [(0.004, 0.0005), (0.01, -0.001)] {
+            let mut sc = s.clone();
+            sc.target.closing_speed = Some(closing);
+            sc.target.lateral_speed_x = Some(lateral);
+            out.push(instance(id, sc, controller));
+            id += 1;
+        }
+    }
+    (model, out)
+}
+
+#[test]
+fn a_drifting_target_held_in_the_base_frame_matches_the_cpu() {
+    let Some(gpu) = gpu() else { return };
+    let (model, instances) = drifting_instances();
+    let gpu_rows = gpu
+        .run_checked(&model, &instances)
+        .expect("the kernel takes the base frame, the held setpoint and the frame-A velocity");
+    let cpu_rows = CpuBackend::new(0).run(&model, &instances);
+    let report = check::compare(&instances, &gpu_rows, &cpu_rows, model.n_revolute);
+    eprintln!("{report}");
+    assert_report(&report);
+    assert_eq!(report.compared, instances.len());
+    let dt = instances[0].scenario.integrator.dt;
+    for ((inst, g), c) in instances.iter().zip(&gpu_rows).zip(&cpu_rows) {
+        let id = inst.id;
+        assert_ne!(
+            g.peak_contact_force, c.peak_contact_force,
+            "instance {id}: a GPU row"
+        );
+        assert!(c.captured && g.captured, "instance {id}: captured on both");
+        assert_eq!(c.status, Status::Ok, "instance {id}: {}", c.failure);
+        assert!(
+            (g.capture_time - c.capture_time).abs() <= 5.0 * dt,
+            "instance {id}: capture time {} vs {}",
+            g.capture_time,
+            c.capture_time
+        );
+        for (a, b, what) in [
+            (
+                g.peak_base_rate_from_contact,
+                c.peak_base_rate_from_contact,
+                "peak base rate from contact",
+            ),
+            (
+                g.peak_base_rate_after_capture,
+                c.peak_base_rate_after_capture,
+                "peak base rate after capture",
+            ),
+        ] {
+            let d = check::relative_difference(a, b, 1e-4 * c.peak_base_rate);
+            eprintln!("instance {id}: {what} gpu {a:.6e} cpu {b:.6e} rel {d:.2e}");
+            assert!(d <= 0.02, "instance {id}: {what} {a} vs {b}");
+        }
+        for k in 0..3 {
+            let d = check::relative_difference(
+                g.final_target_velocity[k],
+                c.final_target_velocity[k],
+                1e-4 * 0.01,
+            );
+            assert!(
+                d <= 0.02,
+                "instance {id}: final target velocity {k}: {} vs {}",
+                g.final_target_velocity[k],
+                c.final_target_velocity[k]
+            );
+        }
+    }
 }

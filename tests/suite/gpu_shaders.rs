@@ -419,6 +419,16 @@ fn host_structs_match_their_wgsl_twins() {
                 ramp_to,
                 ramp_start,
                 ramp_duration,
+                frame_on,
+                frame_error_ee,
+                frame_error_w,
+                frame_ee_hi,
+                frame_ee_lo,
+                frame_stroke_hi,
+                frame_stroke_lo,
+                frame_base_hi,
+                frame_base_lo,
+                frame_lever,
                 delay_explicit,
                 delay_damping,
                 sensed_previous_hi,
@@ -456,6 +466,7 @@ fn host_structs_match_their_wgsl_twins() {
                 slider_min,
                 slider_max,
                 peak_base_rate,
+                peak_base_rate_from_contact,
                 max_condition_number,
                 final_base_velocity,
                 final_base_rate,
@@ -561,6 +572,9 @@ fn shared_constants_agree() {
     assert_eq!(c("TRIGGER_TIME"), layout::TRIGGER_TIME);
     assert_eq!(c("TRIGGER_GAP"), layout::TRIGGER_GAP);
     assert_eq!(c("TRIGGER_CAPTURE"), layout::TRIGGER_CAPTURE);
+    assert_eq!(c("PHASE_HOLD_SETPOINT"), layout::PHASE_HOLD_SETPOINT);
+    assert_eq!(c("PHASE_TO_BASE"), layout::PHASE_TO_BASE);
+    assert_eq!(c("PHASE_TO_INERTIAL"), layout::PHASE_TO_INERTIAL);
     assert_eq!(c("SENSOR_ON"), layout::SENSOR_ON);
     assert_eq!(c("SENSOR_NOISY_RATES"), layout::SENSOR_NOISY_RATES);
     assert_eq!(
@@ -693,9 +707,10 @@ fn the_memory_per_invocation_is_within_its_goal() {
     // velocity, which capture added outside its blocks); 8 more with the compensated sum of the
     // slider force squared over the contact (the final base attitude is read from the final
     // state, not copied into the metrics); the kernel with all its state in module-level
-    // private variables held 14,847 by this measure. A change that holds more must say so here.
+    // private variables held 14,847 by this measure; 4 more with the peak base rate from the
+    // first contact (a metric of every run). A change that holds more must say so here.
     let shipped = memory::kernel_memory(7).unwrap();
-    assert!(shipped.total() <= 8_320, "{shipped}");
+    assert!(shipped.total() <= 8_324, "{shipped}");
     // Each optional feature's kernel, for the record (the sensors' kernel keeps a second
     // kinematics, mass matrix and Jacobian of the measured state).
     let mut totals = Vec::new();

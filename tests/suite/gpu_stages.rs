@@ -1346,7 +1346,13 @@ fn schedule_case(
         let mut named = false;
         while !named {
             if rng.next() < 0.5 {
-                p.setpoint = Some(rng.range(-0.03, 0.03));
+                // About one in six a held setpoint (the slider's position at the trigger).
+                let v = rng.range(-0.03, 0.03);
+                p.setpoint = Some(if v > 0.02 {
+                    ffsweep::sim::scenario::Setpoint::Hold
+                } else {
+                    ffsweep::sim::scenario::Setpoint::Value(v)
+                });
                 named = true;
             }
             if rng.next() < 0.5 {

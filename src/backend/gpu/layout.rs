@@ -15,7 +15,7 @@
 //! (the resolved instance, its model and initial state, the trace rows).
 
 use super::shader::Features;
-use crate::control::schedule::{ScheduleParams, N_GAINS};
+use crate::control::schedule::{ScheduleParams, N_GAINS, SETPOINT};
 use crate::dynamics::{kinematics, Data};
 use crate::model::{JointKind, RobotModel, MAX_DOF, MAX_JOINTS, MAX_REVOLUTE};
 use crate::sim::metrics::{RunMetrics, Status};
@@ -265,6 +265,19 @@ pub struct GpuState {
     pub ramp_to: [f32; N_GAINS],
     pub ramp_start: [u32; N_GAINS],
     pub ramp_duration: [f32; N_GAINS],
+    /// The reference held in the base frame: 1 while held; at its trigger, x0 - x of the EE
+    /// point and of W, the EE displacement and the stroke vector (hi, lo), the base position
+    /// and attitude (hi, lo), x0 - p_b.
+    pub frame_on: u32,
+    pub frame_error_ee: [f32; 3],
+    pub frame_error_w: [f32; 3],
+    pub frame_ee_hi: [f32; 3],
+    pub frame_ee_lo: [f32; 3],
+    pub frame_stroke_hi: [f32; 3],
+    pub frame_stroke_lo: [f32; 3],
+    pub frame_base_hi: [f32; 7],
+    pub frame_base_lo: [f32; 7],
+    pub frame_lever: [f32; 3],
     /// Actuators: the commands of the last MAX_DELAY + 1 control updates, newest first
     /// (command k of joint j at k * MAX_JOINTS + j).
     pub delay_explicit: [f32; N_DELAY_SLOTS],
@@ -429,6 +442,8 @@ pub struct GpuMetrics {
     pub slider_min: f32,
     pub slider_max: f32,
     pub peak_base_rate: f32,
+    /// From the first contact on [deg/s] (`NEG_HUGE`: no contact).
+    pub peak_base_rate_from_contact: f32,
     pub max_condition_number: f32,
     pub final_base_velocity: [f32; 3],
     pub final_base_rate: [f32; 3],
@@ -491,6 +506,12 @@ pub const SENSOR_FORCE_FILTER: u32 = 16;
 pub const TRIGGER_TIME: u32 = 1;
 pub const TRIGGER_GAP: u32 = 2;
 pub const TRIGGER_CAPTURE: u32 = 3;
+/// Instance.phase_named: the bit of a phase that sets the setpoint to the slider's position at
+/// the trigger (above the gains' bits).
+pub const PHASE_HOLD_SETPOINT: u32 = 1 << 8;
+/// ... one that holds the controllers' reference in the base frame, one that returns it to I.
+pub const PHASE_TO_BASE: u32 = 1 << 9;
+pub const PHASE_TO_INERTIAL: u32 = 1 << 10;
 /// The "none" of a float metric the kernel takes a maximum of.
 pub const NEG_HUGE: f32 = -3.0e38;
 pub const END_IN_CONTACT: u32 = 1;
@@ -740,6 +761,7 @@ pub fn pack(sim: &Simulation, trace_rate: Option<f64>) -> Result<Packed, PackErr
     metrics.phase_step = [NO_STEP; MAX_PHASES];
     metrics.separation_speed = NEG_HUGE;
     metrics.peak_base_rate_after_capture = NEG_HUGE;
+    metrics.peak_base_rate_from_contact = NEG_HUGE;
     metrics.final_relative_speed = NEG_HUGE;
     let trace = trace_rate.map(|rate| {
         let mut t = Trace::new(rate, dt, nr);
@@ -815,6 +837,15 @@ fn pack_capture(sim: &Simulation, instance: &mut GpuInstance) -> Result<(), Pack
                 instance.phase_step[k] = first_step_at(sched.delay[k], dt)?;
             }
             instance.phase_ramp[k] = sched.ramp[k] as f32;
+            if sched.to_base[k] > 0.5 {
+                instance.phase_named[k] |= PHASE_TO_BASE;
+            }
+            if sched.to_inertial[k] > 0.5 {
+                instance.phase_named[k] |= PHASE_TO_INERTIAL;
+            }
+            if sched.hold[k] > 0.5 {
+                instance.phase_named[k] |= (1 << SETPOINT) | PHASE_HOLD_SETPOINT;
+            }
             for g in 0..N_GAINS {
                 let v = sched.values[k][g];
                 if !v.is_nan() {
@@ -1025,6 +1056,7 @@ pub fn unpack(m: &GpuMetrics, state: &GpuState, packed: &Packed) -> RunMetrics {
         separation_speed: or_nan(m.separation_speed),
         peak_grasp_force: m.peak_grasp_force as f64,
         peak_base_rate_after_capture: or_nan(m.peak_base_rate_after_capture),
+        peak_base_rate_from_contact: or_nan(m.peak_base_rate_from_contact),
         final_relative_speed: or_nan(m.final_relative_speed),
         // Only the kernels with actuators count it (0 elsewhere, as on the CPU without limits).
         saturation_time: m.saturation_steps as f64 * dt,

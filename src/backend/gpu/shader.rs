@@ -29,7 +29,7 @@ use crate::sim::scenario::{MAX_DELAY, MAX_PHASES};
 use std::collections::HashMap;
 
 /// The stage files in the order they are concatenated (the order of the CPU step).
-pub const STAGES: [(&str, &str); 24] = [
+pub const STAGES: [(&str, &str); 25] = [
     ("common.wgsl", include_str!("../../../shaders/common.wgsl")),
     ("df.wgsl", include_str!("../../../shaders/df.wgsl")),
     (
@@ -58,6 +58,7 @@ pub const STAGES: [(&str, &str); 24] = [
         "schedule.wgsl",
         include_str!("../../../shaders/schedule.wgsl"),
     ),
+    ("frame.wgsl", include_str!("../../../shaders/frame.wgsl")),
     (
         "jacobian.wgsl",
         include_str!("../../../shaders/jacobian.wgsl"),
