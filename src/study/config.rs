@@ -190,6 +190,40 @@ pub struct OptimizeSection {
     pub tol_x: f64,
     #[serde(default = "default_tol_fun")]
     pub tol_fun: f64,
+    /// How the replicates' dispersions are drawn ([`ReplicateDesign`]).
+    #[serde(default, skip_serializing_if = "ReplicateDesign::is_random")]
+    pub replicate_design: ReplicateDesign,
+    /// Where a normal dispersion without bounds has its extremes: mean +- this many standard
+    /// deviations.
+    #[serde(
+        default = "default_corner_sigmas",
+        skip_serializing_if = "is_default_corner_sigmas"
+    )]
+    pub corner_sigmas: f64,
+}
+
+/// The replicates of a candidate: random draws only, or the extremes of the dispersions first
+/// (see [`crate::sweep::design::replicate_levels`]), then random draws.
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
+pub enum ReplicateDesign {
+    #[default]
+    #[serde(rename = "random")]
+    Random,
+    #[serde(rename = "corners+random")]
+    CornersRandom,
+}
+
+impl ReplicateDesign {
+    pub fn is_random(&self) -> bool {
+        *self == ReplicateDesign::Random
+    }
+}
+
+fn default_corner_sigmas() -> f64 {
+    2.0
+}
+fn is_default_corner_sigmas(x: &f64) -> bool {
+    *x == default_corner_sigmas()
 }
 
 fn one() -> u64 {
@@ -688,7 +722,7 @@ impl OptimizeConfig {
     ) -> Result<OptimizeConfig, InputErrors> {
         let file_name = path.display().to_string();
         let StudyBase {
-            file,
+            mut file,
             mut errors,
             facts,
             base,
@@ -701,6 +735,13 @@ impl OptimizeConfig {
             |f| f.optimize.base.as_deref(),
             model,
         )?;
+        // Phases named by name are addressed by their index from here on.
+        for v in &mut file.variables {
+            params::name_phases(&mut v.parameter, &base);
+        }
+        for d in &mut file.dispersions {
+            params::name_phases(&mut d.parameter, &base);
+        }
         let o = &file.optimize;
         let top = |key: &str, message: String| error_at(text, &file_name, key, message);
         let controllers = study_controllers(
@@ -716,6 +757,33 @@ impl OptimizeConfig {
                 format!(
                     "expected 1 to {MAX_BUDGET} replicates, got {}",
                     o.replicates
+                ),
+            ));
+        }
+        if o.replicate_design == ReplicateDesign::CornersRandom {
+            let d = file.dispersions.len() as u64;
+            if d == 0 {
+                errors.push(top(
+                    "optimize.replicate_design",
+                    "\"corners+random\" needs at least one [[dispersions]] entry".into(),
+                ));
+            } else if o.replicates < 2 * d {
+                errors.push(top(
+                    "optimize.replicate_design",
+                    format!(
+                        "\"corners+random\" with {d} dispersions needs at least {} replicates (each dispersion's two extremes), got {}",
+                        2 * d,
+                        o.replicates
+                    ),
+                ));
+            }
+        }
+        if !(o.corner_sigmas.is_finite() && o.corner_sigmas > 0.0) {
+            errors.push(top(
+                "optimize.corner_sigmas",
+                format!(
+                    "expected a positive number of standard deviations, got {}",
+                    o.corner_sigmas
                 ),
             ));
         }
@@ -870,6 +938,29 @@ impl OptimizeConfig {
             facts.as_ref(),
             &mut errors,
         );
+        let varied: Vec<(&str, &str, usize)> = file
+            .variables
+            .iter()
+            .enumerate()
+            .map(|(i, v)| ("variables", v.parameter.as_str(), i))
+            .chain(
+                file.dispersions
+                    .iter()
+                    .enumerate()
+                    .map(|(i, d)| ("dispersions", d.parameter.as_str(), i)),
+            )
+            .collect();
+        if let Some(k) = params::mixed_velocity_forms(varied.iter().map(|v| v.1), &base) {
+            let (table, _, i) = varied[k];
+            let line = locate_in_entry(text, table, i, "parameter");
+            errors.push(InputError {
+                file: file_name.clone(),
+                line,
+                column: line.map(|_| 1),
+                key: Some(format!("{table}[{i}].parameter")),
+                message: params::MIXED_VELOCITY.into(),
+            });
+        }
         let dispersion_params: Vec<&'static Parameter> = file
             .dispersions
             .iter()
@@ -991,7 +1082,7 @@ impl SensitivityConfig {
     ) -> Result<SensitivityConfig, InputErrors> {
         let file_name = path.display().to_string();
         let StudyBase {
-            file,
+            mut file,
             mut errors,
             facts,
             base,
@@ -1004,6 +1095,9 @@ impl SensitivityConfig {
             |f| f.sensitivity.base.as_deref(),
             model,
         )?;
+        for f in &mut file.factors {
+            params::name_phases(&mut f.parameter, &base);
+        }
         let s = &file.sensitivity;
         let top = |key: &str, message: String| error_at(text, &file_name, key, message);
         let controllers = study_controllers(

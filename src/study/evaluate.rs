@@ -14,11 +14,11 @@
 //! adds 1: e.g. `first_contact_time_s` of a run without contact). A candidate is feasible when
 //! the total is 0.
 
-use super::config::{Constraint, OptimizeConfig, Relation};
+use super::config::{Constraint, OptimizeConfig, Relation, ReplicateDesign};
 use crate::search::constraints::{violation, Fitness};
 use crate::sim::metrics::{CellValue, Column, RunMetrics, Status};
 use crate::sim::scenario::ControllerKind;
-use crate::sweep::design::disperse;
+use crate::sweep::design::{disperse, disperse_at_levels, replicate_levels};
 use crate::sweep::instance::Instance;
 use crate::sweep::rng::{derive, Rng};
 
@@ -149,13 +149,29 @@ pub fn instances(config: &OptimizeConfig, candidate: &Candidate) -> Vec<Instance
                 (p.set)(&mut scenario, candidate.values[k]);
             }
             let seed = derive(config.file.optimize.seed, PURPOSE_REPLICATE, r);
-            let mut rng = Rng::new(seed);
-            disperse(
-                &mut scenario,
-                &config.dispersion_params,
-                &config.file.dispersions,
-                &mut rng,
-            );
+            let corner = match config.file.optimize.replicate_design {
+                ReplicateDesign::Random => None,
+                ReplicateDesign::CornersRandom => {
+                    replicate_levels(r, config.file.dispersions.len(), replicates)
+                }
+            };
+            if let Some(levels) = corner {
+                disperse_at_levels(
+                    &mut scenario,
+                    &config.dispersion_params,
+                    &config.file.dispersions,
+                    &levels,
+                    config.file.optimize.corner_sigmas,
+                );
+            } else {
+                let mut rng = Rng::new(seed);
+                disperse(
+                    &mut scenario,
+                    &config.dispersion_params,
+                    &config.file.dispersions,
+                    &mut rng,
+                );
+            }
             // Every variable of every controller, then the dispersed parameters, each once:
             // one schema for every row of the study (a parameter another controller tunes has
             // the base scenario's value here).

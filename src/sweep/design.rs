@@ -177,6 +177,109 @@ impl<'a> Design<'a> {
     }
 }
 
+/// Where a dispersion sits in a replicate of a corners design.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Level {
+    /// Its lower extreme.
+    Low,
+    /// The middle of its spread (a normal's mean, the middle of a uniform's range).
+    Centre,
+    /// Its upper extreme.
+    High,
+}
+
+/// The levels of replicate `r` of a corners design over `d` dispersions with `replicates`
+/// replicates in all, None where the replicate is a random draw. Where the 2^d corners fit
+/// in the replicates, replicate r < 2^d is the corner whose bit i says dispersion i is high;
+/// else the extremes of each dispersion one at a time, the others at their centre
+/// (replicates 2i and 2i + 1: dispersion i low, then high). The replicates after those are
+/// random draws.
+pub fn replicate_levels(r: u64, d: usize, replicates: u64) -> Option<Vec<Level>> {
+    let corners = if d < 63 { 1u64 << d } else { u64::MAX };
+    if corners <= replicates {
+        (r < corners).then(|| {
+            (0..d)
+                .map(|i| {
+                    if r >> i & 1 == 1 {
+                        Level::High
+                    } else {
+                        Level::Low
+                    }
+                })
+                .collect()
+        })
+    } else {
+        (r < 2 * d as u64).then(|| {
+            let i = (r / 2) as usize;
+            (0..d)
+                .map(|k| match (k == i, r % 2 == 1) {
+                    (false, _) => Level::Centre,
+                    (true, false) => Level::Low,
+                    (true, true) => Level::High,
+                })
+                .collect()
+        })
+    }
+}
+
+/// The offset (or relative change, for a `relative` dispersion) of `d` at `level`: a normal
+/// at mean +- `sigmas` std, a uniform at min or max. A bound, where given, clamps the value
+/// as it clamps a draw; a normal with both bounds has its extremes at them.
+fn level_draw(d: &Dispersion, level: Level, sigmas: f64) -> f64 {
+    match d.distribution {
+        Distribution::Normal => {
+            let s = d.std.unwrap_or(0.0) * sigmas;
+            match level {
+                Level::Low => d.mean - s,
+                Level::Centre => d.mean,
+                Level::High => d.mean + s,
+            }
+        }
+        Distribution::Uniform => {
+            let (lo, hi) = (d.min.unwrap_or(0.0), d.max.unwrap_or(0.0));
+            match level {
+                Level::Low => lo,
+                Level::Centre => 0.5 * (lo + hi),
+                Level::High => hi,
+            }
+        }
+    }
+}
+
+/// Set `dispersions` (parameters `params`) of `scenario` at `levels` (one per dispersion),
+/// as [`disperse`] would set a draw there. A normal dispersion with bounds has its extremes at
+/// the bounds; without, at mean +- `sigmas` std.
+pub fn disperse_at_levels(
+    scenario: &mut Scenario,
+    params: &[&'static Parameter],
+    dispersions: &[Dispersion],
+    levels: &[Level],
+    sigmas: f64,
+) {
+    for ((p, d), &level) in params.iter().zip(dispersions).zip(levels) {
+        let nominal = (p.get)(scenario);
+        let apply = |draw: f64| {
+            if d.relative {
+                nominal * (1.0 + draw)
+            } else {
+                nominal + draw
+            }
+        };
+        let mut value = apply(level_draw(d, level, sigmas));
+        if let Some([lo, hi]) = d.bounds {
+            if matches!(d.distribution, Distribution::Normal) {
+                value = match level {
+                    Level::Low => lo,
+                    Level::High => hi,
+                    Level::Centre => value,
+                };
+            }
+            value = value.clamp(lo, hi);
+        }
+        (p.set)(scenario, value);
+    }
+}
+
 /// Apply `dispersions` (with their parameters `params`, in the same order) to `scenario`,
 /// drawing from `rng`: each value is redrawn up to 64 times while outside its bounds, then
 /// clamped. The same `rng` state gives the same draws, which is what makes replicate r of
@@ -212,5 +315,32 @@ pub fn disperse(
             value = value.clamp(lo, hi);
         }
         (p.set)(scenario, value);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_corners_come_first_then_the_extremes_one_at_a_time_where_they_do_not_fit() {
+        use Level::*;
+        assert_eq!(replicate_levels(0, 2, 4), Some(vec![Low, Low]));
+        assert_eq!(replicate_levels(1, 2, 4), Some(vec![High, Low]));
+        assert_eq!(replicate_levels(3, 2, 5), Some(vec![High, High]));
+        assert_eq!(replicate_levels(4, 2, 5), None, "then random draws");
+        // 2^3 = 8 corners do not fit in 7 replicates: 2 x 3 extremes, then one random.
+        assert_eq!(replicate_levels(0, 3, 7), Some(vec![Low, Centre, Centre]));
+        assert_eq!(replicate_levels(3, 3, 7), Some(vec![Centre, High, Centre]));
+        assert_eq!(replicate_levels(5, 3, 7), Some(vec![Centre, Centre, High]));
+        assert_eq!(replicate_levels(6, 3, 7), None);
+        assert_eq!(
+            replicate_levels(0, 70, 200),
+            Some({
+                let mut v = vec![Centre; 70];
+                v[0] = Low;
+                v
+            })
+        );
     }
 }
