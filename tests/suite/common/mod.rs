@@ -135,6 +135,8 @@ pub fn arm_angles(revolute: usize) -> Vec<f64> {
 pub struct Rng(pub u64);
 
 impl Rng {
+    /// The next draw, uniform on [0, 1) (not an iterator: the stream never ends).
+    #[allow(clippy::should_implement_trait)]
     pub fn next(&mut self) -> f64 {
         self.0 ^= self.0 >> 12;
         self.0 ^= self.0 << 25;
