@@ -363,3 +363,28 @@ bounds = [4.0e-4, 5.0e-4]
         "{err}"
     );
 }
+
+#[test]
+fn a_sweep_of_the_closing_speed_runs_and_one_mixing_velocity_forms_is_refused() {
+    use ffsweep::sweep::config::SweepConfig;
+    use ffsweep::sweep::load::model_facts;
+    let dir = temp_dir("velocity-forms");
+    let sweep = |axes: &str| {
+        format!(
+            "[sweep]\nname = \"closing\"\nbase = \"{}\"\n{axes}",
+            root().join("sweeps/paper.toml").display()
+        )
+    };
+    let closing = "\n[[axes]]\nparameter = \"target.closing_speed\"\nvalues = [0.01, 0.05]\n";
+    let config = SweepConfig::load(&write(&dir, "ok.toml", &sweep(closing)), &model_facts);
+    assert!(config.is_ok(), "{:?}", config.err().map(|e| e.to_string()));
+    let mixed =
+        format!("{closing}\n[[axes]]\nparameter = \"target.velocity.x\"\nvalues = [0.0, 0.001]\n");
+    let err = SweepConfig::load(&write(&dir, "mixed.toml", &sweep(&mixed)), &model_facts)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("mixed.toml") && err.contains("axes[1].parameter") && err.contains("frame A"),
+        "{err}"
+    );
+}

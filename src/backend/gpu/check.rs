@@ -136,6 +136,9 @@ fn families() -> Vec<(&'static str, Option<f64>, Extract)> {
             one(m.base_attitude_change_deg())
         }),
         ("peak base rate", None, |m, _| one(m.peak_base_rate)),
+        ("peak base rate from contact", None, |m, _| {
+            one(m.peak_base_rate_from_contact)
+        }),
         ("final target velocity", None, |m, _| {
             xyz(&m.final_target_velocity)
         }),
