@@ -483,6 +483,20 @@ fn summary(
             )
         }
     );
+    if o.replicate_design == super::config::ReplicateDesign::CornersRandom {
+        let d = config.file.dispersions.len();
+        let at_extremes = crate::sweep::design::extreme_replicates(d, o.replicates);
+        let _ = writeln!(
+            s,
+            "- replicate design corners+random: the first {at_extremes} replicates at the dispersions' extremes ({}; normal dispersions without bounds at mean +- {} std), the others random",
+            if at_extremes == 1u64 << d.min(63) {
+                "every corner"
+            } else {
+                "each dispersion low and high in turn, the others at their centre"
+            },
+            o.corner_sigmas
+        );
+    }
     let algorithm = match config.algorithm {
         Algorithm::Cmaes => format!(
             "CMA-ES with {} (sigma0 = {} of the box, population {}), seed {}",

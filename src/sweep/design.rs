@@ -222,6 +222,17 @@ pub fn replicate_levels(r: u64, d: usize, replicates: u64) -> Option<Vec<Level>>
     }
 }
 
+/// How many of `replicates` replicates a corners design over `d` dispersions puts at the
+/// extremes: 2^d where that fits, else 2d (see [`replicate_levels`]).
+pub fn extreme_replicates(d: usize, replicates: u64) -> u64 {
+    let corners = if d < 63 { 1u64 << d } else { u64::MAX };
+    if corners <= replicates {
+        corners
+    } else {
+        2 * d as u64
+    }
+}
+
 /// The offset (or relative change, for a `relative` dispersion) of `d` at `level`: a normal
 /// at mean +- `sigmas` std, a uniform at min or max. A bound, where given, clamps the value
 /// as it clamps a draw; a normal with both bounds has its extremes at them.
@@ -334,6 +345,8 @@ mod tests {
         assert_eq!(replicate_levels(3, 3, 7), Some(vec![Centre, High, Centre]));
         assert_eq!(replicate_levels(5, 3, 7), Some(vec![Centre, Centre, High]));
         assert_eq!(replicate_levels(6, 3, 7), None);
+        assert_eq!(extreme_replicates(2, 5), 4);
+        assert_eq!(extreme_replicates(3, 7), 6);
         assert_eq!(
             replicate_levels(0, 70, 200),
             Some({
