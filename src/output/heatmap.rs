@@ -143,6 +143,10 @@ pub struct HeatmapSpec {
     pub marker: Option<Marker>,
     /// The colour scale's range, fixed (e.g. 0 to 1 for a share), instead of the data's.
     pub value_range: Option<(f64, f64)>,
+    /// A colour scale (and bar) of its own for each row of panels (e.g. each facet value)
+    /// instead of one for the figure, so that a row of large values does not wash out the
+    /// others.
+    pub row_scales: bool,
 }
 
 /// Columns and rows of the panel grid of `spec`.
@@ -936,6 +940,39 @@ fn draw_heatmap<DB: DrawingBackend>(
         ))?;
     }
     let areas = panels_area.split_evenly((prepared.rows, prepared.columns));
+    if spec.row_scales && prepared.rows > 1 {
+        // Each row of panels on its own scale, its bar beside it.
+        let bars = bar_area.split_evenly((prepared.rows, 1));
+        for (r, bar) in bars.iter().enumerate() {
+            let first = r * prepared.columns;
+            let last = ((r + 1) * prepared.columns).min(spec.panels.len());
+            if first >= last {
+                break;
+            }
+            let row_spec = HeatmapSpec {
+                panels: spec.panels[first..last].to_vec(),
+                ..spec.clone()
+            };
+            let row_prepared = match prepare(&row_spec) {
+                Ok(p) => Prepared {
+                    rows: prepared.rows,
+                    columns: prepared.columns,
+                    ..p
+                },
+                Err(_) => prepared.clone(),
+            };
+            let mut row_plot: Option<std::ops::Range<i32>> = None;
+            for (area, panel) in areas[first..last].iter().zip(&spec.panels[first..last]) {
+                let rows = draw_panel(area, spec, panel, &row_prepared)?;
+                row_plot = Some(match row_plot {
+                    None => rows,
+                    Some(p) => p.start.min(rows.start)..p.end.max(rows.end),
+                });
+            }
+            draw_colorbar(bar, spec, &row_prepared, row_plot)?;
+        }
+        return Ok(());
+    }
     for (area, panel) in areas.iter().zip(&spec.panels) {
         let rows = draw_panel(area, spec, panel, prepared)?;
         plot_rows = Some(match plot_rows {
@@ -1312,6 +1349,40 @@ mod tests {
         for (t, l) in prepared.x.ticks.iter().zip(&prepared.x.labels) {
             assert_eq!(prepared.x.label(*t), *l);
         }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_row_of_panels_on_its_own_scale_gets_its_own_colour_bar() {
+        let dir = test_dir("row-scales");
+        let panel = |title: &str, scale: f64| HeatmapPanel {
+            title: title.into(),
+            values: field(4, 4, 0.0, false)
+                .into_iter()
+                .map(|row| row.into_iter().map(|v| v.map(|v| v * scale)).collect())
+                .collect(),
+            ..HeatmapPanel::default()
+        };
+        // Two rows of two panels: the second row's values 1000 times the first's.
+        let mut spec = spec(
+            4,
+            4,
+            vec![
+                panel("a, small", 1.0),
+                panel("b, small", 1.0),
+                panel("a, large", 1000.0),
+                panel("b, large", 1000.0),
+            ],
+        );
+        spec.columns = 2;
+        let bars = |spec: &HeatmapSpec, name: &str| {
+            write(&dir, name, spec);
+            let svg = std::fs::read_to_string(dir.join(format!("{name}.svg"))).unwrap();
+            svg.matches("peak contact force [N]").count()
+        };
+        assert_eq!(bars(&spec, "shared"), 1);
+        spec.row_scales = true;
+        assert_eq!(bars(&spec, "per-row"), 2);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

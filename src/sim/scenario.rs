@@ -493,6 +493,9 @@ impl Scenario {
         let mut errors = parsed.errors;
         if let Some(scenario) = &parsed.value {
             errors.extend(scenario.validate(text, file));
+            if errors.is_empty() {
+                errors.extend(scenario.unintended(text, file));
+            }
         }
         match parsed.value {
             Some(scenario) if errors.is_empty() => Ok(scenario),
@@ -522,6 +525,84 @@ impl Scenario {
         if self.robot.urdf.is_relative() {
             self.robot.urdf = dir.join(&self.robot.urdf);
         }
+    }
+
+    /// What a scenario file as written surely did not mean, on top of [`Scenario::validate`]:
+    /// a time step past [`MAX_DT`] or a run of fewer than [`MIN_STEPS`] steps, a gripper
+    /// closing time or a phase trigger later than the run's end. Checked on files (a run's
+    /// scenario, a sweep's or study's base) only: an instance of a sweep whose axis makes a
+    /// phase late is a run where it does not fire, which is an answer.
+    pub fn unintended(&self, text: &str, file: &str) -> Vec<InputError> {
+        let mut errors = Vec::new();
+        let mut check = |ok: bool, key: &str, message: String| {
+            if !ok {
+                let (line, column) = locate_key(text, key).unzip();
+                errors.push(InputError {
+                    file: file.to_string(),
+                    line,
+                    column,
+                    key: Some(key.to_string()),
+                    message,
+                });
+            }
+        };
+        let dt = self.integrator.dt;
+        if !(dt > 0.0 && self.approach.speed > 0.0) {
+            return errors;
+        }
+        let duration = self.duration();
+        let steps = duration / dt;
+        check(
+            dt <= MAX_DT,
+            "integrator.dt",
+            format!(
+                "expected a time step of at most {MAX_DT} s (the default is {:e} s: the contact, the slider and the controllers need steps well below their time constants), got {dt}",
+                IntegratorSection::default().dt
+            ),
+        );
+        if dt <= MAX_DT && steps >= 0.5 {
+            check(
+                steps >= MIN_STEPS as f64,
+                "integrator.dt",
+                format!(
+                    "the run would take {} steps ({duration:.3e} s at integrator.dt = {dt:e} s); expected at least {MIN_STEPS} (a smaller time step)",
+                    steps.round()
+                ),
+            );
+        }
+        let c = &self.capture;
+        check(
+            !c.enabled || c.closing_time.is_nan() || c.closing_time < duration,
+            "capture.closing_time",
+            format!(
+                "a closing time of {} s can never complete: the run lasts {duration:.4} s",
+                c.closing_time
+            ),
+        );
+        for (k, phase) in self.schedule.iter().enumerate() {
+            let key = |f: &str| format!("schedule[{k}].{f}");
+            if phase.trigger == Trigger::Time {
+                check(
+                    !phase.at.is_some_and(|t| t > duration),
+                    &key("at"),
+                    format!(
+                        "a phase at {} s can never fire: the run lasts {duration:.4} s",
+                        phase.at.unwrap_or(0.0)
+                    ),
+                );
+            }
+            if phase.trigger == Trigger::Capture {
+                check(
+                    phase.delay.is_nan() || phase.delay < duration,
+                    &key("delay"),
+                    format!(
+                        "a phase {} s after the capture can never fire: the run lasts {duration:.4} s",
+                        phase.delay
+                    ),
+                );
+            }
+        }
+        errors
     }
 
     /// Every unphysical value, each with its key and, where the text holds it, its line.
@@ -870,27 +951,6 @@ impl Scenario {
                     s.integrator.dt
                 ),
             );
-            check(
-                s.integrator.dt <= MAX_DT,
-                "integrator.dt",
-                format!(
-                    "expected a time step of at most {MAX_DT} s (the default is {:e} s: the contact, the slider and the controllers need steps well below their time constants), got {}",
-                    IntegratorSection::default().dt,
-                    s.integrator.dt
-                ),
-            );
-            if steps >= 0.5 && s.integrator.dt <= MAX_DT {
-                check(
-                    steps >= MIN_STEPS as f64,
-                    "integrator.dt",
-                    format!(
-                        "the run would take {} steps ({:.3e} s at integrator.dt = {:e} s); expected at least {MIN_STEPS} (a smaller time step)",
-                        steps.round(),
-                        s.duration(),
-                        s.integrator.dt
-                    ),
-                );
-            }
         }
         check(
             positive(s.limits.max_joint_rate),
@@ -935,15 +995,6 @@ impl Scenario {
             "capture.grasp",
             "a grasp needs capture.enabled = true".into(),
         );
-        let duration = s.duration();
-        check(
-            !c.enabled || c.closing_time.is_nan() || c.closing_time < duration,
-            "capture.closing_time",
-            format!(
-                "a closing time of {} s can never complete: the run lasts {duration:.4} s",
-                c.closing_time
-            ),
-        );
         check(
             s.schedule.len() <= MAX_PHASES,
             "schedule",
@@ -955,24 +1006,14 @@ impl Scenario {
         for (k, phase) in s.schedule.iter().enumerate() {
             let key = |f: &str| format!("schedule[{k}].{f}");
             match phase.trigger {
-                Trigger::Time => {
-                    check(
-                        phase.at.is_some_and(non_negative),
-                        &key("at"),
-                        format!(
-                            "a `time` trigger needs `at`, a time >= 0 in s, got {:?}",
-                            phase.at
-                        ),
-                    );
-                    check(
-                        !phase.at.is_some_and(|t| t > duration),
-                        &key("at"),
-                        format!(
-                            "a phase at {} s can never fire: the run lasts {duration:.4} s",
-                            phase.at.unwrap_or(0.0)
-                        ),
-                    );
-                }
+                Trigger::Time => check(
+                    phase.at.is_some_and(non_negative),
+                    &key("at"),
+                    format!(
+                        "a `time` trigger needs `at`, a time >= 0 in s, got {:?}",
+                        phase.at
+                    ),
+                ),
                 Trigger::Gap => check(
                     phase.gap.is_some_and(finite),
                     &key("gap"),
@@ -991,14 +1032,6 @@ impl Scenario {
                 non_negative(phase.delay),
                 &key("delay"),
                 format!("expected a delay >= 0 in s, got {}", phase.delay),
-            );
-            check(
-                phase.trigger != Trigger::Capture || phase.delay.is_nan() || phase.delay < duration,
-                &key("delay"),
-                format!(
-                    "a phase {} s after the capture can never fire: the run lasts {duration:.4} s",
-                    phase.delay
-                ),
             );
             check(
                 non_negative(phase.ramp),

@@ -307,6 +307,19 @@ pub struct HeatmapConfig {
     /// Only the rows that meet this condition ([`Condition`]), e.g. `where = "captured"`.
     #[serde(rename = "where")]
     pub condition: Option<String>,
+    /// One colour scale for every panel (`shared`, the default) or one per facet value
+    /// (`per_facet`: each row of panels its own scale and bar).
+    #[serde(default)]
+    pub facet_scale: FacetScale,
+}
+
+/// How the panels of a faceted heatmap share their colour scale.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FacetScale {
+    #[default]
+    Shared,
+    PerFacet,
 }
 
 impl HeatmapConfig {
@@ -733,7 +746,11 @@ pub fn load_base(
             return None;
         }
     };
-    for mut e in base.validate("", &file_name) {
+    let mut problems = base.validate("", &file_name);
+    if problems.is_empty() {
+        problems = base.unintended("", &file_name);
+    }
+    for mut e in problems {
         let key = e.key.clone().unwrap_or_default();
         let in_overrides = locate_key(text, &format!("scenario.{key}"));
         match in_overrides.filter(|_| with_overrides && text.contains("[scenario")) {
@@ -1427,6 +1444,13 @@ impl SweepConfig {
                         h.metric,
                         metric_names.join(", ")
                     ),
+                ));
+            }
+            if h.facet_scale == FacetScale::PerFacet && (h.facet.is_none() || h.compare.is_some()) {
+                errors.push(err_at(
+                    at("facet_scale"),
+                    &key("facet_scale"),
+                    "a colour scale per facet needs `facet` and no `compare` (a comparison draws one panel per facet in a row)".into(),
                 ));
             }
             if let Some(w) = &h.condition {

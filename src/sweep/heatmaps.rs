@@ -554,6 +554,7 @@ impl<'a> HeatmapBuilder<'a> {
             // A share's scale is the whole of 0 to 1, whatever the cells hold.
             value_range: (h.aggregate == Aggregate::Share && h.compare.is_none())
                 .then_some((0.0, 1.0)),
+            row_scales: h.facet_scale == super::config::FacetScale::PerFacet,
             marker,
         }
     }
