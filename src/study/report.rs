@@ -764,7 +764,7 @@ pub fn captures_section(
     ) else {
         return String::new();
     };
-    if !base.capture.enabled && !captured.iter().any(|&c| c == 1.0) {
+    if !base.capture.enabled && !captured.contains(&1.0) {
         return String::new();
     }
     let mut t = String::from("\n## Captures\n\n| controller | captured | of runs | share | median capture time [s] |\n|---|---:|---:|---:|---:|\n");

@@ -262,12 +262,15 @@ pub fn indices(config: &SensitivityConfig, store: &Store) -> Result<Vec<IndexRow
     indices_and_outputs(config, store).map(|(rows, _)| rows)
 }
 
+/// Per controller and metric, one output value per design row.
+pub type Outputs = Vec<Vec<Vec<f64>>>;
+
 /// [`indices`], and the outputs they were computed on: `outputs[c][m]`, one value per design
 /// row (transformed; NaN where the run stopped early).
 fn indices_and_outputs(
     config: &SensitivityConfig,
     store: &Store,
-) -> Result<(Vec<IndexRow>, Vec<Vec<Vec<f64>>>), Error> {
+) -> Result<(Vec<IndexRow>, Outputs), Error> {
     let s = &config.file.sensitivity;
     let design = Design::new(config);
     let rows = design.rows() as usize;

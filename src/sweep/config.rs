@@ -197,10 +197,10 @@ impl Condition {
 
     /// In words, for a title: `captured`, `not captured`, `peak_contact_force_N < 5`.
     pub fn describe(&self) -> String {
-        match (self.op, self.value) {
-            ("!=", v) if v == 0.0 => self.column.clone(),
-            ("==", v) if v == 0.0 => format!("not {}", self.column),
-            (op, v) => format!("{} {op} {v}", self.column),
+        match (self.op, self.value == 0.0) {
+            ("!=", true) => self.column.clone(),
+            ("==", true) => format!("not {}", self.column),
+            (op, _) => format!("{} {op} {}", self.column, self.value),
         }
     }
 }

@@ -62,6 +62,18 @@ pub struct ScatterConfig {
     pub x_log: bool,
     #[serde(default)]
     pub y_log: bool,
+    /// Only the instances that meet this condition, as a heatmap's `where`.
+    #[serde(rename = "where")]
+    pub condition: Option<String>,
+}
+
+impl ScatterConfig {
+    /// The parsed `where` (validated with the config).
+    pub fn condition(&self) -> Option<super::config::Condition> {
+        self.condition
+            .as_deref()
+            .and_then(|t| super::config::Condition::parse(t).ok())
+    }
 }
 
 fn yes() -> bool {
@@ -172,8 +184,17 @@ pub fn comparison_panel(
 
 /// The file name of scatter plot `s`.
 pub fn scatter_file(s: &ScatterConfig) -> String {
+    let condition = s.condition().map_or(String::new(), |c| {
+        format!("__where_{}", c.describe())
+            .replace("<=", "le")
+            .replace(">=", "ge")
+            .replace("==", "eq")
+            .replace("!=", "ne")
+            .replace('<', "lt")
+            .replace('>', "gt")
+    });
     format!(
-        "{}_vs_{}__by_{}.png",
+        "{}_vs_{}__by_{}{condition}.png",
         s.y,
         s.x,
         s.color.as_deref().unwrap_or("controller")
@@ -206,6 +227,21 @@ pub fn validate_scatter(
                     columns.join(", ")
                 ),
             ));
+        }
+    }
+    if let Some(w) = &s.condition {
+        match super::config::Condition::parse(w) {
+            Err(m) => errors.push(err("where", m)),
+            Ok(c) if !known(&c.column) => errors.push(err(
+                "where",
+                format!(
+                    "unknown column `{}` in the condition{}; expected a metric or a parameter of this sweep",
+                    c.column,
+                    crate::error::did_you_mean(&c.column, columns.iter().map(String::as_str))
+                        .map_or(String::new(), |m| format!(" (did you mean `{m}`?)"))
+                ),
+            )),
+            Ok(_) => {}
         }
     }
     errors
@@ -331,8 +367,15 @@ pub fn draw_scatters(
                 Some(c) if c != "controller" => Some(float_column(&df, c)?),
                 _ => None,
             };
+            let condition = match s.condition() {
+                Some(c) => Some((float_column(&df, &c.column)?, c)),
+                None => None,
+            };
             for i in 0..df.height() {
                 if status[i] != Status::Ok.name() && status[i] != Status::StrokeLimit.name() {
+                    continue;
+                }
+                if condition.as_ref().is_some_and(|(col, c)| !c.holds(col[i])) {
                     continue;
                 }
                 let g = if by_controller(s) {
@@ -399,10 +442,18 @@ pub fn draw_scatters(
                         .or_else(|| crate::output::labels::parameter_name(n))
                         .unwrap_or_else(|| n.to_string())
                 };
+                let overrides = super::heatmaps::scenario_overrides(config);
                 format!(
-                    "{} against {} ({total} instances)",
+                    "{} against {} ({total} instances{}){}",
                     human(&s.y),
-                    human(&s.x).to_lowercase()
+                    human(&s.x).to_lowercase(),
+                    s.condition()
+                        .map_or(String::new(), |c| format!(", where {}", c.describe())),
+                    if overrides.is_empty() {
+                        String::new()
+                    } else {
+                        format!("; scenario: {overrides}")
+                    }
                 )
             },
             x_label: label(&s.x),

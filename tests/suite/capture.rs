@@ -520,7 +520,7 @@ fn a_heatmap_of_the_captured_share_and_one_conditioned_on_capture() {
     let base = root().join("sweeps/capture_paper.toml");
     let text = |condition: &str| {
         format!(
-            "[sweep]\nbase = {base:?}\ncontrollers = [\"model_based\", \"prismatic\"]\n\n[scenario.target]\nmass = 500.0\n\n[[axes]]\nparameter = \"slider.stiffness\"\nvalues = [40.0, 400.0]\n\n[[axes]]\nparameter = \"slider.damping\"\nvalues = [100.0, 400.0]\n\n[[heatmaps]]\nx = \"slider.stiffness\"\ny = \"slider.damping\"\nmetric = \"captured\"\naggregate = \"share\"\n\n[[heatmaps]]\nx = \"slider.stiffness\"\ny = \"slider.damping\"\nmetric = \"peak_base_rate_degps\"\nwhere = {condition:?}\n"
+            "[sweep]\nbase = {base:?}\ncontrollers = [\"model_based\", \"prismatic\"]\n\n[scenario.target]\nmass = 500.0\n\n[[axes]]\nparameter = \"slider.stiffness\"\nvalues = [40.0, 400.0]\n\n[[axes]]\nparameter = \"slider.damping\"\nvalues = [100.0, 400.0]\n\n[[heatmaps]]\nx = \"slider.stiffness\"\ny = \"slider.damping\"\nmetric = \"captured\"\naggregate = \"share\"\n\n[[heatmaps]]\nx = \"slider.stiffness\"\ny = \"slider.damping\"\nmetric = \"peak_base_rate_degps\"\nwhere = {condition:?}\n\n[[scatter]]\nx = \"peak_contact_force_N\"\ny = \"peak_base_rate_degps\"\nwhere = \"captured\"\n"
         )
     };
     // A condition on a column that does not exist: refused with its line.
@@ -561,5 +561,13 @@ fn a_heatmap_of_the_captured_share_and_one_conditioned_on_capture() {
     ] {
         assert!(out.join("heatmaps").join(f).exists(), "{f}: {summary}");
     }
+    let scatter = "peak_base_rate_degps_vs_peak_contact_force_N__by_controller__where_captured.png";
+    assert!(out.join("figures").join(scatter).exists(), "{summary}");
+    assert!(
+        summary.contains(
+            "Peak base angular rate against peak contact force (8 instances, where captured)"
+        ) || summary.contains("where captured); scenario"),
+        "{summary}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
