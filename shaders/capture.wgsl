@@ -105,7 +105,8 @@ fn turn_target(s: ptr<function, State>, dt: f32) {
     }
     let axis = w / length(w);
     let h = 0.5 * angle;
-    let a = vec4<f32>(cos(h), axis * sin(h));
+    let sc = mf_sincos(h);
+    let a = vec4<f32>(sc.y, axis * sc.x);
     let q = (*s).target_turn;
     let b = vec4<f32>(q[0], q[1], q[2], q[3]);
     var r = vec4<f32>(a.x * b.x - dot(a.yzw, b.yzw), a.x * b.yzw + b.x * a.yzw + cross(a.yzw, b.yzw));

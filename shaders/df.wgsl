@@ -142,11 +142,13 @@ fn dfm3_transpose(a: DfM3) -> DfM3 {
 
 // sin(x) and 1 - cos(x) of a df angle, for the joint turns: the leading terms exact in df, the
 // rest of the series in f32 (relative error ~1e-7 of terms of order x^3), so both keep ~1e-15
-// absolute for the small angles that matter; large angles fall back to f32 built-ins.
+// absolute for the small angles that matter; large angles fall back to f32 mf_sincos
+// (mathf.wgsl).
 fn df_sin(x: vec2<f32>) -> vec2<f32> {
     let a = x.x;
     if (abs(a) > 0.5) {
-        return df_norm(sin(a), x.y * cos(a));
+        let sc = mf_sincos(a);
+        return df_norm(sc.x, x.y * sc.y);
     }
     let a2 = a * a;
     // sin a - a = -a^3/6 (1 - a^2/20 (1 - a^2/42 (1 - a^2/72 (1 - a^2/110))))
@@ -160,8 +162,8 @@ fn df_sin(x: vec2<f32>) -> vec2<f32> {
 fn df_one_minus_cos(x: vec2<f32>) -> vec2<f32> {
     let a = x.x;
     if (abs(a) > 0.5) {
-        let h = sin(0.5 * a);
-        return df_norm(2.0 * h * h, x.y * sin(a));
+        let h = mf_sin(0.5 * a);
+        return df_norm(2.0 * h * h, x.y * mf_sin(a));
     }
     let a2 = a * a;
     // 1 - cos a = a^2/2 - a^4/24 (1 - a^2/30 (1 - a^2/56 (1 - a^2/90)))

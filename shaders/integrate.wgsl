@@ -40,12 +40,12 @@ fn integrate_attitude(s: ptr<function, State>, omega: vec3<f32>, dt: f32) {
     let angle = length(phi);
     var half_sinc = 0.5;
     if (angle > 1e-4) {
-        half_sinc = sin(0.5 * angle) / angle;
+        half_sinc = mf_sin(0.5 * angle) / angle;
     } else {
         half_sinc = 0.5 * (1.0 - angle * angle / 24.0);
     }
     let u = phi * half_sinc;
-    let sq = sin(0.25 * angle);
+    let sq = mf_sin(0.25 * angle);
     let eps = 2.0 * sq * sq;
     let dw = -eps * w - dot(v, u);
     let dv = w * u - eps * v + cross(v, u);

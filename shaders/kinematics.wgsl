@@ -104,8 +104,8 @@ fn kinematics(c: Chain, r: Reference, s: ptr<function, State>) -> Kinematics {
         let p0 = r.pos[j + 1u];
         let dq = pair_delta((*s).q_hi[j], (*s).q_lo[j], r.q[j]);
         let kk = skew(c.axis[j]);
-        let h = sin(0.5 * dq);
-        let de = kk * sin(dq) + (kk * kk) * (2.0 * h * h);
+        let h = mf_sin(0.5 * dq);
+        let de = kk * mf_sin(dq) + (kk * kk) * (2.0 * h * h);
         // The turn from the reference rotations (its f32 error, a few u, multiplies the small
         // dR only).
         let turn = transpose(r.rot[j]) * r.rot[j + 1u];

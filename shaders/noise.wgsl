@@ -75,5 +75,6 @@ fn noise_normal_pair(n: ptr<function, NoiseStream>) -> vec2<f32> {
     let u2 = noise_uniform(noise_next_u32(n));
     let radius = sqrt(-2.0 * log(u1));
     let angle = 6.283185307179586 * u2;
-    return vec2<f32>(radius * cos(angle), radius * sin(angle));
+    let sc = mf_sincos(angle);
+    return vec2<f32>(radius * sc.y, radius * sc.x);
 }

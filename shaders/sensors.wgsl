@@ -138,12 +138,12 @@ fn sense(i: u32, s: ptr<function, State>, m: ptr<function, State>, wrench: Force
         let angle = length(tilt);
         var half_sinc = 0.5;
         if (angle > 1e-4) {
-            half_sinc = sin(0.5 * angle) / angle;
+            half_sinc = mf_sin(0.5 * angle) / angle;
         } else {
             half_sinc = 0.5 * (1.0 - angle * angle / 24.0);
         }
         let u = tilt * half_sinc;
-        let sq = sin(0.25 * angle);
+        let sq = mf_sin(0.25 * angle);
         let eps = 2.0 * sq * sq;
         let wp2 = wp + (-eps * w - dot(v, u));
         let v2 = v + (w * u - eps * v + cross(v, u));

@@ -493,3 +493,24 @@ fn test_limited_solve(@builtin(global_invocation_id) id: vec3<u32>) {
         put(&o, s.cmd_damping[j]);
     }
 }
+
+// The kernel's own sin, cos and atan2 (mathf.wgsl): test_in holds MATHF_POINTS pairs (x, y) of
+// f32 bits per case; test_out, per pair, mf_sincos(x) (2 words), mf_sin(x), mf_cos(x) and
+// mf_atan2(x, y).
+const MATHF_POINTS: u32 = 96u;
+
+@compute @workgroup_size(1)
+fn test_mathf(@builtin(global_invocation_id) id: vec3<u32>) {
+    let c = id.x;
+    var o = c * TEST_STRIDE;
+    for (var k = 0u; k < MATHF_POINTS; k++) {
+        let x = bitcast<f32>(test_in[(c * MATHF_POINTS + k) * 2u]);
+        let y = bitcast<f32>(test_in[(c * MATHF_POINTS + k) * 2u + 1u]);
+        let sc = mf_sincos(x);
+        put(&o, sc.x);
+        put(&o, sc.y);
+        put(&o, mf_sin(x));
+        put(&o, mf_cos(x));
+        put(&o, mf_atan2(x, y));
+    }
+}

@@ -75,7 +75,7 @@ fn log_of_near_identity(m: mat3x3<f32>) -> vec3<f32> {
     if (sin_angle < 1e-12) {
         return axial;
     }
-    return axial * (atan2(sin_angle, cos_angle) / sin_angle);
+    return axial * (mf_atan2(sin_angle, cos_angle) / sin_angle);
 }
 
 // J x (6 entries: (linear, angular)).

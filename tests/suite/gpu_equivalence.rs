@@ -6,6 +6,12 @@
 //!
 //! Runs on lavapipe in CI (adapter "llvmpipe"), unchanged on a real GPU. Without any adapter the
 //! tests say loudly that they were skipped, except under CI=true, where that is a failure.
+//!
+//! The f32 builtins' accuracy this budget assumes: sin, cos and atan2 are the kernel's own
+//! (shaders/mathf.wgsl: sin and cos within 2^-23 absolute, atan2 within 2^-21, measured on the
+//! device by gpu_stages::mathf_sin_cos_and_atan2_are_within_their_bounds_on_the_device), not the
+//! driver's (WGSL requires only 2^-11 absolute of sin and cos); sqrt, inverseSqrt and log are the
+//! driver's within WGSL's bounds (2 + 2.5 ulp; log 2^-21 absolute on [0.5, 2], 3 ulp elsewhere).
 
 use crate::common;
 

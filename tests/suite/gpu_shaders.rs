@@ -2,7 +2,9 @@
 //! validates with naga (and is written under target/generated-shaders/ for inspection), indexes
 //! no value at run time, has no loop but the counted ones; every `Gpu*` host struct agrees with
 //! its WGSL twin in size and field offsets; the shared constants agree with the Rust ones; every
-//! buffer field and constant of the kernel is used; the memory per invocation is within its goal.
+//! buffer field and constant of the kernel is used; the memory per invocation is within its goal;
+//! the kernel calls none of the trigonometric builtins whose WGSL accuracy is looser than its
+//! budget (it has its own, shaders/mathf.wgsl).
 
 use ffsweep::backend::gpu::{budget, layout, memory, shader};
 use ffsweep::model::{MAX_DOF, MAX_JOINTS, MAX_REVOLUTE, MIN_REVOLUTE};
@@ -739,4 +741,77 @@ fn the_operation_count_per_step_is_consistent() {
     // More joints, more work.
     let [mb12, _, _] = memory::step_flops(MAX_REVOLUTE, 100, 1000).unwrap();
     assert!(mb12 > mb * 3 / 2);
+}
+
+/// The trigonometric builtins whose WGSL accuracy (sin/cos 2^-11 absolute on [-pi, pi],
+/// atan2 4096 ulp, the inverse functions from atan2) is looser than the f32 budget.
+const LOOSE_BUILTINS: [&str; 7] = ["sin", "cos", "tan", "asin", "acos", "atan", "atan2"];
+
+/// The calls `name(` of `text` with no identifier character before `name`, outside `//`
+/// comments: (line number, line).
+fn builtin_calls(text: &str, name: &str) -> Vec<(usize, String)> {
+    let pattern = format!("{name}(");
+    let mut found = Vec::new();
+    for (n, line) in text.lines().enumerate() {
+        let code = line.split("//").next().unwrap();
+        let mut from = 0;
+        while let Some(at) = code[from..].find(&pattern) {
+            let at = from + at;
+            let before = code[..at].chars().next_back();
+            if !before.is_some_and(|c| c.is_ascii_alphanumeric() || c == '_') {
+                found.push((n + 1, line.to_string()));
+            }
+            from = at + pattern.len();
+        }
+    }
+    found
+}
+
+#[test]
+fn the_shaders_call_no_loose_trigonometric_builtin() {
+    // The text check sees itself work: it finds a call in a line built to have one, and not
+    // in the kernel's own functions or comments.
+    assert_eq!(builtin_calls("let a = sin(x) + mf_sin(y); // cos(z)", "sin").len(), 1);
+    assert!(builtin_calls("let a = mf_cos(x); // cos(z)", "cos").is_empty());
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders");
+    let mut files = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().and_then(|e| e.to_str()) != Some("wgsl") {
+            continue;
+        }
+        files += 1;
+        let text = std::fs::read_to_string(&path).unwrap();
+        for name in LOOSE_BUILTINS {
+            let calls = builtin_calls(&text, name);
+            assert!(
+                calls.is_empty(),
+                "{}: builtin {name} (use mathf.wgsl's mf_*): {calls:?}",
+                path.display()
+            );
+        }
+    }
+    assert!(files > 20, "{files} shader files read");
+    // And in the generated kernel's IR, every feature on, for every joint count.
+    use naga::MathFunction as M;
+    for n in [MIN_REVOLUTE, 7, MAX_REVOLUTE] {
+        let shape = KernelShape::with_features(n, Features::ALL).unwrap();
+        let (module, _) = validate(&shader::kernel_source(shape).unwrap());
+        let mut calls = 0;
+        for (_, f) in module.functions.iter() {
+            for (_, e) in f.expressions.iter() {
+                if let naga::Expression::Math { fun, .. } = e {
+                    calls += 1;
+                    assert!(
+                        !matches!(
+                            fun,
+                            M::Sin | M::Cos | M::Tan | M::Asin | M::Acos | M::Atan | M::Atan2
+                        ),
+                        "the kernel of {n} joints calls the builtin {fun:?}"
+                    );
+                }
+            }
+        }
+        assert!(calls > 0, "no builtin call seen at all: the IR walk is broken");
+    }
 }

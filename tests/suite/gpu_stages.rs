@@ -12,6 +12,11 @@
 //! they cancel). Quantities the kernel keeps as differences of displacements (the EE's
 //! displacement, the contact gap) add the double-f32 reference's error, 2^-44 of the lengths.
 //! Each test prints, per family, the worst ratio of difference to tolerance.
+//!
+//! The builtins' accuracy the tolerances assume: +, -, * correctly rounded, / within 2.5 ulp,
+//! sqrt within 4.5 ulp, log within WGSL's bound (all WGSL's requirements); sin, cos and atan2 are
+//! the kernel's own (shaders/mathf.wgsl, within 2^-23, 2^-23 and 2^-21 absolute), whose bounds
+//! the last test here measures on the device.
 
 // Index loops read as the math does here.
 #![allow(clippy::needless_range_loop)]
@@ -1690,9 +1695,10 @@ fn stage_schedule_matches_the_cpu() {
 // The f32 builtins' accuracy these tolerances take: +, -, * correctly rounded and / within
 // 2.5 ulp (WGSL's requirements); log within 2^-21 absolute on [0.5, 2] and 3 ulp elsewhere
 // (WGSL's); sqrt within 4.5 ulp (WGSL's: 1 / inverseSqrt, 2 + 2.5 ulp); sin and cos within
-// 2^-21 absolute. The last is tighter than WGSL's guarantee (2^-11 on [-pi, pi]), which would
-// allow an error of 2^-11 / |angle| in the attitude noise's sin(angle / 2) / angle; the
-// devices the kernel runs on do much better, and a device that does not fails these tests.
+// 2^-21 absolute. The last is tighter than WGSL's guarantee for the builtins (2^-11 on
+// [-pi, pi]), so the kernel calls its own (shaders/mathf.wgsl), which hold 2^-23 absolute and,
+// for small angles, 2^-23 relative on any device (mathf_sin_cos_and_atan2_are_within_their_bounds
+// below measures it); every stage test above takes the same bounds.
 
 use ffsweep::sim::noise::NoiseStream;
 use ffsweep::sim::sensors::{measure, SensorParams, SensorState};
@@ -2659,4 +2665,154 @@ fn the_limited_solve_mirror_is_the_cpu_steps_solve() {
     }
     eprintln!("limited solve mirror: {compared} steps compared, {held_total} joints held");
     assert!(compared >= 50 && held_total >= 50);
+}
+
+// ---------------------------------------------------------------------------------------------
+// The kernel's own sin, cos and atan2 (shaders/mathf.wgsl) against f64, on the device. The
+// angles the kernel takes: joint angles and their changes since the dispatch's reference
+// (|q| within a few turns: [-4 pi, 4 pi] covers two turns either way), half and quarter base and
+// target turns per step (small), the noise's 2 pi u in [0, 2 pi]; atan2 takes the rotation
+// log's (|sin|, cos) of the EE's attitude error, every quadrant tested. Beyond [-4 pi, 4 pi], to
+// the reduction's documented limit 2^13 pi / 2, the same bound is asserted.
+
+/// Points per case of test_mathf (MATHF_POINTS of stage_tests.wgsl) and words per point.
+const MATHF_POINTS: usize = 96;
+const MATHF_WORDS: usize = 5;
+/// The bounds asserted: sin and cos absolute everywhere tested, and relative for |x| <= pi/4
+/// (the kernel divides sin(angle / 2) by the angle); atan2 absolute, and relative where
+/// |atan2| <= pi/4 (the rotation log divides it by sin).
+const MF_TRIG_ABS: f64 = 1.1920928955078125e-7; // 2^-23
+const MF_TRIG_REL: f64 = 1.1920928955078125e-7; // 2^-23
+const MF_ATAN2_ABS: f64 = 4.76837158203125e-7; // 2^-21
+const MF_ATAN2_REL: f64 = 4.76837158203125e-7; // 2^-21
+
+#[test]
+fn mathf_sin_cos_and_atan2_are_within_their_bounds_on_the_device() {
+    use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
+    let Some(gpu) = gpu() else { return };
+    let mut rng = Rng(0x51ce);
+    let mut xs: Vec<f32> = Vec::new();
+    // A dense grid and random points on [-4 pi, 4 pi].
+    let n = 16_000;
+    for k in 0..=n {
+        xs.push((-4.0 * PI + 8.0 * PI * k as f64 / n as f64) as f32);
+    }
+    for _ in 0..4000 {
+        xs.push(rng.range(-4.0 * PI, 4.0 * PI) as f32);
+    }
+    // Within ulps of the quadrant edges k pi/2 and the reduction's switches (k + 1/2) pi/2.
+    for k in -16..=16 {
+        for base in [k as f64 * FRAC_PI_2, (k as f64 + 0.5) * FRAC_PI_2] {
+            let b = base as f32;
+            for d in -40i32..=40 {
+                let x = f32::from_bits((b.to_bits() as i64 + d as i64).max(0) as u32);
+                xs.push(if b == 0.0 { x.abs() * d.signum() as f32 } else { x });
+            }
+        }
+    }
+    // Small angles, down to 1e-30 (relative accuracy), either sign.
+    for e in 0..300 {
+        let x = 10f64.powf(-(e as f64) / 10.0) * FRAC_PI_4 * rng.range(0.5, 1.0);
+        xs.push(x as f32);
+        xs.push(-x as f32);
+    }
+    // Beyond, to the reduction's limit.
+    for _ in 0..2000 {
+        xs.push(rng.range(-8192.0 * FRAC_PI_2, 8192.0 * FRAC_PI_2) as f32);
+    }
+    // atan2's pairs (y, x): every direction at magnitudes 1e-6 to 1e6, the axes and diagonals,
+    // and the rotation log's near-identity (small |sin|, cos near 1).
+    let mut pairs: Vec<(f32, f32)> = Vec::new();
+    for k in 0..xs.len() {
+        let pair = match k % 4 {
+            0 | 1 => {
+                let theta = rng.range(-PI, PI);
+                let r = 10f64.powf(rng.range(-6.0, 6.0));
+                ((r * theta.sin()) as f32, (r * theta.cos()) as f32)
+            }
+            2 => {
+                let a = rng.range(0.0, 1e-3);
+                (a as f32, (1.0 - 0.5 * a * a) as f32)
+            }
+            _ => {
+                let s = [1.0f32, -1.0, 0.0][(k / 4) % 3];
+                let c = [1.0f32, -1.0, 0.0, 1e-3][(k / 12) % 4];
+                (s, c)
+            }
+        };
+        pairs.push(pair);
+    }
+    let cases_n = xs.len().div_ceil(MATHF_POINTS);
+    xs.resize(cases_n * MATHF_POINTS, 0.5);
+    pairs.resize(cases_n * MATHF_POINTS, (1.0, 1.0));
+    let input: Vec<u32> = pairs
+        .iter()
+        .flat_map(|(y, x)| [y.to_bits(), x.to_bits()])
+        .collect();
+    // test_mathf reads (x, y) and evaluates sincos at the first and atan2(first, second).
+    let input_sc: Vec<u32> = xs
+        .iter()
+        .zip(input.chunks(2))
+        .flat_map(|(x, yx)| [x.to_bits(), yx[1]])
+        .collect();
+    let one = cases(7, 1, 1).remove(0);
+    let packed: Vec<_> = (0..cases_n).map(|_| one.packed.clone()).collect();
+    let out_sc = gpu.run_stage_test(7, "test_mathf", &packed, &input_sc).unwrap();
+    let out_at = gpu.run_stage_test(7, "test_mathf", &packed, &input).unwrap();
+    let (mut sin_abs, mut cos_abs, mut sin_rel, mut at_abs, mut at_rel) = (0f64, 0f64, 0f64, 0f64, 0f64);
+    let mut worst = [String::new(), String::new(), String::new(), String::new(), String::new()];
+    let mut small = 0;
+    for c in 0..cases_n {
+        for k in 0..MATHF_POINTS {
+            let i = c * MATHF_POINTS + k;
+            let w = |out: &[Vec<u32>], j: usize| f32::from_bits(out[c][k * MATHF_WORDS + j]);
+            let x = xs[i] as f64;
+            let (s, co) = (w(&out_sc, 0), w(&out_sc, 1));
+            assert_eq!(s.to_bits(), w(&out_sc, 2).to_bits(), "mf_sin({x}) is mf_sincos's");
+            assert_eq!(co.to_bits(), w(&out_sc, 3).to_bits(), "mf_cos({x}) is mf_sincos's");
+            let (es, ec) = ((s as f64 - x.sin()).abs(), (co as f64 - x.cos()).abs());
+            if es.is_nan() || es > sin_abs {
+                sin_abs = if es.is_nan() { f64::INFINITY } else { es };
+                worst[0] = format!("sin({x:e}) = {s:e}, f64 {:e}", x.sin());
+            }
+            if ec.is_nan() || ec > cos_abs {
+                cos_abs = if ec.is_nan() { f64::INFINITY } else { ec };
+                worst[1] = format!("cos({x:e}) = {co:e}, f64 {:e}", x.cos());
+            }
+            if x.abs() <= FRAC_PI_4 && x != 0.0 {
+                small += 1;
+                let r = es / x.sin().abs();
+                if r > sin_rel {
+                    sin_rel = r;
+                    worst[2] = format!("sin({x:e}) = {s:e}, f64 {:e}", x.sin());
+                }
+            }
+            let (y, xx) = (pairs[i].0 as f64, pairs[i].1 as f64);
+            let a = w(&out_at, 4) as f64;
+            let exact = if y == 0.0 && xx == 0.0 { 0.0 } else { y.atan2(xx) };
+            let e = (a - exact).abs();
+            let e = if e.is_nan() { f64::INFINITY } else { e };
+            if e > at_abs {
+                at_abs = e;
+                worst[3] = format!("atan2({y:e}, {xx:e}) = {a:e}, f64 {exact:e}");
+            }
+            if exact.abs() <= FRAC_PI_4 && exact != 0.0 && e / exact.abs() > at_rel {
+                at_rel = e / exact.abs();
+                worst[4] = format!("atan2({y:e}, {xx:e}) = {a:e}, f64 {exact:e}");
+            }
+        }
+    }
+    let l2 = |e: f64| e.log2();
+    eprintln!(
+        "mathf on {} points (|x| <= {:.0}): sin abs {sin_abs:.3e} (2^{:.2}; {}), cos abs {cos_abs:.3e} (2^{:.2}; {}), sin rel on |x| <= pi/4 ({small} points) {sin_rel:.3e} (2^{:.2}; {}), atan2 abs {at_abs:.3e} (2^{:.2}; {}), atan2 rel on |atan2| <= pi/4 {at_rel:.3e} (2^{:.2}; {})",
+        xs.len(),
+        8192.0 * FRAC_PI_2,
+        l2(sin_abs), worst[0], l2(cos_abs), worst[1], l2(sin_rel), worst[2], l2(at_abs), worst[3], l2(at_rel), worst[4]
+    );
+    assert!(small > 500, "{small} small angles");
+    assert!(sin_abs <= MF_TRIG_ABS, "sin: {}", worst[0]);
+    assert!(cos_abs <= MF_TRIG_ABS, "cos: {}", worst[1]);
+    assert!(sin_rel <= MF_TRIG_REL, "sin relative: {}", worst[2]);
+    assert!(at_abs <= MF_ATAN2_ABS, "atan2: {}", worst[3]);
+    assert!(at_rel <= MF_ATAN2_REL, "atan2 relative: {}", worst[4]);
 }

@@ -29,8 +29,9 @@ use crate::sim::scenario::{MAX_DELAY, MAX_PHASES};
 use std::collections::HashMap;
 
 /// The stage files in the order they are concatenated (the order of the CPU step).
-pub const STAGES: [(&str, &str); 25] = [
+pub const STAGES: [(&str, &str); 26] = [
     ("common.wgsl", include_str!("../../../shaders/common.wgsl")),
+    ("mathf.wgsl", include_str!("../../../shaders/mathf.wgsl")),
     ("df.wgsl", include_str!("../../../shaders/df.wgsl")),
     (
         "reference.wgsl",
