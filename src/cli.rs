@@ -215,6 +215,13 @@ enum Command {
         /// --gpu-only, --instances).
         #[arg(long)]
         option_instances: Option<usize>,
+        /// Measure only the GPU's throughput at each of these batch sizes (comma-separated
+        /// instance counts, e.g. 1000,10000,100000,1000000) and how it grows between them.
+        #[arg(long, value_delimiter = ',')]
+        sizes: Vec<usize>,
+        /// Simulated seconds of each instance of the --sizes batches [s] (default 2).
+        #[arg(long, default_value_t = 2.0)]
+        sim_seconds: f64,
     },
     /// Run the same instances on the GPU and CPU backends and compare every metric with the
     /// precision budget (exit 1 where it is exceeded).
@@ -455,6 +462,20 @@ fn dispatch(command: Command) -> Result<ExitCode, Error> {
             adapter,
             gpu_only,
             option_instances,
+            sizes,
+            sim_seconds,
+        } if !sizes.is_empty() => {
+            let _ = (steps, instances, gpu_only, option_instances);
+            bench_sizes(scenario, &sizes, sim_seconds, adapter.as_deref())?
+        }
+        Command::Bench {
+            scenario,
+            steps,
+            instances,
+            adapter,
+            gpu_only,
+            option_instances,
+            ..
         } => {
             let sizes = BenchSizes {
                 steps,
@@ -651,6 +672,53 @@ fn bench(
         gpu.as_ref().ok(),
         gpu_only,
     )
+}
+
+/// `ffsweep bench --sizes`: the GPU backend's instance-steps/s on batches of each size (the
+/// paper case shortened to `sim_seconds` [s], both controllers; the kernel compiled before the
+/// first), each against the previous size. The time is the whole `Backend::run`: host setup,
+/// packing, transfers and the dispatches. Fails where there is no GPU adapter.
+fn bench_sizes(
+    path: Option<PathBuf>,
+    sizes: &[usize],
+    sim_seconds: f64,
+    adapter: Option<&str>,
+) -> Result<(), Error> {
+    use crate::backend::gpu::{self, bench};
+    if sim_seconds.is_nan() || sim_seconds <= 0.0 {
+        return Err(Error::Runtime(format!(
+            "--sim-seconds must be positive, not {sim_seconds}"
+        )));
+    }
+    let loaded = crate::inputs::load(path.as_deref())?;
+    let g = gpu::GpuBackend::new(adapter)
+        .map_err(|e| Error::Runtime(format!("no GPU backend for --sizes: {e}")))?;
+    let steps = crate::bench::shortened(&loaded.scenario, sim_seconds).steps();
+    outln!(
+        "GPU throughput by batch size on {} (the paper case shortened to {sim_seconds} s, {steps} steps, both controllers):",
+        crate::backend::Backend::name(&g)
+    );
+    let mut previous: Option<(usize, f64)> = None;
+    for &n in sizes {
+        let batch = bench::paper_instances(&loaded.scenario, n, sim_seconds);
+        let line = &bench::bench(&loaded.model, &batch, Some(&g), None)[0];
+        let rate = line.instance_steps_per_second();
+        let growth = match previous {
+            Some((m, r)) => format!(
+                "; x{:.2} the rate of {m} for x{:.1} the instances",
+                rate / r,
+                n as f64 / m as f64
+            ),
+            None => String::new(),
+        };
+        outln!(
+            "  size {n:8}: {rate:12.0} instance-steps/s, {:8.3} ns per instance-step{growth}",
+            1e9 / rate
+        );
+        outln!("    {line}");
+        previous = Some((n, rate));
+    }
+    Ok(())
 }
 
 /// How much `ffsweep bench` runs: steps per controller of the step timing, instances of the
