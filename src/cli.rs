@@ -675,8 +675,8 @@ fn bench(
 }
 
 /// `ffsweep bench --sizes`: the GPU backend's instance-steps/s on batches of each size (the
-/// paper case shortened to `sim_seconds` [s], both controllers; the kernel compiled before the
-/// first), each against the previous size. The time is the whole `Backend::run`: host setup,
+/// paper case shortened to `sim_seconds` [s], both controllers; the kernel compiled and one small
+/// batch run before the first), each against the previous size. The time is the whole `Backend::run`: host setup,
 /// packing, transfers and the dispatches. Fails where there is no GPU adapter.
 fn bench_sizes(
     path: Option<PathBuf>,
@@ -698,6 +698,9 @@ fn bench_sizes(
         "GPU throughput by batch size on {} (the paper case shortened to {sim_seconds} s, {steps} steps, both controllers):",
         crate::backend::Backend::name(&g)
     );
+    // One untimed run first: the first dispatch after the compile carries the driver's setup.
+    let warm = bench::paper_instances(&loaded.scenario, sizes[0].min(64), sim_seconds);
+    let _ = bench::bench(&loaded.model, &warm, Some(&g), None);
     let mut previous: Option<(usize, f64)> = None;
     for &n in sizes {
         let batch = bench::paper_instances(&loaded.scenario, n, sim_seconds);

@@ -771,7 +771,10 @@ fn builtin_calls(text: &str, name: &str) -> Vec<(usize, String)> {
 fn the_shaders_call_no_loose_trigonometric_builtin() {
     // The text check sees itself work: it finds a call in a line built to have one, and not
     // in the kernel's own functions or comments.
-    assert_eq!(builtin_calls("let a = sin(x) + mf_sin(y); // cos(z)", "sin").len(), 1);
+    assert_eq!(
+        builtin_calls("let a = sin(x) + mf_sin(y); // cos(z)", "sin").len(),
+        1
+    );
     assert!(builtin_calls("let a = mf_cos(x); // cos(z)", "cos").is_empty());
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders");
     let mut files = 0;
@@ -812,6 +815,9 @@ fn the_shaders_call_no_loose_trigonometric_builtin() {
                 }
             }
         }
-        assert!(calls > 0, "no builtin call seen at all: the IR walk is broken");
+        assert!(
+            calls > 0,
+            "no builtin call seen at all: the IR walk is broken"
+        );
     }
 }

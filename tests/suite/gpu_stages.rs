@@ -2706,7 +2706,11 @@ fn mathf_sin_cos_and_atan2_are_within_their_bounds_on_the_device() {
             let b = base as f32;
             for d in -40i32..=40 {
                 let x = f32::from_bits((b.to_bits() as i64 + d as i64).max(0) as u32);
-                xs.push(if b == 0.0 { x.abs() * d.signum() as f32 } else { x });
+                xs.push(if b == 0.0 {
+                    x.abs() * d.signum() as f32
+                } else {
+                    x
+                });
             }
         }
     }
@@ -2757,10 +2761,21 @@ fn mathf_sin_cos_and_atan2_are_within_their_bounds_on_the_device() {
         .collect();
     let one = cases(7, 1, 1).remove(0);
     let packed: Vec<_> = (0..cases_n).map(|_| one.packed.clone()).collect();
-    let out_sc = gpu.run_stage_test(7, "test_mathf", &packed, &input_sc).unwrap();
-    let out_at = gpu.run_stage_test(7, "test_mathf", &packed, &input).unwrap();
-    let (mut sin_abs, mut cos_abs, mut sin_rel, mut at_abs, mut at_rel) = (0f64, 0f64, 0f64, 0f64, 0f64);
-    let mut worst = [String::new(), String::new(), String::new(), String::new(), String::new()];
+    let out_sc = gpu
+        .run_stage_test(7, "test_mathf", &packed, &input_sc)
+        .unwrap();
+    let out_at = gpu
+        .run_stage_test(7, "test_mathf", &packed, &input)
+        .unwrap();
+    let (mut sin_abs, mut cos_abs, mut sin_rel, mut at_abs, mut at_rel) =
+        (0f64, 0f64, 0f64, 0f64, 0f64);
+    let mut worst = [
+        String::new(),
+        String::new(),
+        String::new(),
+        String::new(),
+        String::new(),
+    ];
     let mut small = 0;
     for c in 0..cases_n {
         for k in 0..MATHF_POINTS {
@@ -2768,8 +2783,16 @@ fn mathf_sin_cos_and_atan2_are_within_their_bounds_on_the_device() {
             let w = |out: &[Vec<u32>], j: usize| f32::from_bits(out[c][k * MATHF_WORDS + j]);
             let x = xs[i] as f64;
             let (s, co) = (w(&out_sc, 0), w(&out_sc, 1));
-            assert_eq!(s.to_bits(), w(&out_sc, 2).to_bits(), "mf_sin({x}) is mf_sincos's");
-            assert_eq!(co.to_bits(), w(&out_sc, 3).to_bits(), "mf_cos({x}) is mf_sincos's");
+            assert_eq!(
+                s.to_bits(),
+                w(&out_sc, 2).to_bits(),
+                "mf_sin({x}) is mf_sincos's"
+            );
+            assert_eq!(
+                co.to_bits(),
+                w(&out_sc, 3).to_bits(),
+                "mf_cos({x}) is mf_sincos's"
+            );
             let (es, ec) = ((s as f64 - x.sin()).abs(), (co as f64 - x.cos()).abs());
             if es.is_nan() || es > sin_abs {
                 sin_abs = if es.is_nan() { f64::INFINITY } else { es };
@@ -2789,7 +2812,11 @@ fn mathf_sin_cos_and_atan2_are_within_their_bounds_on_the_device() {
             }
             let (y, xx) = (pairs[i].0 as f64, pairs[i].1 as f64);
             let a = w(&out_at, 4) as f64;
-            let exact = if y == 0.0 && xx == 0.0 { 0.0 } else { y.atan2(xx) };
+            let exact = if y == 0.0 && xx == 0.0 {
+                0.0
+            } else {
+                y.atan2(xx)
+            };
             let e = (a - exact).abs();
             let e = if e.is_nan() { f64::INFINITY } else { e };
             if e > at_abs {
