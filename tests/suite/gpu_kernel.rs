@@ -326,3 +326,43 @@ fn a_sweep_on_the_gpu_writes_the_traces_it_read_back_from_the_gpu() {
     assert!(worst <= 0.01, "contact force samples: {worst:.3e}");
     assert_ne!(fg, fc);
 }
+
+#[test]
+fn bench_sizes_reports_each_batch_size_and_its_growth() {
+    // `ffsweep bench --sizes`, which benches/gpu_device.sh reads: one line per size with its
+    // instance-steps/s, each after the first against the previous size; a bad duration is
+    // refused.
+    if gpu::testing::backend_for_tests().is_none() {
+        return;
+    }
+    let bin = env!("CARGO_BIN_EXE_ffsweep");
+    let out = std::process::Command::new(bin)
+        .args(["bench", "--sizes", "4,8", "--sim-seconds", "0.002"])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let sizes: Vec<&str> = stdout
+        .lines()
+        .filter(|l| l.trim_start().starts_with("size "))
+        .collect();
+    assert_eq!(sizes.len(), 2, "{stdout}");
+    assert!(
+        sizes[0].contains("instance-steps/s") && !sizes[0].contains(" the rate of "),
+        "{stdout}"
+    );
+    assert!(
+        sizes[1].contains("the rate of 4 for x2.0 the instances"),
+        "{stdout}"
+    );
+    let bad = std::process::Command::new(bin)
+        .args(["bench", "--sizes", "4", "--sim-seconds", "0"])
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--sim-seconds must be positive"));
+}
