@@ -17,6 +17,21 @@ pub struct InputError {
     pub message: String,
 }
 
+impl InputError {
+    /// A problem with `key` of `file`, at the key's line in `text` (the file's text) where it
+    /// is there.
+    pub fn at_key(file: &str, text: &str, key: &str, message: String) -> InputError {
+        let (line, column) = locate_key(text, key).unzip();
+        InputError {
+            file: file.to_string(),
+            line,
+            column,
+            key: Some(key.to_string()),
+            message,
+        }
+    }
+}
+
 impl fmt::Display for InputError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(f, "{}", self.file)?;
@@ -88,14 +103,12 @@ impl Error {
         key: &str,
         message: impl Into<String>,
     ) -> Self {
-        let (line, column) = locate_key(text, key).unzip();
-        Error::Input(InputErrors(vec![InputError {
-            file: file.into(),
-            line,
-            column,
-            key: Some(key.to_string()),
-            message: message.into(),
-        }]))
+        Error::Input(InputErrors(vec![InputError::at_key(
+            &file.into(),
+            text,
+            key,
+            message.into(),
+        )]))
     }
 }
 

@@ -7,7 +7,7 @@ pub use super::scenario_capture::{
     ActuatorsSection, CaptureSection, Phase, ReferenceFrame, SensorsSection, Setpoint, Trigger,
     VelocityMode, MAX_DELAY, MAX_PHASES,
 };
-use crate::error::{locate_key, InputError, InputErrors};
+use crate::error::{InputError, InputErrors};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -536,14 +536,7 @@ impl Scenario {
         let mut errors = Vec::new();
         let mut check = |ok: bool, key: &str, message: String| {
             if !ok {
-                let (line, column) = locate_key(text, key).unzip();
-                errors.push(InputError {
-                    file: file.to_string(),
-                    line,
-                    column,
-                    key: Some(key.to_string()),
-                    message,
-                });
+                errors.push(InputError::at_key(file, text, key, message));
             }
         };
         let dt = self.integrator.dt;
@@ -610,14 +603,7 @@ impl Scenario {
         let mut errors = Vec::new();
         let mut check = |ok: bool, key: &str, message: String| {
             if !ok {
-                let (line, column) = locate_key(text, key).unzip();
-                errors.push(InputError {
-                    file: file.to_string(),
-                    line,
-                    column,
-                    key: Some(key.to_string()),
-                    message,
-                });
+                errors.push(InputError::at_key(file, text, key, message));
             }
         };
         let positive = |x: f64| x.is_finite() && x > 0.0;

@@ -712,6 +712,19 @@ fn study_name(
     name_from_stem(path, "study")
 }
 
+/// A decision variable's or a factor's box as a sweep axis (what the dispersion and limit
+/// checks of sweeps read).
+fn box_axis(parameter: &str, min: f64, max: f64, spacing: Spacing) -> Axis {
+    Axis {
+        parameter: parameter.to_string(),
+        values: None,
+        min: Some(min),
+        max: Some(max),
+        count: None,
+        spacing,
+    }
+}
+
 /// Refuse a study past the limits a sweep has: the steps of its longest instance (the
 /// parameters that set the duration and the time step at the worst corner of the `boxes` and
 /// the dispersions), its instances in all, its instance-steps in all (every instance taken at
@@ -1065,14 +1078,7 @@ impl OptimizeConfig {
         let boxes: Vec<Axis> = file
             .variables
             .iter()
-            .map(|v| Axis {
-                parameter: v.parameter.clone(),
-                values: None,
-                min: Some(v.min),
-                max: Some(v.max),
-                count: None,
-                spacing: v.spacing,
-            })
+            .map(|v| box_axis(&v.parameter, v.min, v.max, v.spacing))
             .collect();
         validate_dispersions(
             text,
@@ -1377,14 +1383,7 @@ impl SensitivityConfig {
             let boxes: Vec<Axis> = file
                 .factors
                 .iter()
-                .map(|f| Axis {
-                    parameter: f.parameter.clone(),
-                    values: None,
-                    min: Some(f.min),
-                    max: Some(f.max),
-                    count: None,
-                    spacing: f.spacing,
-                })
+                .map(|f| box_axis(&f.parameter, f.min, f.max, f.spacing))
                 .collect();
             let d = file.factors.len() as f64;
             let rows = match s.method {

@@ -767,32 +767,31 @@ pub fn captures_section(
     if !base.capture.enabled && !captured.contains(&1.0) {
         return String::new();
     }
-    let mut t = String::from("\n## Captures\n\n| controller | captured | of runs | share | median capture time [s] |\n|---|---:|---:|---:|---:|\n");
-    for c in controllers {
-        let rows: Vec<usize> = (0..df.height())
-            .filter(|&i| controller[i] == c.name())
-            .collect();
-        let hits: Vec<f64> = rows
-            .iter()
-            .filter(|&&i| captured[i] == 1.0)
-            .map(|&i| time[i])
-            .filter(|t| t.is_finite())
-            .collect();
-        let n = rows.iter().filter(|&&i| captured[i] == 1.0).count();
-        let median = if hits.is_empty() {
-            "–".to_string()
-        } else {
-            format!("{:.3}", crate::search::stats::quantile(&hits, 0.5))
-        };
-        let _ = writeln!(
-            t,
-            "| {} | {n} | {} | {:.1} % | {median} |",
-            c.name(),
-            rows.len(),
-            100.0 * n as f64 / rows.len().max(1) as f64
-        );
-    }
-    t
+    let rows: Vec<(&str, u64, u64, f64)> = controllers
+        .iter()
+        .map(|c| {
+            let rows: Vec<usize> = (0..df.height())
+                .filter(|&i| controller[i] == c.name())
+                .collect();
+            let hits: Vec<f64> = rows
+                .iter()
+                .filter(|&&i| captured[i] == 1.0)
+                .map(|&i| time[i])
+                .filter(|t| t.is_finite())
+                .collect();
+            let n = rows.iter().filter(|&&i| captured[i] == 1.0).count() as u64;
+            (
+                c.name(),
+                n,
+                rows.len() as u64,
+                crate::search::stats::quantile(&hits, 0.5),
+            )
+        })
+        .collect();
+    format!(
+        "\n{}",
+        crate::sweep::merge::captures_table(rows.into_iter())
+    )
 }
 
 /// A figure axis for an objective in words, its unit and its column, e.g. "max peak base

@@ -169,15 +169,16 @@ pub fn run(
         backend: backend.name(),
         ..SensitivityStats::default()
     };
-    // The chunks to run, for the ETA: those not verified on disk.
+    // The chunks kept (verified on disk; a damaged one is named and run again), and so the
+    // ones to run, for the ETA.
     let kept: Vec<bool> = (0..chunks)
-        .map(|k| store.has(&store.fixed_spec(k)))
+        .map(|k| store.keep(&store.fixed_spec(k)))
         .collect();
     let to_run = kept.iter().filter(|&&k| !k).count() as u64;
     let run_start = Instant::now();
     for k in 0..chunks {
         let spec = store.fixed_spec(k);
-        if kept[k as usize] || store.keep(&spec) {
+        if kept[k as usize] {
             stats.chunks_kept += 1;
             continue;
         }

@@ -195,6 +195,33 @@ impl Condition {
         }
     }
 
+    /// Parse `text` and check that its column is among `known` (None: any column goes),
+    /// the message of a problem saying what is expected and the closest known column.
+    pub fn check(text: &str, known: Option<&[String]>) -> Result<Condition, String> {
+        let c = Condition::parse(text)?;
+        match known {
+            Some(columns) if !columns.contains(&c.column) => Err(format!(
+                "unknown column `{}` in the condition{}; expected a metric or a parameter of this sweep",
+                c.column,
+                crate::error::did_you_mean(&c.column, columns.iter().map(String::as_str))
+                    .map_or(String::new(), |m| format!(" (did you mean `{m}`?)"))
+            )),
+            _ => Ok(c),
+        }
+    }
+
+    /// The part of a figure's file name that says the condition, e.g. `__where_captured`,
+    /// `__where_peak_contact_force_N_lt_5`.
+    pub fn file_suffix(&self) -> String {
+        format!("__where_{}", self.describe())
+            .replace("<=", "le")
+            .replace(">=", "ge")
+            .replace("==", "eq")
+            .replace("!=", "ne")
+            .replace('<', "lt")
+            .replace('>', "gt")
+    }
+
     /// In words, for a title: `captured`, `not captured`, `peak_contact_force_N < 5`.
     pub fn describe(&self) -> String {
         match (self.op, self.value == 0.0) {
@@ -1454,28 +1481,14 @@ impl SweepConfig {
                 ));
             }
             if let Some(w) = &h.condition {
-                match Condition::parse(w) {
-                    Err(message) => errors.push(err_at(at("where"), &key("where"), message)),
-                    Ok(c) => {
-                        let known = metric_names.contains(&c.column)
-                            || swept.contains(&c.column.as_str())
-                            || dispersed.contains(&c.column.as_str());
-                        if !metric_names.is_empty() && !known {
-                            let m = crate::error::did_you_mean(
-                                &c.column,
-                                metric_names.iter().map(String::as_str),
-                            );
-                            errors.push(err_at(
-                                at("where"),
-                                &key("where"),
-                                format!(
-                                    "unknown column `{}` in the condition{}; expected a metric, an axis or a dispersed parameter",
-                                    c.column,
-                                    m.map_or(String::new(), |m| format!(" (did you mean `{m}`?)"))
-                                ),
-                            ));
-                        }
-                    }
+                let columns: Vec<String> = metric_names
+                    .iter()
+                    .cloned()
+                    .chain(swept.iter().chain(&dispersed).map(|p| p.to_string()))
+                    .collect();
+                let known = (!metric_names.is_empty()).then_some(columns.as_slice());
+                if let Err(message) = Condition::check(w, known) {
+                    errors.push(err_at(at("where"), &key("where"), message));
                 }
             }
             match h.bins {

@@ -184,15 +184,7 @@ pub fn comparison_panel(
 
 /// The file name of scatter plot `s`.
 pub fn scatter_file(s: &ScatterConfig) -> String {
-    let condition = s.condition().map_or(String::new(), |c| {
-        format!("__where_{}", c.describe())
-            .replace("<=", "le")
-            .replace(">=", "ge")
-            .replace("==", "eq")
-            .replace("!=", "ne")
-            .replace('<', "lt")
-            .replace('>', "gt")
-    });
+    let condition = s.condition().map_or(String::new(), |c| c.file_suffix());
     format!(
         "{}_vs_{}__by_{}{condition}.png",
         s.y,
@@ -230,18 +222,9 @@ pub fn validate_scatter(
         }
     }
     if let Some(w) = &s.condition {
-        match super::config::Condition::parse(w) {
-            Err(m) => errors.push(err("where", m)),
-            Ok(c) if !known(&c.column) => errors.push(err(
-                "where",
-                format!(
-                    "unknown column `{}` in the condition{}; expected a metric or a parameter of this sweep",
-                    c.column,
-                    crate::error::did_you_mean(&c.column, columns.iter().map(String::as_str))
-                        .map_or(String::new(), |m| format!(" (did you mean `{m}`?)"))
-                ),
-            )),
-            Ok(_) => {}
+        let known = (!columns.is_empty()).then_some(columns);
+        if let Err(m) = super::config::Condition::check(w, known) {
+            errors.push(err("where", m));
         }
     }
     errors

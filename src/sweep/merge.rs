@@ -65,11 +65,6 @@ impl Reservoir {
         v[lo] + (v[hi] - v[lo]) * (pos - lo as f64)
     }
 
-    /// Whether no value was pushed.
-    pub fn is_empty(&self) -> bool {
-        self.seen == 0
-    }
-
     pub fn is_exact(&self) -> bool {
         self.seen as usize <= self.cap
     }
@@ -289,6 +284,27 @@ fn observe(
     Ok(())
 }
 
+/// The Captures section of a summary.md: per controller (name, runs that captured, runs in
+/// all, median capture time [s], NaN for none), a table of the counts and shares.
+pub fn captures_table<'a>(rows: impl Iterator<Item = (&'a str, u64, u64, f64)>) -> String {
+    let mut t = String::from(
+        "## Captures\n\n| controller | captured | of runs | share | median capture time [s] |\n|---|---:|---:|---:|---:|\n",
+    );
+    for (name, n, of, median) in rows {
+        let median = if median.is_nan() {
+            "–".to_string()
+        } else {
+            format!("{median:.3}")
+        };
+        let _ = writeln!(
+            t,
+            "| {name} | {n} | {of} | {:.1} % | {median} |",
+            100.0 * n as f64 / of.max(1) as f64
+        );
+    }
+    t
+}
+
 /// The captured flag and the capture time columns.
 const CAPTURED: &str = "captured";
 const CAPTURE_TIME: &str = "capture_time_s";
@@ -328,15 +344,7 @@ pub fn heatmap_file(h: &HeatmapConfig) -> String {
         crate::output::heatmap::ColorScale::Linear => "__linear",
         crate::output::heatmap::ColorScale::Log => "__log",
     };
-    let condition = h.condition().map_or(String::new(), |c| {
-        format!("__where_{}", c.describe())
-            .replace("<=", "le")
-            .replace(">=", "ge")
-            .replace("==", "eq")
-            .replace("!=", "ne")
-            .replace('<', "lt")
-            .replace('>', "gt")
-    });
+    let condition = h.condition().map_or(String::new(), |c| c.file_suffix());
     format!(
         "{}__{}_vs_{}__{}{facet}{slice}{condition}{compare}{scale}.png",
         h.metric,
@@ -653,27 +661,11 @@ fn summary(
         o.rows, o.steps
     );
     if capture_on(config) && !o.captures.is_empty() {
-        let _ = writeln!(s, "## Captures\n");
-        let _ = writeln!(
-            s,
-            "| controller | captured | of runs | share | median capture time [s] |\n|---|---:|---:|---:|---:|"
-        );
-        for c in &config.controllers {
-            if let Some((n, of, times)) = o.captures.get(c.name()) {
-                let median = if times.is_empty() {
-                    "–".to_string()
-                } else {
-                    format!("{:.3}", times.quantile(0.5))
-                };
-                let _ = writeln!(
-                    s,
-                    "| {} | {n} | {of} | {:.1} % | {median} |",
-                    c.name(),
-                    100.0 * *n as f64 / (*of).max(1) as f64
-                );
-            }
-        }
-        let _ = writeln!(s);
+        let rows = config.controllers.iter().filter_map(|c| {
+            let (n, of, times) = o.captures.get(c.name())?;
+            Some((c.name(), *n, *of, times.quantile(0.5)))
+        });
+        let _ = writeln!(s, "{}", captures_table(rows));
     }
     if !o.bad.is_empty() {
         let _ = writeln!(s, "First instances that did not finish normally:\n");
