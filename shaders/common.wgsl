@@ -2,7 +2,7 @@
 // spatial algebra. The host (src/backend/gpu/shader.rs) prepends the size constants of the
 // model and concatenates the stage files in the order of the CPU step:
 //   reference, kinematics, crba, rnea, momentum, contact, capture, schedule, jacobian,
-//   trajectory, model_based, prismatic, condition, solve, integrate, metrics, trace, noise, step,
+//   trajectory, model_based, prismatic, admittance, condition, solve, integrate, metrics, trace, noise, step,
 //   main.
 // Each stage is a function of explicit inputs returning its outputs (structs in, structs out);
 // the only module-level variables are the buffer bindings below.
@@ -20,6 +20,7 @@
 const CONTROLLER_MODEL_BASED: u32 = 0u;
 const CONTROLLER_PRISMATIC: u32 = 1u;
 const CONTROLLER_PASSIVE: u32 = 2u;
+const CONTROLLER_ADMITTANCE: u32 = 3u;
 
 // Status codes (GpuMetrics.status), as crate::sim::metrics::Status.
 const STATUS_OK: u32 = 0u;
@@ -302,6 +303,15 @@ struct State {
     // (model_based.wgsl, gjm_difference_times).
     sensed_offset: array<f32, MAX_JOINTS>,
     sensed_tilt: array<f32, 3>,
+    // @endif
+    // @if admittance
+    // Controller admittance's reference (admittance.wgsl): its offset from the virtual
+    // trajectory's point at the next control update (Kahan pair, value hi - lo), the vector part of its turn against the EE's initial rotation,
+    // and its twist (linear, angular).
+    adm_offset_hi: array<f32, 3>,
+    adm_offset_lo: array<f32, 3>,
+    adm_turn: array<f32, 3>,
+    adm_velocity: array<f32, 6>,
     // @endif
 }
 

@@ -86,7 +86,7 @@ fn step_once(p_in: StepParams, r: Reference, k: Kinematics, s: ptr<function, Sta
     let dt = p.dt;
     let step = (*s).step;
     let controller = p.controller;
-    let locked = controller == CONTROLLER_MODEL_BASED;
+    let locked = controller == CONTROLLER_MODEL_BASED || controller == CONTROLLER_ADMITTANCE;
     var rec: StepRecord;
 
     let mm = crba(k);
@@ -191,6 +191,15 @@ fn step_once(p_in: StepParams, r: Reference, k: Kinematics, s: ptr<function, Sta
                                                        has_previous);
                 cmd = model_based(km, r, mm_m, bias_m, cpl_m, jd_m, sensed, &sm, p.pose, mb, has_previous);
                 (*s).flags |= FLAG_HAS_PREVIOUS_GJM;
+            // @if admittance
+            } else if (controller == CONTROLLER_ADMITTANCE) {
+                // The reference lives in the true state: `sm` is a copy.
+                cmd = admittance(km, r, jd_m, sensed, &sm, p.pose, p.model_based, admittance_params(p.instance));
+                (*s).adm_offset_hi = sm.adm_offset_hi;
+                (*s).adm_offset_lo = sm.adm_offset_lo;
+                (*s).adm_turn = sm.adm_turn;
+                (*s).adm_velocity = sm.adm_velocity;
+            // @endif
             } else {
                 cmd = prismatic(km, r, jd_m, dot(sensed.lin, km.sub[SLIDER].lin), &sm, p.pose, p.prismatic);
             }
@@ -204,6 +213,11 @@ fn step_once(p_in: StepParams, r: Reference, k: Kinematics, s: ptr<function, Sta
         } else if (controller == CONTROLLER_PRISMATIC) {
             cmd = prismatic(k, r, jd, dot(force_on_ee, k.sub[SLIDER].lin), s, p.pose, p.prismatic);
         }
+        // @if admittance
+        else if (controller == CONTROLLER_ADMITTANCE) {
+            cmd = admittance(k, r, jd, wrench, s, p.pose, p.model_based, admittance_params(p.instance));
+        }
+        // @endif
         // @if sensors
         }
         // @endif

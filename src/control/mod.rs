@@ -6,9 +6,11 @@
 //! may mix controllers: each controller present in the group is computed for the whole group
 //! and its command kept in its own lanes ([`ControlParams::select_command`]).
 
+pub mod admittance;
 pub mod model_based;
 pub mod passive;
 pub mod prismatic;
+pub mod registry;
 pub mod schedule;
 pub mod trajectory;
 
@@ -83,8 +85,10 @@ pub struct Sensors<S: Real = f64> {
 pub struct ControlParams<S: Real = f64> {
     /// 1 for controller `model_based`, else 0.
     pub is_model_based: S,
-    /// 1 for controller `prismatic`, else 0 (neither: `passive`).
+    /// 1 for controller `prismatic`, else 0.
     pub is_prismatic: S,
+    /// 1 for controller `admittance`, else 0 (none of the three: `passive`).
+    pub is_admittance: S,
     /// lambda_dls of the damped pseudo-inverse.
     pub dls_damping: S,
     // Controller "prismatic".
@@ -115,14 +119,24 @@ pub struct ControlParams<S: Real = f64> {
     pub initial_scales: [S; 3],
     /// K_n [N m s/rad].
     pub nullspace_damping: S,
-    /// Control period [s], for the backward difference of J_D.
+    /// Control period [s], for the backward difference of J_D (and admittance's reference).
     pub period: S,
+    // Controller "admittance" (Ma, Da, Ea are model_based's matrices above; G_thetad, G_ee the
+    // tracking gains).
+    /// The time between control updates [s]: the period rounded to whole steps (T_c of the
+    /// reference's integration).
+    pub update_period: S,
+    /// The virtual trajectory's start x0(0) [m], which the reference's offset refers to.
+    pub reference_start: Vector3<S>,
+    /// The virtual trajectory's orientation R0, which the reference's turn refers to.
+    pub reference_orientation: Matrix3<S>,
 }
 
 crate::impl_lanewise!(ControlParams {
     lanes: [
         is_model_based,
         is_prismatic,
+        is_admittance,
         dls_damping,
         joint_gain,
         pose_gain,
@@ -138,6 +152,9 @@ crate::impl_lanewise!(ControlParams {
         initial_scales,
         nullspace_damping,
         period,
+        update_period,
+        reference_start,
+        reference_orientation,
     ],
 });
 
@@ -169,6 +186,7 @@ impl ControlParams<f64> {
         ControlParams {
             is_model_based: flag(kind == ControllerKind::ModelBased),
             is_prismatic: flag(kind == ControllerKind::Prismatic),
+            is_admittance: flag(kind == ControllerKind::Admittance),
             dls_damping: scenario.control.dls_damping,
             joint_gain: scenario.tracking.joint_gain,
             pose_gain: scenario.tracking.pose_gain,
@@ -187,6 +205,16 @@ impl ControlParams<f64> {
             initial_scales: [mb.mass_scale, mb.damping_scale, mb.stiffness_scale],
             nullspace_damping: mb.nullspace_damping,
             period: scenario.control.period.unwrap_or(scenario.integrator.dt),
+            update_period: {
+                let dt = scenario.integrator.dt;
+                let every = scenario
+                    .control
+                    .period
+                    .map_or(1, |p| ((p / dt).round() as u64).max(1));
+                dt * every as f64
+            },
+            reference_start: trajectory.start,
+            reference_orientation: trajectory.orientation,
         }
     }
 
@@ -196,6 +224,8 @@ impl ControlParams<f64> {
             ControllerKind::ModelBased
         } else if self.is_prismatic > 0.5 {
             ControllerKind::Prismatic
+        } else if self.is_admittance > 0.5 {
+            ControllerKind::Admittance
         } else {
             ControllerKind::Passive
         }
@@ -216,10 +246,22 @@ impl<S: Real> ControlParams<S> {
         self.is_prismatic.gt(S::splat(0.5))
     }
 
+    /// Lanes of controller `admittance`.
+    #[inline(always)]
+    pub fn admittance_mask(&self) -> S::Mask {
+        self.is_admittance.gt(S::splat(0.5))
+    }
+
+    /// Lanes whose slider is locked at lambda = 0 (controllers `model_based` and `admittance`).
+    #[inline(always)]
+    pub fn locked_slider_mask(&self) -> S::Mask {
+        self.model_based_mask().or(self.admittance_mask())
+    }
+
     /// Lanes of controller `passive`.
     #[inline(always)]
     pub fn passive_mask(&self) -> S::Mask {
-        self.model_based_mask().or(self.prismatic_mask()).not()
+        self.locked_slider_mask().or(self.prismatic_mask()).not()
     }
 }
 
@@ -232,10 +274,22 @@ pub struct ControllerMemory<S: Real = f64> {
     pub previous_gjm: ArmMatrix<S>,
     /// 1 once `previous_gjm` holds a J_D (its G is zero at the first update).
     pub has_previous_gjm: S,
+    /// Controller `admittance`: the reference's offset p_r - x0(0) [m], its turn R_r R0^T
+    /// against the trajectory's orientation, and its twist v_r (linear [m/s], angular [rad/s]).
+    pub reference_offset: Vector3<S>,
+    pub reference_turn: crate::dynamics::spatial::Quat<S>,
+    pub reference_velocity: Vector6<S>,
 }
 
 crate::impl_lanewise!(ControllerMemory {
-    lanes: [command, previous_gjm, has_previous_gjm],
+    lanes: [
+        command,
+        previous_gjm,
+        has_previous_gjm,
+        reference_offset,
+        reference_turn,
+        reference_velocity,
+    ],
 });
 
 impl<S: Real> Default for ControllerMemory<S> {
@@ -244,6 +298,9 @@ impl<S: Real> Default for ControllerMemory<S> {
             command: Command::default(),
             previous_gjm: [[S::zero(); MAX_REVOLUTE]; 6],
             has_previous_gjm: S::zero(),
+            reference_offset: crate::dynamics::spatial::zero3(),
+            reference_turn: crate::dynamics::spatial::Quat::identity(),
+            reference_velocity: crate::dynamics::spatial::zero6(),
         }
     }
 }
@@ -534,6 +591,11 @@ pub fn command<S: Real>(
     if pr.any() {
         let c = prismatic::command(params, input);
         out.set_lanes(pr, &c);
+    }
+    let ad = params.admittance_mask().and(update);
+    if ad.any() {
+        let c = admittance::command(params, input, memory, ad);
+        out.set_lanes(ad, &c);
     }
     out
 }

@@ -349,7 +349,7 @@ pub fn step<S: Real, const OPTIONS: bool>(
     }
 
     // Slider end stops, beyond the stroke limits only (the locked slider has none).
-    let locked = model.control.model_based_mask();
+    let locked = model.control.locked_slider_mask();
     let robot = &state.robot;
     let lambda = robot.joint_positions[slider];
     let lambda_rate = robot.velocity[6 + slider];

@@ -395,9 +395,10 @@ impl Setup {
         // The slider starts at rest at the setpoint in force at t = 0 (the trajectory and the
         // target refer to it at lambda = 0); controller model_based locks it at 0.
         let schedule = ScheduleParams::new(scenario, robot.end_effector_mass());
-        let lambda0 = match kind {
-            ControllerKind::ModelBased => 0.0,
-            _ => schedule.initial_setpoint(),
+        let lambda0 = if crate::control::registry::spec(kind).locks_slider {
+            0.0
+        } else {
+            schedule.initial_setpoint()
         };
         state.joint_positions[robot.slider()] = lambda0;
         if scenario.robot.zero_momentum {

@@ -29,23 +29,20 @@ pub enum ControllerKind {
     Prismatic,
     /// Zero joint torques and zero slider force: free drift.
     Passive,
+    /// model_based's target impedance realised by position: the measured wrench moves a
+    /// reference frame that the arm tracks with the GJM velocity controller, slider locked.
+    Admittance,
 }
 
 impl ControllerKind {
+    /// Its name in TOML files, tables and plots (declared in [`crate::control::registry`]).
     pub fn name(self) -> &'static str {
-        match self {
-            ControllerKind::ModelBased => "model_based",
-            ControllerKind::Prismatic => "prismatic",
-            ControllerKind::Passive => "passive",
-        }
+        crate::control::registry::spec(self).name
     }
 
-    pub fn all() -> [ControllerKind; 3] {
-        [
-            ControllerKind::ModelBased,
-            ControllerKind::Prismatic,
-            ControllerKind::Passive,
-        ]
+    /// Every controller, in the registry's order.
+    pub fn all() -> [ControllerKind; 4] {
+        crate::control::registry::CONTROLLERS.map(|c| c.kind)
     }
 }
 

@@ -2,7 +2,7 @@
 //! (`slider.damping`, `target.velocity.x`). The config validator, the sampler, the column names
 //! and the heatmap axes all use this one list.
 
-use crate::sim::scenario::{ControllerKind, Scenario};
+use crate::sim::scenario::Scenario;
 
 /// The values a parameter may take.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -691,43 +691,7 @@ pub fn phase_index(path: &str) -> Option<usize> {
     rest.split(']').next()?.parse().ok()
 }
 
-/// The controllers on which the parameter at `path` has no effect, and why: the slider
-/// impedance only acts under `prismatic` (the model-based controller locks the slider, the
-/// passive one applies no force), the model-based gains only under `model_based`, the
-/// tracking gains only under `prismatic`, and the passive controller computes nothing.
-pub fn inert_under(path: &str) -> (&'static [ControllerKind], &'static str) {
-    use ControllerKind::*;
-    match path {
-        "slider.stiffness" | "slider.damping" | "slider.setpoint" => (
-            &[ModelBased, Passive],
-            "only the prismatic controller sets the slider force (model_based locks the slider, passive applies none)",
-        ),
-        p if phase_index(p).is_some() && (p.ends_with("_scale")) => (
-            &[Prismatic, Passive],
-            "the schedule's scale factors act only on the model_based controller's impedance",
-        ),
-        p if phase_index(p).is_some()
-            && [".setpoint", ".stiffness", ".damping", ".mass"]
-                .iter()
-                .any(|f| p.ends_with(f)) =>
-        {
-            (
-                &[ModelBased, Passive],
-                "the schedule's slider values act only on the prismatic controller's slider",
-            )
-        }
-        p if p.starts_with("model_based.") => (
-            &[Prismatic, Passive],
-            "only the model_based controller uses its impedance",
-        ),
-        p if p.starts_with("tracking.") => (
-            &[ModelBased, Passive],
-            "only the prismatic controller tracks with these gains",
-        ),
-        "control.period" => (&[Passive], "the passive controller computes no command"),
-        _ => (&[], ""),
-    }
-}
+pub use crate::control::registry::inert_under;
 
 /// The 1-based joint index of a `robot.joint_angle.K` or `robot.linkK.*` parameter (a link is
 /// the body its revolute joint moves).

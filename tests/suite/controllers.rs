@@ -240,3 +240,133 @@ fn model_based_impedance_returns_from_an_initial_error_as_md_d_e_imply() {
         );
     }
 }
+
+// Controller "admittance": the reference frame obeys Ma e'' + Da e' + Ea e = F_int about the
+// virtual trajectory (e = p_r - x0), exactly up to the semi-implicit Euler of one control period,
+// and the arm tracks the reference with the GJM velocity controller, its twist fed forward.
+
+#[test]
+fn admittance_follows_the_virtual_trajectory_in_free_space() {
+    let model = model();
+    let s = free_space();
+    let mut sim = Simulation::new(&model, &s, ControllerKind::Admittance).unwrap();
+    let times = [2.0, 5.0, 7.5, 10.0, 13.0, 16.0];
+    let travel = s.approach.gap + s.approach.overshoot;
+    let mut worst: f64 = 0.0;
+    for (_, x, x0, lambda) in samples(&mut sim, &times, false) {
+        worst = worst.max((x0 - x).norm());
+        assert_eq!(lambda, 0.0, "the slider is locked");
+    }
+    println!("admittance free-space tracking error: {worst:.3e} m over a {travel} m travel");
+    // Without a wrench the reference follows x0 up to the Euler step of its impedance (O(dt)),
+    // and with the reference's twist fed forward the arm's velocity loop follows it with no lag
+    // of order xd0 / G_ee (the prismatic controller's 8.8 um here): what remains is of order
+    // xdd0 / G_ee^2, far below 1e-4 of the travel.
+    assert!(worst < 1e-4 * travel, "tracking error {worst:e} m");
+}
+
+#[test]
+fn admittance_reference_returns_from_an_initial_offset_as_ma_da_ea_imply() {
+    // The virtual trajectory at rest and moved by e0 after the controller took its start: the
+    // reference starts e0 away from x0 and, without a wrench, returns as the step response of
+    // (Ma, Da, Ea) along each axis of A (the reference's own dynamics, whatever the arm does);
+    // the EE follows the reference.
+    let model = model();
+    let s = stationary(2.0);
+    let mut sim = Simulation::new(&model, &s, ControllerKind::Admittance).unwrap();
+    let frame = sim.model.trajectory.frame;
+    let offset_a = Vector3::new(1e-3, 0.0, -1e-3);
+    sim.model.trajectory.start += frame * offset_a;
+    let mb = &s.model_based;
+    let start = sim.model.control.reference_start;
+    for &t_sample in &[0.05, 0.1, 0.2, 0.5, 1.0] {
+        let (t, x, x0, _) = samples(&mut sim, &[t_sample], false)[0];
+        let reference = start + sim.state.controller.reference_offset;
+        let e_ref = frame.transpose() * (x0 - reference);
+        let e_ee = frame.transpose() * (x0 - x);
+        for axis in [0usize, 2] {
+            let expected = offset_a[axis]
+                * (1.0 - step_response(mb.mass[axis], mb.damping[axis], mb.stiffness[axis], t));
+            println!(
+                "t = {t:4.2} s axis {axis}: reference {:.5e} m, EE {:.5e} m, expected {expected:.5e} m",
+                e_ref[axis], e_ee[axis]
+            );
+            // The reference: Euler over 1e-4 s against time constants of 20 ms and more.
+            assert!(
+                (e_ref[axis] - expected).abs() < 2e-3 * offset_a[axis].abs(),
+                "t = {t} axis {axis}: reference e = {:e}, expected {expected:e}",
+                e_ref[axis]
+            );
+            // The EE follows the reference through the joint-rate loops (G_thetad against the
+            // arm's inertia: a lag of tens of ms while the reference moves at up to 2.7 cm/s),
+            // and has caught up once the reference slows down.
+            let bound = if t < 0.5 { 0.15 } else { 2e-3 };
+            assert!(
+                (e_ee[axis] - e_ref[axis]).abs() < bound * offset_a[axis].abs(),
+                "t = {t} axis {axis}: EE e = {:e}, reference {:e}",
+                e_ee[axis],
+                e_ref[axis]
+            );
+        }
+        assert!(e_ref[1].abs() < 1e-3 * 1e-3, "y_A had no initial offset");
+    }
+}
+
+#[test]
+fn admittance_and_model_based_realise_the_same_impedance_on_the_papers_case() {
+    // The same target impedance, realised by force (model_based) and by position (admittance):
+    // on the paper's contact the headline figures agree to a few percent (the difference is the
+    // admittance's tracking loop and its discrete reference), and both differ from the prismatic
+    // controller's by far more.
+    let (model, paper) = paper();
+    let run = |kind| {
+        let mut sim = Simulation::new(&model, &paper, kind).unwrap();
+        let m = sim.run(None);
+        assert_eq!(m.status, Status::Ok, "{kind:?}");
+        m
+    };
+    let mb = run(ControllerKind::ModelBased);
+    let ad = run(ControllerKind::Admittance);
+    let pr = run(ControllerKind::Prismatic);
+    let close = |name: &str, a: f64, m: f64, p: f64| {
+        let rel = (a - m).abs() / m.abs();
+        println!("{name}: admittance {a:.5e}, model_based {m:.5e}, prismatic {p:.5e}");
+        assert!(rel < 0.05, "{name}: {a} against model_based's {m}");
+        assert!(
+            (p - m).abs() > 4.0 * (a - m).abs(),
+            "{name}: prismatic {p} is not farther from model_based {m} than admittance {a}"
+        );
+    };
+    close(
+        "peak contact force [N]",
+        ad.peak_contact_force,
+        mb.peak_contact_force,
+        pr.peak_contact_force,
+    );
+    close(
+        "peak base rate [deg/s]",
+        ad.peak_base_rate,
+        mb.peak_base_rate,
+        pr.peak_base_rate,
+    );
+    close(
+        "target final speed [m/s]",
+        ad.final_target_velocity
+            .iter()
+            .map(|v| v * v)
+            .sum::<f64>()
+            .sqrt(),
+        mb.final_target_velocity
+            .iter()
+            .map(|v| v * v)
+            .sum::<f64>()
+            .sqrt(),
+        pr.final_target_velocity
+            .iter()
+            .map(|v| v * v)
+            .sum::<f64>()
+            .sqrt(),
+    );
+    assert_eq!(ad.slider_min, 0.0);
+    assert_eq!(ad.slider_max, 0.0);
+}

@@ -708,7 +708,7 @@ fn instances_with_dispersed_robots_from_the_scenario_match_the_cpu_within_the_bu
 
 /// The capture sequence of sweeps/capture_paper.toml (retracted and stiff, extend, soften at
 /// a gap trigger, capture with grasp after the closing time, rigidise after capture) shortened
-/// to a 4 times faster approach, for both controllers, with and without the grasp, and one
+/// to a 4 times faster approach, for the three controllers, with and without the grasp, and one
 /// whose closing time is longer than the contact can hold.
 fn capture_instances() -> (std::sync::Arc<ffsweep::model::RobotModel>, Vec<Instance>) {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
@@ -720,7 +720,11 @@ fn capture_instances() -> (std::sync::Arc<ffsweep::model::RobotModel>, Vec<Insta
     s.schedule[0].ramp = 1.0;
     let mut out = Vec::new();
     let mut id = 0;
-    for controller in [ControllerKind::ModelBased, ControllerKind::Prismatic] {
+    for controller in [
+        ControllerKind::ModelBased,
+        ControllerKind::Prismatic,
+        ControllerKind::Admittance,
+    ] {
         let mut no_grasp = s.clone();
         no_grasp.capture.grasp = false;
         let mut too_long = s.clone();
@@ -819,13 +823,13 @@ fn capture_and_schedule_instances_match_the_cpu() {
     }
     // The sequence captures in the cases with a closing time the contact can hold, and not in
     // the others: the comparison covers both outcomes.
-    assert_eq!(captured, 4, "captured instances");
+    assert_eq!(captured, 6, "captured instances");
 }
 
 /// The capture sequence of [`capture_instances`] on a target drifting in, given in frame A
 /// (closing at 4 and 10 mm/s, drifting sideways at 0.5 and -1 mm/s), the gap phase holding the
 /// slider where it is (`setpoint = "hold"`), the post-capture phase holding the reference in
-/// the base frame (`reference = "base"`), for both controllers, over a 3 s hold.
+/// the base frame (`reference = "base"`), for the three controllers, over a 3 s hold.
 fn drifting_instances() -> (std::sync::Arc<ffsweep::model::RobotModel>, Vec<Instance>) {
     use ffsweep::sim::scenario::{ReferenceFrame, Setpoint};
     let (model, plain) = capture_instances();
@@ -837,7 +841,11 @@ fn drifting_instances() -> (std::sync::Arc<ffsweep::model::RobotModel>, Vec<Inst
     s.schedule[2].reference = Some(ReferenceFrame::Base);
     let mut out = Vec::new();
     let mut id = 0;
-    for controller in [ControllerKind::ModelBased, ControllerKind::Prismatic] {
+    for controller in [
+        ControllerKind::ModelBased,
+        ControllerKind::Prismatic,
+        ControllerKind::Admittance,
+    ] {
         for (closing, lateral) in [(0.004, 0.0005), (0.01, -0.001)] {
             let mut sc = s.clone();
             sc.target.closing_speed = Some(closing);
@@ -906,4 +914,38 @@ fn a_drifting_target_held_in_the_base_frame_matches_the_cpu() {
             );
         }
     }
+}
+
+#[test]
+fn admittance_instances_match_the_cpu_within_the_budget() {
+    let Some(gpu) = gpu() else { return };
+    let (model, paper) = common::paper();
+    // The random draw of the other controllers' test (targets from 50 to 5000 kg, offsets,
+    // friction, tumbling targets, free space, scaled impedances), the paper's full case, and a
+    // zero-order-hold control period.
+    let mut instances: Vec<Instance> = random_instances(&paper, 24, 0xad_317)
+        .into_iter()
+        .map(|mut i| {
+            i.controller = ControllerKind::Admittance;
+            i
+        })
+        .collect();
+    let mut s = paper.clone();
+    instances.push(instance(
+        instances.len() as u64,
+        s.clone(),
+        ControllerKind::Admittance,
+    ));
+    let travel = s.approach.gap + s.approach.overshoot;
+    s.approach.speed = travel / 1.0;
+    s.approach.hold_time = 0.5;
+    s.control.period = Some(1e-3);
+    instances.push(instance(
+        instances.len() as u64,
+        s,
+        ControllerKind::Admittance,
+    ));
+    let report = check::check(&model, &instances, gpu, &CpuBackend::new(0));
+    assert_report(&report);
+    assert_eq!(report.compared, instances.len());
 }

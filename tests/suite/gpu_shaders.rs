@@ -439,7 +439,11 @@ fn host_structs_match_their_wgsl_twins() {
                 sensed_wrench,
                 sensed_started,
                 sensed_offset,
-                sensed_tilt
+                sensed_tilt,
+                adm_offset_hi,
+                adm_offset_lo,
+                adm_turn,
+                adm_velocity
             ]
         );
         check_twin!(
@@ -553,6 +557,7 @@ fn shared_constants_agree() {
     assert_eq!(c("CONTROLLER_MODEL_BASED"), layout::CONTROLLER_MODEL_BASED);
     assert_eq!(c("CONTROLLER_PRISMATIC"), layout::CONTROLLER_PRISMATIC);
     assert_eq!(c("CONTROLLER_PASSIVE"), layout::CONTROLLER_PASSIVE);
+    assert_eq!(c("CONTROLLER_ADMITTANCE"), layout::CONTROLLER_ADMITTANCE);
     assert_eq!(c("STATUS_OK"), layout::STATUS_OK);
     assert_eq!(c("STATUS_STROKE_LIMIT"), layout::STATUS_STROKE_LIMIT);
     assert_eq!(c("STATUS_DIVERGED"), layout::STATUS_DIVERGED);

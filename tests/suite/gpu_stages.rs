@@ -672,7 +672,9 @@ fn stage_controllers_match_the_cpu() {
         let kappa = stages::base_block_condition(&d) + cond * cond;
         let v = &case.sim.state.robot.velocity;
         let gains = match case.kind {
-            ControllerKind::Prismatic => case.scenario.tracking.joint_gain,
+            ControllerKind::Prismatic | ControllerKind::Admittance => {
+                case.scenario.tracking.joint_gain
+            }
             ControllerKind::ModelBased => case.scenario.model_based.nullspace_damping,
             ControllerKind::Passive => 0.0,
         };
@@ -867,7 +869,9 @@ fn step_stage(revolute: usize, seed: u64) {
         // The applied force: the command (the controller stage's tolerance) minus its gain times
         // the end-of-step velocity.
         let gains = match case.kind {
-            ControllerKind::Prismatic => case.scenario.tracking.joint_gain,
+            ControllerKind::Prismatic | ControllerKind::Admittance => {
+                case.scenario.tracking.joint_gain
+            }
             ControllerKind::ModelBased => case.scenario.model_based.nullspace_damping,
             ControllerKind::Passive => 0.0,
         };

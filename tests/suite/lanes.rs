@@ -33,7 +33,7 @@ fn cells(row: &RunMetrics) -> Vec<(String, String)> {
 }
 
 /// Instances of many lengths and endings, in an order that mixes them within lane groups:
-/// both controllers and passive, contact and free space, friction, tumble, force sensor, a
+/// all the controllers, contact and free space, friction, tumble, force sensor, a
 /// control period, a slider driven into its end stop, two that diverge, one stopped as
 /// singular, one invalid, and durations from 0.05 s to 0.6 s.
 fn mixed_instances(paper: &Scenario) -> (Vec<Instance>, Vec<Status>) {
@@ -41,6 +41,7 @@ fn mixed_instances(paper: &Scenario) -> (Vec<Instance>, Vec<Status>) {
         ControllerKind::ModelBased,
         ControllerKind::Prismatic,
         ControllerKind::Passive,
+        ControllerKind::Admittance,
     ];
     let mut out = Vec::new();
     let mut expected = Vec::new();
@@ -74,7 +75,7 @@ fn mixed_instances(paper: &Scenario) -> (Vec<Instance>, Vec<Status>) {
         if k % 10 == 3 {
             s.target.enabled = false;
         }
-        push(s, kinds[k % 3], Status::Ok);
+        push(s, kinds[k % 4], Status::Ok);
     }
     let mut s = short(4);
     s.slider.force_sensor = true;
@@ -83,6 +84,9 @@ fn mixed_instances(paper: &Scenario) -> (Vec<Instance>, Vec<Status>) {
     let mut s = short(5);
     s.control.period = Some(1e-3);
     push(s, ControllerKind::ModelBased, Status::Ok);
+    let mut s = short(2);
+    s.control.period = Some(5e-4);
+    push(s, ControllerKind::Admittance, Status::Ok);
     let mut s = short(6);
     s.slider.mass = Some(3.0);
     push(s, ControllerKind::Prismatic, Status::Ok);

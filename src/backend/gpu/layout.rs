@@ -293,6 +293,13 @@ pub struct GpuState {
     /// the true ones and the attitude's noise rotation at the last control update, for G.
     pub sensed_offset: [f32; MAX_JOINTS],
     pub sensed_tilt: [f32; 3],
+    /// Controller admittance's reference: its offset from the virtual trajectory's point at the
+    /// next control update (hi, lo: value hi - lo) [m], the vector part of its turn against the EE's initial rotation, its
+    /// twist (linear [m/s], angular [rad/s]).
+    pub adm_offset_hi: [f32; 3],
+    pub adm_offset_lo: [f32; 3],
+    pub adm_turn: [f32; 3],
+    pub adm_velocity: [f32; 6],
 }
 
 /// Slots of the delay line of the state.
@@ -384,6 +391,11 @@ pub fn state_groups() -> FieldGroups {
             (
                 Features::SENSORS,
                 sensed_previous_hi,
+                offset_of!(GpuState, adm_offset_hi)
+            ),
+            (
+                Features::ADMITTANCE,
+                adm_offset_hi,
                 std::mem::size_of::<GpuState>()
             )
         ]
@@ -485,6 +497,7 @@ pub struct GpuTraceSample {
 pub const CONTROLLER_MODEL_BASED: u32 = 0;
 pub const CONTROLLER_PRISMATIC: u32 = 1;
 pub const CONTROLLER_PASSIVE: u32 = 2;
+pub const CONTROLLER_ADMITTANCE: u32 = 3;
 pub const STATUS_OK: u32 = 0;
 pub const STATUS_STROKE_LIMIT: u32 = 1;
 pub const STATUS_DIVERGED: u32 = 2;
@@ -720,6 +733,14 @@ pub fn pack(sim: &Simulation, trace_rate: Option<f64>) -> Result<Packed, PackErr
             }
         }
         ControllerKind::Passive => instance.controller = CONTROLLER_PASSIVE,
+        ControllerKind::Admittance => {
+            // model_based's impedance, the tracking gains, the control period.
+            instance.controller = CONTROLLER_ADMITTANCE;
+            instance.mb_inv_mass = diagonal_blocks(&c.inverse_mass, "admittance Ma^-1")?;
+            instance.mb_damping = diagonal_blocks(&c.damping, "admittance Da")?;
+            instance.mb_stiffness = diagonal_blocks(&c.stiffness, "admittance Ea")?;
+            instance.prismatic = Vec4::new(c.joint_gain as f32, c.pose_gain as f32, 0.0, 0.0);
+        }
     }
     let limits = &sim.model.limits;
     instance.control.z = limits.max_joint_rate as f32;
@@ -876,6 +897,9 @@ pub fn features_of(sim: &Simulation) -> Features {
     }
     if m.actuators.limited > 0.5 || m.actuators.delay > 0.0 {
         f = f.union(Features::ACTUATORS);
+    }
+    if sim.kind == ControllerKind::Admittance {
+        f = f.union(Features::ADMITTANCE);
     }
     f
 }

@@ -29,7 +29,7 @@ use crate::sim::scenario::{MAX_DELAY, MAX_PHASES};
 use std::collections::HashMap;
 
 /// The stage files in the order they are concatenated (the order of the CPU step).
-pub const STAGES: [(&str, &str); 26] = [
+pub const STAGES: [(&str, &str); 27] = [
     ("common.wgsl", include_str!("../../../shaders/common.wgsl")),
     ("mathf.wgsl", include_str!("../../../shaders/mathf.wgsl")),
     ("df.wgsl", include_str!("../../../shaders/df.wgsl")),
@@ -75,6 +75,10 @@ pub const STAGES: [(&str, &str); 26] = [
     (
         "prismatic.wgsl",
         include_str!("../../../shaders/prismatic.wgsl"),
+    ),
+    (
+        "admittance.wgsl",
+        include_str!("../../../shaders/admittance.wgsl"),
     ),
     (
         "condition.wgsl",
@@ -133,14 +137,17 @@ impl Features {
     pub const SENSORS: Features = Features(4);
     /// Actuator models: torque and force limits, a computation delay (shaders/actuators.wgsl).
     pub const ACTUATORS: Features = Features(8);
+    /// Controller admittance and its reference's state (shaders/admittance.wgsl).
+    pub const ADMITTANCE: Features = Features(16);
     /// Every feature.
-    pub const ALL: Features = Features(15);
+    pub const ALL: Features = Features(31);
     /// The names of the template conditions, with their feature.
-    pub const NAMES: [(&'static str, Features); 4] = [
+    pub const NAMES: [(&'static str, Features); 5] = [
         ("capture", Features::CAPTURE),
         ("schedule", Features::SCHEDULE),
         ("sensors", Features::SENSORS),
         ("actuators", Features::ACTUATORS),
+        ("admittance", Features::ADMITTANCE),
     ];
 
     pub fn contains(self, other: Features) -> bool {

@@ -1,0 +1,193 @@
+//! The controllers, declared once: each one's name, what it is, whether it locks the slider,
+//! and which scenario parameters it reads. The scenario's controller names, the sweeps' checks
+//! of parameters that cannot affect a controller, the merge's row descriptions and the docs
+//! follow from this table; a new controller is a line here, its law (a file under
+//! `src/control/`), its WGSL stage, a test and a doc section.
+
+use crate::sim::scenario::ControllerKind;
+
+/// What the rest of the engine knows of a controller.
+#[derive(Debug)]
+pub struct ControllerSpec {
+    pub kind: ControllerKind,
+    /// Its name in TOML files, tables and plots.
+    pub name: &'static str,
+    /// One line on what it does.
+    pub summary: &'static str,
+    /// Whether the slider is locked at lambda = 0 under it (a rigid EE of the same mass).
+    pub locks_slider: bool,
+    /// The parameter families ([`FAMILIES`]) it reads.
+    pub reads: &'static [Family],
+}
+
+/// A family of scenario parameters that only some controllers read.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Family {
+    /// The slider's impedance and setpoint (`slider.stiffness`, `damping`, `setpoint`, and a
+    /// schedule phase's `setpoint`, `stiffness`, `damping`, `mass`).
+    SliderImpedance,
+    /// The Cartesian impedance's scale factors (`model_based.*_scale`, a phase's `*_scale`).
+    CartesianImpedance,
+    /// The null-space damping K_n (`model_based.nullspace_damping`).
+    NullspaceDamping,
+    /// The GJM velocity controller's gains (`tracking.*`).
+    TrackingGains,
+    /// The control period (`control.period`): every controller that computes a command.
+    ControlPeriod,
+}
+
+/// Each family: what it is, in words (for the messages of parameters a controller ignores).
+pub const FAMILIES: [(Family, &str); 5] = [
+    (
+        Family::SliderImpedance,
+        "the slider's impedance and setpoint",
+    ),
+    (
+        Family::CartesianImpedance,
+        "the Cartesian impedance's scale factors (Md, D, E)",
+    ),
+    (Family::NullspaceDamping, "the null-space damping K_n"),
+    (Family::TrackingGains, "the GJM velocity controller's gains"),
+    (Family::ControlPeriod, "a control period"),
+];
+
+/// Every controller, in the order the engine lists them.
+pub const CONTROLLERS: [ControllerSpec; 4] = [
+    ControllerSpec {
+        kind: ControllerKind::ModelBased,
+        name: "model_based",
+        summary: "6-DoF model-based Cartesian impedance through the GJM (the paper's eq. 40), \
+                  slider locked",
+        locks_slider: true,
+        reads: &[
+            Family::CartesianImpedance,
+            Family::NullspaceDamping,
+            Family::ControlPeriod,
+        ],
+    },
+    ControllerSpec {
+        kind: ControllerKind::Prismatic,
+        name: "prismatic",
+        summary: "single-axis impedance on the slider, GJM Cartesian velocity control of the arm \
+                  (the paper's eqs. 41, 43)",
+        locks_slider: false,
+        reads: &[
+            Family::SliderImpedance,
+            Family::TrackingGains,
+            Family::ControlPeriod,
+        ],
+    },
+    ControllerSpec {
+        kind: ControllerKind::Passive,
+        name: "passive",
+        summary: "zero joint torques and zero slider force: free drift",
+        locks_slider: false,
+        reads: &[],
+    },
+    ControllerSpec {
+        kind: ControllerKind::Admittance,
+        name: "admittance",
+        summary: "model_based's target impedance realised by position: the measured wrench moves \
+                  a reference frame that the arm tracks with the GJM velocity controller, slider \
+                  locked",
+        locks_slider: true,
+        reads: &[
+            Family::CartesianImpedance,
+            Family::TrackingGains,
+            Family::ControlPeriod,
+        ],
+    },
+];
+
+/// The declaration of `kind`.
+pub fn spec(kind: ControllerKind) -> &'static ControllerSpec {
+    CONTROLLERS
+        .iter()
+        .find(|c| c.kind == kind)
+        .expect("every controller kind is declared in CONTROLLERS")
+}
+
+/// The family of the parameter at `path`, where only some controllers read it.
+pub fn family_of(path: &str) -> Option<Family> {
+    let phase = crate::sweep::params::phase_index(path).is_some();
+    let ends = |suffixes: &[&str]| suffixes.iter().any(|f| path.ends_with(f));
+    match path {
+        "slider.stiffness" | "slider.damping" | "slider.setpoint" => Some(Family::SliderImpedance),
+        "model_based.nullspace_damping" => Some(Family::NullspaceDamping),
+        "control.period" => Some(Family::ControlPeriod),
+        p if phase && p.ends_with("_scale") => Some(Family::CartesianImpedance),
+        _ if phase && ends(&[".setpoint", ".stiffness", ".damping", ".mass"]) => {
+            Some(Family::SliderImpedance)
+        }
+        p if p.starts_with("model_based.") => Some(Family::CartesianImpedance),
+        p if p.starts_with("tracking.") => Some(Family::TrackingGains),
+        _ => None,
+    }
+}
+
+/// The controllers on which the parameter at `path` has no effect, and why.
+pub fn inert_under(path: &str) -> (Vec<ControllerKind>, String) {
+    let Some(family) = family_of(path) else {
+        return (Vec::new(), String::new());
+    };
+    let (readers, blind): (Vec<&ControllerSpec>, Vec<&ControllerSpec>) =
+        CONTROLLERS.iter().partition(|c| c.reads.contains(&family));
+    let what = FAMILIES
+        .iter()
+        .find(|(f, _)| *f == family)
+        .map_or("", |(_, w)| *w);
+    let names: Vec<&str> = readers.iter().map(|c| c.name).collect();
+    let why = match names.as_slice() {
+        [] => format!("no controller reads {what}"),
+        [one] => format!("only the {one} controller reads {what}"),
+        [rest @ .., last] => format!(
+            "only the {} and {last} controllers read {what}",
+            rest.join(", ")
+        ),
+    };
+    (blind.iter().map(|c| c.kind).collect(), why)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_kind_is_declared_once_under_its_own_name() {
+        for kind in ControllerKind::all() {
+            let n = CONTROLLERS.iter().filter(|c| c.kind == kind).count();
+            assert_eq!(n, 1, "{kind:?}");
+            assert_eq!(spec(kind).name, kind.name());
+        }
+    }
+
+    #[test]
+    fn the_impedance_scales_reach_both_cartesian_controllers_and_the_slider_only_prismatic() {
+        let (blind, why) = inert_under("model_based.stiffness_scale");
+        assert_eq!(blind, [ControllerKind::Prismatic, ControllerKind::Passive]);
+        assert!(why.contains("model_based and admittance"), "{why}");
+        let (blind, _) = inert_under("schedule[1].stiffness_scale");
+        assert_eq!(blind, [ControllerKind::Prismatic, ControllerKind::Passive]);
+        let (blind, _) = inert_under("slider.stiffness");
+        assert_eq!(
+            blind,
+            [
+                ControllerKind::ModelBased,
+                ControllerKind::Passive,
+                ControllerKind::Admittance
+            ]
+        );
+        let (blind, _) = inert_under("tracking.pose_gain");
+        assert_eq!(blind, [ControllerKind::ModelBased, ControllerKind::Passive]);
+        let (blind, _) = inert_under("model_based.nullspace_damping");
+        assert_eq!(
+            blind,
+            [
+                ControllerKind::Prismatic,
+                ControllerKind::Passive,
+                ControllerKind::Admittance
+            ]
+        );
+        assert!(inert_under("target.mass").0.is_empty());
+    }
+}
