@@ -12,6 +12,7 @@ pub mod cli;
 pub mod control;
 pub mod dynamics;
 pub mod error;
+pub mod hash;
 pub mod inputs;
 pub mod model;
 pub mod output;

@@ -1853,7 +1853,7 @@ impl SweepConfig {
     pub fn scenario_hash(&self) -> String {
         format!(
             "{:016x}",
-            super::manifest::fnv1a(&[resolved_toml(&self.base).as_bytes()])
+            crate::hash::fnv1a(&[resolved_toml(&self.base).as_bytes()])
         )
     }
 

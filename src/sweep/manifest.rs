@@ -8,7 +8,10 @@
 use super::chunk::{self, ChunkProblem, ChunkSpec, ENGINE_VERSION};
 use super::config::SweepConfig;
 use crate::error::Error;
-use crate::output::parquet::{self, Fnv1a};
+/// The hash of manifests, configs and scenarios, at home in [`crate::hash`] (below the config
+/// that hashes its scenario); here for the callers that name it here.
+pub use crate::hash::fnv1a;
+use crate::output::parquet;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -93,16 +96,6 @@ impl Manifest {
             ids: self.chunk_range(k),
         }
     }
-}
-
-/// 64-bit FNV-1a over `parts`, each closed by a separator byte.
-pub fn fnv1a(parts: &[&[u8]]) -> u64 {
-    let mut h = Fnv1a::new();
-    for part in parts {
-        h.write(part);
-        h.write(&[0xff]);
-    }
-    h.finish()
 }
 
 /// The manifest this config and limit make.
