@@ -245,7 +245,7 @@ pub struct SweepFile {
     #[serde(default)]
     pub heatmaps: Vec<HeatmapConfig>,
     #[serde(default)]
-    pub scatter: Vec<super::figures::ScatterConfig>,
+    pub scatter: Vec<ScatterConfig>,
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize)]
@@ -311,8 +311,8 @@ pub struct HeatmapConfig {
     #[serde(default)]
     pub aggregate: Aggregate,
     pub bins: Option<usize>,
-    /// Compare two controllers per cell instead of drawing each (see [`super::figures`]).
-    pub compare: Option<super::figures::Compare>,
+    /// Compare two controllers per cell instead of drawing each (drawn by `sweep::figures`).
+    pub compare: Option<Compare>,
     /// The two controllers compared (default: the sweep's first two).
     pub controllers: Option<Vec<ControllerKind>>,
     /// One row of panels (or, for a comparison, one panel) per value of this parameter (a
@@ -393,6 +393,162 @@ impl HeatmapConfig {
         }
         Ok(out)
     }
+}
+
+/// How a comparison heatmap compares its two controllers.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Compare {
+    Difference,
+    Ratio,
+}
+
+/// One `[[scatter]]` entry.
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScatterConfig {
+    pub x: String,
+    pub y: String,
+    /// "controller" (default) or a parameter or metric.
+    pub color: Option<String>,
+    #[serde(default = "yes")]
+    pub pareto: bool,
+    #[serde(default)]
+    pub x_log: bool,
+    #[serde(default)]
+    pub y_log: bool,
+    /// Only the instances that meet this condition, as a heatmap's `where`.
+    #[serde(rename = "where")]
+    pub condition: Option<String>,
+}
+
+impl ScatterConfig {
+    /// The parsed `where` (validated with the config).
+    pub fn condition(&self) -> Option<Condition> {
+        self.condition
+            .as_deref()
+            .and_then(|t| Condition::parse(t).ok())
+    }
+}
+
+fn yes() -> bool {
+    true
+}
+
+/// Problems of the comparison settings of heatmap `i`.
+pub fn validate_compare(
+    h: &HeatmapConfig,
+    controllers: &[ControllerKind],
+    err: &dyn Fn(&str, String) -> InputError,
+) -> Vec<InputError> {
+    let mut errors = Vec::new();
+    match (&h.compare, &h.controllers) {
+        (None, Some(_)) => errors.push(err(
+            "controllers",
+            "`controllers` picks the two controllers of a comparison: add `compare`".into(),
+        )),
+        (Some(_), Some(pair)) => {
+            if pair.len() != 2 || pair[0] == pair[1] {
+                errors.push(err(
+                    "controllers",
+                    "expected two different controllers, e.g. [\"model_based\", \"prismatic\"]"
+                        .into(),
+                ));
+            } else if let Some(c) = pair.iter().find(|c| !controllers.contains(c)) {
+                errors.push(err(
+                    "controllers",
+                    format!("controller `{}` is not in this sweep", c.name()),
+                ));
+            }
+        }
+        (Some(_), None) if controllers.len() < 2 => errors.push(err(
+            "compare",
+            "a comparison needs two controllers in sweep.controllers".into(),
+        )),
+        _ => {}
+    }
+    errors
+}
+
+/// The file name of heatmap `h`.
+pub fn heatmap_file(h: &HeatmapConfig) -> String {
+    let compare = match h.compare {
+        None => "",
+        Some(Compare::Difference) => "__difference",
+        Some(Compare::Ratio) => "__ratio",
+    };
+    let facet = h
+        .facet
+        .as_ref()
+        .map_or(String::new(), |f| format!("__by_{f}"));
+    let slice: String = h
+        .slice_entries()
+        .unwrap_or_default()
+        .iter()
+        .map(|(p, v)| format!("__at_{p}={v}"))
+        .collect();
+    let scale = match h.scale {
+        crate::output::heatmap::ColorScale::Auto => "",
+        crate::output::heatmap::ColorScale::Linear => "__linear",
+        crate::output::heatmap::ColorScale::Log => "__log",
+    };
+    let condition = h.condition().map_or(String::new(), |c| c.file_suffix());
+    format!(
+        "{}__{}_vs_{}__{}{facet}{slice}{condition}{compare}{scale}.png",
+        h.metric,
+        h.y,
+        h.x,
+        h.aggregate.name()
+    )
+    .replace(['/', ' '], "_")
+}
+
+/// The file name of scatter plot `s`.
+pub fn scatter_file(s: &ScatterConfig) -> String {
+    let condition = s.condition().map_or(String::new(), |c| c.file_suffix());
+    format!(
+        "{}_vs_{}__by_{}{condition}.png",
+        s.y,
+        s.x,
+        s.color.as_deref().unwrap_or("controller")
+    )
+    .replace(['/', ' '], "_")
+}
+
+/// Problems of scatter entry `s`, given the columns it may name.
+pub fn validate_scatter(
+    s: &ScatterConfig,
+    columns: &[String],
+    err: &dyn Fn(&str, String) -> InputError,
+) -> Vec<InputError> {
+    let mut errors = Vec::new();
+    let known = |v: &str| columns.is_empty() || columns.iter().any(|c| c == v);
+    for (key, v) in [
+        ("x", Some(&s.x)),
+        ("y", Some(&s.y)),
+        ("color", s.color.as_ref()),
+    ] {
+        let Some(v) = v else { continue };
+        if key == "color" && v == "controller" {
+            continue;
+        }
+        if !known(v) {
+            errors.push(err(
+                key,
+                format!(
+                    "unknown column `{v}`; expected a metric or a parameter of this sweep: {}",
+                    columns.join(", ")
+                ),
+            ));
+        }
+    }
+    if let Some(w) = &s.condition {
+        let known = (!columns.is_empty()).then_some(columns);
+        if let Err(m) = Condition::check(w, known) {
+            errors.push(err("where", m));
+        }
+    }
+    errors
 }
 
 /// The facet panels of heatmap `h` of sweep `file`: one per value of a grid axis, else its
@@ -1532,11 +1688,9 @@ impl SweepConfig {
                     format!("the heatmap has {cx} x {cy} cells{per}; expected at most {MAX_HEATMAP_CELLS} in all (fewer grid values or bins)"),
                 ));
             }
-            errors.extend(super::figures::validate_compare(
-                h,
-                &controllers,
-                &|k: &str, m: String| err_at(at(k), &key(k), m),
-            ));
+            errors.extend(validate_compare(h, &controllers, &|k: &str, m: String| {
+                err_at(at(k), &key(k), m)
+            }));
             // A facet, a slice: parameters of the sweep other than x and y.
             let grid_axis = |p: &str| {
                 file.axes
@@ -1652,7 +1806,7 @@ impl SweepConfig {
                     }
                 }
             }
-            let file = super::merge::heatmap_file(h);
+            let file = heatmap_file(h);
             if heatmap_files.contains(&file) {
                 errors.push(err_at(
                     at("metric"),
@@ -1675,12 +1829,12 @@ impl SweepConfig {
         for (i, sc) in file.scatter.iter().enumerate() {
             let at = |key: &str| locate_in_entry(text, "scatter", i, key);
             let key = |k: &str| format!("scatter[{i}].{k}");
-            errors.extend(super::figures::validate_scatter(
+            errors.extend(validate_scatter(
                 sc,
                 &scatter_columns,
                 &|k: &str, m: String| err_at(at(k), &key(k), m),
             ));
-            let file = super::figures::scatter_file(sc);
+            let file = scatter_file(sc);
             if scatter_files.contains(&file) {
                 errors.push(err_at(
                     at("x"),

@@ -27,58 +27,19 @@
 //! [`MAX_POINTS`] per group.
 
 use super::config::{HeatmapConfig, SweepConfig};
-use crate::error::InputError;
+// The comparison and scatter settings are config: parsed and validated in `config`, named
+// here too for the callers that know them as the figures' own.
+pub use super::config::{scatter_file, validate_compare, validate_scatter, Compare, ScatterConfig};
 use crate::output::charts::{self, ScatterGroup, ScatterSpec};
 use crate::output::heatmap::{Failure, HeatmapPanel};
 use crate::output::parquet;
 use crate::sim::metrics::Status;
 use crate::sim::scenario::ControllerKind;
 use crate::sweep::rng::Rng;
-use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 /// Points drawn per scatter group besides the front.
 pub const MAX_POINTS: usize = 200_000;
-
-/// How a comparison heatmap compares its two controllers.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Compare {
-    Difference,
-    Ratio,
-}
-
-/// One `[[scatter]]` entry.
-#[derive(Clone, Debug, Deserialize, Serialize)]
-#[serde(deny_unknown_fields)]
-pub struct ScatterConfig {
-    pub x: String,
-    pub y: String,
-    /// "controller" (default) or a parameter or metric.
-    pub color: Option<String>,
-    #[serde(default = "yes")]
-    pub pareto: bool,
-    #[serde(default)]
-    pub x_log: bool,
-    #[serde(default)]
-    pub y_log: bool,
-    /// Only the instances that meet this condition, as a heatmap's `where`.
-    #[serde(rename = "where")]
-    pub condition: Option<String>,
-}
-
-impl ScatterConfig {
-    /// The parsed `where` (validated with the config).
-    pub fn condition(&self) -> Option<super::config::Condition> {
-        self.condition
-            .as_deref()
-            .and_then(|t| super::config::Condition::parse(t).ok())
-    }
-}
-
-fn yes() -> bool {
-    true
-}
 
 /// The two controllers a comparison heatmap compares (validated: two of the sweep's).
 pub fn compared(h: &HeatmapConfig, controllers: &[ControllerKind]) -> Option<(usize, usize)> {
@@ -90,41 +51,6 @@ pub fn compared(h: &HeatmapConfig, controllers: &[ControllerKind]) -> Option<(us
         None if controllers.len() >= 2 => Some((0, 1)),
         None => None,
     }
-}
-
-/// Problems of the comparison settings of heatmap `i`.
-pub fn validate_compare(
-    h: &HeatmapConfig,
-    controllers: &[ControllerKind],
-    err: &dyn Fn(&str, String) -> InputError,
-) -> Vec<InputError> {
-    let mut errors = Vec::new();
-    match (&h.compare, &h.controllers) {
-        (None, Some(_)) => errors.push(err(
-            "controllers",
-            "`controllers` picks the two controllers of a comparison: add `compare`".into(),
-        )),
-        (Some(_), Some(pair)) => {
-            if pair.len() != 2 || pair[0] == pair[1] {
-                errors.push(err(
-                    "controllers",
-                    "expected two different controllers, e.g. [\"model_based\", \"prismatic\"]"
-                        .into(),
-                ));
-            } else if let Some(c) = pair.iter().find(|c| !controllers.contains(c)) {
-                errors.push(err(
-                    "controllers",
-                    format!("controller `{}` is not in this sweep", c.name()),
-                ));
-            }
-        }
-        (Some(_), None) if controllers.len() < 2 => errors.push(err(
-            "compare",
-            "a comparison needs two controllers in sweep.controllers".into(),
-        )),
-        _ => {}
-    }
-    errors
 }
 
 /// The comparison panel of heatmap `h` from the per-controller cell values (and how the runs
@@ -180,54 +106,6 @@ pub fn comparison_panel(
         },
         centre,
     )
-}
-
-/// The file name of scatter plot `s`.
-pub fn scatter_file(s: &ScatterConfig) -> String {
-    let condition = s.condition().map_or(String::new(), |c| c.file_suffix());
-    format!(
-        "{}_vs_{}__by_{}{condition}.png",
-        s.y,
-        s.x,
-        s.color.as_deref().unwrap_or("controller")
-    )
-    .replace(['/', ' '], "_")
-}
-
-/// Problems of scatter entry `s`, given the columns it may name.
-pub fn validate_scatter(
-    s: &ScatterConfig,
-    columns: &[String],
-    err: &dyn Fn(&str, String) -> InputError,
-) -> Vec<InputError> {
-    let mut errors = Vec::new();
-    let known = |v: &str| columns.is_empty() || columns.iter().any(|c| c == v);
-    for (key, v) in [
-        ("x", Some(&s.x)),
-        ("y", Some(&s.y)),
-        ("color", s.color.as_ref()),
-    ] {
-        let Some(v) = v else { continue };
-        if key == "color" && v == "controller" {
-            continue;
-        }
-        if !known(v) {
-            errors.push(err(
-                key,
-                format!(
-                    "unknown column `{v}`; expected a metric or a parameter of this sweep: {}",
-                    columns.join(", ")
-                ),
-            ));
-        }
-    }
-    if let Some(w) = &s.condition {
-        let known = (!columns.is_empty()).then_some(columns);
-        if let Err(m) = super::config::Condition::check(w, known) {
-            errors.push(err("where", m));
-        }
-    }
-    errors
 }
 
 /// A streaming 2-D Pareto front (minimisation): the points no other seen so far dominates.

@@ -490,14 +490,14 @@ impl<'a> HeatmapBuilder<'a> {
         let pair = super::figures::compared(h, controllers)
             .map(|(a, b)| (controllers[a].name(), controllers[b].name()));
         let (title, colorbar_label) = match (h.compare, pair) {
-            (Some(super::figures::Compare::Difference), Some((a, b))) => (
+            (Some(super::config::Compare::Difference), Some((a, b))) => (
                 format!(
                     "Difference in {}, {b} minus {a}, {what}{notes}",
                     with_unit(&human.to_lowercase(), &unit)
                 ),
                 format!("difference in {}", with_unit(&human.to_lowercase(), &unit)),
             ),
-            (Some(super::figures::Compare::Ratio), Some((a, b))) => (
+            (Some(super::config::Compare::Ratio), Some((a, b))) => (
                 format!(
                     "Ratio of {}, {b} over {a}, {what}{notes}",
                     human.to_lowercase()
@@ -546,7 +546,7 @@ impl<'a> HeatmapBuilder<'a> {
             diverging,
             // A ratio's natural scale is logarithmic (twice and half are as far from 1).
             color_scale: match (h.scale, h.compare) {
-                (ColorScale::Auto, Some(super::figures::Compare::Ratio)) => ColorScale::Log,
+                (ColorScale::Auto, Some(super::config::Compare::Ratio)) => ColorScale::Log,
                 (ColorScale::Auto, None) if h.aggregate == Aggregate::Share => ColorScale::Linear,
                 (s, _) => s,
             },

@@ -4,7 +4,9 @@
 //! controller (4096) and estimated from a uniform reservoir beyond.
 
 use super::chunk::{self, ChunkProblem};
-use super::config::{HeatmapConfig, Sampling, SweepConfig};
+/// The file names of heatmaps are the config's (it refuses two of one name).
+pub use super::config::heatmap_file;
+use super::config::{Sampling, SweepConfig};
 use super::heatmaps::HeatmapBuilder;
 use super::manifest::Manifest;
 use super::params;
@@ -320,39 +322,6 @@ fn capture_on(config: &SweepConfig) -> bool {
             .map(|a| &a.parameter)
             .chain(config.file.dispersions.iter().map(|d| &d.parameter))
             .any(|p| p.starts_with("capture."))
-}
-
-/// The file name of heatmap `h`.
-pub fn heatmap_file(h: &HeatmapConfig) -> String {
-    let compare = match h.compare {
-        None => "",
-        Some(super::figures::Compare::Difference) => "__difference",
-        Some(super::figures::Compare::Ratio) => "__ratio",
-    };
-    let facet = h
-        .facet
-        .as_ref()
-        .map_or(String::new(), |f| format!("__by_{f}"));
-    let slice: String = h
-        .slice_entries()
-        .unwrap_or_default()
-        .iter()
-        .map(|(p, v)| format!("__at_{p}={v}"))
-        .collect();
-    let scale = match h.scale {
-        crate::output::heatmap::ColorScale::Auto => "",
-        crate::output::heatmap::ColorScale::Linear => "__linear",
-        crate::output::heatmap::ColorScale::Log => "__log",
-    };
-    let condition = h.condition().map_or(String::new(), |c| c.file_suffix());
-    format!(
-        "{}__{}_vs_{}__{}{facet}{slice}{condition}{compare}{scale}.png",
-        h.metric,
-        h.y,
-        h.x,
-        h.aggregate.name()
-    )
-    .replace(['/', ' '], "_")
 }
 
 /// runs.parquet's metadata key of the config hash (the manifest's).
