@@ -1231,25 +1231,12 @@ pub fn validate_dispersions<'a>(
 }
 
 impl SweepConfig {
-    /// Load and validate a sweep file; `model` reads the robot model of the base scenario.
-    pub fn load(path: &Path, model: ModelProbe) -> Result<SweepConfig, InputErrors> {
-        let file_name = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| {
-            InputErrors(vec![InputError {
-                file: file_name.clone(),
-                line: None,
-                column: None,
-                key: None,
-                message: format!("cannot read the sweep file: {e}"),
-            }])
-        })?;
-        Self::from_text(&text, path, model)
-    }
-
     /// Validate a sweep file's text: every problem of the file at once (unknown keys, wrong
     /// types, bad ranges, values outside a parameter's domain, limits), each naming the file,
-    /// the line and the key.
-    pub fn from_text(
+    /// the line and the key. All but one check: the instance-steps in all are estimated from
+    /// the instances themselves, which the design makes from this config, so that check is
+    /// [`SweepConfig::from_text`]'s (in `sweep::load`), which runs this first.
+    pub(super) fn validate_text(
         text: &str,
         path: &Path,
         model: ModelProbe,
@@ -1954,7 +1941,7 @@ impl SweepConfig {
                 stem
             }
         });
-        let config = SweepConfig {
+        Ok(SweepConfig {
             name,
             base,
             controllers,
@@ -1965,31 +1952,7 @@ impl SweepConfig {
             n_revolute: facts.map_or(0, |f| f.n_revolute),
             warnings,
             file,
-        };
-        let total = config.total_steps_estimate();
-        if total > MAX_TOTAL_STEPS {
-            return Err(InputErrors(vec![err_at(
-                line("sweep"),
-                "sweep",
-                format!("the sweep runs about {total:.3e} instance-steps in all; expected at most {MAX_TOTAL_STEPS:.0e}"),
-            )]));
-        }
-        Ok(config)
-    }
-
-    /// An estimate of the sweep's instance-steps in all: the mean steps of up to 1000
-    /// instances spread over the sweep, times the instance count.
-    pub fn total_steps_estimate(&self) -> f64 {
-        let n = self.instances();
-        if n == 0 {
-            return 0.0;
-        }
-        let design = super::design::Design::new(self);
-        let probes = n.min(1000);
-        let sum: f64 = (0..probes)
-            .map(|i| steps_f64(&design.instance(i * n / probes).scenario))
-            .sum();
-        sum / probes as f64 * n as f64
+        })
     }
 
     /// The base scenario as the sweep resolved it (overrides applied, every default written

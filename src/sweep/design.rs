@@ -6,7 +6,7 @@
 //! Instance ids: `id = sample * controllers + controller`, `sample = point * replicates +
 //! replicate`; every controller runs on identical parameters and dispersion draws.
 
-use super::config::{Dispersion, Distribution, Sampling, SweepConfig};
+use super::config::{steps_f64, Dispersion, Distribution, Sampling, SweepConfig};
 use super::instance::Instance;
 use super::params::{self, Parameter};
 use super::rng::{derive, Rng};
@@ -353,6 +353,21 @@ pub fn disperse(
         }
         (p.set)(scenario, value);
     }
+}
+
+/// An estimate of the sweep's instance-steps in all: the mean steps of up to 1000 instances
+/// spread over the sweep, times the instance count.
+pub fn total_steps_estimate(config: &SweepConfig) -> f64 {
+    let n = config.instances();
+    if n == 0 {
+        return 0.0;
+    }
+    let design = Design::new(config);
+    let probes = n.min(1000);
+    let sum: f64 = (0..probes)
+        .map(|i| steps_f64(&design.instance(i * n / probes).scenario))
+        .sum();
+    sum / probes as f64 * n as f64
 }
 
 #[cfg(test)]

@@ -1,7 +1,8 @@
 //! Loading a sweep: its config (validated against the robot model) and the model itself.
 
-use super::config::{ModelFacts, SweepConfig};
-use crate::error::{Error, InputErrors};
+use super::config::{ModelFacts, ModelProbe, SweepConfig, MAX_TOTAL_STEPS};
+use super::design;
+use crate::error::{locate_key, Error, InputError, InputErrors};
 use crate::inputs::{load_model, Source};
 use crate::model::RobotModel;
 use crate::sim::metrics::CellValue;
@@ -25,6 +26,49 @@ pub fn metric_columns(n_revolute: usize) -> Vec<String> {
         .filter(|c| !matches!(c.value, CellValue::Text(_)))
         .map(|c| c.name)
         .collect()
+}
+
+// The entry points of a sweep config live here, above both the config and the design: the
+// config validates what the file says, the design makes the instances, and the last check
+// (the instance-steps in all) needs both.
+impl SweepConfig {
+    /// Load and validate a sweep file; `model` reads the robot model of the base scenario.
+    pub fn load(path: &Path, model: ModelProbe) -> Result<SweepConfig, InputErrors> {
+        let file_name = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| {
+            InputErrors(vec![InputError {
+                file: file_name.clone(),
+                line: None,
+                column: None,
+                key: None,
+                message: format!("cannot read the sweep file: {e}"),
+            }])
+        })?;
+        Self::from_text(&text, path, model)
+    }
+
+    /// Validate a sweep file's text: every problem of the file at once (unknown keys, wrong
+    /// types, bad ranges, values outside a parameter's domain, limits), each naming the file,
+    /// the line and the key.
+    pub fn from_text(
+        text: &str,
+        path: &Path,
+        model: ModelProbe,
+    ) -> Result<SweepConfig, InputErrors> {
+        let config = Self::validate_text(text, path, model)?;
+        let total = design::total_steps_estimate(&config);
+        if total > MAX_TOTAL_STEPS {
+            let line = locate_key(text, "sweep").map(|(l, _)| l);
+            return Err(InputErrors(vec![InputError {
+                file: path.display().to_string(),
+                line,
+                column: line.map(|_| 1),
+                key: Some("sweep".to_string()),
+                message: format!("the sweep runs about {total:.3e} instance-steps in all; expected at most {MAX_TOTAL_STEPS:.0e}"),
+            }]));
+        }
+        Ok(config)
+    }
 }
 
 /// What a sweep config needs of the robot model of `scenario` (read from its URDF).
