@@ -9,8 +9,8 @@
 //! [`crate::output::heatmap`].
 
 use super::config::{same_value, Aggregate, HeatmapConfig, Sampling, Spacing, SweepConfig};
-use super::merge::Reservoir;
 use super::params;
+use super::reservoir::Reservoir;
 use crate::error::Error;
 use crate::output::heatmap::{
     self, compact, ColorScale, Failure, HeatmapPanel, HeatmapSpec, Marker,

@@ -15,6 +15,7 @@ pub mod lock;
 pub mod manifest;
 pub mod merge;
 pub mod params;
+pub mod reservoir;
 pub mod rng;
 pub mod runner;
 pub mod shard;
