@@ -349,10 +349,10 @@ pub fn remove_written_files(out: &Path) -> usize {
     for t in temps {
         remove(t);
     }
-    if let Ok(entries) = std::fs::read_dir(super::shard::shard_dir(out)) {
+    if let Ok(entries) = std::fs::read_dir(super::naming::shard_dir(out)) {
         for e in entries.flatten() {
             let name = e.file_name().to_string_lossy().into_owned();
-            if super::shard::parse_record_name(&name).is_some() {
+            if super::naming::parse_record_name(&name).is_some() {
                 remove(e.path());
             }
         }

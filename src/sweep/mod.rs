@@ -14,6 +14,7 @@ pub mod load;
 pub mod lock;
 pub mod manifest;
 pub mod merge;
+pub mod naming;
 pub mod params;
 pub mod reservoir;
 pub mod rng;

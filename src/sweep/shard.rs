@@ -4,9 +4,11 @@
 //! (`shards/shard-KKKK-of-NNNN.toml`) of what it ran, where and how long.
 
 use super::manifest::{write_text, Manifest};
+// The record names are the folder's layout, which the manifest's clean-up reads too.
+pub use super::naming::{parse_record_name, record_name, shard_dir, shard_path};
 use crate::error::Error;
 use serde::{Deserialize, Serialize};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// One shard's record: what it ran, where, how long.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -23,29 +25,6 @@ pub struct ShardRecord {
     pub instances_run: u64,
     pub steps_run: u64,
     pub seconds: f64,
-}
-
-/// The folder of shard records.
-pub fn shard_dir(out: &Path) -> PathBuf {
-    out.join("shards")
-}
-
-/// The file name of the record of shard `shard` of `shards`.
-pub fn record_name(shard: u64, shards: u64) -> String {
-    format!("shard-{shard:04}-of-{shards:04}.toml")
-}
-
-/// (shard, shards) of a file named by [`record_name`], or None for any other name.
-pub fn parse_record_name(name: &str) -> Option<(u64, u64)> {
-    let rest = name.strip_prefix("shard-")?.strip_suffix(".toml")?;
-    let (k, n) = rest.split_once("-of-")?;
-    let (k, n): (u64, u64) = (k.parse().ok()?, n.parse().ok()?);
-    (record_name(k, n) == name).then_some((k, n))
-}
-
-/// The record file of shard `shard` of `shards`.
-pub fn shard_path(out: &Path, shard: u64, shards: u64) -> PathBuf {
-    shard_dir(out).join(record_name(shard, shards))
 }
 
 /// Write a shard record.
