@@ -26,87 +26,20 @@
 //! (the front is updated point by point), the other points are a uniform sample of at most
 //! [`MAX_POINTS`] per group.
 
-use super::config::{HeatmapConfig, SweepConfig};
+use super::config::SweepConfig;
 // The comparison and scatter settings are config: parsed and validated in `config`, named
 // here too for the callers that know them as the figures' own.
 pub use super::config::{scatter_file, validate_compare, validate_scatter, Compare, ScatterConfig};
+// A comparison panel is a heatmap's: drawn there, named here too.
+pub use super::heatmaps::{compared, comparison_panel};
 use crate::output::charts::{self, ScatterGroup, ScatterSpec};
-use crate::output::heatmap::{Failure, HeatmapPanel};
 use crate::output::parquet;
 use crate::sim::metrics::Status;
-use crate::sim::scenario::ControllerKind;
 use crate::sweep::rng::Rng;
 use std::path::{Path, PathBuf};
 
 /// Points drawn per scatter group besides the front.
 pub const MAX_POINTS: usize = 200_000;
-
-/// The two controllers a comparison heatmap compares (validated: two of the sweep's).
-pub fn compared(h: &HeatmapConfig, controllers: &[ControllerKind]) -> Option<(usize, usize)> {
-    h.compare?;
-    let pick = |k: ControllerKind| controllers.iter().position(|&c| c == k);
-    match &h.controllers {
-        Some(pair) if pair.len() == 2 => Some((pick(pair[0])?, pick(pair[1])?)),
-        Some(_) => None,
-        None if controllers.len() >= 2 => Some((0, 1)),
-        None => None,
-    }
-}
-
-/// The comparison panel of heatmap `h` from the per-controller cell values (and how the runs
-/// of cells without a value stopped, per controller, or an empty slice: none did), and the
-/// centre of its diverging scale (0 or 1). A cell without a comparison shows the failure of a
-/// side that has no value.
-pub fn comparison_panel(
-    h: &HeatmapConfig,
-    controllers: &[ControllerKind],
-    values: &[Vec<Vec<Option<f64>>>],
-    failed: &[Vec<Vec<Option<Failure>>>],
-) -> (HeatmapPanel, f64) {
-    let (a, b) = compared(h, controllers).expect("validated comparison");
-    let compare = h.compare.expect("a comparison");
-    let cell = |iy: usize, ix: usize| match (values[a][iy][ix], values[b][iy][ix]) {
-        (Some(va), Some(vb)) => match compare {
-            Compare::Difference => Some(vb - va),
-            Compare::Ratio => Some(vb / va).filter(|r| r.is_finite()),
-        },
-        _ => None,
-    };
-    let ny = values[a].len();
-    let nx = values[a].first().map_or(0, Vec::len);
-    let (op, centre) = match compare {
-        Compare::Difference => ("-", 0.0),
-        Compare::Ratio => ("/", 1.0),
-    };
-    (
-        HeatmapPanel {
-            title: format!("{} {op} {}", controllers[b].name(), controllers[a].name()),
-            values: (0..ny)
-                .map(|iy| (0..nx).map(|ix| cell(iy, ix)).collect())
-                .collect(),
-            failed: if failed.is_empty() {
-                Vec::new()
-            } else {
-                let side = |k: usize, iy: usize, ix: usize| {
-                    failed
-                        .get(k)
-                        .and_then(|g| g.get(iy))
-                        .and_then(|r| r.get(ix))
-                        .copied()
-                        .flatten()
-                };
-                (0..ny)
-                    .map(|iy| {
-                        (0..nx)
-                            .map(|ix| side(a, iy, ix).or(side(b, iy, ix)))
-                            .collect()
-                    })
-                    .collect()
-            },
-        },
-        centre,
-    )
-}
 
 /// A streaming 2-D Pareto front (minimisation): the points no other seen so far dominates.
 #[derive(Clone, Debug, Default)]

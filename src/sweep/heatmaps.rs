@@ -8,7 +8,9 @@
 //! axes get ticks at their values, small grids the cell values. The drawing itself is
 //! [`crate::output::heatmap`].
 
-use super::config::{same_value, Aggregate, HeatmapConfig, Sampling, Spacing, SweepConfig};
+use super::config::{
+    same_value, Aggregate, Compare, HeatmapConfig, Sampling, Spacing, SweepConfig,
+};
 use super::params;
 use super::reservoir::Reservoir;
 use crate::error::Error;
@@ -250,6 +252,73 @@ pub fn scenario_overrides(config: &SweepConfig) -> String {
     out.join(", ")
 }
 
+/// The two controllers a comparison heatmap compares (validated: two of the sweep's).
+pub fn compared(h: &HeatmapConfig, controllers: &[ControllerKind]) -> Option<(usize, usize)> {
+    h.compare?;
+    let pick = |k: ControllerKind| controllers.iter().position(|&c| c == k);
+    match &h.controllers {
+        Some(pair) if pair.len() == 2 => Some((pick(pair[0])?, pick(pair[1])?)),
+        Some(_) => None,
+        None if controllers.len() >= 2 => Some((0, 1)),
+        None => None,
+    }
+}
+
+/// The comparison panel of heatmap `h` from the per-controller cell values (and how the runs
+/// of cells without a value stopped, per controller, or an empty slice: none did), and the
+/// centre of its diverging scale (0 or 1). A cell without a comparison shows the failure of a
+/// side that has no value.
+pub fn comparison_panel(
+    h: &HeatmapConfig,
+    controllers: &[ControllerKind],
+    values: &[Vec<Vec<Option<f64>>>],
+    failed: &[Vec<Vec<Option<Failure>>>],
+) -> (HeatmapPanel, f64) {
+    let (a, b) = compared(h, controllers).expect("validated comparison");
+    let compare = h.compare.expect("a comparison");
+    let cell = |iy: usize, ix: usize| match (values[a][iy][ix], values[b][iy][ix]) {
+        (Some(va), Some(vb)) => match compare {
+            Compare::Difference => Some(vb - va),
+            Compare::Ratio => Some(vb / va).filter(|r| r.is_finite()),
+        },
+        _ => None,
+    };
+    let ny = values[a].len();
+    let nx = values[a].first().map_or(0, Vec::len);
+    let (op, centre) = match compare {
+        Compare::Difference => ("-", 0.0),
+        Compare::Ratio => ("/", 1.0),
+    };
+    (
+        HeatmapPanel {
+            title: format!("{} {op} {}", controllers[b].name(), controllers[a].name()),
+            values: (0..ny)
+                .map(|iy| (0..nx).map(|ix| cell(iy, ix)).collect())
+                .collect(),
+            failed: if failed.is_empty() {
+                Vec::new()
+            } else {
+                let side = |k: usize, iy: usize, ix: usize| {
+                    failed
+                        .get(k)
+                        .and_then(|g| g.get(iy))
+                        .and_then(|r| r.get(ix))
+                        .copied()
+                        .flatten()
+                };
+                (0..ny)
+                    .map(|iy| {
+                        (0..nx)
+                            .map(|ix| side(a, iy, ix).or(side(b, iy, ix)))
+                            .collect()
+                    })
+                    .collect()
+            },
+        },
+        centre,
+    )
+}
+
 /// Reads a column of a chunk as f64.
 pub type FloatColumn = dyn Fn(&DataFrame, &str) -> Result<Vec<f64>, Error>;
 
@@ -422,8 +491,7 @@ impl<'a> HeatmapBuilder<'a> {
                 for f in 0..facets {
                     let all: Vec<_> = (0..controllers.len()).map(|c| values(c, f)).collect();
                     let fails: Vec<_> = (0..controllers.len()).map(|c| failed(c, f)).collect();
-                    let (mut panel, c) =
-                        super::figures::comparison_panel(h, controllers, &all, &fails);
+                    let (mut panel, c) = comparison_panel(h, controllers, &all, &fails);
                     panel.title = with_facet(panel.title, f);
                     panels.push(panel);
                     centre = Some(c);
@@ -487,17 +555,17 @@ impl<'a> HeatmapBuilder<'a> {
         let unit = units.get(&h.metric).cloned().unwrap_or_default();
         let human = labels::metric_name(&h.metric).unwrap_or_else(|| h.metric.clone());
         let metric_label = with_unit(&human, &unit);
-        let pair = super::figures::compared(h, controllers)
-            .map(|(a, b)| (controllers[a].name(), controllers[b].name()));
+        let pair =
+            compared(h, controllers).map(|(a, b)| (controllers[a].name(), controllers[b].name()));
         let (title, colorbar_label) = match (h.compare, pair) {
-            (Some(super::config::Compare::Difference), Some((a, b))) => (
+            (Some(Compare::Difference), Some((a, b))) => (
                 format!(
                     "Difference in {}, {b} minus {a}, {what}{notes}",
                     with_unit(&human.to_lowercase(), &unit)
                 ),
                 format!("difference in {}", with_unit(&human.to_lowercase(), &unit)),
             ),
-            (Some(super::config::Compare::Ratio), Some((a, b))) => (
+            (Some(Compare::Ratio), Some((a, b))) => (
                 format!(
                     "Ratio of {}, {b} over {a}, {what}{notes}",
                     human.to_lowercase()
@@ -546,7 +614,7 @@ impl<'a> HeatmapBuilder<'a> {
             diverging,
             // A ratio's natural scale is logarithmic (twice and half are as far from 1).
             color_scale: match (h.scale, h.compare) {
-                (ColorScale::Auto, Some(super::config::Compare::Ratio)) => ColorScale::Log,
+                (ColorScale::Auto, Some(Compare::Ratio)) => ColorScale::Log,
                 (ColorScale::Auto, None) if h.aggregate == Aggregate::Share => ColorScale::Linear,
                 (s, _) => s,
             },
