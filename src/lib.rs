@@ -14,6 +14,7 @@ pub mod dynamics;
 pub mod error;
 pub mod hash;
 pub mod inputs;
+pub mod instance;
 pub mod model;
 pub mod output;
 pub mod real;

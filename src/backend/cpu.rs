@@ -6,10 +6,10 @@
 
 use super::lanes::{self, LaneWidth};
 use super::Backend;
+use crate::instance::Instance;
 use crate::model::RobotModel;
 use crate::sim::metrics::RunMetrics;
 use crate::sim::Simulation;
-use crate::sweep::instance::Instance;
 use rayon::prelude::*;
 use std::sync::Arc;
 

@@ -12,6 +12,7 @@
 //! with AVX2, else one instance at a time. The generic step is inlined into one entry point per width
 //! compiled with `#[target_feature]`, which is where the lane loops become vector instructions.
 
+use crate::instance::Instance;
 use crate::model::{Mechanism, RobotModel, Structure};
 use crate::real::lanes::{Lanes4, Lanes8};
 use crate::real::{Lanewise, Real};
@@ -19,7 +20,6 @@ use crate::sim::integrator::{advance_clocks, step, StepLanes};
 use crate::sim::metrics::{Accumulator, RunMetrics};
 use crate::sim::robot::{changes_robot, instance_model};
 use crate::sim::{finish, Clock, Scratch, Setup, SimModel, SimState};
-use crate::sweep::instance::Instance;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 

@@ -7,9 +7,9 @@ pub mod flops;
 pub mod gpu;
 pub mod lanes;
 
+use crate::instance::Instance;
 use crate::model::RobotModel;
 use crate::sim::metrics::RunMetrics;
-use crate::sweep::instance::Instance;
 use std::sync::Arc;
 
 pub trait Backend: Send + Sync {

@@ -4,9 +4,9 @@
 use super::GpuBackend;
 use crate::backend::cpu::CpuBackend;
 use crate::backend::Backend;
+use crate::instance::Instance;
 use crate::model::RobotModel;
 use crate::sim::scenario::{ControllerKind, Scenario};
-use crate::sweep::instance::Instance;
 use std::fmt;
 use std::sync::Arc;
 use std::time::Instant;

@@ -13,9 +13,9 @@
 use super::{GpuBackend, DEVIATIONS};
 use crate::backend::cpu::CpuBackend;
 use crate::backend::Backend;
+use crate::instance::Instance;
 use crate::model::RobotModel;
 use crate::sim::metrics::{RunMetrics, Status};
-use crate::sweep::instance::Instance;
 use std::fmt;
 use std::sync::Arc;
 use std::time::Instant;

@@ -40,11 +40,11 @@ pub mod testing;
 
 use super::cpu;
 use super::Backend;
+use crate::instance::Instance;
 use crate::model::RobotModel;
 use crate::sim::metrics::RunMetrics;
 use crate::sim::trace::Trace;
 use crate::sim::Simulation;
-use crate::sweep::instance::Instance;
 use rayon::prelude::*;
 use shader::KernelShape;
 use std::collections::HashMap;
