@@ -112,6 +112,48 @@ impl Error {
     }
 }
 
+/// Whether an I/O error means that the disk (or the user's quota) is full.
+pub fn is_disk_full(e: &std::io::Error) -> bool {
+    e.kind() == std::io::ErrorKind::StorageFull
+        || e.kind() == std::io::ErrorKind::QuotaExceeded
+        || matches!(e.raw_os_error(), Some(28) | Some(122))
+}
+
+/// An I/O error as a user reads it: a full disk says so plainly.
+pub fn describe_io(e: &std::io::Error) -> String {
+    if is_disk_full(e) {
+        format!("the disk is full ({e})")
+    } else {
+        e.to_string()
+    }
+}
+
+impl Error {
+    /// The results folder `out` cannot be created or written: an input error of the folder,
+    /// with the I/O error as a user reads it ([`describe_io`]).
+    pub fn cannot_write_folder(out: &std::path::Path, e: &std::io::Error) -> Self {
+        Error::input(
+            out.display().to_string(),
+            None,
+            format!("cannot write the results folder: {}", describe_io(e)),
+        )
+    }
+}
+
+impl InputErrors {
+    /// A file that cannot be read at all: one error of the whole file, `cannot read WHAT: E`
+    /// (`what` as "the sweep file", "the config").
+    pub fn cannot_read(file: impl Into<String>, what: &str, e: &std::io::Error) -> Self {
+        InputErrors(vec![InputError {
+            file: file.into(),
+            line: None,
+            column: None,
+            key: None,
+            message: format!("cannot read {what}: {e}"),
+        }])
+    }
+}
+
 impl From<InputErrors> for Error {
     fn from(e: InputErrors) -> Self {
         Error::Input(e)

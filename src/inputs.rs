@@ -139,15 +139,8 @@ pub struct Loaded {
 /// Read and check a scenario file (every problem at once) and resolve its URDF.
 pub fn read_scenario(path: &Path) -> Result<(Scenario, String), InputErrors> {
     let file = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|e| {
-        InputErrors(vec![InputError {
-            file: file.clone(),
-            line: None,
-            column: None,
-            key: None,
-            message: format!("cannot read the scenario file: {e}"),
-        }])
-    })?;
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| InputErrors::cannot_read(file.clone(), "the scenario file", &e))?;
     scenario_from_text(&text, &file, path.parent().unwrap_or(Path::new(".")))
 }
 

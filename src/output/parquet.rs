@@ -23,6 +23,10 @@ use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
+// How an I/O error reads to a user is the errors' own (every command says it alike); named here
+// too for the writers that report through this module.
+pub use crate::error::{describe_io, is_disk_full};
+
 /// Prefix of the key-value metadata keys that hold the column units.
 pub const UNIT_KEY_PREFIX: &str = "ffsweep.unit.";
 
@@ -49,22 +53,6 @@ pub enum OutputError {
     /// Plotters failed to draw or save a figure.
     #[error("{}: {message}", path.display())]
     Plot { path: PathBuf, message: String },
-}
-
-/// Whether an I/O error means that the disk (or the user's quota) is full.
-pub fn is_disk_full(e: &std::io::Error) -> bool {
-    e.kind() == std::io::ErrorKind::StorageFull
-        || e.kind() == std::io::ErrorKind::QuotaExceeded
-        || matches!(e.raw_os_error(), Some(28) | Some(122))
-}
-
-/// An I/O error as a user reads it: a full disk says so plainly.
-pub fn describe_io(e: &std::io::Error) -> String {
-    if is_disk_full(e) {
-        format!("the disk is full ({e})")
-    } else {
-        e.to_string()
-    }
 }
 
 impl OutputError {

@@ -587,15 +587,8 @@ pub struct SensitivityConfig {
 }
 
 fn read(path: &Path) -> Result<String, InputErrors> {
-    std::fs::read_to_string(path).map_err(|e| {
-        InputErrors(vec![InputError {
-            file: path.display().to_string(),
-            line: None,
-            column: None,
-            key: None,
-            message: format!("cannot read the config: {e}"),
-        }])
-    })
+    std::fs::read_to_string(path)
+        .map_err(|e| InputErrors::cannot_read(path.display().to_string(), "the config", &e))
 }
 
 /// Problems with a box [min, max] of `parameter` at entry `i` of `[[list]]`: an unknown

@@ -65,16 +65,7 @@ impl Store {
             } => Manifest::new(name, &hash, instances, chunk_size),
             Layout::Open => Manifest::new(name, &hash, 0, 0),
         };
-        std::fs::create_dir_all(out).map_err(|e| {
-            Error::input(
-                out.display().to_string(),
-                None,
-                format!(
-                    "cannot write the results folder: {}",
-                    parquet::describe_io(&e)
-                ),
-            )
-        })?;
+        std::fs::create_dir_all(out).map_err(|e| Error::cannot_write_folder(out, &e))?;
         let lock = lock_folder(out, LockPurpose::Study(command))?;
         let prepared = match layout {
             Layout::Fixed { .. } => manifest::prepare_folder(out, &manifest, restart)?,

@@ -146,16 +146,7 @@ pub fn run_sweep(req: &SweepRequest) -> Result<SweepOutcome, Error> {
     let (backend, notice) = make_backend(req.backend, req.threads, req.adapter.as_deref())?;
     let mut notices: Vec<String> = notice.into_iter().collect();
 
-    std::fs::create_dir_all(&out).map_err(|e| {
-        Error::input(
-            out.display().to_string(),
-            None,
-            format!(
-                "cannot write the results folder: {}",
-                parquet::describe_io(&e)
-            ),
-        )
-    })?;
+    std::fs::create_dir_all(&out).map_err(|e| Error::cannot_write_folder(&out, &e))?;
     let purpose = match req.shard {
         Some((k, n)) => LockPurpose::Shard(k, n),
         None => LockPurpose::Sweep,

@@ -34,15 +34,8 @@ pub fn metric_columns(n_revolute: usize) -> Vec<String> {
 impl SweepConfig {
     /// Load and validate a sweep file; `model` reads the robot model of the base scenario.
     pub fn load(path: &Path, model: ModelProbe) -> Result<SweepConfig, InputErrors> {
-        let file_name = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|e| {
-            InputErrors(vec![InputError {
-                file: file_name.clone(),
-                line: None,
-                column: None,
-                key: None,
-                message: format!("cannot read the sweep file: {e}"),
-            }])
+            InputErrors::cannot_read(path.display().to_string(), "the sweep file", &e)
         })?;
         Self::from_text(&text, path, model)
     }

@@ -227,16 +227,7 @@ pub fn prepare_folder_with(
     restart: bool,
     problem: &dyn Fn(u64, &Path) -> Option<ChunkProblem>,
 ) -> Result<Prepared, Error> {
-    let cannot = |e: std::io::Error| {
-        Error::input(
-            out.display().to_string(),
-            None,
-            format!(
-                "cannot write the results folder: {}",
-                parquet::describe_io(&e)
-            ),
-        )
-    };
+    let cannot = |e: std::io::Error| Error::cannot_write_folder(out, &e);
     std::fs::create_dir_all(chunk::chunk_dir(out)).map_err(cannot)?;
     let mut prepared = Prepared::default();
     if restart {

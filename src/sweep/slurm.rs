@@ -224,16 +224,7 @@ pub fn write_scripts(req: &SlurmRequest) -> Result<SlurmScripts, Error> {
         ));
     }
     let out = super::job::default_out(req.out.as_deref(), name);
-    std::fs::create_dir_all(out.join("slurm")).map_err(|e| {
-        Error::input(
-            out.display().to_string(),
-            None,
-            format!(
-                "cannot write the results folder: {}",
-                crate::output::parquet::describe_io(&e)
-            ),
-        )
-    })?;
+    std::fs::create_dir_all(out.join("slurm")).map_err(|e| Error::cannot_write_folder(&out, &e))?;
     let abs = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
     let (config, out_abs) = (abs(&req.config), abs(&out));
     check_script_path("results folder", &out_abs)?;
