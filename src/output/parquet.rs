@@ -421,6 +421,28 @@ fn metadata_of(
         .collect()
 }
 
+/// Column `name` of `df` as f64 (integers and booleans converted; missing values NaN); the
+/// error names the column.
+pub fn float_column(df: &DataFrame, name: &str) -> Result<Vec<f64>, String> {
+    let c = df
+        .column(name)
+        .and_then(|c| c.cast(&DataType::Float64))
+        .map_err(|e| format!("column {name}: {e}"))?;
+    let ca = c.f64().map_err(|e| e.to_string())?;
+    Ok((0..ca.len())
+        .map(|i| ca.get(i).unwrap_or(f64::NAN))
+        .collect())
+}
+
+/// Column `name` of `df` as text (missing values empty); the error names the column.
+pub fn text_column(df: &DataFrame, name: &str) -> Result<Vec<String>, String> {
+    let c = df.column(name).map_err(|e| format!("column {name}: {e}"))?;
+    let ca = c.str().map_err(|e| e.to_string())?;
+    Ok((0..ca.len())
+        .map(|i| ca.get(i).unwrap_or("").to_string())
+        .collect())
+}
+
 /// Read a Parquet table written by [`write_runs`] or [`write_traces`] (or any Parquet file).
 pub fn read_table(path: &Path) -> Result<DataFrame, OutputError> {
     Ok(read_table_and_metadata(path)?.0)

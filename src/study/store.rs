@@ -12,9 +12,11 @@ use crate::error::Error;
 use crate::output::parquet;
 use crate::sim::metrics::Column;
 use crate::sweep::chunk::{self, ChunkProblem, ChunkSpec};
+/// The studies read their chunks' columns as the sweeps' merge does.
+pub use crate::sweep::chunk::{float_column, text_column};
 use crate::sweep::lock::{lock_folder, FolderLock, LockPurpose};
 use crate::sweep::manifest::{self, fnv1a, Manifest, Prepared};
-use polars::prelude::{DataFrame, DataType};
+use polars::prelude::DataFrame;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 
@@ -213,28 +215,4 @@ impl Store {
     pub fn record_outputs(&self, outputs: &[String]) -> Result<(), Error> {
         manifest::record_outputs(&self.out, outputs)
     }
-}
-
-/// Column `name` of `df` as f64 (integers and booleans converted; missing values NaN).
-pub fn float_column(df: &DataFrame, name: &str) -> Result<Vec<f64>, Error> {
-    let c = df
-        .column(name)
-        .map_err(|e| Error::Runtime(format!("column {name}: {e}")))?
-        .cast(&DataType::Float64)
-        .map_err(|e| Error::Runtime(format!("column {name}: {e}")))?;
-    let ca = c.f64().map_err(runtime)?;
-    Ok((0..ca.len())
-        .map(|i| ca.get(i).unwrap_or(f64::NAN))
-        .collect())
-}
-
-/// Column `name` of `df` as text.
-pub fn text_column(df: &DataFrame, name: &str) -> Result<Vec<String>, Error> {
-    let c = df
-        .column(name)
-        .map_err(|e| Error::Runtime(format!("column {name}: {e}")))?;
-    let ca = c.str().map_err(runtime)?;
-    Ok((0..ca.len())
-        .map(|i| ca.get(i).unwrap_or("").to_string())
-        .collect())
 }

@@ -511,6 +511,18 @@ pub fn is_chunk_temp_name(name: &str) -> bool {
         })
 }
 
+/// Column `name` of a chunk's table as f64 ([`parquet::float_column`]), a runtime error where
+/// it is missing or not numeric: for the merge and the studies' reports.
+pub fn float_column(df: &DataFrame, name: &str) -> Result<Vec<f64>, crate::error::Error> {
+    parquet::float_column(df, name).map_err(crate::error::Error::Runtime)
+}
+
+/// Column `name` of a chunk's table as text ([`parquet::text_column`]), a runtime error where
+/// it is missing or not text.
+pub fn text_column(df: &DataFrame, name: &str) -> Result<Vec<String>, crate::error::Error> {
+    parquet::text_column(df, name).map_err(crate::error::Error::Runtime)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -33,7 +33,7 @@ pub use super::config::{scatter_file, validate_compare, validate_scatter, Compar
 // A comparison panel is a heatmap's: drawn there, named here too.
 pub use super::heatmaps::{compared, comparison_panel};
 use crate::output::charts::{self, ScatterGroup, ScatterSpec};
-use crate::output::parquet;
+use crate::output::parquet::{self, float_column, text_column};
 use crate::sim::metrics::Status;
 use crate::sweep::rng::Rng;
 use std::path::{Path, PathBuf};
@@ -100,25 +100,6 @@ impl Group {
             }
         }
     }
-}
-
-fn float_column(df: &polars::prelude::DataFrame, name: &str) -> Result<Vec<f64>, String> {
-    let c = df
-        .column(name)
-        .and_then(|c| c.cast(&polars::prelude::DataType::Float64))
-        .map_err(|e| format!("column {name}: {e}"))?;
-    let ca = c.f64().map_err(|e| e.to_string())?;
-    Ok((0..ca.len())
-        .map(|i| ca.get(i).unwrap_or(f64::NAN))
-        .collect())
-}
-
-fn text_column(df: &polars::prelude::DataFrame, name: &str) -> Result<Vec<String>, String> {
-    let c = df.column(name).map_err(|e| format!("column {name}: {e}"))?;
-    let ca = c.str().map_err(|e| e.to_string())?;
-    Ok((0..ca.len())
-        .map(|i| ca.get(i).unwrap_or("").to_string())
-        .collect())
 }
 
 /// Draw every `[[scatter]]` of `config` from the chunk files into `dir`, one pass over the

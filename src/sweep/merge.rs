@@ -3,7 +3,7 @@
 //! exact; p95 and medians are exact up to a reservoir of samples per cell (512) or per
 //! controller (4096) and estimated from a uniform reservoir beyond.
 
-use super::chunk::{self, ChunkProblem};
+use super::chunk::{self, float_column, text_column, ChunkProblem};
 /// The file names of heatmaps are the config's (it refuses two of one name).
 pub use super::config::heatmap_file;
 use super::config::{Sampling, SweepConfig};
@@ -80,29 +80,6 @@ struct Extreme {
     id: i64,
     controller: String,
     parameters: String,
-}
-
-fn float_column(df: &DataFrame, name: &str) -> Result<Vec<f64>, Error> {
-    let c = df
-        .column(name)
-        .map_err(|e| Error::Runtime(format!("column {name}: {e}")))?;
-    let c = c
-        .cast(&polars::prelude::DataType::Float64)
-        .map_err(|e| Error::Runtime(format!("column {name}: {e}")))?;
-    let ca = c.f64().map_err(|e| Error::Runtime(e.to_string()))?;
-    Ok((0..ca.len())
-        .map(|i| ca.get(i).unwrap_or(f64::NAN))
-        .collect())
-}
-
-fn text_column(df: &DataFrame, name: &str) -> Result<Vec<String>, Error> {
-    let c = df
-        .column(name)
-        .map_err(|e| Error::Runtime(format!("column {name}: {e}")))?;
-    let ca = c.str().map_err(|e| Error::Runtime(e.to_string()))?;
-    Ok((0..ca.len())
-        .map(|i| ca.get(i).unwrap_or("").to_string())
-        .collect())
 }
 
 /// Everything the first pass gathers.
