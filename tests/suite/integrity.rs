@@ -4,10 +4,11 @@
 //! `--restart` removes only what the engine wrote; a full disk says so and a resume elsewhere
 //! completes the table.
 
+use crate::common;
 use crate::common::{root, table, temp_dir};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 fn ffsweep(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_ffsweep"))
@@ -306,26 +307,12 @@ fn a_second_process_on_a_results_folder_is_refused_and_the_first_completes() {
     // Slow enough (about 0.1 s per instance, one thread) for the second to start meanwhile.
     let config = write_config("lock", &config_text(10, 1, 2.0));
     let out = dir.join("out");
-    let mut first = Command::new(env!("CARGO_BIN_EXE_ffsweep"))
-        .args([
-            "sweep",
-            config.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--threads",
-            "1",
-        ])
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut first = common::process::spawn("sweep", &config, &out, std::process::Stdio::piped());
     let pid = first.id();
     let lock = out.join(".locks/folder.lock");
-    let start = Instant::now();
-    while !std::fs::read_to_string(&lock).is_ok_and(|t| t.contains(&format!("pid {pid} "))) {
-        assert!(start.elapsed() < Duration::from_secs(60), "no lock taken");
-        std::thread::sleep(Duration::from_millis(5));
-    }
+    common::process::wait_until(Duration::from_secs(60), "no lock taken", || {
+        std::fs::read_to_string(&lock).is_ok_and(|t| t.contains(&format!("pid {pid} ")))
+    });
     let second = sweep_into(&config, &out);
     let still_running = first.try_wait().unwrap().is_none();
     assert!(

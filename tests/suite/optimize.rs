@@ -13,7 +13,6 @@ use ffsweep::sweep::job::{run_sweep, SweepRequest};
 use ffsweep::sweep::load::model_facts;
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use std::time::{Duration, Instant};
 
 fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
     let path = dir.join(name);
@@ -293,38 +292,7 @@ fn an_optimisation_killed_part_way_and_resumed_has_the_same_history() {
     let reference = dir.join("reference");
     run_optimize(&config, &reference, 2, None);
     let killed = dir.join("killed");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_ffsweep"))
-        .args([
-            "optimize",
-            config.to_str().unwrap(),
-            "--out",
-            killed.to_str().unwrap(),
-            "--threads",
-            "1",
-        ])
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
-    let chunks = killed.join("chunks");
-    let count = || {
-        std::fs::read_dir(&chunks).map_or(0, |r| {
-            r.filter_map(Result::ok)
-                .filter(|e| e.path().extension().is_some_and(|x| x == "parquet"))
-                .count()
-        })
-    };
-    let start = Instant::now();
-    while count() < 3 {
-        assert!(
-            start.elapsed() < Duration::from_secs(120),
-            "no chunk was written"
-        );
-        std::thread::sleep(Duration::from_millis(5));
-    }
-    child.kill().unwrap(); // SIGKILL
-    child.wait().unwrap();
-    let before = count();
+    let before = common::process::kill_after_chunks("optimize", &config, &killed, 3);
     let total = std::fs::read_dir(reference.join("chunks")).unwrap().count();
     assert!(
         before < total,

@@ -10,7 +10,6 @@ use ffsweep::sweep::job::{self, SweepRequest};
 use ffsweep::sweep::load::model_facts;
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use std::time::{Duration, Instant};
 
 /// Write a config beside the shipped ones (so `base = "paper.toml"` resolves).
 fn write_config(name: &str, text: &str) -> PathBuf {
@@ -69,38 +68,8 @@ fn a_sweep_killed_part_way_and_resumed_equals_an_uninterrupted_one() {
     run_sweep(&config, &reference, 2);
 
     let out = dir.join("killed");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_ffsweep"))
-        .args([
-            "sweep",
-            config.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--threads",
-            "1",
-        ])
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
+    let finished_before = common::process::kill_after_chunks("sweep", &config, &out, 2);
     let chunks = out.join("chunks");
-    let done = |d: &Path| {
-        std::fs::read_dir(d).map_or(0, |r| {
-            r.filter_map(Result::ok)
-                .filter(|e| e.path().extension().is_some_and(|x| x == "parquet"))
-                .count()
-        })
-    };
-    let start = Instant::now();
-    while done(&chunks) < 2 {
-        assert!(
-            start.elapsed() < Duration::from_secs(120),
-            "no chunk was written"
-        );
-        std::thread::sleep(Duration::from_millis(5));
-    }
-    child.kill().unwrap(); // SIGKILL
-    child.wait().unwrap();
-    let finished_before = done(&chunks);
     assert!(
         finished_before < 6,
         "the kill came too late to interrupt anything ({finished_before} chunks)"
