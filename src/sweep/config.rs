@@ -1246,43 +1246,9 @@ impl SweepConfig {
             toml::from_str(text).map_err(|e| toml_error(&e, text, &file_name))?;
         let plain_scenario = !root.contains_key("sweep");
         let mut errors = Vec::new();
+        let mut file = parse_sweep_file(text, path, &file_name, plain_scenario, &mut errors)?;
         // Errors of the file's structure; an entry that had one gets no further checks.
-        let mut parse_errors = 0;
-        let err_at = |line: Option<usize>, key: &str, message: String| InputError {
-            file: file_name.clone(),
-            line,
-            column: line.map(|_| 1),
-            key: Some(key.to_string()),
-            message,
-        };
-        let mut file: SweepFile = if !plain_scenario {
-            let parsed = parse_toml::<SweepFile>(text, &file_name, None)?;
-            errors.extend(parsed.errors);
-            parse_errors = errors.len();
-            match parsed.value {
-                Some(f) => f,
-                None => return Err(InputErrors(errors)),
-            }
-        } else {
-            // A plain scenario file: the sweep of its controllers, one instance each.
-            SweepFile {
-                sweep: SweepSection {
-                    name: None,
-                    base: path.file_name().map(PathBuf::from),
-                    controllers: None,
-                    sampling: Sampling::Grid,
-                    samples: None,
-                    replicates: 1,
-                    seed: 0,
-                    chunk_size: default_chunk(),
-                },
-                scenario: None,
-                axes: Vec::new(),
-                dispersions: Vec::new(),
-                heatmaps: Vec::new(),
-                scatter: Vec::new(),
-            }
-        };
+        let parse_errors = errors.len();
 
         let Some(BaseScenario {
             scenario: mut base,
@@ -1308,94 +1274,11 @@ impl SweepConfig {
         for d in &mut file.dispersions {
             params::name_phases(&mut d.parameter, &base);
         }
-        let s = &file.sweep;
-        let line = |key: &str| locate_key(text, key).map(|(l, _)| l);
-        if let Some(name) = &s.name {
-            if let Err(message) = check_output_name(name) {
-                errors.push(err_at(line("sweep.name"), "sweep.name", message));
-            }
-        }
-        let controllers = s
-            .controllers
-            .clone()
-            .unwrap_or_else(|| base.run.controllers.clone());
-        if controllers.is_empty() {
-            errors.push(err_at(
-                line("sweep.controllers"),
-                "sweep.controllers",
-                "expected at least one controller".into(),
-            ));
-        }
-        for (i, c) in controllers.iter().enumerate() {
-            if controllers[..i].contains(c) {
-                errors.push(err_at(
-                    line("sweep.controllers"),
-                    "sweep.controllers",
-                    format!("controller `{}` is listed twice", c.name()),
-                ));
-            }
-        }
-        if s.replicates == 0 {
-            errors.push(err_at(
-                line("sweep.replicates"),
-                "sweep.replicates",
-                "expected at least 1 replicate".into(),
-            ));
-        }
-        if s.chunk_size == 0 || s.chunk_size > MAX_CHUNK_SIZE {
-            errors.push(err_at(
-                line("sweep.chunk_size"),
-                "sweep.chunk_size",
-                format!(
-                    "expected a chunk size from 1 to {MAX_CHUNK_SIZE} instances, got {}",
-                    s.chunk_size
-                ),
-            ));
-        }
-        if let Some(n) = s.samples {
-            if n > MAX_SAMPLES {
-                errors.push(err_at(
-                    line("sweep.samples"),
-                    "sweep.samples",
-                    format!("expected at most {MAX_SAMPLES} samples, got {n}"),
-                ));
-            }
-        }
-        if s.replicates > MAX_SAMPLES {
-            errors.push(err_at(
-                line("sweep.replicates"),
-                "sweep.replicates",
-                format!(
-                    "expected at most {MAX_SAMPLES} replicates, got {}",
-                    s.replicates
-                ),
-            ));
-        }
-        match s.sampling {
-            Sampling::Grid => {
-                if s.samples.is_some() {
-                    errors.push(err_at(line("sweep.samples"), "sweep.samples", "grid sampling takes its size from the axes; remove `samples` or choose random, lhs or sobol".into()));
-                }
-            }
-            _ => {
-                if s.samples.unwrap_or(0) == 0 {
-                    errors.push(err_at(
-                        line("sweep.samples"),
-                        "sweep.samples",
-                        "expected a number of samples >= 1 for random, lhs and sobol sampling"
-                            .into(),
-                    ));
-                }
-                if s.sampling == Sampling::Sobol && file.axes.len() > sobol::MAX_DIMENSIONS {
-                    errors.push(err_at(
-                        line("sweep.sampling"),
-                        "sweep.sampling",
-                        format!("sobol supports at most {} axes", sobol::MAX_DIMENSIONS),
-                    ));
-                }
-            }
-        }
-
+        let t = SweepText {
+            file_name: &file_name,
+            text,
+        };
+        let controllers = check_sweep_section(&t, &file, &base, &mut errors);
         let facts = match model(&base, &urdf_source) {
             Ok(m) => Some(m),
             Err(e) => {
@@ -1408,142 +1291,7 @@ impl SweepConfig {
         if let Some(m) = facts.as_ref().and_then(|f| f.model.as_ref()) {
             crate::sim::robot::fill_from_model(&mut base.robot, m);
         }
-        let mut swept: Vec<&str> = Vec::new();
-        for (i, a) in file.axes.iter().enumerate() {
-            let at = |key: &str| locate_in_entry(text, "axes", i, key);
-            let key = |k: &str| format!("axes[{i}].{k}");
-            let parameter = known_parameter(
-                &a.parameter,
-                facts.as_ref(),
-                &base,
-                &file_name,
-                at("parameter"),
-                &key("parameter"),
-                &mut errors,
-            );
-            if swept.contains(&a.parameter.as_str()) {
-                errors.push(err_at(
-                    at("parameter"),
-                    &key("parameter"),
-                    format!("parameter `{}` has two axes", a.parameter),
-                ));
-            }
-            swept.push(&a.parameter);
-            let domain_check = |errors: &mut Vec<InputError>, k: &str, x: f64| {
-                if let Some(p) = parameter {
-                    if x.is_finite() && !p.domain.contains(x) {
-                        errors.push(err_at(
-                            at(k),
-                            &key(k),
-                            format!("`{}` must be {}, got {x}", p.path, p.domain.describe()),
-                        ));
-                    }
-                }
-            };
-            match &a.values {
-                Some(v) => {
-                    if v.is_empty() {
-                        errors.push(err_at(
-                            at("values"),
-                            &key("values"),
-                            "expected at least one value: an axis with no samples".into(),
-                        ));
-                    }
-                    if v.iter().any(|x| !x.is_finite()) {
-                        errors.push(err_at(
-                            at("values"),
-                            &key("values"),
-                            "expected finite values (no nan or inf)".into(),
-                        ));
-                    }
-                    if let Some(x) = v.iter().find(|&&x| {
-                        x.is_finite() && parameter.is_some_and(|p| !p.domain.contains(x))
-                    }) {
-                        domain_check(&mut errors, "values", *x);
-                    }
-                    let mut sorted: Vec<f64> =
-                        v.iter().copied().filter(|x| x.is_finite()).collect();
-                    sorted.sort_by(f64::total_cmp);
-                    if let Some(w) = sorted.windows(2).find(|w| w[0] == w[1]) {
-                        errors.push(err_at(
-                            at("values"),
-                            &key("values"),
-                            format!("the value {} is listed twice", w[0]),
-                        ));
-                    }
-                    if v.len() as u64 > MAX_AXIS_VALUES {
-                        errors.push(err_at(
-                            at("values"),
-                            &key("values"),
-                            format!(
-                                "expected at most {MAX_AXIS_VALUES} values on one axis, got {}",
-                                v.len()
-                            ),
-                        ));
-                    }
-                    if a.min.is_some() || a.max.is_some() || a.count.is_some() {
-                        errors.push(err_at(
-                            at("values"),
-                            &key("values"),
-                            "give either `values` or `min`, `max` (and `count`), not both".into(),
-                        ));
-                    }
-                    if a.spacing == Spacing::Log && v.iter().any(|&x| x <= 0.0) {
-                        errors.push(err_at(
-                            at("spacing"),
-                            &key("spacing"),
-                            "log spacing needs positive values".into(),
-                        ));
-                    }
-                }
-                None => {
-                    match (a.min, a.max) {
-                        (Some(lo), Some(hi)) => {
-                            if !(lo.is_finite() && hi.is_finite() && lo < hi) {
-                                errors.push(err_at(
-                                    at("max"),
-                                    &key("max"),
-                                    format!(
-                                        "expected finite min < max, got min = {lo}, max = {hi}"
-                                    ),
-                                ));
-                            }
-                            if a.spacing == Spacing::Log && lo <= 0.0 {
-                                errors.push(err_at(
-                                    at("min"),
-                                    &key("min"),
-                                    format!("log spacing needs min > 0, got {lo}"),
-                                ));
-                            }
-                            domain_check(&mut errors, "min", lo);
-                            domain_check(&mut errors, "max", hi);
-                        }
-                        _ => errors.push(err_at(
-                            at("parameter"),
-                            &key("min"),
-                            "expected `values`, or `min` and `max`".into(),
-                        )),
-                    }
-                    if a.count.is_some_and(|c| c > MAX_AXIS_VALUES) {
-                        errors.push(err_at(
-                            at("count"),
-                            &key("count"),
-                            format!(
-                                "expected at most {MAX_AXIS_VALUES} values on one axis, got {}",
-                                a.count.unwrap_or(0)
-                            ),
-                        ));
-                    }
-                    if s.sampling == Sampling::Grid && a.count.unwrap_or(0) == 0 {
-                        errors.push(err_at(
-                            at("count"),
-                            &key("count"),
-                            "a grid axis needs count >= 1: an axis with no samples".into(),
-                        ));
-                    }
-                }
-            }
-        }
+        let swept = check_axes(&t, &file, &base, &facts, &mut errors);
         let dispersed = validate_dispersions(
             text,
             &file_name,
@@ -1553,385 +1301,30 @@ impl SweepConfig {
             facts.as_ref(),
             &mut errors,
         );
-        let varied: Vec<(&str, &str, usize)> = file
-            .axes
-            .iter()
-            .enumerate()
-            .map(|(i, a)| ("axes", a.parameter.as_str(), i))
-            .chain(
-                file.dispersions
-                    .iter()
-                    .enumerate()
-                    .map(|(i, d)| ("dispersions", d.parameter.as_str(), i)),
-            )
-            .collect();
-        if let Some(k) = params::mixed_velocity_forms(varied.iter().map(|v| v.1), &base) {
-            let (table, _, i) = varied[k];
-            errors.push(err_at(
-                locate_in_entry(text, table, i, "parameter"),
-                &format!("{table}[{i}].parameter"),
-                params::MIXED_VELOCITY.into(),
-            ));
-        }
+        check_velocity_forms(&t, &file, &base, &mut errors);
         let metric_names = facts
             .as_ref()
             .map(|f| f.metrics.clone())
             .unwrap_or_default();
-        let mut heatmap_files: Vec<String> = Vec::new();
-        for (i, h) in file.heatmaps.iter().enumerate() {
-            let at = |key: &str| locate_in_entry(text, "heatmaps", i, key);
-            let key = |k: &str| format!("heatmaps[{i}].{k}");
-            for (k, v) in [("x", &h.x), ("y", &h.y)] {
-                if !swept.contains(&v.as_str()) && !dispersed.contains(&v.as_str()) {
-                    errors.push(err_at(
-                        at(k),
-                        &key(k),
-                        format!(
-                            "`{v}` is not an axis or dispersion of this sweep; expected one of: {}",
-                            swept
-                                .iter()
-                                .chain(&dispersed)
-                                .copied()
-                                .collect::<Vec<_>>()
-                                .join(", ")
-                        ),
-                    ));
-                }
-            }
-            if h.x == h.y {
-                errors.push(err_at(
-                    at("y"),
-                    &key("y"),
-                    format!("x and y are both `{}`: a heatmap needs two parameters", h.x),
-                ));
-            }
-            if !metric_names.is_empty() && !metric_names.contains(&h.metric) {
-                errors.push(err_at(
-                    at("metric"),
-                    &key("metric"),
-                    format!(
-                        "unknown metric `{}`; expected one of: {}",
-                        h.metric,
-                        metric_names.join(", ")
-                    ),
-                ));
-            }
-            if h.facet_scale == FacetScale::PerFacet && (h.facet.is_none() || h.compare.is_some()) {
-                errors.push(err_at(
-                    at("facet_scale"),
-                    &key("facet_scale"),
-                    "a colour scale per facet needs `facet` and no `compare` (a comparison draws one panel per facet in a row)".into(),
-                ));
-            }
-            if let Some(w) = &h.condition {
-                let columns: Vec<String> = metric_names
-                    .iter()
-                    .cloned()
-                    .chain(swept.iter().chain(&dispersed).map(|p| p.to_string()))
-                    .collect();
-                let known = (!metric_names.is_empty()).then_some(columns.as_slice());
-                if let Err(message) = Condition::check(w, known) {
-                    errors.push(err_at(at("where"), &key("where"), message));
-                }
-            }
-            match h.bins {
-                Some(0) => errors.push(err_at(
-                    at("bins"),
-                    &key("bins"),
-                    "expected at least 1 bin".into(),
-                )),
-                Some(b) if b > MAX_HEATMAP_BINS => errors.push(err_at(
-                    at("bins"),
-                    &key("bins"),
-                    format!("expected at most {MAX_HEATMAP_BINS} bins per axis, got {b}"),
-                )),
-                _ => {}
-            }
-            // Grid axes are drawn one cell per value.
-            let cells = |p: &str| -> u64 {
-                let grid_axis = file
-                    .axes
-                    .iter()
-                    .find(|a| a.parameter == p && s.sampling == Sampling::Grid);
-                match grid_axis {
-                    Some(a) => a
-                        .values
-                        .as_ref()
-                        .map_or(a.count.unwrap_or(1), |v| v.len() as u64),
-                    None => h.bins.unwrap_or(DEFAULT_BINS) as u64,
-                }
-            };
-            let (cx, cy) = (cells(&h.x), cells(&h.y));
-            let facets = facet_count(&file, h) as u64;
-            if cx.saturating_mul(cy).saturating_mul(facets) > MAX_HEATMAP_CELLS {
-                let per = if facets > 1 {
-                    format!(" in each of {facets} facet panels")
-                } else {
-                    String::new()
-                };
-                errors.push(err_at(
-                    at("x"),
-                    &key("x"),
-                    format!("the heatmap has {cx} x {cy} cells{per}; expected at most {MAX_HEATMAP_CELLS} in all (fewer grid values or bins)"),
-                ));
-            }
-            errors.extend(validate_compare(h, &controllers, &|k: &str, m: String| {
-                err_at(at(k), &key(k), m)
-            }));
-            // A facet, a slice: parameters of the sweep other than x and y.
-            let grid_axis = |p: &str| {
-                file.axes
-                    .iter()
-                    .find(|a| a.parameter == p && s.sampling == Sampling::Grid)
-            };
-            let mut facet_panels = 1;
-            if let Some(f) = &h.facet {
-                if !swept.contains(&f.as_str()) && !dispersed.contains(&f.as_str()) {
-                    errors.push(err_at(
-                        at("facet"),
-                        &key("facet"),
-                        format!(
-                            "`{f}` is not an axis or dispersion of this sweep; expected one of: {}",
-                            swept
-                                .iter()
-                                .chain(&dispersed)
-                                .copied()
-                                .collect::<Vec<_>>()
-                                .join(", ")
-                        ),
-                    ));
-                } else if f == &h.x || f == &h.y {
-                    errors.push(err_at(
-                        at("facet"),
-                        &key("facet"),
-                        format!("`{f}` is already the heatmap's x or y; a facet needs a third parameter"),
-                    ));
-                }
-                if grid_axis(f).is_some() && h.facet_bins.is_some() {
-                    errors.push(err_at(
-                        at("facet_bins"),
-                        &key("facet_bins"),
-                        format!("`{f}` is a grid axis: its facet has one panel per value; remove `facet_bins`"),
-                    ));
-                }
-                facet_panels = facet_count(&file, h);
-            } else if h.facet_bins.is_some() {
-                errors.push(err_at(
-                    at("facet_bins"),
-                    &key("facet_bins"),
-                    "`facet_bins` sets the panels of a facet: add `facet`".into(),
-                ));
-            }
-            if h.facet_bins == Some(0) {
-                errors.push(err_at(
-                    at("facet_bins"),
-                    &key("facet_bins"),
-                    "expected at least 1 bin".into(),
-                ));
-            }
-            let panels = facet_panels.saturating_mul(if h.compare.is_some() {
-                1
-            } else {
-                controllers.len()
-            });
-            if panels > MAX_HEATMAP_PANELS {
-                errors.push(err_at(
-                    at("facet"),
-                    &key("facet"),
-                    format!("the heatmap would have {panels} panels; expected at most {MAX_HEATMAP_PANELS} (a facet with fewer values or bins)"),
-                ));
-            }
-            match h.slice_entries() {
-                Err(message) => errors.push(err_at(at("slice"), &key("slice"), message)),
-                Ok(entries) => {
-                    for (p, v) in entries {
-                        let key_p = format!("slice.{p}");
-                        if [&h.x, &h.y].contains(&&p) || h.facet.as_ref() == Some(&p) {
-                            errors.push(err_at(
-                                at("slice"),
-                                &key(&key_p),
-                                format!("`{p}` is already the heatmap's x, y or facet; a slice fixes another parameter"),
-                            ));
-                            continue;
-                        }
-                        match grid_axis(&p) {
-                            Some(a) => {
-                                let values = a.grid_values();
-                                if !values.iter().any(|&g| same_value(g, v)) {
-                                    errors.push(err_at(
-                                        at("slice"),
-                                        &key(&key_p),
-                                        format!(
-                                            "{v} is not a value of axis `{p}`; expected one of: {}",
-                                            values
-                                                .iter()
-                                                .map(|g| format!("{g}"))
-                                                .collect::<Vec<_>>()
-                                                .join(", ")
-                                        ),
-                                    ));
-                                }
-                            }
-                            None if swept.contains(&p.as_str())
-                                || dispersed.contains(&p.as_str()) =>
-                            {
-                                errors.push(err_at(
-                                    at("slice"),
-                                    &key(&key_p),
-                                    format!("`{p}` is not an axis of a grid sweep (it is sampled, or dispersed): its values do not repeat, so a slice would be empty; use `facet` to split by it"),
-                                ));
-                            }
-                            None => errors.push(err_at(
-                                at("slice"),
-                                &key(&key_p),
-                                format!(
-                                    "`{p}` is not an axis of this sweep; expected one of: {}",
-                                    swept.join(", ")
-                                ),
-                            )),
-                        }
-                    }
-                }
-            }
-            let file = heatmap_file(h);
-            if heatmap_files.contains(&file) {
-                errors.push(err_at(
-                    at("metric"),
-                    &key("metric"),
-                    "the same heatmap is listed twice".into(),
-                ));
-            }
-            heatmap_files.push(file);
-        }
-        let scatter_columns: Vec<String> = if metric_names.is_empty() {
-            Vec::new()
-        } else {
-            metric_names
-                .iter()
-                .cloned()
-                .chain(swept.iter().chain(&dispersed).map(|s| s.to_string()))
-                .collect()
-        };
-        let mut scatter_files: Vec<String> = Vec::new();
-        for (i, sc) in file.scatter.iter().enumerate() {
-            let at = |key: &str| locate_in_entry(text, "scatter", i, key);
-            let key = |k: &str| format!("scatter[{i}].{k}");
-            errors.extend(validate_scatter(
-                sc,
-                &scatter_columns,
-                &|k: &str, m: String| err_at(at(k), &key(k), m),
-            ));
-            let file = scatter_file(sc);
-            if scatter_files.contains(&file) {
-                errors.push(err_at(
-                    at("x"),
-                    &key("x"),
-                    "the same scatter plot is listed twice".into(),
-                ));
-            }
-            scatter_files.push(file);
-        }
-        if s.sampling == Sampling::Lhs
-            && s.samples
-                .unwrap_or(0)
-                .saturating_mul(file.axes.len() as u64)
-                > MAX_LHS_ENTRIES
-        {
-            errors.push(err_at(
-                line("sweep.samples"),
-                "sweep.samples",
-                format!(
-                    "a Latin hypercube keeps one permutation of its points per axis: {} points x {} axes is more than {MAX_LHS_ENTRIES} entries (1 GB); use fewer samples, or random or sobol sampling",
-                    s.samples.unwrap_or(0),
-                    file.axes.len()
-                ),
-            ));
-        }
-        if errors.is_empty() {
-            let points: f64 = if s.sampling == Sampling::Grid {
-                file.axes
-                    .iter()
-                    .map(|a| {
-                        a.values
-                            .as_ref()
-                            .map_or(a.count.unwrap_or(1), |v| v.len() as u64)
-                            as f64
-                    })
-                    .product()
-            } else {
-                s.samples.unwrap_or(0) as f64
-            };
-            let total = points * s.replicates as f64 * controllers.len() as f64;
-            if total > MAX_INSTANCES as f64 {
-                errors.push(err_at(
-                    line("sweep.sampling"),
-                    "sweep",
-                    format!(
-                        "the sweep has {total:.3e} instances; expected at most {MAX_INSTANCES:.0e}"
-                    ),
-                ));
-            }
-        }
-        if errors.is_empty() {
-            // Steps: the longest instance, from the extremes of the parameters that set the
-            // duration and the step, and the total.
-            let longest = longest_steps(&base, &file.axes, &file.dispersions);
-            if longest > MAX_STEPS as f64 {
-                errors.push(err_at(
-                    line("sweep"),
-                    "sweep",
-                    format!(
-                        "an instance of this sweep runs up to {longest:.3e} steps (duration / integrator.dt at the extremes of the axes and dispersions); expected at most {MAX_STEPS:.0e} steps per instance"
-                    ),
-                ));
-            } else if longest < 1.0 {
-                errors.push(err_at(
-                    line("sweep"),
-                    "sweep",
-                    "an instance of this sweep runs 0 steps (duration shorter than half a time step)".into(),
-                ));
-            }
-        }
+        check_heatmaps(
+            &t,
+            &file,
+            &controllers,
+            &swept,
+            &dispersed,
+            &metric_names,
+            &mut errors,
+        );
+        check_scatters(&t, &file, &swept, &dispersed, &metric_names, &mut errors);
+        check_size(&t, &file, &base, &controllers, &mut errors);
         if !errors.is_empty() {
             return Err(InputErrors(drop_follow_on(errors, parse_errors)));
         }
-        let mut warnings = Vec::new();
-        // Explicit values that are geometric, with no spacing written: a log axis (heatmap
-        // cells, the summary), said once so that `spacing = "linear"` can undo it.
-        let axis_entries = root.get("axes").and_then(toml::Value::as_array);
-        let mut geometric = Vec::new();
-        for (i, a) in file.axes.iter().enumerate() {
-            let written = axis_entries
-                .and_then(|v| v.get(i))
-                .and_then(toml::Value::as_table)
-                .is_some_and(|t| t.contains_key("spacing"));
-            let ratio = a.values.as_deref().and_then(geometric_ratio);
-            if let (Some(r), false) = (ratio, written) {
-                geometric.push(i);
-                warnings.push(format!(
-                    "the values of axis `{}` (axes[{i}]) are geometric (about x{} apart), so it is taken as spacing = \"log\" (log-spaced heatmap cells); write spacing = \"linear\" to keep it linear",
-                    a.parameter,
-                    compact_ratio(r)
-                ));
-            }
-        }
-        for p in swept.iter().chain(dispersed.iter()) {
-            let (inert, why) = params::inert_under(p);
-            let blind: Vec<&str> = controllers
-                .iter()
-                .filter(|c| inert.contains(c))
-                .map(|c| c.name())
-                .collect();
-            if !blind.is_empty() {
-                warnings.push(format!(
-                    "`{p}` cannot affect controller {}: {why}; its rows of that controller differ only by the other parameters",
-                    blind.join(" and ")
-                ));
-            }
-        }
+        let (warnings, geometric) = sweep_warnings(&file, &root, &controllers, &swept, &dispersed);
         for i in geometric {
             file.axes[i].spacing = Spacing::Log;
         }
+        let s = &file.sweep;
         // A plain scenario swept gets its own folder name, apart from `ffsweep run`'s outputs.
         let name = s.name.clone().unwrap_or_else(|| {
             let stem = name_from_stem(path, "sweep");
@@ -1991,4 +1384,734 @@ impl SweepConfig {
     pub fn instances(&self) -> u64 {
         self.points() * self.file.sweep.replicates * self.controllers.len() as u64
     }
+}
+
+/// Where a check of a sweep file points: the file's name, and its text to find a key's line.
+struct SweepText<'a> {
+    file_name: &'a str,
+    text: &'a str,
+}
+
+impl SweepText<'_> {
+    /// An error of `key`, at `line` where known.
+    fn err_at(&self, line: Option<usize>, key: &str, message: String) -> InputError {
+        InputError {
+            file: self.file_name.to_string(),
+            line,
+            column: line.map(|_| 1),
+            key: Some(key.to_string()),
+            message,
+        }
+    }
+
+    /// The line of the dotted key `key`, where the file has it.
+    fn line(&self, key: &str) -> Option<usize> {
+        locate_key(self.text, key).map(|(l, _)| l)
+    }
+}
+
+/// The sweep file's structure (unknown keys and wrong types into `errors`; Err where nothing
+/// could be read), or, for a plain scenario file, the sweep of its controllers, one instance
+/// each.
+fn parse_sweep_file(
+    text: &str,
+    path: &Path,
+    file_name: &str,
+    plain_scenario: bool,
+    errors: &mut Vec<InputError>,
+) -> Result<SweepFile, InputErrors> {
+    Ok(if !plain_scenario {
+        let parsed = parse_toml::<SweepFile>(text, file_name, None)?;
+        errors.extend(parsed.errors);
+        match parsed.value {
+            Some(f) => f,
+            None => return Err(InputErrors(std::mem::take(errors))),
+        }
+    } else {
+        // A plain scenario file: the sweep of its controllers, one instance each.
+        SweepFile {
+            sweep: SweepSection {
+                name: None,
+                base: path.file_name().map(PathBuf::from),
+                controllers: None,
+                sampling: Sampling::Grid,
+                samples: None,
+                replicates: 1,
+                seed: 0,
+                chunk_size: default_chunk(),
+            },
+            scenario: None,
+            axes: Vec::new(),
+            dispersions: Vec::new(),
+            heatmaps: Vec::new(),
+            scatter: Vec::new(),
+        }
+    })
+}
+
+/// The checks of `[sweep]`: its name, the controllers (the base scenario's where it names
+/// none), replicates, chunk size, samples and sampling. Returns the controllers.
+fn check_sweep_section(
+    t: &SweepText,
+    file: &SweepFile,
+    base: &Scenario,
+    errors: &mut Vec<InputError>,
+) -> Vec<ControllerKind> {
+    let s = &file.sweep;
+    if let Some(name) = &s.name {
+        if let Err(message) = check_output_name(name) {
+            errors.push(t.err_at(t.line("sweep.name"), "sweep.name", message));
+        }
+    }
+    let controllers = s
+        .controllers
+        .clone()
+        .unwrap_or_else(|| base.run.controllers.clone());
+    if controllers.is_empty() {
+        errors.push(t.err_at(
+            t.line("sweep.controllers"),
+            "sweep.controllers",
+            "expected at least one controller".into(),
+        ));
+    }
+    for (i, c) in controllers.iter().enumerate() {
+        if controllers[..i].contains(c) {
+            errors.push(t.err_at(
+                t.line("sweep.controllers"),
+                "sweep.controllers",
+                format!("controller `{}` is listed twice", c.name()),
+            ));
+        }
+    }
+    if s.replicates == 0 {
+        errors.push(t.err_at(
+            t.line("sweep.replicates"),
+            "sweep.replicates",
+            "expected at least 1 replicate".into(),
+        ));
+    }
+    if s.chunk_size == 0 || s.chunk_size > MAX_CHUNK_SIZE {
+        errors.push(t.err_at(
+            t.line("sweep.chunk_size"),
+            "sweep.chunk_size",
+            format!(
+                "expected a chunk size from 1 to {MAX_CHUNK_SIZE} instances, got {}",
+                s.chunk_size
+            ),
+        ));
+    }
+    if let Some(n) = s.samples {
+        if n > MAX_SAMPLES {
+            errors.push(t.err_at(
+                t.line("sweep.samples"),
+                "sweep.samples",
+                format!("expected at most {MAX_SAMPLES} samples, got {n}"),
+            ));
+        }
+    }
+    if s.replicates > MAX_SAMPLES {
+        errors.push(t.err_at(
+            t.line("sweep.replicates"),
+            "sweep.replicates",
+            format!(
+                "expected at most {MAX_SAMPLES} replicates, got {}",
+                s.replicates
+            ),
+        ));
+    }
+    match s.sampling {
+        Sampling::Grid => {
+            if s.samples.is_some() {
+                errors.push(t.err_at(t.line("sweep.samples"), "sweep.samples", "grid sampling takes its size from the axes; remove `samples` or choose random, lhs or sobol".into()));
+            }
+        }
+        _ => {
+            if s.samples.unwrap_or(0) == 0 {
+                errors.push(t.err_at(
+                    t.line("sweep.samples"),
+                    "sweep.samples",
+                    "expected a number of samples >= 1 for random, lhs and sobol sampling".into(),
+                ));
+            }
+            if s.sampling == Sampling::Sobol && file.axes.len() > sobol::MAX_DIMENSIONS {
+                errors.push(t.err_at(
+                    t.line("sweep.sampling"),
+                    "sweep.sampling",
+                    format!("sobol supports at most {} axes", sobol::MAX_DIMENSIONS),
+                ));
+            }
+        }
+    }
+    controllers
+}
+
+/// The checks of `[[axes]]`: each a known parameter, swept once, by values or a range inside
+/// its domain. Returns the swept parameters, in order.
+fn check_axes<'a>(
+    t: &SweepText,
+    file: &'a SweepFile,
+    base: &Scenario,
+    facts: &Option<ModelFacts>,
+    errors: &mut Vec<InputError>,
+) -> Vec<&'a str> {
+    let s = &file.sweep;
+    let mut swept: Vec<&str> = Vec::new();
+    for (i, a) in file.axes.iter().enumerate() {
+        let at = |key: &str| locate_in_entry(t.text, "axes", i, key);
+        let key = |k: &str| format!("axes[{i}].{k}");
+        let parameter = known_parameter(
+            &a.parameter,
+            facts.as_ref(),
+            base,
+            t.file_name,
+            at("parameter"),
+            &key("parameter"),
+            errors,
+        );
+        if swept.contains(&a.parameter.as_str()) {
+            errors.push(t.err_at(
+                at("parameter"),
+                &key("parameter"),
+                format!("parameter `{}` has two axes", a.parameter),
+            ));
+        }
+        swept.push(&a.parameter);
+        let domain_check = |errors: &mut Vec<InputError>, k: &str, x: f64| {
+            if let Some(p) = parameter {
+                if x.is_finite() && !p.domain.contains(x) {
+                    errors.push(t.err_at(
+                        at(k),
+                        &key(k),
+                        format!("`{}` must be {}, got {x}", p.path, p.domain.describe()),
+                    ));
+                }
+            }
+        };
+        match &a.values {
+            Some(v) => {
+                if v.is_empty() {
+                    errors.push(t.err_at(
+                        at("values"),
+                        &key("values"),
+                        "expected at least one value: an axis with no samples".into(),
+                    ));
+                }
+                if v.iter().any(|x| !x.is_finite()) {
+                    errors.push(t.err_at(
+                        at("values"),
+                        &key("values"),
+                        "expected finite values (no nan or inf)".into(),
+                    ));
+                }
+                if let Some(x) = v
+                    .iter()
+                    .find(|&&x| x.is_finite() && parameter.is_some_and(|p| !p.domain.contains(x)))
+                {
+                    domain_check(errors, "values", *x);
+                }
+                let mut sorted: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+                sorted.sort_by(f64::total_cmp);
+                if let Some(w) = sorted.windows(2).find(|w| w[0] == w[1]) {
+                    errors.push(t.err_at(
+                        at("values"),
+                        &key("values"),
+                        format!("the value {} is listed twice", w[0]),
+                    ));
+                }
+                if v.len() as u64 > MAX_AXIS_VALUES {
+                    errors.push(t.err_at(
+                        at("values"),
+                        &key("values"),
+                        format!(
+                            "expected at most {MAX_AXIS_VALUES} values on one axis, got {}",
+                            v.len()
+                        ),
+                    ));
+                }
+                if a.min.is_some() || a.max.is_some() || a.count.is_some() {
+                    errors.push(t.err_at(
+                        at("values"),
+                        &key("values"),
+                        "give either `values` or `min`, `max` (and `count`), not both".into(),
+                    ));
+                }
+                if a.spacing == Spacing::Log && v.iter().any(|&x| x <= 0.0) {
+                    errors.push(t.err_at(
+                        at("spacing"),
+                        &key("spacing"),
+                        "log spacing needs positive values".into(),
+                    ));
+                }
+            }
+            None => {
+                match (a.min, a.max) {
+                    (Some(lo), Some(hi)) => {
+                        if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+                            errors.push(t.err_at(
+                                at("max"),
+                                &key("max"),
+                                format!("expected finite min < max, got min = {lo}, max = {hi}"),
+                            ));
+                        }
+                        if a.spacing == Spacing::Log && lo <= 0.0 {
+                            errors.push(t.err_at(
+                                at("min"),
+                                &key("min"),
+                                format!("log spacing needs min > 0, got {lo}"),
+                            ));
+                        }
+                        domain_check(errors, "min", lo);
+                        domain_check(errors, "max", hi);
+                    }
+                    _ => errors.push(t.err_at(
+                        at("parameter"),
+                        &key("min"),
+                        "expected `values`, or `min` and `max`".into(),
+                    )),
+                }
+                if a.count.is_some_and(|c| c > MAX_AXIS_VALUES) {
+                    errors.push(t.err_at(
+                        at("count"),
+                        &key("count"),
+                        format!(
+                            "expected at most {MAX_AXIS_VALUES} values on one axis, got {}",
+                            a.count.unwrap_or(0)
+                        ),
+                    ));
+                }
+                if s.sampling == Sampling::Grid && a.count.unwrap_or(0) == 0 {
+                    errors.push(t.err_at(
+                        at("count"),
+                        &key("count"),
+                        "a grid axis needs count >= 1: an axis with no samples".into(),
+                    ));
+                }
+            }
+        }
+    }
+    swept
+}
+
+/// One velocity varied in two forms (by axes or dispersions) is refused.
+fn check_velocity_forms(
+    t: &SweepText,
+    file: &SweepFile,
+    base: &Scenario,
+    errors: &mut Vec<InputError>,
+) {
+    let varied: Vec<(&str, &str, usize)> = file
+        .axes
+        .iter()
+        .enumerate()
+        .map(|(i, a)| ("axes", a.parameter.as_str(), i))
+        .chain(
+            file.dispersions
+                .iter()
+                .enumerate()
+                .map(|(i, d)| ("dispersions", d.parameter.as_str(), i)),
+        )
+        .collect();
+    if let Some(k) = params::mixed_velocity_forms(varied.iter().map(|v| v.1), base) {
+        let (table, _, i) = varied[k];
+        errors.push(t.err_at(
+            locate_in_entry(t.text, table, i, "parameter"),
+            &format!("{table}[{i}].parameter"),
+            params::MIXED_VELOCITY.into(),
+        ));
+    }
+}
+
+/// The checks of `[[heatmaps]]`: x, y, facet and slice among the swept and dispersed
+/// parameters, a known metric, bins, cells and panels within their limits, no two of one file.
+fn check_heatmaps(
+    t: &SweepText,
+    file: &SweepFile,
+    controllers: &[ControllerKind],
+    swept: &[&str],
+    dispersed: &[&str],
+    metric_names: &[String],
+    errors: &mut Vec<InputError>,
+) {
+    let s = &file.sweep;
+    let mut heatmap_files: Vec<String> = Vec::new();
+    for (i, h) in file.heatmaps.iter().enumerate() {
+        let at = |key: &str| locate_in_entry(t.text, "heatmaps", i, key);
+        let key = |k: &str| format!("heatmaps[{i}].{k}");
+        for (k, v) in [("x", &h.x), ("y", &h.y)] {
+            if !swept.contains(&v.as_str()) && !dispersed.contains(&v.as_str()) {
+                errors.push(t.err_at(
+                    at(k),
+                    &key(k),
+                    format!(
+                        "`{v}` is not an axis or dispersion of this sweep; expected one of: {}",
+                        swept
+                            .iter()
+                            .chain(dispersed)
+                            .copied()
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    ),
+                ));
+            }
+        }
+        if h.x == h.y {
+            errors.push(t.err_at(
+                at("y"),
+                &key("y"),
+                format!("x and y are both `{}`: a heatmap needs two parameters", h.x),
+            ));
+        }
+        if !metric_names.is_empty() && !metric_names.contains(&h.metric) {
+            errors.push(t.err_at(
+                at("metric"),
+                &key("metric"),
+                format!(
+                    "unknown metric `{}`; expected one of: {}",
+                    h.metric,
+                    metric_names.join(", ")
+                ),
+            ));
+        }
+        if h.facet_scale == FacetScale::PerFacet && (h.facet.is_none() || h.compare.is_some()) {
+            errors.push(t.err_at(
+                at("facet_scale"),
+                &key("facet_scale"),
+                "a colour scale per facet needs `facet` and no `compare` (a comparison draws one panel per facet in a row)".into(),
+            ));
+        }
+        if let Some(w) = &h.condition {
+            let columns: Vec<String> = metric_names
+                .iter()
+                .cloned()
+                .chain(swept.iter().chain(dispersed).map(|p| p.to_string()))
+                .collect();
+            let known = (!metric_names.is_empty()).then_some(columns.as_slice());
+            if let Err(message) = Condition::check(w, known) {
+                errors.push(t.err_at(at("where"), &key("where"), message));
+            }
+        }
+        match h.bins {
+            Some(0) => {
+                errors.push(t.err_at(at("bins"), &key("bins"), "expected at least 1 bin".into()))
+            }
+            Some(b) if b > MAX_HEATMAP_BINS => errors.push(t.err_at(
+                at("bins"),
+                &key("bins"),
+                format!("expected at most {MAX_HEATMAP_BINS} bins per axis, got {b}"),
+            )),
+            _ => {}
+        }
+        // Grid axes are drawn one cell per value.
+        let cells = |p: &str| -> u64 {
+            let grid_axis = file
+                .axes
+                .iter()
+                .find(|a| a.parameter == p && s.sampling == Sampling::Grid);
+            match grid_axis {
+                Some(a) => a
+                    .values
+                    .as_ref()
+                    .map_or(a.count.unwrap_or(1), |v| v.len() as u64),
+                None => h.bins.unwrap_or(DEFAULT_BINS) as u64,
+            }
+        };
+        let (cx, cy) = (cells(&h.x), cells(&h.y));
+        let facets = facet_count(file, h) as u64;
+        if cx.saturating_mul(cy).saturating_mul(facets) > MAX_HEATMAP_CELLS {
+            let per = if facets > 1 {
+                format!(" in each of {facets} facet panels")
+            } else {
+                String::new()
+            };
+            errors.push(t.err_at(
+                at("x"),
+                &key("x"),
+                format!("the heatmap has {cx} x {cy} cells{per}; expected at most {MAX_HEATMAP_CELLS} in all (fewer grid values or bins)"),
+            ));
+        }
+        errors.extend(validate_compare(h, controllers, &|k: &str, m: String| {
+            t.err_at(at(k), &key(k), m)
+        }));
+        // A facet, a slice: parameters of the sweep other than x and y.
+        let grid_axis = |p: &str| {
+            file.axes
+                .iter()
+                .find(|a| a.parameter == p && s.sampling == Sampling::Grid)
+        };
+        let mut facet_panels = 1;
+        if let Some(f) = &h.facet {
+            if !swept.contains(&f.as_str()) && !dispersed.contains(&f.as_str()) {
+                errors.push(t.err_at(
+                    at("facet"),
+                    &key("facet"),
+                    format!(
+                        "`{f}` is not an axis or dispersion of this sweep; expected one of: {}",
+                        swept
+                            .iter()
+                            .chain(dispersed)
+                            .copied()
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    ),
+                ));
+            } else if f == &h.x || f == &h.y {
+                errors.push(t.err_at(
+                    at("facet"),
+                    &key("facet"),
+                    format!(
+                        "`{f}` is already the heatmap's x or y; a facet needs a third parameter"
+                    ),
+                ));
+            }
+            if grid_axis(f).is_some() && h.facet_bins.is_some() {
+                errors.push(t.err_at(
+                    at("facet_bins"),
+                    &key("facet_bins"),
+                    format!("`{f}` is a grid axis: its facet has one panel per value; remove `facet_bins`"),
+                ));
+            }
+            facet_panels = facet_count(file, h);
+        } else if h.facet_bins.is_some() {
+            errors.push(t.err_at(
+                at("facet_bins"),
+                &key("facet_bins"),
+                "`facet_bins` sets the panels of a facet: add `facet`".into(),
+            ));
+        }
+        if h.facet_bins == Some(0) {
+            errors.push(t.err_at(
+                at("facet_bins"),
+                &key("facet_bins"),
+                "expected at least 1 bin".into(),
+            ));
+        }
+        let panels = facet_panels.saturating_mul(if h.compare.is_some() {
+            1
+        } else {
+            controllers.len()
+        });
+        if panels > MAX_HEATMAP_PANELS {
+            errors.push(t.err_at(
+                at("facet"),
+                &key("facet"),
+                format!("the heatmap would have {panels} panels; expected at most {MAX_HEATMAP_PANELS} (a facet with fewer values or bins)"),
+            ));
+        }
+        match h.slice_entries() {
+            Err(message) => errors.push(t.err_at(at("slice"), &key("slice"), message)),
+            Ok(entries) => {
+                for (p, v) in entries {
+                    let key_p = format!("slice.{p}");
+                    if [&h.x, &h.y].contains(&&p) || h.facet.as_ref() == Some(&p) {
+                        errors.push(t.err_at(
+                            at("slice"),
+                            &key(&key_p),
+                            format!("`{p}` is already the heatmap's x, y or facet; a slice fixes another parameter"),
+                        ));
+                        continue;
+                    }
+                    match grid_axis(&p) {
+                        Some(a) => {
+                            let values = a.grid_values();
+                            if !values.iter().any(|&g| same_value(g, v)) {
+                                errors.push(t.err_at(
+                                    at("slice"),
+                                    &key(&key_p),
+                                    format!(
+                                        "{v} is not a value of axis `{p}`; expected one of: {}",
+                                        values
+                                            .iter()
+                                            .map(|g| format!("{g}"))
+                                            .collect::<Vec<_>>()
+                                            .join(", ")
+                                    ),
+                                ));
+                            }
+                        }
+                        None if swept.contains(&p.as_str()) || dispersed.contains(&p.as_str()) => {
+                            errors.push(t.err_at(
+                                at("slice"),
+                                &key(&key_p),
+                                format!("`{p}` is not an axis of a grid sweep (it is sampled, or dispersed): its values do not repeat, so a slice would be empty; use `facet` to split by it"),
+                            ));
+                        }
+                        None => errors.push(t.err_at(
+                            at("slice"),
+                            &key(&key_p),
+                            format!(
+                                "`{p}` is not an axis of this sweep; expected one of: {}",
+                                swept.join(", ")
+                            ),
+                        )),
+                    }
+                }
+            }
+        }
+        let file = heatmap_file(h);
+        if heatmap_files.contains(&file) {
+            errors.push(t.err_at(
+                at("metric"),
+                &key("metric"),
+                "the same heatmap is listed twice".into(),
+            ));
+        }
+        heatmap_files.push(file);
+    }
+}
+
+/// The checks of `[[scatter]]`: known columns, no two of one file.
+fn check_scatters(
+    t: &SweepText,
+    file: &SweepFile,
+    swept: &[&str],
+    dispersed: &[&str],
+    metric_names: &[String],
+    errors: &mut Vec<InputError>,
+) {
+    let scatter_columns: Vec<String> = if metric_names.is_empty() {
+        Vec::new()
+    } else {
+        metric_names
+            .iter()
+            .cloned()
+            .chain(swept.iter().chain(dispersed).map(|s| s.to_string()))
+            .collect()
+    };
+    let mut scatter_files: Vec<String> = Vec::new();
+    for (i, sc) in file.scatter.iter().enumerate() {
+        let at = |key: &str| locate_in_entry(t.text, "scatter", i, key);
+        let key = |k: &str| format!("scatter[{i}].{k}");
+        errors.extend(validate_scatter(
+            sc,
+            &scatter_columns,
+            &|k: &str, m: String| t.err_at(at(k), &key(k), m),
+        ));
+        let file = scatter_file(sc);
+        if scatter_files.contains(&file) {
+            errors.push(t.err_at(
+                at("x"),
+                &key("x"),
+                "the same scatter plot is listed twice".into(),
+            ));
+        }
+        scatter_files.push(file);
+    }
+}
+
+/// The size of the sweep as a whole: the Latin hypercube's permutations, the instances, and
+/// the steps of its longest instance (the last two only where nothing else is wrong).
+fn check_size(
+    t: &SweepText,
+    file: &SweepFile,
+    base: &Scenario,
+    controllers: &[ControllerKind],
+    errors: &mut Vec<InputError>,
+) {
+    let s = &file.sweep;
+    if s.sampling == Sampling::Lhs
+        && s.samples
+            .unwrap_or(0)
+            .saturating_mul(file.axes.len() as u64)
+            > MAX_LHS_ENTRIES
+    {
+        errors.push(t.err_at(
+            t.line("sweep.samples"),
+            "sweep.samples",
+            format!(
+                "a Latin hypercube keeps one permutation of its points per axis: {} points x {} axes is more than {MAX_LHS_ENTRIES} entries (1 GB); use fewer samples, or random or sobol sampling",
+                s.samples.unwrap_or(0),
+                file.axes.len()
+            ),
+        ));
+    }
+    if errors.is_empty() {
+        let points: f64 = if s.sampling == Sampling::Grid {
+            file.axes
+                .iter()
+                .map(|a| {
+                    a.values
+                        .as_ref()
+                        .map_or(a.count.unwrap_or(1), |v| v.len() as u64) as f64
+                })
+                .product()
+        } else {
+            s.samples.unwrap_or(0) as f64
+        };
+        let total = points * s.replicates as f64 * controllers.len() as f64;
+        if total > MAX_INSTANCES as f64 {
+            errors.push(t.err_at(
+                t.line("sweep.sampling"),
+                "sweep",
+                format!(
+                    "the sweep has {total:.3e} instances; expected at most {MAX_INSTANCES:.0e}"
+                ),
+            ));
+        }
+    }
+    if errors.is_empty() {
+        // Steps: the longest instance, from the extremes of the parameters that set the
+        // duration and the step, and the total.
+        let longest = longest_steps(base, &file.axes, &file.dispersions);
+        if longest > MAX_STEPS as f64 {
+            errors.push(t.err_at(
+                t.line("sweep"),
+                "sweep",
+                format!(
+                    "an instance of this sweep runs up to {longest:.3e} steps (duration / integrator.dt at the extremes of the axes and dispersions); expected at most {MAX_STEPS:.0e} steps per instance"
+                ),
+            ));
+        } else if longest < 1.0 {
+            errors.push(t.err_at(
+                t.line("sweep"),
+                "sweep",
+                "an instance of this sweep runs 0 steps (duration shorter than half a time step)".into(),
+            ));
+        }
+    }
+}
+
+/// The warnings of a valid sweep file, and the axes whose explicit values are geometric with
+/// no spacing written (taken as log-spaced).
+fn sweep_warnings(
+    file: &SweepFile,
+    root: &toml::Table,
+    controllers: &[ControllerKind],
+    swept: &[&str],
+    dispersed: &[&str],
+) -> (Vec<String>, Vec<usize>) {
+    let mut warnings = Vec::new();
+    // Explicit values that are geometric, with no spacing written: a log axis (heatmap
+    // cells, the summary), said once so that `spacing = "linear"` can undo it.
+    let axis_entries = root.get("axes").and_then(toml::Value::as_array);
+    let mut geometric = Vec::new();
+    for (i, a) in file.axes.iter().enumerate() {
+        let written = axis_entries
+            .and_then(|v| v.get(i))
+            .and_then(toml::Value::as_table)
+            .is_some_and(|t| t.contains_key("spacing"));
+        let ratio = a.values.as_deref().and_then(geometric_ratio);
+        if let (Some(r), false) = (ratio, written) {
+            geometric.push(i);
+            warnings.push(format!(
+                "the values of axis `{}` (axes[{i}]) are geometric (about x{} apart), so it is taken as spacing = \"log\" (log-spaced heatmap cells); write spacing = \"linear\" to keep it linear",
+                a.parameter,
+                compact_ratio(r)
+            ));
+        }
+    }
+    for p in swept.iter().chain(dispersed.iter()) {
+        let (inert, why) = params::inert_under(p);
+        let blind: Vec<&str> = controllers
+            .iter()
+            .filter(|c| inert.contains(c))
+            .map(|c| c.name())
+            .collect();
+        if !blind.is_empty() {
+            warnings.push(format!(
+                "`{p}` cannot affect controller {}: {why}; its rows of that controller differ only by the other parameters",
+                blind.join(" and ")
+            ));
+        }
+    }
+    (warnings, geometric)
 }
