@@ -23,6 +23,10 @@ use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
+// How an I/O error reads to a user is the errors' own (every command says it alike); named here
+// too for the writers that report through this module.
+pub use crate::error::{describe_io, is_disk_full};
+
 /// Prefix of the key-value metadata keys that hold the column units.
 pub const UNIT_KEY_PREFIX: &str = "ffsweep.unit.";
 
@@ -49,22 +53,6 @@ pub enum OutputError {
     /// Plotters failed to draw or save a figure.
     #[error("{}: {message}", path.display())]
     Plot { path: PathBuf, message: String },
-}
-
-/// Whether an I/O error means that the disk (or the user's quota) is full.
-pub fn is_disk_full(e: &std::io::Error) -> bool {
-    e.kind() == std::io::ErrorKind::StorageFull
-        || e.kind() == std::io::ErrorKind::QuotaExceeded
-        || matches!(e.raw_os_error(), Some(28) | Some(122))
-}
-
-/// An I/O error as a user reads it: a full disk says so plainly.
-pub fn describe_io(e: &std::io::Error) -> String {
-    if is_disk_full(e) {
-        format!("the disk is full ({e})")
-    } else {
-        e.to_string()
-    }
 }
 
 impl OutputError {
@@ -433,6 +421,28 @@ fn metadata_of(
         .collect()
 }
 
+/// Column `name` of `df` as f64 (integers and booleans converted; missing values NaN); the
+/// error names the column.
+pub fn float_column(df: &DataFrame, name: &str) -> Result<Vec<f64>, String> {
+    let c = df
+        .column(name)
+        .and_then(|c| c.cast(&DataType::Float64))
+        .map_err(|e| format!("column {name}: {e}"))?;
+    let ca = c.f64().map_err(|e| e.to_string())?;
+    Ok((0..ca.len())
+        .map(|i| ca.get(i).unwrap_or(f64::NAN))
+        .collect())
+}
+
+/// Column `name` of `df` as text (missing values empty); the error names the column.
+pub fn text_column(df: &DataFrame, name: &str) -> Result<Vec<String>, String> {
+    let c = df.column(name).map_err(|e| format!("column {name}: {e}"))?;
+    let ca = c.str().map_err(|e| e.to_string())?;
+    Ok((0..ca.len())
+        .map(|i| ca.get(i).unwrap_or("").to_string())
+        .collect())
+}
+
 /// Read a Parquet table written by [`write_runs`] or [`write_traces`] (or any Parquet file).
 pub fn read_table(path: &Path) -> Result<DataFrame, OutputError> {
     Ok(read_table_and_metadata(path)?.0)
@@ -586,33 +596,6 @@ impl Checksum {
         }
         for &b in words.remainder() {
             self.0 = (self.0 ^ b as u64).wrapping_mul(Self::PRIME);
-        }
-    }
-
-    pub fn finish(&self) -> u64 {
-        self.0
-    }
-}
-
-/// 64-bit FNV-1a, streaming.
-#[derive(Clone, Copy, Debug)]
-pub struct Fnv1a(u64);
-
-impl Default for Fnv1a {
-    fn default() -> Self {
-        Self::new()
-    }
-}
-
-impl Fnv1a {
-    pub fn new() -> Self {
-        Fnv1a(0xcbf2_9ce4_8422_2325)
-    }
-
-    pub fn write(&mut self, bytes: &[u8]) {
-        for &b in bytes {
-            self.0 ^= b as u64;
-            self.0 = self.0.wrapping_mul(0x0000_0100_0000_01b3);
         }
     }
 

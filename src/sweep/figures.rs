@@ -26,209 +26,20 @@
 //! (the front is updated point by point), the other points are a uniform sample of at most
 //! [`MAX_POINTS`] per group.
 
-use super::config::{HeatmapConfig, SweepConfig};
-use crate::error::InputError;
+use super::config::SweepConfig;
+// The comparison and scatter settings are config: parsed and validated in `config`, named
+// here too for the callers that know them as the figures' own.
+pub use super::config::{scatter_file, validate_compare, validate_scatter, Compare, ScatterConfig};
+// A comparison panel is a heatmap's: drawn there, named here too.
+pub use super::heatmaps::{compared, comparison_panel};
 use crate::output::charts::{self, ScatterGroup, ScatterSpec};
-use crate::output::heatmap::{Failure, HeatmapPanel};
-use crate::output::parquet;
+use crate::output::parquet::{self, float_column, text_column};
 use crate::sim::metrics::Status;
-use crate::sim::scenario::ControllerKind;
 use crate::sweep::rng::Rng;
-use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 /// Points drawn per scatter group besides the front.
 pub const MAX_POINTS: usize = 200_000;
-
-/// How a comparison heatmap compares its two controllers.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Compare {
-    Difference,
-    Ratio,
-}
-
-/// One `[[scatter]]` entry.
-#[derive(Clone, Debug, Deserialize, Serialize)]
-#[serde(deny_unknown_fields)]
-pub struct ScatterConfig {
-    pub x: String,
-    pub y: String,
-    /// "controller" (default) or a parameter or metric.
-    pub color: Option<String>,
-    #[serde(default = "yes")]
-    pub pareto: bool,
-    #[serde(default)]
-    pub x_log: bool,
-    #[serde(default)]
-    pub y_log: bool,
-    /// Only the instances that meet this condition, as a heatmap's `where`.
-    #[serde(rename = "where")]
-    pub condition: Option<String>,
-}
-
-impl ScatterConfig {
-    /// The parsed `where` (validated with the config).
-    pub fn condition(&self) -> Option<super::config::Condition> {
-        self.condition
-            .as_deref()
-            .and_then(|t| super::config::Condition::parse(t).ok())
-    }
-}
-
-fn yes() -> bool {
-    true
-}
-
-/// The two controllers a comparison heatmap compares (validated: two of the sweep's).
-pub fn compared(h: &HeatmapConfig, controllers: &[ControllerKind]) -> Option<(usize, usize)> {
-    h.compare?;
-    let pick = |k: ControllerKind| controllers.iter().position(|&c| c == k);
-    match &h.controllers {
-        Some(pair) if pair.len() == 2 => Some((pick(pair[0])?, pick(pair[1])?)),
-        Some(_) => None,
-        None if controllers.len() >= 2 => Some((0, 1)),
-        None => None,
-    }
-}
-
-/// Problems of the comparison settings of heatmap `i`.
-pub fn validate_compare(
-    h: &HeatmapConfig,
-    controllers: &[ControllerKind],
-    err: &dyn Fn(&str, String) -> InputError,
-) -> Vec<InputError> {
-    let mut errors = Vec::new();
-    match (&h.compare, &h.controllers) {
-        (None, Some(_)) => errors.push(err(
-            "controllers",
-            "`controllers` picks the two controllers of a comparison: add `compare`".into(),
-        )),
-        (Some(_), Some(pair)) => {
-            if pair.len() != 2 || pair[0] == pair[1] {
-                errors.push(err(
-                    "controllers",
-                    "expected two different controllers, e.g. [\"model_based\", \"prismatic\"]"
-                        .into(),
-                ));
-            } else if let Some(c) = pair.iter().find(|c| !controllers.contains(c)) {
-                errors.push(err(
-                    "controllers",
-                    format!("controller `{}` is not in this sweep", c.name()),
-                ));
-            }
-        }
-        (Some(_), None) if controllers.len() < 2 => errors.push(err(
-            "compare",
-            "a comparison needs two controllers in sweep.controllers".into(),
-        )),
-        _ => {}
-    }
-    errors
-}
-
-/// The comparison panel of heatmap `h` from the per-controller cell values (and how the runs
-/// of cells without a value stopped, per controller, or an empty slice: none did), and the
-/// centre of its diverging scale (0 or 1). A cell without a comparison shows the failure of a
-/// side that has no value.
-pub fn comparison_panel(
-    h: &HeatmapConfig,
-    controllers: &[ControllerKind],
-    values: &[Vec<Vec<Option<f64>>>],
-    failed: &[Vec<Vec<Option<Failure>>>],
-) -> (HeatmapPanel, f64) {
-    let (a, b) = compared(h, controllers).expect("validated comparison");
-    let compare = h.compare.expect("a comparison");
-    let cell = |iy: usize, ix: usize| match (values[a][iy][ix], values[b][iy][ix]) {
-        (Some(va), Some(vb)) => match compare {
-            Compare::Difference => Some(vb - va),
-            Compare::Ratio => Some(vb / va).filter(|r| r.is_finite()),
-        },
-        _ => None,
-    };
-    let ny = values[a].len();
-    let nx = values[a].first().map_or(0, Vec::len);
-    let (op, centre) = match compare {
-        Compare::Difference => ("-", 0.0),
-        Compare::Ratio => ("/", 1.0),
-    };
-    (
-        HeatmapPanel {
-            title: format!("{} {op} {}", controllers[b].name(), controllers[a].name()),
-            values: (0..ny)
-                .map(|iy| (0..nx).map(|ix| cell(iy, ix)).collect())
-                .collect(),
-            failed: if failed.is_empty() {
-                Vec::new()
-            } else {
-                let side = |k: usize, iy: usize, ix: usize| {
-                    failed
-                        .get(k)
-                        .and_then(|g| g.get(iy))
-                        .and_then(|r| r.get(ix))
-                        .copied()
-                        .flatten()
-                };
-                (0..ny)
-                    .map(|iy| {
-                        (0..nx)
-                            .map(|ix| side(a, iy, ix).or(side(b, iy, ix)))
-                            .collect()
-                    })
-                    .collect()
-            },
-        },
-        centre,
-    )
-}
-
-/// The file name of scatter plot `s`.
-pub fn scatter_file(s: &ScatterConfig) -> String {
-    let condition = s.condition().map_or(String::new(), |c| c.file_suffix());
-    format!(
-        "{}_vs_{}__by_{}{condition}.png",
-        s.y,
-        s.x,
-        s.color.as_deref().unwrap_or("controller")
-    )
-    .replace(['/', ' '], "_")
-}
-
-/// Problems of scatter entry `s`, given the columns it may name.
-pub fn validate_scatter(
-    s: &ScatterConfig,
-    columns: &[String],
-    err: &dyn Fn(&str, String) -> InputError,
-) -> Vec<InputError> {
-    let mut errors = Vec::new();
-    let known = |v: &str| columns.is_empty() || columns.iter().any(|c| c == v);
-    for (key, v) in [
-        ("x", Some(&s.x)),
-        ("y", Some(&s.y)),
-        ("color", s.color.as_ref()),
-    ] {
-        let Some(v) = v else { continue };
-        if key == "color" && v == "controller" {
-            continue;
-        }
-        if !known(v) {
-            errors.push(err(
-                key,
-                format!(
-                    "unknown column `{v}`; expected a metric or a parameter of this sweep: {}",
-                    columns.join(", ")
-                ),
-            ));
-        }
-    }
-    if let Some(w) = &s.condition {
-        let known = (!columns.is_empty()).then_some(columns);
-        if let Err(m) = super::config::Condition::check(w, known) {
-            errors.push(err("where", m));
-        }
-    }
-    errors
-}
 
 /// A streaming 2-D Pareto front (minimisation): the points no other seen so far dominates.
 #[derive(Clone, Debug, Default)]
@@ -289,25 +100,6 @@ impl Group {
             }
         }
     }
-}
-
-fn float_column(df: &polars::prelude::DataFrame, name: &str) -> Result<Vec<f64>, String> {
-    let c = df
-        .column(name)
-        .and_then(|c| c.cast(&polars::prelude::DataType::Float64))
-        .map_err(|e| format!("column {name}: {e}"))?;
-    let ca = c.f64().map_err(|e| e.to_string())?;
-    Ok((0..ca.len())
-        .map(|i| ca.get(i).unwrap_or(f64::NAN))
-        .collect())
-}
-
-fn text_column(df: &polars::prelude::DataFrame, name: &str) -> Result<Vec<String>, String> {
-    let c = df.column(name).map_err(|e| format!("column {name}: {e}"))?;
-    let ca = c.str().map_err(|e| e.to_string())?;
-    Ok((0..ca.len())
-        .map(|i| ca.get(i).unwrap_or("").to_string())
-        .collect())
 }
 
 /// Draw every `[[scatter]]` of `config` from the chunk files into `dir`, one pass over the

@@ -8,7 +8,10 @@
 use super::chunk::{self, ChunkProblem, ChunkSpec, ENGINE_VERSION};
 use super::config::SweepConfig;
 use crate::error::Error;
-use crate::output::parquet::{self, Fnv1a};
+/// The hash of manifests, configs and scenarios, at home in [`crate::hash`] (below the config
+/// that hashes its scenario); here for the callers that name it here.
+pub use crate::hash::fnv1a;
+use crate::output::parquet;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -93,16 +96,6 @@ impl Manifest {
             ids: self.chunk_range(k),
         }
     }
-}
-
-/// 64-bit FNV-1a over `parts`, each closed by a separator byte.
-pub fn fnv1a(parts: &[&[u8]]) -> u64 {
-    let mut h = Fnv1a::new();
-    for part in parts {
-        h.write(part);
-        h.write(&[0xff]);
-    }
-    h.finish()
 }
 
 /// The manifest this config and limit make.
@@ -234,16 +227,7 @@ pub fn prepare_folder_with(
     restart: bool,
     problem: &dyn Fn(u64, &Path) -> Option<ChunkProblem>,
 ) -> Result<Prepared, Error> {
-    let cannot = |e: std::io::Error| {
-        Error::input(
-            out.display().to_string(),
-            None,
-            format!(
-                "cannot write the results folder: {}",
-                parquet::describe_io(&e)
-            ),
-        )
-    };
+    let cannot = |e: std::io::Error| Error::cannot_write_folder(out, &e);
     std::fs::create_dir_all(chunk::chunk_dir(out)).map_err(cannot)?;
     let mut prepared = Prepared::default();
     if restart {
@@ -356,10 +340,10 @@ pub fn remove_written_files(out: &Path) -> usize {
     for t in temps {
         remove(t);
     }
-    if let Ok(entries) = std::fs::read_dir(super::shard::shard_dir(out)) {
+    if let Ok(entries) = std::fs::read_dir(super::naming::shard_dir(out)) {
         for e in entries.flatten() {
             let name = e.file_name().to_string_lossy().into_owned();
-            if super::shard::parse_record_name(&name).is_some() {
+            if super::naming::parse_record_name(&name).is_some() {
                 remove(e.path());
             }
         }

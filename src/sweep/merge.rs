@@ -3,12 +3,14 @@
 //! exact; p95 and medians are exact up to a reservoir of samples per cell (512) or per
 //! controller (4096) and estimated from a uniform reservoir beyond.
 
-use super::chunk::{self, ChunkProblem};
-use super::config::{HeatmapConfig, Sampling, SweepConfig};
+use super::chunk::{self, float_column, text_column, ChunkProblem};
+/// The file names of heatmaps are the config's (it refuses two of one name).
+pub use super::config::heatmap_file;
+use super::config::{Sampling, SweepConfig};
 use super::heatmaps::HeatmapBuilder;
 use super::manifest::Manifest;
 use super::params;
-use super::rng::Rng;
+use super::reservoir::Reservoir;
 use super::runner::{
     RunStats, CONTROLLER, INSTANCE_ID, TIMING_BACKEND_KEY, TIMING_SECONDS_KEY, TIMING_STEPS_KEY,
 };
@@ -21,54 +23,6 @@ use polars::prelude::DataFrame;
 use std::collections::BTreeMap;
 use std::fmt::Write;
 use std::path::{Path, PathBuf};
-
-/// A uniform sample of a stream of values, of at most `cap` values.
-#[derive(Clone, Debug)]
-pub struct Reservoir {
-    cap: usize,
-    seen: u64,
-    values: Vec<f64>,
-    rng: Rng,
-}
-
-impl Reservoir {
-    pub fn new(cap: usize) -> Self {
-        Reservoir {
-            cap,
-            seen: 0,
-            values: Vec::new(),
-            rng: Rng::new(0x5EED),
-        }
-    }
-
-    pub fn push(&mut self, x: f64) {
-        self.seen += 1;
-        if self.values.len() < self.cap {
-            self.values.push(x);
-        } else {
-            let j = self.rng.below(self.seen) as usize;
-            if j < self.cap {
-                self.values[j] = x;
-            }
-        }
-    }
-
-    /// The q-quantile (0..1) of the sample, linear interpolation; NaN when empty.
-    pub fn quantile(&self, q: f64) -> f64 {
-        if self.values.is_empty() {
-            return f64::NAN;
-        }
-        let mut v = self.values.clone();
-        v.sort_by(f64::total_cmp);
-        let pos = q * (v.len() - 1) as f64;
-        let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
-        v[lo] + (v[hi] - v[lo]) * (pos - lo as f64)
-    }
-
-    pub fn is_exact(&self) -> bool {
-        self.seen as usize <= self.cap
-    }
-}
 
 /// The name of the metric column that `set` changes on a blank row of the one schema
 /// ([`RunMetrics::columns`]), so the merge never spells a column name again.
@@ -126,29 +80,6 @@ struct Extreme {
     id: i64,
     controller: String,
     parameters: String,
-}
-
-fn float_column(df: &DataFrame, name: &str) -> Result<Vec<f64>, Error> {
-    let c = df
-        .column(name)
-        .map_err(|e| Error::Runtime(format!("column {name}: {e}")))?;
-    let c = c
-        .cast(&polars::prelude::DataType::Float64)
-        .map_err(|e| Error::Runtime(format!("column {name}: {e}")))?;
-    let ca = c.f64().map_err(|e| Error::Runtime(e.to_string()))?;
-    Ok((0..ca.len())
-        .map(|i| ca.get(i).unwrap_or(f64::NAN))
-        .collect())
-}
-
-fn text_column(df: &DataFrame, name: &str) -> Result<Vec<String>, Error> {
-    let c = df
-        .column(name)
-        .map_err(|e| Error::Runtime(format!("column {name}: {e}")))?;
-    let ca = c.str().map_err(|e| Error::Runtime(e.to_string()))?;
-    Ok((0..ca.len())
-        .map(|i| ca.get(i).unwrap_or("").to_string())
-        .collect())
 }
 
 /// Everything the first pass gathers.
@@ -320,39 +251,6 @@ fn capture_on(config: &SweepConfig) -> bool {
             .map(|a| &a.parameter)
             .chain(config.file.dispersions.iter().map(|d| &d.parameter))
             .any(|p| p.starts_with("capture."))
-}
-
-/// The file name of heatmap `h`.
-pub fn heatmap_file(h: &HeatmapConfig) -> String {
-    let compare = match h.compare {
-        None => "",
-        Some(super::figures::Compare::Difference) => "__difference",
-        Some(super::figures::Compare::Ratio) => "__ratio",
-    };
-    let facet = h
-        .facet
-        .as_ref()
-        .map_or(String::new(), |f| format!("__by_{f}"));
-    let slice: String = h
-        .slice_entries()
-        .unwrap_or_default()
-        .iter()
-        .map(|(p, v)| format!("__at_{p}={v}"))
-        .collect();
-    let scale = match h.scale {
-        crate::output::heatmap::ColorScale::Auto => "",
-        crate::output::heatmap::ColorScale::Linear => "__linear",
-        crate::output::heatmap::ColorScale::Log => "__log",
-    };
-    let condition = h.condition().map_or(String::new(), |c| c.file_suffix());
-    format!(
-        "{}__{}_vs_{}__{}{facet}{slice}{condition}{compare}{scale}.png",
-        h.metric,
-        h.y,
-        h.x,
-        h.aggregate.name()
-    )
-    .replace(['/', ' '], "_")
 }
 
 /// runs.parquet's metadata key of the config hash (the manifest's).
