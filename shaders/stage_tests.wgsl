@@ -201,7 +201,8 @@ fn test_jacobian(@builtin(global_invocation_id) id: vec3<u32>) {
 }
 
 // The command of the instance's controller at its first control update (explicit, then the
-// implicit gains), and the GJM condition number of its control point.
+// implicit gains), the GJM condition number of its control point, and admittance's reference
+// twist after the update.
 @compute @workgroup_size(1)
 fn test_controller(@builtin(global_invocation_id) id: vec3<u32>) {
     let c = id.x;
@@ -227,9 +228,21 @@ fn test_controller(@builtin(global_invocation_id) id: vec3<u32>) {
     } else if (controller == CONTROLLER_PRISMATIC) {
         cmd = prismatic(t.k, t.r, jd, dot(on_ee, t.k.sub[SLIDER].lin), &s, t.p.pose, t.p.prismatic);
     }
+    // @if admittance
+    else if (controller == CONTROLLER_ADMITTANCE) {
+        cmd = admittance(t.k, t.r, jd, Force(on_ee, cross(ct.point_from_ee, on_ee)), &s, t.p.pose,
+                         t.p.model_based, admittance_params(c));
+    }
+    // @endif
     var o = c * TEST_STRIDE;
     put_command(&o, cmd);
     put(&o, condition_number(jd));
+    // @if admittance
+    // The reference's twist after the update (admittance; zero for the others).
+    for (var q = 0u; q < 6u; q++) { // @unroll
+        put(&o, s.adm_velocity[q]);
+    }
+    // @endif
 }
 
 // The implicit solve with the command held in the state (ok, accelerations).

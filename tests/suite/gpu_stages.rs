@@ -652,7 +652,19 @@ fn stage_jacobian_matches_the_cpu() {
 #[test]
 fn stage_controllers_match_the_cpu() {
     let Some(gpu) = gpu() else { return };
-    let cases = cases(7, CASES, 0xc7c7);
+    let mut cases = cases(7, CASES, 0xc7c7);
+    let (model, paper) = (model_of(7), scenario_of(7));
+    let mut rng = Rng(0xad31);
+    for k in 0..CASES / 3 {
+        let kind = ControllerKind::Admittance;
+        cases.push(stages::random_case(
+            &model,
+            &paper,
+            &mut rng,
+            kind,
+            k % 3 != 2,
+        ));
+    }
     let out = run(gpu, 7, "test_controller", &cases, &[]);
     let mut report = Report::default();
     let nbf = 9.0;
@@ -661,11 +673,12 @@ fn stage_controllers_match_the_cpu() {
         let l = length(&d, 9);
         let model = &case.sim.robot;
         let nj = model.n_joints();
-        let (cmd, cond) = stages::command(case);
+        let (cmd, cond, memory) = stages::command(case);
         let mut o = Out { words, at: 0 };
         let explicit = o.v(nj);
         let damping = o.v(nj);
         let cond_gpu = o.f();
+        let reference_twist = o.v(6);
         // The command goes through the kinematics, the mass matrix, X (kappa of Mbb) and the
         // damped pseudo-inverse (its condition, at most that of the GJM squared), whose errors
         // add; the scale is the command's magnitude and that of the velocity feedback it holds.
@@ -699,6 +712,28 @@ fn stage_controllers_match_the_cpu() {
                 cmd.damping[j],
                 gamma(2.0) * cmd.damping[j].abs().max(1.0),
             );
+        }
+        // Admittance's reference twist after one control period: v_r + T_c a_r, with a_r from
+        // the wrench, the twist against xd0 and the offset against x0 (f32 values given to both
+        // paths, so the errors are those of the update's arithmetic and of the pose errors'
+        // kinematics).
+        if case.kind == ControllerKind::Admittance {
+            let before = &case.sim.state.controller.reference_velocity;
+            let after = &memory.reference_velocity;
+            let tc = case.sim.model.dt;
+            let scale = max_abs(before.iter().copied())
+                + max_abs(after.iter().zip(before).map(|(a, b)| (a - b) / tc)) * tc
+                + tc * 0.1 * 5000.0 * (1e-3 + l * 1e-2);
+            for q in 0..6 {
+                report.check(
+                    "admittance reference twist",
+                    k,
+                    &format!("{q}"),
+                    reference_twist[q],
+                    after[q],
+                    gamma(12.0 * nbf + 150.0) * scale,
+                );
+            }
         }
         // The condition number: f32 Jacobi on the rows against f64 eigenvalues; a relative bound
         // of the singular values' rounding, times the condition number.
@@ -775,7 +810,7 @@ fn step_stage(revolute: usize, seed: u64) {
         let (_, tol_f) = contact_tolerances(case, &d);
         // The command where control is due (the controller stage's tolerance), and the solve
         // with it (the solve stage's, in the scaled system's norm).
-        let (cmd, cond) = stages::command(case);
+        let (cmd, cond, _) = stages::command(case);
         let damping = cmd.damping[..nj].to_vec();
         let sys = system(case, &d, &damping);
         let kappa = scaled_condition(&sys);

@@ -38,6 +38,7 @@ mod search_nsga2;
 mod search_sensitivity;
 mod sensitivity;
 mod shards;
+mod shipped_rows;
 mod slurm;
 mod slurm_scripts;
 mod study_integrity;

@@ -68,7 +68,7 @@ pub fn random_case(
         kinematics::forward_kinematics(&sim.model.mech, &mut d, &sim.state.robot);
         kinematics::ee_point(&sim.model.mech, &d)
     };
-    let locked = kind == ControllerKind::ModelBased;
+    let locked = ffsweep::control::registry::spec(kind).locks_slider;
     let g = &mut packed.state;
     // Joint displacements (f32 values, the same numbers on both sides).
     for j in 0..nj {
@@ -159,6 +159,38 @@ pub fn random_case(
     for j in 0..nj {
         g.cmd_explicit[j] = rng.f32_range(-0.5, 0.5);
         g.cmd_damping[j] = rng.f32_range(0.0, 200.0);
+    }
+    // Controller admittance's reference: up to 1 mm off the virtual trajectory's point at this
+    // step, turned by up to 5 mrad against R0, moving at up to 1 mm/s and 10 mrad/s (f32 values,
+    // the same numbers on both sides: the kernel keeps the offset from x0(t), the CPU from x0(0)).
+    if kind == ControllerKind::Admittance {
+        let t = sim.clock.step_index as f64 * sim.model.dt;
+        let on_trajectory = sim.model.trajectory.at(t).position - sim.model.trajectory.start;
+        let memory = &mut sim.state.controller;
+        let turn: [f32; 3] = std::array::from_fn(|_| rng.f32_range(-2.5e-3, 2.5e-3));
+        for k in 0..3 {
+            let offset = rng.f32_range(-1e-3, 1e-3);
+            g.adm_offset_hi[k] = offset;
+            g.adm_offset_lo[k] = 0.0;
+            memory.reference_offset[k] = on_trajectory[k] + offset as f64;
+            g.adm_turn[k] = turn[k];
+        }
+        let tt = turn.iter().map(|x| (*x as f64).powi(2)).sum::<f64>();
+        memory.reference_turn = Quat {
+            w: (1.0 - tt).sqrt(),
+            x: turn[0] as f64,
+            y: turn[1] as f64,
+            z: turn[2] as f64,
+        };
+        for k in 0..6 {
+            let v = if k < 3 {
+                rng.f32_range(-1e-3, 1e-3)
+            } else {
+                rng.f32_range(-1e-2, 1e-2)
+            };
+            g.adm_velocity[k] = v;
+            memory.reference_velocity[k] = v as f64;
+        }
     }
     Case {
         sim,
@@ -343,7 +375,9 @@ pub fn gjm_rate(case: &Case, h: f64) -> [f64; 6] {
 /// The command of the case's controller at its first control update (G = 0 for model_based,
 /// as the CPU's backward difference has no previous J_D), and the GJM's condition number at
 /// the controller's point.
-pub fn command(case: &Case) -> (Command, f64) {
+/// The controller's command at the case's state, the GJM's condition number and the
+/// controller's memory after the update.
+pub fn command(case: &Case) -> (Command, f64, ControllerMemory) {
     let model = &case.sim.model.mech;
     let d = data(case);
     let red = reduction(case, &d);
@@ -381,10 +415,11 @@ pub fn command(case: &Case) -> (Command, f64) {
         ),
         scheduled: true,
     };
-    // A fresh memory: no previous J_D, as at the first control update.
-    let mut memory = ControllerMemory::default();
+    // The case's memory: no previous J_D, as at the first control update, and (controller
+    // admittance) the case's reference.
+    let mut memory: ControllerMemory = case.sim.state.controller.clone();
     let cmd = control::command(params, &input, &mut memory, true);
-    (cmd, j.condition_number(model.n_revolute))
+    (cmd, j.condition_number(model.n_revolute), memory)
 }
 
 /// The implicit solve (M + dt C) a = f - b + u - C v with the case's held command, as the CPU's
