@@ -2,73 +2,13 @@
 //! titles and axes of figures ("Peak base angular rate [deg/s]" rather than
 //! `peak_base_rate_degps`). A name that is not known falls back to the column name or path
 //! itself, so a new metric is never drawn without a label; a test checks that every column of
-//! the one schema and every registered parameter has a name of its own.
+//! the one schema and every registered parameter has a name of its own. The metrics' names are
+//! declared with the metrics, in [`crate::sim::metric_catalogue`].
 
 /// The human name of metric column `column` (without its unit), e.g. "Peak base angular rate"
 /// for `peak_base_rate_degps`; None for a name that is not a metric of the runs table.
 pub fn metric_name(column: &str) -> Option<String> {
-    let axis = |prefix: &str, suffix: &str| {
-        column
-            .strip_prefix(prefix)?
-            .strip_suffix(suffix)
-            .filter(|a| ["x", "y", "z"].contains(a))
-            .map(str::to_string)
-    };
-    if let Some(j) = column
-        .strip_prefix("peak_torque_joint")
-        .and_then(|r| r.strip_suffix("_Nm"))
-        .filter(|j| !j.is_empty() && j.bytes().all(|b| b.is_ascii_digit()))
-    {
-        return Some(format!("Peak torque of joint {j}"));
-    }
-    if let Some(a) = axis("final_base_velocity_", "_mps") {
-        return Some(format!("Final base velocity, {a} in I"));
-    }
-    if let Some(a) = axis("final_base_rate_", "_degps") {
-        return Some(format!("Final base angular rate, {a} in I"));
-    }
-    if let Some(a) = axis("final_target_velocity_", "_mps") {
-        return Some(format!("Final target velocity, {a} in I"));
-    }
-    if let Some(k) = column
-        .strip_prefix("phase")
-        .and_then(|r| r.strip_suffix("_time_s"))
-        .filter(|k| !k.is_empty() && k.bytes().all(|b| b.is_ascii_digit()))
-    {
-        return Some(format!("When schedule phase {k} fired"));
-    }
-    let name = match column {
-        "status" => "Status",
-        "captured" => "Captured",
-        "capture_time_s" => "Capture time",
-        "separation_speed_mps" => "Separation speed (rebound)",
-        "peak_grasp_force_N" => "Peak grasp force",
-        "peak_base_rate_after_capture_degps" => "Peak base angular rate after capture",
-        "peak_base_rate_from_contact_degps" => "Peak base angular rate from first contact",
-        "final_relative_speed_mps" => "Final EE-target relative speed",
-        "saturation_time_s" => "Time at an actuator limit",
-        "slider_force_rms_contact_N" => "RMS slider force in contact",
-        "failure" => "Why the run stopped",
-        "steps" => "Integration steps",
-        "simulated_time_s" => "Simulated time",
-        "largest_peak_joint_torque_Nm" => "Largest peak joint torque",
-        "peak_slider_force_N" => "Peak slider force",
-        "peak_contact_force_N" => "Peak contact force",
-        "contact_time_s" => "Contact time",
-        "contact_episodes" => "Contact episodes",
-        "first_contact_time_s" => "First contact time",
-        "max_penetration_m" => "Largest penetration",
-        "slider_min_m" => "Smallest slider position",
-        "slider_max_m" => "Largest slider position",
-        "peak_base_rate_degps" => "Peak base angular rate",
-        "base_attitude_change_deg" => "Base attitude change",
-        "in_contact_at_end" => "In contact at the end",
-        "linear_momentum_drift" => "Linear momentum drift (relative)",
-        "angular_momentum_drift" => "Angular momentum drift (relative)",
-        "max_condition_number" => "Largest GJM condition number",
-        _ => return None,
-    };
-    Some(name.to_string())
+    crate::sim::metric_catalogue::find(column).map(|(_, label)| label)
 }
 
 /// The human name of the sweepable parameter at `path` (without its unit), e.g. "Slider

@@ -1,7 +1,7 @@
 //! What each run reports, accumulated step by step (generic over the scalar, so that a lane
-//! group accumulates each lane's metrics in its lane), and the one place that defines the table
-//! schema: [`RunMetrics::columns`] gives every column's name, unit and value,
-//! and the Parquet writer, the summaries and the heatmaps all read it.
+//! group accumulates each lane's metrics in its lane). The table's schema is declared in
+//! [`super::metric_catalogue`]; [`RunMetrics::columns`] gives every column's name, unit and
+//! value from it, and the Parquet writer, the summaries and the heatmaps all read that.
 
 use crate::model::MAX_REVOLUTE;
 use crate::real::{Mask, Real};
@@ -149,146 +149,15 @@ pub struct Column {
 impl RunMetrics {
     /// The metric columns of the runs table, in order.
     pub fn columns(&self, n_revolute: usize) -> Vec<Column> {
-        let mut c = Vec::with_capacity(40);
-        let f = |name: String, unit: &'static str, v: f64| Column {
-            name,
-            unit,
-            value: CellValue::Float(v),
-        };
-        c.push(Column {
-            name: "status".into(),
-            unit: "",
-            value: CellValue::Text(self.status.name().into()),
-        });
-        c.push(Column {
-            name: "failure".into(),
-            unit: "",
-            value: CellValue::Text(self.failure.clone()),
-        });
-        c.push(Column {
-            name: "steps".into(),
-            unit: "",
-            value: CellValue::Int(self.steps as i64),
-        });
-        c.push(f("simulated_time_s".into(), "s", self.simulated_time));
-        for j in 0..n_revolute {
-            c.push(f(
-                format!("peak_torque_joint{}_Nm", j + 1),
-                "N m",
-                self.peak_joint_torque[j],
-            ));
-        }
-        c.push(f(
-            LARGEST_JOINT_TORQUE_COLUMN.into(),
-            "N m",
-            self.largest_joint_torque(n_revolute),
-        ));
-        c.push(f("peak_slider_force_N".into(), "N", self.peak_slider_force));
-        c.push(f(
-            "peak_contact_force_N".into(),
-            "N",
-            self.peak_contact_force,
-        ));
-        c.push(f("contact_time_s".into(), "s", self.contact_time));
-        c.push(Column {
-            name: "contact_episodes".into(),
-            unit: "",
-            value: CellValue::Int(self.contact_episodes as i64),
-        });
-        c.push(f(
-            "first_contact_time_s".into(),
-            "s",
-            self.first_contact_time,
-        ));
-        c.push(f("max_penetration_m".into(), "m", self.max_penetration));
-        c.push(f("slider_min_m".into(), "m", self.slider_min));
-        c.push(f("slider_max_m".into(), "m", self.slider_max));
-        for (k, axis) in ["x", "y", "z"].iter().enumerate() {
-            c.push(f(
-                format!("final_base_velocity_{axis}_mps"),
-                "m/s",
-                self.final_base_velocity[k],
-            ));
-        }
-        for (k, axis) in ["x", "y", "z"].iter().enumerate() {
-            c.push(f(
-                format!("final_base_rate_{axis}_degps"),
-                "deg/s",
-                self.final_base_rate[k],
-            ));
-        }
-        c.push(f(
-            "peak_base_rate_degps".into(),
-            "deg/s",
-            self.peak_base_rate,
-        ));
-        c.push(f(
-            BASE_ATTITUDE_CHANGE_COLUMN.into(),
-            "deg",
-            self.base_attitude_change_deg(),
-        ));
-        for (k, axis) in ["x", "y", "z"].iter().enumerate() {
-            c.push(f(
-                format!("final_target_velocity_{axis}_mps"),
-                "m/s",
-                self.final_target_velocity[k],
-            ));
-        }
-        c.push(Column {
-            name: "in_contact_at_end".into(),
-            unit: "",
-            value: CellValue::Bool(self.in_contact_at_end),
-        });
-        c.push(f(
-            "linear_momentum_drift".into(),
-            "",
-            self.linear_momentum_drift,
-        ));
-        c.push(f(
-            "angular_momentum_drift".into(),
-            "",
-            self.angular_momentum_drift,
-        ));
-        c.push(f(
-            "max_condition_number".into(),
-            "",
-            self.max_condition_number,
-        ));
-        c.push(Column {
-            name: "captured".into(),
-            unit: "",
-            value: CellValue::Bool(self.captured),
-        });
-        c.push(f("capture_time_s".into(), "s", self.capture_time));
-        c.push(f(
-            "separation_speed_mps".into(),
-            "m/s",
-            self.separation_speed,
-        ));
-        c.push(f("peak_grasp_force_N".into(), "N", self.peak_grasp_force));
-        c.push(f(
-            "peak_base_rate_after_capture_degps".into(),
-            "deg/s",
-            self.peak_base_rate_after_capture,
-        ));
-        c.push(f(
-            "peak_base_rate_from_contact_degps".into(),
-            "deg/s",
-            self.peak_base_rate_from_contact,
-        ));
-        c.push(f(
-            "final_relative_speed_mps".into(),
-            "m/s",
-            self.final_relative_speed,
-        ));
-        c.push(f("saturation_time_s".into(), "s", self.saturation_time));
-        c.push(f(
-            "slider_force_rms_contact_N".into(),
-            "N",
-            self.slider_force_rms_contact,
-        ));
-        for (k, t) in self.phase_time.iter().enumerate() {
-            c.push(f(format!("phase{}_time_s", k + 1), "s", *t));
+        let mut c = Vec::with_capacity(64);
+        for m in super::metric_catalogue::METRICS {
+            for k in 0..m.count(n_revolute) {
+                c.push(Column {
+                    name: m.column_name(k),
+                    unit: m.unit,
+                    value: (m.value)(self, k, n_revolute),
+                });
+            }
         }
         c
     }

@@ -10,6 +10,7 @@ pub mod actuators;
 pub mod capture;
 pub mod contact;
 pub mod integrator;
+pub mod metric_catalogue;
 pub mod metrics;
 pub mod noise;
 pub mod robot;

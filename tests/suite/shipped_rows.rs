@@ -39,6 +39,8 @@ fn current_hashes() -> BTreeMap<String, String> {
         .unwrap()
         .map(|e| e.unwrap().path())
         .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        // Other tests write their configs beside the shipped ones, as `*.test.toml`.
+        .filter(|p| !p.to_string_lossy().ends_with(".test.toml"))
         .collect();
     files.sort();
     for path in files {
