@@ -16,11 +16,8 @@
 // (base frame), joint rates]. Positions are kept as the f32 rounding of a double-f32 reference
 // pose plus small f32 displacements (reference.wgsl, kinematics.wgsl).
 
-// Controller kinds (GpuInstance.controller).
-const CONTROLLER_MODEL_BASED: u32 = 0u;
-const CONTROLLER_PRISMATIC: u32 = 1u;
-const CONTROLLER_PASSIVE: u32 = 2u;
-const CONTROLLER_ADMITTANCE: u32 = 3u;
+// Controller kinds (GpuInstance.controller, CONTROLLER_*) and locks_slider(): generated into
+// the header from src/control/registry.rs.
 
 // Status codes (GpuMetrics.status), as crate::sim::metrics::Status.
 const STATUS_OK: u32 = 0u;

@@ -260,7 +260,7 @@ fn test_solve(@builtin(global_invocation_id) id: vec3<u32>) {
         let on_ee = -ct.force_on_target;
         genf = ee_wrench_forces(t.k, force_at_point(on_ee, t.r.ee_pos + ee_change(t.k, cp.ee.xyz) + ct.point_from_ee));
     }
-    let locked = t.p.controller == CONTROLLER_MODEL_BASED;
+    let locked = locks_slider(t.p.controller);
     let sol = implicit_solve(mm, bias_forces(t.k, &s), genf, &s, cpl, t.p.dt, locked);
     var o = c * TEST_STRIDE;
     put(&o, select(0.0, 1.0, sol.ok));
@@ -491,7 +491,7 @@ fn test_limited_solve(@builtin(global_invocation_id) id: vec3<u32>) {
         let on_ee = -ct.force_on_target;
         genf = ee_wrench_forces(t.k, force_at_point(on_ee, t.r.ee_pos + ee_change(t.k, cp.ee.xyz) + ct.point_from_ee));
     }
-    let locked = t.p.controller == CONTROLLER_MODEL_BASED;
+    let locked = locks_slider(t.p.controller);
     let ls = limited_solve(c, mm, bias_forces(t.k, &s), genf, &s, cpl, t.p.dt, locked);
     var o = c * TEST_STRIDE;
     put(&o, select(0.0, 1.0, ls.sol.ok));

@@ -86,7 +86,7 @@ fn step_once(p_in: StepParams, r: Reference, k: Kinematics, s: ptr<function, Sta
     let dt = p.dt;
     let step = (*s).step;
     let controller = p.controller;
-    let locked = controller == CONTROLLER_MODEL_BASED || controller == CONTROLLER_ADMITTANCE;
+    let locked = locks_slider(controller);
     var rec: StepRecord;
 
     let mm = crba(k);

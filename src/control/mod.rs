@@ -80,15 +80,11 @@ pub struct Sensors<S: Real = f64> {
 }
 
 /// Every controller's parameters of one instance (those of the other controllers unused), with
-/// the controller kind as 0/1 flags so that they can differ per lane.
+/// the controller as its registry code ([`registry::code`]) so that it can differ per lane.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ControlParams<S: Real = f64> {
-    /// 1 for controller `model_based`, else 0.
-    pub is_model_based: S,
-    /// 1 for controller `prismatic`, else 0.
-    pub is_prismatic: S,
-    /// 1 for controller `admittance`, else 0 (none of the three: `passive`).
-    pub is_admittance: S,
+    /// The controller's code (its index in [`registry::CONTROLLERS`]), as a number.
+    pub controller: S,
     /// lambda_dls of the damped pseudo-inverse.
     pub dls_damping: S,
     // Controller "prismatic".
@@ -134,9 +130,7 @@ pub struct ControlParams<S: Real = f64> {
 
 crate::impl_lanewise!(ControlParams {
     lanes: [
-        is_model_based,
-        is_prismatic,
-        is_admittance,
+        controller,
         dls_damping,
         joint_gain,
         pose_gain,
@@ -184,9 +178,7 @@ impl ControlParams<f64> {
         };
         let flag = |b: bool| if b { 1.0 } else { 0.0 };
         ControlParams {
-            is_model_based: flag(kind == ControllerKind::ModelBased),
-            is_prismatic: flag(kind == ControllerKind::Prismatic),
-            is_admittance: flag(kind == ControllerKind::Admittance),
+            controller: registry::code(kind) as f64,
             dls_damping: scenario.control.dls_damping,
             joint_gain: scenario.tracking.joint_gain,
             pose_gain: scenario.tracking.pose_gain,
@@ -220,48 +212,33 @@ impl ControlParams<f64> {
 
     /// The controller kind these parameters are for.
     pub fn kind(&self) -> ControllerKind {
-        if self.is_model_based > 0.5 {
-            ControllerKind::ModelBased
-        } else if self.is_prismatic > 0.5 {
-            ControllerKind::Prismatic
-        } else if self.is_admittance > 0.5 {
-            ControllerKind::Admittance
-        } else {
-            ControllerKind::Passive
-        }
+        registry::CONTROLLERS[self.controller as usize].kind
     }
 }
 
 impl<S: Real> ControlParams<S> {
-    /// Lanes of controller `model_based` (its slider is locked at lambda = 0: a rigid EE of the
-    /// same mass).
+    /// Lanes of controller `kind`.
     #[inline(always)]
-    pub fn model_based_mask(&self) -> S::Mask {
-        self.is_model_based.gt(S::splat(0.5))
+    pub fn lanes_of(&self, kind: ControllerKind) -> S::Mask {
+        self.controller
+            .eq_mask(S::splat(registry::code(kind) as f64))
     }
 
-    /// Lanes of controller `prismatic`.
-    #[inline(always)]
-    pub fn prismatic_mask(&self) -> S::Mask {
-        self.is_prismatic.gt(S::splat(0.5))
-    }
-
-    /// Lanes of controller `admittance`.
-    #[inline(always)]
-    pub fn admittance_mask(&self) -> S::Mask {
-        self.is_admittance.gt(S::splat(0.5))
-    }
-
-    /// Lanes whose slider is locked at lambda = 0 (controllers `model_based` and `admittance`).
+    /// Lanes whose slider is locked at lambda = 0, a rigid EE of the same mass (the controllers
+    /// the registry declares so).
     #[inline(always)]
     pub fn locked_slider_mask(&self) -> S::Mask {
-        self.model_based_mask().or(self.admittance_mask())
+        let mut m = S::Mask::splat(false);
+        for c in registry::CONTROLLERS.iter().filter(|c| c.locks_slider) {
+            m = m.or(self.lanes_of(c.kind));
+        }
+        m
     }
 
     /// Lanes of controller `passive`.
     #[inline(always)]
     pub fn passive_mask(&self) -> S::Mask {
-        self.locked_slider_mask().or(self.prismatic_mask()).not()
+        self.lanes_of(ControllerKind::Passive)
     }
 }
 
@@ -582,17 +559,17 @@ pub fn command<S: Real>(
     update: S::Mask,
 ) -> Command<S> {
     let mut out = passive::command();
-    let mb = params.model_based_mask().and(update);
+    let mb = params.lanes_of(ControllerKind::ModelBased).and(update);
     if mb.any() {
         let c = model_based::command(params, input, memory, mb);
         out.set_lanes(mb, &c);
     }
-    let pr = params.prismatic_mask().and(update);
+    let pr = params.lanes_of(ControllerKind::Prismatic).and(update);
     if pr.any() {
         let c = prismatic::command(params, input);
         out.set_lanes(pr, &c);
     }
-    let ad = params.admittance_mask().and(update);
+    let ad = params.lanes_of(ControllerKind::Admittance).and(update);
     if ad.any() {
         let c = admittance::command(params, input, memory, ad);
         out.set_lanes(ad, &c);

@@ -99,6 +99,20 @@ pub const CONTROLLERS: [ControllerSpec; 4] = [
     },
 ];
 
+/// The code of `kind`: its index in [`CONTROLLERS`] (the lanes' and the GPU kernel's
+/// `CONTROLLER_*` constants, generated into its header from this table).
+pub fn code(kind: ControllerKind) -> u32 {
+    CONTROLLERS
+        .iter()
+        .position(|c| c.kind == kind)
+        .expect("every controller kind is declared in CONTROLLERS") as u32
+}
+
+/// The name of the GPU kernel's constant of `spec`: `CONTROLLER_` and the name in capitals.
+pub fn gpu_constant(spec: &ControllerSpec) -> String {
+    format!("CONTROLLER_{}", spec.name.to_uppercase())
+}
+
 /// The declaration of `kind`.
 pub fn spec(kind: ControllerKind) -> &'static ControllerSpec {
     CONTROLLERS

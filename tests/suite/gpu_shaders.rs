@@ -554,10 +554,14 @@ fn shared_constants_agree() {
     assert_eq!(c("N_REVOLUTE"), 7);
     assert_eq!(c("N_JOINTS"), 8);
     assert_eq!(c("NV"), 14);
-    assert_eq!(c("CONTROLLER_MODEL_BASED"), layout::CONTROLLER_MODEL_BASED);
-    assert_eq!(c("CONTROLLER_PRISMATIC"), layout::CONTROLLER_PRISMATIC);
-    assert_eq!(c("CONTROLLER_PASSIVE"), layout::CONTROLLER_PASSIVE);
-    assert_eq!(c("CONTROLLER_ADMITTANCE"), layout::CONTROLLER_ADMITTANCE);
+    for spec in &ffsweep::control::registry::CONTROLLERS {
+        let name = ffsweep::control::registry::gpu_constant(spec);
+        assert_eq!(
+            wgsl_u32_constant(&module, &name),
+            ffsweep::control::registry::code(spec.kind),
+            "{name}"
+        );
+    }
     assert_eq!(c("STATUS_OK"), layout::STATUS_OK);
     assert_eq!(c("STATUS_STROKE_LIMIT"), layout::STATUS_STROKE_LIMIT);
     assert_eq!(c("STATUS_DIVERGED"), layout::STATUS_DIVERGED);

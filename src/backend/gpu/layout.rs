@@ -494,10 +494,6 @@ pub struct GpuTraceSample {
 }
 
 // Constants shared with shaders/common.wgsl (tests/suite/gpu_shaders.rs checks they agree).
-pub const CONTROLLER_MODEL_BASED: u32 = 0;
-pub const CONTROLLER_PRISMATIC: u32 = 1;
-pub const CONTROLLER_PASSIVE: u32 = 2;
-pub const CONTROLLER_ADMITTANCE: u32 = 3;
 pub const STATUS_OK: u32 = 0;
 pub const STATUS_STROKE_LIMIT: u32 = 1;
 pub const STATUS_DIVERGED: u32 = 2;
@@ -710,16 +706,16 @@ pub fn pack(sim: &Simulation, trace_rate: Option<f64>) -> Result<Packed, PackErr
     }
     let c = &sim.model.control;
     instance.control.y = c.dls_damping as f32;
+    // The controller's code (the kernel's CONTROLLER_* constants come from the same registry).
+    instance.controller = crate::control::registry::code(sim.kind);
     match sim.kind {
         ControllerKind::ModelBased => {
-            instance.controller = CONTROLLER_MODEL_BASED;
             instance.mb_inv_mass = diagonal_blocks(&c.inverse_mass, "model_based Md^-1")?;
             instance.mb_damping = diagonal_blocks(&c.damping, "model_based D")?;
             instance.mb_stiffness = diagonal_blocks(&c.stiffness, "model_based E")?;
             instance.control.x = c.nullspace_damping as f32;
         }
         ControllerKind::Prismatic => {
-            instance.controller = CONTROLLER_PRISMATIC;
             instance.prismatic = Vec4::new(
                 c.joint_gain as f32,
                 c.pose_gain as f32,
@@ -732,10 +728,9 @@ pub fn pack(sim: &Simulation, trace_rate: Option<f64>) -> Result<Packed, PackErr
                 instance.sensor_ratio = c.sensor_ratio as f32;
             }
         }
-        ControllerKind::Passive => instance.controller = CONTROLLER_PASSIVE,
+        ControllerKind::Passive => {}
         ControllerKind::Admittance => {
             // model_based's impedance, the tracking gains, the control period.
-            instance.controller = CONTROLLER_ADMITTANCE;
             instance.mb_inv_mass = diagonal_blocks(&c.inverse_mass, "admittance Ma^-1")?;
             instance.mb_damping = diagonal_blocks(&c.damping, "admittance Da")?;
             instance.mb_stiffness = diagonal_blocks(&c.stiffness, "admittance Ea")?;

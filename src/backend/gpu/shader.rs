@@ -273,6 +273,33 @@ fn header(shape: &KernelShape) -> String {
         }
         s.push_str(&format!("const {name}: u32 = {value}u;\n"));
     }
+    s.push_str(&controller_constants());
+    s
+}
+
+/// The controllers' codes (GpuInstance.controller) and which of them lock the slider, from
+/// the registry (src/control/registry.rs), so that a controller is declared in one place.
+fn controller_constants() -> String {
+    use crate::control::registry::{self, CONTROLLERS};
+    let mut s = String::from(
+        "\n// Controller kinds (GpuInstance.controller), from src/control/registry.rs.\n",
+    );
+    for c in &CONTROLLERS {
+        s.push_str(&format!(
+            "const {}: u32 = {}u;\n",
+            registry::gpu_constant(c),
+            registry::code(c.kind)
+        ));
+    }
+    let locked: Vec<String> = CONTROLLERS
+        .iter()
+        .filter(|c| c.locks_slider)
+        .map(|c| format!("controller == {}", registry::gpu_constant(c)))
+        .collect();
+    s.push_str(&format!(
+        "// Whether `controller` locks the slider at lambda = 0.\nfn locks_slider(controller: u32) -> bool {{\n    return {};\n}}\n",
+        if locked.is_empty() { "false".to_string() } else { locked.join(" || ") }
+    ));
     s
 }
 
