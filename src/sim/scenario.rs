@@ -596,91 +596,119 @@ impl Scenario {
     }
 
     /// Every unphysical value, each with its key and, where the text holds it, its line.
+    ///
+    /// One function per section checks it; they run in this order, which is the order the
+    /// errors are reported in (a few sections are checked in two parts, where a check of
+    /// theirs was always reported after another section's).
     pub fn validate(&self, text: &str, file: &str) -> Vec<InputError> {
-        let mut errors = Vec::new();
-        let mut check = |ok: bool, key: &str, message: String| {
-            if !ok {
-                errors.push(InputError::at_key(file, text, key, message));
-            }
-        };
-        let positive = |x: f64| x.is_finite() && x > 0.0;
-        let non_negative = |x: f64| x.is_finite() && x >= 0.0;
-        let s = self;
-        check(
-            positive(s.run.trace_rate),
+        let mut c = Checks::new(text, file);
+        self.validate_run(&mut c);
+        self.validate_initial_motion(&mut c);
+        self.validate_controllers_unique(&mut c);
+        self.validate_robot(&mut c);
+        self.validate_links(&mut c);
+        self.validate_target(&mut c);
+        self.validate_approach(&mut c);
+        self.validate_contact(&mut c);
+        self.validate_slider(&mut c);
+        self.validate_model_based(&mut c);
+        self.validate_tracking(&mut c);
+        self.validate_control(&mut c);
+        self.validate_integrator(&mut c);
+        self.validate_step_count(&mut c);
+        self.validate_limits(&mut c);
+        self.validate_slider_setpoint(&mut c);
+        self.validate_capture(&mut c);
+        self.validate_schedule(&mut c);
+        self.validate_sensors(&mut c);
+        self.validate_actuators(&mut c);
+        c.errors
+    }
+
+    /// `[run]`: a positive trace rate and at least one controller.
+    fn validate_run(&self, c: &mut Checks<'_>) {
+        let r = &self.run;
+        c.check(
+            positive(r.trace_rate),
             "run.trace_rate",
-            format!("expected a positive rate in Hz, got {}", s.run.trace_rate),
+            format!("expected a positive rate in Hz, got {}", r.trace_rate),
         );
-        check(
-            !s.run.controllers.is_empty(),
+        c.check(
+            !r.controllers.is_empty(),
             "run.controllers",
             "expected at least one controller".into(),
         );
-        check(
-            s.robot.joint_angles_deg.iter().all(|x| x.is_finite()),
+    }
+
+    /// The initial state of robot and target (`[robot]`'s angles, rates and base velocities,
+    /// `[target]`'s velocities and offset): finite numbers, and the target's initial velocity
+    /// given in one form only.
+    fn validate_initial_motion(&self, c: &mut Checks<'_>) {
+        let (r, t) = (&self.robot, &self.target);
+        c.check(
+            all_finite(&r.joint_angles_deg),
             "robot.joint_angles_deg",
             "expected finite angles in degrees".into(),
         );
-        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
         for (key, values) in [
-            ("robot.joint_rates_deg_s", &s.robot.joint_rates_deg_s[..]),
-            ("robot.base_velocity", &s.robot.base_velocity[..]),
+            ("robot.joint_rates_deg_s", &r.joint_rates_deg_s[..]),
+            ("robot.base_velocity", &r.base_velocity[..]),
             (
                 "robot.base_angular_rate_deg_s",
-                &s.robot.base_angular_rate_deg_s[..],
+                &r.base_angular_rate_deg_s[..],
             ),
-            ("target.velocity", &s.target.velocity[..]),
+            ("target.velocity", &t.velocity[..]),
             (
                 "target.angular_velocity_deg_s",
-                &s.target.angular_velocity_deg_s[..],
+                &t.angular_velocity_deg_s[..],
             ),
-            ("target.lateral_offset", &s.target.lateral_offset[..]),
-            (
-                "target.closing_speed",
-                &s.target.closing_speed.into_iter().collect::<Vec<_>>()[..],
-            ),
-            (
-                "target.lateral_speed_x",
-                &s.target.lateral_speed_x.into_iter().collect::<Vec<_>>()[..],
-            ),
-            (
-                "target.lateral_speed_y",
-                &s.target.lateral_speed_y.into_iter().collect::<Vec<_>>()[..],
-            ),
+            ("target.lateral_offset", &t.lateral_offset[..]),
+            ("target.closing_speed", t.closing_speed.as_slice()),
+            ("target.lateral_speed_x", t.lateral_speed_x.as_slice()),
+            ("target.lateral_speed_y", t.lateral_speed_y.as_slice()),
         ] {
-            check(
-                finite(values),
+            c.check(
+                all_finite(values),
                 key,
                 "expected finite numbers (no nan or inf)".into(),
             );
         }
-        check(
-            !s.target.velocity_in_frame_a() || s.target.velocity == [0.0; 3],
+        c.check(
+            !t.velocity_in_frame_a() || t.velocity == [0.0; 3],
             "target.velocity",
             "give the target's initial velocity either in I (target.velocity) or in frame A \
              (target.closing_speed, lateral_speed_x, lateral_speed_y), not both"
                 .into(),
         );
-        for (i, c) in s.run.controllers.iter().enumerate() {
-            check(
-                !s.run.controllers[..i].contains(c),
+    }
+
+    /// `run.controllers`: no controller listed twice.
+    fn validate_controllers_unique(&self, c: &mut Checks<'_>) {
+        let controllers = &self.run.controllers;
+        for (i, k) in controllers.iter().enumerate() {
+            c.check(
+                !controllers[..i].contains(k),
                 "run.controllers",
-                format!("controller `{}` is listed twice", c.name()),
+                format!("controller `{}` is listed twice", k.name()),
             );
         }
-        check(
-            s.robot.joint_rates_deg_s.is_empty()
-                || s.robot.joint_rates_deg_s.len() == s.robot.joint_angles_deg.len(),
+    }
+
+    /// `[robot]` but its links: one rate per joint angle, a physical base (mass, principal
+    /// moments, tilt), a finite mount offset and a positive arm mass factor.
+    fn validate_robot(&self, c: &mut Checks<'_>) {
+        let r = &self.robot;
+        c.check(
+            r.joint_rates_deg_s.is_empty() || r.joint_rates_deg_s.len() == r.joint_angles_deg.len(),
             "robot.joint_rates_deg_s",
             format!(
                 "expected one rate per joint angle ({}), got {}",
-                s.robot.joint_angles_deg.len(),
-                s.robot.joint_rates_deg_s.len()
+                r.joint_angles_deg.len(),
+                r.joint_rates_deg_s.len()
             ),
         );
-        let r = &s.robot;
         if let Some(m) = r.base.mass {
-            check(
+            c.check(
                 positive(m),
                 "robot.base.mass",
                 format!("expected a positive mass in kg, got {m}"),
@@ -693,7 +721,7 @@ impl Scenario {
         ];
         for (axis, value) in moments {
             if let Some(i) = value {
-                check(
+                c.check(
                     positive(i),
                     &format!("robot.base.inertia.{axis}"),
                     format!("expected a positive moment of inertia in kg m^2, got {i}"),
@@ -702,7 +730,7 @@ impl Scenario {
         }
         if let (Some(x), Some(y), Some(z)) = (r.base.inertia.x, r.base.inertia.y, r.base.inertia.z)
         {
-            check(
+            c.check(
                 crate::model::principal_moments_physical([x, y, z]),
                 "robot.base.inertia",
                 format!(
@@ -710,25 +738,30 @@ impl Scenario {
                 ),
             );
         }
-        check(
-            r.base.inertia_tilt_deg.iter().all(|x| x.is_finite()),
+        c.check(
+            all_finite(&r.base.inertia_tilt_deg),
             "robot.base.inertia_tilt_deg",
             "expected a finite rotation vector in degrees".into(),
         );
-        check(
-            r.mount.offset.iter().all(|x| x.is_finite()),
+        c.check(
+            all_finite(&r.mount.offset),
             "robot.mount.offset",
             "expected a finite offset in m".into(),
         );
-        check(
+        c.check(
             positive(r.arm.mass_scale),
             "robot.arm.mass_scale",
             format!("expected a positive factor, got {}", r.arm.mass_scale),
         );
-        for (key, link) in &r.links {
+    }
+
+    /// `[robot.links.K]`: K a link number, a positive mass and inertia factor, a finite
+    /// centre-of-mass offset.
+    fn validate_links(&self, c: &mut Checks<'_>) {
+        for (key, link) in &self.robot.links {
             let at = |field: &str| format!("robot.links.{key}.{field}");
             let number = key.parse::<usize>().ok();
-            check(
+            c.check(
                 number.is_some_and(|k| (1..=crate::model::MAX_REVOLUTE).contains(&k)),
                 &format!("robot.links.{key}"),
                 format!(
@@ -737,370 +770,442 @@ impl Scenario {
                 ),
             );
             if let Some(m) = link.mass {
-                check(
+                c.check(
                     positive(m),
                     &at("mass"),
                     format!("expected a positive mass in kg, got {m}"),
                 );
             }
-            check(
+            c.check(
                 positive(link.inertia_scale),
                 &at("inertia_scale"),
                 format!("expected a positive factor, got {}", link.inertia_scale),
             );
-            check(
-                link.com_offset.iter().all(|x| x.is_finite()),
+            c.check(
+                all_finite(&link.com_offset),
                 &at("com_offset"),
                 "expected a finite offset in m".into(),
             );
         }
-        check(
-            positive(s.target.mass),
+    }
+
+    /// `[target]` but its initial motion: a positive mass and radius.
+    fn validate_target(&self, c: &mut Checks<'_>) {
+        let t = &self.target;
+        c.check(
+            positive(t.mass),
             "target.mass",
-            format!("expected a positive mass in kg, got {}", s.target.mass),
+            format!("expected a positive mass in kg, got {}", t.mass),
         );
-        check(
-            positive(s.target.radius),
+        c.check(
+            positive(t.radius),
             "target.radius",
-            format!("expected a positive radius in m, got {}", s.target.radius),
+            format!("expected a positive radius in m, got {}", t.radius),
         );
-        check(
-            non_negative(s.approach.gap),
+    }
+
+    /// `[approach]`: a virtual trajectory that moves, at a positive speed, and a hold time
+    /// >= 0.
+    fn validate_approach(&self, c: &mut Checks<'_>) {
+        let a = &self.approach;
+        c.check(
+            non_negative(a.gap),
             "approach.gap",
-            format!("expected a gap >= 0 m, got {}", s.approach.gap),
+            format!("expected a gap >= 0 m, got {}", a.gap),
         );
-        check(
-            s.approach.overshoot.is_finite(),
+        c.check(
+            a.overshoot.is_finite(),
             "approach.overshoot",
             "expected a finite overshoot in m".into(),
         );
-        check(
-            s.approach.gap + s.approach.overshoot > 0.0,
+        c.check(
+            a.gap + a.overshoot > 0.0,
             "approach.overshoot",
             "expected gap + overshoot > 0: the virtual trajectory must move".into(),
         );
-        check(
-            positive(s.approach.speed),
+        c.check(
+            positive(a.speed),
             "approach.speed",
-            format!("expected a positive speed in m/s, got {}", s.approach.speed),
+            format!("expected a positive speed in m/s, got {}", a.speed),
         );
-        check(
-            non_negative(s.approach.hold_time),
+        c.check(
+            non_negative(a.hold_time),
             "approach.hold_time",
-            format!("expected a hold time >= 0 s, got {}", s.approach.hold_time),
+            format!("expected a hold time >= 0 s, got {}", a.hold_time),
         );
-        check(
-            positive(s.contact.stiffness),
+    }
+
+    /// `[contact]`: a positive stiffness and friction velocity, damping and friction >= 0.
+    fn validate_contact(&self, c: &mut Checks<'_>) {
+        let k = &self.contact;
+        c.check(
+            positive(k.stiffness),
             "contact.stiffness",
-            format!("expected a positive stiffness, got {}", s.contact.stiffness),
+            format!("expected a positive stiffness, got {}", k.stiffness),
         );
-        check(
-            non_negative(s.contact.damping),
+        c.check(
+            non_negative(k.damping),
             "contact.damping",
-            format!("expected damping >= 0, got {}", s.contact.damping),
+            format!("expected damping >= 0, got {}", k.damping),
         );
-        check(
-            non_negative(s.contact.friction),
+        c.check(
+            non_negative(k.friction),
             "contact.friction",
-            format!(
-                "expected a friction coefficient >= 0, got {}",
-                s.contact.friction
-            ),
+            format!("expected a friction coefficient >= 0, got {}", k.friction),
         );
-        check(
-            positive(s.contact.friction_velocity),
+        c.check(
+            positive(k.friction_velocity),
             "contact.friction_velocity",
             "expected a positive speed in m/s".into(),
         );
-        check(
-            non_negative(s.slider.stiffness),
+    }
+
+    /// `[slider]` but its setpoint ([`Scenario::validate_slider_setpoint`]): E, D and the end
+    /// stop's stiffness and damping >= 0, a positive mass.
+    fn validate_slider(&self, c: &mut Checks<'_>) {
+        let sl = &self.slider;
+        c.check(
+            non_negative(sl.stiffness),
             "slider.stiffness",
-            format!("expected E >= 0, got {}", s.slider.stiffness),
+            format!("expected E >= 0, got {}", sl.stiffness),
         );
-        check(
-            non_negative(s.slider.damping),
+        c.check(
+            non_negative(sl.damping),
             "slider.damping",
-            format!("expected D >= 0, got {}", s.slider.damping),
+            format!("expected D >= 0, got {}", sl.damping),
         );
-        if let Some(m) = s.slider.mass {
-            check(
+        if let Some(m) = sl.mass {
+            c.check(
                 positive(m),
                 "slider.mass",
                 format!("expected a positive mass in kg, got {m}"),
             );
         }
-        check(
-            non_negative(s.slider.end_stop_stiffness),
+        c.check(
+            non_negative(sl.end_stop_stiffness),
             "slider.end_stop_stiffness",
             "expected a stiffness >= 0".into(),
         );
-        check(
-            non_negative(s.slider.end_stop_damping),
+        c.check(
+            non_negative(sl.end_stop_damping),
             "slider.end_stop_damping",
             "expected a damping >= 0".into(),
         );
-        let mb = &s.model_based;
-        check(
+    }
+
+    /// `[model_based]`: a positive target inertia, damping and stiffness >= 0, each of the six
+    /// entries and each factor.
+    fn validate_model_based(&self, c: &mut Checks<'_>) {
+        let mb = &self.model_based;
+        c.check(
             mb.mass.iter().all(|&x| positive(x)),
             "model_based.mass",
             "expected six positive entries".into(),
         );
-        check(
+        c.check(
             mb.damping.iter().all(|&x| non_negative(x)),
             "model_based.damping",
             "expected six entries >= 0".into(),
         );
-        check(
+        c.check(
             mb.stiffness.iter().all(|&x| non_negative(x)),
             "model_based.stiffness",
             "expected six entries >= 0".into(),
         );
-        check(
+        c.check(
             positive(mb.mass_scale),
             "model_based.mass_scale",
             "expected a positive factor".into(),
         );
-        check(
+        c.check(
             non_negative(mb.damping_scale),
             "model_based.damping_scale",
             "expected a factor >= 0".into(),
         );
-        check(
+        c.check(
             non_negative(mb.stiffness_scale),
             "model_based.stiffness_scale",
             "expected a factor >= 0".into(),
         );
-        check(
+        c.check(
             non_negative(mb.nullspace_damping),
             "model_based.nullspace_damping",
             "expected K_n >= 0".into(),
         );
-        check(
-            non_negative(s.tracking.joint_gain),
+    }
+
+    /// `[tracking]`: gains >= 0.
+    fn validate_tracking(&self, c: &mut Checks<'_>) {
+        c.check(
+            non_negative(self.tracking.joint_gain),
             "tracking.joint_gain",
             "expected a gain >= 0".into(),
         );
-        check(
-            non_negative(s.tracking.pose_gain),
+        c.check(
+            non_negative(self.tracking.pose_gain),
             "tracking.pose_gain",
             "expected a gain >= 0".into(),
         );
-        check(
-            positive(s.control.dls_damping),
+    }
+
+    /// `[control]` but its period (checked with the time step,
+    /// [`Scenario::validate_integrator`]): a positive damped-least-squares damping.
+    fn validate_control(&self, c: &mut Checks<'_>) {
+        c.check(
+            positive(self.control.dls_damping),
             "control.dls_damping",
             "expected a positive damping".into(),
         );
-        check(
-            positive(s.integrator.dt),
+    }
+
+    /// `[integrator]`: a positive time step; and `control.period`, at least one step.
+    fn validate_integrator(&self, c: &mut Checks<'_>) {
+        let dt = self.integrator.dt;
+        c.check(
+            positive(dt),
             "integrator.dt",
-            format!(
-                "expected a positive time step in s, got {}",
-                s.integrator.dt
-            ),
+            format!("expected a positive time step in s, got {dt}"),
         );
-        if let Some(p) = s.control.period {
-            check(
-                positive(p) && p + 1e-12 >= s.integrator.dt,
+        if let Some(p) = self.control.period {
+            c.check(
+                positive(p) && p + 1e-12 >= dt,
                 "control.period",
                 format!("expected a period >= integrator.dt, got {p}"),
             );
         }
-        // The number of steps: at least one, at most MAX_STEPS (blaming the time step where
-        // the duration itself is reasonable at the default step, else the duration's part).
-        if positive(s.integrator.dt) && positive(s.approach.speed) {
-            let steps = s.duration() / s.integrator.dt;
-            let key = if s.duration() / IntegratorSection::default().dt <= MAX_STEPS as f64 {
-                "integrator.dt"
-            } else if s.approach.hold_time >= s.approach_duration() {
-                "approach.hold_time"
-            } else {
-                "approach.speed"
-            };
-            check(
-                steps <= MAX_STEPS as f64,
-                key,
-                format!(
-                    "the run would take {steps:.3e} steps ({:.3e} s at integrator.dt = {:e} s); expected at most {MAX_STEPS:.0e} steps",
-                    s.duration(),
-                    s.integrator.dt
-                ),
-            );
-            check(
-                steps >= 0.5,
-                "approach.hold_time",
-                format!(
-                    "the run would take 0 steps ({:.3e} s at integrator.dt = {:e} s); expected at least 1",
-                    s.duration(),
-                    s.integrator.dt
-                ),
-            );
+    }
+
+    /// The number of steps: at least one, at most [`MAX_STEPS`] (blaming the time step where
+    /// the duration itself is reasonable at the default step, else the duration's part).
+    /// Nothing where the time step or the approach speed is itself wrong.
+    fn validate_step_count(&self, c: &mut Checks<'_>) {
+        let dt = self.integrator.dt;
+        if !(positive(dt) && positive(self.approach.speed)) {
+            return;
         }
-        check(
-            positive(s.limits.max_joint_rate),
+        let duration = self.duration();
+        let steps = duration / dt;
+        let key = if duration / IntegratorSection::default().dt <= MAX_STEPS as f64 {
+            "integrator.dt"
+        } else if self.approach.hold_time >= self.approach_duration() {
+            "approach.hold_time"
+        } else {
+            "approach.speed"
+        };
+        c.check(
+            steps <= MAX_STEPS as f64,
+            key,
+            format!(
+                "the run would take {steps:.3e} steps ({duration:.3e} s at integrator.dt = {dt:e} s); expected at most {MAX_STEPS:.0e} steps"
+            ),
+        );
+        c.check(
+            steps >= 0.5,
+            "approach.hold_time",
+            format!(
+                "the run would take 0 steps ({duration:.3e} s at integrator.dt = {dt:e} s); expected at least 1"
+            ),
+        );
+    }
+
+    /// `[limits]`: a positive joint rate bound, a condition number bound > 1.
+    fn validate_limits(&self, c: &mut Checks<'_>) {
+        c.check(
+            positive(self.limits.max_joint_rate),
             "limits.max_joint_rate",
             "expected a positive rate in rad/s".into(),
         );
-        check(
-            s.limits.max_condition_number > 1.0,
+        c.check(
+            self.limits.max_condition_number > 1.0,
             "limits.max_condition_number",
             "expected a bound > 1".into(),
         );
-        let finite = |x: f64| x.is_finite();
-        check(
-            finite(s.slider.setpoint),
+    }
+
+    /// `slider.setpoint`: finite.
+    fn validate_slider_setpoint(&self, c: &mut Checks<'_>) {
+        let x = self.slider.setpoint;
+        c.check(
+            x.is_finite(),
             "slider.setpoint",
-            format!("expected a finite setpoint in m, got {}", s.slider.setpoint),
+            format!("expected a finite setpoint in m, got {x}"),
         );
-        let c = &s.capture;
-        check(
-            positive(c.closing_time),
+    }
+
+    /// `[capture]`: a positive closing time, grasp stiffness and damping >= 0, a grasp only
+    /// with capture.
+    fn validate_capture(&self, c: &mut Checks<'_>) {
+        let cp = &self.capture;
+        c.check(
+            positive(cp.closing_time),
             "capture.closing_time",
             format!(
                 "expected a positive closing time in s, got {}",
-                c.closing_time
+                cp.closing_time
             ),
         );
-        check(
-            non_negative(c.grasp_stiffness),
+        c.check(
+            non_negative(cp.grasp_stiffness),
             "capture.grasp_stiffness",
             format!(
                 "expected a stiffness >= 0 in N/m, got {}",
-                c.grasp_stiffness
+                cp.grasp_stiffness
             ),
         );
-        check(
-            non_negative(c.grasp_damping),
+        c.check(
+            non_negative(cp.grasp_damping),
             "capture.grasp_damping",
-            format!("expected a damping >= 0 in N s/m, got {}", c.grasp_damping),
+            format!("expected a damping >= 0 in N s/m, got {}", cp.grasp_damping),
         );
-        check(
-            !c.grasp || c.enabled,
+        c.check(
+            !cp.grasp || cp.enabled,
             "capture.grasp",
             "a grasp needs capture.enabled = true".into(),
         );
-        check(
-            s.schedule.len() <= MAX_PHASES,
+    }
+
+    /// `[[schedule]]`: at most [`MAX_PHASES`] phases, each checked in turn (its trigger, its
+    /// setpoint, its name, its impedance).
+    fn validate_schedule(&self, c: &mut Checks<'_>) {
+        c.check(
+            self.schedule.len() <= MAX_PHASES,
             "schedule",
             format!(
                 "expected at most {MAX_PHASES} phases, got {}",
-                s.schedule.len()
+                self.schedule.len()
             ),
         );
-        for (k, phase) in s.schedule.iter().enumerate() {
-            let key = |f: &str| format!("schedule[{k}].{f}");
-            match phase.trigger {
-                Trigger::Time => check(
-                    phase.at.is_some_and(non_negative),
-                    &key("at"),
-                    format!(
-                        "a `time` trigger needs `at`, a time >= 0 in s, got {:?}",
-                        phase.at
-                    ),
+        for (k, phase) in self.schedule.iter().enumerate() {
+            self.validate_phase_trigger(k, phase, c);
+            validate_phase_setpoint(k, phase, c);
+            self.validate_phase_name(k, phase, c);
+            self.validate_phase_impedance(k, phase, c);
+        }
+    }
+
+    /// Phase `k`'s trigger (the value it needs; a `capture` trigger needs capture), its delay
+    /// and its ramp, >= 0.
+    fn validate_phase_trigger(&self, k: usize, phase: &Phase, c: &mut Checks<'_>) {
+        let key = |f: &str| phase_key(k, f);
+        match phase.trigger {
+            Trigger::Time => c.check(
+                phase.at.is_some_and(non_negative),
+                &key("at"),
+                format!(
+                    "a `time` trigger needs `at`, a time >= 0 in s, got {:?}",
+                    phase.at
                 ),
-                Trigger::Gap => check(
-                    phase.gap.is_some_and(finite),
-                    &key("gap"),
-                    format!(
-                        "a `gap` trigger needs `gap`, a finite gap in m, got {:?}",
-                        phase.gap
-                    ),
+            ),
+            Trigger::Gap => c.check(
+                phase.gap.is_some_and(f64::is_finite),
+                &key("gap"),
+                format!(
+                    "a `gap` trigger needs `gap`, a finite gap in m, got {:?}",
+                    phase.gap
                 ),
-                Trigger::Capture => check(
-                    c.enabled,
-                    &key("trigger"),
-                    "a `capture` trigger needs capture.enabled = true".into(),
-                ),
-            }
-            check(
-                non_negative(phase.delay),
-                &key("delay"),
-                format!("expected a delay >= 0 in s, got {}", phase.delay),
-            );
-            check(
-                non_negative(phase.ramp),
-                &key("ramp"),
-                format!("expected a ramp duration >= 0 in s, got {}", phase.ramp),
-            );
-            if let Some(Setpoint::Value(x)) = phase.setpoint {
-                check(
-                    finite(x),
-                    &key("setpoint"),
-                    format!("expected a finite setpoint in m or \"hold\", got {x}"),
-                );
-            }
-            if let Some(name) = &phase.name {
-                let valid = !name.is_empty()
-                    && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
-                    && !name.chars().all(|c| c.is_ascii_digit());
-                check(
-                    valid,
-                    &key("name"),
-                    format!(
-                        "expected a name of letters, digits and `_`, not all digits, got `{name}`"
-                    ),
-                );
-                check(
-                    !s.schedule[..k]
-                        .iter()
-                        .any(|p| p.name.as_ref() == Some(name)),
-                    &key("name"),
-                    format!("phase name `{name}` is used by an earlier phase"),
-                );
-            }
-            for (name, value) in [
-                ("stiffness", phase.stiffness),
-                ("damping", phase.damping),
-                ("damping_scale", phase.damping_scale),
-                ("stiffness_scale", phase.stiffness_scale),
-            ] {
-                if let Some(x) = value {
-                    check(
-                        non_negative(x),
-                        &key(name),
-                        format!("expected a value >= 0, got {x}"),
-                    );
-                }
-            }
-            for (name, value) in [("mass", phase.mass), ("mass_scale", phase.mass_scale)] {
-                if let Some(x) = value {
-                    check(
-                        positive(x),
-                        &key(name),
-                        format!("expected a positive value, got {x}"),
-                    );
-                }
-            }
-            for (name, value, initial) in [
-                (
-                    "damping_scale",
-                    phase.damping_scale,
-                    s.model_based.damping_scale,
-                ),
-                (
-                    "stiffness_scale",
-                    phase.stiffness_scale,
-                    s.model_based.stiffness_scale,
-                ),
-            ] {
-                if value.is_some() {
-                    check(
-                        positive(initial),
-                        &key(name),
-                        format!(
-                            "a scheduled {name} is relative to model_based.{name}, which must then be > 0 (got {initial})"
-                        ),
-                    );
-                }
-            }
-            if phase.mass.is_some() {
-                check(
-                    s.slider.force_sensor,
-                    &key("mass"),
-                    "a scheduled slider mass Md needs slider.force_sensor = true (without it Md is the moving mass)".into(),
+            ),
+            Trigger::Capture => c.check(
+                self.capture.enabled,
+                &key("trigger"),
+                "a `capture` trigger needs capture.enabled = true".into(),
+            ),
+        }
+        c.check(
+            non_negative(phase.delay),
+            &key("delay"),
+            format!("expected a delay >= 0 in s, got {}", phase.delay),
+        );
+        c.check(
+            non_negative(phase.ramp),
+            &key("ramp"),
+            format!("expected a ramp duration >= 0 in s, got {}", phase.ramp),
+        );
+    }
+
+    /// Phase `k`'s name: a valid one, not used by an earlier phase.
+    fn validate_phase_name(&self, k: usize, phase: &Phase, c: &mut Checks<'_>) {
+        let Some(name) = &phase.name else {
+            return;
+        };
+        let valid = !name.is_empty()
+            && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
+            && !name.chars().all(|c| c.is_ascii_digit());
+        c.check(
+            valid,
+            &phase_key(k, "name"),
+            format!("expected a name of letters, digits and `_`, not all digits, got `{name}`"),
+        );
+        c.check(
+            !self.schedule[..k]
+                .iter()
+                .any(|p| p.name.as_ref() == Some(name)),
+            &phase_key(k, "name"),
+            format!("phase name `{name}` is used by an earlier phase"),
+        );
+    }
+
+    /// Phase `k`'s impedance: stiffness, damping and their factors >= 0, a positive mass and
+    /// mass factor; a scheduled factor needs a positive initial one, a scheduled slider mass
+    /// the force sensor.
+    fn validate_phase_impedance(&self, k: usize, phase: &Phase, c: &mut Checks<'_>) {
+        let key = |f: &str| phase_key(k, f);
+        for (name, value) in [
+            ("stiffness", phase.stiffness),
+            ("damping", phase.damping),
+            ("damping_scale", phase.damping_scale),
+            ("stiffness_scale", phase.stiffness_scale),
+        ] {
+            if let Some(x) = value {
+                c.check(
+                    non_negative(x),
+                    &key(name),
+                    format!("expected a value >= 0, got {x}"),
                 );
             }
         }
-        let sn = &s.sensors;
+        for (name, value) in [("mass", phase.mass), ("mass_scale", phase.mass_scale)] {
+            if let Some(x) = value {
+                c.check(
+                    positive(x),
+                    &key(name),
+                    format!("expected a positive value, got {x}"),
+                );
+            }
+        }
+        for (name, value, initial) in [
+            (
+                "damping_scale",
+                phase.damping_scale,
+                self.model_based.damping_scale,
+            ),
+            (
+                "stiffness_scale",
+                phase.stiffness_scale,
+                self.model_based.stiffness_scale,
+            ),
+        ] {
+            if value.is_some() {
+                c.check(
+                    positive(initial),
+                    &key(name),
+                    format!(
+                        "a scheduled {name} is relative to model_based.{name}, which must then be > 0 (got {initial})"
+                    ),
+                );
+            }
+        }
+        if phase.mass.is_some() {
+            c.check(
+                self.slider.force_sensor,
+                &key("mass"),
+                "a scheduled slider mass Md needs slider.force_sensor = true (without it Md is the moving mass)".into(),
+            );
+        }
+    }
+
+    /// `[sensors]`: noises, resolutions and cut-off frequencies >= 0, finite biases.
+    fn validate_sensors(&self, c: &mut Checks<'_>) {
+        let sn = &self.sensors;
         for (name, value) in [
             ("sensors.joint_noise_deg", sn.joint_noise_deg),
             ("sensors.joint_resolution_deg", sn.joint_resolution_deg),
@@ -1115,13 +1220,13 @@ impl Scenario {
             ("sensors.attitude_noise_deg", sn.attitude_noise_deg),
             ("sensors.rate_noise_deg_s", sn.rate_noise_deg_s),
         ] {
-            check(
+            c.check(
                 non_negative(value),
                 name,
                 format!("expected a value >= 0, got {value}"),
             );
         }
-        check(
+        c.check(
             sn.force_bias
                 .iter()
                 .chain(&sn.torque_bias)
@@ -1129,25 +1234,30 @@ impl Scenario {
             "sensors.force_bias",
             "expected finite biases in N and N m".into(),
         );
-        let a = &s.actuators;
+    }
+
+    /// `[actuators]`: positive torque and force limits, given in one form, at most one per
+    /// revolute joint; a delay of at most [`MAX_DELAY`] control periods.
+    fn validate_actuators(&self, c: &mut Checks<'_>) {
+        let a = &self.actuators;
         if let Some(x) = a.torque_limit {
-            check(
+            c.check(
                 positive(x),
                 "actuators.torque_limit",
                 format!("expected a positive torque in N m, got {x}"),
             );
         }
-        check(
+        c.check(
             a.torque_limits.iter().all(|&x| positive(x)),
             "actuators.torque_limits",
             "expected positive torques in N m".into(),
         );
-        check(
+        c.check(
             a.torque_limit.is_none() || a.torque_limits.is_empty(),
             "actuators.torque_limits",
             "give either torque_limit (one limit for every revolute joint) or torque_limits (one per joint), not both".into(),
         );
-        check(
+        c.check(
             a.torque_limits.len() <= crate::model::MAX_REVOLUTE,
             "actuators.torque_limits",
             format!(
@@ -1157,13 +1267,13 @@ impl Scenario {
             ),
         );
         if let Some(x) = a.slider_force_limit {
-            check(
+            c.check(
                 positive(x),
                 "actuators.slider_force_limit",
                 format!("expected a positive force in N, got {x}"),
             );
         }
-        check(
+        c.check(
             a.delay_periods as usize <= MAX_DELAY,
             "actuators.delay_periods",
             format!(
@@ -1171,7 +1281,63 @@ impl Scenario {
                 a.delay_periods
             ),
         );
-        errors
+    }
+}
+
+/// Phase `k`'s slider setpoint: finite where it is a value.
+fn validate_phase_setpoint(k: usize, phase: &Phase, c: &mut Checks<'_>) {
+    if let Some(Setpoint::Value(x)) = phase.setpoint {
+        c.check(
+            x.is_finite(),
+            &phase_key(k, "setpoint"),
+            format!("expected a finite setpoint in m or \"hold\", got {x}"),
+        );
+    }
+}
+
+/// The key of field `field` of phase `k` of the schedule.
+fn phase_key(k: usize, field: &str) -> String {
+    format!("schedule[{k}].{field}")
+}
+
+/// A finite number > 0.
+fn positive(x: f64) -> bool {
+    x.is_finite() && x > 0.0
+}
+
+/// A finite number >= 0.
+fn non_negative(x: f64) -> bool {
+    x.is_finite() && x >= 0.0
+}
+
+/// Whether every number of `values` is finite (true for none).
+fn all_finite(values: &[f64]) -> bool {
+    values.iter().all(|x| x.is_finite())
+}
+
+/// The problems [`Scenario::validate`] has found so far, each at its key's line in the file's
+/// text where the text holds the key.
+struct Checks<'a> {
+    text: &'a str,
+    file: &'a str,
+    errors: Vec<InputError>,
+}
+
+impl<'a> Checks<'a> {
+    fn new(text: &'a str, file: &'a str) -> Self {
+        Checks {
+            text,
+            file,
+            errors: Vec::new(),
+        }
+    }
+
+    /// Record a problem at `key`, `message` saying what was expected, unless `ok`.
+    fn check(&mut self, ok: bool, key: &str, message: String) {
+        if !ok {
+            self.errors
+                .push(InputError::at_key(self.file, self.text, key, message));
+        }
     }
 }
 
@@ -1207,5 +1373,67 @@ mod tests {
         assert_eq!(keys, ["target.mass", "target.radius", "integrator.dt"]);
         assert_eq!(e.0[0].line, Some(2));
         assert_eq!(e.0[2].line, Some(5));
+    }
+
+    #[test]
+    fn errors_come_in_the_order_of_the_sections_checks() {
+        let mut s = Scenario::default();
+        s.run.trace_rate = 0.0;
+        s.robot.joint_angles_deg[0] = f64::NAN;
+        s.run.controllers = vec![ControllerKind::ModelBased, ControllerKind::ModelBased];
+        s.robot.arm.mass_scale = 0.0;
+        s.robot.links.insert(
+            "1".into(),
+            LinkSection {
+                inertia_scale: 0.0,
+                ..LinkSection::default()
+            },
+        );
+        s.target.mass = 0.0;
+        s.approach.hold_time = 1e9;
+        s.contact.damping = -1.0;
+        s.slider.damping = -1.0;
+        s.model_based.mass_scale = 0.0;
+        s.tracking.pose_gain = -1.0;
+        s.control.dls_damping = 0.0;
+        s.control.period = Some(s.integrator.dt / 10.0);
+        s.limits.max_condition_number = 1.0;
+        s.slider.setpoint = f64::NAN;
+        s.capture.grasp = true;
+        s.schedule = vec![Phase::new(Trigger::Time)];
+        s.sensors.force_noise = -1.0;
+        s.actuators.delay_periods = MAX_DELAY as u32 + 1;
+        let keys: Vec<_> = s
+            .validate("", "x.toml")
+            .into_iter()
+            .map(|e| e.key.unwrap())
+            .collect();
+        // The order of `validate`'s calls: `run.controllers`' duplicates after the initial
+        // motion, `control.period` and the step count after `integrator.dt`, `slider.setpoint`
+        // after `[limits]`.
+        assert_eq!(
+            keys,
+            [
+                "run.trace_rate",
+                "robot.joint_angles_deg",
+                "run.controllers",
+                "robot.arm.mass_scale",
+                "robot.links.1.inertia_scale",
+                "target.mass",
+                "contact.damping",
+                "slider.damping",
+                "model_based.mass_scale",
+                "tracking.pose_gain",
+                "control.dls_damping",
+                "control.period",
+                "approach.hold_time",
+                "limits.max_condition_number",
+                "slider.setpoint",
+                "capture.grasp",
+                "schedule[0].at",
+                "sensors.force_noise",
+                "actuators.delay_periods",
+            ]
+        );
     }
 }
