@@ -380,12 +380,7 @@ pub static PARAMETERS: &[Parameter] = &[
         get: |s| s.control.period.unwrap_or(s.integrator.dt),
         set: |s, v| s.control.period = Some(v),
     },
-    scalar!(
-        "capture.closing_time",
-        "s",
-        NonNegative,
-        capture.closing_time
-    ),
+    scalar!("capture.closing_time", "s", Positive, capture.closing_time),
     scalar!(
         "capture.grasp_stiffness",
         "N/m",
@@ -437,7 +432,7 @@ pub static PARAMETERS: &[Parameter] = &[
     scalar!(
         "sensors.rate_cutoff_hz",
         "Hz",
-        Positive,
+        NonNegative,
         sensors.rate_cutoff_hz
     ),
     scalar!("sensors.force_noise", "N", NonNegative, sensors.force_noise),
@@ -471,7 +466,7 @@ pub static PARAMETERS: &[Parameter] = &[
     scalar!(
         "sensors.force_cutoff_hz",
         "Hz",
-        Positive,
+        NonNegative,
         sensors.force_cutoff_hz
     ),
     scalar!(
