@@ -9,7 +9,8 @@
 //
 // One invocation simulates one instance, in f32. Every struct here that lives in a buffer has a
 // host twin in src/backend/gpu/layout.rs named Gpu<Name>; a test (tests/suite/gpu_shaders.rs) checks
-// with naga that sizes and field offsets agree, and that the constants below equal the Rust ones.
+// with naga that sizes and field offsets agree, and that the header's constants (generated
+// from the host's) equal the Rust ones.
 //
 // Conventions (as on the CPU path, src/dynamics): spatial vectors in the inertial frame I about
 // I's origin, (linear, angular); generalized velocity = [base linear (base frame), base angular
@@ -19,69 +20,10 @@
 // Controller kinds (GpuInstance.controller, CONTROLLER_*) and locks_slider(): generated into
 // the header from src/control/registry.rs.
 
-// Status codes (GpuMetrics.status), as crate::sim::metrics::Status.
-const STATUS_OK: u32 = 0u;
-const STATUS_STROKE_LIMIT: u32 = 1u;
-const STATUS_DIVERGED: u32 = 2u;
-const STATUS_SINGULAR: u32 = 3u;
-
-// Why a run stopped (GpuMetrics.failure_code); the host writes the message.
-const FAIL_NOT_FINITE: u32 = 1u;
-const FAIL_PENETRATION: u32 = 2u;
-const FAIL_JOINT_RATE: u32 = 3u;
-const FAIL_SINGULAR: u32 = 4u;
-const FAIL_NOT_PD: u32 = 5u;
-
-// GpuState.flags bits.
-const FLAG_STOPPED: u32 = 1u;
-const FLAG_FINALIZED: u32 = 2u;
-// A control update happened before (model_based's G is zero at the first, as on the CPU).
-const FLAG_HAS_PREVIOUS_GJM: u32 = 4u;
-const FLAG_WAS_IN_CONTACT: u32 = 8u;
-// The contact was held (normal force positive) at the last step; the target is captured.
-const FLAG_WAS_HELD: u32 = 16u;
-const FLAG_CAPTURED: u32 = 32u;
-
-// Instance.capture_flags bits.
-const CAPTURE_ENABLED: u32 = 1u;
-const CAPTURE_GRASP: u32 = 2u;
-
-// Instance.sensor_flags bits: sensors on, `noisy` rates, `difference` rates, the rates'
-// low-pass filters (a < 1), the F/T sensor's low-pass filters.
-const SENSOR_ON: u32 = 1u;
-const SENSOR_NOISY_RATES: u32 = 2u;
-const SENSOR_DIFFERENCE_RATES: u32 = 4u;
-const SENSOR_RATE_FILTER: u32 = 8u;
-const SENSOR_FORCE_FILTER: u32 = 16u;
-
-// Instance.phase_kind: a phase's trigger (0: no such phase).
-const TRIGGER_TIME: u32 = 1u;
-const TRIGGER_GAP: u32 = 2u;
-const TRIGGER_CAPTURE: u32 = 3u;
-// Instance.phase_named: a phase that sets the setpoint to the slider's position at the trigger.
-const PHASE_HOLD_SETPOINT: u32 = 256u;
-// ... one that holds the controllers' reference in the base frame, one that returns it to I.
-const PHASE_TO_BASE: u32 = 512u;
-const PHASE_TO_INERTIAL: u32 = 1024u;
-
-// GpuMetrics.end_flags bits.
-const END_IN_CONTACT: u32 = 1u;
-const END_FINALIZED: u32 = 2u;
-
-// GpuMetrics.fault bits: the kernel's own report that a dispatch went wrong.
-const FAULT_SHORT_COUNT: u32 = 1u;
-const FAULT_LOOP_CAP: u32 = 2u;
-
-// Indices into GpuState.cont_hi / cont_lo (the continuous state besides joints and velocity).
-const C_BASE_POS: u32 = 0u;      // 3: base CoM position in I (it starts at the origin)
-const C_BASE_QUAT: u32 = 3u;     // 4: base attitude (w - 1, x, y, z); it starts at identity
-const C_TARGET_POS: u32 = 7u;    // 3: target centre displacement from its initial position
-const C_TARGET_VEL: u32 = 10u;   // 3: target velocity in I
-const C_TARGET_ANG: u32 = 13u;   // 3: target angular velocity in I
-
-// Step index of no step (GpuMetrics.first_contact_step).
-const NO_STEP: u32 = 0xffffffffu;
-const NEG_HUGE: f32 = -3.0e38;
+// The constants shared with the host (STATUS_*, FAIL_*, FLAG_*, CAPTURE_*, SENSOR_*,
+// TRIGGER_*, PHASE_*, END_*, FAULT_*, NO_STEP, NEG_HUGE, and C_*: the indices into
+// State.cont_hi / cont_lo) are generated into the header from src/backend/gpu/layout.rs
+// (KERNEL_CONSTANTS), where each is declared with its meaning.
 
 // Host twin: GpuParams (uniform, one per chunk).
 struct Params {

@@ -562,38 +562,23 @@ fn shared_constants_agree() {
             "{name}"
         );
     }
+    // The header's shared constants, generated from the host's table, and the table's own
+    // entries against the named constants (a typo in the table would show here).
+    for &(name, value) in layout::KERNEL_CONSTANTS {
+        assert_eq!(c(name), value, "{name}");
+    }
     assert_eq!(c("STATUS_OK"), layout::STATUS_OK);
-    assert_eq!(c("STATUS_STROKE_LIMIT"), layout::STATUS_STROKE_LIMIT);
-    assert_eq!(c("STATUS_DIVERGED"), layout::STATUS_DIVERGED);
-    assert_eq!(c("STATUS_SINGULAR"), layout::STATUS_SINGULAR);
-    assert_eq!(c("FAIL_NOT_FINITE"), layout::FAIL_NOT_FINITE);
-    assert_eq!(c("FAIL_PENETRATION"), layout::FAIL_PENETRATION);
-    assert_eq!(c("FAIL_JOINT_RATE"), layout::FAIL_JOINT_RATE);
-    assert_eq!(c("FAIL_SINGULAR"), layout::FAIL_SINGULAR);
     assert_eq!(c("FAIL_NOT_PD"), layout::FAIL_NOT_PD);
-    assert_eq!(c("FLAG_STOPPED"), layout::FLAG_STOPPED);
-    assert_eq!(c("END_IN_CONTACT"), layout::END_IN_CONTACT);
-    assert_eq!(c("END_FINALIZED"), layout::END_FINALIZED);
-    assert_eq!(c("FAULT_SHORT_COUNT"), layout::FAULT_SHORT_COUNT);
-    assert_eq!(c("FAULT_LOOP_CAP"), layout::FAULT_LOOP_CAP);
-    assert_eq!(c("NO_STEP"), layout::NO_STEP);
     assert_eq!(c("FLAG_CAPTURED"), layout::FLAG_CAPTURED);
-    assert_eq!(c("CAPTURE_ENABLED"), layout::CAPTURE_ENABLED);
-    assert_eq!(c("CAPTURE_GRASP"), layout::CAPTURE_GRASP);
-    assert_eq!(c("TRIGGER_TIME"), layout::TRIGGER_TIME);
-    assert_eq!(c("TRIGGER_GAP"), layout::TRIGGER_GAP);
-    assert_eq!(c("TRIGGER_CAPTURE"), layout::TRIGGER_CAPTURE);
-    assert_eq!(c("PHASE_HOLD_SETPOINT"), layout::PHASE_HOLD_SETPOINT);
-    assert_eq!(c("PHASE_TO_BASE"), layout::PHASE_TO_BASE);
     assert_eq!(c("PHASE_TO_INERTIAL"), layout::PHASE_TO_INERTIAL);
-    assert_eq!(c("SENSOR_ON"), layout::SENSOR_ON);
-    assert_eq!(c("SENSOR_NOISY_RATES"), layout::SENSOR_NOISY_RATES);
-    assert_eq!(
-        c("SENSOR_DIFFERENCE_RATES"),
-        layout::SENSOR_DIFFERENCE_RATES
-    );
-    assert_eq!(c("SENSOR_RATE_FILTER"), layout::SENSOR_RATE_FILTER);
     assert_eq!(c("SENSOR_FORCE_FILTER"), layout::SENSOR_FORCE_FILTER);
+    assert_eq!(c("NO_STEP"), layout::NO_STEP);
+    assert_eq!(c("C_TARGET_ANG") as usize, layout::C_TARGET_ANG);
+    assert_eq!(
+        layout::KERNEL_CONSTANTS.len(),
+        38,
+        "every shared u32 constant is in the table"
+    );
     assert_eq!(c("MAX_DELAY") as usize, ffsweep::sim::scenario::MAX_DELAY);
     assert_eq!(c("N_DELAY_SLOTS") as usize, layout::N_DELAY_SLOTS);
     {

@@ -493,48 +493,109 @@ pub struct GpuTraceSample {
     pub cont_lo: [f32; 16],
 }
 
-// Constants shared with shaders/common.wgsl (tests/suite/gpu_shaders.rs checks they agree).
+// Constants the kernel shares with the host. They are declared here only: the generator writes
+// them into the kernel's header ([`KERNEL_CONSTANTS`], src/backend/gpu/shader.rs).
+/// Status codes (GpuMetrics.status), as crate::sim::metrics::Status.
 pub const STATUS_OK: u32 = 0;
 pub const STATUS_STROKE_LIMIT: u32 = 1;
 pub const STATUS_DIVERGED: u32 = 2;
 pub const STATUS_SINGULAR: u32 = 3;
+/// Why a run stopped (GpuMetrics.failure_code); the host writes the message.
 pub const FAIL_NOT_FINITE: u32 = 1;
 pub const FAIL_PENETRATION: u32 = 2;
 pub const FAIL_JOINT_RATE: u32 = 3;
 pub const FAIL_SINGULAR: u32 = 4;
 pub const FAIL_NOT_PD: u32 = 5;
+/// GpuState.flags bits.
 pub const FLAG_STOPPED: u32 = 1;
+pub const FLAG_FINALIZED: u32 = 2;
+/// A control update happened before (model_based's G is zero at the first, as on the CPU).
+pub const FLAG_HAS_PREVIOUS_GJM: u32 = 4;
+pub const FLAG_WAS_IN_CONTACT: u32 = 8;
+/// The contact was held (normal force positive) at the last step; the target is captured.
+pub const FLAG_WAS_HELD: u32 = 16;
 pub const FLAG_CAPTURED: u32 = 32;
+/// GpuInstance.capture_flags bits.
 pub const CAPTURE_ENABLED: u32 = 1;
 pub const CAPTURE_GRASP: u32 = 2;
+/// GpuInstance.sensor_flags bits: sensors on, `noisy` rates, `difference` rates, the rates'
+/// low-pass filters (a < 1), the F/T sensor's low-pass filters.
 pub const SENSOR_ON: u32 = 1;
 pub const SENSOR_NOISY_RATES: u32 = 2;
 pub const SENSOR_DIFFERENCE_RATES: u32 = 4;
 pub const SENSOR_RATE_FILTER: u32 = 8;
 pub const SENSOR_FORCE_FILTER: u32 = 16;
+/// GpuInstance.phase_kind: a phase's trigger (0: no such phase).
 pub const TRIGGER_TIME: u32 = 1;
 pub const TRIGGER_GAP: u32 = 2;
 pub const TRIGGER_CAPTURE: u32 = 3;
-/// Instance.phase_named: the bit of a phase that sets the setpoint to the slider's position at
-/// the trigger (above the gains' bits).
+/// GpuInstance.phase_named: the bit of a phase that sets the setpoint to the slider's position
+/// at the trigger (above the gains' bits).
 pub const PHASE_HOLD_SETPOINT: u32 = 1 << 8;
 /// ... one that holds the controllers' reference in the base frame, one that returns it to I.
 pub const PHASE_TO_BASE: u32 = 1 << 9;
 pub const PHASE_TO_INERTIAL: u32 = 1 << 10;
 /// The "none" of a float metric the kernel takes a maximum of.
 pub const NEG_HUGE: f32 = -3.0e38;
+/// GpuMetrics.end_flags bits.
 pub const END_IN_CONTACT: u32 = 1;
 pub const END_FINALIZED: u32 = 2;
+/// GpuMetrics.fault bits: the kernel's own report that a dispatch went wrong.
 pub const FAULT_SHORT_COUNT: u32 = 1;
 pub const FAULT_LOOP_CAP: u32 = 2;
+/// Step index of no step (GpuMetrics.first_contact_step).
 pub const NO_STEP: u32 = u32::MAX;
-/// Indices into `GpuState::cont_hi`: base position, base attitude (w - 1, x, y, z), target
-/// displacement, velocity, angular velocity.
+/// Indices into `GpuState::cont_hi` / `cont_lo` (the continuous state besides joints and
+/// velocity): base CoM position in I (3; it starts at the origin), base attitude (4: w - 1, x,
+/// y, z; it starts at identity), target centre displacement from its initial position (3),
+/// target velocity in I (3), target angular velocity in I (3).
 pub const C_BASE_POS: usize = 0;
 pub const C_BASE_QUAT: usize = 3;
 pub const C_TARGET_POS: usize = 7;
 pub const C_TARGET_VEL: usize = 10;
 pub const C_TARGET_ANG: usize = 13;
+
+/// The u32 constants of the kernel's header, with the host's values.
+pub const KERNEL_CONSTANTS: &[(&str, u32)] = &[
+    ("STATUS_OK", STATUS_OK),
+    ("STATUS_STROKE_LIMIT", STATUS_STROKE_LIMIT),
+    ("STATUS_DIVERGED", STATUS_DIVERGED),
+    ("STATUS_SINGULAR", STATUS_SINGULAR),
+    ("FAIL_NOT_FINITE", FAIL_NOT_FINITE),
+    ("FAIL_PENETRATION", FAIL_PENETRATION),
+    ("FAIL_JOINT_RATE", FAIL_JOINT_RATE),
+    ("FAIL_SINGULAR", FAIL_SINGULAR),
+    ("FAIL_NOT_PD", FAIL_NOT_PD),
+    ("FLAG_STOPPED", FLAG_STOPPED),
+    ("FLAG_FINALIZED", FLAG_FINALIZED),
+    ("FLAG_HAS_PREVIOUS_GJM", FLAG_HAS_PREVIOUS_GJM),
+    ("FLAG_WAS_IN_CONTACT", FLAG_WAS_IN_CONTACT),
+    ("FLAG_WAS_HELD", FLAG_WAS_HELD),
+    ("FLAG_CAPTURED", FLAG_CAPTURED),
+    ("CAPTURE_ENABLED", CAPTURE_ENABLED),
+    ("CAPTURE_GRASP", CAPTURE_GRASP),
+    ("SENSOR_ON", SENSOR_ON),
+    ("SENSOR_NOISY_RATES", SENSOR_NOISY_RATES),
+    ("SENSOR_DIFFERENCE_RATES", SENSOR_DIFFERENCE_RATES),
+    ("SENSOR_RATE_FILTER", SENSOR_RATE_FILTER),
+    ("SENSOR_FORCE_FILTER", SENSOR_FORCE_FILTER),
+    ("TRIGGER_TIME", TRIGGER_TIME),
+    ("TRIGGER_GAP", TRIGGER_GAP),
+    ("TRIGGER_CAPTURE", TRIGGER_CAPTURE),
+    ("PHASE_HOLD_SETPOINT", PHASE_HOLD_SETPOINT),
+    ("PHASE_TO_BASE", PHASE_TO_BASE),
+    ("PHASE_TO_INERTIAL", PHASE_TO_INERTIAL),
+    ("END_IN_CONTACT", END_IN_CONTACT),
+    ("END_FINALIZED", END_FINALIZED),
+    ("FAULT_SHORT_COUNT", FAULT_SHORT_COUNT),
+    ("FAULT_LOOP_CAP", FAULT_LOOP_CAP),
+    ("NO_STEP", NO_STEP),
+    ("C_BASE_POS", C_BASE_POS as u32),
+    ("C_BASE_QUAT", C_BASE_QUAT as u32),
+    ("C_TARGET_POS", C_TARGET_POS as u32),
+    ("C_TARGET_VEL", C_TARGET_VEL as u32),
+    ("C_TARGET_ANG", C_TARGET_ANG as u32),
+];
 
 /// Why an instance cannot go to the GPU.
 #[derive(Debug, Clone, PartialEq)]

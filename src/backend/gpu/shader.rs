@@ -274,6 +274,16 @@ fn header(shape: &KernelShape) -> String {
         s.push_str(&format!("const {name}: u32 = {value}u;\n"));
     }
     s.push_str(&controller_constants());
+    s.push_str(
+        "\n// Constants shared with the host, from src/backend/gpu/layout.rs (KERNEL_CONSTANTS).\n",
+    );
+    for (name, value) in super::layout::KERNEL_CONSTANTS {
+        s.push_str(&format!("const {name}: u32 = {value}u;\n"));
+    }
+    s.push_str(&format!(
+        "const NEG_HUGE: f32 = {:e};\n",
+        super::layout::NEG_HUGE
+    ));
     s
 }
 
