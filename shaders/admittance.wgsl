@@ -41,17 +41,20 @@ fn admittance(k: Kinematics, r: Reference, jd: Gjm, wrench: Force, s: ptr<functi
               pose: Pose, mb: ModelBasedParams, p: AdmittanceParams) -> Command {
     let d_ee = ee_change(k, pose.ee);
     let virt = trajectory_at(r, pose.trajectory, (*s).step);
+    // x0 - x of the virtual trajectory (whichever reference is in force), R0_ee R^T - I.
+    let e_traj = r.error_ee + virt.offset_change - d_ee;
+    let turn_ee = attitude_error(k, r, pose.ee_rot0);
     // x0 - x and R0 R^T - I of the desired pose against the EE, its twist and acceleration.
     // @if !schedule
-    let e_lin = r.error_ee + virt.offset_change - d_ee;
-    let attitude = attitude_error(k, r, pose.ee_rot0);
+    let e_lin = e_traj;
+    let attitude = turn_ee;
     let rate_lin = virt.velocity;
     let rate_ang = vec3<f32>(0.0);
     let accel = virt.acceleration;
     // @endif
     // @if schedule
-    var e_lin = r.error_ee + virt.offset_change - d_ee;
-    var attitude = attitude_error(k, r, pose.ee_rot0);
+    var e_lin = e_traj;
+    var attitude = turn_ee;
     var rate_lin = virt.velocity;
     var rate_ang = vec3<f32>(0.0);
     var accel = virt.acceleration;
@@ -65,10 +68,6 @@ fn admittance(k: Kinematics, r: Reference, jd: Gjm, wrench: Force, s: ptr<functi
         accel = vec3<f32>(0.0);
     }
     // @endif
-    // x0 - x of the virtual trajectory (whichever reference is in force), R0_ee R^T - I.
-    let e_traj = r.error_ee + virt.offset_change - d_ee;
-    let turn_ee = attitude_error(k, r, pose.ee_rot0);
-
     // The reference against the EE (p_r - x, R_r R^T - I) and against the desired pose.
     let delta = vec3<f32>((*s).adm_offset_hi[0], (*s).adm_offset_hi[1], (*s).adm_offset_hi[2])
         - vec3<f32>((*s).adm_offset_lo[0], (*s).adm_offset_lo[1], (*s).adm_offset_lo[2]);

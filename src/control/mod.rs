@@ -197,14 +197,8 @@ impl ControlParams<f64> {
             initial_scales: [mb.mass_scale, mb.damping_scale, mb.stiffness_scale],
             nullspace_damping: mb.nullspace_damping,
             period: scenario.control.period.unwrap_or(scenario.integrator.dt),
-            update_period: {
-                let dt = scenario.integrator.dt;
-                let every = scenario
-                    .control
-                    .period
-                    .map_or(1, |p| ((p / dt).round() as u64).max(1));
-                dt * every as f64
-            },
+            update_period: scenario.integrator.dt
+                * scenario.control.steps_per_update(scenario.integrator.dt) as f64,
             reference_start: trajectory.start,
             reference_orientation: trajectory.orientation,
         }

@@ -432,10 +432,7 @@ impl Setup {
 
         let control = ControlParams::new(kind, scenario, robot.end_effector_mass(), &trajectory);
         let dt = scenario.integrator.dt;
-        let control_every = scenario
-            .control
-            .period
-            .map_or(1, |p| ((p / dt).round() as u64).max(1));
+        let control_every = scenario.control.steps_per_update(dt);
         let (lower, upper) = robot.slider_limits;
         let model = SimModel {
             mech,

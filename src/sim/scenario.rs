@@ -415,6 +415,14 @@ pub struct ControlSection {
     pub period: Option<f64>,
 }
 
+impl ControlSection {
+    /// Integration steps per control update at step `dt` [s]: the period rounded to whole
+    /// steps, at least one.
+    pub fn steps_per_update(&self, dt: f64) -> u64 {
+        self.period.map_or(1, |p| ((p / dt).round() as u64).max(1))
+    }
+}
+
 impl Default for ControlSection {
     fn default() -> Self {
         ControlSection {
