@@ -150,10 +150,9 @@ fn gjm_difference_times(i: u32, update: u32, k: Kinematics, r: Reference, c: Cou
     }
     // The attitude's noise rotation (the base frame's; as sense draws it) and its change.
     let att_sigma = instances[i].attitude_noise;
-    var tilt = vec3<f32>(0.0);
-    for (var q = 0u; q < 3u; q++) { // @unroll
-        tilt[q] = sensor_noise(i, CHANNEL_ATTITUDE + q, update, att_sigma);
-    }
+    let tilt = select(vec3<f32>(0.0),
+                      sensor_group(i, CHANNEL_ATTITUDE / 4u, update, att_sigma > 0.0).xyz * att_sigma,
+                      att_sigma > 0.0);
     let prev_tilt = vec3<f32>((*s).sensed_tilt[0], (*s).sensed_tilt[1], (*s).sensed_tilt[2]);
     (*s).sensed_tilt = array<f32, 3>(tilt.x, tilt.y, tilt.z);
     if (!has_previous) {

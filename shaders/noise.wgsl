@@ -2,9 +2,10 @@
 // same streams as src/sim/noise.rs bit for bit. Philox4x32-10 (Salmon, Moraes, Dror, Shaw,
 // "Parallel random numbers: as easy as 1, 2, 3", SC 2011), its 32 x 32 -> 64-bit products
 // split into 16-bit halves (WGSL has no 64-bit integers). A stream is keyed by (instance seed,
-// channel, control-update index): key = (seed lo, seed hi), counter = (index lo, index hi,
-// channel, block), the words of block 0, then block 1, ...; uniforms in (0, 1) from the top 24
-// bits of a word, normals by Box-Muller on two uniforms (f32; the CPU's are f64).
+// stream, control-update index): key = (seed lo, seed hi), counter = (index lo, index hi,
+// stream, block), the words of block 0, then block 1, ...; uniforms in (0, 1) from the top 24
+// bits of a word, normals by Box-Muller on two uniforms (f32; the CPU's are f64). The sensors'
+// channels 4g .. 4g + 3 are the four normals of block 0 of stream g (noise_group_normals).
 
 const PHILOX_M0: u32 = 0xD2511F53u;
 const PHILOX_M1: u32 = 0xCD9E8D57u;
@@ -69,12 +70,27 @@ fn noise_uniform(word: u32) -> f32 {
     return (f32(word >> 8u) + 0.5) * (1.0 / 16777216.0);
 }
 
-// Two standard normals (Box-Muller) from the next two words.
-fn noise_normal_pair(n: ptr<function, NoiseStream>) -> vec2<f32> {
-    let u1 = noise_uniform(noise_next_u32(n));
-    let u2 = noise_uniform(noise_next_u32(n));
+// The two standard normals (Box-Muller: cosine, sine) of the words w1, w2.
+fn noise_box_muller(w1: u32, w2: u32) -> vec2<f32> {
+    let u1 = noise_uniform(w1);
+    let u2 = noise_uniform(w2);
     let radius = sqrt(-2.0 * log(u1));
     let angle = 6.283185307179586 * u2;
     let sc = mf_sincos(angle);
     return vec2<f32>(radius * sc.y, radius * sc.x);
+}
+
+// Two standard normals (Box-Muller) from the next two words.
+fn noise_normal_pair(n: ptr<function, NoiseStream>) -> vec2<f32> {
+    let w1 = noise_next_u32(n);
+    let w2 = noise_next_u32(n);
+    return noise_box_muller(w1, w2);
+}
+
+// The four standard normals of noise group `group` (the sensors' channels 4 group ..
+// 4 group + 3) at control update `index`: Box-Muller on words (0, 1) and (2, 3) of block 0 of
+// stream `group` (src/sim/noise.rs, group_normals).
+fn noise_group_normals(seed: vec2<u32>, group: u32, index: vec2<u32>) -> vec4<f32> {
+    let w = philox4x32_10(vec4<u32>(index.x, index.y, group, 0u), seed);
+    return vec4<f32>(noise_box_muller(w.x, w.y), noise_box_muller(w.z, w.w));
 }

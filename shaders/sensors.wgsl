@@ -12,9 +12,10 @@
 // - The F/T sensor at the EE: F_m = LP(F + b + n), per component.
 // - Navigation: the base attitude turned by a noise rotation vector, the base rate plus noise.
 //
-// Noise: each sample is the first normal of the Philox stream (instance seed, channel, control
-// update index), as src/sim/integrator.rs draws them (noise.wgsl); the channels are those of
-// crate::sim::sensors::channel. A channel is drawn only where its sigma is positive.
+// Noise: channel c is normal c % 4 of noise group c / 4 (noise_group_normals: one Philox block
+// gives four), as src/sim/noise.rs draws them; the channels are those of
+// crate::sim::sensors::channel. A group is drawn only where one of its channels' sigma is
+// positive, and a channel whose sigma is not positive reads 0.
 
 // @if sensors
 const CHANNEL_POSITION: u32 = 0u;
@@ -23,17 +24,22 @@ const CHANNEL_WRENCH: u32 = 32u;
 const CHANNEL_ATTITUDE: u32 = 40u;
 const CHANNEL_BASE_RATE: u32 = 44u;
 
-// The standard normal of `channel` at control update `update` of instance `i`, times `sigma`
-// (0 without drawing where sigma is not positive).
-fn sensor_noise(i: u32, channel: u32, update: u32, sigma: f32) -> f32 {
-    if (!(sigma > 0.0)) {
-        return 0.0;
+// The four standard normals of noise group `group` at control update `update` of instance `i`
+// (zeros without drawing unless `on`).
+fn sensor_group(i: u32, group: u32, update: u32, on: bool) -> vec4<f32> {
+    if (!on) {
+        return vec4<f32>(0.0);
     }
     let ins = &instances[i];
-    var n = noise_stream(vec2<u32>((*ins).noise_seed_lo, (*ins).noise_seed_hi), channel,
-                         vec2<u32>(update, 0u));
-    return noise_normal_pair(&n).x * sigma;
+    return noise_group_normals(vec2<u32>((*ins).noise_seed_lo, (*ins).noise_seed_hi), group,
+                               vec2<u32>(update, 0u));
 }
+
+// Normal `z` of a channel times its `sigma` (0 where sigma is not positive).
+fn scaled_noise(z: f32, sigma: f32) -> f32 {
+    return select(0.0, z * sigma, sigma > 0.0);
+}
+
 
 // The joint change (hi, lo pair of the state: value hi - lo) whose angle q0 + change is rounded
 // to a multiple of `res` (res_hi + res_lo), all in double-f32; q0 = q0_hi + q0_lo.
@@ -71,7 +77,15 @@ fn sense(i: u32, s: ptr<function, State>, m: ptr<function, State>, wrench: Force
     let difference = (flags & SENSOR_DIFFERENCE_RATES) != 0u;
     let rate_filtered = (flags & SENSOR_RATE_FILTER) != 0u;
     let a = (*ins).rate_filter;
+    let positions_on = (*ins).joint_noise > 0.0 || (*ins).slider_noise > 0.0;
+    let rates_on = (*ins).joint_rate_noise > 0.0 || (*ins).slider_rate_noise > 0.0;
+    var z_position = vec4<f32>(0.0);
+    var z_rate = vec4<f32>(0.0);
     for (var j = 0u; j < N_JOINTS; j++) { // @unroll
+        if (j % 4u == 0u) {
+            z_position = sensor_group(i, (CHANNEL_POSITION + j) / 4u, update, positions_on);
+            z_rate = sensor_group(i, (CHANNEL_RATE + j) / 4u, update, rates_on);
+        }
         // Positions.
         var sigma = (*ins).joint_noise;
         var res_hi = (*ins).joint_resolution;
@@ -85,7 +99,7 @@ fn sense(i: u32, s: ptr<function, State>, m: ptr<function, State>, wrench: Force
         }
         var hi = (*s).q_hi[j];
         var lo = (*s).q_lo[j];
-        let n = sensor_noise(i, CHANNEL_POSITION + j, update, sigma);
+        let n = scaled_noise(z_position[j % 4u], sigma);
         if (n != 0.0) {
             let sum = kahan(hi, lo, n);
             hi = sum.x;
@@ -100,7 +114,7 @@ fn sense(i: u32, s: ptr<function, State>, m: ptr<function, State>, wrench: Force
         (*m).q_lo[j] = lo;
         // Rates.
         let true_rate = (*s).vel_hi[6u + j];
-        let with_noise = true_rate + sensor_noise(i, CHANNEL_RATE + j, update, rate_sigma);
+        let with_noise = true_rate + scaled_noise(z_rate[j % 4u], rate_sigma);
         var raw = 0.0;
         if (started) {
             raw = ((hi - (*s).sensed_previous_hi[j]) - (lo - (*s).sensed_previous_lo[j]))
@@ -126,9 +140,7 @@ fn sense(i: u32, s: ptr<function, State>, m: ptr<function, State>, wrench: Force
     // small form of (w - 1, x, y, z)), and the base rate (base frame).
     let att_sigma = (*ins).attitude_noise;
     if (att_sigma > 0.0) {
-        let tilt = vec3<f32>(sensor_noise(i, CHANNEL_ATTITUDE, update, att_sigma),
-                             sensor_noise(i, CHANNEL_ATTITUDE + 1u, update, att_sigma),
-                             sensor_noise(i, CHANNEL_ATTITUDE + 2u, update, att_sigma));
+        let tilt = sensor_group(i, CHANNEL_ATTITUDE / 4u, update, true).xyz * att_sigma;
         let b = C_BASE_QUAT;
         let wp = (*s).cont_hi[b] - (*s).cont_lo[b];
         let v = vec3<f32>((*s).cont_hi[b + 1u] - (*s).cont_lo[b + 1u],
@@ -157,21 +169,27 @@ fn sense(i: u32, s: ptr<function, State>, m: ptr<function, State>, wrench: Force
             (*m).cont_lo[b + 1u + q] = 0.0;
         }
     }
+    let base_rate_sigma = (*ins).base_rate_noise;
+    let z_base_rate = sensor_group(i, CHANNEL_BASE_RATE / 4u, update, base_rate_sigma > 0.0);
     for (var k = 0u; k < 3u; k++) { // @unroll
-        (*m).vel_hi[3u + k] = (*s).vel_hi[3u + k]
-            + sensor_noise(i, CHANNEL_BASE_RATE + k, update, (*ins).base_rate_noise);
+        (*m).vel_hi[3u + k] = (*s).vel_hi[3u + k] + scaled_noise(z_base_rate[k], base_rate_sigma);
     }
     // The F/T sensor.
     let true_wrench = array<f32, 6>(wrench.lin.x, wrench.lin.y, wrench.lin.z,
                                     wrench.ang.x, wrench.ang.y, wrench.ang.z);
     let force_filtered = started && (flags & SENSOR_FORCE_FILTER) != 0u;
     var out: array<f32, 6>;
+    // Channels 32..35 (force, first torque component) and 36, 37.
+    let z_wrench = array<vec4<f32>, 2>(
+        sensor_group(i, CHANNEL_WRENCH / 4u, update,
+                     (*ins).force_noise > 0.0 || (*ins).torque_noise > 0.0),
+        sensor_group(i, CHANNEL_WRENCH / 4u + 1u, update, (*ins).torque_noise > 0.0));
     for (var c = 0u; c < 6u; c++) { // @unroll
         var sigma = (*ins).force_noise;
         if (c >= 3u) {
             sigma = (*ins).torque_noise;
         }
-        let raw = true_wrench[c] + (*ins).force_bias[c] + sensor_noise(i, CHANNEL_WRENCH + c, update, sigma);
+        let raw = true_wrench[c] + (*ins).force_bias[c] + scaled_noise(z_wrench[c / 4u][c % 4u], sigma);
         var filtered = raw;
         if (force_filtered) {
             filtered = (*s).sensed_wrench[c] + (*ins).force_filter * (raw - (*s).sensed_wrench[c]);

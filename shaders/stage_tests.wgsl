@@ -296,8 +296,9 @@ fn test_step(@builtin(global_invocation_id) id: vec3<u32>) {
     put(&o, f32(s.flags & FLAG_STOPPED));
 }
 
-// Philox4x32-10 streams: test_in holds (seed lo, seed hi, channel, index lo, index hi) per case;
-// test_out the first 8 u32 words of the stream (as bits) and the first normal pair (f32).
+// Philox4x32-10 streams: test_in holds (seed lo, seed hi, stream, index lo, index hi) per case;
+// test_out the first 8 u32 words of the stream (as bits), its first normal pair (f32) and the
+// four normals of the noise group of that number (noise_group_normals).
 @compute @workgroup_size(1)
 fn test_noise(@builtin(global_invocation_id) id: vec3<u32>) {
     let c = id.x;
@@ -313,6 +314,11 @@ fn test_noise(@builtin(global_invocation_id) id: vec3<u32>) {
     let z = noise_normal_pair(&m);
     put(&o, z.x);
     put(&o, z.y);
+    let g = noise_group_normals(vec2<u32>(test_in[b], test_in[b + 1u]), test_in[b + 2u],
+                                vec2<u32>(test_in[b + 3u], test_in[b + 4u]));
+    for (var k = 0u; k < 4u; k++) { // @unroll
+        put(&o, g[k]);
+    }
 }
 
 // The capture stage at the case's contact (capture.wgsl): the hold and capture update, then the
@@ -445,8 +451,12 @@ fn test_sense(@builtin(global_invocation_id) id: vec3<u32>) {
     }
     put_u32(&o, s.sensed_started);
     // The standard normal of every channel at this update (the draws of sense times 1 / sigma).
-    for (var ch = 0u; ch < 48u; ch++) {
-        put(&o, sensor_noise(c, ch, test_in[b + 6u], 1.0));
+    for (var g = 0u; g < 12u; g++) {
+        let z = sensor_group(c, g, test_in[b + 6u], true);
+        put(&o, z.x);
+        put(&o, z.y);
+        put(&o, z.z);
+        put(&o, z.w);
     }
 }
 

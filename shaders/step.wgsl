@@ -152,8 +152,16 @@ fn step_once(p_in: StepParams, r: Reference, k: Kinematics, s: ptr<function, Sta
     let condition_due = (step % p.condition_every) == 0u;
     let control_due = (step % p.control_every) == 0u;
     let passive_controller = controller == CONTROLLER_PASSIVE;
+    // The true GJM: for the condition check, for a controller that sees the true state, and
+    // for model_based's G on a measured one (gjm_difference_times).
+    var true_gjm = control_due && !passive_controller;
+    // @if sensors
+    if (p.sensing && controller != CONTROLLER_MODEL_BASED) {
+        true_gjm = false;
+    }
+    // @endif
     var jd: Gjm;
-    if ((control_due && !passive_controller) || condition_due) {
+    if (true_gjm || condition_due) {
         var point = d_ee;
         if (controller == CONTROLLER_PRISMATIC) {
             // W: the EE point minus the stroke axis * lambda.
@@ -173,7 +181,6 @@ fn step_once(p_in: StepParams, r: Reference, k: Kinematics, s: ptr<function, Sta
             let sensed = sense(p.instance, s, &sm, wrench, step / p.control_every);
             let km = kinematics(chain(instances[p.instance].model), r, &sm);
             let mm_m = crba(km);
-            let bias_m = bias_forces(km, &sm);
             let cpl_m = base_coupling(mm_m);
             // The CPU's control point for both controllers: W, the EE point with the slider at
             // its rest position (under model_based the true slider stays at lambda = 0, where W
@@ -186,6 +193,7 @@ fn step_once(p_in: StepParams, r: Reference, k: Kinematics, s: ptr<function, Sta
                 let has_previous = ((*s).flags & FLAG_HAS_PREVIOUS_GJM) != 0u;
                 var mb = p.model_based;
                 mb.differenced = true;
+                let bias_m = bias_forces(km, &sm);
                 mb.g_difference = gjm_difference_times(p.instance, step / p.control_every, k, r, cpl, d_ee,
                                                        jd, s, &sm, instances[p.instance].control_period,
                                                        has_previous);

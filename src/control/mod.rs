@@ -229,6 +229,16 @@ impl<S: Real> ControlParams<S> {
         m
     }
 
+    /// Lanes whose controller reads the bias forces (the registry declares which).
+    #[inline(always)]
+    pub fn bias_forces_mask(&self) -> S::Mask {
+        let mut m = S::Mask::splat(false);
+        for c in registry::CONTROLLERS.iter().filter(|c| c.reads_bias_forces) {
+            m = m.or(self.lanes_of(c.kind));
+        }
+        m
+    }
+
     /// Lanes of controller `passive`.
     #[inline(always)]
     pub fn passive_mask(&self) -> S::Mask {

@@ -18,6 +18,9 @@ pub struct ControllerSpec {
     pub locks_slider: bool,
     /// The parameter families ([`FAMILIES`]) it reads.
     pub reads: &'static [Family],
+    /// Whether its law reads the bias forces b(q, v) (the measured state's are computed only
+    /// for the lanes of such controllers).
+    pub reads_bias_forces: bool,
 }
 
 /// A family of scenario parameters that only some controllers read.
@@ -59,6 +62,7 @@ pub const CONTROLLERS: [ControllerSpec; 4] = [
         summary: "6-DoF model-based Cartesian impedance through the GJM (the paper's eq. 40), \
                   slider locked",
         locks_slider: true,
+        reads_bias_forces: true,
         reads: &[
             Family::CartesianImpedance,
             Family::NullspaceDamping,
@@ -71,6 +75,7 @@ pub const CONTROLLERS: [ControllerSpec; 4] = [
         summary: "single-axis impedance on the slider, GJM Cartesian velocity control of the arm \
                   (the paper's eqs. 41, 43)",
         locks_slider: false,
+        reads_bias_forces: false,
         reads: &[
             Family::SliderImpedance,
             Family::TrackingGains,
@@ -82,6 +87,7 @@ pub const CONTROLLERS: [ControllerSpec; 4] = [
         name: "passive",
         summary: "zero joint torques and zero slider force: free drift",
         locks_slider: false,
+        reads_bias_forces: false,
         reads: &[],
     },
     ControllerSpec {
@@ -91,6 +97,7 @@ pub const CONTROLLERS: [ControllerSpec; 4] = [
                   a reference frame that the arm tracks with the GJM velocity controller, slider \
                   locked",
         locks_slider: true,
+        reads_bias_forces: false,
         reads: &[
             Family::CartesianImpedance,
             Family::TrackingGains,

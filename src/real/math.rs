@@ -1,8 +1,8 @@
-//! Sine, cosine and arctangent written over [`Real`]'s exact operations, so that every lane
+//! Sine, cosine, arctangent and the logarithm written over [`Real`]'s exact operations, so that every lane
 //! width gives the bits of the `f64` reference (a platform libm is not guaranteed to, and
 //! per-lane libm calls would not vectorise). The algorithms and coefficients are those of
 //! FDLIBM (Sun Microsystems, 1993: `k_sin.c`, `k_cos.c`, `e_rem_pio2.c`, `s_atan.c`,
-//! `e_atan2.c`), with their branches turned into selects; accuracy within about one ulp of the
+//! `e_atan2.c`, `e_log.c`), with their branches turned into selects; accuracy within about one ulp of the
 //! correctly rounded value for |x| up to about 1e6 (the tests compare with the standard library).
 
 #![allow(clippy::excessive_precision, clippy::approx_constant)]
@@ -161,10 +161,61 @@ pub fn atan2<S: Real>(y: S, x: S) -> S {
     S::select(y.lt(c(0.0)), -z, z)
 }
 
+const LG: [f64; 7] = [
+    6.666_666_666_666_735_130e-01,
+    3.999_999_999_940_941_908e-01,
+    2.857_142_874_366_239_149e-01,
+    2.222_219_843_214_978_396e-01,
+    1.818_357_216_161_805_012e-01,
+    1.531_383_769_920_937_332e-01,
+    1.479_819_860_511_658_591e-01,
+];
+const LN2_HI: f64 = 6.931_471_803_691_238_164_90e-01;
+const LN2_LO: f64 = 1.908_214_929_270_587_700_02e-10;
+
+/// ln(m 2^e) for m in [1, 2) and an integer e (FDLIBM `e_log.c` after its exponent split, its
+/// branch turned into a select): within one ulp of the correctly rounded value.
+#[inline(always)]
+pub fn ln_scaled<S: Real>(m: S, e: S) -> S {
+    let c = S::splat;
+    // m in [sqrt(2)/2, sqrt(2)): halve the upper part of [1, 2).
+    let upper = m.gt(c(std::f64::consts::SQRT_2));
+    let x = S::select(upper, m * c(0.5), m);
+    let k = S::select(upper, e + c(1.0), e);
+    let f = x - c(1.0);
+    let s = f / (c(2.0) + f);
+    let z = s * s;
+    let w = z * z;
+    let t1 = w * (c(LG[1]) + w * (c(LG[3]) + w * c(LG[5])));
+    let t2 = z * (c(LG[0]) + w * (c(LG[2]) + w * (c(LG[4]) + w * c(LG[6]))));
+    let r = t2 + t1;
+    let hfsq = c(0.5) * f * f;
+    k * c(LN2_HI) - ((hfsq - (s * (hfsq + r) + k * c(LN2_LO))) - f)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::real::lanes::Lanes4;
+
+    #[test]
+    fn ln_scaled_within_one_ulp_of_the_standard_library_over_the_normal_range() {
+        let mut worst = 0u64;
+        let mut x = f64::MIN_POSITIVE;
+        while x < 1e300 {
+            for y in [x, x * 1.000_1, x * 1.414_213_56, x * 1.414_213_57, x * 1.999_999_9] {
+                let bits = y.to_bits();
+                let e = ((bits >> 52) & 0x7ff) as f64 - 1023.0;
+                let m = f64::from_bits((bits & ((1 << 52) - 1)) | (1023 << 52));
+                let ours = ln_scaled(m, e);
+                let lanes = ln_scaled(Lanes4([m; 4]), Lanes4([e; 4]));
+                assert_eq!(lanes.0[3].to_bits(), ours.to_bits(), "{y}");
+                worst = worst.max(ulps(ours, y.ln()));
+            }
+            x *= 1.37;
+        }
+        assert!(worst <= 1, "worst {worst} ulp");
+    }
 
     fn ulps(a: f64, b: f64) -> u64 {
         if a == b {

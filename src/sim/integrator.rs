@@ -9,7 +9,7 @@
 
 use super::contact::{sphere_sphere, Contact, Sphere};
 use super::metrics::{Accumulator, Status, StepValues};
-use super::noise::NoiseStream;
+use super::noise::SensorNormals;
 use super::{capture, sensors, Clock, Scratch, SimModel, SimState};
 use crate::control::schedule::{self, Gains};
 use crate::control::{self, control_point, ControlInput, DampedPseudoInverse, Sensors};
@@ -78,13 +78,15 @@ impl<S: Real> StepLanes<S> {
         }
     }
 
-    /// Each lane's standard normal of noise channel `channel` at this step's control update.
-    pub fn normal(&self, channel: u32) -> S {
-        S::from_fn(|i| {
-            let (seed, step, every) = self.noise_clocks[i];
-            let update = step / every.max(1);
-            NoiseStream::new(seed, channel, update).normal()
-        })
+    /// Each lane's normals of the sensor channels at this step's control update, the groups
+    /// of `groups` drawn at once (see [`SensorNormals::new`]).
+    #[inline(always)]
+    pub fn sensor_normals(&self, groups: u32) -> SensorNormals<S> {
+        let seeds = self.noise_clocks.map(|(seed, _, _)| seed);
+        let updates = self
+            .noise_clocks
+            .map(|(_, step, every)| step / every.max(1));
+        SensorNormals::new(seeds, updates, groups)
     }
 }
 
@@ -430,6 +432,8 @@ pub fn step<S: Real, const OPTIONS: bool>(
         // The measured state, where the sensors are on (the true one is read in place).
         let mut measured_state: Option<crate::dynamics::RobotState<S>> = None;
         if OPTIONS && sensing.any() {
+            let mut normals =
+                lanes.sensor_normals(sensors::noise_groups(&model.sensors, nj, slider));
             let m = sensors::measure(
                 &model.sensors,
                 &mut state.sensors,
@@ -438,7 +442,7 @@ pub fn step<S: Real, const OPTIONS: bool>(
                 nj,
                 slider,
                 sensing,
-                &mut |channel| lanes.normal(channel),
+                &mut |channel| normals.get(channel),
             );
             let on = model.sensors.on.gt(S::splat(0.5));
             let seen = measured_state.insert(m.state);
@@ -450,7 +454,10 @@ pub fn step<S: Real, const OPTIONS: bool>(
             kinematics::velocities(mech, md, seen);
             crba(mech, md);
             reduce_base(mech, md, &mut scratch.measured_reduction);
-            rnea::bias_forces(mech, md, &seen.velocity);
+            // Only some laws read the bias forces (every controlled lane reads this data).
+            if model.control.bias_forces_mask().and(controlled).any() {
+                rnea::bias_forces(mech, md, &seen.velocity);
+            }
             let point = control_point(mech, md, seen);
             scratch
                 .measured_jacobians

@@ -162,6 +162,45 @@ pub struct Measurement<S: Real> {
     pub wrench: Vector6<S>,
 }
 
+/// The noise groups (bit g: channels 4g .. 4g + 3, see [`super::noise`]) that [`measure`]
+/// draws from: those holding a channel whose sigma is positive in some lane.
+#[inline(always)]
+pub fn noise_groups<S: Real>(params: &SensorParams<S>, n_joints: usize, slider: usize) -> u32 {
+    let zero = S::zero();
+    let mut groups = 0u32;
+    let mut on = |channel: u32, sigma: S| {
+        if sigma.gt(zero).any() {
+            groups |= 1 << (channel / super::noise::GROUP_CHANNELS);
+        }
+    };
+    for j in 0..n_joints {
+        let slider_joint = j == slider;
+        on(
+            channel::POSITION + j as u32,
+            if slider_joint {
+                params.slider_noise
+            } else {
+                params.joint_noise
+            },
+        );
+        on(
+            channel::RATE + j as u32,
+            if slider_joint {
+                params.slider_rate_noise
+            } else {
+                params.joint_rate_noise
+            },
+        );
+    }
+    for k in 0..3 {
+        on(channel::ATTITUDE + k, params.attitude_noise);
+        on(channel::BASE_RATE + k, params.rate_noise);
+        on(channel::WRENCH + k, params.force_noise);
+        on(channel::WRENCH + 3 + k, params.torque_noise);
+    }
+    groups
+}
+
 /// `x` rounded to a multiple of `resolution` (no rounding where it is 0).
 #[inline(always)]
 fn quantise<S: Real>(x: S, resolution: S) -> S {

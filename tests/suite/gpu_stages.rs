@@ -1739,7 +1739,7 @@ fn stage_schedule_matches_the_cpu() {
 // for small angles, 2^-23 relative on any device (mathf_sin_cos_and_atan2_are_within_their_bounds
 // below measures it); every stage test above takes the same bounds.
 
-use ffsweep::sim::noise::NoiseStream;
+use ffsweep::sim::noise::{self, NoiseStream};
 use ffsweep::sim::sensors::{measure, SensorParams, SensorState};
 
 /// log's absolute error on [0.5, 2], its ulps elsewhere; sqrt's ulps; sin's and cos's absolute
@@ -1860,6 +1860,15 @@ fn noise_streams_are_bit_identical_on_cpu_and_gpu() {
         let what = format!("({seed}, {channel}, {index})");
         report.check("normal 0 (cos)", k, &what, o.f(), z0, tol[0]);
         report.check("normal 1 (sin)", k, &what, o.f(), z1, tol[1]);
+        // The four normals of noise group `channel` (its channels 4 channel .. 4 channel + 3):
+        // words 0 and 1, then 2 and 3, of block 0.
+        let group = noise::instance_group_normals(*seed, *channel, *index);
+        for slot in 0..4u32 {
+            let z = group[slot as usize];
+            let (a, b) = (2 * (slot / 2) as usize, 2 * (slot / 2) as usize + 1);
+            let tol = normal_tolerance(cpu_words[a], cpu_words[b])[(slot % 2) as usize];
+            report.check("group normal", k, &what, o.f(), z, tol);
+        }
     }
     eprintln!("{n} streams: 8 words each bit-identical");
     report.finish("noise");
@@ -2187,16 +2196,18 @@ fn stage_sense_matches_the_cpu() {
         // The GPU's normals against the CPU's of the instance's seed, channel and update.
         let seed = case.sim.clock.noise_seed;
         for (ch, zg) in z.iter().enumerate() {
-            let mut s = NoiseStream::new(seed, ch as u32, update as u64);
-            let (w1, w2) = (s.next_u32(), s.next_u32());
-            let zc = NoiseStream::new(seed, ch as u32, update as u64).normal();
+            let ch = ch as u32;
+            let mut s = NoiseStream::new(seed, ch / 4, update as u64);
+            let words: Vec<u32> = (0..4).map(|_| s.next_u32()).collect();
+            let pair = 2 * ((ch % 4) / 2) as usize;
+            let zc = noise::channel_normal(seed, ch, update as u64);
             report.check(
                 "noise sample",
                 k,
                 &format!("channel {ch}"),
                 *zg,
                 zc,
-                normal_tolerance(w1, w2)[0],
+                normal_tolerance(words[pair], words[pair + 1])[(ch % 2) as usize],
             );
         }
         // The CPU's measurement with the GPU's normals (their own error is the noise stage's).
