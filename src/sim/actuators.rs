@@ -6,7 +6,7 @@
 
 use crate::control::Command;
 use crate::model::MAX_JOINTS;
-use crate::real::Real;
+use crate::real::{Mask, Real};
 use crate::sim::scenario::{Scenario, MAX_DELAY};
 
 /// The actuators of one instance.
@@ -63,16 +63,80 @@ impl<S: Real> Default for DelayLine<S> {
 impl<S: Real> DelayLine<S> {
     /// Push `fresh` (in the lanes of `update`) and return the command due in each lane: the one
     /// computed `delay` updates ago (zero before the first is due).
+    ///
+    /// Only the slots a lane reads move: slot k of a lane whose delay is below k stays as it
+    /// is (zero), so a line of delay d costs d + 1 commands moved, not MAX_DELAY + 1.
     #[inline(always)]
     pub fn push(&mut self, fresh: &Command<S>, update: S::Mask, delay: S) -> Command<S> {
-        for k in (1..=MAX_DELAY).rev() {
-            self.commands[k] = Command::select(update, &self.commands[k - 1], &self.commands[k]);
+        let longest = (0..S::LANES)
+            .map(|i| delay.lane(i))
+            .fold(0.0, f64::max)
+            .min(MAX_DELAY as f64) as usize;
+        for k in (1..=longest).rev() {
+            let (older, newer) = self.commands.split_at_mut(k);
+            let moves = update.and(delay.ge(S::splat(k as f64)));
+            newer[0].set_lanes(moves, &older[k - 1]);
         }
-        self.commands[0] = Command::select(update, fresh, &self.commands[0]);
+        self.commands[0].set_lanes(update, fresh);
         let mut due = self.commands[0];
-        for k in 1..=MAX_DELAY {
-            due = Command::select(delay.eq_mask(S::splat(k as f64)), &self.commands[k], &due);
+        for k in 1..=longest {
+            due.set_lanes(delay.eq_mask(S::splat(k as f64)), &self.commands[k]);
         }
         due
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::real::lanes::Lanes4;
+    use crate::real::Lanewise;
+
+    fn command(k: usize, lane: usize) -> Command<f64> {
+        let mut c = Command::default();
+        for j in 0..MAX_JOINTS {
+            c.explicit[j] = (100 * k + 10 * lane + j) as f64;
+            c.damping[j] = -((100 * k + lane) as f64);
+        }
+        c
+    }
+
+    #[test]
+    fn each_lane_gets_the_command_of_its_own_delay_ago() {
+        // Lanes of delays 0, 1, 3 and MAX_DELAY, updated at different updates, against a line
+        // per lane on the scalar path and against the command pushed `delay` updates ago.
+        let delays = [0.0, 1.0, 3.0, MAX_DELAY as f64];
+        let mut lanes = DelayLine::<Lanes4>::default();
+        let mut scalar: Vec<DelayLine<f64>> = (0..4).map(|_| DelayLine::default()).collect();
+        let mut pushed: Vec<Vec<Command<f64>>> = vec![Vec::new(); 4];
+        for k in 0..3 * MAX_DELAY {
+            let update = [true, k % 2 == 0, k % 3 != 1, true];
+            let mut fresh = Command::<Lanes4>::default();
+            for i in 0..4 {
+                fresh.set_lane(i, &command(k, i));
+            }
+            let due = lanes.push(
+                &fresh,
+                <Lanes4 as Real>::Mask::from_fn(|i| update[i]),
+                Lanes4(delays),
+            );
+            for i in 0..4 {
+                let expected = scalar[i].push(&command(k, i), update[i], delays[i]);
+                assert_eq!(due.get_lane(i), expected, "lane {i} at update {k}");
+                if update[i] {
+                    pushed[i].push(command(k, i));
+                    let d = delays[i] as usize;
+                    let n = pushed[i].len();
+                    let want = if n > d {
+                        pushed[i][n - 1 - d]
+                    } else {
+                        Command::default()
+                    };
+                    assert_eq!(expected, want, "lane {i} at update {k}");
+                }
+            }
+        }
+        // Slots beyond a lane's delay are never written.
+        assert_eq!(lanes.get_lane(1).commands[2], Command::default());
     }
 }
