@@ -554,7 +554,8 @@ pub fn control_point<S: Real>(
 }
 
 /// The command of every lane: each controller present in the group computed, and kept in its
-/// own lanes (`passive` lanes get zero). `update` marks the lanes that take this update.
+/// own lanes (`passive` lanes get zero). `update` marks the lanes that take this update. The
+/// dispatch is generated from the registry.
 #[inline(always)]
 pub fn command<S: Real>(
     params: &ControlParams<S>,
@@ -562,23 +563,7 @@ pub fn command<S: Real>(
     memory: &mut ControllerMemory<S>,
     update: S::Mask,
 ) -> Command<S> {
-    let mut out = passive::command();
-    let mb = params.lanes_of(ControllerKind::ModelBased).and(update);
-    if mb.any() {
-        let c = model_based::command(params, input, memory, mb);
-        out.set_lanes(mb, &c);
-    }
-    let pr = params.lanes_of(ControllerKind::Prismatic).and(update);
-    if pr.any() {
-        let c = prismatic::command(params, input);
-        out.set_lanes(pr, &c);
-    }
-    let ad = params.lanes_of(ControllerKind::Admittance).and(update);
-    if ad.any() {
-        let c = admittance::command(params, input, memory, ad);
-        out.set_lanes(ad, &c);
-    }
-    out
+    registry::command_of_every_lane(params, input, memory, update)
 }
 
 #[cfg(test)]

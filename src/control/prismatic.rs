@@ -10,12 +10,19 @@
 //! With the axial-force-sensor option, a virtual mass Md != m_s:
 //!   u = (m_s / Md) (-E (lambda - lambda0) - D (lambdad - lambdad0) + F_ax) - F_ax.
 
-use super::{control_point, pose_error, schedule, Command, ControlInput, ControlParams};
+use super::{
+    control_point, pose_error, schedule, Command, ControlInput, ControlParams, ControllerMemory,
+};
 use crate::dynamics::spatial::select6;
 use crate::real::Real;
 
 #[inline(always)]
-pub fn command<S: Real>(params: &ControlParams<S>, input: &ControlInput<S>) -> Command<S> {
+pub fn command<S: Real>(
+    params: &ControlParams<S>,
+    input: &ControlInput<S>,
+    _memory: &mut ControllerMemory<S>,
+    _lanes: S::Mask,
+) -> Command<S> {
     let model = input.model;
     let data = input.data;
     let state = input.state;

@@ -1,10 +1,12 @@
 //! The controllers, declared once: each one's name, what it is, whether it locks the slider,
 //! and which scenario parameters it reads. The scenario's controller names, the sweeps' checks
 //! of parameters that cannot affect a controller, the merge's row descriptions and the docs
-//! follow from this table; a new controller is a line here, its law (a file under
-//! `src/control/`), its WGSL stage, a test and a doc section.
+//! follow from this table, and so do the kind enum and the CPU dispatch; a new controller is an
+//! entry here, its law (a file under `src/control/`), its WGSL stage and its call in the
+//! kernel's step, a test and a doc section.
 
-use crate::sim::scenario::ControllerKind;
+use super::{Command, ControlInput, ControlParams, ControllerMemory};
+use crate::real::{Mask, Real};
 
 /// What the rest of the engine knows of a controller.
 #[derive(Debug)]
@@ -54,57 +56,105 @@ pub const FAMILIES: [(Family, &str); 5] = [
     (Family::ControlPeriod, "a control period"),
 ];
 
-/// Every controller, in the order the engine lists them.
-pub const CONTROLLERS: [ControllerSpec; 4] = [
-    ControllerSpec {
-        kind: ControllerKind::ModelBased,
+/// Declares the controllers: from one list, the kind enum ([`ControllerKind`], whose variants
+/// the TOML files name in snake case), the table [`CONTROLLERS`] and the CPU dispatch
+/// ([`command_of_every_lane`]). Each entry names the module of its law under `src/control/`,
+/// which provides `command(params, input, memory, lanes) -> Command`.
+macro_rules! controllers {
+    ($(
+        $(#[doc = $doc:literal])*
+        $kind:ident => $module:ident {
+            name: $name:literal,
+            summary: $summary:expr,
+            locks_slider: $locks:expr,
+            reads_bias_forces: $bias:expr,
+            reads: [$($family:ident),* $(,)?] $(,)?
+        }
+    ),+ $(,)?) => {
+        /// The joint controller of an instance (declared in [`crate::control::registry`]).
+        #[derive(
+            Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord,
+            serde::Deserialize, serde::Serialize,
+        )]
+        #[serde(rename_all = "snake_case")]
+        pub enum ControllerKind {
+            $($(#[doc = $doc])* $kind,)+
+        }
+
+        /// Every controller, in the order the engine lists them.
+        pub const CONTROLLERS: [ControllerSpec; [$(ControllerKind::$kind),+].len()] = [$(
+            ControllerSpec {
+                kind: ControllerKind::$kind,
+                name: $name,
+                summary: $summary,
+                locks_slider: $locks,
+                reads_bias_forces: $bias,
+                reads: &[$(Family::$family),*],
+            },
+        )+];
+
+        /// The command of every lane: each controller present among the lanes of `update`
+        /// computed by its law, and kept in its own lanes.
+        #[inline(always)]
+        pub fn command_of_every_lane<S: Real>(
+            params: &ControlParams<S>,
+            input: &ControlInput<S>,
+            memory: &mut ControllerMemory<S>,
+            update: S::Mask,
+        ) -> Command<S> {
+            let mut out = Command::default();
+            $(
+                let lanes = params.lanes_of(ControllerKind::$kind).and(update);
+                if lanes.any() {
+                    let c = super::$module::command(params, input, memory, lanes);
+                    out.set_lanes(lanes, &c);
+                }
+            )+
+            out
+        }
+    };
+}
+
+controllers! {
+    /// 6-DoF model-based Cartesian impedance through the GJM (the paper's eq. 40), slider locked.
+    ModelBased => model_based {
         name: "model_based",
         summary: "6-DoF model-based Cartesian impedance through the GJM (the paper's eq. 40), \
                   slider locked",
         locks_slider: true,
         reads_bias_forces: true,
-        reads: &[
-            Family::CartesianImpedance,
-            Family::NullspaceDamping,
-            Family::ControlPeriod,
-        ],
+        reads: [CartesianImpedance, NullspaceDamping, ControlPeriod],
     },
-    ControllerSpec {
-        kind: ControllerKind::Prismatic,
+    /// Single-axis impedance on the slider, GJM Cartesian velocity control of the arm (eqs. 41,
+    /// 43).
+    Prismatic => prismatic {
         name: "prismatic",
         summary: "single-axis impedance on the slider, GJM Cartesian velocity control of the arm \
                   (the paper's eqs. 41, 43)",
         locks_slider: false,
         reads_bias_forces: false,
-        reads: &[
-            Family::SliderImpedance,
-            Family::TrackingGains,
-            Family::ControlPeriod,
-        ],
+        reads: [SliderImpedance, TrackingGains, ControlPeriod],
     },
-    ControllerSpec {
-        kind: ControllerKind::Passive,
+    /// Zero joint torques and zero slider force: free drift.
+    Passive => passive {
         name: "passive",
         summary: "zero joint torques and zero slider force: free drift",
         locks_slider: false,
         reads_bias_forces: false,
-        reads: &[],
+        reads: [],
     },
-    ControllerSpec {
-        kind: ControllerKind::Admittance,
+    /// model_based's target impedance realised by position: the measured wrench moves a
+    /// reference frame that the arm tracks with the GJM velocity controller, slider locked.
+    Admittance => admittance {
         name: "admittance",
         summary: "model_based's target impedance realised by position: the measured wrench moves \
                   a reference frame that the arm tracks with the GJM velocity controller, slider \
                   locked",
         locks_slider: true,
         reads_bias_forces: false,
-        reads: &[
-            Family::CartesianImpedance,
-            Family::TrackingGains,
-            Family::ControlPeriod,
-        ],
+        reads: [CartesianImpedance, TrackingGains, ControlPeriod],
     },
-];
+}
 
 /// The code of `kind`: its index in [`CONTROLLERS`] (the lanes' and the GPU kernel's
 /// `CONTROLLER_*` constants, generated into its header from this table).

@@ -19,20 +19,7 @@ pub const MIN_STEPS: u64 = 10;
 /// Longest time step [s].
 pub const MAX_DT: f64 = 0.01;
 
-/// The joint controller of an instance.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Deserialize, Serialize, PartialOrd, Ord)]
-#[serde(rename_all = "snake_case")]
-pub enum ControllerKind {
-    /// 6-DoF model-based Cartesian impedance through the GJM (the paper's eq. 40), slider locked.
-    ModelBased,
-    /// Single-axis impedance on the slider, GJM Cartesian velocity control of the arm (eqs. 41, 43).
-    Prismatic,
-    /// Zero joint torques and zero slider force: free drift.
-    Passive,
-    /// model_based's target impedance realised by position: the measured wrench moves a
-    /// reference frame that the arm tracks with the GJM velocity controller, slider locked.
-    Admittance,
-}
+pub use crate::control::registry::ControllerKind;
 
 impl ControllerKind {
     /// Its name in TOML files, tables and plots (declared in [`crate::control::registry`]).
@@ -41,7 +28,7 @@ impl ControllerKind {
     }
 
     /// Every controller, in the registry's order.
-    pub fn all() -> [ControllerKind; 4] {
+    pub fn all() -> [ControllerKind; crate::control::registry::CONTROLLERS.len()] {
         crate::control::registry::CONTROLLERS.map(|c| c.kind)
     }
 }
