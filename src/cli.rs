@@ -29,7 +29,9 @@ macro_rules! outln {
 #[command(
     name = "ffsweep",
     version,
-    about = "Batch simulation of a free-floating space manipulator capturing a free-floating target"
+    about = "Batch simulation of a free-floating space manipulator capturing a free-floating target",
+    after_help = "Example: ffsweep run sweeps/paper.toml    (the paper's case, into results/paper/)\n\
+                  Reference: README.md, docs/config.md (every key), docs/tables.md (every column)"
 )]
 struct Cli {
     #[command(subcommand)]
@@ -79,6 +81,7 @@ impl From<BackendArg> for BackendChoice {
 enum Command {
     /// Run one scenario under each of its controllers; write summary, traces, runs table and
     /// plots. With a sweep config and --trace, run only those instances of the sweep, traced.
+    #[command(after_help = "Example: ffsweep run sweeps/paper.toml")]
     Run {
         /// Scenario file (TOML), e.g. sweeps/paper.toml (default: the embedded paper case), or
         /// a sweep config with --trace.
@@ -93,11 +96,13 @@ enum Command {
     },
     /// Print the fully resolved scenario (every default written out) as TOML: of a scenario
     /// file, or the base scenario of a sweep config with its overrides.
+    #[command(after_help = "Example: ffsweep show sweeps/capture_map.toml")]
     Show {
         /// Scenario file or sweep config (TOML).
         config: PathBuf,
     },
     /// Run (or resume) a sweep: every instance on all cores, streamed to disk in chunks.
+    #[command(after_help = "Example: ffsweep sweep sweeps/approach_vs_mass.toml --limit 20")]
     Sweep {
         /// Sweep config (TOML), e.g. sweeps/impedance_map.toml.
         config: PathBuf,
@@ -119,6 +124,7 @@ enum Command {
     },
     /// Optimise each controller's parameters (CMA-ES with restarts, or NSGA-II for two
     /// objectives), one generation per batch; resumable.
+    #[command(after_help = "Example: ffsweep optimize sweeps/optimize_paper.toml --budget 24")]
     Optimize {
         /// Optimisation config (TOML), e.g. sweeps/optimize_paper.toml.
         config: PathBuf,
@@ -134,6 +140,7 @@ enum Command {
     },
     /// Global sensitivity of metrics to factors: Sobol indices (Saltelli design) or Morris
     /// screening, with bootstrap intervals; resumable.
+    #[command(after_help = "Example: ffsweep sensitivity sweeps/sensitivity.toml --threads 2")]
     Sensitivity {
         /// Sensitivity config (TOML), e.g. sweeps/sensitivity.toml.
         config: PathBuf,
@@ -144,17 +151,22 @@ enum Command {
         restart: bool,
     },
     /// Merge the chunk files of a (sharded) sweep: runs.parquet, heatmaps, summary.md.
+    #[command(after_help = "Example: ffsweep merge results/monte_carlo")]
     Merge {
         /// The results folder, e.g. results/impedance_map.
         dir: PathBuf,
     },
     /// Show which shards and chunks of a sweep are done, missing or damaged (exit 1 if
     /// incomplete).
+    #[command(after_help = "Example: ffsweep status results/monte_carlo")]
     Status {
         /// The results folder.
         dir: PathBuf,
     },
     /// Write (and with --submit, submit) a Slurm job array of shards plus a dependent merge job.
+    #[command(
+        after_help = "Example: ffsweep slurm sweeps/monte_carlo.toml --shards 8 --time 01:00:00"
+    )]
     Slurm {
         /// Sweep config (TOML).
         config: PathBuf,
@@ -196,6 +208,7 @@ enum Command {
         submit: bool,
     },
     /// Measure the step cost per controller (one thread) and the backends' instance-steps/s.
+    #[command(after_help = "Example: ffsweep bench --steps 20000")]
     Bench {
         /// Scenario file (default: the embedded paper case).
         scenario: Option<PathBuf>,
@@ -225,6 +238,7 @@ enum Command {
     },
     /// Run the same instances on the GPU and CPU backends and compare every metric with the
     /// precision budget (exit 1 where it is exceeded).
+    #[command(after_help = "Example: ffsweep check sweeps/approach_vs_mass.toml --instances 11")]
     Check {
         /// Sweep config (TOML).
         config: PathBuf,
@@ -242,7 +256,16 @@ enum Command {
         dump_shader: Option<PathBuf>,
     },
     /// List the GPU adapters with their limits, and the kernel's memory per invocation.
+    #[command(after_help = "Example: ffsweep devices")]
     Devices,
+    /// Write the generated reference (config.md: every config key; tables.md: every output
+    /// column; metrics.md: the runs table's metrics) into a folder.
+    #[command(after_help = "Example: ffsweep docs --out docs")]
+    Docs {
+        /// Folder to write into.
+        #[arg(long, default_value = "docs")]
+        out: PathBuf,
+    },
 }
 
 /// Run the command line; the process exit code.
@@ -523,6 +546,13 @@ fn dispatch(command: Command) -> Result<ExitCode, Error> {
                 outln!("{a}");
             }
             devices_kernel();
+        }
+        Command::Docs { out } => {
+            let written = crate::docs::write(&out)
+                .map_err(|e| Error::Runtime(format!("{}: {e}", out.display())))?;
+            for path in written {
+                eprintln!("wrote {}", path.display());
+            }
         }
     }
     Ok(ExitCode::SUCCESS)
@@ -887,4 +917,29 @@ fn bench_cpu(
         );
     }
     one_lanes
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Cli;
+    use clap::CommandFactory;
+
+    #[test]
+    fn the_help_of_every_command_has_an_example() {
+        let mut cli = Cli::command();
+        let top = cli.render_long_help().to_string();
+        assert!(top.contains("Example: ffsweep "), "{top}");
+        for sub in cli.get_subcommands_mut() {
+            let name = sub.get_name().to_string();
+            if name == "help" {
+                continue;
+            }
+            let help = sub.render_long_help().to_string();
+            let example = format!("Example: ffsweep {name}");
+            assert!(
+                help.contains(&example),
+                "`ffsweep {name} --help` has no `{example}`: {help}"
+            );
+        }
+    }
 }

@@ -11,7 +11,8 @@ pub struct Instance {
     pub id: u64,
     /// Seed of this instance's dispersion draws.
     pub seed: u64,
-    /// Design point (index into the sampling design).
+    /// The design point and replicate together: point x replicates + replicate (the same for
+    /// every controller).
     pub sample: u64,
     /// Monte Carlo replicate of the design point.
     pub replicate: u64,

@@ -10,6 +10,7 @@ pub mod backend;
 pub mod bench;
 pub mod cli;
 pub mod control;
+pub mod docs;
 pub mod dynamics;
 pub mod error;
 pub mod hash;
