@@ -907,7 +907,7 @@ pub static TRACE_COLUMNS: &[TableColumn] = &[
 pub static TABLES: &[OutputTable] = &[
     OutputTable {
         file: "runs.parquet",
-        meaning: "One row per instance: `ffsweep run`, one per controller; a sweep, one per instance; a study, one per run. The columns before the metrics of docs/metrics.md depend on what wrote it: a sweep (and `ffsweep run`) writes `instance_id`, `seed`, `sample`, `replicate`, `controller`, then the parameters; an optimisation `instance_id`, `generation`, `controller`, `evaluation`, `run`, `candidate`, `replicate`, `seed`, then the variables and dispersed parameters; a sensitivity study `instance_id`, `row`, `design`, `controller`, then the factors.",
+        meaning: "One row per instance: `ffsweep run`, one per controller; a sweep, one per instance; a study, one per run. The columns before the metrics of docs/metrics.md depend on what wrote it: `ffsweep run` of a scenario writes `controller` alone; a sweep (and `ffsweep run SWEEP --trace ID,...`) `instance_id`, `seed`, `sample`, `replicate`, `controller`, then the parameters; an optimisation `instance_id`, `generation`, `controller`, `evaluation`, `run`, `candidate`, `replicate`, `seed`, then the variables and dispersed parameters; a sensitivity study `instance_id`, `row`, `design`, `controller`, then the factors.",
         columns: &[
             col!("instance_id", "", "the row's id: a sweep's sample x controllers + the controller's index in the sweep's list; an optimisation's evaluation x replicates + replicate (unique per controller)"),
             col!("seed", "", "the instance's full 64-bit seed (UInt64): its dispersion draws and sensor noise"),
