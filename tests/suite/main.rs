@@ -15,6 +15,8 @@ mod conservation;
 mod controllers;
 mod convergence;
 mod derived_metrics;
+mod doc_examples;
+mod doc_links;
 mod dynamics_vs_pinocchio;
 mod figures_svg;
 mod gpu_equivalence;

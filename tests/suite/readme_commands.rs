@@ -5,7 +5,8 @@
 //! lines of the layering diagram, `ffsweep run: ... -> ...`, are not commands). Each
 //! command runs in a fresh folder holding a copy of `sweeps/`, with the exit code README
 //! promises. The documented subset: commands that take minutes (a full 1024-instance sweep)
-//! run with README's own `--limit` or `--budget` option to stay fast on CI; commands that need
+//! run with a `--limit` added or a smaller `--budget` to stay fast on CI, a command that reads
+//! what the one before it wrote runs in that one's folder; commands that need
 //! a real GPU, a Slurm cluster or a sweep spread over machines are not run here, each with the
 //! test that covers it instead.
 
@@ -17,6 +18,11 @@ use std::process::Command;
 enum Plan {
     /// As written plus these arguments (README's own options), expecting this exit code.
     Run(&'static [&'static str], i32),
+    /// This smaller command line instead (the same command on the same file, a smaller option
+    /// value), expecting this exit code.
+    Instead(&'static str, i32),
+    /// As written, in the folder of the command before it (which wrote what this one reads).
+    After(i32),
     /// Not run here, and why (the test that covers it).
     Skip(&'static str),
 }
@@ -24,22 +30,22 @@ enum Plan {
 /// Every `ffsweep` command of README, as [`readme_commands`] normalises it.
 const PLANS: &[(&str, Plan)] = &[
     ("ffsweep run sweeps/paper.toml", Plan::Run(&[], 0)),
+    (
+        "ffsweep sweep sweeps/approach_vs_mass.toml",
+        Plan::Run(&["--limit", "4"], 0),
+    ),
+    (
+        "ffsweep optimize sweeps/optimize_paper.toml --budget 40",
+        Plan::Instead("ffsweep optimize sweeps/optimize_paper.toml --budget 6", 0),
+    ),
+    (
+        "ffsweep run results/optimize_paper/best_prismatic.toml",
+        Plan::After(0),
+    ),
     ("ffsweep run sweeps/capture_paper.toml", Plan::Run(&[], 0)),
     (
         "ffsweep sweep sweeps/capture_map.toml",
         Plan::Run(&["--limit", "2"], 0),
-    ),
-    (
-        "ffsweep sweep sweeps/impedance_map.toml",
-        Plan::Run(&["--limit", "4"], 0),
-    ),
-    (
-        "ffsweep optimize sweeps/optimize_paper.toml",
-        Plan::Run(&["--budget", "2"], 0),
-    ),
-    (
-        "ffsweep sensitivity sweeps/sensitivity.toml",
-        Plan::Skip("minutes of runs; tests/suite/sensitivity.rs runs smaller designs of it"),
     ),
     (
         "ffsweep sweep sweeps/monte_carlo.toml --backend gpu",
@@ -52,10 +58,6 @@ const PLANS: &[(&str, Plan)] = &[
     (
         "ffsweep check sweeps/approach_vs_mass.toml --instances 101",
         Plan::Skip("101 instances on the GPU backend; tests/suite/gpu_equivalence.rs compares backends"),
-    ),
-    (
-        "ffsweep check sweeps/approach_vs_mass.toml --dump-shader kernel.wgsl",
-        Plan::Skip("writes the generated kernel; tests/suite/cli.rs checks that it validates"),
     ),
     ("ffsweep devices", Plan::Run(&[], 0)),
     (
@@ -135,9 +137,27 @@ fn readme_commands_are_listed_and_the_listed_ones_run_as_written() {
         "README's ffsweep commands (left) differ from this test's list (right)"
     );
     let mut ran = 0;
+    let mut previous: Option<std::path::PathBuf> = None;
     for (command, plan) in PLANS {
-        let (extra, code) = match plan {
-            Plan::Run(extra, code) => (extra, code),
+        let (args, code, dir): (Vec<&str>, i32, _) = match plan {
+            Plan::Run(extra, code) => {
+                let args = command.split(' ').skip(1).chain(extra.iter().copied());
+                (args.collect(), *code, None)
+            }
+            Plan::Instead(smaller, code) => {
+                // The same command on the same file, only an option's value smaller.
+                let same = |c: &'static str| c.split(' ').take(3).collect::<Vec<_>>();
+                assert_eq!(
+                    same(*smaller),
+                    same(*command),
+                    "`{command}` against `{smaller}`"
+                );
+                (smaller.split(' ').skip(1).collect(), *code, None)
+            }
+            Plan::After(code) => {
+                let dir = previous.clone().expect("a command before it");
+                (command.split(' ').skip(1).collect(), *code, Some(dir))
+            }
             Plan::Skip(why) => {
                 // The test named instead exists.
                 let covering = why
@@ -149,13 +169,14 @@ fn readme_commands_are_listed_and_the_listed_ones_run_as_written() {
                 continue;
             }
         };
-        let dir = temp_dir("readme-command");
-        copy_dir(&root().join("sweeps"), &dir.join("sweeps"));
-        let args: Vec<&str> = command
-            .split(' ')
-            .skip(1)
-            .chain(extra.iter().copied())
-            .collect();
+        let dir = dir.unwrap_or_else(|| {
+            if let Some(old) = previous.take() {
+                let _ = std::fs::remove_dir_all(old);
+            }
+            let dir = temp_dir("readme-command");
+            copy_dir(&root().join("sweeps"), &dir.join("sweeps"));
+            dir
+        });
         let o = Command::new(env!("CARGO_BIN_EXE_ffsweep"))
             .current_dir(&dir)
             .args(&args)
@@ -164,16 +185,19 @@ fn readme_commands_are_listed_and_the_listed_ones_run_as_written() {
             .unwrap();
         let stderr = String::from_utf8_lossy(&o.stderr);
         assert!(!stderr.contains("panicked"), "`{command}`: {stderr}");
-        assert_eq!(o.status.code(), Some(*code), "`{command}`: {stderr}");
+        assert_eq!(o.status.code(), Some(code), "`{command}`: {stderr}");
         if args[0] != "devices" {
             // Every command that runs something writes its results folder.
             let results: Vec<_> = std::fs::read_dir(dir.join("results")).unwrap().collect();
             assert!(!results.is_empty(), "`{command}` wrote no results");
         }
         ran += 1;
-        let _ = std::fs::remove_dir_all(&dir);
+        previous = Some(dir);
     }
-    assert_eq!(ran, 7);
+    if let Some(old) = previous {
+        let _ = std::fs::remove_dir_all(old);
+    }
+    assert_eq!(ran, 8);
 }
 
 #[test]
