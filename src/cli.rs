@@ -548,8 +548,13 @@ fn dispatch(command: Command) -> Result<ExitCode, Error> {
             devices_kernel();
         }
         Command::Docs { out } => {
-            let written = crate::docs::write(&out)
-                .map_err(|e| Error::Runtime(format!("{}: {e}", out.display())))?;
+            let written = crate::docs::write(&out).map_err(|e| {
+                Error::input(
+                    "--out",
+                    None,
+                    format!("cannot write the reference into {}: {e}", out.display()),
+                )
+            })?;
             for path in written {
                 eprintln!("wrote {}", path.display());
             }

@@ -313,3 +313,38 @@ fn a_closed_stdout_ends_the_command_quietly_with_its_results_written() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn docs_writes_the_reference_that_docs_holds() {
+    let dir = temp_dir("docs-command");
+    let out = dir.join("reference");
+    let o = ffsweep()
+        .args(["docs", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for name in ["config.md", "tables.md", "metrics.md"] {
+        let written = std::fs::read_to_string(out.join(name)).unwrap();
+        let committed = std::fs::read_to_string(root().join("docs").join(name)).unwrap();
+        assert!(
+            written == committed,
+            "docs/{name} differs from `ffsweep docs`"
+        );
+    }
+    // A folder that cannot be made is bad input, named, with exit code 2.
+    let file = dir.join("a_file");
+    std::fs::write(&file, "x").unwrap();
+    let o = ffsweep()
+        .args(["docs", "--out"])
+        .arg(&file)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("--out") && !stderr.contains("panicked"),
+        "{stderr}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

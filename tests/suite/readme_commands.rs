@@ -146,10 +146,12 @@ fn readme_commands_are_listed_and_the_listed_ones_run_as_written() {
             }
             Plan::Instead(smaller, code) => {
                 // The same command on the same file, only an option's value smaller.
-                let same = |c: &'static str| c.split(' ').take(3).collect::<Vec<_>>();
+                fn same(c: &str) -> Vec<&str> {
+                    c.split(' ').take(3).collect()
+                }
                 assert_eq!(
-                    same(*smaller),
-                    same(*command),
+                    same(smaller),
+                    same(command),
                     "`{command}` against `{smaller}`"
                 );
                 (smaller.split(' ').skip(1).collect(), *code, None)
