@@ -972,6 +972,93 @@ pub static TABLES: &[OutputTable] = &[
     },
 ];
 
+/// One piece of a documented column name.
+enum Piece<'a> {
+    Text(&'a str),
+    /// `{}`: a number or an axis.
+    Index,
+    /// `PARAMETER`: a sweepable parameter's path; `METRIC`: a runs-table column; `AGGREGATE`:
+    /// an aggregate's name.
+    Word(&'a str),
+}
+
+fn pieces(pattern: &str) -> Vec<Piece<'_>> {
+    let mut out = Vec::new();
+    let mut rest = pattern;
+    while !rest.is_empty() {
+        if let Some(r) = rest.strip_prefix("{}") {
+            out.push(Piece::Index);
+            rest = r;
+            continue;
+        }
+        if let Some(word) = ["PARAMETER", "AGGREGATE", "METRIC"]
+            .into_iter()
+            .find(|w| rest.starts_with(w))
+        {
+            out.push(Piece::Word(word));
+            rest = &rest[word.len()..];
+            continue;
+        }
+        let end = ["{}", "PARAMETER", "AGGREGATE", "METRIC"]
+            .iter()
+            .filter_map(|m| rest.find(m))
+            .min()
+            .unwrap_or(rest.len());
+        out.push(Piece::Text(&rest[..end]));
+        rest = &rest[end..];
+    }
+    out
+}
+
+fn piece_matches(piece: &Piece<'_>, text: &str) -> bool {
+    match piece {
+        Piece::Text(t) => *t == text,
+        Piece::Index => {
+            ["w", "x", "y", "z"].contains(&text)
+                || (!text.is_empty() && text.bytes().all(|b| b.is_ascii_digit()))
+        }
+        Piece::Word("PARAMETER") => params::find(text).is_some(),
+        Piece::Word("METRIC") => crate::sim::metric_catalogue::find(text).is_some(),
+        Piece::Word(_) => ["mean", "median", "p95", "max", "min"].contains(&text),
+    }
+}
+
+fn matches_pieces(pieces: &[Piece<'_>], text: &str) -> bool {
+    let Some((first, rest)) = pieces.split_first() else {
+        return text.is_empty();
+    };
+    if let Piece::Text(t) = first {
+        return text
+            .strip_prefix(t)
+            .is_some_and(|r| matches_pieces(rest, r));
+    }
+    (1..=text.len())
+        .filter(|&k| text.is_char_boundary(k))
+        .any(|k| piece_matches(first, &text[..k]) && matches_pieces(rest, &text[k..]))
+}
+
+/// Whether `column` of the output table `file` (e.g. `history.parquet`) is documented: it
+/// matches a name of [`TABLES`] (alternatives separated by `, ` or ` or `; `{}` an index,
+/// `PARAMETER` a sweepable parameter, `METRIC` a metric column, `AGGREGATE` an aggregate), or is
+/// a metric of `runs.parquet` ([`crate::sim::metric_catalogue`]).
+pub fn documents_column(file: &str, column: &str) -> bool {
+    let Some(table) = TABLES.iter().find(|t| t.file == file) else {
+        return false;
+    };
+    if file == "runs.parquet" && crate::sim::metric_catalogue::find(column).is_some() {
+        return true;
+    }
+    if file == "traces.parquet" && ["instance_id", "controller"].contains(&column) {
+        return true;
+    }
+    table.columns.iter().any(|c| {
+        c.name
+            .split(", ")
+            .flat_map(|a| a.split(" or "))
+            .any(|alternative| matches_pieces(&pieces(alternative), column))
+    })
+}
+
 /// `docs/tables.md`: every output table's columns.
 pub fn tables_markdown() -> String {
     let mut s = String::from(
@@ -1124,6 +1211,30 @@ mod tests {
         assert_eq!(optimize.optimize.corner_sigmas, sigmas);
         assert!(optimize.optimize.replicate_design.is_random());
         assert_eq!(text("[optimize]", "replicate_design"), "`random`");
+    }
+
+    #[test]
+    fn documented_columns_match_as_written() {
+        let yes = |f: &str, c: &str| assert!(documents_column(f, c), "{f} {c}");
+        let no = |f: &str, c: &str| assert!(!documents_column(f, c), "{f} {c}");
+        yes("runs.parquet", "sample");
+        yes("runs.parquet", "slider.stiffness");
+        yes("runs.parquet", "approach.speed_nominal");
+        yes("runs.parquet", "peak_torque_joint3_Nm");
+        no("runs.parquet", "slider.stiff");
+        yes("history.parquet", "p95_peak_base_rate_degps");
+        yes("history.parquet", "c0_max_peak_contact_force_N");
+        yes("history.parquet", "c12_fraction_contact_episodes");
+        yes("history.parquet", "c1_margin");
+        no("history.parquet", "c_margin");
+        no("history.parquet", "p96_peak_base_rate_degps");
+        yes("sensitivity.parquet", "ST_conf");
+        yes("sensitivity.parquet", "effects");
+        no("sensitivity.parquet", "SX");
+        yes("traces.parquet", "base_attitude_w");
+        yes("traces.parquet", "joint12_torque_Nm");
+        no("traces.parquet", "joint_torque_Nm");
+        no("nothing.parquet", "x");
     }
 
     #[test]

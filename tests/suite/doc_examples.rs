@@ -2,7 +2,8 @@
 //! ```toml block is parsed by the command its sections name (`[sweep]`: a sweep, `[optimize]`:
 //! an optimisation, `[sensitivity]`: a sensitivity study, otherwise a scenario) and run small:
 //! a scenario runs, a sweep runs its first 2 instances, an optimisation one generation, a
-//! sensitivity study its design (the examples are small on purpose). Examples must be fenced
+//! sensitivity study its design (the examples are small on purpose); every column of the
+//! tables they write is one docs/tables.md documents. Examples must be fenced
 //! blocks: a TOML table header in an indented block fails the test, so that no example is
 //! skipped silently.
 
@@ -99,6 +100,8 @@ fn copy_dir(from: &Path, to: &Path) {
 #[test]
 fn every_toml_example_parses_and_runs_small() {
     let mut ran = 0;
+    let mut checked = std::collections::BTreeSet::new();
+    let mut problems = Vec::new();
     for doc in documents() {
         let text = std::fs::read_to_string(&doc).unwrap();
         let name = doc.strip_prefix(root()).unwrap().display().to_string();
@@ -132,14 +135,61 @@ fn every_toml_example_parses_and_runs_small() {
                 "{name}:{line}: `ffsweep {}` on the example failed: {stderr}",
                 args.join(" ")
             );
-            let results: Vec<_> = std::fs::read_dir(dir.join("results")).unwrap().collect();
+            let results: Vec<_> = std::fs::read_dir(dir.join("results"))
+                .unwrap()
+                .map(|e| e.unwrap().path())
+                .collect();
             assert!(!results.is_empty(), "{name}:{line}: wrote no results");
+            for folder in &results {
+                checked.extend(undocumented_columns(folder, &mut problems));
+            }
             ran += 1;
             let _ = std::fs::remove_dir_all(&dir);
         }
     }
-    // README's scenario, sweep, optimisation and sensitivity examples at least.
+    // README's scenario, sweep, optimisation and sensitivity examples at least, and through
+    // them the output tables of docs/tables.md.
     assert!(ran >= 4, "{ran} examples");
+    assert!(
+        problems.is_empty(),
+        "columns that docs/tables.md does not document: {problems:?}"
+    );
+    let tables = [
+        "runs.parquet",
+        "traces.parquet",
+        "history.parquet",
+        "sensitivity.parquet",
+    ];
+    for t in tables {
+        assert!(checked.contains(t), "no example wrote {t}: {checked:?}");
+    }
+}
+
+/// The output tables in `folder`, each column checked against docs/tables.md (problems
+/// pushed); the tables checked.
+fn undocumented_columns(folder: &Path, problems: &mut Vec<String>) -> Vec<&'static str> {
+    let tables = [
+        "runs.parquet",
+        "traces.parquet",
+        "history.parquet",
+        "pareto.parquet",
+        "sensitivity.parquet",
+    ];
+    let mut checked = Vec::new();
+    for t in tables {
+        let path = folder.join(t);
+        if !path.exists() {
+            continue;
+        }
+        let df = ffsweep::output::parquet::read_table(&path).unwrap();
+        for c in df.get_column_names() {
+            if !ffsweep::docs::documents_column(t, c.as_str()) {
+                problems.push(format!("{t}: `{c}`"));
+            }
+        }
+        checked.push(t);
+    }
+    checked
 }
 
 #[test]
