@@ -451,11 +451,12 @@ pub fn step<S: Real, const OPTIONS: bool>(
             }
             let md = &mut scratch.measured;
             kinematics::forward_kinematics(mech, md, seen);
-            kinematics::velocities(mech, md, seen);
             crba(mech, md);
             reduce_base(mech, md, &mut scratch.measured_reduction);
-            // Only some laws read the bias forces (every controlled lane reads this data).
+            // Only some laws read the bias forces, and nothing else the body twists (every
+            // controlled lane reads this data).
             if model.control.bias_forces_mask().and(controlled).any() {
+                kinematics::velocities(mech, md, seen);
                 rnea::bias_forces(mech, md, &seen.velocity);
             }
             let point = control_point(mech, md, seen);
