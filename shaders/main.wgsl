@@ -56,7 +56,11 @@ fn main(@builtin(global_invocation_id) global_id: vec3<u32>) {
         if (n == params.steps) {
             break;
         }
-        let rec = step_once(p, r, k, &s, &mt);
+        let rec = step_once(p, r, k,
+                            // @if sensors
+                            c,
+                            // @endif
+                            &s, &mt);
         done += 1u;
         if (trace_every != 0u
             && (s.step % trace_every == 0u || (s.flags & FLAG_STOPPED) != 0u || s.step >= total)) {

@@ -278,7 +278,11 @@ fn test_step(@builtin(global_invocation_id) id: vec3<u32>) {
     let t = load_case(c);
     var s = t.s;
     var mt = metrics[c];
-    let rec = step_once(t.p, t.r, t.k, &s, &mt);
+    let rec = step_once(t.p, t.r, t.k,
+                        // @if sensors
+                        chain(t.m),
+                        // @endif
+                        &s, &mt);
     var o = c * TEST_STRIDE;
     for (var k = 0u; k < NV; k++) { // @unroll
         put(&o, s.vel_hi[k] - s.vel_lo[k]);

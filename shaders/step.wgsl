@@ -80,8 +80,12 @@ fn step_params(i: u32, m: u32) -> StepParams {
 
 // One step with constants `p` from state `*s`, whose kinematics against reference `r` are `k`;
 // the metrics accumulate into `*mt`. No loops but the condition check's.
-fn step_once(p_in: StepParams, r: Reference, k: Kinematics, s: ptr<function, State>,
-             mt: ptr<function, Metrics>) -> StepRecord {
+fn step_once(p_in: StepParams, r: Reference, k: Kinematics,
+             // @if sensors
+             // The robot model as loaded once per dispatch (the measured state's kinematics).
+             c_model: Chain,
+             // @endif
+             s: ptr<function, State>, mt: ptr<function, Metrics>) -> StepRecord {
     var p = p_in;
     let dt = p.dt;
     let step = (*s).step;
@@ -179,7 +183,7 @@ fn step_once(p_in: StepParams, r: Reference, k: Kinematics, s: ptr<function, Sta
             // above keeps the true one).
             var sm = *s;
             let sensed = sense(p.instance, s, &sm, wrench, step / p.control_every);
-            let km = kinematics(chain(instances[p.instance].model), r, &sm);
+            let km = kinematics(c_model, r, &sm);
             let mm_m = crba(km);
             let cpl_m = base_coupling(mm_m);
             // The CPU's control point for both controllers: W, the EE point with the slider at

@@ -203,7 +203,13 @@ mod tests {
         let mut worst = 0u64;
         let mut x = f64::MIN_POSITIVE;
         while x < 1e300 {
-            for y in [x, x * 1.000_1, x * 1.414_213_56, x * 1.414_213_57, x * 1.999_999_9] {
+            for y in [
+                x,
+                x * 1.000_1,
+                x * 1.414_213_56,
+                x * 1.414_213_57,
+                x * 1.999_999_9,
+            ] {
                 let bits = y.to_bits();
                 let e = ((bits >> 52) & 0x7ff) as f64 - 1023.0;
                 let m = f64::from_bits((bits & ((1 << 52) - 1)) | (1023 << 52));
