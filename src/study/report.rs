@@ -2,7 +2,7 @@
 //! instance), `best.toml` and `best_<controller>.toml` (plain scenarios of the optima),
 //! `convergence.png`, with two objectives `pareto.png` and `pareto.parquet`, and `summary.md`.
 
-use super::config::{Algorithm, OptimizeConfig};
+use super::config::{Algorithm, OptimizeConfig, Variable};
 use super::evaluate::{status_ok, Evaluation};
 use super::optimize::{ControllerOutcome, OptimizeOutcome};
 use super::store::{float_column, text_column, Store};
@@ -55,6 +55,59 @@ fn variable_value(config: &OptimizeConfig, e: &Evaluation, path: &str) -> f64 {
         .iter()
         .position(|&v| config.variable_params[v].path == path)
         .map_or(f64::NAN, |k| e.candidate.values[k])
+}
+
+/// How near a bound of its box a value counts as on it: this share of the box's span, in the
+/// variable's own spacing (of ln x for a log box).
+pub const BOUND_TOLERANCE: f64 = 0.01;
+
+/// A value of a decision variable on a face of its box.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BoundSide {
+    Lower,
+    Upper,
+}
+
+impl BoundSide {
+    pub fn name(self) -> &'static str {
+        match self {
+            BoundSide::Lower => "lower",
+            BoundSide::Upper => "upper",
+        }
+    }
+}
+
+/// Which bound of `variable`'s box `value` lies on, within [`BOUND_TOLERANCE`] of the span in
+/// the variable's spacing; None for an interior value (or NaN).
+pub fn on_bound(variable: &Variable, value: f64) -> Option<BoundSide> {
+    let u = variable.to_unit(value);
+    if u.is_nan() {
+        None
+    } else if u <= BOUND_TOLERANCE {
+        Some(BoundSide::Lower)
+    } else if u >= 1.0 - BOUND_TOLERANCE {
+        Some(BoundSide::Upper)
+    } else {
+        None
+    }
+}
+
+/// The summary's flag for an optimum's `value` of `variable` on a bound of its box, e.g.
+/// "`slider.stiffness` = 4.000e0 is on the lower bound of its box [4, 4000] (log): widen the
+/// box or accept the physics' limit"; None where the value is interior.
+pub fn bound_flag(variable: &Variable, value: f64) -> Option<String> {
+    let side = on_bound(variable, value)?;
+    Some(format!(
+        "`{}` = {value:.4e} is on the {} bound of its box [{}, {}] ({}): widen the box or accept the physics' limit",
+        variable.parameter,
+        side.name(),
+        variable.min,
+        variable.max,
+        match variable.spacing {
+            crate::sweep::config::Spacing::Linear => "linear",
+            crate::sweep::config::Spacing::Log => "log",
+        }
+    ))
 }
 
 /// The unit of metric `name` (from the schema of the runs table).
@@ -617,6 +670,11 @@ fn summary(
                         config.file.objectives[0].column(),
                         b.fitness.objective
                     );
+                    for (&v, &x) in study.variables.iter().zip(&b.candidate.values) {
+                        if let Some(flag) = bound_flag(&config.file.variables[v], x) {
+                            let _ = writeln!(s, "  - bound: {flag}");
+                        }
+                    }
                 }
             }
         }
@@ -708,13 +766,44 @@ fn summary(
                 .filter(|e| e.feasible())
                 .map(|e| e.objectives.clone())
                 .collect();
-            let n = efficient(&feasible).iter().filter(|&&e| e).count();
+            let eff = efficient(&feasible);
+            let n = eff.iter().filter(|&&e| e).count();
             let _ = writeln!(
                 s,
                 "- {}: {n} Pareto-efficient of {} feasible evaluations (in `pareto.parquet`)",
                 c.controller.name(),
                 feasible.len()
             );
+            // The front's members on a bound of a variable's box, per variable and side.
+            let front: Vec<&Evaluation> = c
+                .evaluations
+                .iter()
+                .filter(|e| e.feasible())
+                .zip(&eff)
+                .filter_map(|(e, &is)| is.then_some(e))
+                .collect();
+            if let Some(first) = front.first() {
+                let study = &config.studies[first.candidate.study];
+                for (k, &v) in study.variables.iter().enumerate() {
+                    let var = &config.file.variables[v];
+                    for side in [BoundSide::Lower, BoundSide::Upper] {
+                        let on = front
+                            .iter()
+                            .filter(|e| on_bound(var, e.candidate.values[k]) == Some(side))
+                            .count();
+                        if on > 0 {
+                            let _ = writeln!(
+                                s,
+                                "  - bound: {on} of the {n} front points have `{}` on the {} bound of its box [{}, {}]: widen the box or accept the physics' limit",
+                                var.parameter,
+                                side.name(),
+                                var.min,
+                                var.max
+                            );
+                        }
+                    }
+                }
+            }
         }
     }
     s.push_str(&captures_section(
@@ -805,4 +894,62 @@ fn objective_label(objective: &super::config::Objective, unit: &str) -> String {
         crate::output::labels::with_unit(&format!("{} {human}", objective.aggregate.name()), unit),
         objective.column()
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sweep::config::Spacing;
+
+    fn variable(min: f64, max: f64, spacing: Spacing) -> Variable {
+        Variable {
+            parameter: "slider.stiffness".into(),
+            min,
+            max,
+            spacing,
+            controllers: None,
+            start: None,
+        }
+    }
+
+    #[test]
+    fn an_optimum_on_a_bound_is_flagged_and_an_interior_one_is_not() {
+        let log = variable(4.0, 4000.0, Spacing::Log);
+        // 1 % of the log span of [4, 4000] is a factor 1000^0.01 = 1.0715 from each bound.
+        for (x, side) in [
+            (4.0, Some(BoundSide::Lower)),
+            (4.0 * 1.07, Some(BoundSide::Lower)),
+            (4.0 * 1.08, None),
+            (40.0, None),
+            (4000.0 / 1.08, None),
+            (4000.0 / 1.07, Some(BoundSide::Upper)),
+            (4000.0, Some(BoundSide::Upper)),
+        ] {
+            assert_eq!(on_bound(&log, x), side, "{x} in the log box");
+            let flag = bound_flag(&log, x);
+            match side {
+                Some(side) => {
+                    let flag = flag.unwrap_or_else(|| panic!("{x}: no flag"));
+                    assert!(
+                        flag.contains(&format!("on the {} bound of its box", side.name()))
+                            && flag.contains("widen the box or accept the physics' limit"),
+                        "{flag}"
+                    );
+                }
+                None => assert!(flag.is_none(), "{x}: {flag:?}"),
+            }
+        }
+        // Linear spacing: 1 % of the span [0, 10] is 0.1. 40 is 33 % of the log box above but
+        // 0.9 % of the linear box [0, 4000]: the spacing decides.
+        let linear = variable(0.0, 10.0, Spacing::Linear);
+        assert_eq!(on_bound(&linear, 0.09), Some(BoundSide::Lower));
+        assert_eq!(on_bound(&linear, 0.11), None);
+        assert_eq!(on_bound(&linear, 9.95), Some(BoundSide::Upper));
+        assert_eq!(
+            on_bound(&variable(0.0, 4000.0, Spacing::Linear), 36.0),
+            Some(BoundSide::Lower)
+        );
+        assert_eq!(on_bound(&log, 36.0), None);
+        assert_eq!(on_bound(&log, f64::NAN), None);
+    }
 }
