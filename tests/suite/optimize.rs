@@ -631,12 +631,140 @@ fn every_problem_of_a_study_file_is_reported_at_once_with_its_line() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// The value of `parameter` at `controller`'s optimum, as the summary's "Optima" list writes
+/// it (`` `slider.damping` = 1.234567e2 ``).
+fn optimum_value(summary: &str, controller: &str, parameter: &str) -> f64 {
+    let line = summary
+        .lines()
+        .find(|l| l.starts_with(&format!("- {controller}: evaluation ")))
+        .unwrap_or_else(|| panic!("no optimum of {controller}: {summary}"));
+    let key = format!("`{parameter}` = ");
+    let rest = &line[line.find(&key).expect("the variable") + key.len()..];
+    let end = rest.find([',', ';']).unwrap_or(rest.len());
+    rest[..end].parse().unwrap()
+}
+
+#[test]
+fn an_optimum_on_a_bound_of_its_box_is_flagged_in_the_summary_and_an_interior_one_is_not() {
+    let dir = temp_dir("optimize-bounds");
+    // The sooner the first contact the better: the fastest approach, the upper bound of its
+    // box. CMA-ES starts there with steps of 0.2 % of the box (a step beyond the box is
+    // reflected into it), so every candidate's speed lies within 1 % of the bound, and every
+    // candidate's damping within about 1 % of its box's centre: one variable on a bound, one
+    // inside, whichever candidate wins.
+    let text = format!(
+        r#"
+[optimize]
+base = "{}"
+controllers = ["prismatic"]
+replicates = 1
+budget = 12
+seed = 3
+sigma0 = 0.002
+
+[scenario.approach]
+gap = 0.0005
+hold_time = 0.1
+
+[[variables]]
+parameter = "approach.speed"
+min = 1.0e-3
+max = 1.0e-2
+spacing = "log"
+start = 1.0e-2
+
+[[variables]]
+parameter = "slider.damping"
+min = 50.0
+max = 2000.0
+spacing = "log"
+
+[[objectives]]
+metric = "first_contact_time_s"
+"#,
+        base()
+    );
+    let config = write(&dir, "bounds.toml", &text);
+    let out = dir.join("out");
+    run_optimize(&config, &out, 2, None);
+    let summary = std::fs::read_to_string(out.join("summary.md")).unwrap();
+    let flagged = |parameter: &str, side: &str| {
+        summary.lines().any(|l| {
+            l.starts_with("  - bound: `")
+                && l.contains(&format!("`{parameter}` = "))
+                && l.contains(&format!("is on the {side} bound of its box"))
+                && l.ends_with("widen the box or accept the physics' limit")
+        })
+    };
+    // The unit coordinates in the log boxes, computed here.
+    let unit = |x: f64, min: f64, max: f64| (x / min).ln() / (max / min).ln();
+    let speed = optimum_value(&summary, "prismatic", "approach.speed");
+    assert!(unit(speed, 1e-3, 1e-2) >= 0.99, "speed {speed}: {summary}");
+    assert!(flagged("approach.speed", "upper"), "{summary}");
+    assert!(!flagged("approach.speed", "lower"), "{summary}");
+    let damping = optimum_value(&summary, "prismatic", "slider.damping");
+    let u = unit(damping, 50.0, 2000.0);
+    assert!(
+        (0.01..0.99).contains(&u),
+        "the damping at the optimum, {damping}, is not at the box's centre"
+    );
+    assert!(
+        !flagged("slider.damping", "lower") && !flagged("slider.damping", "upper"),
+        "{summary}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 #[test]
 fn the_shipped_study_configs_load() {
     let o = OptimizeConfig::load(&root().join("sweeps/optimize_paper.toml"), &model_facts).unwrap();
     assert_eq!(o.studies.len(), 2);
     assert_eq!(o.studies[0].variables.len(), 2);
     assert_eq!(o.studies[1].variables.len(), 3);
+    // The capture study's forms: every controller, the same replicates, objectives and
+    // constraints; five schedule variables per controller against two fixed ones.
+    let mut forms = Vec::new();
+    for (name, variables) in [
+        ("optimize_capture", 5),
+        ("optimize_capture_fixed", 2),
+        ("optimize_capture_front", 5),
+    ] {
+        let o = OptimizeConfig::load(&root().join(format!("sweeps/{name}.toml")), &model_facts)
+            .unwrap();
+        assert_eq!(o.studies.len(), 3, "{name}");
+        for st in &o.studies {
+            assert_eq!(st.variables.len(), variables, "{name}: {:?}", st.controller);
+        }
+        assert!(o.base.capture.enabled, "{name}");
+        assert_eq!(
+            o.file.optimize.replicate_design,
+            ffsweep::study::config::ReplicateDesign::CornersRandom,
+            "{name}"
+        );
+        let captured = o
+            .file
+            .constraints
+            .iter()
+            .find(|c| c.metric == "captured")
+            .expect("the capture constraint");
+        assert!(captured.fraction.unwrap_or(1.0) >= 0.95, "{name}");
+        assert_eq!(
+            o.file.objectives[0].metric, "peak_base_rate_from_contact_degps",
+            "{name}"
+        );
+        forms.push(o);
+    }
+    let same = |o: &OptimizeConfig| {
+        (
+            o.file.optimize.replicates,
+            o.file.optimize.seed,
+            format!("{:?}", o.file.dispersions),
+            format!("{:?}", o.file.constraints),
+        )
+    };
+    assert_eq!(same(&forms[0]), same(&forms[1]));
+    assert_eq!(same(&forms[0]), same(&forms[2]));
+    assert_eq!(forms[2].algorithm, ffsweep::study::config::Algorithm::Nsga2);
     let s = ffsweep::study::config::SensitivityConfig::load(
         &root().join("sweeps/sensitivity.toml"),
         &model_facts,
