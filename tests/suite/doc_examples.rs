@@ -7,7 +7,7 @@
 //! blocks: a TOML table header in an indented block fails the test, so that no example is
 //! skipped silently.
 
-use crate::common::{root, temp_dir};
+use crate::common::{copy_dir, root, temp_dir};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -84,16 +84,6 @@ fn kind(block: &str) -> &'static str {
         "sensitivity"
     } else {
         "run"
-    }
-}
-
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap() {
-        let e = e.unwrap();
-        if e.file_type().unwrap().is_file() {
-            std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
-        }
     }
 }
 

@@ -10,8 +10,7 @@
 //! a real GPU, a Slurm cluster or a sweep spread over machines are not run here, each with the
 //! test that covers it instead.
 
-use crate::common::{root, temp_dir};
-use std::path::Path;
+use crate::common::{copy_dir, root, temp_dir};
 use std::process::Command;
 
 /// How a README command is run.
@@ -115,16 +114,6 @@ fn readme_commands(readme: &str) -> Vec<String> {
         commands.push(plain.split_whitespace().collect::<Vec<_>>().join(" "));
     }
     commands
-}
-
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap() {
-        let e = e.unwrap();
-        if e.file_type().unwrap().is_file() {
-            std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
-        }
-    }
 }
 
 #[test]

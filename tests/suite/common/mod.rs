@@ -11,6 +11,17 @@ use ffsweep::sim::Simulation;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+/// Copy the plain files of folder `from` into `to` (created), not its subfolders.
+pub fn copy_dir(from: &std::path::Path, to: &std::path::Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        if e.file_type().unwrap().is_file() {
+            std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
+        }
+    }
+}
+
 pub fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
