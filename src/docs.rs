@@ -412,6 +412,7 @@ pub static SECTIONS: &[Section] = &[
             key!("dispersions", "array of tables", "", "", "see `[[dispersions]]`"),
             key!("heatmaps", "array of tables", "", "", "see `[[heatmaps]]`"),
             key!("scatter", "array of tables", "", "", "see `[[scatter]]`"),
+            key!("designs", "array of tables", "", "one per controller at most", "see `[[designs]]`"),
         ],
     },
     Section {
@@ -461,6 +462,17 @@ pub static SECTIONS: &[Section] = &[
             key!("max", "float", "the parameter's", "> min", default "required by `uniform`", "upper end of a uniform draw"),
             key!("bounds", "[float; 2]", "the parameter's", "lo < hi", default "none", "the dispersed value stays inside (redrawn, then clamped)"),
             key!("relative", "bool", "", "", "the draw is a fraction of the nominal value (`std = 0.1`: 10 %)"),
+        ],
+    },
+    Section {
+        file: FileKind::Sweep,
+        header: "[[designs]]",
+        probe: "[sweep]\n[[designs]]\ncontroller = \"prismatic\"\nvalues = {}\n",
+        path: "designs.0",
+        meaning: "One controller's own parameter values (e.g. its tuned design from `ffsweep optimize`), set on each of its instances before the axes and dispersions, so that each controller runs the sweep with its own design; they become parameter columns of the runs table.",
+        keys: &[
+            key!("controller", "string", "", "one of the sweep's controllers, once", default "required", "the controller the values belong to"),
+            key!("values", "table", "the parameters'", "sweepable parameters (a phase by index or name) not swept by an axis, in their domains", default "required", "parameter path = value, e.g. `{ \"slider.stiffness\" = 10.3, \"schedule[soften].gap\" = 0.0036 }`"),
         ],
     },
     Section {

@@ -297,6 +297,16 @@ pub const METRICS: &[MetricSpec] = &[
         value: |m, _, _| float(m.saturation_time),
     },
     MetricSpec {
+        column: "captured_within_limits",
+        unit: "",
+        label: "Captured within the actuator limits",
+        meaning: "captured and held to the end (the run did not stop early), with no joint ever held at its actuator limit (`saturation_time_s` 0): a capture that the limits allow without the controller leaning on them",
+        shape: Shape::One,
+        value: |m, _, _| {
+            CellValue::Bool(m.captured && !m.status.is_failure() && m.saturation_time == 0.0)
+        },
+    },
+    MetricSpec {
         column: "slider_force_rms_contact_N",
         unit: "N",
         label: "RMS slider force in contact",

@@ -246,6 +246,38 @@ pub struct SweepFile {
     pub heatmaps: Vec<HeatmapConfig>,
     #[serde(default)]
     pub scatter: Vec<ScatterConfig>,
+    #[serde(default)]
+    pub designs: Vec<ControllerDesign>,
+}
+
+/// One controller's own parameter values (`[[designs]]`), e.g. its tuned design from
+/// `ffsweep optimize`: set on every instance of that controller before the axes and the
+/// dispersions apply (no axis may sweep them; a dispersion disperses around them), so that
+/// each controller runs the sweep with its own design.
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerDesign {
+    pub controller: ControllerKind,
+    /// Dotted parameter path (a phase by index or by name) -> value, in the parameter's unit.
+    pub values: std::collections::BTreeMap<String, f64>,
+}
+
+impl ControllerDesign {
+    /// The parameters it sets, with their values (validated: every path is a parameter).
+    pub fn parameters(&self) -> impl Iterator<Item = (&'static params::Parameter, f64)> + '_ {
+        self.values
+            .iter()
+            .filter_map(|(path, &v)| params::find(path).map(|p| (p, v)))
+    }
+
+    /// `scenario` with this design's values set.
+    pub fn applied_to(&self, scenario: &Scenario) -> Scenario {
+        let mut s = scenario.clone();
+        for (p, v) in self.parameters() {
+            (p.set)(&mut s, v);
+        }
+        s
+    }
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize)]
@@ -1274,6 +1306,26 @@ impl SweepConfig {
         for d in &mut file.dispersions {
             params::name_phases(&mut d.parameter, &base);
         }
+        for (i, d) in file.designs.iter_mut().enumerate() {
+            let mut by_index = std::collections::BTreeMap::new();
+            for (mut path, v) in std::mem::take(&mut d.values) {
+                let written = path.clone();
+                params::name_phases(&mut path, &base);
+                if by_index.insert(path.clone(), v).is_some() {
+                    let at = locate_in_entry(text, "designs", i, "values");
+                    errors.push(InputError {
+                        file: file_name.clone(),
+                        line: at,
+                        column: at.map(|_| 1),
+                        key: Some(format!("designs[{i}].values")),
+                        message: format!(
+                            "`{written}` and another key name the same parameter `{path}`"
+                        ),
+                    });
+                }
+            }
+            d.values = by_index;
+        }
         let t = SweepText {
             file_name: &file_name,
             text,
@@ -1292,6 +1344,7 @@ impl SweepConfig {
             crate::sim::robot::fill_from_model(&mut base.robot, m);
         }
         let swept = check_axes(&t, &file, &base, &facts, &mut errors);
+        check_designs(&t, &file, &base, &facts, &controllers, &swept, &mut errors);
         let dispersed = validate_dispersions(
             text,
             &file_name,
@@ -1445,6 +1498,7 @@ fn parse_sweep_file(
             dispersions: Vec::new(),
             heatmaps: Vec::new(),
             scatter: Vec::new(),
+            designs: Vec::new(),
         }
     })
 }
@@ -1547,6 +1601,81 @@ fn check_sweep_section(
 
 /// The checks of `[[axes]]`: each a known parameter, swept once, by values or a range inside
 /// its domain. Returns the swept parameters, in order.
+/// The checks of `[[designs]]`: each names one of the sweep's controllers, once; each key is
+/// a sweepable parameter that no axis sweeps, its value finite and in the parameter's domain.
+fn check_designs(
+    t: &SweepText,
+    file: &SweepFile,
+    base: &Scenario,
+    facts: &Option<ModelFacts>,
+    controllers: &[ControllerKind],
+    swept: &[&str],
+    errors: &mut Vec<InputError>,
+) {
+    for (i, d) in file.designs.iter().enumerate() {
+        let key = |k: &str| format!("designs[{i}].{k}");
+        let at = |k: &str| locate_in_entry(t.text, "designs", i, k);
+        if !controllers.contains(&d.controller) {
+            errors.push(t.err_at(
+                at("controller"),
+                &key("controller"),
+                format!(
+                    "`{}` is not one of the sweep's controllers ({}): add it to sweep.controllers or drop this design",
+                    d.controller.name(),
+                    controllers.iter().map(|c| c.name()).collect::<Vec<_>>().join(", ")
+                ),
+            ));
+        }
+        if file.designs[..i]
+            .iter()
+            .any(|e| e.controller == d.controller)
+        {
+            errors.push(t.err_at(
+                at("controller"),
+                &key("controller"),
+                format!(
+                    "controller `{}` has two designs; give each controller one `[[designs]]` entry",
+                    d.controller.name()
+                ),
+            ));
+        }
+        if d.values.is_empty() {
+            errors.push(t.err_at(
+                at("values"),
+                &key("values"),
+                "expected at least one parameter value, e.g. values = { \"slider.stiffness\" = 10.0 }".into(),
+            ));
+        }
+        for (path, &v) in &d.values {
+            let Some(p) = known_parameter(
+                path,
+                facts.as_ref(),
+                base,
+                t.file_name,
+                at("values"),
+                &key("values"),
+                errors,
+            ) else {
+                continue;
+            };
+            if swept.contains(&path.as_str()) {
+                errors.push(t.err_at(
+                    at("values"),
+                    &key("values"),
+                    format!("`{path}` is swept by an axis; a design may not also set it"),
+                ));
+            }
+            if !v.is_finite() || !p.domain.contains(v) {
+                errors.push(t.err_at(
+                    at("values"),
+                    &key("values"),
+                    format!("`{path}` must be {}, got {v}", p.domain.describe()),
+                ));
+            }
+        }
+    }
+}
+
 fn check_axes<'a>(
     t: &SweepText,
     file: &'a SweepFile,
@@ -2051,7 +2180,11 @@ fn check_size(
     if errors.is_empty() {
         // Steps: the longest instance, from the extremes of the parameters that set the
         // duration and the step, and the total.
-        let longest = longest_steps(base, &file.axes, &file.dispersions);
+        let longest = file
+            .designs
+            .iter()
+            .map(|d| longest_steps(&d.applied_to(base), &file.axes, &file.dispersions))
+            .fold(longest_steps(base, &file.axes, &file.dispersions), f64::max);
         if longest > MAX_STEPS as f64 {
             errors.push(t.err_at(
                 t.line("sweep"),

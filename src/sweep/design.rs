@@ -6,12 +6,12 @@
 //! Instance ids: `id = sample * controllers + controller`, `sample = point * replicates +
 //! replicate`; every controller runs on identical parameters and dispersion draws.
 
-use super::config::{steps_f64, Dispersion, Distribution, Sampling, SweepConfig};
+use super::config::{steps_f64, ControllerDesign, Dispersion, Distribution, Sampling, SweepConfig};
 use super::instance::Instance;
 use super::params::{self, Parameter};
 use super::rng::{derive, Rng};
 use super::sobol::Sobol;
-use crate::sim::scenario::Scenario;
+use crate::sim::scenario::{ControllerKind, Scenario};
 
 const PURPOSE_POINT: u64 = 1;
 const PURPOSE_LHS: u64 = 2;
@@ -67,7 +67,11 @@ impl<'a> Design<'a> {
             .map(|d| params::find(&d.parameter).expect("validated"))
             .collect();
         let mut columns = axis_params.clone();
-        for p in &dispersion_params {
+        let design_params = file
+            .designs
+            .iter()
+            .flat_map(|d| d.parameters().map(|(p, _)| p));
+        for p in dispersion_params.iter().copied().chain(design_params) {
             if !columns.iter().any(|c| c.path == p.path) {
                 columns.push(p);
             }
@@ -174,7 +178,10 @@ impl<'a> Design<'a> {
         let controller = config.controllers[(id % n_controllers) as usize];
         let point = sample / replicates;
         let replicate = sample % replicates;
-        let mut scenario = config.base.clone();
+        let mut scenario = match file_design(config, controller) {
+            Some(d) => d.applied_to(&config.base),
+            None => config.base.clone(),
+        };
         for (p, v) in self.axis_params.iter().zip(self.axis_values(point)) {
             (p.set)(&mut scenario, v);
         }
@@ -201,6 +208,15 @@ impl<'a> Design<'a> {
             parameters,
         }
     }
+}
+
+/// The `[[designs]]` entry of `controller`, if the sweep gives it one.
+fn file_design(config: &SweepConfig, controller: ControllerKind) -> Option<&ControllerDesign> {
+    config
+        .file
+        .designs
+        .iter()
+        .find(|d| d.controller == controller)
 }
 
 /// Where a dispersion sits in a replicate of a corners design.

@@ -134,3 +134,61 @@ fn unphysical_override_names_the_scenario_key() {
         "positive mass",
     );
 }
+
+#[test]
+fn a_design_for_a_controller_the_sweep_does_not_run_is_refused() {
+    let text = format!(
+        "{GOOD_HEAD}\n[[designs]]\ncontroller = \"model_based\"\nvalues = {{ \"model_based.stiffness_scale\" = 0.5 }}\n"
+    );
+    assert_refused(
+        "design-controller",
+        &text,
+        6,
+        "designs[0].controller",
+        "is not one of the sweep's controllers (prismatic)",
+    );
+}
+
+#[test]
+fn a_design_value_that_an_axis_sweeps_or_outside_its_domain_is_refused() {
+    let text = format!(
+        "{GOOD_HEAD}\n[[axes]]\nparameter = \"slider.stiffness\"\nvalues = [10.0, 20.0]\n\n[[designs]]\ncontroller = \"prismatic\"\nvalues = {{ \"slider.stiffness\" = 15.0 }}\n"
+    );
+    assert_refused(
+        "design-swept",
+        &text,
+        11,
+        "designs[0].values",
+        "`slider.stiffness` is swept by an axis",
+    );
+    let text = format!(
+        "{GOOD_HEAD}\n[[designs]]\ncontroller = \"prismatic\"\nvalues = {{ \"slider.damping\" = -1.0 }}\n"
+    );
+    assert_refused(
+        "design-domain",
+        &text,
+        7,
+        "designs[0].values",
+        "`slider.damping` must be",
+    );
+    let text = format!(
+        "{GOOD_HEAD}\n[[designs]]\ncontroller = \"prismatic\"\nvalues = {{ \"slider.stifness\" = 1.0 }}\n"
+    );
+    assert_refused(
+        "design-unknown",
+        &text,
+        7,
+        "designs[0].values",
+        "did you mean `slider.stiffness`?",
+    );
+    let text = format!(
+        "{GOOD_HEAD}\n[[designs]]\ncontroller = \"prismatic\"\nvalues = {{ \"slider.damping\" = 1.0 }}\n\n[[designs]]\ncontroller = \"prismatic\"\nvalues = {{ \"slider.stiffness\" = 1.0 }}\n"
+    );
+    assert_refused(
+        "design-twice",
+        &text,
+        10,
+        "designs[1].controller",
+        "controller `prismatic` has two designs",
+    );
+}

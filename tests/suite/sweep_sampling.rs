@@ -402,3 +402,79 @@ relative = true
     let d = Design::new(&plain);
     assert!(d.nominal_columns(&d.instance(0)).is_empty());
 }
+
+#[test]
+fn each_controller_runs_its_own_design_and_the_rest_of_the_instance_is_shared() {
+    let text = r#"
+[sweep]
+base = "capture_paper.toml"
+controllers = ["model_based", "prismatic", "admittance"]
+replicates = 2
+seed = 3
+[[axes]]
+parameter = "target.mass"
+values = [100.0, 1000.0]
+[[dispersions]]
+parameter = "target.lateral_offset.x"
+distribution = "normal"
+std = 0.002
+[[designs]]
+controller = "prismatic"
+values = { "slider.stiffness" = 12.5, "schedule[1].damping" = 70.0 }
+[[designs]]
+controller = "model_based"
+values = { "model_based.stiffness_scale" = 0.25 }
+"#;
+    let c = config(text);
+    let base = &c.base;
+    let design = Design::new(&c);
+    let columns: Vec<&str> = design.columns().iter().map(|p| p.path).collect();
+    assert_eq!(
+        columns,
+        [
+            "target.mass",
+            "target.lateral_offset.x",
+            "schedule[1].damping",
+            "slider.stiffness",
+            "model_based.stiffness_scale"
+        ],
+        "the designs' parameters are columns after the axes and dispersions"
+    );
+    let instances = all(&design);
+    assert_eq!(instances.len(), 12);
+    for i in &instances {
+        let s = &i.scenario;
+        let (stiffness, damping, scale) = (
+            s.slider.stiffness,
+            s.schedule[1].damping,
+            s.model_based.stiffness_scale,
+        );
+        match i.controller {
+            ControllerKind::Prismatic => {
+                assert_eq!((stiffness, damping), (12.5, Some(70.0)));
+                assert_eq!(scale, base.model_based.stiffness_scale);
+            }
+            ControllerKind::ModelBased => {
+                assert_eq!(scale, 0.25);
+                assert_eq!(stiffness, base.slider.stiffness);
+                assert_eq!(damping, base.schedule[1].damping);
+            }
+            _ => {
+                assert_eq!(scale, base.model_based.stiffness_scale);
+                assert_eq!(stiffness, base.slider.stiffness);
+            }
+        }
+        assert_eq!(
+            value(i, "slider.stiffness"),
+            stiffness,
+            "the row says what ran"
+        );
+        assert_eq!(value(i, "model_based.stiffness_scale"), scale);
+    }
+    // The axes and the dispersion draws stay identical across the controller axis.
+    for triple in instances.chunks(3) {
+        let shared = |i: &Instance| (value(i, "target.mass"), value(i, "target.lateral_offset.x"));
+        assert_eq!(shared(&triple[0]), shared(&triple[1]));
+        assert_eq!(shared(&triple[0]), shared(&triple[2]));
+    }
+}
