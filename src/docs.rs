@@ -605,6 +605,7 @@ pub static SECTIONS: &[Section] = &[
             key!("sensitivity", "table", "", "", default "required", "see `[sensitivity]`"),
             key!("scenario", "table", "", "any scenario section and key", default "no override", "overrides of the base scenario, as in a sweep"),
             key!("factors", "array of tables", "", "at least one", "see `[[factors]]`"),
+            key!("designs", "array of tables", "", "one per controller at most; no factor's parameter", "each controller's own parameter values, as a sweep's `[[designs]]`: the indices are of that design"),
         ],
     },
     Section {

@@ -442,6 +442,9 @@ pub struct SensitivityFile {
     pub scenario: Option<toml::Table>,
     #[serde(default)]
     pub factors: Vec<Factor>,
+    /// Each controller's own parameter values, as a sweep's `[[designs]]`.
+    #[serde(default)]
+    pub designs: Vec<crate::sweep::config::ControllerDesign>,
 }
 
 #[derive(Clone, Debug, Deserialize, Serialize)]
@@ -1271,6 +1274,13 @@ impl SensitivityConfig {
         for f in &mut file.factors {
             params::name_phases(&mut f.parameter, &base);
         }
+        crate::sweep::config::name_design_phases(
+            &mut file.designs,
+            &base,
+            text,
+            &file_name,
+            &mut errors,
+        );
         let s = &file.sensitivity;
         let top = |key: &str, message: String| error_at(text, &file_name, key, message);
         let controllers = study_controllers(
@@ -1366,6 +1376,17 @@ impl SensitivityConfig {
                 factor_params.push(p);
             }
         }
+        let factor_paths: Vec<&str> = file.factors.iter().map(|f| f.parameter.as_str()).collect();
+        crate::sweep::config::check_designs(
+            text,
+            &file_name,
+            &file.designs,
+            &base,
+            facts.as_ref(),
+            &controllers,
+            (&factor_paths, "a factor"),
+            &mut errors,
+        );
         if s.metrics.is_empty() {
             errors.push(top(
                 "sensitivity.metrics",

@@ -114,7 +114,16 @@ pub fn instance(config: &SensitivityConfig, design: &Design, id: u64) -> (Instan
     let c = config.controllers.len() as u64;
     let (r, k) = (id / c, (id % c) as usize);
     let (u, label) = design.row(r);
-    let mut scenario = config.base.clone();
+    let controller = config.controllers[k];
+    let mut scenario = match config
+        .file
+        .designs
+        .iter()
+        .find(|d| d.controller == controller)
+    {
+        Some(d) => d.applied_to(&config.base),
+        None => config.base.clone(),
+    };
     let mut parameters = Vec::new();
     for ((f, p), &x) in config
         .file
@@ -133,7 +142,7 @@ pub fn instance(config: &SensitivityConfig, design: &Design, id: u64) -> (Instan
             seed: 0,
             sample: r,
             replicate: 0,
-            controller: config.controllers[k],
+            controller,
             scenario,
             parameters,
         },
@@ -640,6 +649,19 @@ fn summary(
             t,
             "- method: Morris screening ({} trajectories x ({d} + 1) = {runs} runs per controller, {} levels); effects per unit range of a factor (Delta in unit-cube units, as SALib 1.6); {} bootstrap resamples of mu*, {} % intervals",
             s.samples, s.levels, s.resamples, 100.0 * s.confidence
+        );
+    }
+    for d in &config.file.designs {
+        let values: Vec<String> = d
+            .values
+            .iter()
+            .map(|(path, v)| format!("`{path}` = {v:.6e}"))
+            .collect();
+        let _ = writeln!(
+            t,
+            "- design of {}: {} (held while the factors vary)",
+            d.controller.name(),
+            values.join(", ")
         );
     }
     if s.transform != super::config::Transform::None {

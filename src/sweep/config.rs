@@ -1306,26 +1306,7 @@ impl SweepConfig {
         for d in &mut file.dispersions {
             params::name_phases(&mut d.parameter, &base);
         }
-        for (i, d) in file.designs.iter_mut().enumerate() {
-            let mut by_index = std::collections::BTreeMap::new();
-            for (mut path, v) in std::mem::take(&mut d.values) {
-                let written = path.clone();
-                params::name_phases(&mut path, &base);
-                if by_index.insert(path.clone(), v).is_some() {
-                    let at = locate_in_entry(text, "designs", i, "values");
-                    errors.push(InputError {
-                        file: file_name.clone(),
-                        line: at,
-                        column: at.map(|_| 1),
-                        key: Some(format!("designs[{i}].values")),
-                        message: format!(
-                            "`{written}` and another key name the same parameter `{path}`"
-                        ),
-                    });
-                }
-            }
-            d.values = by_index;
-        }
+        name_design_phases(&mut file.designs, &base, text, &file_name, &mut errors);
         let t = SweepText {
             file_name: &file_name,
             text,
@@ -1344,7 +1325,16 @@ impl SweepConfig {
             crate::sim::robot::fill_from_model(&mut base.robot, m);
         }
         let swept = check_axes(&t, &file, &base, &facts, &mut errors);
-        check_designs(&t, &file, &base, &facts, &controllers, &swept, &mut errors);
+        check_designs(
+            text,
+            &file_name,
+            &file.designs,
+            &base,
+            facts.as_ref(),
+            &controllers,
+            (&swept, "an axis"),
+            &mut errors,
+        );
         let dispersed = validate_dispersions(
             text,
             &file_name,
@@ -1601,18 +1591,53 @@ fn check_sweep_section(
 
 /// The checks of `[[axes]]`: each a known parameter, swept once, by values or a range inside
 /// its domain. Returns the swept parameters, in order.
-/// The checks of `[[designs]]`: each names one of the sweep's controllers, once; each key is
-/// a sweepable parameter that no axis sweeps, its value finite and in the parameter's domain.
-fn check_designs(
-    t: &SweepText,
-    file: &SweepFile,
+/// The phases that `[[designs]]` keys name by name, addressed by index (an error where two
+/// keys of a design name the same parameter).
+pub fn name_design_phases(
+    designs: &mut [ControllerDesign],
     base: &Scenario,
-    facts: &Option<ModelFacts>,
-    controllers: &[ControllerKind],
-    swept: &[&str],
+    text: &str,
+    file_name: &str,
     errors: &mut Vec<InputError>,
 ) {
-    for (i, d) in file.designs.iter().enumerate() {
+    for (i, d) in designs.iter_mut().enumerate() {
+        let mut by_index = std::collections::BTreeMap::new();
+        for (mut path, v) in std::mem::take(&mut d.values) {
+            let written = path.clone();
+            params::name_phases(&mut path, base);
+            if by_index.insert(path.clone(), v).is_some() {
+                let at = locate_in_entry(text, "designs", i, "values");
+                errors.push(InputError {
+                    file: file_name.to_string(),
+                    line: at,
+                    column: at.map(|_| 1),
+                    key: Some(format!("designs[{i}].values")),
+                    message: format!(
+                        "`{written}` and another key name the same parameter `{path}`"
+                    ),
+                });
+            }
+        }
+        d.values = by_index;
+    }
+}
+
+/// The checks of `[[designs]]` (of a sweep, or a study with `what` naming its own varied
+/// parameters: "an axis", "a factor"): each names one of the `controllers`, once; each key is
+/// a sweepable parameter that is not among `varied`, its value finite and in its domain.
+#[allow(clippy::too_many_arguments)]
+pub fn check_designs(
+    text: &str,
+    file_name: &str,
+    designs: &[ControllerDesign],
+    base: &Scenario,
+    facts: Option<&ModelFacts>,
+    controllers: &[ControllerKind],
+    (varied, what): (&[&str], &str),
+    errors: &mut Vec<InputError>,
+) {
+    let t = SweepText { file_name, text };
+    for (i, d) in designs.iter().enumerate() {
         let key = |k: &str| format!("designs[{i}].{k}");
         let at = |k: &str| locate_in_entry(t.text, "designs", i, k);
         if !controllers.contains(&d.controller) {
@@ -1626,10 +1651,7 @@ fn check_designs(
                 ),
             ));
         }
-        if file.designs[..i]
-            .iter()
-            .any(|e| e.controller == d.controller)
-        {
+        if designs[..i].iter().any(|e| e.controller == d.controller) {
             errors.push(t.err_at(
                 at("controller"),
                 &key("controller"),
@@ -1649,7 +1671,7 @@ fn check_designs(
         for (path, &v) in &d.values {
             let Some(p) = known_parameter(
                 path,
-                facts.as_ref(),
+                facts,
                 base,
                 t.file_name,
                 at("values"),
@@ -1658,11 +1680,11 @@ fn check_designs(
             ) else {
                 continue;
             };
-            if swept.contains(&path.as_str()) {
+            if varied.contains(&path.as_str()) {
                 errors.push(t.err_at(
                     at("values"),
                     &key("values"),
-                    format!("`{path}` is swept by an axis; a design may not also set it"),
+                    format!("`{path}` is varied by {what}; a design may not also set it"),
                 ));
             }
             if !v.is_finite() || !p.domain.contains(v) {

@@ -174,6 +174,15 @@ fn bad_sensitivity_configs_are_refused() {
             good.replace("chunk_size = 16", "chunk_size = 1000000000000000000"),
             "sensitivity.chunk_size",
         ),
+        // A design for a controller not analysed, or setting a factor's parameter.
+        (
+            format!("{good}\n[[designs]]\ncontroller = \"model_based\"\nvalues = {{ \"slider.stiffness\" = 20.0 }}\n"),
+            "designs[0].controller",
+        ),
+        (
+            format!("{good}\n[[designs]]\ncontroller = \"prismatic\"\nvalues = {{ \"slider.damping\" = 20.0 }}\n"),
+            "designs[0].values",
+        ),
         (
             good.replace("samples = 8", "samples = 10000000").replace(
                 "parameter = \"approach.speed\"\nmin = 2.0e-3\nmax = 8.0e-3",
@@ -294,5 +303,39 @@ spacing = "log"
     let lines: Vec<&str> = summary.lines().filter(|l| l.contains("left out")).collect();
     assert_eq!(lines.len(), 1, "{summary}");
     assert!(lines[0].contains("`slider.stiffness`"), "{}", lines[0]);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_design_holds_its_values_in_every_instance_of_its_controller_while_the_factors_vary() {
+    use ffsweep::study::sensitivity::{instance, Design};
+    let dir = temp_dir("sensitivity-design");
+    let text = std::fs::read_to_string(config(&dir, "sobol", 8))
+        .unwrap()
+        .replace(
+            "controllers = [\"prismatic\"]",
+            "controllers = [\"prismatic\", \"model_based\"]",
+        );
+    let path = dir.join("design.toml");
+    std::fs::write(
+        &path,
+        format!("{text}\n[[designs]]\ncontroller = \"prismatic\"\nvalues = {{ \"slider.stiffness\" = 123.0 }}\n"),
+    )
+    .unwrap();
+    let config = SensitivityConfig::load(&path, &model_facts).unwrap();
+    let design = Design::new(&config);
+    let n = ffsweep::study::sensitivity::instance_count(&config);
+    assert_eq!(n, 8 * (3 + 2) * 2);
+    let mut dampings = std::collections::BTreeSet::new();
+    for id in 0..n {
+        let (i, _) = instance(&config, &design, id);
+        let expected = match i.controller.name() {
+            "prismatic" => 123.0,
+            _ => config.base.slider.stiffness,
+        };
+        assert_eq!(i.scenario.slider.stiffness, expected, "instance {id}");
+        dampings.insert(i.scenario.slider.damping.to_bits());
+    }
+    assert!(dampings.len() > 8, "the factors still vary");
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -159,7 +159,7 @@ fn a_design_value_that_an_axis_sweeps_or_outside_its_domain_is_refused() {
         &text,
         11,
         "designs[0].values",
-        "`slider.stiffness` is swept by an axis",
+        "`slider.stiffness` is varied by an axis",
     );
     let text = format!(
         "{GOOD_HEAD}\n[[designs]]\ncontroller = \"prismatic\"\nvalues = {{ \"slider.damping\" = -1.0 }}\n"
