@@ -453,10 +453,10 @@ pub fn step<S: Real, const OPTIONS: bool>(
             kinematics::forward_kinematics(mech, md, seen);
             crba(mech, md);
             reduce_base(mech, md, &mut scratch.measured_reduction);
-            // Only some laws read the bias forces, and nothing else the body twists (every
-            // controlled lane reads this data).
+            // The body twists for every law (the base-frame reference reads the base's twist
+            // in `control::desired`); the bias forces only where a law reads them.
+            kinematics::velocities(mech, md, seen);
             if model.control.bias_forces_mask().and(controlled).any() {
-                kinematics::velocities(mech, md, seen);
                 rnea::bias_forces(mech, md, &seen.velocity);
             }
             let point = control_point(mech, md, seen);

@@ -861,6 +861,40 @@ fn drifting_instances() -> (std::sync::Arc<ffsweep::model::RobotModel>, Vec<Inst
 fn a_drifting_target_held_in_the_base_frame_matches_the_cpu() {
     let Some(gpu) = gpu() else { return };
     let (model, instances) = drifting_instances();
+    check_drifting(gpu, &model, &instances);
+}
+
+/// The same under a noisy, biased, filtered F/T sensor: the controllers see a measured state,
+/// and the base-frame reference reads that state's base twist (the CPU path once left it
+/// uncomputed unless a model_based lane shared the lane group, so that prismatic and
+/// admittance alone held the reference against a stale base rate).
+#[test]
+fn a_drifting_target_held_in_the_base_frame_under_fts_noise_matches_the_cpu() {
+    let Some(gpu) = gpu() else { return };
+    let (model, mut instances) = drifting_instances();
+    // Prismatic and admittance, the laws without bias forces. model_based's smallest peak
+    // joint torque (joint 5, 0.02 N m, 35 floors) differs by 2.1 % under this noise, beyond
+    // the 1 % budget: the f32 sensitivity of its command at that scale, not the reference.
+    instances.retain(|i| i.controller != ControllerKind::ModelBased);
+    for i in &mut instances {
+        let sensors = &mut i.scenario.sensors;
+        sensors.force_noise = 0.05;
+        sensors.torque_noise = 0.005;
+        sensors.force_bias = [0.03, -0.02, 0.05];
+        sensors.force_cutoff_hz = 100.0;
+        i.seed = 17 + i.id;
+    }
+    check_drifting(gpu, &model, &instances);
+}
+
+/// The drifting instances on the GPU against the CPU: statuses, captures, capture times, the
+/// base rates from contact and after capture, the target's final velocity.
+fn check_drifting(
+    gpu: &GpuBackend,
+    model: &std::sync::Arc<ffsweep::model::RobotModel>,
+    instances: &[Instance],
+) {
+    let (model, instances) = (model.clone(), instances.to_vec());
     let gpu_rows = gpu
         .run_checked(&model, &instances)
         .expect("the kernel takes the base frame, the held setpoint and the frame-A velocity");

@@ -132,6 +132,25 @@ fn mixed_instances(paper: &Scenario) -> (Vec<Instance>, Vec<Status>) {
     s.sensors.joint_noise_deg = 1e-3;
     s.sensors.force_noise = 0.01;
     push(s, ControllerKind::ModelBased, Status::Ok);
+    // Sensed, the reference held in the base's frame from 0.02 s, every controller in one
+    // lane group: the reference reads the measured base twist whichever laws share the group
+    // (it once read a twist computed only where a model_based lane was in the group).
+    for kind in [
+        ControllerKind::ModelBased,
+        ControllerKind::Admittance,
+        ControllerKind::Prismatic,
+        ControllerKind::ModelBased,
+    ] {
+        let mut s = short(6);
+        s.sensors.joint_noise_deg = 1e-3;
+        s.sensors.force_noise = 0.01;
+        s.robot.joint_rates_deg_s = vec![0.5, -0.3, 0.2, 0.4, -0.5, 0.3, 1.0];
+        let mut hold = ffsweep::sim::scenario::Phase::new(ffsweep::sim::scenario::Trigger::Time);
+        hold.at = Some(0.02);
+        hold.reference = Some(ffsweep::sim::scenario::ReferenceFrame::Base);
+        s.schedule = vec![hold];
+        push(s, kind, Status::Ok);
+    }
     let mut s = short(5);
     s.actuators.torque_limit = Some(0.05);
     s.actuators.delay_periods = 1;
