@@ -254,72 +254,8 @@ struct State {
     // @endif
 }
 
-// The metrics of one instance, accumulated on the device; read back at the end.
-// Host twin: GpuMetrics.
-struct Metrics {
-    status: u32,
-    // Steps completed (observe_step calls).
-    steps: u32,
-    contact_steps: u32,
-    contact_episodes: u32,
-    // Step index of the first contact; NO_STEP: none.
-    first_contact_step: u32,
-    // END_IN_CONTACT | END_FINALIZED.
-    end_flags: u32,
-    fault: u32,
-    failure_code: u32,
-    failure_step: u32,
-    failure_joint: u32,
-    failure_value: f32,
-    peak_joint_torque: array<f32, MAX_REVOLUTE>,
-    peak_slider_force: f32,
-    // Sum of the slider force squared over the steps in contact [N^2], a compensated pair
-    // (value hi - lo; metrics.wgsl, observe_slider_force).
-    slider_force_sq_hi: f32,
-    slider_force_sq_lo: f32,
-    peak_contact_force: f32,
-    max_penetration: f32,
-    slider_min: f32,
-    slider_max: f32,
-    // [deg/s]
-    peak_base_rate: f32,
-    // From the first contact on, that step included [deg/s] (NEG_HUGE: no contact).
-    peak_base_rate_from_contact: f32,
-    max_condition_number: f32,
-    final_base_velocity: array<f32, 3>,
-    // [deg/s]
-    final_base_rate: array<f32, 3>,
-    final_target_velocity: array<f32, 3>,
-    // Momentum of robot and target at the first observation (linear, angular about I's origin),
-    // the largest body momenta seen, and the largest relative drifts (momentum.wgsl).
-    momentum0: array<f32, 6>,
-    largest_linear: f32,
-    largest_angular: f32,
-    linear_drift: f32,
-    angular_drift: f32,
-    // The metrics of each optional feature follow, each group present only in the kernels of
-    // that feature (as in State; the host keeps the initial values of the groups a kernel
-    // leaves out).
-    // @if capture
-    // Capture: its step (NO_STEP: none); the largest separation speed at a break of the held
-    // contact [m/s], the peak base rate after capture [deg/s] and the final relative speed of
-    // EE and target [m/s] (NEG_HUGE: none); the peak grasp force [N].
-    capture_step: u32,
-    separation_speed: f32,
-    peak_base_rate_after_capture: f32,
-    final_relative_speed: f32,
-    peak_grasp_force: f32,
-    // @endif
-    // @if schedule
-    // The step each phase of the schedule fired (NO_STEP: not).
-    phase_step: array<u32, MAX_PHASES>,
-    // @endif
-    // @if actuators
-    // Actuators: steps in which some joint was held at its torque or force limit
-    // (saturation_time_s = saturation_steps dt).
-    saturation_steps: u32,
-    // @endif
-}
+// struct Metrics, the metrics of one instance accumulated on the device, is generated into
+// the header from its declaration with its host twin (device_metrics! in src/sim/metrics.rs).
 
 // One sample of a trace: the state after a step and what the step applied. Host twin:
 // GpuTraceSample (the host turns it into the CPU's trace row).

@@ -5,9 +5,9 @@
 //! ([`markdown`], held by a test) follow from [`METRICS`].
 //!
 //! A metric computed from what the run already accumulates (a derived metric) is one entry
-//! here. One that needs a new accumulation adds its field and its step in `metrics.rs` and its
-//! GPU twin (the `Metrics` struct of `shaders/common.wgsl`, `shaders/metrics.wgsl` and
-//! `GpuMetrics` in `src/backend/gpu/layout.rs`).
+//! here. One that needs a new accumulation adds its field, its CPU step and its GPU fields and
+//! readback in `metrics.rs` (`device_metrics!`, from which the GPU's buffer struct on both
+//! sides follows) and its GPU step in `shaders/metrics.wgsl`.
 
 use super::metrics::{CellValue, RunMetrics};
 use crate::sim::scenario::MAX_PHASES;

@@ -236,116 +236,232 @@ impl RunMetrics {
     }
 }
 
-/// The running accumulators of one instance (or of one per lane). A new value comes first in
-/// each `max`/`min`, so that a NaN of a diverging step leaves the peak of the steps before.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Accumulator<S: Real = f64> {
-    /// Peak |tau_i| of each revolute joint [N m].
-    pub peak_joint_torque: [S; MAX_REVOLUTE],
-    /// Peak |u| of the slider [N].
-    pub peak_slider_force: S,
-    /// Peak contact force [N].
-    pub peak_contact_force: S,
-    /// Time in contact [s].
-    pub contact_time: S,
-    /// Contact episodes (a count).
-    pub contact_episodes: S,
-    /// Time of the first contact [s] (NaN: none yet).
-    pub first_contact_time: S,
-    /// Largest penetration [m].
-    pub max_penetration: S,
-    /// Smallest and largest slider coordinate [m].
-    pub slider_min: S,
-    pub slider_max: S,
-    /// Peak base angular rate norm [deg/s].
-    pub peak_base_rate: S,
-    /// 1 while the last step was in contact.
-    pub was_in_contact: S,
-    /// Total momentum (linear, angular about I's origin) at the first observation.
-    pub initial_momentum: [S; 6],
-    /// 1 once `initial_momentum` is set.
-    pub has_initial_momentum: S,
-    /// Largest linear and angular momentum of any body seen.
-    pub largest_linear: S,
-    pub largest_angular: S,
-    /// Relative momentum drifts so far.
-    pub linear_momentum_drift: S,
-    pub angular_momentum_drift: S,
-    /// Largest GJM condition number seen.
-    pub max_condition_number: S,
-    /// Largest separation speed at a break of the held contact [m/s] (NaN: none yet).
-    pub separation_speed: S,
-    /// Peak grasp force [N].
-    pub peak_grasp_force: S,
-    /// Peak base rate after capture [deg/s] (NaN: not captured yet).
-    pub peak_base_rate_after_capture: S,
-    /// Peak base rate from the first contact on [deg/s] (NaN: no contact yet).
-    pub peak_base_rate_from_contact: S,
-    /// Time with an actuator at its limit [s].
-    pub saturation_time: S,
-    /// Sum of the slider force squared over the steps in contact, times dt [N^2 s].
-    pub slider_force_squared: S,
+/// The GPU kernel's accumulators of one instance (its `Metrics` buffer) and how each
+/// [`RunMetrics`] field is read back from them, declared once. `$then` is given the table:
+///
+/// - `initial |slider0|`: the name of the initial slider position [m] the initial values use;
+/// - `groups`: the fields, each with its docs, type (`u32`, `f32` or an array `[T; N]`, `N` a
+///   literal or a size constant the kernel's header shares) and initial value, in groups: the
+///   core, then one per optional feature (the `Features` constant's name), in the buffer's order
+///   (a kernel without a feature leaves its group out, and the host keeps its initial values);
+/// - `readback |m, s, p|`: every [`RunMetrics`] field from the device metrics `m`, the final
+///   device state `s` and the packed instance `p` (the CPU's definitions; see
+///   `backend::gpu::DEVIATIONS` for what differs).
+///
+/// `src/backend/gpu/layout.rs` expands it into the host twin `GpuMetrics`, its initial value,
+/// its feature groups, the WGSL struct `Metrics` the kernel's generator writes into the header
+/// and the readback, so that the names the table's expressions use (`NO_STEP`, `NEG_HUGE`,
+/// `at_step`, `or_nan`, ...) are that file's. The kernel's accumulation is
+/// `shaders/metrics.wgsl`; the CPU's is [`Accumulator`].
+macro_rules! device_metrics {
+    ($then:ident) => {
+        $then! {
+            initial |slider0|;
+            groups {
+                NONE {
+                    /// How the run ended (`STATUS_*`).
+                    status: u32 = STATUS_OK,
+                    /// Steps completed (observe_step calls).
+                    steps: u32 = 0,
+                    contact_steps: u32 = 0,
+                    contact_episodes: u32 = 0,
+                    /// Step index of the first contact (`NO_STEP`: none).
+                    first_contact_step: u32 = NO_STEP,
+                    /// `END_IN_CONTACT | END_FINALIZED`.
+                    end_flags: u32 = 0,
+                    /// `FAULT_*`: the kernel's own report that a dispatch went wrong.
+                    fault: u32 = 0,
+                    /// Why the run stopped (`FAIL_*`), at which step, the value and the joint
+                    /// (the host writes the message).
+                    failure_code: u32 = 0,
+                    failure_step: u32 = 0,
+                    failure_joint: u32 = 0,
+                    failure_value: f32 = 0.0,
+                    /// [N m]
+                    peak_joint_torque: [f32; MAX_REVOLUTE] = [0.0; MAX_REVOLUTE],
+                    /// [N]
+                    peak_slider_force: f32 = 0.0,
+                    /// Sum of the slider force squared over the steps in contact [N^2], a
+                    /// compensated pair (value hi - lo; metrics.wgsl, observe_slider_force).
+                    slider_force_sq_hi: f32 = 0.0,
+                    slider_force_sq_lo: f32 = 0.0,
+                    /// [N]
+                    peak_contact_force: f32 = 0.0,
+                    /// [m]
+                    max_penetration: f32 = 0.0,
+                    /// [m]
+                    slider_min: f32 = slider0,
+                    slider_max: f32 = slider0,
+                    /// [deg/s]
+                    peak_base_rate: f32 = 0.0,
+                    /// From the first contact on, that step included [deg/s] (`NEG_HUGE`: no
+                    /// contact).
+                    peak_base_rate_from_contact: f32 = NEG_HUGE,
+                    max_condition_number: f32 = 0.0,
+                    /// [m/s]
+                    final_base_velocity: [f32; 3] = [0.0; 3],
+                    /// [deg/s]
+                    final_base_rate: [f32; 3] = [0.0; 3],
+                    /// [m/s]
+                    final_target_velocity: [f32; 3] = [0.0; 3],
+                    /// Momentum of robot and target at the first observation (linear, angular
+                    /// about I's origin), the largest body momenta seen, and the largest
+                    /// relative drifts (momentum.wgsl).
+                    momentum0: [f32; 6] = [0.0; 6],
+                    largest_linear: f32 = 0.0,
+                    largest_angular: f32 = 0.0,
+                    linear_drift: f32 = 0.0,
+                    angular_drift: f32 = 0.0,
+                }
+                CAPTURE {
+                    /// Capture: its step (`NO_STEP`: none).
+                    capture_step: u32 = NO_STEP,
+                    /// The largest relative normal speed at a break of the held contact [m/s]
+                    /// (`NEG_HUGE`: none).
+                    separation_speed: f32 = NEG_HUGE,
+                    /// [deg/s] (`NEG_HUGE`: not captured).
+                    peak_base_rate_after_capture: f32 = NEG_HUGE,
+                    /// Of EE and target at the end [m/s] (`NEG_HUGE`: none).
+                    final_relative_speed: f32 = NEG_HUGE,
+                    /// [N]
+                    peak_grasp_force: f32 = 0.0,
+                }
+                SCHEDULE {
+                    /// The step each phase of the schedule fired (`NO_STEP`: not).
+                    phase_step: [u32; MAX_PHASES] = [NO_STEP; MAX_PHASES],
+                }
+                ACTUATORS {
+                    /// Steps in which some joint was held at its torque or force limit
+                    /// (saturation_time_s = saturation_steps dt).
+                    saturation_steps: u32 = 0,
+                }
+            }
+            readback |m, s, p| {
+                status: status_of(m.status),
+                failure: failure_message(m, p),
+                steps: m.steps as u64,
+                simulated_time: m.steps as f64 * p.dt,
+                peak_joint_torque: m.peak_joint_torque.map(f64::from),
+                peak_slider_force: m.peak_slider_force as f64,
+                peak_contact_force: m.peak_contact_force as f64,
+                contact_time: m.contact_steps as f64 * p.dt,
+                contact_episodes: m.contact_episodes,
+                first_contact_time: at_step(m.first_contact_step, p.dt),
+                max_penetration: m.max_penetration as f64,
+                slider_min: m.slider_min as f64,
+                slider_max: m.slider_max as f64,
+                final_base_velocity: m.final_base_velocity.map(f64::from),
+                final_base_rate: m.final_base_rate.map(f64::from),
+                peak_base_rate: m.peak_base_rate as f64,
+                final_target_velocity: m.final_target_velocity.map(f64::from),
+                final_base_attitude: final_base_attitude(m, s),
+                in_contact_at_end: m.end_flags & END_IN_CONTACT != 0,
+                linear_momentum_drift: drift(m.linear_drift, m.largest_linear),
+                angular_momentum_drift: drift(m.angular_drift, m.largest_angular),
+                max_condition_number: or_infinity(m.max_condition_number),
+                captured: m.capture_step != NO_STEP,
+                capture_time: at_step(m.capture_step, p.dt),
+                separation_speed: or_nan(m.separation_speed),
+                peak_grasp_force: m.peak_grasp_force as f64,
+                peak_base_rate_after_capture: or_nan(m.peak_base_rate_after_capture),
+                peak_base_rate_from_contact: or_nan(m.peak_base_rate_from_contact),
+                final_relative_speed: or_nan(m.final_relative_speed),
+                // Only the kernels with actuators count it (0 elsewhere, as on the CPU without
+                // limits).
+                saturation_time: m.saturation_steps as f64 * p.dt,
+                // sqrt(sum of u^2 dt / contact time) with the dt cancelled.
+                slider_force_rms_contact: compensated_rms(
+                    m.slider_force_sq_hi,
+                    m.slider_force_sq_lo,
+                    m.contact_steps,
+                ),
+                phase_time: m.phase_step.map(|k| at_step(k, p.dt)),
+            }
+        }
+    };
+}
+pub(crate) use device_metrics;
+
+/// The CPU's accumulators, declared once: each field's docs, type (`S` or an array of `S`) and
+/// initial value (`initial_slider` [m] is the slider's initial position), from which the
+/// struct [`Accumulator`], its lanes ([`crate::real::Lanewise`]) and [`Accumulator::new`]
+/// follow.
+macro_rules! accumulator {
+    (
+        new |$slider0:ident|;
+        $($(#[doc = $doc:literal])* $name:ident: $t:ty = $init:expr,)*
+    ) => {
+        /// The running accumulators of one instance (or of one per lane). A new value comes
+        /// first in each `max`/`min`, so that a NaN of a diverging step leaves the peak of the
+        /// steps before.
+        #[derive(Clone, Debug, PartialEq)]
+        pub struct Accumulator<S: Real = f64> {
+            $($(#[doc = $doc])* pub $name: $t,)*
+        }
+
+        crate::impl_lanewise!(Accumulator { lanes: [$($name),*] });
+
+        impl Accumulator<f64> {
+            /// The accumulators before the first step, the slider at `initial_slider` [m].
+            pub fn new($slider0: f64) -> Self {
+                Accumulator {
+                    $($name: $init,)*
+                }
+            }
+        }
+    };
 }
 
-crate::impl_lanewise!(Accumulator {
-    lanes: [
-        peak_joint_torque,
-        peak_slider_force,
-        peak_contact_force,
-        contact_time,
-        contact_episodes,
-        first_contact_time,
-        max_penetration,
-        slider_min,
-        slider_max,
-        peak_base_rate,
-        was_in_contact,
-        initial_momentum,
-        has_initial_momentum,
-        largest_linear,
-        largest_angular,
-        linear_momentum_drift,
-        angular_momentum_drift,
-        max_condition_number,
-        separation_speed,
-        peak_grasp_force,
-        peak_base_rate_after_capture,
-        peak_base_rate_from_contact,
-        saturation_time,
-        slider_force_squared,
-    ],
-});
+accumulator! {
+    new |initial_slider|;
+    /// Peak |tau_i| of each revolute joint [N m].
+    peak_joint_torque: [S; MAX_REVOLUTE] = [0.0; MAX_REVOLUTE],
+    /// Peak |u| of the slider [N].
+    peak_slider_force: S = 0.0,
+    /// Peak contact force [N].
+    peak_contact_force: S = 0.0,
+    /// Time in contact [s].
+    contact_time: S = 0.0,
+    /// Contact episodes (a count).
+    contact_episodes: S = 0.0,
+    /// Time of the first contact [s] (NaN: none yet).
+    first_contact_time: S = f64::NAN,
+    /// Largest penetration [m].
+    max_penetration: S = 0.0,
+    /// Smallest and largest slider coordinate [m].
+    slider_min: S = initial_slider,
+    slider_max: S = initial_slider,
+    /// Peak base angular rate norm [deg/s].
+    peak_base_rate: S = 0.0,
+    /// 1 while the last step was in contact.
+    was_in_contact: S = 0.0,
+    /// Total momentum (linear, angular about I's origin) at the first observation.
+    initial_momentum: [S; 6] = [0.0; 6],
+    /// 1 once `initial_momentum` is set.
+    has_initial_momentum: S = 0.0,
+    /// Largest linear and angular momentum of any body seen.
+    largest_linear: S = 0.0,
+    largest_angular: S = 0.0,
+    /// Relative momentum drifts so far.
+    linear_momentum_drift: S = 0.0,
+    angular_momentum_drift: S = 0.0,
+    /// Largest GJM condition number seen.
+    max_condition_number: S = 0.0,
+    /// Largest separation speed at a break of the held contact [m/s] (NaN: none yet).
+    separation_speed: S = f64::NAN,
+    /// Peak grasp force [N].
+    peak_grasp_force: S = 0.0,
+    /// Peak base rate after capture [deg/s] (NaN: not captured yet).
+    peak_base_rate_after_capture: S = f64::NAN,
+    /// Peak base rate from the first contact on [deg/s] (NaN: no contact yet).
+    peak_base_rate_from_contact: S = f64::NAN,
+    /// Time with an actuator at its limit [s].
+    saturation_time: S = 0.0,
+    /// Sum of the slider force squared over the steps in contact, times dt [N^2 s].
+    slider_force_squared: S = 0.0,
+}
 
 impl Accumulator<f64> {
-    pub fn new(initial_slider: f64) -> Self {
-        Accumulator {
-            peak_joint_torque: [0.0; MAX_REVOLUTE],
-            peak_slider_force: 0.0,
-            peak_contact_force: 0.0,
-            contact_time: 0.0,
-            contact_episodes: 0.0,
-            first_contact_time: f64::NAN,
-            max_penetration: 0.0,
-            slider_min: initial_slider,
-            slider_max: initial_slider,
-            peak_base_rate: 0.0,
-            was_in_contact: 0.0,
-            initial_momentum: [0.0; 6],
-            has_initial_momentum: 0.0,
-            largest_linear: 0.0,
-            largest_angular: 0.0,
-            linear_momentum_drift: 0.0,
-            angular_momentum_drift: 0.0,
-            max_condition_number: 0.0,
-            separation_speed: f64::NAN,
-            peak_grasp_force: 0.0,
-            peak_base_rate_after_capture: f64::NAN,
-            peak_base_rate_from_contact: f64::NAN,
-            saturation_time: 0.0,
-            slider_force_squared: 0.0,
-        }
-    }
-
     /// The accumulated metrics of a run (status, failure and step count from its clock).
     pub fn to_metrics(&self, status: Status, failure: &str, steps: u64, dt: f64) -> RunMetrics {
         let mut m = RunMetrics::empty(self.slider_min);

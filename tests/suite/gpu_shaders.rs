@@ -446,51 +446,19 @@ fn host_structs_match_their_wgsl_twins() {
                 adm_velocity
             ]
         );
-        check_twin!(
-            m,
-            l,
-            "Metrics",
-            layout::GpuMetrics,
-            [
-                status,
-                steps,
-                contact_steps,
-                contact_episodes,
-                first_contact_step,
-                end_flags,
-                fault,
-                failure_code,
-                failure_step,
-                failure_joint,
-                failure_value,
-                peak_joint_torque,
-                peak_slider_force,
-                slider_force_sq_hi,
-                slider_force_sq_lo,
-                peak_contact_force,
-                max_penetration,
-                slider_min,
-                slider_max,
-                peak_base_rate,
-                peak_base_rate_from_contact,
-                max_condition_number,
-                final_base_velocity,
-                final_base_rate,
-                final_target_velocity,
-                momentum0,
-                largest_linear,
-                largest_angular,
-                linear_drift,
-                angular_drift,
-                capture_step,
-                separation_speed,
-                peak_base_rate_after_capture,
-                final_relative_speed,
-                peak_grasp_force,
-                phase_step,
-                saturation_steps
-            ]
+        // Metrics and GpuMetrics are both generated from one declaration (device_metrics!):
+        // the field table's offsets (Rust's repr(C)) are WGSL's.
+        let (members, size) = wgsl_struct(m, l, "Metrics");
+        assert_eq!(
+            size as usize,
+            size_of::<layout::GpuMetrics>(),
+            "size of Metrics"
         );
+        let fields: Vec<(String, u32)> = layout::GpuMetrics::FIELDS
+            .iter()
+            .map(|f| (f.name.to_string(), f.offset as u32))
+            .collect();
+        assert_eq!(members, fields, "Metrics and GpuMetrics::FIELDS");
         check_twin!(
             m,
             l,

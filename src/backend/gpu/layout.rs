@@ -1,7 +1,8 @@
 //! Host twins of the kernel's buffer structs (shaders/common.wgsl), and their packing from a
 //! resolved [`Simulation`] and unpacking into the CPU's rows and traces. Each `Gpu*` struct names
 //! its WGSL twin; tests/suite/gpu_shaders.rs checks with naga's layouter that sizes and field offsets
-//! agree.
+//! agree. [`GpuMetrics`] and its twin `Metrics` are both generated from one declaration,
+//! `device_metrics!` in src/sim/metrics.rs, with the readback of every [`RunMetrics`] field.
 //!
 //! The twins use glam's types where one has the WGSL layout: [`Vec4`] for `vec4<f32>`, [`Vec3A`]
 //! for a `vec3<f32>` member (16-byte aligned, its fourth lane padding) and [`Mat3A`] for
@@ -307,8 +308,8 @@ pub const N_DELAY_SLOTS: usize = (MAX_DELAY + 1) * MAX_JOINTS;
 
 /// The byte ranges of a buffer struct's groups of fields: the core, then one per optional
 /// feature, in the struct's order. The kernel of a set of features declares the core and the
-/// groups of those features only (shaders/common.wgsl, `// @if` blocks), so the host writes and
-/// reads those groups.
+/// groups of those features only (State: shaders/common.wgsl, `// @if` blocks; Metrics: the
+/// generated struct, [`metrics_wgsl`]), so the host writes and reads those groups.
 pub struct FieldGroups {
     pub groups: Vec<(Features, std::ops::Range<usize>)>,
     pub size: usize,
@@ -402,80 +403,123 @@ pub fn state_groups() -> FieldGroups {
     )
 }
 
-/// [`GpuMetrics`]'s groups (shaders/common.wgsl, Metrics).
-pub fn metrics_groups() -> FieldGroups {
-    use std::mem::offset_of;
-    field_groups!(
-        GpuMetrics,
-        [
-            (Features::NONE, status, offset_of!(GpuMetrics, capture_step)),
-            (
-                Features::CAPTURE,
-                capture_step,
-                offset_of!(GpuMetrics, phase_step)
-            ),
-            (
-                Features::SCHEDULE,
-                phase_step,
-                offset_of!(GpuMetrics, saturation_steps)
-            ),
-            (
-                Features::ACTUATORS,
-                saturation_steps,
-                std::mem::size_of::<GpuMetrics>()
-            )
-        ]
-    )
+/// One field of [`GpuMetrics`], as its declaration (`device_metrics!` in
+/// src/sim/metrics.rs) gives it.
+#[derive(Clone, Copy, Debug)]
+pub struct DeviceField {
+    pub name: &'static str,
+    /// Its WGSL type.
+    pub wgsl: &'static str,
+    /// The feature whose kernels hold it ([`Features::NONE`]: every kernel).
+    pub feature: Features,
+    /// Its byte offset in [`GpuMetrics`].
+    pub offset: usize,
+    /// Its doc lines.
+    pub doc: &'static [&'static str],
 }
 
-/// WGSL twin: `Metrics`: one instance's metrics as accumulated on the device.
-#[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
-pub struct GpuMetrics {
-    pub status: u32,
-    pub steps: u32,
-    pub contact_steps: u32,
-    pub contact_episodes: u32,
-    pub first_contact_step: u32,
-    pub end_flags: u32,
-    pub fault: u32,
-    pub failure_code: u32,
-    pub failure_step: u32,
-    pub failure_joint: u32,
-    pub failure_value: f32,
-    pub peak_joint_torque: [f32; MAX_REVOLUTE],
-    pub peak_slider_force: f32,
-    /// The sum of the slider force squared over the steps in contact [N^2], a compensated
-    /// pair (value hi - lo).
-    pub slider_force_sq_hi: f32,
-    pub slider_force_sq_lo: f32,
-    pub peak_contact_force: f32,
-    pub max_penetration: f32,
-    pub slider_min: f32,
-    pub slider_max: f32,
-    pub peak_base_rate: f32,
-    /// From the first contact on [deg/s] (`NEG_HUGE`: no contact).
-    pub peak_base_rate_from_contact: f32,
-    pub max_condition_number: f32,
-    pub final_base_velocity: [f32; 3],
-    pub final_base_rate: [f32; 3],
-    pub final_target_velocity: [f32; 3],
-    pub momentum0: [f32; 6],
-    pub largest_linear: f32,
-    pub largest_angular: f32,
-    pub linear_drift: f32,
-    pub angular_drift: f32,
-    /// Capture: its step (`NO_STEP`: none); separation speed [m/s], peak base rate after
-    /// capture [deg/s], final relative speed [m/s] (`NEG_HUGE`: none); peak grasp force [N].
-    pub capture_step: u32,
-    pub separation_speed: f32,
-    pub peak_base_rate_after_capture: f32,
-    pub final_relative_speed: f32,
-    pub peak_grasp_force: f32,
-    /// The step each phase fired (`NO_STEP`: not).
-    pub phase_step: [u32; MAX_PHASES],
-    /// Actuators: steps with some joint held at its limit (saturation_time_s = steps dt).
-    pub saturation_steps: u32,
+/// The WGSL type of a field type of the declaration: `u32`, `f32`, `[T; N]`.
+macro_rules! wgsl_type {
+    (u32) => {
+        "u32"
+    };
+    (f32) => {
+        "f32"
+    };
+    ([$t:tt; $n:tt]) => {
+        concat!("array<", wgsl_type!($t), ", ", stringify!($n), ">")
+    };
+}
+
+/// The host side of the device metrics' declaration (`device_metrics!`, src/sim/metrics.rs):
+/// the struct [`GpuMetrics`], its fields' table, its initial value and the readback.
+macro_rules! gpu_metrics {
+    (
+        initial |$slider0:ident|;
+        groups {
+            $($feature:ident {
+                $($(#[doc = $doc:literal])* $name:ident: $t:tt = $init:expr,)*
+            })*
+        }
+        readback |$m:ident, $s:ident, $p:ident| {
+            $($field:ident: $value:expr,)*
+        }
+    ) => {
+        /// WGSL twin: `Metrics` (the kernel's generator writes it from the same declaration,
+        /// [`metrics_wgsl`]): one instance's metrics as accumulated on the device.
+        #[repr(C)]
+        #[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
+        pub struct GpuMetrics {
+            $($($(#[doc = $doc])* pub $name: $t,)*)*
+        }
+
+        impl GpuMetrics {
+            /// Every field, in order.
+            pub const FIELDS: &'static [DeviceField] = &[$($(DeviceField {
+                name: stringify!($name),
+                wgsl: wgsl_type!($t),
+                feature: Features::$feature,
+                offset: std::mem::offset_of!(GpuMetrics, $name),
+                doc: &[$($doc),*],
+            },)*)*];
+
+            /// The metrics before the first step, the slider at `slider0` [m].
+            pub fn initial($slider0: f32) -> GpuMetrics {
+                GpuMetrics {
+                    $($($name: $init,)*)*
+                }
+            }
+        }
+
+        /// The row of an instance from its device metrics `m` and final state `s`.
+        fn read_back($m: &GpuMetrics, $s: &GpuState, $p: &Packed) -> RunMetrics {
+            RunMetrics {
+                $($field: $value,)*
+            }
+        }
+    };
+}
+
+crate::sim::metrics::device_metrics!(gpu_metrics);
+
+/// [`GpuMetrics`]'s groups: each run of fields of one feature, up to the next run's first
+/// field.
+pub fn metrics_groups() -> FieldGroups {
+    let fields = GpuMetrics::FIELDS;
+    let size = std::mem::size_of::<GpuMetrics>();
+    let mut groups: Vec<(Features, std::ops::Range<usize>)> = Vec::new();
+    for (k, f) in fields.iter().enumerate() {
+        if k == 0 || fields[k - 1].feature != f.feature {
+            let end = fields[k..]
+                .iter()
+                .find(|g| g.feature != f.feature)
+                .map_or(size, |g| g.offset);
+            groups.push((f.feature, f.offset..end));
+        }
+    }
+    FieldGroups { groups, size }
+}
+
+/// The WGSL struct `Metrics` of the kernel of `features`: the fields of [`GpuMetrics::FIELDS`]
+/// its features hold, with their docs.
+pub fn metrics_wgsl(features: Features) -> String {
+    let mut s = String::from(
+        "\n// The metrics of one instance, accumulated on the device; read back at the end. Host\n\
+         // twin: GpuMetrics; both GENERATED from device_metrics! in src/sim/metrics.rs (the\n\
+         // fields of the optional features this kernel leaves out are not here).\n\
+         struct Metrics {\n",
+    );
+    for f in GpuMetrics::FIELDS
+        .iter()
+        .filter(|f| features.contains(f.feature))
+    {
+        for line in f.doc {
+            s.push_str(&format!("    //{line}\n"));
+        }
+        s.push_str(&format!("    {}: {},\n", f.name, f.wgsl));
+    }
+    s.push_str("}\n");
+    s
 }
 
 /// WGSL twin: `TraceSample`: the state after a traced step.
@@ -830,16 +874,7 @@ pub fn pack(sim: &Simulation, trace_rate: Option<f64>) -> Result<Packed, PackErr
             gpu_state.cont_hi[C_TARGET_ANG + k] = target.angular_velocity[k] as f32;
         }
     }
-    let mut metrics = GpuMetrics::zeroed();
-    metrics.first_contact_step = NO_STEP;
-    metrics.slider_min = lambda0 as f32;
-    metrics.slider_max = lambda0 as f32;
-    metrics.capture_step = NO_STEP;
-    metrics.phase_step = [NO_STEP; MAX_PHASES];
-    metrics.separation_speed = NEG_HUGE;
-    metrics.peak_base_rate_after_capture = NEG_HUGE;
-    metrics.peak_base_rate_from_contact = NEG_HUGE;
-    metrics.final_relative_speed = NEG_HUGE;
+    let metrics = GpuMetrics::initial(lambda0 as f32);
     let trace = trace_rate.map(|rate| {
         let mut t = Trace::new(rate, dt, nr);
         t.record_initial(sim);
@@ -1043,7 +1078,48 @@ pub fn check_metrics(m: &GpuMetrics, packed: &Packed) -> Result<(), String> {
     }
 }
 
-fn f(x: f32) -> f64 {
+/// The row of an instance from its device metrics and final state (the CPU's definitions; see
+/// [`super::DEVIATIONS`] for what differs), as `device_metrics!` (src/sim/metrics.rs) reads
+/// back every field of [`RunMetrics`].
+pub fn unpack(m: &GpuMetrics, state: &GpuState, packed: &Packed) -> RunMetrics {
+    read_back(m, state, packed)
+}
+
+fn status_of(code: u32) -> Status {
+    match code {
+        STATUS_OK => Status::Ok,
+        STATUS_STROKE_LIMIT => Status::StrokeLimit,
+        STATUS_DIVERGED => Status::Diverged,
+        _ => Status::Singular,
+    }
+}
+
+/// Why the run stopped (empty where it did not), as the CPU writes it.
+fn failure_message(m: &GpuMetrics, packed: &Packed) -> String {
+    let t = m.failure_step as f64 * packed.dt;
+    let value = m.failure_value as f64;
+    match m.failure_code {
+        FAIL_NOT_FINITE => format!("state not finite at t = {t:.4} s"),
+        FAIL_PENETRATION => {
+            format!("penetration {value:.4} m passed the EE radius at t = {t:.4} s")
+        }
+        FAIL_JOINT_RATE => format!(
+            "joint {} rate {value:.3} rad/s passed {} rad/s at t = {t:.4} s",
+            m.failure_joint + 1,
+            packed.max_joint_rate
+        ),
+        FAIL_SINGULAR => format!(
+            "GJM condition number {:.3e} passed {:.3e} at t = {t:.4} s",
+            or_infinity(m.failure_value),
+            packed.max_condition_number
+        ),
+        FAIL_NOT_PD => format!("mass matrix not positive definite at t = {t:.4} s"),
+        _ => String::new(),
+    }
+}
+
+/// `x`, infinity where it is at least 3e38 (the kernel's saturated maximum).
+fn or_infinity(x: f32) -> f64 {
     if x >= 3.0e38 {
         f64::INFINITY
     } else {
@@ -1051,98 +1127,41 @@ fn f(x: f32) -> f64 {
     }
 }
 
-fn f3(x: &[f32; 3]) -> [f64; 3] {
-    [x[0] as f64, x[1] as f64, x[2] as f64]
+/// The time [s] of step `step` of length `dt` [s] (NaN: `NO_STEP`).
+fn at_step(step: u32, dt: f64) -> f64 {
+    if step == NO_STEP {
+        f64::NAN
+    } else {
+        step as f64 * dt
+    }
 }
 
-/// The row of an instance from its device metrics and final state (the CPU's definitions; see
-/// [`super::DEVIATIONS`] for what differs). Every field is named here, so that a metric added
-/// to [`RunMetrics`] must be given its GPU value (or NaN where the kernel does not compute it)
-/// before this compiles.
-pub fn unpack(m: &GpuMetrics, state: &GpuState, packed: &Packed) -> RunMetrics {
-    let dt = packed.dt;
-    let t = m.failure_step as f64 * dt;
-    let value = m.failure_value as f64;
-    let mut peak_joint_torque = [0.0; MAX_REVOLUTE];
-    for (p, x) in peak_joint_torque.iter_mut().zip(&m.peak_joint_torque) {
-        *p = *x as f64;
+/// `x`, NaN where it is still `NEG_HUGE` (none).
+fn or_nan(x: f32) -> f64 {
+    if x <= NEG_HUGE {
+        f64::NAN
+    } else {
+        x as f64
     }
-    let at_step = |step: u32| {
-        if step == NO_STEP {
-            f64::NAN
-        } else {
-            step as f64 * dt
-        }
-    };
-    let or_nan = |x: f32| if x <= NEG_HUGE { f64::NAN } else { x as f64 };
-    let drift = |d: f32, largest: f32| {
-        if largest > 0.0 {
-            d as f64
-        } else {
-            0.0
-        }
-    };
-    RunMetrics {
-        status: match m.status {
-            STATUS_OK => Status::Ok,
-            STATUS_STROKE_LIMIT => Status::StrokeLimit,
-            STATUS_DIVERGED => Status::Diverged,
-            _ => Status::Singular,
-        },
-        failure: match m.failure_code {
-            FAIL_NOT_FINITE => format!("state not finite at t = {t:.4} s"),
-            FAIL_PENETRATION => {
-                format!("penetration {value:.4} m passed the EE radius at t = {t:.4} s")
-            }
-            FAIL_JOINT_RATE => format!(
-                "joint {} rate {value:.3} rad/s passed {} rad/s at t = {t:.4} s",
-                m.failure_joint + 1,
-                packed.max_joint_rate
-            ),
-            FAIL_SINGULAR => format!(
-                "GJM condition number {:.3e} passed {:.3e} at t = {t:.4} s",
-                f(m.failure_value),
-                packed.max_condition_number
-            ),
-            FAIL_NOT_PD => format!("mass matrix not positive definite at t = {t:.4} s"),
-            _ => String::new(),
-        },
-        steps: m.steps as u64,
-        simulated_time: m.steps as f64 * dt,
-        peak_joint_torque,
-        peak_slider_force: m.peak_slider_force as f64,
-        peak_contact_force: m.peak_contact_force as f64,
-        contact_time: m.contact_steps as f64 * dt,
-        contact_episodes: m.contact_episodes,
-        first_contact_time: if m.first_contact_step == NO_STEP {
-            f64::NAN
-        } else {
-            m.first_contact_step as f64 * dt
-        },
-        max_penetration: m.max_penetration as f64,
-        slider_min: m.slider_min as f64,
-        slider_max: m.slider_max as f64,
-        final_base_velocity: f3(&m.final_base_velocity),
-        final_base_rate: f3(&m.final_base_rate),
-        peak_base_rate: m.peak_base_rate as f64,
-        final_target_velocity: f3(&m.final_target_velocity),
-        final_base_attitude: final_base_attitude(m, state),
-        in_contact_at_end: m.end_flags & END_IN_CONTACT != 0,
-        linear_momentum_drift: drift(m.linear_drift, m.largest_linear),
-        angular_momentum_drift: drift(m.angular_drift, m.largest_angular),
-        max_condition_number: f(m.max_condition_number),
-        captured: m.capture_step != NO_STEP,
-        capture_time: at_step(m.capture_step),
-        separation_speed: or_nan(m.separation_speed),
-        peak_grasp_force: m.peak_grasp_force as f64,
-        peak_base_rate_after_capture: or_nan(m.peak_base_rate_after_capture),
-        peak_base_rate_from_contact: or_nan(m.peak_base_rate_from_contact),
-        final_relative_speed: or_nan(m.final_relative_speed),
-        // Only the kernels with actuators count it (0 elsewhere, as on the CPU without limits).
-        saturation_time: m.saturation_steps as f64 * dt,
-        phase_time: m.phase_step.map(at_step),
-        slider_force_rms_contact: slider_force_rms(m),
+}
+
+/// A relative momentum drift, 0 where no body had momentum.
+fn drift(d: f32, largest: f32) -> f64 {
+    if largest > 0.0 {
+        d as f64
+    } else {
+        0.0
     }
+}
+
+/// The RMS sqrt(sum / n) of the values whose squares the compensated pair (hi, lo) sums (value
+/// hi - lo) over `n` steps (NaN: none).
+fn compensated_rms(hi: f32, lo: f32, n: u32) -> f64 {
+    if n == 0 {
+        return f64::NAN;
+    }
+    let sum = hi as f64 - lo as f64;
+    (sum / n as f64).sqrt()
 }
 
 /// The base attitude (w, x, y, z) of the final state `s` of a finished run (NaN where the run
@@ -1156,16 +1175,6 @@ fn final_base_attitude(m: &GpuMetrics, s: &GpuState) -> [f64; 4] {
     let q = [1.0 + c(0), c(1), c(2), c(3)];
     let n = q.iter().map(|x| x * x).sum::<f64>().sqrt();
     q.map(|x| x / n)
-}
-
-/// The RMS of the slider force over the steps in contact [N] (NaN: no contact), as the CPU's
-/// sqrt(sum of u^2 dt / contact time) with the dt cancelled.
-fn slider_force_rms(m: &GpuMetrics) -> f64 {
-    if m.contact_steps == 0 {
-        return f64::NAN;
-    }
-    let sum = m.slider_force_sq_hi as f64 - m.slider_force_sq_lo as f64;
-    (sum / m.contact_steps as f64).sqrt()
 }
 
 /// The trace of a traced instance: its initial row (from the host) and the rows of the kernel's

@@ -284,6 +284,7 @@ fn header(shape: &KernelShape) -> String {
         "const NEG_HUGE: f32 = {:e};\n",
         super::layout::NEG_HUGE
     ));
+    s.push_str(&super::layout::metrics_wgsl(shape.features));
     s
 }
 
