@@ -39,6 +39,11 @@ fn observe_step(mt: ptr<function, Metrics>, step: u32, applied: array<f32, N_JOI
     (*mt).peak_base_rate = max((*mt).peak_base_rate, base_rate_deg);
     if ((*mt).first_contact_step != NO_STEP) {
         (*mt).peak_base_rate_from_contact = max((*mt).peak_base_rate_from_contact, base_rate_deg);
+        // Its RMS, rms_base_rate_from_contact_degps = sqrt(sum / (steps - first_contact_step)),
+        // as a compensated sum (as observe_slider_force's).
+        let sum = kahan((*mt).base_rate_sq_hi, (*mt).base_rate_sq_lo, base_rate_deg * base_rate_deg);
+        (*mt).base_rate_sq_hi = sum.x;
+        (*mt).base_rate_sq_lo = sum.y;
     }
     (*mt).steps += 1u;
     observe_slider_force(mt, applied[SLIDER], c.in_contact);

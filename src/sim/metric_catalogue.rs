@@ -281,6 +281,14 @@ pub const METRICS: &[MetricSpec] = &[
         value: |m, _, _| float(m.peak_base_rate_from_contact),
     },
     MetricSpec {
+        column: "rms_base_rate_from_contact_degps",
+        unit: "deg/s",
+        label: "RMS base angular rate from first contact",
+        meaning: "RMS of the satellite's angular rate (its norm) from the first contact on (NaN: no contact): the disturbance of `peak_base_rate_from_contact_degps` over the whole contact and capture, which the rate sensors' noise at one step moves little",
+        shape: Shape::One,
+        value: |m, _, _| float(m.rms_base_rate_from_contact),
+    },
+    MetricSpec {
         column: "final_relative_speed_mps",
         unit: "m/s",
         label: "Final EE-target relative speed",

@@ -118,6 +118,11 @@ pub struct RunMetrics {
     pub saturation_time: f64,
     /// RMS of the slider force over the time in contact [N] (NaN: no contact).
     pub slider_force_rms_contact: f64,
+    /// RMS of the norm of the base angular rate from the first contact on, that step included
+    /// [deg/s] (NaN: no contact): the disturbance of [`Self::peak_base_rate_from_contact`]
+    /// over the whole contact and capture rather than at its one worst step, so that the
+    /// jitter of a noisy rate at that step weighs little.
+    pub rms_base_rate_from_contact: f64,
     /// When each phase of the schedule fired [s] (NaN: not).
     pub phase_time: [f64; crate::sim::scenario::MAX_PHASES],
 }
@@ -223,6 +228,7 @@ impl RunMetrics {
             final_relative_speed: f64::NAN,
             saturation_time: 0.0,
             slider_force_rms_contact: f64::NAN,
+            rms_base_rate_from_contact: f64::NAN,
             phase_time: [f64::NAN; crate::sim::scenario::MAX_PHASES],
         }
     }
@@ -297,6 +303,11 @@ macro_rules! device_metrics {
                     /// From the first contact on, that step included [deg/s] (`NEG_HUGE`: no
                     /// contact).
                     peak_base_rate_from_contact: f32 = NEG_HUGE,
+                    /// Sum of the base rate norm squared from the first contact on, that step
+                    /// included [deg^2/s^2], a compensated pair (value hi - lo;
+                    /// metrics.wgsl, observe_step).
+                    base_rate_sq_hi: f32 = 0.0,
+                    base_rate_sq_lo: f32 = 0.0,
                     max_condition_number: f32 = 0.0,
                     /// [m/s]
                     final_base_velocity: [f32; 3] = [0.0; 3],
@@ -374,6 +385,13 @@ macro_rules! device_metrics {
                     m.slider_force_sq_hi,
                     m.slider_force_sq_lo,
                     m.contact_steps,
+                ),
+                // Over the steps from the first contact on (none without one: NO_STEP is
+                // u32::MAX).
+                rms_base_rate_from_contact: compensated_rms(
+                    m.base_rate_sq_hi,
+                    m.base_rate_sq_lo,
+                    m.steps.saturating_sub(m.first_contact_step),
                 ),
                 phase_time: m.phase_step.map(|k| at_step(k, p.dt)),
             }
@@ -459,6 +477,10 @@ accumulator! {
     saturation_time: S = 0.0,
     /// Sum of the slider force squared over the steps in contact, times dt [N^2 s].
     slider_force_squared: S = 0.0,
+    /// Sum of the base rate norm squared times dt from the first contact on [deg^2/s], and the
+    /// time it covers [s].
+    base_rate_squared_from_contact: S = 0.0,
+    time_from_contact: S = 0.0,
 }
 
 impl Accumulator<f64> {
@@ -487,12 +509,20 @@ impl Accumulator<f64> {
         m.peak_base_rate_after_capture = self.peak_base_rate_after_capture;
         m.peak_base_rate_from_contact = self.peak_base_rate_from_contact;
         m.saturation_time = self.saturation_time;
-        m.slider_force_rms_contact = if self.contact_time > 0.0 {
-            (self.slider_force_squared / self.contact_time).sqrt()
-        } else {
-            f64::NAN
-        };
+        m.slider_force_rms_contact = rms(self.slider_force_squared, self.contact_time);
+        m.rms_base_rate_from_contact =
+            rms(self.base_rate_squared_from_contact, self.time_from_contact);
         m
+    }
+}
+
+/// The RMS sqrt(sum / time) of a value whose square times dt sums to `sum` over `time` [s]
+/// (NaN: no time).
+fn rms(sum: f64, time: f64) -> f64 {
+    if time > 0.0 {
+        (sum / time).sqrt()
+    } else {
+        f64::NAN
     }
 }
 
@@ -605,6 +635,17 @@ impl<S: Real> Accumulator<S> {
                 v.base_rate_deg.max(self.peak_base_rate_from_contact),
             ),
             self.peak_base_rate_from_contact,
+        );
+        let r2 = v.base_rate_deg * v.base_rate_deg * v.dt;
+        self.base_rate_squared_from_contact = S::select(
+            contacted,
+            self.base_rate_squared_from_contact + r2,
+            self.base_rate_squared_from_contact,
+        );
+        self.time_from_contact = S::select(
+            contacted,
+            self.time_from_contact + v.dt,
+            self.time_from_contact,
         );
         let u2 = v.slider_force * v.slider_force * v.dt;
         self.slider_force_squared = S::select(

@@ -672,9 +672,10 @@ fn the_memory_per_invocation_is_within_its_goal() {
     // slider force squared over the contact (the final base attitude is read from the final
     // state, not copied into the metrics); the kernel with all its state in module-level
     // private variables held 14,847 by this measure; 4 more with the peak base rate from the
-    // first contact (a metric of every run). A change that holds more must say so here.
+    // first contact (a metric of every run); 8 more with the compensated sum of its square
+    // (rms_base_rate_from_contact_degps). A change that holds more must say so here.
     let shipped = memory::kernel_memory(7).unwrap();
-    assert!(shipped.total() <= 8_324, "{shipped}");
+    assert!(shipped.total() <= 8_332, "{shipped}");
     // Each optional feature's kernel, for the record (the sensors' kernel keeps a second
     // kinematics, mass matrix and Jacobian of the measured state).
     let mut totals = Vec::new();
