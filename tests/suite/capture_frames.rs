@@ -8,8 +8,8 @@
 //!   bit), closes along -z_A, and is refused together with an inertial one;
 //! - `setpoint = "hold"` puts lambda0 at the slider's position at the trigger (the slider's
 //!   spring exerts nothing at that step);
-//! - `peak_base_rate_from_contact_degps` lies between 0 and the run's peak, and is NaN without
-//!   contact;
+//! - `peak_base_rate_from_contact_degps` lies between 0 and the run's peak, its RMS
+//!   (`rms_base_rate_from_contact_degps`) below it, and both are NaN without contact;
 //! - a schedule key may name its phase by name (`schedule[soften].stiffness`), and an unknown
 //!   name is refused with file, line and key;
 //! - a `corners+random` replicate design puts the first replicates at the dispersions'
@@ -163,10 +163,18 @@ fn the_peak_base_rate_from_contact_lies_within_the_run_peak() {
             "{kind:?}: {from} vs peak {}",
             m.peak_base_rate
         );
+        // Its RMS over the same steps lies below it.
+        let rms = m.rms_base_rate_from_contact;
+        assert!(
+            rms > 0.0 && rms <= from,
+            "{kind:?}: RMS {rms} vs peak {from}"
+        );
         let mut s = paper.clone();
         s.target.enabled = false;
         s.approach.hold_time = 0.5;
-        assert!(run(&model, &s, kind).peak_base_rate_from_contact.is_nan());
+        let untouched = run(&model, &s, kind);
+        assert!(untouched.peak_base_rate_from_contact.is_nan());
+        assert!(untouched.rms_base_rate_from_contact.is_nan());
     }
     // On the drifting capture it is the disturbance from the contact on.
     let m = run(
@@ -176,6 +184,7 @@ fn the_peak_base_rate_from_contact_lies_within_the_run_peak() {
     );
     assert!(m.peak_base_rate_from_contact >= m.peak_base_rate_after_capture);
     assert!(m.peak_base_rate_from_contact <= m.peak_base_rate);
+    assert!(m.rms_base_rate_from_contact <= m.peak_base_rate_from_contact);
 }
 
 fn write(dir: &Path, name: &str, text: &str) -> std::path::PathBuf {

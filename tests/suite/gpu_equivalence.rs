@@ -229,14 +229,19 @@ fn random_and_special_instances_match_the_cpu_within_the_budget() {
     assert!(count(Status::Diverged) >= 2);
     assert!(count(Status::StrokeLimit) >= 1);
     assert!(count(Status::Singular) >= 1);
-    // The RMS of the slider force over the contact and the base attitude change are the
-    // kernel's own on every row that ran (NaN only where the CPU's is: no contact), so the
-    // budget above judged them on every such instance.
+    // The RMS of the slider force over the contact, that of the base rate from the first
+    // contact on and the base attitude change are the kernel's own on every row that ran (NaN
+    // only where the CPU's is: no contact), so the budget above judged them on every such
+    // instance.
     let mut with_rms = 0;
     for (g, c) in gpu_rows.iter().zip(&cpu_rows).filter(ran_pair) {
         assert_eq!(
             g.slider_force_rms_contact.is_nan(),
             c.slider_force_rms_contact.is_nan()
+        );
+        assert_eq!(
+            g.rms_base_rate_from_contact.is_nan(),
+            c.peak_base_rate_from_contact.is_nan()
         );
         with_rms += c.slider_force_rms_contact.is_finite() as usize;
         assert!(g.base_attitude_change_deg().is_finite() && g.base_attitude_change_deg() > 0.0);
@@ -804,6 +809,13 @@ fn capture_and_schedule_instances_match_the_cpu() {
             1e-4 * c.peak_base_rate,
             0.02,
             "peak base rate from contact",
+        );
+        rel(
+            g.rms_base_rate_from_contact,
+            c.rms_base_rate_from_contact,
+            1e-4 * c.peak_base_rate,
+            0.02,
+            "RMS base rate from contact",
         );
         rel(
             g.separation_speed,

@@ -4,7 +4,8 @@
 //! Budget: peak joint torques, peak slider force, peak contact force and contact time within 1 %;
 //! final base rates and velocities within 2 %; the RMS of the slider force over the contact
 //! within 1 % (a slider force, as its peak) and the base attitude change within 2 % (the
-//! integral of the base rate). Each comparison is |gpu - cpu| / max(|cpu|, floor)
+//! integral of the base rate), the RMS of the base rate from the first contact on within 2 %
+//! (a base rate, as the final ones). Each comparison is |gpu - cpu| / max(|cpu|, floor)
 //! with the floor 1e-4 of the largest |cpu| value of that family over the compared instances
 //! (all joints' peak torques together, all base-rate components together, all base-velocity
 //! components together). Statuses must agree; metrics are compared on the instances that ran to
@@ -134,6 +135,10 @@ fn families() -> Vec<(&'static str, Option<f64>, Extract)> {
         // The base's rotation over the run, the integral of its rate: the base rates' 2 %.
         ("base attitude change", Some(0.02), |m, _| {
             one(m.base_attitude_change_deg())
+        }),
+        // A base rate, as the final ones: the base rates' 2 %.
+        ("RMS base rate from contact", Some(0.02), |m, _| {
+            one(m.rms_base_rate_from_contact)
         }),
         ("peak base rate", None, |m, _| one(m.peak_base_rate)),
         ("peak base rate from contact", None, |m, _| {
