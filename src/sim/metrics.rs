@@ -2,6 +2,11 @@
 //! group accumulates each lane's metrics in its lane). The table's schema is declared in
 //! [`super::metric_catalogue`]; [`RunMetrics::columns`] gives every column's name, unit and
 //! value from it, and the Parquet writer, the summaries and the heatmaps all read that.
+//!
+//! A metric's accumulation is declared here once for both paths: its [`RunMetrics`] field, its
+//! CPU accumulator fields (`accumulator!`) and step ([`Accumulator`]'s `observe_*`), and its
+//! GPU accumulator fields and readback (`device_metrics!`, from which the GPU backend's buffer
+//! struct, its WGSL twin and the readback follow); the kernel's step is `shaders/metrics.wgsl`.
 
 use crate::model::MAX_REVOLUTE;
 use crate::real::{Mask, Real};
