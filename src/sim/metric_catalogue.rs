@@ -5,9 +5,9 @@
 //! ([`markdown`], held by a test) follow from [`METRICS`].
 //!
 //! A metric computed from what the run already accumulates (a derived metric) is one entry
-//! here. One that needs a new accumulation adds its field and its step in `metrics.rs` and its
-//! GPU twin (the `Metrics` struct of `shaders/common.wgsl`, `shaders/metrics.wgsl` and
-//! `GpuMetrics` in `src/backend/gpu/layout.rs`).
+//! here. One that needs a new accumulation adds its field, its CPU step and its GPU fields and
+//! readback in `metrics.rs` (`device_metrics!`, from which the GPU's buffer struct on both
+//! sides follows) and its GPU step in `shaders/metrics.wgsl`.
 
 use super::metrics::{CellValue, RunMetrics};
 use crate::sim::scenario::MAX_PHASES;
@@ -279,6 +279,14 @@ pub const METRICS: &[MetricSpec] = &[
         meaning: "the satellite's largest angular rate from the first contact on (NaN: no contact): what the contact and the capture cause, apart from the arm's approach",
         shape: Shape::One,
         value: |m, _, _| float(m.peak_base_rate_from_contact),
+    },
+    MetricSpec {
+        column: "rms_base_rate_from_contact_degps",
+        unit: "deg/s",
+        label: "RMS base angular rate from first contact",
+        meaning: "RMS of the satellite's angular rate (its norm) from the first contact on (NaN: no contact): the disturbance of `peak_base_rate_from_contact_degps` over the whole contact and capture, which the rate sensors' noise at one step moves little",
+        shape: Shape::One,
+        value: |m, _, _| float(m.rms_base_rate_from_contact),
     },
     MetricSpec {
         column: "final_relative_speed_mps",
