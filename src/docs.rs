@@ -430,6 +430,8 @@ pub static SECTIONS: &[Section] = &[
             key!("replicates", "integer", "", ">= 1", "Monte Carlo draws of the dispersions per design point"),
             key!("seed", "integer", "", "0 to 2^64 - 1", "seed of every draw (each instance has its own stream)"),
             key!("chunk_size", "integer", "instances", "1 to 1e6", "instances per chunk file (the unit of resuming)"),
+            key!("replicate_design", "string", "", "`random` or `corners+random`", default "`random`", "`corners+random`: each design point's first replicates at the dispersions' extremes (every corner where 2^d fit, else each dispersion low and high in turn, the others at their centre), then random draws, as a study's replicates"),
+            key!("corner_sigmas", "float", "standard deviations", "> 0", default "2", "where a normal dispersion without bounds has its extremes"),
         ],
     },
     Section {

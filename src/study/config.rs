@@ -213,29 +213,9 @@ pub struct OptimizeSection {
     pub corner_sigmas: f64,
 }
 
-/// The replicates of a candidate: random draws only, or the extremes of the dispersions first
-/// (see [`crate::sweep::design::replicate_levels`]), then random draws.
-#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
-pub enum ReplicateDesign {
-    #[default]
-    #[serde(rename = "random")]
-    Random,
-    #[serde(rename = "corners+random")]
-    CornersRandom,
-}
+pub use crate::sweep::config::ReplicateDesign;
 
-impl ReplicateDesign {
-    pub fn is_random(&self) -> bool {
-        *self == ReplicateDesign::Random
-    }
-}
-
-fn default_corner_sigmas() -> f64 {
-    2.0
-}
-fn is_default_corner_sigmas(x: &f64) -> bool {
-    *x == default_corner_sigmas()
-}
+use crate::sweep::config::{default_corner_sigmas, is_default_corner_sigmas};
 
 fn one() -> u64 {
     1

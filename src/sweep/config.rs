@@ -250,6 +250,32 @@ pub struct SweepFile {
     pub designs: Vec<ControllerDesign>,
 }
 
+/// The replicates of a design point (or of a study's candidate): random draws only, or the
+/// extremes of the dispersions first (see [`super::design::replicate_levels`]), then random draws.
+#[derive(Clone, Copy, Debug, Default, serde::Deserialize, serde::Serialize, PartialEq, Eq)]
+pub enum ReplicateDesign {
+    #[default]
+    #[serde(rename = "random")]
+    Random,
+    #[serde(rename = "corners+random")]
+    CornersRandom,
+}
+
+impl ReplicateDesign {
+    pub fn is_random(&self) -> bool {
+        *self == ReplicateDesign::Random
+    }
+}
+
+/// Where a normal dispersion without bounds has its extremes by default [standard deviations].
+pub fn default_corner_sigmas() -> f64 {
+    2.0
+}
+
+pub fn is_default_corner_sigmas(x: &f64) -> bool {
+    *x == default_corner_sigmas()
+}
+
 /// One controller's own parameter values (`[[designs]]`), e.g. its tuned design from
 /// `ffsweep optimize`: set on every instance of that controller before the axes and the
 /// dispersions apply (no axis may sweep them; a dispersion disperses around them), so that
@@ -295,6 +321,15 @@ pub struct SweepSection {
     pub seed: u64,
     #[serde(default = "default_chunk")]
     pub chunk_size: u64,
+    /// How each design point's replicates are drawn.
+    #[serde(default, skip_serializing_if = "ReplicateDesign::is_random")]
+    pub replicate_design: ReplicateDesign,
+    /// Where a normal dispersion without bounds has its extremes in a corners design [std].
+    #[serde(
+        default = "default_corner_sigmas",
+        skip_serializing_if = "is_default_corner_sigmas"
+    )]
+    pub corner_sigmas: f64,
 }
 
 fn default_sampling() -> Sampling {
@@ -1482,6 +1517,8 @@ fn parse_sweep_file(
                 replicates: 1,
                 seed: 0,
                 chunk_size: default_chunk(),
+                replicate_design: ReplicateDesign::Random,
+                corner_sigmas: default_corner_sigmas(),
             },
             scenario: None,
             axes: Vec::new(),
@@ -1560,6 +1597,37 @@ fn check_sweep_section(
             format!(
                 "expected at most {MAX_SAMPLES} replicates, got {}",
                 s.replicates
+            ),
+        ));
+    }
+    if s.replicate_design == ReplicateDesign::CornersRandom {
+        let d = file.dispersions.len() as u64;
+        let at = t.line("sweep.replicate_design");
+        if d == 0 {
+            errors.push(t.err_at(
+                at,
+                "sweep.replicate_design",
+                "\"corners+random\" needs at least one [[dispersions]] entry".into(),
+            ));
+        } else if s.replicates < 2 * d {
+            errors.push(t.err_at(
+                at,
+                "sweep.replicate_design",
+                format!(
+                    "\"corners+random\" with {d} dispersions needs at least {} replicates (each dispersion's two extremes), got {}",
+                    2 * d,
+                    s.replicates
+                ),
+            ));
+        }
+    }
+    if !(s.corner_sigmas.is_finite() && s.corner_sigmas > 0.0) {
+        errors.push(t.err_at(
+            t.line("sweep.corner_sigmas"),
+            "sweep.corner_sigmas",
+            format!(
+                "expected a positive number of standard deviations, got {}",
+                s.corner_sigmas
             ),
         ));
     }

@@ -6,7 +6,9 @@
 //! Instance ids: `id = sample * controllers + controller`, `sample = point * replicates +
 //! replicate`; every controller runs on identical parameters and dispersion draws.
 
-use super::config::{steps_f64, ControllerDesign, Dispersion, Distribution, Sampling, SweepConfig};
+use super::config::{
+    steps_f64, ControllerDesign, Dispersion, Distribution, ReplicateDesign, Sampling, SweepConfig,
+};
 use super::instance::Instance;
 use super::params::{self, Parameter};
 use super::rng::{derive, Rng};
@@ -186,13 +188,28 @@ impl<'a> Design<'a> {
             (p.set)(&mut scenario, v);
         }
         let seed = derive(config.file.sweep.seed, PURPOSE_DISPERSION, sample);
-        let mut rng = Rng::new(seed);
-        disperse(
-            &mut scenario,
-            &self.dispersion_params,
-            &config.file.dispersions,
-            &mut rng,
-        );
+        let sweep = &config.file.sweep;
+        let corner = match sweep.replicate_design {
+            ReplicateDesign::Random => None,
+            ReplicateDesign::CornersRandom => {
+                replicate_levels(replicate, self.dispersion_params.len(), replicates)
+            }
+        };
+        match corner {
+            Some(levels) => disperse_at_levels(
+                &mut scenario,
+                &self.dispersion_params,
+                &config.file.dispersions,
+                &levels,
+                sweep.corner_sigmas,
+            ),
+            None => disperse(
+                &mut scenario,
+                &self.dispersion_params,
+                &config.file.dispersions,
+                &mut Rng::new(seed),
+            ),
+        }
         let parameters = self
             .columns
             .iter()

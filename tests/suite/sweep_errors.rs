@@ -192,3 +192,17 @@ fn a_design_value_that_an_axis_sweeps_or_outside_its_domain_is_refused() {
         "controller `prismatic` has two designs",
     );
 }
+
+#[test]
+fn a_corners_design_without_room_for_each_extreme_is_refused() {
+    let text = format!(
+        "{GOOD_HEAD}replicates = 3\nreplicate_design = \"corners+random\"\n\n[[dispersions]]\nparameter = \"target.mass\"\ndistribution = \"normal\"\nstd = 10.0\n\n[[dispersions]]\nparameter = \"approach.speed\"\ndistribution = \"normal\"\nstd = 1e-5\n"
+    );
+    assert_refused(
+        "corners",
+        &text,
+        5,
+        "sweep.replicate_design",
+        "with 2 dispersions needs at least 4 replicates",
+    );
+}

@@ -478,3 +478,83 @@ values = { "model_based.stiffness_scale" = 0.25 }
         assert_eq!(shared(&triple[0]), shared(&triple[2]));
     }
 }
+
+#[test]
+fn a_corners_design_puts_each_dispersion_at_its_extremes_first_for_every_controller() {
+    let text = r#"
+[sweep]
+controllers = ["model_based", "prismatic"]
+replicates = 6
+replicate_design = "corners+random"
+seed = 5
+[[axes]]
+parameter = "target.mass"
+values = [100.0, 1000.0]
+[[dispersions]]
+parameter = "target.lateral_offset.x"
+distribution = "normal"
+std = 0.002
+[[dispersions]]
+parameter = "approach.speed"
+distribution = "uniform"
+min = -0.2
+max = 0.2
+relative = true
+"#;
+    let c = config(text);
+    let design = Design::new(&c);
+    let nominal_speed = c.base.approach.speed;
+    let instances = all(&design);
+    assert_eq!(instances.len(), 2 * 6 * 2);
+    for i in &instances {
+        let (x, v) = (
+            value(i, "target.lateral_offset.x"),
+            value(i, "approach.speed"),
+        );
+        // 2^2 = 4 corners fit in 6 replicates: replicate r's bit k says dispersion k is high.
+        let expected = match i.replicate {
+            0 => Some((-0.004, 0.8)),
+            1 => Some((0.004, 0.8)),
+            2 => Some((-0.004, 1.2)),
+            3 => Some((0.004, 1.2)),
+            _ => None,
+        };
+        match expected {
+            Some((ex, ev)) => {
+                assert!((x - ex).abs() < 1e-15, "replicate {}: x {x}", i.replicate);
+                assert!(
+                    (v - ev * nominal_speed).abs() < 1e-15,
+                    "replicate {}: speed {v}",
+                    i.replicate
+                );
+            }
+            None => assert!(x.abs() < 0.02 && x != 0.0, "a random draw: {x}"),
+        }
+    }
+    for pair in instances.chunks(2) {
+        assert_eq!(
+            pair[0].parameters, pair[1].parameters,
+            "shared by both controllers"
+        );
+    }
+}
+
+#[test]
+fn the_paper_replicates_are_the_tuned_replicates_without_their_designs() {
+    let read = |name: &str| -> toml::Table {
+        let mut t: toml::Table =
+            toml::from_str(&std::fs::read_to_string(root().join("sweeps").join(name)).unwrap())
+                .unwrap();
+        t.remove("designs");
+        t["sweep"].as_table_mut().unwrap().remove("name");
+        t
+    };
+    let tuned = read("capture_replicates.toml");
+    assert_eq!(tuned, read("capture_replicates_paper.toml"));
+    assert!(
+        std::fs::read_to_string(root().join("sweeps/capture_replicates.toml"))
+            .unwrap()
+            .contains("[[designs]]"),
+        "the tuned file has its designs"
+    );
+}
