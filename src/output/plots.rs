@@ -68,6 +68,56 @@ pub fn base_rates(path: &Path, traces: &[(&str, &Trace)]) -> Result<(), OutputEr
     write_figure(path, PANELS_SIZE, &F(traces))
 }
 
+/// The compliant stage vs time, one panel per trace side by side: the slider's position [mm]
+/// (its stroke used: extended, softened, pushed in by the contact, held after the capture), on
+/// one time axis and one y range, contact intervals shaded, the schedule's phases and the
+/// capture marked.
+pub fn slider(path: &Path, traces: &[(&str, &Trace)]) -> Result<(), OutputError> {
+    struct F<'a>(&'a [(&'a str, &'a Trace)]);
+    impl Figure for F<'_> {
+        fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult<DB> {
+            slider_panels(root, self.0).map(|_| ())
+        }
+    }
+    write_figure(path, PANELS_SIZE, &F(traces))
+}
+
+/// The slider panels (see [`slider`]).
+fn slider_panels<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    traces: &[(&str, &Trace)],
+) -> GeometryResult<DB> {
+    root.fill(&WHITE)?;
+    let panels = split_panels(root, traces.len())?;
+    let color = BLUE.to_rgba();
+    let entries = vec![
+        LegendEntry::line("λ (slider)".to_string(), color),
+        LegendEntry::shade("contact", contact_shade()),
+    ];
+    let y = padded_range(
+        finite_bounds(
+            traces
+                .iter()
+                .flat_map(|(_, t)| t.rows.iter().map(|r| 1e3 * r.slider_position)),
+        ),
+        (-1.0, 1.0),
+        0.05,
+    );
+    let x = shared_time_range(traces);
+    let mut geometry = Vec::new();
+    for (panel, (label, trace)) in panels.iter().zip(traces) {
+        let (axes, strip) = split_legend(panel, &entries);
+        let mut chart = panel_chart(&axes, label, x, y, "slider position [mm]")?;
+        shade_contact(&mut chart, trace, y, contact_shade())?;
+        mark_events(&mut chart, trace, y)?;
+        let points = trace.rows.iter().map(|r| (r.time, 1e3 * r.slider_position));
+        draw_line(&mut chart, points, color)?;
+        draw_legend(&strip, &entries)?;
+        geometry.push(panel_geometry(&chart, x, y));
+    }
+    Ok(geometry)
+}
+
 /// Register the embedded DejaVu Sans as plotters' `"sans-serif"` family, once per process.
 pub(crate) fn register_font() -> Result<(), String> {
     static REGISTERED: OnceLock<Result<(), String>> = OnceLock::new();
@@ -715,6 +765,7 @@ mod tests {
         Torques,
         Contact,
         Rates,
+        Slider,
     }
 
     fn draw<DB: DrawingBackend>(
@@ -726,13 +777,15 @@ mod tests {
             Figure::Torques => draw_joint_torques(root, traces),
             Figure::Contact => draw_contact_force(root, traces),
             Figure::Rates => draw_base_rates(root, traces),
+            Figure::Slider => slider_panels(root, traces).map(|_| ()),
         }
     }
 
-    const FIGURES: [(&str, PlotFn, Figure, (u32, u32)); 3] = [
+    const FIGURES: [(&str, PlotFn, Figure, (u32, u32)); 4] = [
         ("joint_torques", joint_torques, Figure::Torques, PANELS_SIZE),
         ("contact_force", contact_force, Figure::Contact, SINGLE_SIZE),
         ("base_rates", base_rates, Figure::Rates, PANELS_SIZE),
+        ("slider", slider, Figure::Slider, PANELS_SIZE),
     ];
 
     const PNG_SIGNATURE: [u8; 8] = [0x89, b'P', b'N', b'G', b'\r', b'\n', 0x1a, b'\n'];
@@ -856,6 +909,7 @@ mod tests {
                 Figure::Torques => joint_torques_panels(&root, traces, legend),
                 Figure::Contact => contact_force_panel(&root, traces, legend),
                 Figure::Rates => base_rates_panels(&root, traces, legend),
+                Figure::Slider => slider_panels(&root, traces),
             }
             .unwrap();
             root.present().unwrap();
@@ -867,9 +921,10 @@ mod tests {
     #[test]
     fn the_schedule_and_capture_events_are_marked() {
         let mut t = synthetic(7, 60);
-        t.events = vec![(0.5, "phase 1".into()), (2.0, "capture".into())];
+        // Off the time axis's ticks (0.5 s apart), where a grid line would share the column.
+        t.events = vec![(0.7, "phase 1".into()), (2.2, "capture".into())];
         let plain = synthetic(7, 60);
-        for figure in [Figure::Torques, Figure::Rates] {
+        for figure in [Figure::Torques, Figure::Rates, Figure::Slider] {
             let (marked, w, g) = render(figure, &[("prismatic", &t)], true);
             let (unmarked, _, _) = render(figure, &[("prismatic", &plain)], true);
             let p = &g[0];
@@ -885,12 +940,17 @@ mod tests {
                     .count() as f64
                     / n as f64
             };
-            for time in [0.5, 2.0] {
+            for time in [0.7, 2.2] {
                 let x = column(time);
-                let on = (x - 1..=x + 1)
+                // Within 3 px: the tick labels' widths shift the mapping by a pixel or two.
+                let on = (x - 3..=x + 3)
                     .map(|x| grey(&marked, x))
                     .fold(0.0, f64::max);
-                assert!(on > 0.5, "{time} s: {on} of the column is the event's grey");
+                assert!(
+                    on > 0.5,
+                    "figure {}, {time} s: {on} of the column is the event's grey",
+                    figure as usize
+                );
                 let off = (x - 1..=x + 1)
                     .map(|x| grey(&unmarked, x))
                     .fold(0.0, f64::max);

@@ -275,10 +275,11 @@ pub type TracePlot = (
 );
 
 /// The plots drawn from traces (by `ffsweep run` and `ffsweep sweep --trace`).
-pub const TRACE_PLOTS: [TracePlot; 3] = [
+pub const TRACE_PLOTS: [TracePlot; 4] = [
     ("joint_torques.png", crate::output::plots::joint_torques),
     ("contact_force.png", crate::output::plots::contact_force),
     ("base_rates.png", crate::output::plots::base_rates),
+    ("slider.png", crate::output::plots::slider),
 ];
 
 /// Run instances `ids` of a sweep again with traces: `traces.parquet` (an integer

@@ -56,7 +56,12 @@ fn run_writes_summary_tables_and_plots() {
     let traces = ffsweep::output::parquet::read_table(&out.join("traces.parquet")).unwrap();
     // 20 s at 200 Hz, plus the initial sample, per controller.
     assert_eq!(traces.height(), 2 * 4001);
-    for png in ["joint_torques.png", "contact_force.png", "base_rates.png"] {
+    for png in [
+        "joint_torques.png",
+        "contact_force.png",
+        "base_rates.png",
+        "slider.png",
+    ] {
         let bytes = std::fs::read(out.join(png)).unwrap();
         assert!(
             bytes.starts_with(b"\x89PNG\r\n\x1a\n") && bytes.len() > 10_000,

@@ -47,6 +47,10 @@ const PLANS: &[(&str, Plan)] = &[
         Plan::Run(&["--limit", "2"], 0),
     ),
     (
+        "ffsweep sweep sweeps/capture_envelope.toml",
+        Plan::Run(&["--limit", "3"], 0),
+    ),
+    (
         "ffsweep sweep sweeps/monte_carlo.toml --backend gpu",
         Plan::Skip("the GPU backend on lavapipe; tests/suite/gpu_equivalence.rs runs it"),
     ),
@@ -188,7 +192,7 @@ fn readme_commands_are_listed_and_the_listed_ones_run_as_written() {
     if let Some(old) = previous {
         let _ = std::fs::remove_dir_all(old);
     }
-    assert_eq!(ran, 8);
+    assert_eq!(ran, 9);
 }
 
 #[test]

@@ -121,7 +121,12 @@ fn traces_of_chosen_instances_have_integer_ids_and_plots() {
     let mut seen: Vec<i64> = ids.iter().flatten().collect();
     seen.dedup();
     assert_eq!(seen, [1, 4]);
-    for png in ["joint_torques.png", "contact_force.png", "base_rates.png"] {
+    for png in [
+        "joint_torques.png",
+        "contact_force.png",
+        "base_rates.png",
+        "slider.png",
+    ] {
         let (w, h) = png_size(&out.join(png));
         assert!(w > 100 && h > 100, "{png}");
     }
