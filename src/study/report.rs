@@ -685,6 +685,11 @@ fn summary(
         if !found.is_empty() {
             let _ = writeln!(
                 s,
+                "\nThe optima as a sweep's or a sensitivity file's `[[designs]]` (on this file's case, each controller with its own values):\n\n```toml\n{}```",
+                designs_toml(config, &found)
+            );
+            let _ = writeln!(
+                s,
                 "\nConstraint margins at the optima (positive: inside the limit):\n"
             );
             let _ = writeln!(
@@ -894,6 +899,29 @@ fn objective_label(objective: &super::config::Objective, unit: &str) -> String {
         crate::output::labels::with_unit(&format!("{} {human}", objective.aggregate.name()), unit),
         objective.column()
     )
+}
+
+/// The optima `found` as `[[designs]]` entries (every variable at its exact value), so that a
+/// sweep or a sensitivity file runs each controller's optimum.
+fn designs_toml(config: &OptimizeConfig, found: &[(&ControllerOutcome, &Evaluation)]) -> String {
+    let mut t = String::new();
+    for (k, (c, b)) in found.iter().enumerate() {
+        let study = &config.studies[b.candidate.study];
+        let values: Vec<String> = study
+            .variables
+            .iter()
+            .zip(&b.candidate.values)
+            .map(|(&v, x)| format!("\"{}\" = {x:e}", config.variable_params[v].path))
+            .collect();
+        let _ = writeln!(
+            t,
+            "{}[[designs]]\ncontroller = \"{}\"\nvalues = {{ {} }}",
+            if k > 0 { "\n" } else { "" },
+            c.controller.name(),
+            values.join(", ")
+        );
+    }
+    t
 }
 
 #[cfg(test)]

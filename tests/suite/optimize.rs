@@ -212,6 +212,33 @@ at_least = {CONTACT_TIME}
         "best.toml reproduces the optimum"
     );
     assert!(rerun.contact_time >= CONTACT_TIME);
+    // The summary's `[[designs]]` block, pasted into a sweep of the same case, runs the optimum.
+    let block = summary
+        .split("```toml\n")
+        .nth(1)
+        .and_then(|rest| rest.split("```").next())
+        .expect("a [[designs]] block in summary.md");
+    let sweep_text = format!(
+        "[sweep]\nbase = \"{}\"\ncontrollers = [\"prismatic\"]\n{SHORT}\n{block}",
+        base()
+    );
+    let sweep = ffsweep::sweep::config::SweepConfig::from_text(
+        &sweep_text,
+        &dir.join("designs.toml"),
+        &model_facts,
+    )
+    .unwrap_or_else(|e| panic!("{e}\n{sweep_text}"));
+    let instance = ffsweep::sweep::design::Design::new(&sweep).instance(0);
+    assert_eq!(
+        (
+            instance.scenario.slider.stiffness,
+            instance.scenario.slider.damping
+        ),
+        (best_toml.slider.stiffness, best_toml.slider.damping),
+        "the designs carry the optimum's exact values"
+    );
+    let from_designs = common::run(&common::model(), &instance.scenario, instance.controller);
+    assert_eq!(from_designs.peak_base_rate, found);
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
