@@ -62,6 +62,19 @@ fn current_hashes() -> BTreeMap<String, String> {
         ids.dedup();
         let instances: Vec<_> = ids.iter().map(|&id| design.instance(id)).collect();
         let rows = CpuBackend::new(0).run(&loaded.model, &instances);
+        // Each row alone on the scalar path gives the same bits as in its lane group, which
+        // mixes the sweep's controllers (a law once read state that only another
+        // controller's lanes had computed).
+        for (inst, row) in instances.iter().zip(&rows) {
+            let alone = CpuBackend::scalar(1).run(&loaded.model, std::slice::from_ref(inst));
+            assert_eq!(
+                row_hash(&alone[0], loaded.model.n_revolute),
+                row_hash(row, loaded.model.n_revolute),
+                "{name} {} ({}): the row alone on the scalar path differs from the lane group's",
+                inst.id,
+                inst.controller.name()
+            );
+        }
         for (inst, row) in instances.iter().zip(&rows) {
             out.insert(
                 format!("{name} {} {}", inst.id, inst.controller.name()),
