@@ -125,4 +125,30 @@ fn admittance(k: Kinematics, r: Reference, jd: Gjm, wrench: Force, s: ptr<functi
     }
     return out;
 }
+
+// The controller's kernel entry (the generated dispatch, controller_command, calls it): the
+// command from the true state `*s` with the step's constants `*p`.
+fn admittance_command(k: Kinematics, r: Reference, mm: MassMatrix, bias: array<f32, NV>,
+                      cpl: Coupling, jd: Gjm, wrench: Force, s: ptr<function, State>,
+                      p: ptr<function, StepParams>) -> Command {
+    return admittance(k, r, jd, wrench, s, (*p).pose, (*p).model_based,
+                      admittance_params((*p).instance));
+}
+
+// @if sensors
+// The kernel entry on the measured state `*sm` (controller_sensed_command calls it): the
+// reference lives in the true state `*s`, of which `*sm` is a copy.
+fn admittance_sensed_command(k: Kinematics, cpl: Coupling, d_ee: vec3<f32>, jd: Gjm,
+                             s: ptr<function, State>, km: Kinematics, r: Reference,
+                             mm_m: MassMatrix, cpl_m: Coupling, jd_m: Gjm, sensed: Force,
+                             sm: ptr<function, State>, p: ptr<function, StepParams>) -> Command {
+    let cmd = admittance(km, r, jd_m, sensed, sm, (*p).pose, (*p).model_based,
+                         admittance_params((*p).instance));
+    (*s).adm_offset_hi = (*sm).adm_offset_hi;
+    (*s).adm_offset_lo = (*sm).adm_offset_lo;
+    (*s).adm_turn = (*sm).adm_turn;
+    (*s).adm_velocity = (*sm).adm_velocity;
+    return cmd;
+}
+// @endif
 // @endif

@@ -123,6 +123,39 @@ fn model_based(k: Kinematics, r: Reference, mm: MassMatrix, bias: array<f32, NV>
     return out;
 }
 
+// The controller's kernel entry (the generated dispatch, controller_command, calls it): the
+// command from the true state `*s` with the step's constants `*p`; G is zero at the first update.
+fn model_based_command(k: Kinematics, r: Reference, mm: MassMatrix, bias: array<f32, NV>,
+                       cpl: Coupling, jd: Gjm, wrench: Force, s: ptr<function, State>,
+                       p: ptr<function, StepParams>) -> Command {
+    let cmd = model_based(k, r, mm, bias, cpl, jd, wrench, s, (*p).pose, (*p).model_based,
+                          ((*s).flags & FLAG_HAS_PREVIOUS_GJM) != 0u);
+    (*s).flags |= FLAG_HAS_PREVIOUS_GJM;
+    return cmd;
+}
+
+// @if sensors
+// The kernel entry on the measured state `*sm` (controller_sensed_command calls it; the true
+// state `*s`, its kinematics `k`, coupling `cpl`, EE point `d_ee` and J_D `jd` beside it): G as
+// the CPU's backward difference of the measured J_D (the true J_D `jd` is computed at every
+// control update), the bias forces of the measured state.
+fn model_based_sensed_command(k: Kinematics, cpl: Coupling, d_ee: vec3<f32>, jd: Gjm,
+                              s: ptr<function, State>, km: Kinematics, r: Reference,
+                              mm_m: MassMatrix, cpl_m: Coupling, jd_m: Gjm, sensed: Force,
+                              sm: ptr<function, State>, p: ptr<function, StepParams>) -> Command {
+    let has_previous = ((*s).flags & FLAG_HAS_PREVIOUS_GJM) != 0u;
+    let i = (*p).instance;
+    var mb = (*p).model_based;
+    mb.differenced = true;
+    let bias_m = bias_forces(km, sm);
+    mb.g_difference = gjm_difference_times(i, (*s).step / (*p).control_every, k, r, cpl, d_ee, jd,
+                                           s, sm, instances[i].control_period, has_previous);
+    let cmd = model_based(km, r, mm_m, bias_m, cpl_m, jd_m, sensed, sm, (*p).pose, mb, has_previous);
+    (*s).flags |= FLAG_HAS_PREVIOUS_GJM;
+    return cmd;
+}
+// @endif
+
 // @if sensors
 // G = Jdot_D thetad on the measured state, as the CPU takes it there: the backward difference of
 // J_D of consecutive measurements m over one control period T_c, (J_D(m_k) - J_D(m_(k-1))) / T_c,

@@ -67,3 +67,13 @@ fn prismatic(k: Kinematics, r: Reference, jw: Gjm, axial: f32, s: ptr<function, 
     }
     return out;
 }
+
+// The controller's kernel entry (the generated dispatch, controller_command, calls it): the
+// command from state `*s` with the step's constants `*p`, the axial force from the wrench on the
+// EE. Without a prismatic_sensed_command the dispatch on the measured state calls this one with
+// the measured kinematics, mass matrix, Jacobian, wrench and state.
+fn prismatic_command(k: Kinematics, r: Reference, mm: MassMatrix, bias: array<f32, NV>,
+                     cpl: Coupling, jd: Gjm, wrench: Force, s: ptr<function, State>,
+                     p: ptr<function, StepParams>) -> Command {
+    return prismatic(k, r, jd, dot(wrench.lin, k.sub[SLIDER].lin), s, (*p).pose, (*p).prismatic);
+}

@@ -221,19 +221,11 @@ fn test_controller(@builtin(global_invocation_id) id: vec3<u32>) {
         point = d_ee - (t.r.stroke.hi + stroke_change(t.k));
     }
     let jd = generalized_jacobian(t.k, t.r, cpl, point, &s);
-    var cmd = passive();
-    if (controller == CONTROLLER_MODEL_BASED) {
-        cmd = model_based(t.k, t.r, mm, bias, cpl, jd, Force(on_ee, cross(ct.point_from_ee, on_ee)), &s,
-                          t.p.pose, t.p.model_based, false);
-    } else if (controller == CONTROLLER_PRISMATIC) {
-        cmd = prismatic(t.k, t.r, jd, dot(on_ee, t.k.sub[SLIDER].lin), &s, t.p.pose, t.p.prismatic);
-    }
-    // @if admittance
-    else if (controller == CONTROLLER_ADMITTANCE) {
-        cmd = admittance(t.k, t.r, jd, Force(on_ee, cross(ct.point_from_ee, on_ee)), &s, t.p.pose,
-                         t.p.model_based, admittance_params(c));
-    }
-    // @endif
+    // The kernel's dispatch (generated from the registry), as at a first control update.
+    s.flags &= ~FLAG_HAS_PREVIOUS_GJM;
+    var p = t.p;
+    let cmd = controller_command(controller, t.k, t.r, mm, bias, cpl, jd,
+                                 Force(on_ee, cross(ct.point_from_ee, on_ee)), &s, &p);
     var o = c * TEST_STRIDE;
     put_command(&o, cmd);
     put(&o, condition_number(jd));

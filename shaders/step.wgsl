@@ -191,45 +191,15 @@ fn step_once(p_in: StepParams, r: Reference, k: Kinematics,
             // is the EE point, but the measured one carries the slider sensor's noise).
             let point_m = ee_change(km, cp.ee.xyz) - (r.stroke.hi + stroke_change(km));
             let jd_m = generalized_jacobian(km, r, cpl_m, point_m, &sm);
-            if (controller == CONTROLLER_MODEL_BASED) {
-                // G as the CPU's backward difference of the measured J_D (the true J_D `jd` is
-                // computed at every control update).
-                let has_previous = ((*s).flags & FLAG_HAS_PREVIOUS_GJM) != 0u;
-                var mb = p.model_based;
-                mb.differenced = true;
-                let bias_m = bias_forces(km, &sm);
-                mb.g_difference = gjm_difference_times(p.instance, step / p.control_every, k, r, cpl, d_ee,
-                                                       jd, s, &sm, instances[p.instance].control_period,
-                                                       has_previous);
-                cmd = model_based(km, r, mm_m, bias_m, cpl_m, jd_m, sensed, &sm, p.pose, mb, has_previous);
-                (*s).flags |= FLAG_HAS_PREVIOUS_GJM;
-            // @if admittance
-            } else if (controller == CONTROLLER_ADMITTANCE) {
-                // The reference lives in the true state: `sm` is a copy.
-                cmd = admittance(km, r, jd_m, sensed, &sm, p.pose, p.model_based, admittance_params(p.instance));
-                (*s).adm_offset_hi = sm.adm_offset_hi;
-                (*s).adm_offset_lo = sm.adm_offset_lo;
-                (*s).adm_turn = sm.adm_turn;
-                (*s).adm_velocity = sm.adm_velocity;
-            // @endif
-            } else {
-                cmd = prismatic(km, r, jd_m, dot(sensed.lin, km.sub[SLIDER].lin), &sm, p.pose, p.prismatic);
-            }
+            // The controller's command from the measurement (generated from the registry).
+            cmd = controller_sensed_command(controller, k, cpl, d_ee, jd, s, km, r, mm_m, cpl_m, jd_m,
+                                            sensed, &sm, &p);
             cmd = measured_rates(p.instance, cmd, s, &sm);
         } else {
         // @endif
-        if (controller == CONTROLLER_MODEL_BASED) {
-            cmd = model_based(k, r, mm, bias, cpl, jd, wrench, s, p.pose, p.model_based,
-                              ((*s).flags & FLAG_HAS_PREVIOUS_GJM) != 0u);
-            (*s).flags |= FLAG_HAS_PREVIOUS_GJM;
-        } else if (controller == CONTROLLER_PRISMATIC) {
-            cmd = prismatic(k, r, jd, dot(force_on_ee, k.sub[SLIDER].lin), s, p.pose, p.prismatic);
-        }
-        // @if admittance
-        else if (controller == CONTROLLER_ADMITTANCE) {
-            cmd = admittance(k, r, jd, wrench, s, p.pose, p.model_based, admittance_params(p.instance));
-        }
-        // @endif
+        // The controller's command from the true state (generated from the registry: each
+        // controller's NAME_command, passive() for the passive one).
+        cmd = controller_command(controller, k, r, mm, bias, cpl, jd, wrench, s, &p);
         // @if sensors
         }
         // @endif

@@ -1,9 +1,10 @@
 //! The controllers, declared once: each one's name, what it is, whether it locks the slider,
 //! and which scenario parameters it reads. The scenario's controller names, the sweeps' checks
 //! of parameters that cannot affect a controller, the merge's row descriptions and the docs
-//! follow from this table, and so do the kind enum and the CPU dispatch; a new controller is an
-//! entry here, its law (a file under `src/control/`), its WGSL stage and its call in the
-//! kernel's step, a test and a doc section.
+//! follow from this table, and so do the kind enum, the CPU dispatch, and the GPU kernel's stage
+//! list and controller dispatch; a new controller is an entry here, its law (a file under
+//! `src/control/`), its WGSL stage (under `shaders/`, with its entry `NAME_command`), a test and
+//! a doc section.
 
 use super::{Command, ControlInput, ControlParams, ControllerMemory};
 use crate::real::{Mask, Real};
@@ -23,6 +24,12 @@ pub struct ControllerSpec {
     /// Whether its law reads the bias forces b(q, v) (the measured state's are computed only
     /// for the lanes of such controllers).
     pub reads_bias_forces: bool,
+    /// Its GPU stage: the file under `shaders/` that defines its kernel entries
+    /// `NAME_command` (from the true state) and, under `// @if sensors`, `NAME_sensed_command`
+    /// (from the measured one), which the generated dispatch calls (see
+    /// [`crate::backend::gpu::shader`]); `None` for a controller whose command is zero
+    /// (`passive()`, the dispatch's default).
+    pub wgsl: Option<&'static str>,
 }
 
 /// A family of scenario parameters that only some controllers read.
@@ -58,9 +65,17 @@ pub const FAMILIES: [(Family, &str); 5] = [
 
 /// Declares the controllers: from one list, the kind enum ([`ControllerKind`], whose variants
 /// the TOML files name in snake case), the table [`CONTROLLERS`] and the CPU dispatch
-/// ([`command_of_every_lane`]). Each entry names the module of its law under `src/control/`,
-/// which provides `command(params, input, memory, lanes) -> Command`.
+/// ([`command_of_every_lane`]), and the list of the controllers' GPU stages
+/// ([`CONTROLLER_STAGES`], which the kernel's generator splices into its stages). Each entry names
+/// the module of its law under `src/control/`, which provides
+/// `command(params, input, memory, lanes) -> Command`, and its WGSL stage under `shaders/`.
 macro_rules! controllers {
+    (@name None) => { None };
+    (@name $file:literal) => { Some($file) };
+    (@stage None) => { None };
+    (@stage $file:literal) => {
+        Some(($file, include_str!(concat!("../../shaders/", $file))))
+    };
     ($(
         $(#[doc = $doc:literal])*
         $kind:ident => $module:ident {
@@ -68,7 +83,8 @@ macro_rules! controllers {
             summary: $summary:expr,
             locks_slider: $locks:expr,
             reads_bias_forces: $bias:expr,
-            reads: [$($family:ident),* $(,)?] $(,)?
+            reads: [$($family:ident),* $(,)?],
+            wgsl: $wgsl:tt $(,)?
         }
     ),+ $(,)?) => {
         /// The joint controller of an instance (declared in [`crate::control::registry`]).
@@ -90,8 +106,14 @@ macro_rules! controllers {
                 locks_slider: $locks,
                 reads_bias_forces: $bias,
                 reads: &[$(Family::$family),*],
+                wgsl: controllers!(@name $wgsl),
             },
         )+];
+
+        /// The controllers' GPU stages (file name under `shaders/`, text), in the order of
+        /// [`CONTROLLERS`] (`None` for a controller without one).
+        pub const CONTROLLER_STAGES: [Option<(&str, &str)>; [$(ControllerKind::$kind),+].len()] =
+            [$(controllers!(@stage $wgsl)),+];
 
         /// The command of every lane: each controller present among the lanes of `update`
         /// computed by its law, and kept in its own lanes.
@@ -124,6 +146,7 @@ controllers! {
         locks_slider: true,
         reads_bias_forces: true,
         reads: [CartesianImpedance, NullspaceDamping, ControlPeriod],
+        wgsl: "model_based.wgsl",
     },
     /// Single-axis impedance on the slider, GJM Cartesian velocity control of the arm (eqs. 41,
     /// 43).
@@ -134,6 +157,7 @@ controllers! {
         locks_slider: false,
         reads_bias_forces: false,
         reads: [SliderImpedance, TrackingGains, ControlPeriod],
+        wgsl: "prismatic.wgsl",
     },
     /// Zero joint torques and zero slider force: free drift.
     Passive => passive {
@@ -142,6 +166,7 @@ controllers! {
         locks_slider: false,
         reads_bias_forces: false,
         reads: [],
+        wgsl: None,
     },
     /// model_based's target impedance realised by position: the measured wrench moves a
     /// reference frame that the arm tracks with the GJM velocity controller, slider locked.
@@ -153,6 +178,7 @@ controllers! {
         locks_slider: true,
         reads_bias_forces: false,
         reads: [CartesianImpedance, TrackingGains, ControlPeriod],
+        wgsl: "admittance.wgsl",
     },
 }
 

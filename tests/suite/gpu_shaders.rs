@@ -80,7 +80,7 @@ fn the_kernel_of_every_joint_count_validates_and_is_written_for_inspection() {
     files.sort();
     for f in &files {
         assert!(
-            shader::STAGES.iter().any(|(n, _)| n == f)
+            shader::stages().iter().any(|(n, _)| n == f)
                 || *f == shader::STAGE_TESTS.0
                 || *f == shader::PROBES.0,
             "shaders/{f} is in no module"

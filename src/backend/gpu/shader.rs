@@ -1,7 +1,8 @@
 //! The WGSL kernel and its generator.
 //!
 //! The stage files of `shaders/` are WGSL templates, concatenated in the order of the CPU
-//! algorithm ([`STAGES`]) and expanded for one joint count ([`KernelShape`]):
+//! algorithm ([`STAGES`], the controllers' stages from the registry, [`stages`]) and expanded for
+//! one joint count ([`KernelShape`]):
 //!
 //! - a header of size constants for the model (`N_REVOLUTE`, `N_JOINTS`, `N_BODIES`, `NV`, ...)
 //!   and the model maxima shared with the host (`MAX_REVOLUTE`, ..., from [`crate::model`]), so
@@ -17,7 +18,9 @@
 //! - `@tri(r, c)`: the index of entry (r, c) of a symmetric matrix stored as its packed lower
 //!   triangle (row by row), computed by the generator (either order of r and c);
 //! - straight-line Cholesky factorisations and solves of sizes 6 and `N_JOINTS`
-//!   ([`linear_algebra`]).
+//!   ([`linear_algebra`]);
+//! - the step's calls of the controllers ([`controller_dispatch`]) and the controllers' slider
+//!   lock, from the registry (src/control/registry.rs).
 //!
 //! The generated source of any supported model is inspectable: `ffsweep check CONFIG
 //! --dump-shader FILE` writes it, and the shader tests write the kernel of every joint count
@@ -28,8 +31,11 @@ use crate::model::{MAX_DOF, MAX_JOINTS, MAX_REVOLUTE, MIN_REVOLUTE};
 use crate::sim::scenario::{MAX_DELAY, MAX_PHASES};
 use std::collections::HashMap;
 
-/// The stage files in the order they are concatenated (the order of the CPU step).
-pub const STAGES: [(&str, &str); 27] = [
+/// The stage files but the controllers', in the order they are concatenated (the order of the CPU
+/// step). The controllers' stages ([`crate::control::registry::CONTROLLER_STAGES`]) and their
+/// generated dispatch ([`controller_dispatch`]) follow [`CONTROLLERS_AFTER`]; [`stages`] lists
+/// them all.
+pub const STAGES: [(&str, &str); 24] = [
     ("common.wgsl", include_str!("../../../shaders/common.wgsl")),
     ("mathf.wgsl", include_str!("../../../shaders/mathf.wgsl")),
     ("df.wgsl", include_str!("../../../shaders/df.wgsl")),
@@ -69,18 +75,6 @@ pub const STAGES: [(&str, &str); 27] = [
         include_str!("../../../shaders/trajectory.wgsl"),
     ),
     (
-        "model_based.wgsl",
-        include_str!("../../../shaders/model_based.wgsl"),
-    ),
-    (
-        "prismatic.wgsl",
-        include_str!("../../../shaders/prismatic.wgsl"),
-    ),
-    (
-        "admittance.wgsl",
-        include_str!("../../../shaders/admittance.wgsl"),
-    ),
-    (
         "condition.wgsl",
         include_str!("../../../shaders/condition.wgsl"),
     ),
@@ -106,6 +100,22 @@ pub const STAGES: [(&str, &str); 27] = [
     ("step.wgsl", include_str!("../../../shaders/step.wgsl")),
     ("main.wgsl", include_str!("../../../shaders/main.wgsl")),
 ];
+
+/// The stage after which the controllers' stages and their dispatch come.
+pub const CONTROLLERS_AFTER: &str = "trajectory.wgsl";
+
+/// Every stage file of the kernel, the controllers' from the registry, in the order they are
+/// concatenated.
+pub fn stages() -> Vec<(&'static str, &'static str)> {
+    let mut out = Vec::new();
+    for stage in STAGES {
+        out.push(stage);
+        if stage.0 == CONTROLLERS_AFTER {
+            out.extend(crate::control::registry::CONTROLLER_STAGES.iter().flatten());
+        }
+    }
+    out
+}
 
 /// Test entry points, one per stage (appended to the kernel for the stage tests only).
 pub const STAGE_TESTS: (&str, &str) = (
@@ -335,14 +345,97 @@ pub fn kernel_source_from(shape: KernelShape, files: &Templates) -> Result<Strin
         "\n// ===== generated: linear algebra =====\n{}",
         linear_algebra(shape.n_joints())
     ));
+    let stage = |name: &str, text: &str| -> Result<String, ShaderError> {
+        let body = expand(&files(name, text), &shape)
+            .map_err(|e| ShaderError(format!("shaders/{name}: {e}")))?;
+        Ok(format!("\n// ===== shaders/{name} =====\n{body}"))
+    };
     for (name, text) in STAGES {
-        s.push_str(&format!("\n// ===== shaders/{name} =====\n"));
-        s.push_str(
-            &expand(&files(name, text), &shape)
-                .map_err(|e| ShaderError(format!("shaders/{name}: {e}")))?,
-        );
+        s.push_str(&stage(name, text)?);
+        if name == CONTROLLERS_AFTER {
+            let mut controllers = String::new();
+            for (name, text) in crate::control::registry::CONTROLLER_STAGES.iter().flatten() {
+                controllers.push_str(&stage(name, text)?);
+            }
+            s.push_str(&controllers);
+            s.push_str(&format!(
+                "\n// ===== generated: the controller dispatch (src/control/registry.rs) =====\n{}",
+                controller_dispatch(&controllers, shape.features)
+            ));
+        }
     }
     Ok(s)
+}
+
+/// The kernel's calls of the controllers, generated from the registry
+/// (src/control/registry.rs) and the expanded text of their stages `stages`:
+///
+/// - `controller_command`, the command from the true state: each controller's
+///   `NAME_command(k, r, mm, bias, cpl, jd, wrench, s, p)` (kinematics, reference, mass matrix,
+///   bias forces, base coupling, J_D at the control point, the wrench on the EE about the EE
+///   point, the state, the step's constants), `passive()` for a controller without a stage;
+/// - with the sensors, `controller_sensed_command`, the command from the measured state `*sm`
+///   (kinematics `km`, mass matrix `mm_m`, coupling `cpl_m`, J_D `jd_m`, wrench `sensed`) beside
+///   the true one (`k`, `cpl`, `d_ee`, `jd`, `*s`): a stage's
+///   `NAME_sensed_command(k, cpl, d_ee, jd, s, km, r, mm_m, cpl_m, jd_m, sensed, sm, p)`, or
+///   where it has none, its `NAME_command` on the measured values (with the measured state's
+///   bias forces where the registry says it reads them).
+///
+/// A controller whose entry its stage's text lacks (the stage's code left out of this kernel
+/// with a feature no instance uses) is left out of the dispatch.
+pub fn controller_dispatch(stages: &str, features: Features) -> String {
+    use crate::control::registry::{self, CONTROLLERS};
+    let defines = |f: &str| stages.contains(&format!("fn {f}("));
+    let mut s = String::from(
+        "// The command of controller `controller` from the true state `*s` (its NAME_command).\n\
+         fn controller_command(controller: u32, k: Kinematics, r: Reference, mm: MassMatrix,\n\
+         \x20                     bias: array<f32, NV>, cpl: Coupling, jd: Gjm, wrench: Force,\n\
+         \x20                     s: ptr<function, State>, p: ptr<function, StepParams>) -> Command {\n",
+    );
+    for c in CONTROLLERS.iter().filter(|c| c.wgsl.is_some()) {
+        let entry = format!("{}_command", c.name);
+        if defines(&entry) {
+            s.push_str(&format!(
+                "    if (controller == {}) {{\n        return {entry}(k, r, mm, bias, cpl, jd, wrench, s, p);\n    }}\n",
+                registry::gpu_constant(c)
+            ));
+        }
+    }
+    s.push_str("    return passive();\n}\n");
+    if !features.contains(Features::SENSORS) {
+        return s;
+    }
+    s.push_str(
+        "\n// The command of controller `controller` from the measured state `*sm` (its\n\
+         // NAME_sensed_command, or its NAME_command on the measured values).\n\
+         fn controller_sensed_command(controller: u32, k: Kinematics, cpl: Coupling, d_ee: vec3<f32>,\n\
+         \x20                            jd: Gjm, s: ptr<function, State>, km: Kinematics,\n\
+         \x20                            r: Reference, mm_m: MassMatrix, cpl_m: Coupling, jd_m: Gjm,\n\
+         \x20                            sensed: Force, sm: ptr<function, State>,\n\
+         \x20                            p: ptr<function, StepParams>) -> Command {\n",
+    );
+    for c in CONTROLLERS.iter().filter(|c| c.wgsl.is_some()) {
+        let sensed = format!("{}_sensed_command", c.name);
+        let entry = format!("{}_command", c.name);
+        let call = if defines(&sensed) {
+            format!("{sensed}(k, cpl, d_ee, jd, s, km, r, mm_m, cpl_m, jd_m, sensed, sm, p)")
+        } else if defines(&entry) {
+            let bias = if c.reads_bias_forces {
+                "bias_forces(km, sm)"
+            } else {
+                "array<f32, NV>()"
+            };
+            format!("{entry}(km, r, mm_m, {bias}, cpl_m, jd_m, sensed, sm, p)")
+        } else {
+            continue;
+        };
+        s.push_str(&format!(
+            "    if (controller == {}) {{\n        return {call};\n    }}\n",
+            registry::gpu_constant(c)
+        ));
+    }
+    s.push_str("    return passive();\n}\n");
+    s
 }
 
 /// [`test_source`] with the templates from `files`.
