@@ -217,7 +217,7 @@ fn test_controller(@builtin(global_invocation_id) id: vec3<u32>) {
     let on_ee = -ct.force_on_target;
     let controller = t.p.controller;
     var point = d_ee;
-    if (controller == CONTROLLER_PRISMATIC) {
+    if (jacobian_at_w(controller)) {
         point = d_ee - (t.r.stroke.hi + stroke_change(t.k));
     }
     let jd = generalized_jacobian(t.k, t.r, cpl, point, &s);

@@ -167,7 +167,7 @@ fn step_once(p_in: StepParams, r: Reference, k: Kinematics,
     var jd: Gjm;
     if (true_gjm || condition_due) {
         var point = d_ee;
-        if (controller == CONTROLLER_PRISMATIC) {
+        if (jacobian_at_w(controller)) {
             // W: the EE point minus the stroke axis * lambda.
             point = d_ee - (r.stroke.hi + stroke_change(k));
         }

@@ -20,7 +20,7 @@
 //! - straight-line Cholesky factorisations and solves of sizes 6 and `N_JOINTS`
 //!   ([`linear_algebra`]);
 //! - the step's calls of the controllers ([`controller_dispatch`]) and the controllers' slider
-//!   lock, from the registry (src/control/registry.rs).
+//!   lock and Jacobian point, from the registry (src/control/registry.rs).
 //!
 //! The generated source of any supported model is inspectable: `ffsweep check CONFIG
 //! --dump-shader FILE` writes it, and the shader tests write the kernel of every joint count
@@ -320,6 +320,19 @@ fn controller_constants() -> String {
     s.push_str(&format!(
         "// Whether `controller` locks the slider at lambda = 0.\nfn locks_slider(controller: u32) -> bool {{\n    return {};\n}}\n",
         if locked.is_empty() { "false".to_string() } else { locked.join(" || ") }
+    ));
+    // A controller that computes a command (it has a stage) with the slider free reads J_D at
+    // W; the others at the EE point (where W is with the slider locked at lambda = 0).
+    let at_w: Vec<String> = CONTROLLERS
+        .iter()
+        .filter(|c| !c.locks_slider && c.wgsl.is_some())
+        .map(|c| format!("controller == {}", registry::gpu_constant(c)))
+        .collect();
+    s.push_str(&format!(
+        "// Whether `controller` reads J_D at W (the EE point with the slider at rest) rather than at\n\
+         // the EE point: it computes a command and leaves the slider free.\n\
+         fn jacobian_at_w(controller: u32) -> bool {{\n    return {};\n}}\n",
+        if at_w.is_empty() { "false".to_string() } else { at_w.join(" || ") }
     ));
     s
 }
