@@ -974,6 +974,31 @@ mod tests {
     }
 
     #[test]
+    fn every_controller_with_a_stage_is_dispatched_in_the_kernel_of_every_feature() {
+        use crate::control::registry::{gpu_constant, CONTROLLERS};
+        let src = kernel_source(shape(7)).unwrap();
+        for c in CONTROLLERS.iter().filter(|c| c.wgsl.is_some()) {
+            let call = format!(
+                "if (controller == {}) {{\n        return {}_",
+                gpu_constant(c),
+                c.name
+            );
+            assert_eq!(
+                src.matches(&call).count(),
+                2,
+                "{} in both dispatches",
+                c.name
+            );
+        }
+        // Without the sensors, no measured-state dispatch; without admittance, no call of its
+        // stage's entry (its code is left out).
+        let plain = kernel_source(KernelShape::with_features(7, Features::NONE).unwrap()).unwrap();
+        assert!(!plain.contains("fn controller_sensed_command("));
+        assert!(!plain.contains("admittance_command("));
+        assert!(plain.contains("return model_based_command("));
+    }
+
+    #[test]
     fn substitution_spares_members_and_longer_names() {
         assert_eq!(
             substitute_word("jd[j] + v.j + j2 + (j)", "j", "4u"),
