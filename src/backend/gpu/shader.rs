@@ -366,9 +366,23 @@ pub fn kernel_source_from(shape: KernelShape, files: &Templates) -> Result<Strin
     for (name, text) in STAGES {
         s.push_str(&stage(name, text)?);
         if name == CONTROLLERS_AFTER {
+            use crate::control::registry::{CONTROLLERS, CONTROLLER_STAGES};
             let mut controllers = String::new();
-            for (name, text) in crate::control::registry::CONTROLLER_STAGES.iter().flatten() {
-                controllers.push_str(&stage(name, text)?);
+            for (c, (name, text)) in CONTROLLERS
+                .iter()
+                .zip(CONTROLLER_STAGES)
+                .filter_map(|(c, s)| Some((c, s?)))
+            {
+                let text = stage(name, text)?;
+                // A stage with code in this kernel defines the controller's entry (else the
+                // dispatch would leave it out and its lanes run the passive command).
+                if text.contains("\nfn ") && !text.contains(&format!("\nfn {}_command(", c.name)) {
+                    return Err(ShaderError(format!(
+                        "shaders/{name}: no `fn {}_command(...)`, the controller's kernel entry",
+                        c.name
+                    )));
+                }
+                controllers.push_str(&text);
             }
             s.push_str(&controllers);
             s.push_str(&format!(
@@ -996,6 +1010,16 @@ mod tests {
         assert!(!plain.contains("fn controller_sensed_command("));
         assert!(!plain.contains("admittance_command("));
         assert!(plain.contains("return model_based_command("));
+        // A stage without its entry is refused.
+        let renamed = |name: &str, text: &str| {
+            if name == "prismatic.wgsl" {
+                text.replace("fn prismatic_command(", "fn prismatic_cmd(")
+            } else {
+                text.to_string()
+            }
+        };
+        let err = kernel_source_from(shape(7), &renamed).unwrap_err();
+        assert!(err.0.contains("prismatic_command"), "{err}");
     }
 
     #[test]
