@@ -85,7 +85,7 @@ fn every_plot_has_an_svg_beside_its_png() {
         run.to_str().unwrap(),
     ]);
     let run_pngs = pngs(&run);
-    assert_eq!(run_pngs.len(), 3, "{run_pngs:?}");
+    assert_eq!(run_pngs.len(), 4, "{run_pngs:?}");
     for png in &run_pngs {
         check_svg(png, &["model_based", "prismatic", "time [s]"]);
     }
