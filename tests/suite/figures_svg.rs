@@ -153,7 +153,7 @@ y = "peak_base_rate_degps"
         check_svg(&png, &["peak_base_rate_degps"]);
     }
     let traces = pngs(&out);
-    assert_eq!(traces.len(), 3, "{traces:?}");
+    assert_eq!(traces.len(), 4, "{traces:?}");
     for png in &traces {
         check_svg(png, &["instance 0", "instance 1"]);
     }
