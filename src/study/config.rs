@@ -888,32 +888,13 @@ impl OptimizeConfig {
                 ),
             ));
         }
-        if o.replicate_design == ReplicateDesign::CornersRandom {
-            let d = file.dispersions.len() as u64;
-            if d == 0 {
-                errors.push(top(
-                    "optimize.replicate_design",
-                    "\"corners+random\" needs at least one [[dispersions]] entry".into(),
-                ));
-            } else if o.replicates < 2 * d {
-                errors.push(top(
-                    "optimize.replicate_design",
-                    format!(
-                        "\"corners+random\" with {d} dispersions needs at least {} replicates (each dispersion's two extremes), got {}",
-                        2 * d,
-                        o.replicates
-                    ),
-                ));
-            }
-        }
-        if !(o.corner_sigmas.is_finite() && o.corner_sigmas > 0.0) {
-            errors.push(top(
-                "optimize.corner_sigmas",
-                format!(
-                    "expected a positive number of standard deviations, got {}",
-                    o.corner_sigmas
-                ),
-            ));
+        for (key, message) in crate::sweep::config::replicate_design_problems(
+            o.replicate_design,
+            o.corner_sigmas,
+            file.dispersions.len(),
+            o.replicates,
+        ) {
+            errors.push(top(&format!("optimize.{key}"), message));
         }
         if o.budget == 0 || o.budget > MAX_BUDGET {
             errors.push(top(

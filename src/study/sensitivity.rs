@@ -115,15 +115,8 @@ pub fn instance(config: &SensitivityConfig, design: &Design, id: u64) -> (Instan
     let (r, k) = (id / c, (id % c) as usize);
     let (u, label) = design.row(r);
     let controller = config.controllers[k];
-    let mut scenario = match config
-        .file
-        .designs
-        .iter()
-        .find(|d| d.controller == controller)
-    {
-        Some(d) => d.applied_to(&config.base),
-        None => config.base.clone(),
-    };
+    let mut scenario =
+        crate::sweep::config::designed_scenario(&config.file.designs, controller, &config.base);
     let mut parameters = Vec::new();
     for ((f, p), &x) in config
         .file

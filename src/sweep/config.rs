@@ -276,6 +276,42 @@ pub fn is_default_corner_sigmas(x: &f64) -> bool {
     *x == default_corner_sigmas()
 }
 
+/// What is wrong with a replicate design of `replicates` replicates over `dispersions`
+/// dispersions and its `corner_sigmas` (a sweep's or a study's): (key, message) pairs, the key
+/// within the file's section.
+pub fn replicate_design_problems(
+    design: ReplicateDesign,
+    corner_sigmas: f64,
+    dispersions: usize,
+    replicates: u64,
+) -> Vec<(&'static str, String)> {
+    let mut problems = Vec::new();
+    let d = dispersions as u64;
+    if design == ReplicateDesign::CornersRandom {
+        if d == 0 {
+            problems.push((
+                "replicate_design",
+                "\"corners+random\" needs at least one [[dispersions]] entry".into(),
+            ));
+        } else if replicates < 2 * d {
+            problems.push((
+                "replicate_design",
+                format!(
+                    "\"corners+random\" with {d} dispersions needs at least {} replicates (each dispersion's two extremes), got {replicates}",
+                    2 * d
+                ),
+            ));
+        }
+    }
+    if !(corner_sigmas.is_finite() && corner_sigmas > 0.0) {
+        problems.push((
+            "corner_sigmas",
+            format!("expected a positive number of standard deviations, got {corner_sigmas}"),
+        ));
+    }
+    problems
+}
+
 /// One controller's own parameter values (`[[designs]]`), e.g. its tuned design from
 /// `ffsweep optimize`: set on every instance of that controller before the axes and the
 /// dispersions apply (no axis may sweep them; a dispersion disperses around them), so that
@@ -303,6 +339,18 @@ impl ControllerDesign {
             (p.set)(&mut s, v);
         }
         s
+    }
+}
+
+/// `base` as `controller` runs it: with its entry of `designs` applied, if it has one.
+pub fn designed_scenario(
+    designs: &[ControllerDesign],
+    controller: ControllerKind,
+    base: &Scenario,
+) -> Scenario {
+    match designs.iter().find(|d| d.controller == controller) {
+        Some(d) => d.applied_to(base),
+        None => base.clone(),
     }
 }
 
@@ -1600,36 +1648,14 @@ fn check_sweep_section(
             ),
         ));
     }
-    if s.replicate_design == ReplicateDesign::CornersRandom {
-        let d = file.dispersions.len() as u64;
-        let at = t.line("sweep.replicate_design");
-        if d == 0 {
-            errors.push(t.err_at(
-                at,
-                "sweep.replicate_design",
-                "\"corners+random\" needs at least one [[dispersions]] entry".into(),
-            ));
-        } else if s.replicates < 2 * d {
-            errors.push(t.err_at(
-                at,
-                "sweep.replicate_design",
-                format!(
-                    "\"corners+random\" with {d} dispersions needs at least {} replicates (each dispersion's two extremes), got {}",
-                    2 * d,
-                    s.replicates
-                ),
-            ));
-        }
-    }
-    if !(s.corner_sigmas.is_finite() && s.corner_sigmas > 0.0) {
-        errors.push(t.err_at(
-            t.line("sweep.corner_sigmas"),
-            "sweep.corner_sigmas",
-            format!(
-                "expected a positive number of standard deviations, got {}",
-                s.corner_sigmas
-            ),
-        ));
+    for (key, message) in replicate_design_problems(
+        s.replicate_design,
+        s.corner_sigmas,
+        file.dispersions.len(),
+        s.replicates,
+    ) {
+        let key = format!("sweep.{key}");
+        errors.push(t.err_at(t.line(&key), &key, message));
     }
     match s.sampling {
         Sampling::Grid => {

@@ -7,13 +7,13 @@
 //! replicate`; every controller runs on identical parameters and dispersion draws.
 
 use super::config::{
-    steps_f64, ControllerDesign, Dispersion, Distribution, ReplicateDesign, Sampling, SweepConfig,
+    designed_scenario, steps_f64, Dispersion, Distribution, ReplicateDesign, Sampling, SweepConfig,
 };
 use super::instance::Instance;
 use super::params::{self, Parameter};
 use super::rng::{derive, Rng};
 use super::sobol::Sobol;
-use crate::sim::scenario::{ControllerKind, Scenario};
+use crate::sim::scenario::Scenario;
 
 const PURPOSE_POINT: u64 = 1;
 const PURPOSE_LHS: u64 = 2;
@@ -180,10 +180,7 @@ impl<'a> Design<'a> {
         let controller = config.controllers[(id % n_controllers) as usize];
         let point = sample / replicates;
         let replicate = sample % replicates;
-        let mut scenario = match file_design(config, controller) {
-            Some(d) => d.applied_to(&config.base),
-            None => config.base.clone(),
-        };
+        let mut scenario = designed_scenario(&config.file.designs, controller, &config.base);
         for (p, v) in self.axis_params.iter().zip(self.axis_values(point)) {
             (p.set)(&mut scenario, v);
         }
@@ -225,15 +222,6 @@ impl<'a> Design<'a> {
             parameters,
         }
     }
-}
-
-/// The `[[designs]]` entry of `controller`, if the sweep gives it one.
-fn file_design(config: &SweepConfig, controller: ControllerKind) -> Option<&ControllerDesign> {
-    config
-        .file
-        .designs
-        .iter()
-        .find(|d| d.controller == controller)
 }
 
 /// Where a dispersion sits in a replicate of a corners design.
