@@ -4,6 +4,9 @@
 //! labels ([`crate::output::labels::metric_name`]) and the reference in `docs/metrics.md`
 //! ([`markdown`], held by a test) follow from [`METRICS`].
 //!
+//! How `ffsweep check` judges its GPU values against the CPU's follows from the entry's
+//! [`GpuComparison`] (its family and budget, SPEC section 9).
+//!
 //! A metric computed from what the run already accumulates (a derived metric) is one entry
 //! here. One that needs a new accumulation adds its field, its CPU step and its GPU fields and
 //! readback in `metrics.rs` (`device_metrics!`, from which the GPU's buffer struct on both
@@ -40,7 +43,25 @@ pub struct MetricSpec {
     /// Its value in a row: the metrics, the index (joint, axis or phase; 0-based), and the
     /// model's number of revolute joints.
     pub value: fn(&RunMetrics, usize, usize) -> CellValue,
+    /// How `ffsweep check` and the equivalence tests compare its GPU value with the CPU's
+    /// (None: not compared, e.g. an identity, a text, or a figure derived from compared ones).
+    pub gpu: Option<GpuComparison>,
 }
+
+/// The comparison of an entry's GPU values with its CPU values (SPEC section 9): each value's
+/// relative difference |gpu - cpu| / max(|cpu|, floor), the floor [`FLOOR`] of the largest
+/// |cpu| of its family over the compared instances.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GpuComparison {
+    /// The family it is compared in: every column of the entries of one family name shares
+    /// one floor (all joints' peak torques, all three base-rate components).
+    pub family: &'static str,
+    /// The largest relative difference allowed (None: reported, not judged).
+    pub budget: Option<f64>,
+}
+
+/// The floor of a GPU comparison's denominator, relative to its family's largest value.
+pub const FLOOR: f64 = 1e-4;
 
 fn float(x: f64) -> CellValue {
     CellValue::Float(x)
@@ -55,6 +76,7 @@ pub const METRICS: &[MetricSpec] = &[
         meaning: "how the run ended: `ok`, `stroke_limit` (ran to the end; the slider reached an end stop), `diverged`, `singular` (the GJM's condition number passed its bound), `invalid` (not run: its parameters make no valid scenario)",
         shape: Shape::One,
         value: |m, _, _| CellValue::Text(m.status.name().into()),
+        gpu: None,
     },
     MetricSpec {
         column: "failure",
@@ -63,6 +85,7 @@ pub const METRICS: &[MetricSpec] = &[
         meaning: "the reason a run stopped early or was not run (empty otherwise)",
         shape: Shape::One,
         value: |m, _, _| CellValue::Text(m.failure.clone()),
+        gpu: None,
     },
     MetricSpec {
         column: "steps",
@@ -71,6 +94,7 @@ pub const METRICS: &[MetricSpec] = &[
         meaning: "integration steps taken",
         shape: Shape::One,
         value: |m, _, _| CellValue::Int(m.steps as i64),
+        gpu: None,
     },
     MetricSpec {
         column: "simulated_time_s",
@@ -79,6 +103,7 @@ pub const METRICS: &[MetricSpec] = &[
         meaning: "the simulated time those steps cover",
         shape: Shape::One,
         value: |m, _, _| float(m.simulated_time),
+        gpu: None,
     },
     MetricSpec {
         column: "peak_torque_joint{}_Nm",
@@ -87,6 +112,10 @@ pub const METRICS: &[MetricSpec] = &[
         meaning: "largest |torque| of revolute joint {}, as the integrator applied it over each step (the implicit damping terms at the end-of-step velocity)",
         shape: Shape::PerJoint,
         value: |m, j, _| float(m.peak_joint_torque[j]),
+        gpu: Some(GpuComparison {
+            family: "peak joint torque",
+            budget: Some(0.01),
+        }),
     },
     MetricSpec {
         column: super::metrics::LARGEST_JOINT_TORQUE_COLUMN,
@@ -95,6 +124,7 @@ pub const METRICS: &[MetricSpec] = &[
         meaning: "the largest of the `peak_torque_joint{}_Nm` (NaN if any is)",
         shape: Shape::One,
         value: |m, _, n| float(m.largest_joint_torque(n)),
+        gpu: None,
     },
     MetricSpec {
         column: "peak_slider_force_N",
@@ -103,6 +133,10 @@ pub const METRICS: &[MetricSpec] = &[
         meaning: "largest |force| of the slider's actuator (end stops excluded; 0 where the controller locks the slider)",
         shape: Shape::One,
         value: |m, _, _| float(m.peak_slider_force),
+        gpu: Some(GpuComparison {
+            family: "peak slider force",
+            budget: Some(0.01),
+        }),
     },
     MetricSpec {
         column: "peak_contact_force_N",
@@ -111,6 +145,10 @@ pub const METRICS: &[MetricSpec] = &[
         meaning: "largest contact force magnitude",
         shape: Shape::One,
         value: |m, _, _| float(m.peak_contact_force),
+        gpu: Some(GpuComparison {
+            family: "peak contact force",
+            budget: Some(0.01),
+        }),
     },
     MetricSpec {
         column: "contact_time_s",
@@ -119,6 +157,10 @@ pub const METRICS: &[MetricSpec] = &[
         meaning: "total time in contact",
         shape: Shape::One,
         value: |m, _, _| float(m.contact_time),
+        gpu: Some(GpuComparison {
+            family: "contact time",
+            budget: Some(0.01),
+        }),
     },
     MetricSpec {
         column: "contact_episodes",
@@ -127,6 +169,10 @@ pub const METRICS: &[MetricSpec] = &[
         meaning: "the number of separate contacts",
         shape: Shape::One,
         value: |m, _, _| CellValue::Int(m.contact_episodes as i64),
+        gpu: Some(GpuComparison {
+            family: "contact episodes",
+            budget: None,
+        }),
     },
     MetricSpec {
         column: "first_contact_time_s",
@@ -135,6 +181,10 @@ pub const METRICS: &[MetricSpec] = &[
         meaning: "when contact first began (NaN: no contact)",
         shape: Shape::One,
         value: |m, _, _| float(m.first_contact_time),
+        gpu: Some(GpuComparison {
+            family: "first contact time",
+            budget: None,
+        }),
     },
     MetricSpec {
         column: "max_penetration_m",
@@ -143,6 +193,10 @@ pub const METRICS: &[MetricSpec] = &[
         meaning: "deepest penetration of the end-effector sphere into the target",
         shape: Shape::One,
         value: |m, _, _| float(m.max_penetration),
+        gpu: Some(GpuComparison {
+            family: "max penetration",
+            budget: None,
+        }),
     },
     MetricSpec {
         column: "slider_min_m",
@@ -151,6 +205,10 @@ pub const METRICS: &[MetricSpec] = &[
         meaning: "the slider's smallest position over the run",
         shape: Shape::One,
         value: |m, _, _| float(m.slider_min),
+        gpu: Some(GpuComparison {
+            family: "slider stroke",
+            budget: None,
+        }),
     },
     MetricSpec {
         column: "slider_max_m",
@@ -159,6 +217,10 @@ pub const METRICS: &[MetricSpec] = &[
         meaning: "the slider's largest position over the run",
         shape: Shape::One,
         value: |m, _, _| float(m.slider_max),
+        gpu: Some(GpuComparison {
+            family: "slider stroke",
+            budget: None,
+        }),
     },
     MetricSpec {
         column: "final_base_velocity_{}_mps",
@@ -167,6 +229,10 @@ pub const METRICS: &[MetricSpec] = &[
         meaning: "the satellite's (centre-of-mass) velocity at the end, in I",
         shape: Shape::PerAxis,
         value: |m, k, _| float(m.final_base_velocity[k]),
+        gpu: Some(GpuComparison {
+            family: "final base velocity",
+            budget: Some(0.02),
+        }),
     },
     MetricSpec {
         column: "final_base_rate_{}_degps",
@@ -175,6 +241,10 @@ pub const METRICS: &[MetricSpec] = &[
         meaning: "the satellite's angular rate at the end, in I",
         shape: Shape::PerAxis,
         value: |m, k, _| float(m.final_base_rate[k]),
+        gpu: Some(GpuComparison {
+            family: "final base rate",
+            budget: Some(0.02),
+        }),
     },
     MetricSpec {
         column: "peak_base_rate_degps",
@@ -183,6 +253,10 @@ pub const METRICS: &[MetricSpec] = &[
         meaning: "largest magnitude of the satellite's angular rate over the run",
         shape: Shape::One,
         value: |m, _, _| float(m.peak_base_rate),
+        gpu: Some(GpuComparison {
+            family: "peak base rate",
+            budget: None,
+        }),
     },
     MetricSpec {
         column: super::metrics::BASE_ATTITUDE_CHANGE_COLUMN,
@@ -191,6 +265,11 @@ pub const METRICS: &[MetricSpec] = &[
         meaning: "angle of the satellite's rotation from its initial attitude to its final one",
         shape: Shape::One,
         value: |m, _, _| float(m.base_attitude_change_deg()),
+        // The base's rotation over the run, the integral of its rate: the base rates' 2 %.
+        gpu: Some(GpuComparison {
+            family: "base attitude change",
+            budget: Some(0.02),
+        }),
     },
     MetricSpec {
         column: "final_target_velocity_{}_mps",
@@ -199,6 +278,10 @@ pub const METRICS: &[MetricSpec] = &[
         meaning: "the target's velocity at the end, in I",
         shape: Shape::PerAxis,
         value: |m, k, _| float(m.final_target_velocity[k]),
+        gpu: Some(GpuComparison {
+            family: "final target velocity",
+            budget: None,
+        }),
     },
     MetricSpec {
         column: "in_contact_at_end",
@@ -207,6 +290,10 @@ pub const METRICS: &[MetricSpec] = &[
         meaning: "whether the end effector still touches the target at the end",
         shape: Shape::One,
         value: |m, _, _| CellValue::Bool(m.in_contact_at_end),
+        gpu: Some(GpuComparison {
+            family: "in contact at end",
+            budget: None,
+        }),
     },
     MetricSpec {
         column: "linear_momentum_drift",
@@ -215,6 +302,7 @@ pub const METRICS: &[MetricSpec] = &[
         meaning: "largest change of the total linear momentum (robot and target), relative to the largest momentum of a body over the run: a diagnostic of the integration (no external force acts)",
         shape: Shape::One,
         value: |m, _, _| float(m.linear_momentum_drift),
+        gpu: None,
     },
     MetricSpec {
         column: "angular_momentum_drift",
@@ -223,6 +311,7 @@ pub const METRICS: &[MetricSpec] = &[
         meaning: "the same for the angular momentum about the origin of I",
         shape: Shape::One,
         value: |m, _, _| float(m.angular_momentum_drift),
+        gpu: None,
     },
     MetricSpec {
         column: "max_condition_number",
@@ -231,6 +320,10 @@ pub const METRICS: &[MetricSpec] = &[
         meaning: "largest condition number of the controller's GJM, sampled every 10 ms",
         shape: Shape::One,
         value: |m, _, _| float(m.max_condition_number),
+        gpu: Some(GpuComparison {
+            family: "max condition number",
+            budget: None,
+        }),
     },
     MetricSpec {
         column: "captured",
@@ -239,6 +332,7 @@ pub const METRICS: &[MetricSpec] = &[
         meaning: "whether the contact held for the gripper's closing time (with `[capture]`)",
         shape: Shape::One,
         value: |m, _, _| CellValue::Bool(m.captured),
+        gpu: None,
     },
     MetricSpec {
         column: "capture_time_s",
@@ -247,6 +341,7 @@ pub const METRICS: &[MetricSpec] = &[
         meaning: "when the target was captured (NaN: not captured)",
         shape: Shape::One,
         value: |m, _, _| float(m.capture_time),
+        gpu: None,
     },
     MetricSpec {
         column: "separation_speed_mps",
@@ -255,6 +350,7 @@ pub const METRICS: &[MetricSpec] = &[
         meaning: "the rebound: the largest relative normal speed at a break of the held contact (NaN: it never broke)",
         shape: Shape::One,
         value: |m, _, _| float(m.separation_speed),
+        gpu: None,
     },
     MetricSpec {
         column: "peak_grasp_force_N",
@@ -263,6 +359,7 @@ pub const METRICS: &[MetricSpec] = &[
         meaning: "the grasp's largest force",
         shape: Shape::One,
         value: |m, _, _| float(m.peak_grasp_force),
+        gpu: None,
     },
     MetricSpec {
         column: "peak_base_rate_after_capture_degps",
@@ -271,6 +368,7 @@ pub const METRICS: &[MetricSpec] = &[
         meaning: "the satellite's largest angular rate after the capture (NaN: not captured)",
         shape: Shape::One,
         value: |m, _, _| float(m.peak_base_rate_after_capture),
+        gpu: None,
     },
     MetricSpec {
         column: "peak_base_rate_from_contact_degps",
@@ -279,6 +377,10 @@ pub const METRICS: &[MetricSpec] = &[
         meaning: "the satellite's largest angular rate from the first contact on (NaN: no contact): what the contact and the capture cause, apart from the arm's approach",
         shape: Shape::One,
         value: |m, _, _| float(m.peak_base_rate_from_contact),
+        gpu: Some(GpuComparison {
+            family: "peak base rate from contact",
+            budget: None,
+        }),
     },
     MetricSpec {
         column: "rms_base_rate_from_contact_degps",
@@ -287,6 +389,11 @@ pub const METRICS: &[MetricSpec] = &[
         meaning: "RMS of the satellite's angular rate (its norm) from the first contact on (NaN: no contact): the disturbance of `peak_base_rate_from_contact_degps` over the whole contact and capture, which the rate sensors' noise at one step moves little",
         shape: Shape::One,
         value: |m, _, _| float(m.rms_base_rate_from_contact),
+        // A base rate, as the final ones: the base rates' 2 %.
+        gpu: Some(GpuComparison {
+            family: "RMS base rate from contact",
+            budget: Some(0.02),
+        }),
     },
     MetricSpec {
         column: "final_relative_speed_mps",
@@ -295,6 +402,7 @@ pub const METRICS: &[MetricSpec] = &[
         meaning: "the relative speed of the end-effector and target centres at the end (with `[capture]`; NaN otherwise)",
         shape: Shape::One,
         value: |m, _, _| float(m.final_relative_speed),
+        gpu: None,
     },
     MetricSpec {
         column: "saturation_time_s",
@@ -303,6 +411,7 @@ pub const METRICS: &[MetricSpec] = &[
         meaning: "time with a joint held at its actuator limit",
         shape: Shape::One,
         value: |m, _, _| float(m.saturation_time),
+        gpu: None,
     },
     MetricSpec {
         column: "captured_within_limits",
@@ -313,6 +422,7 @@ pub const METRICS: &[MetricSpec] = &[
         value: |m, _, _| {
             CellValue::Bool(m.captured && !m.status.is_failure() && m.saturation_time == 0.0)
         },
+        gpu: None,
     },
     MetricSpec {
         column: "slider_force_rms_contact_N",
@@ -321,6 +431,11 @@ pub const METRICS: &[MetricSpec] = &[
         meaning: "RMS of the slider force over the time in contact (NaN: no contact)",
         shape: Shape::One,
         value: |m, _, _| float(m.slider_force_rms_contact),
+        // A slider force over the contact, as the peak: the slider force's 1 %.
+        gpu: Some(GpuComparison {
+            family: "slider force RMS over contact",
+            budget: Some(0.01),
+        }),
     },
     MetricSpec {
         column: "phase{}_time_s",
@@ -329,6 +444,7 @@ pub const METRICS: &[MetricSpec] = &[
         meaning: "when phase {} of the schedule fired (NaN: not)",
         shape: Shape::PerPhase,
         value: |m, k, _| float(m.phase_time[k]),
+        gpu: None,
     },
 ];
 
@@ -374,6 +490,64 @@ impl MetricSpec {
     }
 }
 
+/// One family of the GPU comparison: its entries, in table order.
+#[derive(Clone)]
+pub struct GpuFamily {
+    pub name: &'static str,
+    pub budget: Option<f64>,
+    pub members: Vec<&'static MetricSpec>,
+}
+
+impl GpuFamily {
+    /// The family's values in a row, each with its component's label ("joint 3", "x"; the
+    /// column's name where the family has several entries of one value, "" where it is one).
+    pub fn values(&self, m: &RunMetrics, n_revolute: usize) -> Vec<(String, f64)> {
+        let mut out = Vec::new();
+        for spec in &self.members {
+            for k in 0..spec.count(n_revolute) {
+                let label = match spec.shape {
+                    Shape::PerJoint => format!("joint {}", k + 1),
+                    Shape::PerAxis => AXES[k].to_string(),
+                    Shape::PerPhase => format!("phase {}", k + 1),
+                    Shape::One if self.members.len() > 1 => spec.column.to_string(),
+                    Shape::One => String::new(),
+                };
+                let value = match (spec.value)(m, k, n_revolute) {
+                    CellValue::Float(x) => x,
+                    CellValue::Int(i) => i as f64,
+                    CellValue::UInt(u) => u as f64,
+                    CellValue::Bool(b) => b as u8 as f64,
+                    CellValue::Text(_) => f64::NAN,
+                };
+                out.push((label, value));
+            }
+        }
+        out
+    }
+}
+
+/// The families of the GPU comparison, from the entries' [`GpuComparison`]s: the judged ones
+/// first, then those only reported, each in the order of its first entry in the table.
+pub fn gpu_families() -> Vec<GpuFamily> {
+    let mut families: Vec<GpuFamily> = Vec::new();
+    for spec in METRICS {
+        let Some(g) = spec.gpu else { continue };
+        match families.iter_mut().find(|f| f.name == g.family) {
+            Some(f) => {
+                assert_eq!(f.budget, g.budget, "one budget per family ({})", g.family);
+                f.members.push(spec);
+            }
+            None => families.push(GpuFamily {
+                name: g.family,
+                budget: g.budget,
+                members: vec![spec],
+            }),
+        }
+    }
+    families.sort_by_key(|f| f.budget.is_none());
+    families
+}
+
 /// The entry of `column` and the human name of that column.
 pub fn find(column: &str) -> Option<(&'static MetricSpec, String)> {
     METRICS.iter().find_map(|m| {
@@ -392,12 +566,27 @@ pub fn markdown() -> String {
          of the inertial frame I (x, y, z) or the schedule phase's number (1 to ",
     );
     s.push_str(&format!(
-        "{MAX_PHASES}).\n\n| column | unit | meaning |\n|---|---|---|\n"
+        "{MAX_PHASES}). The last column is how `ffsweep check` compares a column's GPU value \
+         with its CPU value: the largest relative difference allowed (|gpu - cpu| / max(|cpu|, \
+         floor), the floor 1e-4 of the largest |cpu| value of its family over the compared \
+         instances), or `info` where the difference is reported and not judged.\n\n\
+         | column | unit | meaning | GPU vs CPU |\n|---|---|---|---|\n"
     ));
     for m in METRICS {
         let unit = if m.unit.is_empty() { "-" } else { m.unit };
         let meaning = m.meaning.replace('|', "\\|");
-        s.push_str(&format!("| `{}` | {unit} | {meaning} |\n", m.column));
+        let gpu = match m.gpu {
+            None => "-".to_string(),
+            Some(GpuComparison {
+                budget: Some(b),
+                family,
+            }) => format!("{:.0} % ({family})", b * 100.0),
+            Some(GpuComparison { family, .. }) => format!("info ({family})"),
+        };
+        s.push_str(&format!(
+            "| `{}` | {unit} | {meaning} | {gpu} |\n",
+            m.column
+        ));
     }
     s
 }
@@ -420,6 +609,40 @@ mod tests {
         assert_eq!(
             find("phase3_time_s").unwrap().1,
             "When schedule phase 3 fired"
+        );
+    }
+
+    #[test]
+    fn the_gpu_budgets_are_those_of_spec_section_9() {
+        let judged: Vec<(&str, f64)> = gpu_families()
+            .iter()
+            .filter_map(|f| f.budget.map(|b| (f.name, b)))
+            .collect();
+        assert_eq!(
+            judged,
+            [
+                ("peak joint torque", 0.01),
+                ("peak slider force", 0.01),
+                ("peak contact force", 0.01),
+                ("contact time", 0.01),
+                ("final base velocity", 0.02),
+                ("final base rate", 0.02),
+                ("base attitude change", 0.02),
+                ("RMS base rate from contact", 0.02),
+                ("slider force RMS over contact", 0.01),
+            ]
+        );
+        // A family's entries share its floor: the slider's two extremes are one family.
+        let stroke = gpu_families()
+            .into_iter()
+            .find(|f| f.name == "slider stroke")
+            .unwrap();
+        let mut m = RunMetrics::empty(0.0);
+        m.slider_min = -0.002;
+        m.slider_max = 0.003;
+        assert_eq!(
+            stroke.values(&m, 7),
+            [("slider_min_m".into(), -0.002), ("slider_max_m".into(), 0.003)]
         );
     }
 

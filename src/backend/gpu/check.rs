@@ -1,11 +1,9 @@
 //! `ffsweep check`: the same instances on the GPU and the CPU backend, compared metric by metric
 //! against the precision budget of SPEC section 9.
 //!
-//! Budget: peak joint torques, peak slider force, peak contact force and contact time within 1 %;
-//! final base rates and velocities within 2 %; the RMS of the slider force over the contact
-//! within 1 % (a slider force, as its peak) and the base attitude change within 2 % (the
-//! integral of the base rate), the RMS of the base rate from the first contact on within 2 %
-//! (a base rate, as the final ones). Each comparison is |gpu - cpu| / max(|cpu|, floor)
+//! Budget: each metric's, declared with it in [`crate::sim::metric_catalogue`] (peak joint
+//! torques, peak slider force, peak contact force and contact time within 1 %; final base rates
+//! and velocities within 2 %; ...). Each comparison is |gpu - cpu| / max(|cpu|, floor)
 //! with the floor 1e-4 of the largest |cpu| value of that family over the compared instances
 //! (all joints' peak torques together, all base-rate components together, all base-velocity
 //! components together). Statuses must agree; metrics are compared on the instances that ran to
@@ -21,8 +19,8 @@ use std::fmt;
 use std::sync::Arc;
 use std::time::Instant;
 
-/// The floor of each family, relative to the family's largest value.
-pub const FLOOR: f64 = 1e-4;
+pub use crate::sim::metric_catalogue::FLOOR;
+use crate::sim::metric_catalogue::gpu_families;
 
 /// One metric (family) of the comparison.
 #[derive(Clone, Debug)]
@@ -89,81 +87,6 @@ pub fn relative_difference(gpu: f64, cpu: f64, floor: f64) -> f64 {
     }
 }
 
-type Extract = fn(&RunMetrics, usize) -> Vec<(String, f64)>;
-
-fn joints(m: &RunMetrics, nr: usize) -> Vec<(String, f64)> {
-    (0..nr)
-        .map(|j| (format!("joint {}", j + 1), m.peak_joint_torque[j]))
-        .collect()
-}
-
-fn xyz(v: &[f64; 3]) -> Vec<(String, f64)> {
-    ["x", "y", "z"]
-        .iter()
-        .zip(v)
-        .map(|(a, x)| (a.to_string(), *x))
-        .collect()
-}
-
-fn one(x: f64) -> Vec<(String, f64)> {
-    vec![(String::new(), x)]
-}
-
-/// The families: name, budget, values.
-fn families() -> Vec<(&'static str, Option<f64>, Extract)> {
-    vec![
-        ("peak joint torque", Some(0.01), joints as Extract),
-        ("peak slider force", Some(0.01), |m, _| {
-            one(m.peak_slider_force)
-        }),
-        ("peak contact force", Some(0.01), |m, _| {
-            one(m.peak_contact_force)
-        }),
-        ("contact time", Some(0.01), |m, _| one(m.contact_time)),
-        (
-            "final base rate",
-            Some(0.02),
-            |m, _| xyz(&m.final_base_rate),
-        ),
-        ("final base velocity", Some(0.02), |m, _| {
-            xyz(&m.final_base_velocity)
-        }),
-        // A slider force over the contact, as the peak: the slider force's 1 %.
-        ("slider force RMS over contact", Some(0.01), |m, _| {
-            one(m.slider_force_rms_contact)
-        }),
-        // The base's rotation over the run, the integral of its rate: the base rates' 2 %.
-        ("base attitude change", Some(0.02), |m, _| {
-            one(m.base_attitude_change_deg())
-        }),
-        // A base rate, as the final ones: the base rates' 2 %.
-        ("RMS base rate from contact", Some(0.02), |m, _| {
-            one(m.rms_base_rate_from_contact)
-        }),
-        ("peak base rate", None, |m, _| one(m.peak_base_rate)),
-        ("peak base rate from contact", None, |m, _| {
-            one(m.peak_base_rate_from_contact)
-        }),
-        ("final target velocity", None, |m, _| {
-            xyz(&m.final_target_velocity)
-        }),
-        ("first contact time", None, |m, _| one(m.first_contact_time)),
-        ("contact episodes", None, |m, _| {
-            one(m.contact_episodes as f64)
-        }),
-        ("max penetration", None, |m, _| one(m.max_penetration)),
-        ("slider stroke", None, |m, _| {
-            vec![("min".into(), m.slider_min), ("max".into(), m.slider_max)]
-        }),
-        ("max condition number", None, |m, _| {
-            one(m.max_condition_number)
-        }),
-        ("in contact at end", None, |m, _| {
-            one(m.in_contact_at_end as u8 as f64)
-        }),
-    ]
-}
-
 /// Compare rows of the same instances from the two backends.
 pub fn compare(
     instances: &[Instance],
@@ -187,7 +110,8 @@ pub fn compare(
     }
     statuses.sort();
     let mut metrics = Vec::new();
-    for (name, budget, extract) in families() {
+    for family in gpu_families() {
+        let extract = |m: &RunMetrics, n: usize| family.values(m, n);
         let largest = compared
             .iter()
             .flat_map(|(_, _, c)| extract(c, n_revolute))
@@ -210,8 +134,8 @@ pub fn compare(
             }
         }
         metrics.push(MetricCheck {
-            name: name.to_string(),
-            budget,
+            name: family.name.to_string(),
+            budget: family.budget,
             floor,
             worst,
             worst_at,
@@ -315,8 +239,10 @@ pub fn compare_with_sensitivity(
     let mut over = Vec::new();
     let mut families_out = Vec::new();
     let (mut widened, mut judged) = (0, 0);
-    for (name, budget, extract) in families() {
-        let Some(budget) = budget else { continue };
+    for family in gpu_families() {
+        let Some(budget) = family.budget else { continue };
+        let name = family.name;
+        let extract = |m: &RunMetrics, n: usize| family.values(m, n);
         let largest = kept
             .iter()
             .flat_map(|&i| extract(&cpu_rows[i], n_revolute))
