@@ -155,12 +155,12 @@ fn step_once(p_in: StepParams, r: Reference, k: Kinematics,
     // Control (zero-order hold over control_every steps) and the condition check.
     let condition_due = (step % p.condition_every) == 0u;
     let control_due = (step % p.control_every) == 0u;
-    let passive_controller = controller == CONTROLLER_PASSIVE;
+    let passive_controller = !computes_command(controller);
     // The true GJM: for the condition check, for a controller that sees the true state, and
     // for model_based's G on a measured one (gjm_difference_times).
     var true_gjm = control_due && !passive_controller;
     // @if sensors
-    if (p.sensing && controller != CONTROLLER_MODEL_BASED) {
+    if (p.sensing && !sensed_reads_true_gjm(controller)) {
         true_gjm = false;
     }
     // @endif

@@ -30,6 +30,10 @@ pub struct ControllerSpec {
     /// [`crate::backend::gpu::shader`]); `None` for a controller whose command is zero
     /// (`passive()`, the dispatch's default).
     pub wgsl: Option<&'static str>,
+    /// Whether its GPU stage's command from a measured state also reads the true state's GJM
+    /// (model_based: the rate of J_D along the measured motion, taken at the true state); the
+    /// kernel computes that GJM under sensors only for such controllers.
+    pub sensed_reads_true_gjm: bool,
 }
 
 /// A family of scenario parameters that only some controllers read.
@@ -84,7 +88,8 @@ macro_rules! controllers {
             locks_slider: $locks:expr,
             reads_bias_forces: $bias:expr,
             reads: [$($family:ident),* $(,)?],
-            wgsl: $wgsl:tt $(,)?
+            wgsl: $wgsl:tt,
+            sensed_reads_true_gjm: $true_gjm:expr $(,)?
         }
     ),+ $(,)?) => {
         /// The joint controller of an instance (declared in [`crate::control::registry`]).
@@ -107,6 +112,7 @@ macro_rules! controllers {
                 reads_bias_forces: $bias,
                 reads: &[$(Family::$family),*],
                 wgsl: controllers!(@name $wgsl),
+                sensed_reads_true_gjm: $true_gjm,
             },
         )+];
 
@@ -147,6 +153,7 @@ controllers! {
         reads_bias_forces: true,
         reads: [CartesianImpedance, NullspaceDamping, ControlPeriod],
         wgsl: "model_based.wgsl",
+        sensed_reads_true_gjm: true,
     },
     /// Single-axis impedance on the slider, GJM Cartesian velocity control of the arm (eqs. 41,
     /// 43).
@@ -158,6 +165,7 @@ controllers! {
         reads_bias_forces: false,
         reads: [SliderImpedance, TrackingGains, ControlPeriod],
         wgsl: "prismatic.wgsl",
+        sensed_reads_true_gjm: false,
     },
     /// Zero joint torques and zero slider force: free drift.
     Passive => passive {
@@ -167,6 +175,7 @@ controllers! {
         reads_bias_forces: false,
         reads: [],
         wgsl: None,
+        sensed_reads_true_gjm: false,
     },
     /// model_based's target impedance realised by position: the measured wrench moves a
     /// reference frame that the arm tracks with the GJM velocity controller, slider locked.
@@ -179,6 +188,7 @@ controllers! {
         reads_bias_forces: false,
         reads: [CartesianImpedance, TrackingGains, ControlPeriod],
         wgsl: "admittance.wgsl",
+        sensed_reads_true_gjm: false,
     },
 }
 

@@ -642,7 +642,10 @@ mod tests {
         m.slider_max = 0.003;
         assert_eq!(
             stroke.values(&m, 7),
-            [("slider_min_m".into(), -0.002), ("slider_max_m".into(), 0.003)]
+            [
+                ("slider_min_m".into(), -0.002),
+                ("slider_max_m".into(), 0.003)
+            ]
         );
     }
 

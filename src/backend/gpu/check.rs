@@ -19,8 +19,8 @@ use std::fmt;
 use std::sync::Arc;
 use std::time::Instant;
 
-pub use crate::sim::metric_catalogue::FLOOR;
 use crate::sim::metric_catalogue::gpu_families;
+pub use crate::sim::metric_catalogue::FLOOR;
 
 /// One metric (family) of the comparison.
 #[derive(Clone, Debug)]
@@ -240,7 +240,9 @@ pub fn compare_with_sensitivity(
     let mut families_out = Vec::new();
     let (mut widened, mut judged) = (0, 0);
     for family in gpu_families() {
-        let Some(budget) = family.budget else { continue };
+        let Some(budget) = family.budget else {
+            continue;
+        };
         let name = family.name;
         let extract = |m: &RunMetrics, n: usize| family.values(m, n);
         let largest = kept

@@ -16,6 +16,7 @@
 //! (the resolved instance, its model and initial state, the trace rows).
 
 use super::shader::Features;
+use crate::control::registry::Family;
 use crate::control::schedule::{ScheduleParams, N_GAINS, SETPOINT};
 use crate::dynamics::{kinematics, Data};
 use crate::model::{JointKind, RobotModel, MAX_DOF, MAX_JOINTS, MAX_REVOLUTE};
@@ -813,33 +814,29 @@ pub fn pack(sim: &Simulation, trace_rate: Option<f64>) -> Result<Packed, PackErr
     instance.control.y = c.dls_damping as f32;
     // The controller's code (the kernel's CONTROLLER_* constants come from the same registry).
     instance.controller = crate::control::registry::code(sim.kind);
-    match sim.kind {
-        ControllerKind::ModelBased => {
-            instance.mb_inv_mass = diagonal_blocks(&c.inverse_mass, "model_based Md^-1")?;
-            instance.mb_damping = diagonal_blocks(&c.damping, "model_based D")?;
-            instance.mb_stiffness = diagonal_blocks(&c.stiffness, "model_based E")?;
-            instance.control.x = c.nullspace_damping as f32;
-        }
-        ControllerKind::Prismatic => {
-            instance.prismatic = Vec4::new(
-                c.joint_gain as f32,
-                c.pose_gain as f32,
-                c.slider_stiffness as f32,
-                c.slider_damping as f32,
-            );
-            instance.feedforward = (c.velocity_feedforward > 0.5) as u32;
-            if c.has_force_sensor > 0.5 {
-                instance.has_sensor = 1;
-                instance.sensor_ratio = c.sensor_ratio as f32;
-            }
-        }
-        ControllerKind::Passive => {}
-        ControllerKind::Admittance => {
-            // model_based's impedance, the tracking gains, the control period.
-            instance.mb_inv_mass = diagonal_blocks(&c.inverse_mass, "admittance Ma^-1")?;
-            instance.mb_damping = diagonal_blocks(&c.damping, "admittance Da")?;
-            instance.mb_stiffness = diagonal_blocks(&c.stiffness, "admittance Ea")?;
-            instance.prismatic = Vec4::new(c.joint_gain as f32, c.pose_gain as f32, 0.0, 0.0);
+    // The parameters of the families the controller reads (the registry's), the others zero.
+    let spec = crate::control::registry::spec(sim.kind);
+    let reads = |f: Family| spec.reads.contains(&f);
+    if reads(Family::CartesianImpedance) {
+        let name = spec.name;
+        instance.mb_inv_mass = diagonal_blocks(&c.inverse_mass, &format!("{name} Md^-1"))?;
+        instance.mb_damping = diagonal_blocks(&c.damping, &format!("{name} D"))?;
+        instance.mb_stiffness = diagonal_blocks(&c.stiffness, &format!("{name} E"))?;
+    }
+    if reads(Family::NullspaceDamping) {
+        instance.control.x = c.nullspace_damping as f32;
+    }
+    if reads(Family::TrackingGains) {
+        instance.prismatic.x = c.joint_gain as f32;
+        instance.prismatic.y = c.pose_gain as f32;
+        instance.feedforward = (c.velocity_feedforward > 0.5) as u32;
+    }
+    if reads(Family::SliderImpedance) {
+        instance.prismatic.z = c.slider_stiffness as f32;
+        instance.prismatic.w = c.slider_damping as f32;
+        if c.has_force_sensor > 0.5 {
+            instance.has_sensor = 1;
+            instance.sensor_ratio = c.sensor_ratio as f32;
         }
     }
     let limits = &sim.model.limits;

@@ -312,29 +312,64 @@ fn controller_constants() -> String {
             registry::code(c.kind)
         ));
     }
-    let locked: Vec<String> = CONTROLLERS
-        .iter()
-        .filter(|c| c.locks_slider)
-        .map(|c| format!("controller == {}", registry::gpu_constant(c)))
-        .collect();
+    predicate(
+        &mut s,
+        "locks_slider",
+        "Whether `controller` locks the slider at lambda = 0.",
+        |c| c.locks_slider,
+    );
+    // (Written as the complement: not one of the controllers without a stage.)
     s.push_str(&format!(
-        "// Whether `controller` locks the slider at lambda = 0.\nfn locks_slider(controller: u32) -> bool {{\n    return {};\n}}\n",
-        if locked.is_empty() { "false".to_string() } else { locked.join(" || ") }
+        "// Whether `controller` computes a command (it has a stage; the passive one does not).\n\
+         fn computes_command(controller: u32) -> bool {{\n    return !({});\n}}\n",
+        matching(|c| c.wgsl.is_none())
     ));
     // A controller that computes a command (it has a stage) with the slider free reads J_D at
     // W; the others at the EE point (where W is with the slider locked at lambda = 0).
-    let at_w: Vec<String> = CONTROLLERS
+    predicate(
+        &mut s,
+        "jacobian_at_w",
+        "Whether `controller` reads J_D at W (the EE point with the slider at rest) rather than at\n\
+         // the EE point: it computes a command and leaves the slider free.",
+        |c| !c.locks_slider && c.wgsl.is_some(),
+    );
+    predicate(
+        &mut s,
+        "sensed_reads_true_gjm",
+        "Whether `controller`'s command from a measured state also reads the true state's GJM.",
+        |c| c.sensed_reads_true_gjm,
+    );
+    s
+}
+
+/// Appends to `s` the WGSL function `name(controller: u32) -> bool`, true for the controllers
+/// of the registry for which `holds` is, with the comment `doc`.
+fn predicate(
+    s: &mut String,
+    name: &str,
+    doc: &str,
+    holds: fn(&crate::control::registry::ControllerSpec) -> bool,
+) {
+    s.push_str(&format!(
+        "// {doc}\nfn {name}(controller: u32) -> bool {{\n    return {};\n}}\n",
+        matching(holds)
+    ));
+}
+
+/// The WGSL condition that `controller` is one of the registry's controllers for which
+/// `holds` is (`false` where none is).
+fn matching(holds: fn(&crate::control::registry::ControllerSpec) -> bool) -> String {
+    use crate::control::registry::{self, CONTROLLERS};
+    let cases: Vec<String> = CONTROLLERS
         .iter()
-        .filter(|c| !c.locks_slider && c.wgsl.is_some())
+        .filter(|c| holds(c))
         .map(|c| format!("controller == {}", registry::gpu_constant(c)))
         .collect();
-    s.push_str(&format!(
-        "// Whether `controller` reads J_D at W (the EE point with the slider at rest) rather than at\n\
-         // the EE point: it computes a command and leaves the slider free.\n\
-         fn jacobian_at_w(controller: u32) -> bool {{\n    return {};\n}}\n",
-        if at_w.is_empty() { "false".to_string() } else { at_w.join(" || ") }
-    ));
-    s
+    if cases.is_empty() {
+        "false".to_string()
+    } else {
+        cases.join(" || ")
+    }
 }
 
 /// The simulation kernel for `shape`: header, stages, generated linear algebra.
