@@ -308,6 +308,9 @@ fn dispatch(command: Command) -> Result<ExitCode, Error> {
                 return Ok(ExitCode::SUCCESS);
             }
             let done = crate::run::run_scenario(scenario.as_deref(), out.as_deref())?;
+            for w in &done.warnings {
+                eprintln!("warning: {w}");
+            }
             out!("{}", done.summary);
             for (kind, steps, seconds) in &done.timings {
                 eprintln!(

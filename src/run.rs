@@ -35,6 +35,8 @@ pub struct RunOutcome {
     pub summary: String,
     /// (controller, steps, wall seconds) of each run.
     pub timings: Vec<(ControllerKind, u64, f64)>,
+    /// What the user should know before trusting the runs (e.g. an unstable rate loop).
+    pub warnings: Vec<String>,
 }
 
 /// Samples of a trace of `scenario` at its trace rate.
@@ -67,8 +69,10 @@ pub fn run_scenario(path: Option<&Path>, out: Option<&Path>) -> Result<RunOutcom
     )?;
     let out = job::default_out(out, &name);
     let mut results: Vec<(ControllerKind, RunMetrics, Trace, f64)> = Vec::new();
+    let mut warnings = Vec::new();
     for &kind in &scenario.run.controllers {
         let mut sim = instance(&loaded, scenario, kind)?;
+        warnings.extend(crate::sim::rate_loop::warning(&sim));
         let mut trace = Trace::new(
             scenario.run.trace_rate,
             scenario.integrator.dt,
@@ -115,6 +119,7 @@ pub fn run_scenario(path: Option<&Path>, out: Option<&Path>) -> Result<RunOutcom
             .iter()
             .map(|(k, m, _, s)| (*k, m.steps, *s))
             .collect(),
+        warnings,
     })
 }
 

@@ -13,6 +13,7 @@ pub mod integrator;
 pub mod metric_catalogue;
 pub mod metrics;
 pub mod noise;
+pub mod rate_loop;
 pub mod robot;
 pub mod scenario;
 pub mod scenario_capture;

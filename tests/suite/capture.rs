@@ -243,9 +243,53 @@ fn the_slider_force_noise_of_filtered_differences_has_the_derived_deviation() {
 fn revolute_loops_closed_on_differences_diverge_and_are_reported() {
     let (model, mut s) = paper();
     s.sensors.velocity = VelocityMode::Difference;
+    // Predicted before the run: the explicit loop's fastest mode is past its bound.
+    let sim = Simulation::new(&model, &s, ControllerKind::Prismatic).unwrap();
+    let predicted = ffsweep::sim::rate_loop::explicit_rate_loop(&sim).unwrap();
+    assert!(!predicted.stable(), "{predicted:?}");
+    assert!(ffsweep::sim::rate_loop::warning(&sim).is_some());
     let m = run(&model, &s, ControllerKind::Prismatic);
     assert_eq!(m.status, Status::Diverged, "{}", m.failure);
     assert!(!m.failure.is_empty());
+}
+
+#[test]
+fn the_rate_loop_bound_parts_gains_that_diverge_on_differences_from_those_that_do_not() {
+    // Control at 1 kHz, rates by unfiltered differences: the gain the bound allows, 20 % under
+    // and 30 % over it, on the paper's approach shortened to 0.5 s.
+    let (model, mut s) = paper();
+    s.sensors.velocity = VelocityMode::Difference;
+    s.control.period = Some(1e-3);
+    let sim = Simulation::new(&model, &s, ControllerKind::Prismatic).unwrap();
+    let bound = ffsweep::sim::rate_loop::explicit_rate_loop(&sim).unwrap();
+    assert!(!bound.stable());
+    assert_eq!(
+        bound.joint, 6,
+        "the wrist joint, of the smallest inertia: {bound:?}"
+    );
+    for (factor, diverges) in [(0.8, false), (1.3, true)] {
+        let mut t = s.clone();
+        t.tracking.joint_gain = factor * bound.largest_stable_joint_gain;
+        t.slider.damping *= t.tracking.joint_gain / s.tracking.joint_gain;
+        let sim = Simulation::new(&model, &t, ControllerKind::Prismatic).unwrap();
+        let r = ffsweep::sim::rate_loop::explicit_rate_loop(&sim).unwrap();
+        assert_eq!(r.stable(), !diverges, "{r:?}");
+        let m = Simulation::new(
+            &model,
+            &ffsweep::bench::shortened(&t, 0.5),
+            ControllerKind::Prismatic,
+        )
+        .unwrap()
+        .run(None);
+        assert_eq!(
+            m.status == Status::Diverged,
+            diverges,
+            "gain {} N m s/rad ({factor} of the bound): {} {}",
+            t.tracking.joint_gain,
+            m.status.name(),
+            m.failure
+        );
+    }
 }
 
 #[test]
