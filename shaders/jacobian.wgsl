@@ -109,14 +109,15 @@ fn base_force_rate(rot0: mat3x3<f32>, pos0: vec3<f32>, f: Force, df: Force, omeg
     return Force(rt * (df.lin - cross(omega0, f.lin)), rt * (d_moment - cross(omega0, moment)));
 }
 
-// Jdot_D thetad at the point `dp` away from the reference EE point, moving with the EE body.
-// `thetad` the revolute joint rates, `u` = X thetad.
-fn gjm_rate_times(k: Kinematics, r: Reference, c: Coupling, thetad: Row, u: array<f32, 6>,
-                  dp: vec3<f32>) -> Force {
-    let t0 = k.twist[0];
+// Jdot_D thetad at the point `dp` away from the reference EE point, moving with the EE body,
+// along the motion of body twists `twist` (k.twist, or those of another motion of the same
+// configuration: gjm_difference_times). `thetad` the revolute joint rates, `u` = X thetad.
+fn gjm_rate_times(k: Kinematics, twist: array<Motion, N_BODIES>, r: Reference, c: Coupling,
+                  thetad: Row, u: array<f32, 6>, dp: vec3<f32>) -> Force {
+    let t0 = twist[0];
     let omega0 = t0.ang;
     let p0_rate = t0.lin + cross(t0.ang, k.pos0);
-    let te = k.twist[N_JOINTS];
+    let te = twist[N_JOINTS];
     let p = r.ee_pos + dp;
     let p_rate = te.lin + cross(te.ang, p);
     // Sums over the revolute joints of thetad_j f_j, thetad_j (d/dt f_j) with f_j = Ic_{j+1} S_j,
@@ -126,11 +127,11 @@ fn gjm_rate_times(k: Kinematics, r: Reference, c: Coupling, thetad: Row, u: arra
     var sum_df = FORCE_ZERO;
     var sum_dj = FORCE_ZERO;
     var ic = k.inertia[N_JOINTS];
-    var dic = inertia_rate(k.inertia[N_JOINTS], k.twist[N_JOINTS]);
+    var dic = inertia_rate(k.inertia[N_JOINTS], twist[N_JOINTS]);
     for (var j = N_REVOLUTE - 1u; j >= 0u; j--) { // @unroll
         ic = inertia_add(ic, k.inertia[j + 1u]);
-        dic = inertia_add(dic, inertia_rate(k.inertia[j + 1u], k.twist[j + 1u]));
-        let t = k.twist[j];
+        dic = inertia_add(dic, inertia_rate(k.inertia[j + 1u], twist[j + 1u]));
+        let t = twist[j];
         let s = k.sub[j];
         let ds = cross_motion(t, s);
         let f = inertia_mul(ic, s);
@@ -147,7 +148,7 @@ fn gjm_rate_times(k: Kinematics, r: Reference, c: Coupling, thetad: Row, u: arra
         sum_dj.ang += d_axis * thetad[j];
     }
     ic = inertia_add(ic, k.inertia[0]);
-    dic = inertia_add(dic, inertia_rate(k.inertia[0], k.twist[0]));
+    dic = inertia_add(dic, inertia_rate(k.inertia[0], twist[0]));
     // Mdot_b_theta thetad.
     let w1 = base_force_rate(k.rot0, k.pos0, sum_f, sum_df, omega0, p0_rate);
     // Mdot_bb u: the base motion of generalized velocity u, s_u = S_base u.

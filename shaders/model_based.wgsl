@@ -93,7 +93,7 @@ fn model_based(k: Kinematics, r: Reference, mm: MassMatrix, bias: array<f32, NV>
     // @if !sensors
     if (has_previous) {
     // @endif
-        g = gjm_rate_times(k, r, c, thetad, u, d_ee);
+        g = gjm_rate_times(k, k.twist, r, c, thetad, u, d_ee);
     }
 
     let pinv = dls(jd, p.dls_damping);
@@ -191,17 +191,17 @@ fn gjm_difference_times(i: u32, update: u32, k: Kinematics, r: Reference, c: Cou
     if (!has_previous) {
         return FORCE_ZERO;
     }
-    // The true kinematics with the body twists of that motion (as kinematics.wgsl builds them).
-    var km = k;
+    // The body twists of that motion on the true kinematics (as kinematics.wgsl builds them).
+    var twist: array<Motion, N_BODIES>;
     let v_lin = k.rot0 * vec3<f32>((*s).vel_hi[0], (*s).vel_hi[1], (*s).vel_hi[2]);
     let v_ang = k.rot0 * (vec3<f32>((*s).vel_hi[3], (*s).vel_hi[4], (*s).vel_hi[5])
                           + (tilt - prev_tilt) * inverse_period);
-    km.twist[0] = Motion(v_lin + cross(k.pos0, v_ang), v_ang);
+    twist[0] = Motion(v_lin + cross(k.pos0, v_ang), v_ang);
     for (var j = 0u; j < N_JOINTS; j++) { // @unroll
-        km.twist[j + 1u] = motion_add(km.twist[j], motion_scale(k.sub[j], rates[j]));
+        twist[j + 1u] = motion_add(twist[j], motion_scale(k.sub[j], rates[j]));
     }
     let thetad = revolute_rates(m);
-    let g = gjm_rate_times(km, r, c, thetad, coupling_times(c, thetad), d_ee);
+    let g = gjm_rate_times(k, twist, r, c, thetad, coupling_times(c, thetad), d_ee);
     // gjm_rate_times moves the point with the EE body; W does not move with the slider: less
     // omega_D x (axis lambda_rate), omega_D = J_D's angular rows times thetad.
     var omega = vec3<f32>(0.0);

@@ -185,7 +185,7 @@ fn test_jacobian(@builtin(global_invocation_id) id: vec3<u32>) {
     let jd = generalized_jacobian(t.k, t.r, cpl, d_ee, &s);
     let jw = generalized_jacobian(t.k, t.r, cpl, d_ee - (t.r.stroke.hi + stroke_change(t.k)), &s);
     let thetad = revolute_rates(&s);
-    let g = gjm_rate_times(t.k, t.r, cpl, thetad, coupling_times(cpl, thetad), d_ee);
+    let g = gjm_rate_times(t.k, t.k.twist, t.r, cpl, thetad, coupling_times(cpl, thetad), d_ee);
     var o = c * TEST_STRIDE;
     put(&o, select(0.0, 1.0, cpl.ok));
     for (var r = 0u; r < 6u; r++) { // @unroll
