@@ -34,16 +34,20 @@ fn turn_less_identity(v: vec3<f32>) -> mat3x3<f32> {
     return 2.0 * w * vx + 2.0 * (vx * vx);
 }
 
-// The command at state `s` (kinematics `k`, reference `r`, J_D `jd` at the EE point, desired
-// pose `pose`, the impedance `mb` with the schedule's factors), with the wrench `wrench` on the EE
-// about the EE point; moves the reference by one control period.
+// The command at state `s` (kinematics `k`, reference `r`, J_D `jd` at the EE point, the desired
+// pose and model_based's impedance with the schedule's factors of the step's constants `*sp`),
+// with the wrench `wrench` on the EE about the EE point; moves the reference by one control
+// period.
 fn admittance(k: Kinematics, r: Reference, jd: Gjm, wrench: Force, s: ptr<function, State>,
-              pose: Pose, mb: ModelBasedParams, p: AdmittanceParams) -> Command {
-    let d_ee = ee_change(k, pose.ee);
-    let virt = trajectory_at(r, pose.trajectory, (*s).step);
+              sp: ptr<function, StepParams>, p: AdmittanceParams) -> Command {
+    // (Read where used, not copied: the impedance is 352 bytes.)
+    let pose = &(*sp).pose;
+    let mb = &(*sp).model_based;
+    let d_ee = ee_change(k, (*pose).ee);
+    let virt = trajectory_at(r, (*pose).trajectory, (*s).step);
     // x0 - x of the virtual trajectory (whichever reference is in force), R0_ee R^T - I.
     let e_traj = r.error_ee + virt.offset_change - d_ee;
-    let turn_ee = attitude_error(k, r, pose.ee_rot0);
+    let turn_ee = attitude_error(k, r, (*pose).ee_rot0);
     // x0 - x and R0 R^T - I of the desired pose against the EE, its twist and acceleration.
     // @if !schedule
     let e_lin = e_traj;
@@ -60,7 +64,7 @@ fn admittance(k: Kinematics, r: Reference, jd: Gjm, wrench: Force, s: ptr<functi
     var accel = virt.acceleration;
     if ((*s).frame_on != 0u) {
         // The reference held in the base frame (frame.wgsl): xd0 its twist, xdd0 = 0.
-        let fd = frame_desired(k, r, s, pose.ee, attitude);
+        let fd = frame_desired(k, r, s, (*pose).ee, attitude);
         e_lin = fd.error_ee;
         attitude = fd.attitude;
         rate_lin = fd.velocity;
@@ -79,11 +83,11 @@ fn admittance(k: Kinematics, r: Reference, jd: Gjm, wrench: Force, s: ptr<functi
 
     let v_lin = vec3<f32>((*s).adm_velocity[0], (*s).adm_velocity[1], (*s).adm_velocity[2]);
     let v_ang = vec3<f32>((*s).adm_velocity[3], (*s).adm_velocity[4], (*s).adm_velocity[5]);
-    let f = mb.factors;
-    let a_lin = accel + mb.inv_mass[0] * (wrench.lin - (mb.damping[0] * (v_lin - rate_lin)) * f.y
-        - (mb.stiffness[0] * e0_lin) * f.z) * f.x;
-    let a_ang = mb.inv_mass[1] * (wrench.ang - (mb.damping[1] * (v_ang - rate_ang)) * f.y
-        - (mb.stiffness[1] * e0_ang) * f.z) * f.x;
+    let f = (*mb).factors;
+    let a_lin = accel + (*mb).inv_mass[0] * (wrench.lin
+        - ((*mb).damping[0] * (v_lin - rate_lin)) * f.y - ((*mb).stiffness[0] * e0_lin) * f.z) * f.x;
+    let a_ang = (*mb).inv_mass[1] * (wrench.ang - ((*mb).damping[1] * (v_ang - rate_ang)) * f.y
+        - ((*mb).stiffness[1] * e0_ang) * f.z) * f.x;
 
     // Semi-implicit Euler over one control period.
     let tc = p.period;
@@ -117,7 +121,7 @@ fn admittance(k: Kinematics, r: Reference, jd: Gjm, wrench: Force, s: ptr<functi
     let turn_next = turn_less_identity(nv);
     let e_ang = log_of_near_identity(turn_next + turn_ee + turn_next * turn_ee);
     let twist = Force(vn_lin + to_ee_next * p.pose_gain, vn_ang + e_ang * p.pose_gain);
-    let thetad_cmd = dls_apply(dls(jd, mb.dls_damping), jd, twist);
+    let thetad_cmd = dls_apply(dls(jd, (*mb).dls_damping), jd, twist);
     var out: Command;
     for (var j = 0u; j < N_REVOLUTE; j++) { // @unroll
         out.force[j] = p.joint_gain * thetad_cmd[j];
@@ -131,8 +135,7 @@ fn admittance(k: Kinematics, r: Reference, jd: Gjm, wrench: Force, s: ptr<functi
 fn admittance_command(k: Kinematics, r: Reference, mm: MassMatrix, bias: array<f32, NV>,
                       cpl: Coupling, jd: Gjm, wrench: Force, s: ptr<function, State>,
                       p: ptr<function, StepParams>) -> Command {
-    return admittance(k, r, jd, wrench, s, (*p).pose, (*p).model_based,
-                      admittance_params((*p).instance));
+    return admittance(k, r, jd, wrench, s, p, admittance_params((*p).instance));
 }
 
 // @if sensors
@@ -142,8 +145,7 @@ fn admittance_sensed_command(k: Kinematics, cpl: Coupling, d_ee: vec3<f32>, jd: 
                              s: ptr<function, State>, km: Kinematics, r: Reference,
                              mm_m: MassMatrix, cpl_m: Coupling, jd_m: Gjm, sensed: Force,
                              sm: ptr<function, State>, p: ptr<function, StepParams>) -> Command {
-    let cmd = admittance(km, r, jd_m, sensed, sm, (*p).pose, (*p).model_based,
-                         admittance_params((*p).instance));
+    let cmd = admittance(km, r, jd_m, sensed, sm, p, admittance_params((*p).instance));
     (*s).adm_offset_hi = (*sm).adm_offset_hi;
     (*s).adm_offset_lo = (*sm).adm_offset_lo;
     (*s).adm_turn = (*sm).adm_turn;

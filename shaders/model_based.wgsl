@@ -14,12 +14,6 @@ struct ModelBasedParams {
     dls_damping: f32,
     // The schedule's factors on Md^-1, D and E (1 without one).
     factors: vec3<f32>,
-    // @if sensors
-    // On a measured state: G is `g_difference` (the CPU's backward difference of the measured
-    // J_D, gjm_difference_times) instead of the analytic rate along the measured motion.
-    differenced: bool,
-    g_difference: Force,
-    // @endif
 }
 
 fn revolute_rates(s: ptr<function, State>) -> Row {
@@ -42,31 +36,40 @@ fn coupling_times(c: Coupling, y: Row) -> array<f32, 6> {
 }
 
 // The command at state `s` (kinematics `k`, reference `r`, mass matrix `mm`, bias `bias`,
-// coupling `c`, J_D `jd` at the EE point, desired pose `pose`), with the contact wrench `wrench`
-// on the EE about the EE point. `has_previous`: a control update happened before (G is zero at the first, as the
-// CPU's backward difference).
+// coupling `c`, J_D `jd` at the EE point, the desired pose and the gains of the step's constants
+// `*sp`), with the contact wrench `wrench` on the EE about the EE point. `has_previous`: a
+// control update happened before (G is zero at the first, as the CPU's backward difference).
+// On a measured state (`differenced`), G is `g_difference` (the CPU's backward difference of the
+// measured J_D, gjm_difference_times) instead of the analytic rate along the measured motion.
 fn model_based(k: Kinematics, r: Reference, mm: MassMatrix, bias: array<f32, NV>, c: Coupling,
-               jd: Gjm, wrench: Force, s: ptr<function, State>, pose: Pose, p: ModelBasedParams,
-               has_previous: bool) -> Command {
+               jd: Gjm, wrench: Force, s: ptr<function, State>, sp: ptr<function, StepParams>,
+               has_previous: bool,
+               // @if sensors
+               differenced: bool, g_difference: Force,
+               // @endif
+               ) -> Command {
+    // (Read where used, not copied: the gains are 352 bytes.)
+    let pose = &(*sp).pose;
+    let mb = &(*sp).model_based;
     let thetad = revolute_rates(s);
-    let d_ee = ee_change(k, pose.ee);
-    let virt = trajectory_at(r, pose.trajectory, (*s).step);
+    let d_ee = ee_change(k, (*pose).ee);
+    let virt = trajectory_at(r, (*pose).trajectory, (*s).step);
     // @if !schedule
     let e_lin = r.error_ee + virt.offset_change - d_ee;
-    let e_ang = orientation_error(k, r, pose.ee_rot0);
+    let e_ang = orientation_error(k, r, (*pose).ee_rot0);
     let rate_lin = virt.velocity - jd.xd.lin;
     let rate_ang = -jd.xd.ang;
     let accel = virt.acceleration;
     // @endif
     // @if schedule
     var e_lin = r.error_ee + virt.offset_change - d_ee;
-    var e_ang = orientation_error(k, r, pose.ee_rot0);
+    var e_ang = orientation_error(k, r, (*pose).ee_rot0);
     var rate_lin = virt.velocity - jd.xd.lin;
     var rate_ang = -jd.xd.ang;
     var accel = virt.acceleration;
     if ((*s).frame_on != 0u) {
         // The reference held in the base frame (frame.wgsl): xd0 its twist, xdd0 = 0.
-        let fd = frame_desired(k, r, s, pose.ee, attitude_error(k, r, pose.ee_rot0));
+        let fd = frame_desired(k, r, s, (*pose).ee, attitude_error(k, r, (*pose).ee_rot0));
         e_lin = fd.error_ee;
         e_ang = log_of_near_identity(fd.attitude);
         rate_lin = fd.velocity - jd.xd.lin;
@@ -74,11 +77,11 @@ fn model_based(k: Kinematics, r: Reference, mm: MassMatrix, bias: array<f32, NV>
         accel = vec3<f32>(0.0);
     }
     // @endif
-    let f = p.factors;
-    let a_lin = accel + p.inv_mass[0] * ((p.stiffness[0] * e_lin) * f.z
-        + (p.damping[0] * rate_lin) * f.y + wrench.lin) * f.x;
-    let a_ang = p.inv_mass[1] * ((p.stiffness[1] * e_ang) * f.z + (p.damping[1] * rate_ang) * f.y
-        + wrench.ang) * f.x;
+    let f = (*mb).factors;
+    let a_lin = accel + (*mb).inv_mass[0] * (((*mb).stiffness[0] * e_lin) * f.z
+        + ((*mb).damping[0] * rate_lin) * f.y + wrench.lin) * f.x;
+    let a_ang = (*mb).inv_mass[1] * (((*mb).stiffness[1] * e_ang) * f.z
+        + ((*mb).damping[1] * rate_ang) * f.y + wrench.ang) * f.x;
 
     // G = Jdot_D thetad (the CPU: a backward difference over one control period, zero at the
     // first update), analytically (jacobian.wgsl, gjm_rate_times); on a measured state, the
@@ -86,8 +89,8 @@ fn model_based(k: Kinematics, r: Reference, mm: MassMatrix, bias: array<f32, NV>
     let u = coupling_times(c, thetad);
     var g = FORCE_ZERO;
     // @if sensors
-    if (p.differenced) {
-        g = p.g_difference;
+    if (differenced) {
+        g = g_difference;
     } else if (has_previous) {
     // @endif
     // @if !sensors
@@ -96,12 +99,12 @@ fn model_based(k: Kinematics, r: Reference, mm: MassMatrix, bias: array<f32, NV>
         g = gjm_rate_times(k, k.twist, r, c, thetad, u, d_ee);
     }
 
-    let pinv = dls(jd, p.dls_damping);
+    let pinv = dls(jd, (*mb).dls_damping);
     let thetadd = dls_apply(pinv, jd, Force(a_lin - g.lin, a_ang - g.ang));
     let jt_f = arm_transpose_times(jd, wrench);
     var w: Row;
     for (var j = 0u; j < N_REVOLUTE; j++) { // @unroll
-        w[j] = thetad[j] * p.nullspace_damping;
+        w[j] = thetad[j] * (*mb).nullspace_damping;
     }
     let null_proj = dls_apply(pinv, jd, arm_times(jd, w));
 
@@ -128,8 +131,12 @@ fn model_based(k: Kinematics, r: Reference, mm: MassMatrix, bias: array<f32, NV>
 fn model_based_command(k: Kinematics, r: Reference, mm: MassMatrix, bias: array<f32, NV>,
                        cpl: Coupling, jd: Gjm, wrench: Force, s: ptr<function, State>,
                        p: ptr<function, StepParams>) -> Command {
-    let cmd = model_based(k, r, mm, bias, cpl, jd, wrench, s, (*p).pose, (*p).model_based,
-                          ((*s).flags & FLAG_HAS_PREVIOUS_GJM) != 0u);
+    let cmd = model_based(k, r, mm, bias, cpl, jd, wrench, s, p,
+                          ((*s).flags & FLAG_HAS_PREVIOUS_GJM) != 0u,
+                          // @if sensors
+                          false, FORCE_ZERO,
+                          // @endif
+                          );
     (*s).flags |= FLAG_HAS_PREVIOUS_GJM;
     return cmd;
 }
@@ -145,12 +152,10 @@ fn model_based_sensed_command(k: Kinematics, cpl: Coupling, d_ee: vec3<f32>, jd:
                               sm: ptr<function, State>, p: ptr<function, StepParams>) -> Command {
     let has_previous = ((*s).flags & FLAG_HAS_PREVIOUS_GJM) != 0u;
     let i = (*p).instance;
-    var mb = (*p).model_based;
-    mb.differenced = true;
+    let g = gjm_difference_times(i, (*s).step / (*p).control_every, k, r, cpl, d_ee, jd, s, sm,
+                                 instances[i].control_period, has_previous);
     let bias_m = bias_forces(km, sm);
-    mb.g_difference = gjm_difference_times(i, (*s).step / (*p).control_every, k, r, cpl, d_ee, jd,
-                                           s, sm, instances[i].control_period, has_previous);
-    let cmd = model_based(km, r, mm_m, bias_m, cpl_m, jd_m, sensed, sm, (*p).pose, mb, has_previous);
+    let cmd = model_based(km, r, mm_m, bias_m, cpl_m, jd_m, sensed, sm, p, has_previous, true, g);
     (*s).flags |= FLAG_HAS_PREVIOUS_GJM;
     return cmd;
 }

@@ -55,11 +55,7 @@ fn step_params(i: u32, m: u32) -> StepParams {
                      (*ins).target_props.z, enabled),
         Pose((*ins).ee_rot0, models[m].ee.xyz, TrajectoryParams((*ins).traj_dk, (*ins).timing.y, (*ins).timing.z)),
         ModelBasedParams((*ins).mb_inv_mass, (*ins).mb_damping, (*ins).mb_stiffness, (*ins).control.x,
-                         (*ins).control.y, vec3<f32>(1.0)
-                         // @if sensors
-                         , false, FORCE_ZERO
-                         // @endif
-                         ),
+                         (*ins).control.y, vec3<f32>(1.0)),
         PrismaticParams((*ins).prismatic, (*ins).control.y, (*ins).sensor_ratio, (*ins).has_sensor != 0u,
                         (*ins).feedforward != 0u, 0.0, 0.0),
         i
