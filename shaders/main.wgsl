@@ -27,7 +27,7 @@ fn main(@builtin(global_invocation_id) global_id: vec3<u32>) {
     let total = instances[i].total_steps;
     let trace_every = instances[i].trace_every;
     let r = reference(m, i, &s);
-    let p = step_params(i, m);
+    var p = step_params(i, m);
     let c = chain(m);
     let stopped_at_entry = (s.flags & FLAG_STOPPED) != 0u;
     var expected = 0u;
@@ -56,7 +56,7 @@ fn main(@builtin(global_invocation_id) global_id: vec3<u32>) {
         if (n == params.steps) {
             break;
         }
-        let rec = step_once(p, r, k,
+        let rec = step_once(&p, r, k,
                             // @if sensors
                             c,
                             // @endif

@@ -270,7 +270,8 @@ fn test_step(@builtin(global_invocation_id) id: vec3<u32>) {
     let t = load_case(c);
     var s = t.s;
     var mt = metrics[c];
-    let rec = step_once(t.p, t.r, t.k,
+    var p = t.p;
+    let rec = step_once(&p, t.r, t.k,
                         // @if sensors
                         chain(t.m),
                         // @endif

@@ -74,27 +74,35 @@ fn step_params(i: u32, m: u32) -> StepParams {
         );
 }
 
-// One step with constants `p` from state `*s`, whose kinematics against reference `r` are `k`;
-// the metrics accumulate into `*mt`. No loops but the condition check's.
-fn step_once(p_in: StepParams, r: Reference, k: Kinematics,
+// One step with constants `*sp` from state `*s`, whose kinematics against reference `r` are
+// `k`; the metrics accumulate into `*mt`. No loops but the condition check's.
+fn step_once(sp: ptr<function, StepParams>, r: Reference, k: Kinematics,
              // @if sensors
              // The robot model as loaded once per dispatch (the measured state's kinematics).
              c_model: Chain,
              // @endif
              s: ptr<function, State>, mt: ptr<function, Metrics>) -> StepRecord {
-    var p = p_in;
-    let dt = p.dt;
+    // The schedule changes some constants for this step only: a copy; else they are read where
+    // they lie (main's).
+    // @if schedule
+    var p_step = *sp;
+    let p = &p_step;
+    // @endif
+    // @if !schedule
+    let p = sp;
+    // @endif
+    let dt = (*p).dt;
     let step = (*s).step;
-    let controller = p.controller;
+    let controller = (*p).controller;
     let locked = locks_slider(controller);
     var rec: StepRecord;
 
     let mm = crba(k);
     let bias = bias_forces(k, s);
-    observe_momentum(mt, momentum(k, target_body(p.target_body, s)), step == 0u);
+    observe_momentum(mt, momentum(k, target_body((*p).target_body, s)), step == 0u);
 
     // Contact: equal and opposite forces at one point.
-    let cp = p.contact;
+    let cp = (*p).contact;
     let c = contact(k, r, s, cp);
     rec.penetration = c.penetration;
     let d_ee = ee_change(k, cp.ee.xyz);
@@ -109,9 +117,9 @@ fn step_once(p_in: StepParams, r: Reference, k: Kinematics,
     var force_on_ee = contact_on_ee;
     // @if capture
     var grasp = Grasp(false, vec3<f32>(0.0), vec3<f32>(0.0));
-    if (p.capture.enabled) {
-        capture_update(p.capture, s, mt, c, step);
-        grasp = grasp_force(p.capture, s, c);
+    if ((*p).capture.enabled) {
+        capture_update((*p).capture, s, mt, c, step);
+        grasp = grasp_force((*p).capture, s, c);
         if (grasp.on) {
             let g = ee_wrench_forces(k, force_at_point(grasp.force, r.ee_pos + d_ee));
             for (var j = 0u; j < NV; j++) { // @unroll
@@ -125,7 +133,7 @@ fn step_once(p_in: StepParams, r: Reference, k: Kinematics,
     // Slider end stops, beyond the stroke limits only.
     let lambda = (*s).q_hi[SLIDER];
     let lambda_rate = (*s).vel_hi[6u + SLIDER];
-    let stops = p.stops;
+    let stops = (*p).stops;
     if (!locked) {
         var beyond = 0.0;
         if (lambda > stops.y) {
@@ -140,8 +148,8 @@ fn step_once(p_in: StepParams, r: Reference, k: Kinematics,
 
     // @if schedule
     // The schedule: phases due at this step's start, and the gains in force.
-    if (p.schedule) {
-        schedule_params(&p, s, mt, step, -c.penetration, k, r);
+    if ((*p).schedule) {
+        schedule_params(p, s, mt, step, -c.penetration, k, r);
     }
     // @endif
 
@@ -149,14 +157,14 @@ fn step_once(p_in: StepParams, r: Reference, k: Kinematics,
     let cpl = base_coupling(mm);
 
     // Control (zero-order hold over control_every steps) and the condition check.
-    let condition_due = (step % p.condition_every) == 0u;
-    let control_due = (step % p.control_every) == 0u;
+    let condition_due = (step % (*p).condition_every) == 0u;
+    let control_due = (step % (*p).control_every) == 0u;
     let passive_controller = controller == CONTROLLER_PASSIVE;
     // The true GJM: for the condition check, for a controller that sees the true state, and
     // for model_based's G on a measured one (gjm_difference_times).
     var true_gjm = control_due && !passive_controller;
     // @if sensors
-    if (p.sensing && controller != CONTROLLER_MODEL_BASED) {
+    if ((*p).sensing && controller != CONTROLLER_MODEL_BASED) {
         true_gjm = false;
     }
     // @endif
@@ -173,12 +181,12 @@ fn step_once(p_in: StepParams, r: Reference, k: Kinematics,
         let wrench = Force(force_on_ee, cross(c.point_from_ee, contact_on_ee));
         var cmd = passive();
         // @if sensors
-        if (p.sensing && !passive_controller) {
+        if ((*p).sensing && !passive_controller) {
             // What the controllers see: the sensors' measurement of the state and the wrench,
             // with its own kinematics, mass matrix, bias and Jacobian (the condition check
             // above keeps the true one).
             var sm = *s;
-            let sensed = sense(p.instance, s, &sm, wrench, step / p.control_every);
+            let sensed = sense((*p).instance, s, &sm, wrench, step / (*p).control_every);
             let km = kinematics(c_model, r, &sm);
             let mm_m = crba(km);
             let cpl_m = base_coupling(mm_m);
@@ -189,20 +197,20 @@ fn step_once(p_in: StepParams, r: Reference, k: Kinematics,
             let jd_m = generalized_jacobian(km, r, cpl_m, point_m, &sm);
             // The controller's command from the measurement (generated from the registry).
             cmd = controller_sensed_command(controller, k, cpl, d_ee, jd, s, km, r, mm_m, cpl_m, jd_m,
-                                            sensed, &sm, &p);
-            cmd = measured_rates(p.instance, cmd, s, &sm);
+                                            sensed, &sm, p);
+            cmd = measured_rates((*p).instance, cmd, s, &sm);
         } else {
         // @endif
         // The controller's command from the true state (generated from the registry: each
         // controller's NAME_command, passive() for the passive one).
-        cmd = controller_command(controller, k, r, mm, bias, cpl, jd, wrench, s, &p);
+        cmd = controller_command(controller, k, r, mm, bias, cpl, jd, wrench, s, p);
         // @if sensors
         }
         // @endif
         // @if actuators
         // The computation delay (the passive controller computes nothing).
-        if (p.actuators.delay > 0u && !passive_controller) {
-            cmd = delay_push(s, cmd, p.actuators.delay);
+        if ((*p).actuators.delay > 0u && !passive_controller) {
+            cmd = delay_push(s, cmd, (*p).actuators.delay);
         }
         // @endif
         for (var j = 0u; j < N_JOINTS; j++) { // @unroll
@@ -213,7 +221,7 @@ fn step_once(p_in: StepParams, r: Reference, k: Kinematics,
     if (condition_due) {
         let cond = condition_number(jd);
         (*mt).max_condition_number = max((*mt).max_condition_number, cond);
-        if (cond > p.max_condition_number || !finite(cond)) {
+        if (cond > (*p).max_condition_number || !finite(cond)) {
             stop(s, mt, STATUS_SINGULAR, FAIL_SINGULAR, cond, 0u);
             return rec;
         }
@@ -228,8 +236,8 @@ fn step_once(p_in: StepParams, r: Reference, k: Kinematics,
     var saturated = false;
     let held_explicit = (*s).cmd_explicit;
     let held_damping = (*s).cmd_damping;
-    if (p.actuators.limited) {
-        let ls = limited_solve(p.instance, mm, bias, genf, s, cpl, dt, locked);
+    if ((*p).actuators.limited) {
+        let ls = limited_solve((*p).instance, mm, bias, genf, s, cpl, dt, locked);
         sol = ls.sol;
         saturated = ls.saturated;
     } else {
@@ -246,10 +254,10 @@ fn step_once(p_in: StepParams, r: Reference, k: Kinematics,
     }
     // @if capture
     if (grasp.on) {
-        grasp_pull(s, grasp, p.target_body, dt);
+        grasp_pull(s, grasp, (*p).target_body, dt);
     }
     // @endif
-    integrate(s, sol.accel, k.rot0, c, p.target_body, dt, locked);
+    integrate(s, sol.accel, k.rot0, c, (*p).target_body, dt, locked);
     // @if capture
     if (grasp.on) {
         turn_target(s, dt);
@@ -271,7 +279,7 @@ fn step_once(p_in: StepParams, r: Reference, k: Kinematics,
     observe_step(mt, step, rec.applied, c, lambda_new, length(omega) * RAD_TO_DEG,
                  ((*s).flags & FLAG_WAS_IN_CONTACT) != 0u);
     // @if capture
-    if (p.capture.enabled) {
+    if ((*p).capture.enabled) {
         (*mt).peak_grasp_force = max((*mt).peak_grasp_force, length(grasp.force));
         if (((*s).flags & FLAG_CAPTURED) != 0u) {
             (*mt).peak_base_rate_after_capture = max((*mt).peak_base_rate_after_capture,
@@ -298,7 +306,7 @@ fn step_once(p_in: StepParams, r: Reference, k: Kinematics,
         stop(s, mt, STATUS_DIVERGED, FAIL_PENETRATION, c.penetration, 0u);
         return rec;
     }
-    let max_rate = p.max_joint_rate;
+    let max_rate = (*p).max_joint_rate;
     for (var j = 0u; j < N_REVOLUTE; j++) { // @unroll
         if ((*s).flags & FLAG_STOPPED) == 0u && abs((*s).vel_hi[6u + j]) > max_rate {
             stop(s, mt, STATUS_DIVERGED, FAIL_JOINT_RATE, (*s).vel_hi[6u + j], j);
