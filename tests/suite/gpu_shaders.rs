@@ -673,11 +673,13 @@ fn the_memory_per_invocation_is_within_its_goal() {
     // state, not copied into the metrics); the kernel with all its state in module-level
     // private variables held 14,847 by this measure; 4 more with the peak base rate from the
     // first contact (a metric of every run); 8 more with the compensated sum of its square
-    // (rms_base_rate_from_contact_degps). A change that holds more must say so here.
+    // (rms_base_rate_from_contact_degps); 7,275 since model_based reads its gains and step_once
+    // main's step constants where they lie instead of copies of them. A change that holds more
+    // must say so here.
     let shipped = memory::kernel_memory(7).unwrap();
-    assert!(shipped.total() <= 8_332, "{shipped}");
-    // Each optional feature's kernel, for the record (the sensors' kernel keeps a second
-    // kinematics, mass matrix and Jacobian of the measured state).
+    assert!(shipped.total() <= 7_275, "{shipped}");
+    // Each optional feature's kernel (the sensors' kernel keeps a second kinematics, mass
+    // matrix and Jacobian, and a copy of the state, for the measured state).
     let mut totals = Vec::new();
     for features in Features::combinations() {
         let r = memory::kernel_memory_with(7, features).unwrap();
@@ -694,6 +696,14 @@ fn the_memory_per_invocation_is_within_its_goal() {
         }
     }
     assert_eq!(of(Features::NONE), shipped.total());
+    // The sensors' kernel: 13,949 bytes when the measured J_D rate copied the whole true
+    // kinematics to replace its twists, and model_based and step_once held copies of their
+    // constants; 10,917 since. Every feature (the schedule's per-step copy of the constants, the
+    // state of 2,048 bytes held twice with the measured one): 16,733, then 14,341. A change that
+    // holds more must say so here.
+    let (sensors, all) = (of(Features::SENSORS), of(Features::ALL));
+    assert!(sensors <= 10_917, "sensors: {sensors}");
+    assert!(all <= 14_341, "every feature: {all}");
 }
 
 #[test]
