@@ -130,8 +130,9 @@ pub enum CaptureOption {
     /// Three `[[schedule]]` phases: a `time` trigger that stiffens, a `gap` trigger that
     /// softens again before contact, a `time` trigger that rigidises during the hold.
     Schedule,
-    /// `[sensors]`: encoder and slider position noise, rates by filtered differences, the
-    /// force/torque sensor's noise, bias and low-pass.
+    /// `[sensors]`: encoder and slider position noise, rates by filtered differences (by a
+    /// noisy rate sensor where the control period is longer than the step:
+    /// [`differences_are_stable`]), the force/torque sensor's noise, bias and low-pass.
     Sensors,
     /// `[actuators]`: a torque limit on every revolute joint at half the smaller of the two
     /// controllers' unsaturated peaks (so that it binds), and a delay of one control period.
@@ -222,8 +223,14 @@ impl CaptureOption {
                 let n = &mut s.sensors;
                 n.joint_noise_deg = 0.001;
                 n.slider_noise = 1e-6;
-                n.velocity = VelocityMode::Difference;
-                n.rate_cutoff_hz = 100.0;
+                if differences_are_stable(base) {
+                    n.velocity = VelocityMode::Difference;
+                    n.rate_cutoff_hz = 100.0;
+                } else {
+                    n.velocity = VelocityMode::Noisy;
+                    n.joint_rate_noise_deg_s = 0.05;
+                    n.slider_rate_noise = 1e-5;
+                }
                 n.force_noise = 0.05;
                 n.torque_noise = 0.005;
                 n.force_bias = [0.05, -0.03, 0.02];
@@ -236,6 +243,16 @@ impl CaptureOption {
             }
         }
     }
+}
+
+/// Whether the bench's sensors difference the rates under `base`'s control period: at every
+/// step, where the paper's velocity gains on low-passed differences run; at a longer period
+/// they diverge (the explicit loop of [`crate::sim::rate_loop`]: at 1 kHz within 3 ms), so
+/// there the sensors measure the rates with noise instead (the true part implicit).
+pub fn differences_are_stable(base: &Scenario) -> bool {
+    base.control
+        .period
+        .is_none_or(|t| t <= 1.5 * base.integrator.dt)
 }
 
 /// Phases of the schedule option.
@@ -335,6 +352,25 @@ mod tests {
     #[test]
     fn each_bench_variant_turns_its_option_on_and_runs_to_its_end() {
         let (model, base) = bench_case();
+        assert!(differences_are_stable(&base));
+        variants_turn_their_option_on_and_run_to_their_end(&model, &base);
+    }
+
+    /// The regression of the 1 kHz bench line whose sensed prismatic runs diverged at 2.6 ms
+    /// (difference rates held over 1 ms): there the sensors measure the rates with noise.
+    #[test]
+    fn each_bench_variant_runs_to_its_end_under_a_1_khz_control() {
+        let (model, mut base) = bench_case();
+        base.control.period = Some(1e-3);
+        assert!(!differences_are_stable(&base));
+        variants_turn_their_option_on_and_run_to_their_end(&model, &base);
+    }
+
+    fn variants_turn_their_option_on_and_run_to_their_end(
+        model: &Arc<RobotModel>,
+        base: &Scenario,
+    ) {
+        let (model, base) = (model, base.clone());
         let variants = option_variants(&model, &base).unwrap();
         let labels: Vec<&str> = variants.iter().map(|v| v.label()).collect();
         assert_eq!(labels.len(), 6, "{labels:?}");

@@ -817,8 +817,13 @@ fn bench_options(
         base.steps()
     );
     outln!(
-        "  capture closing in {} s with the grasp; schedule of 3 phases; encoder, slider and F/T noise, F/T bias, differences and low-passes at 100 Hz; torque limit {:.3} N m on every joint, delay 1 control period",
+        "  capture closing in {} s with the grasp; schedule of 3 phases; encoder, slider and F/T noise, F/T bias, {} and low-passes at 100 Hz; torque limit {:.3} N m on every joint, delay 1 control period",
         variants[1].scenario.capture.closing_time,
+        if crate::bench::differences_are_stable(base) {
+            "rates by differences"
+        } else {
+            "noisy rates (differences diverge at this control period)"
+        },
         variants[4]
             .scenario
             .actuators
