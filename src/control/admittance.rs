@@ -21,6 +21,30 @@ use crate::dynamics::spatial::{mat6_vec, mat_mat, Quat};
 use crate::real::Real;
 use nalgebra::{Vector3, Vector6};
 
+/// What admittance remembers between control updates (its part of [`ControllerMemory`]): the
+/// reference's offset p_r - x0(0) [m], its turn R_r R0^T against the trajectory's orientation,
+/// and its twist v_r (linear [m/s], angular [rad/s]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Memory<S: Real = f64> {
+    pub reference_offset: Vector3<S>,
+    pub reference_turn: Quat<S>,
+    pub reference_velocity: Vector6<S>,
+}
+
+crate::impl_lanewise!(Memory {
+    lanes: [reference_offset, reference_turn, reference_velocity],
+});
+
+impl<S: Real> Default for Memory<S> {
+    fn default() -> Self {
+        Memory {
+            reference_offset: crate::dynamics::spatial::zero3(),
+            reference_turn: Quat::identity(),
+            reference_velocity: crate::dynamics::spatial::zero6(),
+        }
+    }
+}
+
 /// The command, and (in the lanes of `update`) the reference moved by one control period.
 #[inline(always)]
 pub fn command<S: Real>(
@@ -29,6 +53,7 @@ pub fn command<S: Real>(
     memory: &mut ControllerMemory<S>,
     update: S::Mask,
 ) -> Command<S> {
+    let memory = &mut memory.admittance;
     let model = input.model;
     let data = input.data;
     let nr = model.n_revolute;

@@ -14,6 +14,8 @@ pub mod registry;
 pub mod schedule;
 pub mod trajectory;
 
+pub use registry::ControllerMemory;
+
 use crate::dynamics::jacobian::{generalized_jacobian, point_jacobian, ArmMatrix, PointJacobian};
 use crate::dynamics::reduction::BaseReduction;
 use crate::dynamics::{linalg, Data, RobotState};
@@ -243,46 +245,6 @@ impl<S: Real> ControlParams<S> {
     #[inline(always)]
     pub fn passive_mask(&self) -> S::Mask {
         self.lanes_of(ControllerKind::Passive)
-    }
-}
-
-/// What a controller remembers between control updates.
-#[derive(Clone, Debug, PartialEq)]
-pub struct ControllerMemory<S: Real = f64> {
-    /// The command held between control updates (zero-order hold).
-    pub command: Command<S>,
-    /// J_D at the previous control update (controller `model_based`).
-    pub previous_gjm: ArmMatrix<S>,
-    /// 1 once `previous_gjm` holds a J_D (its G is zero at the first update).
-    pub has_previous_gjm: S,
-    /// Controller `admittance`: the reference's offset p_r - x0(0) [m], its turn R_r R0^T
-    /// against the trajectory's orientation, and its twist v_r (linear [m/s], angular [rad/s]).
-    pub reference_offset: Vector3<S>,
-    pub reference_turn: crate::dynamics::spatial::Quat<S>,
-    pub reference_velocity: Vector6<S>,
-}
-
-crate::impl_lanewise!(ControllerMemory {
-    lanes: [
-        command,
-        previous_gjm,
-        has_previous_gjm,
-        reference_offset,
-        reference_turn,
-        reference_velocity,
-    ],
-});
-
-impl<S: Real> Default for ControllerMemory<S> {
-    fn default() -> Self {
-        ControllerMemory {
-            command: Command::default(),
-            previous_gjm: [[S::zero(); MAX_REVOLUTE]; 6],
-            has_previous_gjm: S::zero(),
-            reference_offset: crate::dynamics::spatial::zero3(),
-            reference_turn: crate::dynamics::spatial::Quat::identity(),
-            reference_velocity: crate::dynamics::spatial::zero6(),
-        }
     }
 }
 

@@ -17,6 +17,28 @@ use crate::dynamics::spatial::{mat6_vec, select6, zero6};
 use crate::model::MAX_REVOLUTE;
 use crate::real::Real;
 
+/// What model_based remembers between control updates (its part of [`ControllerMemory`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Memory<S: Real = f64> {
+    /// J_D at the previous control update.
+    pub previous_gjm: super::ArmMatrix<S>,
+    /// 1 once `previous_gjm` holds a J_D (G is zero at the first update).
+    pub has_previous_gjm: S,
+}
+
+crate::impl_lanewise!(Memory {
+    lanes: [previous_gjm, has_previous_gjm],
+});
+
+impl<S: Real> Default for Memory<S> {
+    fn default() -> Self {
+        Memory {
+            previous_gjm: [[S::zero(); MAX_REVOLUTE]; 6],
+            has_previous_gjm: S::zero(),
+        }
+    }
+}
+
 /// The command, and (in the lanes of `update`) J_D remembered for the next update's G.
 #[inline(always)]
 pub fn command<S: Real>(
@@ -72,6 +94,7 @@ pub fn command<S: Real>(
     };
 
     // G = Jdot_D thetad by a backward difference over one control period.
+    let memory = &mut memory.model_based;
     let prev = memory.previous_gjm;
     let mut djd = [[z; MAX_REVOLUTE]; 6];
     let inverse_period = S::one() / params.period;

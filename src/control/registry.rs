@@ -4,9 +4,11 @@
 //! follow from this table, and so do the kind enum, the CPU dispatch, and the GPU kernel's stage
 //! list and controller dispatch; a new controller is an entry here, its law (a file under
 //! `src/control/`), its WGSL stage (under `shaders/`, with its entry `NAME_command`), a test and
-//! a doc section.
+//! a doc section. A controller that remembers something between control updates declares it as
+//! `Memory` in its law's module and names the module in its entry's `memory` (the field of
+//! [`ControllerMemory`]).
 
-use super::{Command, ControlInput, ControlParams, ControllerMemory};
+use super::{Command, ControlInput, ControlParams};
 use crate::real::{Mask, Real};
 
 /// What the rest of the engine knows of a controller.
@@ -89,7 +91,8 @@ macro_rules! controllers {
             reads_bias_forces: $bias:expr,
             reads: [$($family:ident),* $(,)?],
             wgsl: $wgsl:tt,
-            sensed_reads_true_gjm: $true_gjm:expr $(,)?
+            sensed_reads_true_gjm: $true_gjm:expr,
+            memory: [$($memory:ident)?] $(,)?
         }
     ),+ $(,)?) => {
         /// The joint controller of an instance (declared in [`crate::control::registry`]).
@@ -115,6 +118,32 @@ macro_rules! controllers {
                 sensed_reads_true_gjm: $true_gjm,
             },
         )+];
+
+        /// What the controllers remember between control updates: the command held between
+        /// them (zero-order hold), and the memory of each controller that has one (its law's
+        /// `Memory`, a field named after its module).
+        #[derive(Clone, Debug, PartialEq)]
+        pub struct ControllerMemory<S: Real = f64> {
+            /// The command held between control updates.
+            pub command: Command<S>,
+            $($(
+                #[doc = concat!("Controller `", $name, "`'s memory.")]
+                pub $memory: super::$memory::Memory<S>,
+            )?)+
+        }
+
+        crate::impl_lanewise!(ControllerMemory {
+            lanes: [command, $($($memory,)?)+],
+        });
+
+        impl<S: Real> Default for ControllerMemory<S> {
+            fn default() -> Self {
+                ControllerMemory {
+                    command: Command::default(),
+                    $($($memory: Default::default(),)?)+
+                }
+            }
+        }
 
         /// The controllers' GPU stages (file name under `shaders/`, text), in the order of
         /// [`CONTROLLERS`] (`None` for a controller without one).
@@ -154,6 +183,7 @@ controllers! {
         reads: [CartesianImpedance, NullspaceDamping, ControlPeriod],
         wgsl: "model_based.wgsl",
         sensed_reads_true_gjm: true,
+        memory: [model_based],
     },
     /// Single-axis impedance on the slider, GJM Cartesian velocity control of the arm (eqs. 41,
     /// 43).
@@ -166,6 +196,7 @@ controllers! {
         reads: [SliderImpedance, TrackingGains, ControlPeriod],
         wgsl: "prismatic.wgsl",
         sensed_reads_true_gjm: false,
+        memory: [],
     },
     /// Zero joint torques and zero slider force: free drift.
     Passive => passive {
@@ -176,6 +207,7 @@ controllers! {
         reads: [],
         wgsl: None,
         sensed_reads_true_gjm: false,
+        memory: [],
     },
     /// model_based's target impedance realised by position: the measured wrench moves a
     /// reference frame that the arm tracks with the GJM velocity controller, slider locked.
@@ -189,6 +221,7 @@ controllers! {
         reads: [CartesianImpedance, TrackingGains, ControlPeriod],
         wgsl: "admittance.wgsl",
         sensed_reads_true_gjm: false,
+        memory: [admittance],
     },
 }
 

@@ -281,7 +281,7 @@ fn admittance_reference_returns_from_an_initial_offset_as_ma_da_ea_imply() {
     let start = sim.model.control.reference_start;
     for &t_sample in &[0.05, 0.1, 0.2, 0.5, 1.0] {
         let (t, x, x0, _) = samples(&mut sim, &[t_sample], false)[0];
-        let reference = start + sim.state.controller.reference_offset;
+        let reference = start + sim.state.controller.admittance.reference_offset;
         let e_ref = frame.transpose() * (x0 - reference);
         let e_ee = frame.transpose() * (x0 - x);
         for axis in [0usize, 2] {

@@ -718,8 +718,8 @@ fn stage_controllers_match_the_cpu() {
         // paths, so the errors are those of the update's arithmetic and of the pose errors'
         // kinematics).
         if case.kind == ControllerKind::Admittance {
-            let before = &case.sim.state.controller.reference_velocity;
-            let after = &memory.reference_velocity;
+            let before = &case.sim.state.controller.admittance.reference_velocity;
+            let after = &memory.admittance.reference_velocity;
             let tc = case.sim.model.dt;
             let scale = max_abs(before.iter().copied())
                 + max_abs(after.iter().zip(before).map(|(a, b)| (a - b) / tc)) * tc

@@ -172,11 +172,11 @@ pub fn random_case(
             let offset = rng.f32_range(-1e-3, 1e-3);
             g.adm_offset_hi[k] = offset;
             g.adm_offset_lo[k] = 0.0;
-            memory.reference_offset[k] = on_trajectory[k] + offset as f64;
+            memory.admittance.reference_offset[k] = on_trajectory[k] + offset as f64;
             g.adm_turn[k] = turn[k];
         }
         let tt = turn.iter().map(|x| (*x as f64).powi(2)).sum::<f64>();
-        memory.reference_turn = Quat {
+        memory.admittance.reference_turn = Quat {
             w: (1.0 - tt).sqrt(),
             x: turn[0] as f64,
             y: turn[1] as f64,
@@ -189,7 +189,7 @@ pub fn random_case(
                 rng.f32_range(-1e-2, 1e-2)
             };
             g.adm_velocity[k] = v;
-            memory.reference_velocity[k] = v as f64;
+            memory.admittance.reference_velocity[k] = v as f64;
         }
     }
     Case {
