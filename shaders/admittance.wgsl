@@ -12,6 +12,16 @@
 // below a half turn), and its twist v_r.
 
 // @if admittance
+// The reference's state (State.admittance; src/control/admittance.rs, GpuMemory): its offset from
+// the virtual trajectory's point at the next control update (Kahan pair, value hi - lo), the
+// vector part of its turn against the EE's initial rotation, and its twist (linear, angular).
+struct AdmittanceMemory {
+    offset_hi: array<f32, 3>,
+    offset_lo: array<f32, 3>,
+    turn: array<f32, 3>,
+    velocity: array<f32, 6>,
+}
+
 // What the controller reads besides model_based's impedance: G_thetad, G_ee, T_c.
 struct AdmittanceParams {
     joint_gain: f32,
@@ -73,16 +83,16 @@ fn admittance(k: Kinematics, r: Reference, jd: Gjm, wrench: Force, s: ptr<functi
     }
     // @endif
     // The reference against the EE (p_r - x, R_r R^T - I) and against the desired pose.
-    let delta = vec3<f32>((*s).adm_offset_hi[0], (*s).adm_offset_hi[1], (*s).adm_offset_hi[2])
-        - vec3<f32>((*s).adm_offset_lo[0], (*s).adm_offset_lo[1], (*s).adm_offset_lo[2]);
-    let tv = vec3<f32>((*s).adm_turn[0], (*s).adm_turn[1], (*s).adm_turn[2]);
+    let delta = vec3<f32>((*s).admittance.offset_hi[0], (*s).admittance.offset_hi[1], (*s).admittance.offset_hi[2])
+        - vec3<f32>((*s).admittance.offset_lo[0], (*s).admittance.offset_lo[1], (*s).admittance.offset_lo[2]);
+    let tv = vec3<f32>((*s).admittance.turn[0], (*s).admittance.turn[1], (*s).admittance.turn[2]);
     let turn = turn_less_identity(tv);
     let c = turn + turn_ee + turn * turn_ee;
     let e0_lin = delta + (e_traj - e_lin);
     let e0_ang = log_of_near_identity(c + transpose(attitude) + c * transpose(attitude));
 
-    let v_lin = vec3<f32>((*s).adm_velocity[0], (*s).adm_velocity[1], (*s).adm_velocity[2]);
-    let v_ang = vec3<f32>((*s).adm_velocity[3], (*s).adm_velocity[4], (*s).adm_velocity[5]);
+    let v_lin = vec3<f32>((*s).admittance.velocity[0], (*s).admittance.velocity[1], (*s).admittance.velocity[2]);
+    let v_ang = vec3<f32>((*s).admittance.velocity[3], (*s).admittance.velocity[4], (*s).admittance.velocity[5]);
     let f = (*mb).factors;
     let a_lin = accel + (*mb).inv_mass[0] * (wrench.lin
         - ((*mb).damping[0] * (v_lin - rate_lin)) * f.y - ((*mb).stiffness[0] * e0_lin) * f.z) * f.x;
@@ -93,16 +103,16 @@ fn admittance(k: Kinematics, r: Reference, jd: Gjm, wrench: Force, s: ptr<functi
     let tc = p.period;
     let vn_lin = v_lin + a_lin * tc;
     let vn_ang = v_ang + a_ang * tc;
-    (*s).adm_velocity = array<f32, 6>(vn_lin.x, vn_lin.y, vn_lin.z, vn_ang.x, vn_ang.y, vn_ang.z);
+    (*s).admittance.velocity = array<f32, 6>(vn_lin.x, vn_lin.y, vn_lin.z, vn_ang.x, vn_ang.y, vn_ang.z);
     // p_r moves by T_c v_r, the trajectory's point by T_c (xd0 + T_c xdd0 / 2) (to third order
     // in T_c) until the next update.
     let step_lin = vn_lin * tc;
     let traj_step = tc * (virt.velocity + (0.5 * tc) * virt.acceleration);
     let to_ee_next = delta + step_lin + e_traj;
     for (var q = 0u; q < 3u; q++) { // @unroll
-        let sum = kahan((*s).adm_offset_hi[q], (*s).adm_offset_lo[q], step_lin[q] - traj_step[q]);
-        (*s).adm_offset_hi[q] = sum.x;
-        (*s).adm_offset_lo[q] = sum.y;
+        let sum = kahan((*s).admittance.offset_hi[q], (*s).admittance.offset_lo[q], step_lin[q] - traj_step[q]);
+        (*s).admittance.offset_hi[q] = sum.x;
+        (*s).admittance.offset_lo[q] = sum.y;
     }
     // exp(T_c omega) (w, v): (dw w - dv.v, dw v + w dv + dv x v).
     let half = 0.5 * tc * length(vn_ang);
@@ -115,7 +125,7 @@ fn admittance(k: Kinematics, r: Reference, jd: Gjm, wrench: Force, s: ptr<functi
     }
     let tw = sqrt(max(1.0 - dot(tv, tv), 0.0));
     let nv = dw * tv + tw * dv + cross(dv, tv);
-    (*s).adm_turn = array<f32, 3>(nv.x, nv.y, nv.z);
+    (*s).admittance.turn = array<f32, 3>(nv.x, nv.y, nv.z);
 
     // Tracking of the moved reference, its twist fed forward.
     let turn_next = turn_less_identity(nv);
@@ -146,10 +156,7 @@ fn admittance_sensed_command(k: Kinematics, cpl: Coupling, d_ee: vec3<f32>, jd: 
                              mm_m: MassMatrix, cpl_m: Coupling, jd_m: Gjm, sensed: Force,
                              sm: ptr<function, State>, p: ptr<function, StepParams>) -> Command {
     let cmd = admittance(km, r, jd_m, sensed, sm, p, admittance_params((*p).instance));
-    (*s).adm_offset_hi = (*sm).adm_offset_hi;
-    (*s).adm_offset_lo = (*sm).adm_offset_lo;
-    (*s).adm_turn = (*sm).adm_turn;
-    (*s).adm_velocity = (*sm).adm_velocity;
+    (*s).admittance = (*sm).admittance;
     return cmd;
 }
 // @endif

@@ -243,15 +243,9 @@ struct State {
     sensed_offset: array<f32, MAX_JOINTS>,
     sensed_tilt: array<f32, 3>,
     // @endif
-    // @if admittance
-    // Controller admittance's reference (admittance.wgsl): its offset from the virtual
-    // trajectory's point at the next control update (Kahan pair, value hi - lo), the vector part of its turn against the EE's initial rotation,
-    // and its twist (linear, angular).
-    adm_offset_hi: array<f32, 3>,
-    adm_offset_lo: array<f32, 3>,
-    adm_turn: array<f32, 3>,
-    adm_velocity: array<f32, 6>,
-    // @endif
+    // The GPU state of each controller that keeps one (its stage declares the struct),
+    // generated from src/control/registry.rs.
+    // @controller_memory
 }
 
 // struct Metrics, the metrics of one instance accumulated on the device, is generated into

@@ -232,7 +232,7 @@ fn test_controller(@builtin(global_invocation_id) id: vec3<u32>) {
     // @if admittance
     // The reference's twist after the update (admittance; zero for the others).
     for (var q = 0u; q < 6u; q++) { // @unroll
-        put(&o, s.adm_velocity[q]);
+        put(&o, s.admittance.velocity[q]);
     }
     // @endif
 }

@@ -35,6 +35,19 @@ crate::impl_lanewise!(Memory {
     lanes: [reference_offset, reference_turn, reference_velocity],
 });
 
+/// WGSL twin: `AdmittanceMemory` (shaders/admittance.wgsl), the GPU state of the reference: its
+/// offset from the virtual trajectory's point at the next control update (a Kahan pair: value
+/// hi - lo) [m], the vector part of its turn against the EE's initial rotation, and its twist
+/// (linear [m/s], angular [rad/s]). All zero at the start.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct GpuMemory {
+    pub offset_hi: [f32; 3],
+    pub offset_lo: [f32; 3],
+    pub turn: [f32; 3],
+    pub velocity: [f32; 6],
+}
+
 impl<S: Real> Default for Memory<S> {
     fn default() -> Self {
         Memory {

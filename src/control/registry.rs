@@ -6,7 +6,9 @@
 //! `src/control/`), its WGSL stage (under `shaders/`, with its entry `NAME_command`), a test and
 //! a doc section. A controller that remembers something between control updates declares it as
 //! `Memory` in its law's module and names the module in its entry's `memory` (the field of
-//! [`ControllerMemory`]).
+//! [`ControllerMemory`]); a GPU state, as `GpuMemory` there and `gpu_memory` here (the field of
+//! [`GpuControllerMemory`], with its WGSL twin `NameMemory` in its stage, inside
+//! `// @if NAME`: the kernel carries the stage and the state only for batches that run it).
 
 use super::{Command, ControlInput, ControlParams};
 use crate::real::{Mask, Real};
@@ -92,7 +94,8 @@ macro_rules! controllers {
             reads: [$($family:ident),* $(,)?],
             wgsl: $wgsl:tt,
             sensed_reads_true_gjm: $true_gjm:expr,
-            memory: [$($memory:ident)?] $(,)?
+            memory: [$($memory:ident)?],
+            gpu_memory: [$($gpu:ident)?] $(,)?
         }
     ),+ $(,)?) => {
         /// The joint controller of an instance (declared in [`crate::control::registry`]).
@@ -145,6 +148,31 @@ macro_rules! controllers {
             }
         }
 
+        /// The GPU state of the controllers that keep one, the tail of the kernel's State: each
+        /// controller's `GpuMemory` (a field named after its module; WGSL twin: the struct
+        /// `NameMemory` its stage declares), present in the kernels of that controller
+        /// ([`crate::backend::gpu::shader::Features::controller`]).
+        #[repr(C)]
+        #[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+        pub struct GpuControllerMemory {
+            $($(
+                #[doc = concat!("Controller `", $name, "`'s GPU state.")]
+                pub $gpu: super::$gpu::GpuMemory,
+            )?)+
+        }
+
+        /// The controllers with a GPU state, in the order of [`GpuControllerMemory`]: each
+        /// one's kind, its byte range there, and the name of its field.
+        pub const GPU_MEMORY: &[(ControllerKind, std::ops::Range<usize>, &str)] = &[$($(
+            (
+                ControllerKind::$kind,
+                std::mem::offset_of!(GpuControllerMemory, $gpu)
+                    ..std::mem::offset_of!(GpuControllerMemory, $gpu)
+                        + std::mem::size_of::<super::$gpu::GpuMemory>(),
+                stringify!($gpu),
+            ),
+        )?)+];
+
         /// The controllers' GPU stages (file name under `shaders/`, text), in the order of
         /// [`CONTROLLERS`] (`None` for a controller without one).
         pub const CONTROLLER_STAGES: [Option<(&str, &str)>; [$(ControllerKind::$kind),+].len()] =
@@ -184,6 +212,7 @@ controllers! {
         wgsl: "model_based.wgsl",
         sensed_reads_true_gjm: true,
         memory: [model_based],
+        gpu_memory: [],
     },
     /// Single-axis impedance on the slider, GJM Cartesian velocity control of the arm (eqs. 41,
     /// 43).
@@ -197,6 +226,7 @@ controllers! {
         wgsl: "prismatic.wgsl",
         sensed_reads_true_gjm: false,
         memory: [],
+        gpu_memory: [],
     },
     /// Zero joint torques and zero slider force: free drift.
     Passive => passive {
@@ -208,6 +238,7 @@ controllers! {
         wgsl: None,
         sensed_reads_true_gjm: false,
         memory: [],
+        gpu_memory: [],
     },
     /// model_based's target impedance realised by position: the measured wrench moves a
     /// reference frame that the arm tracks with the GJM velocity controller, slider locked.
@@ -222,6 +253,7 @@ controllers! {
         wgsl: "admittance.wgsl",
         sensed_reads_true_gjm: false,
         memory: [admittance],
+        gpu_memory: [admittance],
     },
 }
 

@@ -262,7 +262,12 @@ fn wgsl_struct(
 }
 
 macro_rules! check_twin {
-    ($module:expr, $layouter:expr, $wgsl:literal, $rust:ty, [$($field:ident),* $(,)?]) => {{
+    ($module:expr, $layouter:expr, $wgsl:literal, $rust:ty, [$($field:ident),* $(,)?]) => {
+        check_twin!($module, $layouter, $wgsl, $rust, [$($field),*], also: std::iter::empty::<&str>())
+    };
+    // `also`: the names of WGSL members checked by the caller (the controllers' GPU states).
+    ($module:expr, $layouter:expr, $wgsl:literal, $rust:ty, [$($field:ident),* $(,)?],
+     also: $also:expr) => {{
         let (members, size) = wgsl_struct($module, $layouter, $wgsl);
         assert_eq!(
             size as usize,
@@ -271,7 +276,8 @@ macro_rules! check_twin {
             $wgsl,
             stringify!($rust)
         );
-        let listed: Vec<&str> = vec![$(stringify!($field)),*];
+        let mut listed: Vec<&str> = vec![$(stringify!($field)),*];
+        listed.extend($also);
         for (name, _) in &members {
             assert!(listed.contains(&name.as_str()), "{}.{} has no Rust twin field", $wgsl, name);
         }
@@ -440,12 +446,25 @@ fn host_structs_match_their_wgsl_twins() {
                 sensed_started,
                 sensed_offset,
                 sensed_tilt,
-                adm_offset_hi,
-                adm_offset_lo,
-                adm_turn,
-                adm_velocity
-            ]
+            ],
+            also: ffsweep::control::registry::GPU_MEMORY
+                .iter()
+                .map(|(_, _, field)| *field)
         );
+        // Each controller's GPU state: its member of State where GpuControllerMemory has it,
+        // its struct (declared by its stage) of its GpuMemory's size.
+        let (members, _) = wgsl_struct(m, l, "State");
+        for (kind, range, field) in ffsweep::control::registry::GPU_MEMORY {
+            let offset = members.iter().find(|(n, _)| n == field).unwrap().1 as usize;
+            assert_eq!(
+                offset,
+                offset_of!(layout::GpuState, controllers) + range.start,
+                "State.{field}"
+            );
+            let name = ffsweep::backend::gpu::shader::memory_struct(*kind);
+            let (_, size) = wgsl_struct(m, l, &name);
+            assert_eq!(size as usize, range.len(), "{name}");
+        }
         // Metrics and GpuMetrics are both generated from one declaration (device_metrics!):
         // the field table's offsets (Rust's repr(C)) are WGSL's.
         let (members, size) = wgsl_struct(m, l, "Metrics");

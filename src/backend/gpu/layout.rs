@@ -21,7 +21,6 @@ use crate::control::schedule::{ScheduleParams, N_GAINS, SETPOINT};
 use crate::dynamics::{kinematics, Data};
 use crate::model::{JointKind, RobotModel, MAX_DOF, MAX_JOINTS, MAX_REVOLUTE};
 use crate::sim::metrics::{RunMetrics, Status};
-use crate::sim::scenario::ControllerKind;
 use crate::sim::scenario::{MAX_DELAY, MAX_PHASES};
 use crate::sim::sensors::SensorParams;
 use crate::sim::trace::{Trace, TraceRow};
@@ -295,13 +294,9 @@ pub struct GpuState {
     /// the true ones and the attitude's noise rotation at the last control update, for G.
     pub sensed_offset: [f32; MAX_JOINTS],
     pub sensed_tilt: [f32; 3],
-    /// Controller admittance's reference: its offset from the virtual trajectory's point at the
-    /// next control update (hi, lo: value hi - lo) [m], the vector part of its turn against the EE's initial rotation, its
-    /// twist (linear [m/s], angular [rad/s]).
-    pub adm_offset_hi: [f32; 3],
-    pub adm_offset_lo: [f32; 3],
-    pub adm_turn: [f32; 3],
-    pub adm_velocity: [f32; 6],
+    /// The GPU state of each controller that keeps one (the registry's `gpu_memory`), each in
+    /// the kernels of its controller.
+    pub controllers: crate::control::registry::GpuControllerMemory,
 }
 
 /// Slots of the delay line of the state.
@@ -371,7 +366,7 @@ macro_rules! field_groups {
 /// [`GpuState`]'s groups (shaders/common.wgsl, State).
 pub fn state_groups() -> FieldGroups {
     use std::mem::offset_of;
-    field_groups!(
+    let mut groups = field_groups!(
         GpuState,
         [
             (Features::NONE, vel_hi, offset_of!(GpuState, held_since)),
@@ -393,15 +388,19 @@ pub fn state_groups() -> FieldGroups {
             (
                 Features::SENSORS,
                 sensed_previous_hi,
-                offset_of!(GpuState, adm_offset_hi)
-            ),
-            (
-                Features::ADMITTANCE,
-                adm_offset_hi,
-                std::mem::size_of::<GpuState>()
+                offset_of!(GpuState, controllers)
             )
         ]
-    )
+    );
+    // Each controller's GPU state, in the kernels of that controller.
+    let base = offset_of!(GpuState, controllers);
+    for (kind, range, _) in crate::control::registry::GPU_MEMORY {
+        groups.groups.push((
+            Features::controller(*kind),
+            base + range.start..base + range.end,
+        ));
+    }
+    groups
 }
 
 /// One field of [`GpuMetrics`], as its declaration (`device_metrics!` in
@@ -986,9 +985,7 @@ pub fn features_of(sim: &Simulation) -> Features {
     if m.actuators.limited > 0.5 || m.actuators.delay > 0.0 {
         f = f.union(Features::ACTUATORS);
     }
-    if sim.kind == ControllerKind::Admittance {
-        f = f.union(Features::ADMITTANCE);
-    }
+    f = f.union(Features::controller(sim.kind));
     f
 }
 

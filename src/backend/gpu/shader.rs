@@ -26,9 +26,10 @@
 //! --dump-shader FILE` writes it, and the shader tests write the kernel of every joint count
 //! under `target/generated-shaders/`.
 
+use crate::control::registry::GPU_MEMORY;
 use crate::control::schedule::N_GAINS;
 use crate::model::{MAX_DOF, MAX_JOINTS, MAX_REVOLUTE, MIN_REVOLUTE};
-use crate::sim::scenario::{MAX_DELAY, MAX_PHASES};
+use crate::sim::scenario::{ControllerKind, MAX_DELAY, MAX_PHASES};
 use std::collections::HashMap;
 
 /// The stage files but the controllers', in the order they are concatenated (the order of the CPU
@@ -147,18 +148,40 @@ impl Features {
     pub const SENSORS: Features = Features(4);
     /// Actuator models: torque and force limits, a computation delay (shaders/actuators.wgsl).
     pub const ACTUATORS: Features = Features(8);
-    /// Controller admittance and its reference's state (shaders/admittance.wgsl).
-    pub const ADMITTANCE: Features = Features(16);
-    /// Every feature.
-    pub const ALL: Features = Features(31);
-    /// The names of the template conditions, with their feature.
-    pub const NAMES: [(&'static str, Features); 5] = [
+    /// The first bit of the controllers with a GPU state (one each, in the order of
+    /// [`GPU_MEMORY`]: [`Features::controller`]).
+    const FIRST_CONTROLLER: u8 = 16;
+    /// Every feature (the bits are a u8: at most four controllers with a GPU state).
+    pub const ALL: Features = Features(Self::FIRST_CONTROLLER * (1 << GPU_MEMORY.len()) - 1);
+    /// The names of the template conditions that are not a controller's, with their feature.
+    const OPTIONS: [(&'static str, Features); 4] = [
         ("capture", Features::CAPTURE),
         ("schedule", Features::SCHEDULE),
         ("sensors", Features::SENSORS),
         ("actuators", Features::ACTUATORS),
-        ("admittance", Features::ADMITTANCE),
     ];
+
+    /// The feature of controller `kind`'s stage and GPU state where it keeps one (the
+    /// registry's `gpu_memory`; its template condition is the controller's name), else none:
+    /// a controller without a GPU state is in every kernel.
+    pub fn controller(kind: ControllerKind) -> Features {
+        GPU_MEMORY
+            .iter()
+            .position(|(k, _, _)| *k == kind)
+            .map_or(Features::NONE, |i| Features(Self::FIRST_CONTROLLER << i))
+    }
+
+    /// The names of the template conditions (`// @if NAME`), with their feature.
+    pub fn names() -> impl Iterator<Item = (&'static str, Features)> {
+        Features::OPTIONS
+            .into_iter()
+            .chain(GPU_MEMORY.iter().map(|(k, _, _)| {
+                (
+                    crate::control::registry::spec(*k).name,
+                    Features::controller(*k),
+                )
+            }))
+    }
 
     pub fn contains(self, other: Features) -> bool {
         self.0 & other.0 == other.0
@@ -176,10 +199,9 @@ impl Features {
 
 impl std::fmt::Display for Features {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        let names: Vec<&str> = Features::NAMES
-            .iter()
+        let names: Vec<&str> = Features::names()
             .filter(|(_, x)| self.contains(*x))
-            .map(|(n, _)| *n)
+            .map(|(n, _)| n)
             .collect();
         if names.is_empty() {
             f.write_str("none")
@@ -372,6 +394,58 @@ fn matching(holds: fn(&crate::control::registry::ControllerSpec) -> bool) -> Str
     }
 }
 
+const _: () = assert!(
+    GPU_MEMORY.len() <= 4,
+    "Features holds at most four controllers with a GPU state"
+);
+
+/// The marker line of the State struct (shaders/common.wgsl) where the controllers' GPU states
+/// go.
+const CONTROLLER_MEMORY_MARKER: &str = "// @controller_memory";
+
+/// `text` with the marker line [`CONTROLLER_MEMORY_MARKER`] replaced by a member of each
+/// controller's GPU state, from the registry: `name: NameMemory` (the struct its stage
+/// declares) inside `// @if name` (the layout of [`GpuControllerMemory`]).
+///
+/// [`GpuControllerMemory`]: crate::control::registry::GpuControllerMemory
+fn controller_memory_members(text: &str) -> String {
+    if !text.contains(CONTROLLER_MEMORY_MARKER) {
+        return text.to_string();
+    }
+    let mut out = String::with_capacity(text.len());
+    for line in text.lines() {
+        if line.trim() != CONTROLLER_MEMORY_MARKER {
+            out.push_str(line);
+            out.push('\n');
+            continue;
+        }
+        let indent = &line[..line.len() - line.trim_start().len()];
+        for (kind, _, field) in GPU_MEMORY {
+            let name = crate::control::registry::spec(*kind).name;
+            out.push_str(&format!(
+                "{indent}// @if {name}\n{indent}{field}: {},\n{indent}// @endif\n",
+                memory_struct(*kind)
+            ));
+        }
+    }
+    out
+}
+
+/// The WGSL struct of controller `kind`'s GPU state: its name in camel case and `Memory`
+/// (`AdmittanceMemory`).
+pub fn memory_struct(kind: ControllerKind) -> String {
+    let name = crate::control::registry::spec(kind).name;
+    let mut out = String::new();
+    for part in name.split('_') {
+        let mut chars = part.chars();
+        if let Some(first) = chars.next() {
+            out.extend(first.to_uppercase());
+            out.push_str(chars.as_str());
+        }
+    }
+    out + "Memory"
+}
+
 /// The simulation kernel for `shape`: header, stages, generated linear algebra.
 pub fn kernel_source(shape: KernelShape) -> Result<String, ShaderError> {
     kernel_source_from(shape, &|_, text| text.to_string())
@@ -394,7 +468,7 @@ pub fn kernel_source_from(shape: KernelShape, files: &Templates) -> Result<Strin
         linear_algebra(shape.n_joints())
     ));
     let stage = |name: &str, text: &str| -> Result<String, ShaderError> {
-        let body = expand(&files(name, text), &shape)
+        let body = expand(&controller_memory_members(&files(name, text)), &shape)
             .map_err(|e| ShaderError(format!("shaders/{name}: {e}")))?;
         Ok(format!("\n// ===== shaders/{name} =====\n{body}"))
     };
@@ -517,7 +591,7 @@ pub fn test_source_from(shape: KernelShape, files: &Templates) -> Result<String,
 // Template expansion.
 
 /// Keep the template lines of the features of `features`: a line `// @if NAME` (or
-/// `// @if !NAME`, NAME one of [`Features::NAMES`]) opens a block that is kept only where the
+/// `// @if !NAME`, NAME one of [`Features::names`]) opens a block that is kept only where the
 /// feature is on (off), `// @else` turns it over and `// @endif` closes it; blocks nest. The
 /// directive lines themselves are dropped.
 pub fn select_features(template: &str, features: Features) -> Result<Vec<&str>, String> {
@@ -531,10 +605,9 @@ pub fn select_features(template: &str, features: Features) -> Result<Vec<&str>, 
                 Some(rest) => (true, rest.trim()),
                 None => (false, cond.trim()),
             };
-            let feature = Features::NAMES
-                .iter()
+            let feature = Features::names()
                 .find(|(k, _)| *k == name)
-                .map(|(_, f)| *f)
+                .map(|(_, f)| f)
                 .ok_or_else(|| format!("line {}: unknown feature `{name}`", n + 1))?;
             let on = features.contains(feature) != negate;
             stack.push((kept && on, kept));

@@ -170,10 +170,10 @@ pub fn random_case(
         let turn: [f32; 3] = std::array::from_fn(|_| rng.f32_range(-2.5e-3, 2.5e-3));
         for k in 0..3 {
             let offset = rng.f32_range(-1e-3, 1e-3);
-            g.adm_offset_hi[k] = offset;
-            g.adm_offset_lo[k] = 0.0;
+            g.controllers.admittance.offset_hi[k] = offset;
+            g.controllers.admittance.offset_lo[k] = 0.0;
             memory.admittance.reference_offset[k] = on_trajectory[k] + offset as f64;
-            g.adm_turn[k] = turn[k];
+            g.controllers.admittance.turn[k] = turn[k];
         }
         let tt = turn.iter().map(|x| (*x as f64).powi(2)).sum::<f64>();
         memory.admittance.reference_turn = Quat {
@@ -188,7 +188,7 @@ pub fn random_case(
             } else {
                 rng.f32_range(-1e-2, 1e-2)
             };
-            g.adm_velocity[k] = v;
+            g.controllers.admittance.velocity[k] = v;
             memory.admittance.reference_velocity[k] = v as f64;
         }
     }
