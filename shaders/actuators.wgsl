@@ -24,27 +24,27 @@ fn actuator_params(i: u32) -> ActuatorParams {
     return ActuatorParams((*ins).limited != 0u, (*ins).delay_periods);
 }
 
-// Push the fresh command `fresh` into the delay line of `s` and return the command due: the one
-// computed `delay` updates ago (DelayLine::push).
-fn delay_push(s: ptr<function, State>, fresh: Command, delay: u32) -> Command {
-    for (var k = MAX_DELAY; k >= 1u; k--) { // @unroll
-        for (var j = 0u; j < N_JOINTS; j++) { // @unroll
-            (*s).delay_explicit[k * MAX_JOINTS + j] = (*s).delay_explicit[(k - 1u) * MAX_JOINTS + j];
-            (*s).delay_damping[k * MAX_JOINTS + j] = (*s).delay_damping[(k - 1u) * MAX_JOINTS + j];
-        }
-    }
+// Push the fresh command `fresh` into the delay line of instance `i` (in place in its buffer)
+// and return the command due: the one computed `delay` updates ago (DelayLine::push; zero
+// before the first is due: the line starts zero, and the slot read was not yet written). A
+// ring: a push writes one slot and reads one, whatever the delay.
+fn delay_push(i: u32, fresh: Command, delay: u32) -> Command {
+    let line = &delays[i];
+    let n = (*line).pushes;
+    let slots = MAX_DELAY + 1u;
+    let newest = (n % slots) * MAX_JOINTS;
     for (var j = 0u; j < N_JOINTS; j++) { // @unroll
-        (*s).delay_explicit[j] = fresh.force[j];
-        (*s).delay_damping[j] = fresh.damping[j];
+        (*line).force[newest + j] = fresh.force[j];
+        (*line).damping[newest + j] = fresh.damping[j];
     }
+    (*line).pushes = n + 1u;
     var due = fresh;
-    let slot = min(delay, MAX_DELAY);
-    for (var k = 1u; k <= MAX_DELAY; k++) { // @unroll
-        if (slot == k) {
-            for (var j = 0u; j < N_JOINTS; j++) { // @unroll
-                due.force[j] = (*s).delay_explicit[k * MAX_JOINTS + j];
-                due.damping[j] = (*s).delay_damping[k * MAX_JOINTS + j];
-            }
+    let back = min(delay, MAX_DELAY);
+    if (back > 0u) {
+        let slot = ((n + slots - back) % slots) * MAX_JOINTS;
+        for (var j = 0u; j < N_JOINTS; j++) { // @unroll
+            due.force[j] = (*line).force[slot + j];
+            due.damping[j] = (*line).damping[slot + j];
         }
     }
     return due;

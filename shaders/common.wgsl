@@ -222,12 +222,6 @@ struct State {
     frame_base_lo: array<f32, 7>,
     frame_lever: array<f32, 3>,
     // @endif
-    // @if actuators
-    // The computation delay: the commands of the last MAX_DELAY + 1 control updates, the
-    // newest first (command k of joint j at k * MAX_JOINTS + j).
-    delay_explicit: array<f32, N_DELAY_SLOTS>,
-    delay_damping: array<f32, N_DELAY_SLOTS>,
-    // @endif
     // @if sensors
     // The sensors' memory: the measured joint positions at the last update (changes from the
     // initial angles, as (hi, lo) pairs), the low-passed difference rates, the low-passed wrench, and
@@ -254,6 +248,20 @@ struct State {
     // @endif
 }
 
+// @if actuators
+// The actuators' computation delay of one instance: the commands of the last MAX_DELAY + 1
+// control updates in a ring (the command of push n in slot n % (MAX_DELAY + 1), joint j of
+// slot k at k * MAX_JOINTS + j), and the pushes so far. Its own buffer, not a State field:
+// delay_push reads and writes it in place at control updates, so that the invocation's
+// copies of the State (main's, the sensors' measured one) do not hold it. Host twin:
+// GpuDelayLine.
+struct DelayLine {
+    force: array<f32, N_DELAY_SLOTS>,
+    damping: array<f32, N_DELAY_SLOTS>,
+    pushes: u32,
+}
+// @endif
+
 // struct Metrics, the metrics of one instance accumulated on the device, is generated into
 // the header from its declaration with its host twin (device_metrics! in src/sim/metrics.rs).
 
@@ -277,6 +285,9 @@ struct TraceSample {
 @group(0) @binding(3) var<storage, read_write> states: array<State>;
 @group(0) @binding(4) var<storage, read_write> metrics: array<Metrics>;
 @group(0) @binding(5) var<storage, read_write> traces: array<TraceSample>;
+// @if actuators
+@group(0) @binding(8) var<storage, read_write> delays: array<DelayLine>;
+// @endif
 
 // ---------------------------------------------------------------------------------------------
 // Helpers.

@@ -457,7 +457,7 @@ fn test_sense(@builtin(global_invocation_id) id: vec3<u32>) {
     }
 }
 
-// The delay line (actuators.wgsl, delay_push) of state c: test_in holds the delay [control
+// The delay line (actuators.wgsl, delay_push) of case c (delays[c], zero at the start): test_in holds the delay [control
 // periods] and then DELAY_TEST_PUSHES fresh commands (N_JOINTS explicit, N_JOINTS gains, f32
 // bits), DELAY_TEST_STRIDE words per case; out: the command due after each push.
 const DELAY_TEST_PUSHES: u32 = 12u;
@@ -467,7 +467,6 @@ const DELAY_TEST_STRIDE: u32 = 1u + DELAY_TEST_PUSHES * 2u * MAX_JOINTS;
 fn test_delay(@builtin(global_invocation_id) id: vec3<u32>) {
     let c = id.x;
     let b = c * DELAY_TEST_STRIDE;
-    var s = states[c];
     let delay = test_in[b];
     var o = c * TEST_STRIDE;
     for (var k = 0u; k < DELAY_TEST_PUSHES; k++) {
@@ -477,7 +476,7 @@ fn test_delay(@builtin(global_invocation_id) id: vec3<u32>) {
             fresh.force[j] = bitcast<f32>(test_in[at + j]);
             fresh.damping[j] = bitcast<f32>(test_in[at + MAX_JOINTS + j]);
         }
-        put_command(&o, delay_push(&s, fresh, delay));
+        put_command(&o, delay_push(c, fresh, delay));
     }
 }
 

@@ -210,7 +210,7 @@ fn step_once(sp: ptr<function, StepParams>, r: Reference, k: Kinematics,
         // @if actuators
         // The computation delay (the passive controller computes nothing).
         if ((*p).actuators.delay > 0u && !passive_controller) {
-            cmd = delay_push(s, cmd, (*p).actuators.delay);
+            cmd = delay_push((*p).instance, cmd, (*p).actuators.delay);
         }
         // @endif
         for (var j = 0u; j < N_JOINTS; j++) { // @unroll

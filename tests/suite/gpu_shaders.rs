@@ -431,8 +431,6 @@ fn host_structs_match_their_wgsl_twins() {
                 frame_base_hi,
                 frame_base_lo,
                 frame_lever,
-                delay_explicit,
-                delay_damping,
                 sensed_previous_hi,
                 sensed_previous_lo,
                 sensed_rates,
@@ -445,6 +443,13 @@ fn host_structs_match_their_wgsl_twins() {
                 adm_turn,
                 adm_velocity
             ]
+        );
+        check_twin!(
+            m,
+            l,
+            "DelayLine",
+            layout::GpuDelayLine,
+            [force, damping, pushes]
         );
         // Metrics and GpuMetrics are both generated from one declaration (device_metrics!):
         // the field table's offsets (Rust's repr(C)) are WGSL's.
@@ -699,11 +704,22 @@ fn the_memory_per_invocation_is_within_its_goal() {
     // The sensors' kernel: 13,949 bytes when the measured J_D rate copied the whole true
     // kinematics to replace its twists, and model_based and step_once held copies of their
     // constants; 10,917 since. Every feature (the schedule's per-step copy of the constants, the
-    // state of 2,048 bytes held twice with the measured one): 16,733, then 14,341. A change that
-    // holds more must say so here.
-    let (sensors, all) = (of(Features::SENSORS), of(Features::ALL));
+    // state of 2,048 bytes held twice with the measured one): 16,733, then 14,341; 12,469 since
+    // the actuators' delay line (936 bytes, held twice with the measured state) is a buffer of
+    // its own, read and written in place at control updates (the actuators' kernel: 8,278, then
+    // 7,342; with the sensors: 12,856, then 10,984). A change that holds more must say so here.
+    let (sensors, actuators, all) = (
+        of(Features::SENSORS),
+        of(Features::ACTUATORS),
+        of(Features::ALL),
+    );
     assert!(sensors <= 10_917, "sensors: {sensors}");
-    assert!(all <= 14_341, "every feature: {all}");
+    assert!(actuators <= 7_342, "actuators: {actuators}");
+    assert!(
+        of(Features::SENSORS.union(Features::ACTUATORS)) <= 10_984,
+        "sensors and actuators"
+    );
+    assert!(all <= 12_469, "every feature: {all}");
 }
 
 #[test]

@@ -1,7 +1,7 @@
 //! Adapters: what wgpu enumerates (Vulkan), which one the backend prefers, and the limits that
 //! size a chunk.
 
-use super::layout::{GpuInstance, GpuMetrics, GpuModel, GpuState};
+use super::layout::{GpuDelayLine, GpuInstance, GpuMetrics, GpuModel, GpuState};
 use super::{LAVAPIPE_WORKGROUP_SIZE, MAX_CHUNK, WORKGROUP_SIZE};
 use std::fmt;
 
@@ -74,7 +74,8 @@ pub(super) fn max_chunk_for(limits: &wgpu::Limits) -> usize {
     let per = std::mem::size_of::<GpuInstance>()
         .max(std::mem::size_of::<GpuState>())
         .max(std::mem::size_of::<GpuMetrics>())
-        .max(std::mem::size_of::<GpuModel>()) as u64;
+        .max(std::mem::size_of::<GpuModel>())
+        .max(std::mem::size_of::<GpuDelayLine>()) as u64;
     let by_binding = limits
         .max_storage_buffer_binding_size
         .min(limits.max_buffer_size)

@@ -2,7 +2,8 @@
 //! pipeline each), run to their end in dispatches of bounded length, read back and unpacked.
 
 use super::layout::{
-    self, GpuInstance, GpuMetrics, GpuModel, GpuParams, GpuState, GpuTraceSample, Packed,
+    self, GpuDelayLine, GpuInstance, GpuMetrics, GpuModel, GpuParams, GpuState, GpuTraceSample,
+    Packed,
 };
 use super::shader::{Features, KernelShape};
 use super::{budget, GpuBackend, GpuError, Slot};
@@ -26,6 +27,8 @@ pub(super) struct Buffers {
     states: wgpu::Buffer,
     metrics: wgpu::Buffer,
     traces: wgpu::Buffer,
+    /// The actuators' delay lines (binding 8, only the kernels with actuators read it).
+    delays: wgpu::Buffer,
     readback: wgpu::Buffer,
     bind_group: wgpu::BindGroup,
 }
@@ -174,6 +177,16 @@ impl GpuBackend {
         q.write_buffer(&b.instances, 0, bytemuck::cast_slice(&instances));
         q.write_buffer(&b.states, 0, &state_bytes);
         q.write_buffer(&b.metrics, 0, &metrics_bytes);
+        let delay_bytes = n * std::mem::size_of::<GpuDelayLine>();
+        if features.contains(Features::ACTUATORS) && delay_bytes > 0 {
+            // Every instance's delay line starts empty (zero); it stays on the device between
+            // the dispatches and is not read back.
+            let mut encoder = self
+                .device
+                .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: None });
+            encoder.clear_buffer(&b.delays, 0, Some(delay_bytes as u64));
+            q.submit([encoder.finish()]);
+        }
         let condition_every = packed
             .iter()
             .map(|p| p.instance.condition_every as u64)
@@ -374,6 +387,11 @@ impl GpuBackend {
                 traces_capacity * size_of::<GpuTraceSample>(),
                 readable,
             );
+            let delays = buffer(
+                "delays",
+                instances_capacity * size_of::<GpuDelayLine>(),
+                U::STORAGE | U::COPY_DST,
+            );
             let readback_size = (instances_capacity
                 * size_of::<GpuMetrics>().max(size_of::<GpuState>()))
             .max(traces_capacity * size_of::<GpuTraceSample>());
@@ -406,6 +424,10 @@ impl GpuBackend {
                         binding: 5,
                         resource: traces.as_entire_binding(),
                     },
+                    wgpu::BindGroupEntry {
+                        binding: 8,
+                        resource: delays.as_entire_binding(),
+                    },
                 ],
             });
             *guard = Some(Buffers {
@@ -418,6 +440,7 @@ impl GpuBackend {
                 states,
                 metrics,
                 traces,
+                delays,
                 readback,
                 bind_group,
             });

@@ -280,10 +280,6 @@ pub struct GpuState {
     pub frame_base_hi: [f32; 7],
     pub frame_base_lo: [f32; 7],
     pub frame_lever: [f32; 3],
-    /// Actuators: the commands of the last MAX_DELAY + 1 control updates, newest first
-    /// (command k of joint j at k * MAX_JOINTS + j).
-    pub delay_explicit: [f32; N_DELAY_SLOTS],
-    pub delay_damping: [f32; N_DELAY_SLOTS],
     /// Sensors: the measured joint changes at the last update (hi, lo), the low-passed
     /// difference rates, the low-passed wrench, 1 after the first update.
     pub sensed_previous_hi: [f32; MAX_JOINTS],
@@ -304,8 +300,21 @@ pub struct GpuState {
     pub adm_velocity: [f32; 6],
 }
 
-/// Slots of the delay line of the state.
+/// Slots of an instance's delay line.
 pub const N_DELAY_SLOTS: usize = (MAX_DELAY + 1) * MAX_JOINTS;
+
+/// WGSL twin: `DelayLine`: the actuators' computation delay of one instance, the commands of
+/// the last MAX_DELAY + 1 control updates in a ring (push n in slot n % (MAX_DELAY + 1), joint
+/// j of slot k at k * MAX_JOINTS + j) and the pushes so far. Not part of the state: its own
+/// buffer, read only by the kernels with actuators, zero at the start of a run and never read
+/// back (no row depends on it, and an instance runs to its end within its chunk).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
+pub struct GpuDelayLine {
+    pub force: [f32; N_DELAY_SLOTS],
+    pub damping: [f32; N_DELAY_SLOTS],
+    pub pushes: u32,
+}
 
 /// The byte ranges of a buffer struct's groups of fields: the core, then one per optional
 /// feature, in the struct's order. The kernel of a set of features declares the core and the
@@ -368,7 +377,8 @@ macro_rules! field_groups {
     }};
 }
 
-/// [`GpuState`]'s groups (shaders/common.wgsl, State).
+/// [`GpuState`]'s groups (shaders/common.wgsl, State). The actuators have none: their delay
+/// line is a buffer of its own ([`GpuDelayLine`]).
 pub fn state_groups() -> FieldGroups {
     use std::mem::offset_of;
     field_groups!(
@@ -383,11 +393,6 @@ pub fn state_groups() -> FieldGroups {
             (
                 Features::SCHEDULE,
                 phase_next,
-                offset_of!(GpuState, delay_explicit)
-            ),
-            (
-                Features::ACTUATORS,
-                delay_explicit,
                 offset_of!(GpuState, sensed_previous_hi)
             ),
             (

@@ -9,7 +9,8 @@
 //!   ([`layout::pack`]) into [`layout::GpuInstance`] (constants), [`layout::GpuState`] (what
 //!   evolves), [`layout::GpuMetrics`] (what is accumulated, read back at the end) and its robot
 //!   model [`layout::GpuModel`] (instances of one chunk may carry different models of the same
-//!   joint count; identical models are stored once).
+//!   joint count; identical models are stored once). The actuators' delay line
+//!   ([`layout::GpuDelayLine`]) has a buffer of its own, cleared on the device at a chunk's start.
 //! - A chunk of instances runs as a sequence of dispatches of `steps_per_dispatch` steps each
 //!   (1000; on lavapipe also within half its loop cap by the kernel's loop count, [`budget`],
 //!   and fewer for chunks of more than 20,000 instances); each invocation checks the steps it
@@ -153,7 +154,8 @@ fn storage_entry(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
 }
 
 /// The bindings of shaders/common.wgsl: params (uniform), models, instances, states, metrics,
-/// traces.
+/// traces (0 to 5), and the actuators' delay lines (8; declared only by the kernels with
+/// actuators, bound for every kernel; 6 and 7 are the stage tests' input and output).
 fn kernel_layout_entries() -> Vec<wgpu::BindGroupLayoutEntry> {
     vec![
         wgpu::BindGroupLayoutEntry {
@@ -171,6 +173,7 @@ fn kernel_layout_entries() -> Vec<wgpu::BindGroupLayoutEntry> {
         storage_entry(3, false),
         storage_entry(4, false),
         storage_entry(5, false),
+        storage_entry(8, false),
     ]
 }
 

@@ -233,6 +233,15 @@ impl GpuBackend {
             binding: 7,
             resource: out.as_entire_binding(),
         });
+        // The delay lines (binding 8 of the kernel's layout, with the others above): empty.
+        let delays = storage(
+            &vec![0u8; cases.len().max(1) * std::mem::size_of::<super::layout::GpuDelayLine>()],
+            none,
+        );
+        bind.push(wgpu::BindGroupEntry {
+            binding: 8,
+            resource: delays.as_entire_binding(),
+        });
         let bind_group = d.create_bind_group(&wgpu::BindGroupDescriptor {
             label: None,
             layout: &layout,
