@@ -371,7 +371,7 @@ mod tests {
         base: &Scenario,
     ) {
         let (model, base) = (model, base.clone());
-        let variants = option_variants(&model, &base).unwrap();
+        let variants = option_variants(model, &base).unwrap();
         let labels: Vec<&str> = variants.iter().map(|v| v.label()).collect();
         assert_eq!(labels.len(), 6, "{labels:?}");
         assert_eq!(labels[0], "all off");
@@ -379,14 +379,14 @@ mod tests {
         assert_eq!(variants[0].scenario, base);
         assert_eq!(variants[5].options, CaptureOption::ALL);
         for kind in [ControllerKind::ModelBased, ControllerKind::Prismatic] {
-            let ideal = run(&model, &base, kind, 3);
+            let ideal = run(model, &base, kind, 3);
             assert!(!ideal.captured && ideal.saturation_time == 0.0);
             assert!(ideal.phase_time.iter().all(|t| t.is_nan()));
             for v in &variants {
                 let what = format!("{} under {kind:?}", v.label());
                 assert!(v.scenario.validate("", "").is_empty(), "{what}");
                 assert_eq!(v.scenario.steps(), base.steps(), "{what}");
-                let row = run(&model, &v.scenario, kind, 3);
+                let row = run(model, &v.scenario, kind, 3);
                 // Timed over the whole run: no variant may stop early.
                 assert_eq!(row.status, Status::Ok, "{what}: {}", row.failure);
                 assert_eq!(row.steps, base.steps(), "{what}");
@@ -402,7 +402,7 @@ mod tests {
                         None => {}
                     }
                 }
-                let sim = Simulation::with_seed(&model, &v.scenario, kind, 3).unwrap();
+                let sim = Simulation::with_seed(model, &v.scenario, kind, 3).unwrap();
                 let on = |o| v.options.contains(&o);
                 assert_eq!(
                     sim.model.sensors.on > 0.5,
