@@ -152,7 +152,7 @@ impl CaptureOption {
         match self {
             CaptureOption::Capture => "capture with grasp",
             CaptureOption::Schedule => "schedule (time, gap, time)",
-            CaptureOption::Sensors => "sensors (noise, differences, F/T)",
+            CaptureOption::Sensors => "sensors (noise, rates, F/T)",
             CaptureOption::Actuators => "actuators (torque limit, delay 1)",
         }
     }
