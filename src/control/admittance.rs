@@ -71,8 +71,8 @@ pub fn command<S: Real>(
     let data = input.data;
     let nr = model.n_revolute;
     let desired = input.desired;
-    let trajectory_start = &params.reference_start;
-    let trajectory_orientation = &params.reference_orientation;
+    let trajectory_start = &input.trajectory.start;
+    let trajectory_orientation = &input.trajectory.orientation;
 
     // The reference now, and its offset from the desired pose.
     let position = trajectory_start + memory.reference_offset;

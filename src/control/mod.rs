@@ -121,13 +121,9 @@ pub struct ControlParams<S: Real = f64> {
     pub period: S,
     // Controller "admittance" (Ma, Da, Ea are model_based's matrices above; G_thetad, G_ee the
     // tracking gains).
-    /// The time between control updates [s]: the period rounded to whole steps (T_c of the
-    /// reference's integration).
+    /// The time between control updates [s]: the period rounded to whole steps (T_c of
+    /// admittance's reference integration).
     pub update_period: S,
-    /// The virtual trajectory's start x0(0) [m], which the reference's offset refers to.
-    pub reference_start: Vector3<S>,
-    /// The virtual trajectory's orientation R0, which the reference's turn refers to.
-    pub reference_orientation: Matrix3<S>,
 }
 
 crate::impl_lanewise!(ControlParams {
@@ -149,8 +145,6 @@ crate::impl_lanewise!(ControlParams {
         nullspace_damping,
         period,
         update_period,
-        reference_start,
-        reference_orientation,
     ],
 });
 
@@ -201,8 +195,6 @@ impl ControlParams<f64> {
             period: scenario.control.period.unwrap_or(scenario.integrator.dt),
             update_period: scenario.integrator.dt
                 * scenario.control.steps_per_update(scenario.integrator.dt) as f64,
-            reference_start: trajectory.start,
-            reference_orientation: trajectory.orientation,
         }
     }
 
@@ -497,6 +489,9 @@ pub struct ControlInput<'a, S: Real = f64> {
     pub gains: &'a schedule::Gains<S>,
     /// The Cartesian reference in force now ([`desired`]).
     pub desired: &'a Desired<S>,
+    /// The virtual trajectory (its start x0(0) and orientation R0, which admittance's reference
+    /// refers to).
+    pub trajectory: &'a Trajectory<S>,
     /// Whether `gains` may differ from the scenario's own values (false: the step compiled
     /// without the capture-phase options, where they are the scenario's).
     pub scheduled: bool,

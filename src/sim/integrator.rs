@@ -492,6 +492,7 @@ pub fn step<S: Real, const OPTIONS: bool>(
             pinv: &pinv,
             gains: &gains,
             desired: &desired,
+            trajectory: &model.trajectory,
             scheduled: OPTIONS,
         };
         let memory = &mut state.controller;

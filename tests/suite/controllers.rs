@@ -277,8 +277,11 @@ fn admittance_reference_returns_from_an_initial_offset_as_ma_da_ea_imply() {
     let frame = sim.model.trajectory.frame;
     let offset_a = Vector3::new(1e-3, 0.0, -1e-3);
     sim.model.trajectory.start += frame * offset_a;
+    // The reference where the controller took it, at the old start (its offset from the
+    // trajectory's start is what the controller keeps).
+    sim.state.controller.admittance.reference_offset = -(frame * offset_a);
     let mb = &s.model_based;
-    let start = sim.model.control.reference_start;
+    let start = sim.model.trajectory.start;
     for &t_sample in &[0.05, 0.1, 0.2, 0.5, 1.0] {
         let (t, x, x0, _) = samples(&mut sim, &[t_sample], false)[0];
         let reference = start + sim.state.controller.admittance.reference_offset;

@@ -413,6 +413,7 @@ pub fn command(case: &Case) -> (Command, f64, ControllerMemory) {
             sim.time(),
             true,
         ),
+        trajectory: &sim.model.trajectory,
         scheduled: true,
     };
     // The case's memory: no previous J_D, as at the first control update, and (controller
