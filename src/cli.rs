@@ -581,6 +581,15 @@ fn devices_kernel() {
             Err(e) => outln!("  {n:2} revolute joints: the kernel does not generate: {e}"),
         }
     }
+    // The shipped arm's kernel of each optional feature alone and of all of them (a batch runs
+    // the kernel of the features its instances use).
+    use crate::backend::gpu::shader::Features;
+    let alone = Features::names().map(|(_, f)| f);
+    for features in alone.chain([Features::ALL]) {
+        if let Ok(r) = crate::backend::gpu::memory::kernel_memory_with(7, features) {
+            outln!("   7 revolute joints, {features}: {:5} bytes", r.total());
+        }
+    }
     if let Ok([mb, pr, pa]) = crate::backend::gpu::memory::step_flops(7, 100, 1000) {
         outln!(
             "floating-point operations per step, 7 revolute joints (counted from naga's IR): model_based {mb}, prismatic {pr}, passive {pa}"
