@@ -689,11 +689,16 @@ fn block(m: &Matrix6<f64>, r: usize, c: usize) -> Matrix3<f64> {
 }
 
 /// The (linear, angular) diagonal blocks of a 6x6 matrix, which must be block-diagonal.
-fn diagonal_blocks(m: &Matrix6<f64>, name: &str) -> Result<[Mat3A; 2], PackError> {
+fn diagonal_blocks(
+    m: &Matrix6<f64>,
+    controller: &str,
+    name: &str,
+) -> Result<[Mat3A; 2], PackError> {
     let off = block(m, 0, 3).abs().max() + block(m, 3, 0).abs().max();
     if off > 1e-12 * m.abs().max() {
         return Err(PackError(format!(
-            "{name} is not block-diagonal (linear/angular coupling is not supported on the GPU)"
+            "{controller} {name} is not block-diagonal (linear/angular coupling is not supported \
+             on the GPU)"
         )));
     }
     Ok([mat3(&block(m, 0, 0)), mat3(&block(m, 3, 3))])
@@ -823,9 +828,9 @@ pub fn pack(sim: &Simulation, trace_rate: Option<f64>) -> Result<Packed, PackErr
     let reads = |f: Family| spec.reads.contains(&f);
     if reads(Family::CartesianImpedance) {
         let name = spec.name;
-        instance.mb_inv_mass = diagonal_blocks(&c.inverse_mass, &format!("{name} Md^-1"))?;
-        instance.mb_damping = diagonal_blocks(&c.damping, &format!("{name} D"))?;
-        instance.mb_stiffness = diagonal_blocks(&c.stiffness, &format!("{name} E"))?;
+        instance.mb_inv_mass = diagonal_blocks(&c.inverse_mass, name, "Md^-1")?;
+        instance.mb_damping = diagonal_blocks(&c.damping, name, "D")?;
+        instance.mb_stiffness = diagonal_blocks(&c.stiffness, name, "E")?;
     }
     if reads(Family::NullspaceDamping) {
         instance.control.x = c.nullspace_damping as f32;
