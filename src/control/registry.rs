@@ -333,32 +333,47 @@ mod tests {
         }
     }
 
+    /// The parameter at `path` reaches the controllers `readers` and not those in `blind`
+    /// (the others, added later, are not named here).
+    fn assert_reach(path: &str, readers: &[ControllerKind], blind: &[ControllerKind]) {
+        let (inert, _) = inert_under(path);
+        for kind in readers {
+            assert!(!inert.contains(kind), "{path} reaches {kind:?}");
+        }
+        for kind in blind {
+            assert!(inert.contains(kind), "{path} does not reach {kind:?}");
+        }
+    }
+
     #[test]
     fn the_impedance_scales_reach_both_cartesian_controllers_and_the_slider_only_prismatic() {
-        let (blind, why) = inert_under("model_based.stiffness_scale");
-        assert_eq!(blind, [ControllerKind::Prismatic, ControllerKind::Passive]);
-        assert!(why.contains("model_based and admittance"), "{why}");
-        let (blind, _) = inert_under("schedule[1].stiffness_scale");
-        assert_eq!(blind, [ControllerKind::Prismatic, ControllerKind::Passive]);
-        let (blind, _) = inert_under("slider.stiffness");
-        assert_eq!(
-            blind,
-            [
-                ControllerKind::ModelBased,
-                ControllerKind::Passive,
-                ControllerKind::Admittance
-            ]
+        use ControllerKind::{Admittance, ModelBased, Passive, Prismatic};
+        assert_reach(
+            "model_based.stiffness_scale",
+            &[ModelBased, Admittance],
+            &[Prismatic, Passive],
         );
-        let (blind, _) = inert_under("tracking.pose_gain");
-        assert_eq!(blind, [ControllerKind::ModelBased, ControllerKind::Passive]);
-        let (blind, _) = inert_under("model_based.nullspace_damping");
-        assert_eq!(
-            blind,
-            [
-                ControllerKind::Prismatic,
-                ControllerKind::Passive,
-                ControllerKind::Admittance
-            ]
+        let (_, why) = inert_under("model_based.stiffness_scale");
+        assert!(why.contains("model_based and admittance"), "{why}");
+        assert_reach(
+            "schedule[1].stiffness_scale",
+            &[ModelBased, Admittance],
+            &[Prismatic, Passive],
+        );
+        assert_reach(
+            "slider.stiffness",
+            &[Prismatic],
+            &[ModelBased, Passive, Admittance],
+        );
+        assert_reach(
+            "tracking.pose_gain",
+            &[Prismatic, Admittance],
+            &[ModelBased, Passive],
+        );
+        assert_reach(
+            "model_based.nullspace_damping",
+            &[ModelBased],
+            &[Prismatic, Passive, Admittance],
         );
         assert!(inert_under("target.mass").0.is_empty());
     }

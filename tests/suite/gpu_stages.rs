@@ -684,13 +684,7 @@ fn stage_controllers_match_the_cpu() {
         // add; the scale is the command's magnitude and that of the velocity feedback it holds.
         let kappa = stages::base_block_condition(&d) + cond * cond;
         let v = &case.sim.state.robot.velocity;
-        let gains = match case.kind {
-            ControllerKind::Prismatic | ControllerKind::Admittance => {
-                case.scenario.tracking.joint_gain
-            }
-            ControllerKind::ModelBased => case.scenario.model_based.nullspace_damping,
-            ControllerKind::Passive => 0.0,
-        };
+        let gains = velocity_gain(case);
         let scale = max_abs(cmd.explicit[..nj].iter().copied())
             + gains * max_abs(v[6..].iter().copied()) * (1.0 + l);
         let tol = kappa * gamma(12.0 * nbf + 150.0) * scale.max(f64::MIN_POSITIVE);
@@ -903,13 +897,7 @@ fn step_stage(revolute: usize, seed: u64) {
         }
         // The applied force: the command (the controller stage's tolerance) minus its gain times
         // the end-of-step velocity.
-        let gains = match case.kind {
-            ControllerKind::Prismatic | ControllerKind::Admittance => {
-                case.scenario.tracking.joint_gain
-            }
-            ControllerKind::ModelBased => case.scenario.model_based.nullspace_damping,
-            ControllerKind::Passive => 0.0,
-        };
+        let gains = velocity_gain(case);
         let cmd_scale = max_abs(cmd.explicit[..nj].iter().copied())
             + gains * max_abs(before_v[6..].iter().copied()) * (1.0 + l);
         let tol_cmd = (stages::base_block_condition(&d) + cond * cond)
@@ -2892,4 +2880,20 @@ fn mathf_sin_cos_and_atan2_are_within_their_bounds_on_the_device() {
     assert!(sin_rel <= MF_TRIG_REL, "sin relative: {}", worst[2]);
     assert!(at_abs <= MF_ATAN2_ABS, "atan2: {}", worst[3]);
     assert!(at_rel <= MF_ATAN2_REL, "atan2 relative: {}", worst[4]);
+}
+
+/// The gain of the joint-rate feedback a controller's command holds (N m s/rad): the tracking
+/// loop's G_thetad for a controller that reads the tracking gains, the null-space damping K_n
+/// for one that reads it, zero for one that reads neither (from the registry).
+fn velocity_gain(case: &Case) -> f64 {
+    use ffsweep::control::registry::{spec, Family};
+    let reads = spec(case.kind).reads;
+    let mut gain: f64 = 0.0;
+    if reads.contains(&Family::TrackingGains) {
+        gain = gain.max(case.scenario.tracking.joint_gain);
+    }
+    if reads.contains(&Family::NullspaceDamping) {
+        gain = gain.max(case.scenario.model_based.nullspace_damping);
+    }
+    gain
 }
