@@ -117,12 +117,10 @@ pub struct ControlParams<S: Real = f64> {
     pub initial_scales: [S; 3],
     /// K_n [N m s/rad].
     pub nullspace_damping: S,
-    /// Control period [s], for the backward difference of J_D (and admittance's reference).
-    pub period: S,
-    // Controller "admittance" (Ma, Da, Ea are model_based's matrices above; G_thetad, G_ee the
-    // tracking gains).
-    /// The time between control updates [s]: the period rounded to whole steps (T_c of
-    /// admittance's reference integration).
+    // Controller "admittance": Ma, Da, Ea are model_based's matrices above; G_thetad, G_ee the
+    // tracking gains.
+    /// The time between control updates [s]: `control.period` rounded to whole steps (T_c of
+    /// model_based's backward difference of J_D and of admittance's reference integration).
     pub update_period: S,
 }
 
@@ -143,7 +141,6 @@ crate::impl_lanewise!(ControlParams {
         stiffness,
         initial_scales,
         nullspace_damping,
-        period,
         update_period,
     ],
 });
@@ -192,7 +189,6 @@ impl ControlParams<f64> {
             ),
             initial_scales: [mb.mass_scale, mb.damping_scale, mb.stiffness_scale],
             nullspace_damping: mb.nullspace_damping,
-            period: scenario.control.period.unwrap_or(scenario.integrator.dt),
             update_period: scenario.integrator.dt
                 * scenario.control.steps_per_update(scenario.integrator.dt) as f64,
         }

@@ -93,11 +93,11 @@ pub fn command<S: Real>(
         xdd0 + mat6_vec(&params.inverse_mass, &(stiffness + damping + f_int))
     };
 
-    // G = Jdot_D thetad by a backward difference over one control period.
+    // G = Jdot_D thetad by a backward difference over the time between updates (T_c).
     let memory = &mut memory.model_based;
     let prev = memory.previous_gjm;
     let mut djd = [[z; MAX_REVOLUTE]; 6];
-    let inverse_period = S::one() / params.period;
+    let inverse_period = S::one() / params.update_period;
     for r in 0..6 {
         for k in 0..nr {
             djd[r][k] = (jd[r][k] - prev[r][k]) * inverse_period;

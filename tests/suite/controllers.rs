@@ -373,3 +373,35 @@ fn admittance_and_model_based_realise_the_same_impedance_on_the_papers_case() {
     assert_eq!(ad.slider_min, 0.0);
     assert_eq!(ad.slider_max, 0.0);
 }
+
+// model_based's G = Jdot_D thetad is a backward difference of J_D over one control period. It
+// divided by the nominal `control.period` while the updates came every `period / dt` steps
+// rounded, so a period that is not a whole number of steps scaled G by their ratio (2 % at
+// 0.98 ms, against the 1 ms its updates are apart).
+#[test]
+fn model_based_differences_j_d_over_the_time_between_updates_not_the_nominal_period() {
+    let (model, mut s) = crate::common::paper();
+    s.approach.speed *= 4.0;
+    s.approach.hold_time = 0.5;
+    // Debug prints every metric in full (and a NaN as NaN, which == would not match).
+    let run = |period: f64| {
+        let mut s = s.clone();
+        s.control.period = Some(period);
+        let mut sim = Simulation::new(&model, &s, ControllerKind::ModelBased).unwrap();
+        sim.run(None)
+    };
+    let same = |a: &ffsweep::sim::metrics::RunMetrics, b: &ffsweep::sim::metrics::RunMetrics| {
+        format!("{a:?}") == format!("{b:?}")
+    };
+    // 0.98 ms, 1 ms and 1.02 ms all update every 10 steps of 0.1 ms: the same run.
+    let whole = run(1e-3);
+    assert_eq!(whole.status, Status::Ok);
+    assert!(whole.peak_contact_force > 0.0, "the case makes contact");
+    for period in [0.98e-3, 1.02e-3] {
+        let other = run(period);
+        assert!(
+            same(&other, &whole),
+            "{period} s: {other:?}\n1 ms: {whole:?}"
+        );
+    }
+}
