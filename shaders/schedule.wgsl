@@ -93,7 +93,9 @@ fn gains_at(s: ptr<function, State>, step: u32, dt: f32) -> Gains {
 // Set the step constants `*p` of a step with a schedule, at step `step` and gap `gap` [m] at the
 // step's start: the phases due fire (schedule_advance), and the gains then in force replace the
 // controllers' (the prismatic setpoint, its rate, E and D, the sensor ratio m_s / Md; the
-// model-based factors on Md^-1, D and E, relative to their initial values).
+// model-based factors on Md^-1, D and E, relative to their initial values). Each is written
+// from the instance's constants, not from its value at the last step: `*p` holds them for the
+// whole dispatch, and nothing reads them before this in a step.
 fn schedule_params(p: ptr<function, StepParams>, s: ptr<function, State>, mt: ptr<function, Metrics>,
                    step: u32, gap: f32, k: Kinematics, r: Reference) {
     let dt = (*p).dt;
@@ -105,7 +107,8 @@ fn schedule_params(p: ptr<function, StepParams>, s: ptr<function, State>, mt: pt
     (*p).prismatic.setpoint_rate = gains.setpoint_rate;
     (*p).prismatic.gains.z = gains.value[GAIN_STIFFNESS];
     (*p).prismatic.gains.w = gains.value[GAIN_DAMPING];
-    (*p).prismatic.sensor_ratio *= (*initial)[GAIN_MASS] / gains.value[GAIN_MASS];
+    (*p).prismatic.sensor_ratio = instances[i].sensor_ratio
+                                  * ((*initial)[GAIN_MASS] / gains.value[GAIN_MASS]);
     (*p).model_based.factors = vec3<f32>((*initial)[GAIN_MASS_SCALE] / gains.value[GAIN_MASS_SCALE],
                                          gains.value[GAIN_DAMPING_SCALE] / (*initial)[GAIN_DAMPING_SCALE],
                                          gains.value[GAIN_STIFFNESS_SCALE] / (*initial)[GAIN_STIFFNESS_SCALE]);

@@ -82,15 +82,9 @@ fn step_once(sp: ptr<function, StepParams>, r: Reference, k: Kinematics,
              c_model: Chain,
              // @endif
              s: ptr<function, State>, mt: ptr<function, Metrics>) -> StepRecord {
-    // The schedule changes some constants for this step only: a copy; else they are read where
-    // they lie (main's).
-    // @if schedule
-    var p_step = *sp;
-    let p = &p_step;
-    // @endif
-    // @if !schedule
+    // The constants are read where they lie (main's); the schedule writes the gains in force
+    // into them at every step, each from its initial value (schedule_params).
     let p = sp;
-    // @endif
     let dt = (*p).dt;
     let step = (*s).step;
     let controller = (*p).controller;

@@ -726,7 +726,10 @@ fn the_memory_per_invocation_is_within_its_goal() {
     // state of 2,048 bytes held twice with the measured one): 16,733, then 14,341; 12,469 since
     // the actuators' delay line (936 bytes, held twice with the measured state) is a buffer of
     // its own, read and written in place at control updates (the actuators' kernel: 8,278, then
-    // 7,342; with the sensors: 12,856, then 10,984). A change that holds more must say so here.
+    // 7,342; with the sensors: 12,856, then 10,984); 11,813 since the schedule writes the gains
+    // in force into main's step constants instead of copying them at every step (the
+    // schedule's kernel: 8,251, then 7,611). A change that holds more must say so here.
+    assert!(of(Features::SCHEDULE) <= 7_611, "schedule");
     let (sensors, actuators, all) = (
         of(Features::SENSORS),
         of(Features::ACTUATORS),
@@ -738,7 +741,7 @@ fn the_memory_per_invocation_is_within_its_goal() {
         of(Features::SENSORS.union(Features::ACTUATORS)) <= 10_984,
         "sensors and actuators"
     );
-    assert!(all <= 12_469, "every feature: {all}");
+    assert!(all <= 11_813, "every feature: {all}");
 }
 
 #[test]
