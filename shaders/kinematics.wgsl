@@ -26,8 +26,12 @@ struct Kinematics {
     ee_dpos: vec3<f32>,
 }
 
-// The robot model as the kinematics reads it every step, loaded once per dispatch (lavapipe
-// makes every load from a storage buffer indexed per instance a gather).
+// The robot model as the kinematics reads it every step (ModelReads in
+// src/backend/gpu/shader.rs): on a GPU where it lies, in `models` (the instances of a batch
+// share few models, so the reads hit the caches; a copy would live in each thread's local
+// memory); on a CPU driver (lavapipe, which makes every load from a storage buffer indexed per
+// instance a gather) loaded once per dispatch.
+// @if copied_model
 struct Chain {
     base: BodyInertia,
     // Per joint: the axis in the joint frame, in the parent body frame, and the joint origin in
@@ -51,6 +55,15 @@ fn chain(m: u32) -> Chain {
     }
     return out;
 }
+// @else
+struct Chain {
+    m: u32,
+}
+
+fn chain(m: u32) -> Chain {
+    return Chain(m);
+}
+// @endif
 
 // d(u v) for u = ur + du, v = vr + dv.
 fn dprod(ur: f32, du: f32, vr: f32, dv: f32) -> f32 {
@@ -94,16 +107,33 @@ fn kinematics(c: Chain, r: Reference, s: ptr<function, State>) -> Kinematics {
     k.rot0 = rot;
     k.pos0 = r.pos[0] + dp0;
     k.dpos0 = dp0;
-    k.inertia[0] = body_inertia(c.base, rot, k.pos0);
+    // @if copied_model
+    let base = c.base;
+    // @else
+    let base = body_of(models[c.m].base);
+    // @endif
+    k.inertia[0] = body_inertia(base, rot, k.pos0);
     let v_lin = rot * vec3<f32>((*s).vel_hi[0], (*s).vel_hi[1], (*s).vel_hi[2]);
     let v_ang = rot * vec3<f32>((*s).vel_hi[3], (*s).vel_hi[4], (*s).vel_hi[5]);
     k.twist[0] = Motion(v_lin + cross(k.pos0, v_ang), v_ang);
     for (var j = 0u; j < N_REVOLUTE; j++) { // @unroll
-        let axis = rot * c.parent_axis[j];
-        let d_origin = dpos + drot * c.translation[j];
+        // @if copied_model
+        let joint_axis = c.axis[j];
+        let parent_axis = c.parent_axis[j];
+        let translation = c.translation[j];
+        let body = c.bodies[j];
+        // @else
+        let joint = &models[c.m].joints[j];
+        let joint_axis = (*joint).axis;
+        let parent_axis = (*joint).rotation * joint_axis;
+        let translation = (*joint).translation;
+        let body = body_of(models[c.m].bodies[j]);
+        // @endif
+        let axis = rot * parent_axis;
+        let d_origin = dpos + drot * translation;
         let p0 = r.pos[j + 1u];
         let dq = pair_delta((*s).q_hi[j], (*s).q_lo[j], r.q[j]);
-        let kk = skew(c.axis[j]);
+        let kk = skew(joint_axis);
         let h = mf_sin(0.5 * dq);
         let de = kk * mf_sin(dq) + (kk * kk) * (2.0 * h * h);
         // The turn from the reference rotations (its f32 error, a few u, multiplies the small
@@ -115,14 +145,23 @@ fn kinematics(c: Chain, r: Reference, s: ptr<function, State>) -> Kinematics {
         let sub = Motion(cross(p0 + d_origin, axis), axis);
         k.sub[j] = sub;
         k.dorigin[j] = d_origin;
-        k.inertia[j + 1u] = body_inertia(c.bodies[j], rot, p0 + dpos);
+        k.inertia[j + 1u] = body_inertia(body, rot, p0 + dpos);
         k.twist[j + 1u] = motion_add(k.twist[j], motion_scale(sub, (*s).vel_hi[6u + j]));
     }
     // The slider: p = origin + axis lambda; its change is d_origin + axis d_lambda + (axis
     // change) lambda_ref.
+    // @if copied_model
     let local_axis = c.parent_axis[SLIDER];
+    let slider_translation = c.translation[SLIDER];
+    let slider_body = c.bodies[SLIDER];
+    // @else
+    let slider = &models[c.m].joints[SLIDER];
+    let local_axis = (*slider).rotation * (*slider).axis;
+    let slider_translation = (*slider).translation;
+    let slider_body = body_of(models[c.m].bodies[SLIDER]);
+    // @endif
     let axis = rot * local_axis;
-    let d_origin = dpos + drot * c.translation[SLIDER];
+    let d_origin = dpos + drot * slider_translation;
     let dq = pair_delta((*s).q_hi[SLIDER], (*s).q_lo[SLIDER], r.q[SLIDER]);
     let d_axis = drot * local_axis;
     drot = drot * (transpose(r.rot[SLIDER]) * r.rot[N_JOINTS]);
@@ -131,7 +170,7 @@ fn kinematics(c: Chain, r: Reference, s: ptr<function, State>) -> Kinematics {
     let sub = Motion(axis, vec3<f32>(0.0));
     k.sub[SLIDER] = sub;
     k.dorigin[SLIDER] = d_origin;
-    k.inertia[N_JOINTS] = body_inertia(c.bodies[SLIDER], rot, r.pos[N_JOINTS] + dpos);
+    k.inertia[N_JOINTS] = body_inertia(slider_body, rot, r.pos[N_JOINTS] + dpos);
     k.twist[N_JOINTS] = motion_add(k.twist[SLIDER], motion_scale(sub, (*s).vel_hi[6u + SLIDER]));
     k.ee_drot = drot;
     k.ee_dpos = dpos;

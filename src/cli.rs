@@ -569,7 +569,7 @@ fn dispatch(command: Command) -> Result<ExitCode, Error> {
 /// The kernel's memory per invocation for each supported joint count, and its operations per
 /// step (the second half of `ffsweep devices`).
 fn devices_kernel() {
-    outln!("kernel memory per invocation (private + function, from naga's IR; an upper bound):");
+    outln!("kernel memory per invocation on a GPU (private + function, from naga's IR; an upper bound):");
     for n in crate::model::MIN_REVOLUTE..=crate::model::MAX_REVOLUTE {
         match crate::backend::gpu::memory::kernel_memory(n) {
             Ok(r) => outln!(
@@ -589,6 +589,16 @@ fn devices_kernel() {
         if let Ok(r) = crate::backend::gpu::memory::kernel_memory_with(7, features) {
             outln!("   7 revolute joints, {features}: {:5} bytes", r.total());
         }
+    }
+    // A CPU driver's kernels copy the robot model into the invocation (ModelReads::Copied).
+    if let Ok(r) = crate::backend::gpu::memory::kernel_memory_of(
+        crate::backend::gpu::shader::KernelShape::with_features(7, Features::NONE)
+            .map(|s| s.reading_model(crate::backend::gpu::shader::ModelReads::Copied)),
+    ) {
+        outln!(
+            "   7 revolute joints on a CPU driver (the robot model copied): {:5} bytes",
+            r.total()
+        );
     }
     if let Ok([mb, pr, pa]) = crate::backend::gpu::memory::step_flops(7, 100, 1000) {
         outln!(

@@ -995,3 +995,32 @@ fn admittance_instances_match_the_cpu_within_the_budget() {
     assert_report(&report);
     assert_eq!(report.compared, instances.len());
 }
+
+#[test]
+fn the_kernel_reading_the_robot_model_in_place_matches_the_cpu() {
+    // A GPU's kernels read the robot model where it lies (shader::ModelReads::InPlace); the
+    // CPU driver the tests run on copies it, so this one is forced: the capture and schedule
+    // instances of the three controllers, and the paper's case under encoder and F/T noise (the
+    // measured state's kinematics read the model too).
+    let Some(gpu) = gpu::testing::fresh_backend_for_tests() else {
+        return;
+    };
+    gpu.set_model_reads(Some(gpu::shader::ModelReads::InPlace));
+    let (model, mut instances) = capture_instances();
+    let (_, paper) = common::paper();
+    let mut sensed = paper.clone();
+    sensed.approach.speed *= 4.0;
+    sensed.approach.hold_time = 0.5;
+    sensed.sensors.joint_noise_deg = 1e-3;
+    sensed.sensors.force_noise = 0.05;
+    for controller in [ControllerKind::ModelBased, ControllerKind::Prismatic] {
+        instances.push(instance(instances.len() as u64, sensed.clone(), controller));
+    }
+    let gpu_rows = gpu
+        .run_checked(&model, &instances)
+        .expect("the kernel reading the model in place runs");
+    let cpu_rows = CpuBackend::new(0).run(&model, &instances);
+    let report = check::compare(&instances, &gpu_rows, &cpu_rows, model.n_revolute);
+    assert_report(&report);
+    assert_eq!(report.compared, instances.len());
+}

@@ -10,7 +10,7 @@ use ffsweep::backend::gpu::{budget, layout, memory, shader};
 use ffsweep::model::{MAX_DOF, MAX_JOINTS, MAX_REVOLUTE, MIN_REVOLUTE};
 use naga::proc::Layouter;
 use naga::valid::{Capabilities, ModuleInfo, ValidationFlags, Validator};
-use shader::{Features, KernelShape};
+use shader::{Features, KernelShape, ModelReads};
 use std::mem::{offset_of, size_of};
 
 fn shape(n: usize) -> KernelShape {
@@ -137,6 +137,29 @@ fn the_generator_expands_loops_for_the_model() {
                 loops, counted,
                 "{features}: a new loop in the kernel must be counted in budget.rs"
             );
+        }
+    }
+}
+
+#[test]
+fn the_kernel_validates_with_the_model_read_in_place_and_copied() {
+    // A GPU's kernels read the robot model where it lies, a CPU driver's copy it once per
+    // dispatch (shader::ModelReads): both forms of every feature variant validate, and only the
+    // copied one builds the chain.
+    for n in [MIN_REVOLUTE, 7, MAX_REVOLUTE] {
+        for features in Features::combinations() {
+            for reads in [ModelReads::InPlace, ModelReads::Copied] {
+                let shape = KernelShape::with_features(n, features)
+                    .unwrap()
+                    .reading_model(reads);
+                let source = shader::kernel_source(shape).unwrap();
+                validate(&source);
+                assert_eq!(
+                    source.contains("parent_axis: array<vec3<f32>, N_JOINTS>"),
+                    reads == ModelReads::Copied,
+                    "{features}, {reads:?}"
+                );
+            }
         }
     }
 }
@@ -698,10 +721,16 @@ fn the_memory_per_invocation_is_within_its_goal() {
     // private variables held 14,847 by this measure; 4 more with the peak base rate from the
     // first contact (a metric of every run); 8 more with the compensated sum of its square
     // (rms_base_rate_from_contact_degps); 7,275 since model_based reads its gains and step_once
-    // main's step constants where they lie instead of copies of them. A change that holds more
-    // must say so here.
+    // main's step constants where they lie instead of copies of them; 6,463 on a GPU since the
+    // kinematics reads the robot model where it lies (a CPU driver's kernel, which copies it
+    // once per dispatch, holds the 7,275). A change that holds more must say so here.
     let shipped = memory::kernel_memory(7).unwrap();
-    assert!(shipped.total() <= 7_275, "{shipped}");
+    assert!(shipped.total() <= 6_463, "{shipped}");
+    let copied = memory::kernel_memory_of(
+        KernelShape::with_features(7, Features::NONE).map(|s| s.reading_model(ModelReads::Copied)),
+    )
+    .unwrap();
+    assert!(copied.total() <= 7_275, "the model copied: {copied}");
     // Each optional feature's kernel (the sensors' kernel keeps a second kinematics, mass
     // matrix and Jacobian, and a copy of the state, for the measured state).
     let mut totals = Vec::new();
@@ -728,20 +757,22 @@ fn the_memory_per_invocation_is_within_its_goal() {
     // its own, read and written in place at control updates (the actuators' kernel: 8,278, then
     // 7,342; with the sensors: 12,856, then 10,984); 11,813 since the schedule writes the gains
     // in force into main's step constants instead of copying them at every step (the
-    // schedule's kernel: 8,251, then 7,611). A change that holds more must say so here.
-    assert!(of(Features::SCHEDULE) <= 7_611, "schedule");
+    // schedule's kernel: 8,251, then 7,611); 812 less in each on a GPU, where the kinematics
+    // reads the robot model in place (sensors 10,105, actuators 6,530, both 10,172, the
+    // schedule 6,799, every feature 11,001). A change that holds more must say so here.
+    assert!(of(Features::SCHEDULE) <= 6_799, "schedule");
     let (sensors, actuators, all) = (
         of(Features::SENSORS),
         of(Features::ACTUATORS),
         of(Features::ALL),
     );
-    assert!(sensors <= 10_917, "sensors: {sensors}");
-    assert!(actuators <= 7_342, "actuators: {actuators}");
+    assert!(sensors <= 10_105, "sensors: {sensors}");
+    assert!(actuators <= 6_530, "actuators: {actuators}");
     assert!(
-        of(Features::SENSORS.union(Features::ACTUATORS)) <= 10_984,
+        of(Features::SENSORS.union(Features::ACTUATORS)) <= 10_172,
         "sensors and actuators"
     );
-    assert!(all <= 11_813, "every feature: {all}");
+    assert!(all <= 11_001, "every feature: {all}");
 }
 
 #[test]

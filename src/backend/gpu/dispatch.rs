@@ -113,7 +113,8 @@ impl GpuBackend {
                 .iter()
                 .fold(Features::NONE, |f, p| f.union(p.features));
             let shape = KernelShape::with_features(n_revolute, features)
-                .map_err(|e| GpuError::Shader(e.0))?;
+                .map_err(|e| GpuError::Shader(e.0))?
+                .reading_model(self.model_reads());
             let (metrics, states, samples) = self.execute(shape, &packed)?;
             for ((((slot, p), m), st), s) in group.iter().zip(&metrics).zip(&states).zip(&samples) {
                 layout::check_metrics(m, p)

@@ -371,18 +371,27 @@ pub fn analyze(source: &str, entry: &str) -> Result<MemoryReport, String> {
 }
 
 /// The memory of the simulation kernel of the plain push (no optional feature) for models of
-/// `n_revolute` revolute joints.
+/// `n_revolute` revolute joints, as a GPU runs it.
 pub fn kernel_memory(n_revolute: usize) -> Result<MemoryReport, String> {
     kernel_memory_with(n_revolute, super::shader::Features::NONE)
 }
 
-/// The memory of the simulation kernel with the optional features `features`.
+/// The memory of the simulation kernel with the optional features `features`, as a GPU runs it
+/// (the robot model read in place).
 pub fn kernel_memory_with(
     n_revolute: usize,
     features: super::shader::Features,
 ) -> Result<MemoryReport, String> {
-    let shape = super::shader::KernelShape::with_features(n_revolute, features).map_err(|e| e.0)?;
-    let source = super::shader::kernel_source(shape).map_err(|e| e.0)?;
+    kernel_memory_of(super::shader::KernelShape::with_features(
+        n_revolute, features,
+    ))
+}
+
+/// The memory of the simulation kernel of `shape` (or why it does not generate).
+pub fn kernel_memory_of(
+    shape: Result<super::shader::KernelShape, super::shader::ShaderError>,
+) -> Result<MemoryReport, String> {
+    let source = super::shader::kernel_source(shape.map_err(|e| e.0)?).map_err(|e| e.0)?;
     analyze(&source, super::shader::ENTRY_POINT)
 }
 

@@ -115,6 +115,8 @@ pub const MAX_CHUNK: usize = 1 << 16;
 #[derive(Default)]
 struct Overrides {
     steps_per_dispatch: AtomicU32,
+    /// 0: the adapter's model reads; 1: in place; 2: copied.
+    model_reads: AtomicU32,
     max_chunk: AtomicUsize,
     inject_failures: AtomicUsize,
 }
@@ -265,8 +267,19 @@ impl GpuBackend {
     /// joints (see [`GpuBackend::pipeline_for`]).
     pub fn pipeline(&self, n_revolute: usize) -> Result<wgpu::ComputePipeline, GpuError> {
         let shape = KernelShape::with_features(n_revolute, shader::Features::NONE)
-            .map_err(|e| GpuError::Shader(e.0))?;
+            .map_err(|e| GpuError::Shader(e.0))?
+            .reading_model(self.model_reads());
         self.pipeline_for(shape)
+    }
+
+    /// How this adapter's kernels read the robot model ([`shader::ModelReads`]): in place on a
+    /// GPU, copied once per dispatch on a CPU driver.
+    pub fn model_reads(&self) -> shader::ModelReads {
+        match self.overrides.model_reads.load(Ordering::SeqCst) {
+            1 => shader::ModelReads::InPlace,
+            2 => shader::ModelReads::Copied,
+            _ => shader::ModelReads::for_adapter(self.is_real_gpu()),
+        }
     }
 
     /// The kernel of `shape` (joint count and optional features), generated ([`shader`]) and

@@ -211,12 +211,39 @@ impl std::fmt::Display for Features {
     }
 }
 
-/// The kernel a batch runs: `n_revolute` revolute joints and the slider, and the optional
-/// features of its instances.
+/// The kernel a batch runs: `n_revolute` revolute joints and the slider, the optional
+/// features of its instances, and how it reads the robot model.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct KernelShape {
     pub n_revolute: usize,
     pub features: Features,
+    pub model_reads: ModelReads,
+}
+
+/// How the kinematics reads the robot model (joint axes and origins, body inertias) at every
+/// step.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum ModelReads {
+    /// Where it lies, in the models' buffer: on a GPU the instances of a batch share few
+    /// models, so the reads hit the caches, while a copy (816 bytes for 7 joints) would live
+    /// in each thread's local memory.
+    #[default]
+    InPlace,
+    /// Copied into the invocation once per dispatch (template condition `copied_model`): for a
+    /// CPU driver (lavapipe), which makes each read of a buffer at a per-instance index a
+    /// gather; in place the kernel runs 2 to 2.5 times slower there.
+    Copied,
+}
+
+impl ModelReads {
+    /// The reads for an adapter: copied on a CPU driver, in place on a GPU.
+    pub fn for_adapter(real_gpu: bool) -> ModelReads {
+        if real_gpu {
+            ModelReads::InPlace
+        } else {
+            ModelReads::Copied
+        }
+    }
 }
 
 impl KernelShape {
@@ -238,7 +265,16 @@ impl KernelShape {
         Ok(KernelShape {
             n_revolute,
             features,
+            model_reads: ModelReads::default(),
         })
+    }
+
+    /// This shape with the model read as `model_reads`.
+    pub fn reading_model(self, model_reads: ModelReads) -> KernelShape {
+        KernelShape {
+            model_reads,
+            ..self
+        }
     }
 
     pub fn n_joints(&self) -> usize {
@@ -595,6 +631,19 @@ pub fn test_source_from(shape: KernelShape, files: &Templates) -> Result<String,
 /// feature is on (off), `// @else` turns it over and `// @endif` closes it; blocks nest. The
 /// directive lines themselves are dropped.
 pub fn select_features(template: &str, features: Features) -> Result<Vec<&str>, String> {
+    select_lines(template, features, ModelReads::default())
+}
+
+/// The template condition of [`ModelReads::Copied`].
+const COPIED_MODEL: &str = "copied_model";
+
+/// [`select_features`] for the features `features` and the model reads `model_reads` (the
+/// condition `copied_model`).
+fn select_lines(
+    template: &str,
+    features: Features,
+    model_reads: ModelReads,
+) -> Result<Vec<&str>, String> {
     let mut stack: Vec<(bool, bool)> = Vec::new(); // (this block kept, enclosing kept)
     let mut out = Vec::new();
     for (n, line) in template.lines().enumerate() {
@@ -605,11 +654,16 @@ pub fn select_features(template: &str, features: Features) -> Result<Vec<&str>, 
                 Some(rest) => (true, rest.trim()),
                 None => (false, cond.trim()),
             };
-            let feature = Features::names()
-                .find(|(k, _)| *k == name)
-                .map(|(_, f)| f)
-                .ok_or_else(|| format!("line {}: unknown feature `{name}`", n + 1))?;
-            let on = features.contains(feature) != negate;
+            let set = if name == COPIED_MODEL {
+                model_reads == ModelReads::Copied
+            } else {
+                let feature = Features::names()
+                    .find(|(k, _)| *k == name)
+                    .map(|(_, f)| f)
+                    .ok_or_else(|| format!("line {}: unknown feature `{name}`", n + 1))?;
+                features.contains(feature)
+            };
+            let on = set != negate;
             stack.push((kept && on, kept));
         } else if t == "// @else" {
             let (k, outer) = stack
@@ -637,7 +691,7 @@ pub fn expand(template: &str, shape: &KernelShape) -> Result<String, String> {
         .into_iter()
         .map(|(k, v)| (k.to_string(), v))
         .collect();
-    let lines: Vec<&str> = select_features(template, shape.features)?;
+    let lines: Vec<&str> = select_lines(template, shape.features, shape.model_reads)?;
     let mut out = String::with_capacity(template.len() * 4);
     expand_lines(&lines, &consts, &mut out)?;
     // `@tri` in code, not in comments.

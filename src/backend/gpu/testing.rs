@@ -64,6 +64,16 @@ impl GpuBackend {
             .store(steps, Ordering::SeqCst);
     }
 
+    /// Override how the kernels read the robot model (`None`: the adapter's choice).
+    pub fn set_model_reads(&self, reads: Option<super::shader::ModelReads>) {
+        let code = match reads {
+            None => 0,
+            Some(super::shader::ModelReads::InPlace) => 1,
+            Some(super::shader::ModelReads::Copied) => 2,
+        };
+        self.overrides.model_reads.store(code, Ordering::SeqCst);
+    }
+
     /// Override the instances per chunk (0: from the device limits).
     pub fn set_max_chunk(&self, instances: usize) {
         self.overrides.max_chunk.store(instances, Ordering::SeqCst);
@@ -125,7 +135,9 @@ impl GpuBackend {
             if let Some(m) = modules.get(&n_revolute) {
                 m.clone()
             } else {
-                let shape = KernelShape::new(n_revolute).map_err(|e| GpuError::Shader(e.0))?;
+                let shape = KernelShape::new(n_revolute)
+                    .map_err(|e| GpuError::Shader(e.0))?
+                    .reading_model(self.model_reads());
                 // FFSWEEP_SHADER_DIR: the templates of another shaders/ folder, so that a stage
                 // broken on purpose there shows which stage tests catch it.
                 let dir = std::env::var_os("FFSWEEP_SHADER_DIR").map(std::path::PathBuf::from);
