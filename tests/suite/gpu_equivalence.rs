@@ -145,6 +145,25 @@ fn assert_report(report: &check::CheckReport) {
     assert!(report.passed(), "a metric passed its budget (table above)");
 }
 
+/// `instances` on the kernel (`what`: what it must take) and on the CPU backend, every metric
+/// within the budget and every instance compared; the GPU's rows and the CPU's.
+fn rows_within_the_budget(
+    gpu: &GpuBackend,
+    model: &std::sync::Arc<ffsweep::model::RobotModel>,
+    instances: &[Instance],
+    what: &str,
+) -> (
+    Vec<ffsweep::sim::metrics::RunMetrics>,
+    Vec<ffsweep::sim::metrics::RunMetrics>,
+) {
+    let gpu_rows = gpu.run_checked(model, instances).expect(what);
+    let cpu_rows = CpuBackend::new(0).run(model, instances);
+    let report = check::compare(instances, &gpu_rows, &cpu_rows, model.n_revolute);
+    assert_report(&report);
+    assert_eq!(report.compared, instances.len());
+    (gpu_rows, cpu_rows)
+}
+
 #[test]
 fn the_papers_two_cases_match_the_cpu_within_the_budget() {
     let Some(gpu) = gpu() else { return };
@@ -746,13 +765,12 @@ fn capture_instances() -> (std::sync::Arc<ffsweep::model::RobotModel>, Vec<Insta
 fn capture_and_schedule_instances_match_the_cpu() {
     let Some(gpu) = gpu() else { return };
     let (model, instances) = capture_instances();
-    let gpu_rows = gpu
-        .run_checked(&model, &instances)
-        .expect("the kernel takes capture and schedules");
-    let cpu_rows = CpuBackend::new(0).run(&model, &instances);
-    let report = check::compare(&instances, &gpu_rows, &cpu_rows, model.n_revolute);
-    assert_report(&report);
-    assert_eq!(report.compared, instances.len());
+    let (gpu_rows, cpu_rows) = rows_within_the_budget(
+        gpu,
+        &model,
+        &instances,
+        "the kernel takes capture and schedules",
+    );
     let dt = instances[0].scenario.integrator.dt;
     let mut captured = 0;
     for ((inst, g), c) in instances.iter().zip(&gpu_rows).zip(&cpu_rows) {
@@ -906,15 +924,12 @@ fn check_drifting(
     model: &std::sync::Arc<ffsweep::model::RobotModel>,
     instances: &[Instance],
 ) {
-    let (model, instances) = (model.clone(), instances.to_vec());
-    let gpu_rows = gpu
-        .run_checked(&model, &instances)
-        .expect("the kernel takes the base frame, the held setpoint and the frame-A velocity");
-    let cpu_rows = CpuBackend::new(0).run(&model, &instances);
-    let report = check::compare(&instances, &gpu_rows, &cpu_rows, model.n_revolute);
-    eprintln!("{report}");
-    assert_report(&report);
-    assert_eq!(report.compared, instances.len());
+    let (gpu_rows, cpu_rows) = rows_within_the_budget(
+        gpu,
+        model,
+        instances,
+        "the kernel takes the base frame, the held setpoint and the frame-A velocity",
+    );
     let dt = instances[0].scenario.integrator.dt;
     for ((inst, g), c) in instances.iter().zip(&gpu_rows).zip(&cpu_rows) {
         let id = inst.id;
@@ -1016,11 +1031,10 @@ fn the_kernel_reading_the_robot_model_in_place_matches_the_cpu() {
     for controller in [ControllerKind::ModelBased, ControllerKind::Prismatic] {
         instances.push(instance(instances.len() as u64, sensed.clone(), controller));
     }
-    let gpu_rows = gpu
-        .run_checked(&model, &instances)
-        .expect("the kernel reading the model in place runs");
-    let cpu_rows = CpuBackend::new(0).run(&model, &instances);
-    let report = check::compare(&instances, &gpu_rows, &cpu_rows, model.n_revolute);
-    assert_report(&report);
-    assert_eq!(report.compared, instances.len());
+    rows_within_the_budget(
+        &gpu,
+        &model,
+        &instances,
+        "the kernel reading the model in place runs",
+    );
 }
